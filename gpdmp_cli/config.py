@@ -99,12 +99,14 @@ class GpConfig:
     signal_std_bounds: tuple[float, float] | None = None
     noise_std_bounds: tuple[float, float] | None = None
     method: str = "auto"
-    exact_max: int = 8_000
-    inducing_per_lengthscale: float = 6.0
+    exact_max: int = 2_000
+    max_basis: int = 1_024
 
     def __post_init__(self) -> None:
-        if self.method not in ("auto", "exact", "vfe"):
-            raise ConfigError(f'[gp] method must be "auto", "exact" or "vfe", got {self.method!r}')
+        if self.method not in ("auto", "exact", "hilbert"):
+            raise ConfigError(
+                f'[gp] method must be "auto", "exact" or "hilbert", got {self.method!r}'
+            )
         if (
             isinstance(self.exact_max, bool)
             or not isinstance(self.exact_max, int)
@@ -114,10 +116,11 @@ class GpConfig:
                 f"[gp] exact_max must be a whole number in 1..8000 (the exact GP is O(m^3)), "
                 f"got {self.exact_max!r}"
             )
-        ipl = self.inducing_per_lengthscale
-        if isinstance(ipl, bool) or not isinstance(ipl, int | float) or not 1.0 <= ipl <= 50.0:
+        mb = self.max_basis
+        if isinstance(mb, bool) or not isinstance(mb, int) or not 16 <= mb <= 8_192:
             raise ConfigError(
-                f"[gp] inducing_per_lengthscale must be a number in 1..50, got {ipl!r}"
+                f"[gp] max_basis must be a whole number in 16..8192 (the reduced-rank GP costs "
+                f"O(max_basis^3) per likelihood evaluation), got {mb!r}"
             )
         if self.regressor not in ("gp", "lwr"):
             raise ConfigError(f'[gp] regressor must be "gp" or "lwr", got {self.regressor!r}')
@@ -516,7 +519,6 @@ def config_from_text(text: str, base_dir: Path, path: Path | None = None) -> Con
             **{k: (lambda v, k=k: _hyper_tuple(k, v)) for k in HYPER_NAMES},
             **{f"{k}_bounds": (lambda v, k=k: _bounds(f"{k}_bounds", v)) for k in HYPER_NAMES},
             "optimize": _optimize,
-            **num("gp", "inducing_per_lengthscale"),
         },
     )
     lwr = _take("lwr", raw.get("lwr", {}), LwrConfig)

@@ -98,7 +98,7 @@ def train_team(
                     n_basis=config.lwr.n_basis,
                     method=gp.method,
                     exact_max=gp.exact_max,
-                    inducing_per_lengthscale=gp.inducing_per_lengthscale,
+                    max_basis=gp.max_basis,
                 )
             )
         except FitError as exc:

@@ -54,9 +54,11 @@ class AgentModel:
     notes: what was chosen for this agent (hyperparameter starts, bounds), as printable lines.
     extra_noise: (m, n) per-sample noise variances beyond noise_std^2 from the spread between
         several demonstrations (``core.noise``), or None (one demonstration).
-    gp_method: "exact" or "vfe" (``core.sparse``), the GP that was fitted.
-    inducing_inputs: per dimension the (M_d,) VFE inducing inputs [GP-input units], or None.
-    inducing_weights: per dimension the (M_d,) VFE mean weights w (mean = k_u(x)^T w), or None.
+    gp_method: "exact" or "hilbert" (``core.hilbert``), the posterior the table was built from.
+    basis: per dimension (centre, half-width [GP-input units], M) of the reduced-rank GP's sine
+        basis, or None (exact).
+    basis_weights: per dimension the (M_d,) posterior mean weights of the sine features
+        (mean(x) = sum_j w_j sin(j theta(x)) / sqrt(half-width), ``core.hilbert``), or None.
     """
 
     name: str
@@ -80,8 +82,8 @@ class AgentModel:
     robot: RobotSpec | None = None
     extra_noise: np.ndarray | None = None
     gp_method: str = "exact"
-    inducing_inputs: tuple[np.ndarray, ...] | None = None
-    inducing_weights: tuple[np.ndarray, ...] | None = None
+    basis: tuple[tuple[float, float, int], ...] | None = None
+    basis_weights: tuple[np.ndarray, ...] | None = None
 
     @property
     def n_dims(self) -> int:

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from gpdmp_cli.core.gp import GPPosterior
-from gpdmp_cli.core.sparse import VfePosterior
+from gpdmp_cli.core.hilbert import HilbertPosterior
 from gpdmp_cli.errors import FitError
 
 #: How many length-scales beyond the data the table reaches; exp(-W^2/2) ~ 2e-22.
@@ -182,19 +182,19 @@ class _WindowedGP:
         return mean, dmean, var, dvar
 
 
-class _VfeGP:
-    """VFE posterior mean/variance and their input derivatives: O(M) / O(M^2) per point, from
-    the inducing factors only (no training data, no m x m matrix)."""
+class _HilbertGP:
+    """Reduced-rank posterior mean/variance and their input derivatives: O(M) / O(M^2) per
+    point, from the M x M factor only (no training data, no m x m matrix)."""
 
-    def __init__(self, post: VfePosterior) -> None:
+    def __init__(self, post: HilbertPosterior) -> None:
         self.post = post
 
     def __call__(self, u: np.ndarray) -> tuple[np.ndarray, ...]:
         return self.post.predict_with_derivatives(u)
 
 
-def _data_range(post: GPPosterior | VfePosterior) -> tuple[float, float]:
-    if isinstance(post, VfePosterior):
+def _data_range(post: GPPosterior | HilbertPosterior) -> tuple[float, float]:
+    if isinstance(post, HilbertPosterior):
         return post.x_min, post.x_max
     return float(np.min(post.X)), float(np.max(post.X))
 
@@ -244,7 +244,7 @@ def _build(
 
 
 def table_from_gp(
-    posts: Sequence[GPPosterior | VfePosterior],
+    posts: Sequence[GPPosterior | HilbertPosterior],
     input_kind: str = "log_phase",
     *,
     tol: float = 1e-7,
@@ -253,8 +253,9 @@ def table_from_gp(
 ) -> PhaseTable:
     """Tabulate one GP posterior per output dimension over the log-phase.
 
-    posts: n posteriors (exact :class:`GPPosterior` or sparse :class:`VfePosterior`, which
-    needs no training data) on the same inputs (GP input: log-phase s~, or phase s for "phase").
+    posts: n posteriors (exact :class:`GPPosterior` or reduced-rank :class:`HilbertPosterior`,
+    which needs no training data) on the same inputs (GP input: log-phase s~, or phase s for
+    "phase").
     tol: interpolation error bound relative to min sigma_f (midpoint check; see module doc).
     extra_var: log-phase (q,) -> (v (q, n), dv/ds~ (q, n)), a phase-dependent noise variance
     added to sigma_n^2 in the predictive std (``core.noise``; it must vanish outside the data,
@@ -262,8 +263,8 @@ def table_from_gp(
     """
     if input_kind not in ("log_phase", "phase"):
         raise FitError(f'GP input must be "log_phase" or "phase", got {input_kind!r}')
-    wins: list[_WindowedGP | _VfeGP] = [
-        _VfeGP(p) if isinstance(p, VfePosterior) else _WindowedGP(p) for p in posts
+    wins: list[_WindowedGP | _HilbertGP] = [
+        _HilbertGP(p) if isinstance(p, HilbertPosterior) else _WindowedGP(p) for p in posts
     ]
     ell = np.array([p.hyper.lengthscale for p in posts])
     sf = np.array([p.hyper.signal_std for p in posts])

@@ -11,7 +11,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.linalg import solve_triangular
 
 from gpdmp_cli.core.demo import Demonstration
 from gpdmp_cli.core.dmp import DmpParams, training_set
@@ -23,20 +22,29 @@ from gpdmp_cli.core.gp import (
     default_bounds,
     default_start,
     fit_gp,
-    se_kernel,
+    posterior,
+)
+from gpdmp_cli.core.hilbert import (
+    MAX_BASIS,
+    GramCache,
+    HilbertFitResult,
+    HilbertPosterior,
+    fit_hilbert,
+    hilbert_posterior,
+    make_basis,
 )
 from gpdmp_cli.core.lwr import fit_lwr
 from gpdmp_cli.core.model import AgentModel
 from gpdmp_cli.core.noise import spread_noise
 from gpdmp_cli.core.predictor import table_from_function, table_from_gp
-from gpdmp_cli.core.sparse import VfeFitResult, VfePosterior, fit_vfe
 from gpdmp_cli.errors import FitError
 
 #: The exact GP is O(m^3); beyond this many training samples per dimension it is refused.
 MAX_EXACT_SAMPLES = 8_000
-#: Default of ``[gp] exact_max``: with method "auto", larger m per dimension uses VFE.
-EXACT_MAX = 8_000  # VFE only where the exact GP is refused: its fits are not yet as good
-GP_METHODS = ("auto", "exact", "vfe")
+#: Default of ``[gp] exact_max``: with method "auto", larger m per dimension gets the
+#: reduced-rank posterior (an exact posterior at m = 2 000 costs ~1 s per dimension).
+EXACT_MAX = 2_000
+GP_METHODS = ("auto", "exact", "hilbert")
 
 
 def _per_dim(name: str, value: tuple[float, ...] | None, n: int) -> list[float | None]:
@@ -52,14 +60,24 @@ def _per_dim(name: str, value: tuple[float, ...] | None, n: int) -> list[float |
     return list(value)
 
 
-def _unexplained(post: VfePosterior, X: np.ndarray, n_check: int = 2_000) -> float:
-    """Mean of (k(x, x) - Q(x, x)) / sigma_f^2 over up to n_check training inputs: the prior
-    variance the inducing points fail to represent (0 for the exact GP)."""
-    idx = np.linspace(0, X.shape[0] - 1, min(n_check, X.shape[0])).astype(np.int64)
+def _self_consistency(post: HilbertPosterior, X: np.ndarray, y: np.ndarray,
+                      extra: np.ndarray | None, cutoff: float) -> tuple[float, float]:  # fmt: skip
+    """Max |difference| of mean and std between ``post`` and the same GP on a second basis
+    (narrower interval, REACH length-scales beyond the data, 25 % more frequencies), at up to
+    2 000 points over the data, relative to sigma_f: an estimate of the approximation error."""
     h = post.hyper
-    Ku = se_kernel(post.Z, X[idx], h.lengthscale, h.signal_std)
-    v = solve_triangular(post.L_u, Ku, lower=True, check_finite=False)
-    return float(np.mean(1.0 - np.einsum("ij,ij->j", v, v) / h.signal_std**2))
+    l = h.lengthscale
+    b2 = make_basis(post.x_min, post.x_max, l, 5.0 * l, 1.25 * cutoff)
+    other = hilbert_posterior(X, y, h, extra, basis=b2, max_basis=max(b2.n, 1))
+    u = np.linspace(post.x_min, post.x_max, 2_000)
+    m1, v1 = post.predict(u)
+    m2, v2 = other.predict(u)
+    assert v1 is not None and v2 is not None
+    sf = h.signal_std
+    return (
+        float(np.max(np.abs(m1 - m2))) / sf,
+        float(np.max(np.abs(np.sqrt(v1 + h.noise_std**2) - np.sqrt(v2 + h.noise_std**2)))) / sf,
+    )
 
 
 def train_agent(
@@ -76,13 +94,15 @@ def train_agent(
     n_basis: int | None = None,
     method: str = "auto",
     exact_max: int = EXACT_MAX,
-    inducing_per_lengthscale: float = 6.0,
+    max_basis: int = MAX_BASIS,
 ) -> AgentModel:
     """Train one agent. hyper/bounds: per hyperparameter name, config values or None (derive).
 
-    method: "exact" (``core.gp``, refused beyond MAX_EXACT_SAMPLES), "vfe" (``core.sparse``,
-    inducing_per_lengthscale grid points per length-scale) or "auto": exact when
-    m <= exact_max, else VFE. The notes say which ran, with M and the VFE error estimate.
+    method: "exact": exact GP (``core.gp``) for the hyperparameter search and the posterior,
+    refused beyond MAX_EXACT_SAMPLES; "hilbert": the reduced-rank GP (``core.hilbert``, at
+    most max_basis sine features) for both; "auto": hyperparameters searched on the
+    reduced-rank likelihood, posterior exact when m <= exact_max, else reduced-rank. The notes
+    say which ran, the basis size and the error estimates.
     """
     ts = training_set(demos, params)
     m, n = ts.Y.shape
@@ -125,11 +145,13 @@ def train_agent(
         raise FitError(f'unknown regressor {regressor!r}; use "gp" or "lwr"')
     if method not in GP_METHODS:
         raise FitError(f"[gp] method must be one of {list(GP_METHODS)}, got {method!r}")
-    use_vfe = method == "vfe" or (method == "auto" and m > exact_max)
-    if not use_vfe and m > MAX_EXACT_SAMPLES:
+    post_hilbert = method == "hilbert" or (method == "auto" and m > exact_max)
+    search_hilbert = method != "exact"
+    if not post_hilbert and m > MAX_EXACT_SAMPLES:
         raise FitError(
             f"agent {name!r} has {m} training samples; the exact GP handles up to "
-            f"{MAX_EXACT_SAMPLES} — lower [record] rate (Hz) to downsample"
+            f'{MAX_EXACT_SAMPLES} — use [gp] method = "auto" or "hilbert", or lower [record] '
+            "rate (Hz) to downsample"
         )
     hyper = hyper or {}
     bounds = bounds or {}
@@ -143,7 +165,16 @@ def train_agent(
             f"(smoothing {spread.rho:.3g} log-phase; max extra noise std "
             f"{', '.join(f'{v:.3g}' for v in np.sqrt(extra.max(axis=0)))})"
         )
-    posts: list[GPPosterior | VfePosterior] = []
+    grams = GramCache(Xin) if extra is None else None
+    why = {"auto": f"auto: m {'>' if post_hilbert else '<='} exact_max = {exact_max}"}.get(
+        method, f"method = {method}"
+    )
+    notes.append(
+        f"{'reduced-rank' if post_hilbert else 'exact'} GP posterior for m = {m} samples ({why})"
+        + ("" if post_hilbert else "; hyperparameters searched on the reduced-rank likelihood"
+           if search_hilbert and optimize else "")
+    )  # fmt: skip
+    posts: list[GPPosterior | HilbertPosterior] = []
     lml = np.empty(n)
     rmse = np.empty(n)
     for d in range(n):
@@ -153,27 +184,51 @@ def train_agent(
         start_default = default_start(Xin, y, b)
         start = Hyper(**{k: (given[k][d] or getattr(start_default, k)) for k in HYPER_NAMES})
         ex = None if extra is None else extra[:, d]
-        res: FitResult | VfeFitResult
-        if use_vfe:
-            res = fit_vfe(
+        post: GPPosterior | HilbertPosterior
+        res: FitResult | HilbertFitResult
+        if search_hilbert and (optimize or post_hilbert):
+            res = fit_hilbert(
                 Xin, y, start, optimize, {k: b[k] for k in optimize}, restarts, ex,
-                per_lengthscale=inducing_per_lengthscale,
+                max_basis=max_basis, grams=grams,
             )  # fmt: skip
-            vp = res.posterior
-            why = f"auto: m > exact_max = {exact_max}" if method == "auto" else "method = vfe"
-            notes.append(
-                f"dim {d}: sparse GP (VFE, Titsias 2009) with M = {vp.M} grid inducing points "
-                f"for m = {m} samples ({why}); "
-                f"error estimate: mean prior variance the inducing points leave unexplained "
-                f"{_unexplained(vp, Xin):.2g} signal_std^2 (at up to 2 000 training inputs)"
-            )  # fmt: skip
-        else:
+            hp = res.posterior
+            if "lengthscale" in optimize and res.lengthscale_floor > b["lengthscale"][0]:
+                notes.append(
+                    f"dim {d}: lengthscale searched from {res.lengthscale_floor:.3g} up (asked "
+                    f"{b['lengthscale'][0]:.3g}): the smallest {max_basis} sine features "
+                    "resolve ([gp] max_basis)"
+                )  # fmt: skip
+                if hp.hyper.lengthscale <= res.lengthscale_floor * (1 + 1e-6):
+                    notes.append(
+                        f"warning: dim {d}: fitted lengthscale at that floor; raise [gp] max_basis"
+                    )
+            if post_hilbert:
+                post = hp
+                lml[d] = hp.log_marginal_likelihood
+                e_mean, e_std = _self_consistency(hp, Xin, y, ex, res.cutoff)
+                notes.append(
+                    f"dim {d}: reduced-rank GP (Hilbert-space basis, Solin & Sarkka 2020): "
+                    f"M = {hp.M} sine features on [{hp.basis.centre - hp.basis.half_width:.4g}, "
+                    f"{hp.basis.centre + hp.basis.half_width:.4g}], frequencies up to "
+                    f"{res.cutoff:.3g} / lengthscale; error estimate (against a second basis): "
+                    f"mean {e_mean:.2g}, std {e_std:.2g} signal_std"
+                )  # fmt: skip
+                if hp.lift > 0:
+                    notes.append(f"dim {d}: rounding lifted Z's spectrum by {hp.lift:.3g}")
+            else:
+                post = posterior(Xin, y, hp.hyper, ex)
+                lml[d] = post.log_marginal_likelihood
+                if optimize:
+                    notes.append(
+                        f"dim {d}: log marginal likelihood at the fitted hyperparameters: exact "
+                        f"{lml[d]:.8g}, reduced-rank {hp.log_marginal_likelihood:.8g} "
+                        f"(M = {hp.M})"
+                    )
+        else:  # method "exact", or a fixed-hyperparameter exact posterior
             res = fit_gp(Xin, y, start, optimize, {k: b[k] for k in optimize}, restarts, extra=ex)
-            if d == 0:
-                notes.append(f"exact GP for m = {m} samples (method = {method})")
-        post = res.posterior
+            post = res.posterior
+            lml[d] = res.log_marginal_likelihood
         posts.append(post)
-        lml[d] = res.log_marginal_likelihood
         rmse[d] = float(np.sqrt(np.mean((post.predict(Xin, return_var=False)[0] - y) ** 2)))
         for k in HYPER_NAMES:
             val = getattr(post.hyper, k)
@@ -219,7 +274,12 @@ def train_agent(
         lwr=None,
         notes=tuple(notes),
         extra_noise=extra,
-        gp_method="vfe" if use_vfe else "exact",
-        inducing_inputs=tuple(p.Z for p in posts if isinstance(p, VfePosterior)) or None,
-        inducing_weights=tuple(p.w for p in posts if isinstance(p, VfePosterior)) or None,
+        gp_method="hilbert" if post_hilbert else "exact",
+        basis=tuple(
+            (p.basis.centre, p.basis.half_width, p.basis.n)
+            for p in posts
+            if isinstance(p, HilbertPosterior)
+        )
+        or None,
+        basis_weights=tuple(p.weights for p in posts if isinstance(p, HilbertPosterior)) or None,
     )

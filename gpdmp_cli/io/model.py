@@ -19,9 +19,10 @@ Layout (schema 1.x; root attrs ``format = "gpdmp-model"``, ``schema_version``, `
                               unscaled: target_scale = 1); log_marginal_likelihood, fit_rmse (n,);
                               extra_noise (m, n) per-sample noise variances beyond noise_std^2
                               from the spread of several demonstrations (absent for one);
-                              attr method "exact" | "vfe" (absent: "exact"); for VFE
-                              inducing_inputs, inducing_weights (n, M) (rows NaN-padded to the
-                              largest M_d) — no m x m or m x M matrices
+                              attr method "exact" | "hilbert" (absent: "exact"); for
+                              "hilbert" basis (n, 3) [centre, half-width, M] and basis_weights
+                              (n, M) (rows NaN-padded to the largest M_d) — no m x m or m x M
+                              matrices
     /agents/<name>/lwr        centres (B,), widths (B,), weights (B, n) — LWR only
     /agents/<name>/predictor  mean, dmean, std, dstd (G, n) (std/dstd absent for LWR);
                               tail_lo_mean, tail_lo_std, tail_hi_mean, tail_hi_std,
@@ -110,15 +111,13 @@ def write_model(path: str | Path, team: TeamModel) -> None:
             if a.extra_noise is not None:
                 gp["extra_noise"] = a.extra_noise
             gp.attrs["method"] = a.gp_method
-            if a.inducing_inputs is not None and a.inducing_weights is not None:
-                for key, rows in (
-                    ("inducing_inputs", a.inducing_inputs),
-                    ("inducing_weights", a.inducing_weights),
-                ):
-                    pad = np.full((len(rows), max(r.shape[0] for r in rows)), np.nan)
-                    for i, r in enumerate(rows):
-                        pad[i, : r.shape[0]] = r
-                    gp[key] = pad
+            if a.basis is not None and a.basis_weights is not None:
+                gp["basis"] = np.array(a.basis, dtype=float).reshape(-1, 3)
+                rows = a.basis_weights
+                pad = np.full((len(rows), max(r.shape[0] for r in rows)), np.nan)
+                for i, r in enumerate(rows):
+                    pad[i, : r.shape[0]] = r
+                gp["basis_weights"] = pad
             gp.attrs["target_scale"] = 1.0
             gp.attrs["input"] = a.input_kind
             if a.lwr is not None:
@@ -179,6 +178,13 @@ def _rows(gp: h5py.Group, key: str) -> tuple[np.ndarray, ...] | None:
         return None
     pad = gp[key][()]
     return tuple(r[~np.isnan(r)] for r in pad)
+
+
+def _basis(gp: h5py.Group) -> tuple[tuple[float, float, int], ...] | None:
+    """(n, 3) [centre, half-width, M] -> per-dimension tuples, or None when absent."""
+    if "basis" not in gp:
+        return None
+    return tuple((float(c), float(h), int(n)) for c, h, n in gp["basis"][()].reshape(-1, 3))
 
 
 def read_model(path: str | Path) -> TeamModel:
@@ -243,8 +249,8 @@ def read_model(path: str | Path) -> TeamModel:
                         robot=robot,
                         extra_noise=gp["extra_noise"][()] if "extra_noise" in gp else None,
                         gp_method=_s(gp.attrs.get("method", "exact")),
-                        inducing_inputs=_rows(gp, "inducing_inputs"),
-                        inducing_weights=_rows(gp, "inducing_weights"),
+                        basis=_basis(gp),
+                        basis_weights=_rows(gp, "basis_weights"),
                     )
                 )
             tg = f["team"]
