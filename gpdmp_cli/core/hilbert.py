@@ -198,7 +198,7 @@ def _trig_sums(
 
 
 @numba.njit(cache=True, nogil=True)
-def _features(theta: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
+def _features_compiled(theta: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     """sin(j theta_q), cos(j theta_q) for j = 1..n: two (q, n) arrays."""
     q = theta.shape[0]
     sn = np.empty((q, n))
@@ -217,6 +217,12 @@ def _features(theta: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:  # pr
             cs[i, j - 1] = c
             c, s = c * c1 - s * s1, s * c1 + c * s1
     return sn, cs
+
+
+def features(theta: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """sin(j theta_q), cos(j theta_q) for j = 1..n and angles theta (q,): two (q, n) arrays
+    (angle-addition recurrence, re-seeded every 32 steps: error ~1e-15)."""
+    return _features_compiled(np.ascontiguousarray(theta, dtype=float), int(n))
 
 
 def _gram(C: np.ndarray, M: int, L: float) -> np.ndarray:
@@ -503,7 +509,7 @@ class HilbertPosterior:
         om = bs.omega
         for i0 in range(0, q, chunk):
             sl = slice(i0, min(q, i0 + chunk))
-            sn, cs = _features(np.ascontiguousarray(bs.angle(xs[sl])), bs.n)
+            sn, cs = features(bs.angle(xs[sl]), bs.n)
             phi = sn * (self.s / sqL)  # s * phi (c, M)
             dphi = cs * (self.s * om / sqL)
             out[0][sl] = sn @ (self.weights / sqL)

@@ -26,9 +26,17 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from scipy.linalg import solve_triangular
 
 from gpdmp_cli.core.gp import GPPosterior
-from gpdmp_cli.core.hilbert import HilbertPosterior
+from gpdmp_cli.core.hilbert import (
+    PREDICT_REACH,
+    REACH,
+    HilbertPosterior,
+    features,
+    posterior_basis,
+    spectral_cutoff,
+)
 from gpdmp_cli.errors import FitError
 
 #: How many length-scales beyond the data the table reaches; exp(-W^2/2) ~ 2e-22.
@@ -182,6 +190,73 @@ class _WindowedGP:
         return mean, dmean, var, dvar
 
 
+class _ExpandedGP:
+    """Exact GP posterior mean/variance and their input derivatives at many points, with the
+    kernel column k(x, X) expanded in the sine basis of ``core.hilbert``:
+    k(x, X_i) = sum_j s_j^2 phi_j(x) phi_j(X_i) up to ~1e-20 sigma_f^2 (spectral cutoff of
+    :func:`~gpdmp_cli.core.hilbert.spectral_cutoff`, at least 9.5: erfc(9.5 / sqrt 2) ~ 2e-21;
+    interval 15 length-scales beyond the data). Then mean(x) = phi(x)^T u with
+    u = diag(s^2) Phi^T alpha, and V(x) = sigma_f^2 - |L^-1 k(x, X)|^2 = sigma_f^2 -
+    phi(x)^T W phi(x) with W = B^T B, B = L^-1 Phi diag(s^2): O(m^2 M) once and O(M^2) per
+    point instead of O(m^2) per point, and the variance in the backward-stable form of
+    [RW2006] Alg. 2.1 l.5-6 (an explicit K^-1 loses it when sigma_n << sigma_f).
+    """
+
+    def __init__(self, post: GPPosterior, basis_n: int) -> None:
+        h = post.hyper
+        self.basis = posterior_basis(post.X, h, _expansion_cutoff(post))
+        self.sf2 = h.signal_std**2
+        self.x_lo, self.x_hi = float(np.min(post.X)), float(np.max(post.X))
+        self.tail = (PREDICT_REACH - REACH) * h.lengthscale
+        s2 = self.basis.sqrt_spectrum(h) ** 2
+        sn, _ = features(self.basis.angle(post.X), self.basis.n)
+        KX = sn * (s2 / np.sqrt(self.basis.half_width))  # (m, M): k(X_i, x) = KX[i] . sin(j t)
+        # phi_j(x) = sin(j t(x)) / sqrt(L): the 1 / sqrt(L) of phi(x) goes into u and W.
+        self.u = (KX.T @ post.alpha) / np.sqrt(self.basis.half_width)
+        B = solve_triangular(post.L, KX, lower=True, check_finite=False, overwrite_b=True)
+        self.W = (B.T @ B) / self.basis.half_width
+
+    def __call__(self, x: np.ndarray, chunk: int = 8192) -> tuple[np.ndarray, ...]:
+        """x (q,) -> mean, dmean/dx, var, dvar/dx, each (q,); the prior beyond 10 length-scales
+        from the data (as exact there as the table's tails)."""
+        q = x.shape[0]
+        out = [np.empty(q) for _ in range(4)]
+        bs = self.basis
+        om = bs.omega
+        for i0 in range(0, q, chunk):
+            sl = slice(i0, min(q, i0 + chunk))
+            sn, cs = features(bs.angle(x[sl]), bs.n)
+            dcs = cs * om
+            out[0][sl] = sn @ self.u
+            out[1][sl] = dcs @ self.u
+            Ws = sn @ self.W
+            out[2][sl] = self.sf2 - np.einsum("ij,ij->i", Ws, sn)
+            out[3][sl] = -2.0 * np.einsum("ij,ij->i", Ws, dcs)
+        outside = (x < self.x_lo - self.tail) | (x > self.x_hi + self.tail)
+        if outside.any():
+            out[0][outside] = out[1][outside] = out[3][outside] = 0.0
+            out[2][outside] = self.sf2
+        np.maximum(out[2], 0.0, out=out[2])
+        return out[0], out[1], out[2], out[3]
+
+
+#: The expansion of :class:`_ExpandedGP` is used while its basis has at most this many
+#: functions per training sample (beyond, the windowed evaluation is cheaper).
+EXPANSION_MAX_RATIO = 0.5
+
+
+def _expansion_cutoff(post: GPPosterior) -> float:
+    h = post.hyper
+    return max(9.5, spectral_cutoff(post.m, h.signal_std, h.noise_std))
+
+
+def _exact_evaluator(post: GPPosterior) -> _WindowedGP | _ExpandedGP:
+    n = posterior_basis(post.X, post.hyper, _expansion_cutoff(post)).n
+    if n <= EXPANSION_MAX_RATIO * post.m:
+        return _ExpandedGP(post, n)
+    return _WindowedGP(post)
+
+
 class _HilbertGP:
     """Reduced-rank posterior mean/variance and their input derivatives: O(M) / O(M^2) per
     point, from the M x M factor only (no training data, no m x m matrix)."""
@@ -263,8 +338,8 @@ def table_from_gp(
     """
     if input_kind not in ("log_phase", "phase"):
         raise FitError(f'GP input must be "log_phase" or "phase", got {input_kind!r}')
-    wins: list[_WindowedGP | _HilbertGP] = [
-        _HilbertGP(p) if isinstance(p, HilbertPosterior) else _WindowedGP(p) for p in posts
+    wins: list[_WindowedGP | _ExpandedGP | _HilbertGP] = [
+        _HilbertGP(p) if isinstance(p, HilbertPosterior) else _exact_evaluator(p) for p in posts
     ]
     ell = np.array([p.hyper.lengthscale for p in posts])
     sf = np.array([p.hyper.signal_std for p in posts])
