@@ -54,6 +54,7 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
+import scipy.linalg
 import scipy.optimize
 from scipy.linalg import cho_solve, cholesky, lapack, solve_triangular
 
@@ -86,7 +87,9 @@ def spectral_cutoff(m: int, signal_hi: float, noise_lo: float, eps: float = 1e-3
     see at most m sqrt(2 pi) sigma_f^2 exp(-c^2 / 2) of it [target units^2], which is kept
     below eps * noise_lo^2 for the largest sigma_f (signal_hi) and the smallest sigma_n
     (noise_lo) the fit may reach: c = sqrt(2 ln(m sqrt(2 pi) (signal_hi / noise_lo)^2 / eps)),
-    at least 6 (then the dropped prior variance is < 2e-9 sigma_f^2 anywhere).
+    at least 6 (then the dropped prior variance is < 2e-9 sigma_f^2 anywhere). Callers pass
+    signal_hi >= RMS of the targets too: data far larger than sigma_f (a misfit fixed
+    sigma_f) stretch the prior and magnify the dropped part.
     """
     if not (m >= 1 and signal_hi > 0 and noise_lo > 0 and eps > 0):
         raise FitError(
@@ -96,6 +99,10 @@ def spectral_cutoff(m: int, signal_hi: float, noise_lo: float, eps: float = 1e-3
     ratio = 2.0 * math.log(signal_hi / noise_lo)
     arg = math.log(m * math.sqrt(2.0 * math.pi) / eps) + ratio
     return max(6.0, math.sqrt(2.0 * max(arg, 0.0)))
+
+
+def _rms(y: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(y * y)))
 
 
 @dataclass(frozen=True)
@@ -346,6 +353,42 @@ def _solve(
     return _Solved(L_Z, a, bt, lml, lift)
 
 
+_QR_CHUNK = 4_096  # rows per block of the streamed QR
+
+
+def _solve_qr(basis: Basis, X: np.ndarray, y: np.ndarray, lam: np.ndarray,
+              s: np.ndarray) -> _Solved | None:  # fmt: skip
+    """The posterior's factorisation without forming A: Z = R^T R from a QR factorisation of
+    [I; Lambda^-1/2 Phi diag(s)], streamed over blocks of samples (O(m M^2), O(M * block)
+    memory). Forming A squares the condition number of the features: at sigma_f / sigma_n
+    ~ 2e4 with 500 samples per length-scale the mean 3 length-scales beyond the data moved by
+    5e-3 sigma_f that way, by 3e-4 sigma_f (the exact GP's own rounding) this way."""
+    M = basis.n
+    R = np.eye(M)
+    bt = np.zeros(M)
+    sq = 1.0 / math.sqrt(basis.half_width)
+    w = 1.0 / np.sqrt(lam)
+    for i0 in range(0, X.shape[0], _QR_CHUNK):
+        sl = slice(i0, min(X.shape[0], i0 + _QR_CHUNK))
+        sn, _ = features(basis.angle(X[sl]), M)
+        Bc = sn * (s * sq)
+        Bc *= w[sl, None]
+        bt += Bc.T @ (y[sl] * w[sl])
+        R = scipy.linalg.qr(np.vstack([R, Bc]), mode="r", check_finite=False)[0][:M]
+    d = np.diagonal(R)
+    if not np.all(np.isfinite(R)) or np.any(d == 0):
+        return None
+    L_Z = (R * np.sign(d)[:, None]).T  # lower, positive diagonal: L_Z L_Z^T = R^T R = Z
+    a = cho_solve((L_Z, True), bt, check_finite=False)
+    lml = -0.5 * (
+        float(np.sum(y * y / lam)) - float(bt @ a) + float(np.sum(np.log(lam)))
+        + 2.0 * float(np.sum(np.log(np.abs(d)))) + X.shape[0] * _LOG_2PI
+    )  # fmt: skip
+    if not math.isfinite(lml):
+        return None
+    return _Solved(np.ascontiguousarray(L_Z), a, bt, lml, 0.0)
+
+
 class _Evaluator:
     """Approximate LML and gradient for fixed data; projections cached per length-scale octave."""
 
@@ -474,7 +517,8 @@ class HilbertPosterior:
     posterior mean of the feature weights s * a [target units sqrt(GP-input units)];
     x_min, x_max: range of the training inputs; m: number of training samples;
     log_marginal_likelihood: the approximate LML on this basis [nats]; lift: the diagonal
-    added to Z when rounding had made it indefinite (0 normally). Stores no (m,) array.
+    added to Z when rounding had made it indefinite (0: the posterior's QR factorisation
+    cannot; kept for the record). Stores no (m,) array.
     """
 
     basis: Basis
@@ -566,7 +610,7 @@ def hilbert_posterior(
         c = (
             cutoff
             if cutoff is not None
-            else spectral_cutoff(X.shape[0], hyper.signal_std, hyper.noise_std)
+            else spectral_cutoff(X.shape[0], max(hyper.signal_std, _rms(y)), hyper.noise_std)
         )
         basis = posterior_basis(X, hyper, c)
     if basis.n > max_basis:
@@ -576,9 +620,8 @@ def hilbert_posterior(
             f"{float(np.ptp(X)):.3g}; raise [gp] max_basis or the lengthscale"
         )
     lam = np.full(X.shape[0], hyper.noise_std**2) if extra is None else hyper.noise_std**2 + extra
-    P = _project(basis, basis.angle(X), y, lam)
     s = basis.sqrt_spectrum(hyper)
-    sol = _solve(P.A, P.b, s, P.yWy, P.sum_log_lam, X.shape[0])
+    sol = _solve_qr(basis, X, y, lam, s)
     if sol is None:
         raise FitError(f"reduced-rank GP: non-finite likelihood for {hyper} (m = {X.shape[0]})")
     for arr in (s, sol.L_Z):
@@ -618,7 +661,7 @@ def hilbert_lml(
         raise FitError(f"theta must be 3 finite numbers log({HYPER_NAMES}), got {theta!r}")
     mask = np.ones(3, dtype=bool) if free is None else np.asarray(free, dtype=bool)
     sf, sn = math.exp(theta[1]), math.exp(theta[2])
-    c = cutoff if cutoff is not None else spectral_cutoff(X.shape[0], sf, sn)
+    c = cutoff if cutoff is not None else spectral_cutoff(X.shape[0], max(sf, _rms(y)), sn)
     ev = _Evaluator(X, y, extra, c, max_basis)
     return ev(theta, mask)
 
@@ -667,7 +710,9 @@ def fit_hilbert(
     b = _check_bounds(bounds, names)
     sf_hi = b["signal_std"][1] if "signal_std" in b else start.signal_std
     sn_lo = b["noise_std"][0] if "noise_std" in b else start.noise_std
-    cutoff = spectral_cutoff(X.shape[0], max(sf_hi, start.signal_std), min(sn_lo, start.noise_std))
+    cutoff = spectral_cutoff(
+        X.shape[0], max(sf_hi, start.signal_std, _rms(y)), min(sn_lo, start.noise_std)
+    )
     ev = _Evaluator(X, y, extra, cutoff, max_basis, grams)
     floor = ev.smallest_lengthscale() if free[0] else start.lengthscale
     if not free.any():

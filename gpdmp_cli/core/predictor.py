@@ -247,7 +247,8 @@ EXPANSION_MAX_RATIO = 0.5
 
 def _expansion_cutoff(post: GPPosterior) -> float:
     h = post.hyper
-    return max(9.5, spectral_cutoff(post.m, h.signal_std, h.noise_std))
+    scale = max(h.signal_std, float(np.sqrt(np.mean(post.y * post.y))))
+    return max(9.5, spectral_cutoff(post.m, scale, h.noise_std))
 
 
 def _exact_evaluator(post: GPPosterior) -> _WindowedGP | _ExpandedGP:

@@ -63,13 +63,14 @@ def _per_dim(name: str, value: tuple[float, ...] | None, n: int) -> list[float |
 def _self_consistency(post: HilbertPosterior, X: np.ndarray, y: np.ndarray,
                       extra: np.ndarray | None, cutoff: float) -> tuple[float, float]:  # fmt: skip
     """Max |difference| of mean and std between ``post`` and the same GP on a second basis
-    (narrower interval, REACH length-scales beyond the data, 25 % more frequencies), at up to
-    2 000 points over the data, relative to sigma_f: an estimate of the approximation error."""
+    (interval 10 length-scales beyond the data instead of 15, 25 % more frequencies), at 2 000
+    points over the data and 5 length-scales either side, relative to sigma_f: an estimate of
+    the approximation error (truncation, interval and rounding)."""
     h = post.hyper
     l = h.lengthscale
-    b2 = make_basis(post.x_min, post.x_max, l, 5.0 * l, 1.25 * cutoff)
+    b2 = make_basis(post.x_min, post.x_max, l, 10.0 * l, 1.25 * cutoff)
     other = hilbert_posterior(X, y, h, extra, basis=b2, max_basis=max(b2.n, 1))
-    u = np.linspace(post.x_min, post.x_max, 2_000)
+    u = np.linspace(post.x_min - 5.0 * l, post.x_max + 5.0 * l, 2_000)
     m1, v1 = post.predict(u)
     m2, v2 = other.predict(u)
     assert v1 is not None and v2 is not None

@@ -1,0 +1,293 @@
+"""Reduced-rank GP (core.hilbert) against the exact GP (core.gp), finite differences and
+direct sums; and through train_agent and the model file.
+
+Gradient of the approximate LML (the formulas in ``_Evaluator``). With Z = I + S A S,
+S = diag(s), bt = S b, a = Z^-1 bt and LML = -1/2 (y^T Lambda^-1 y - bt^T a + sum log lam +
+log|Z| + m log 2 pi):
+
+- d log s_j: dZ = E_j P + P E_j with P = Z - I, so d log|Z| = 2 (Z^-1 P)_jj = 2 (1 - Z^-1_jj);
+  d(bt^T Z^-1 bt) = 2 a_j bt_j - 2 a_j (P a)_j = 2 a_j^2 (P a = bt - a). Hence
+  dLML / d log s_j = a_j^2 - 1 + Z^-1_jj; log s_j = log sigma_f + log(2 pi) / 4 + log(l) / 2
+  - (w_j l)^2 / 4 gives the chain rule to log l and log sigma_f.
+- t = log sigma_n^2 with Lambda = sigma_n^2 I: P and bt scale as e^-t, so
+  dLML/dt = -1/2 (-y^T y / sigma_n^2 + a^T bt + a^T a + m - M + tr Z^-1).
+
+The tests check these against central differences of the LML itself, not against each other.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from gpdmp_cli.core.demo import Demonstration
+from gpdmp_cli.core.dmp import DmpParams
+from gpdmp_cli.core.gp import (
+    HYPER_NAMES,
+    Hyper,
+    default_bounds,
+    default_start,
+    fit_gp,
+    log_marginal_likelihood,
+    posterior,
+)
+from gpdmp_cli.core.hilbert import (
+    Basis,
+    GramCache,
+    _trig_sums,
+    features,
+    fit_hilbert,
+    hilbert_lml,
+    hilbert_posterior,
+    make_basis,
+    spectral_cutoff,
+)
+from gpdmp_cli.core.predictor import table_from_gp
+from gpdmp_cli.core.train import train_agent
+from gpdmp_cli.errors import FitError
+
+HYP = Hyper(lengthscale=1.3, signal_std=2.0, noise_std=0.01)
+
+
+def signal(X: np.ndarray) -> np.ndarray:
+    return 3.0 * np.sin(X) * np.exp(0.1 * X) + 0.5 * np.cos(2.3 * X)
+
+
+@pytest.fixture(scope="module")
+def big() -> tuple[np.ndarray, np.ndarray]:
+    """m = 5 000 over 20 log-phase units (15 length-scales) with a 2-unit gap."""
+    rng = np.random.default_rng(1)
+    X = np.sort(rng.uniform(-20.0, 0.0, 5_400))
+    X = X[(X < -12.0) | (X > -10.0)][:5_000]
+    return X, signal(X) + 0.01 * rng.standard_normal(X.size)
+
+
+def test_posterior_matches_exact_gp_at_5000_samples(big: tuple) -> None:
+    """The issue's bound: mean and std within 1e-3 sigma_f of the exact GP, same hyperparameters,
+    over the data, the gap and 10 length-scales beyond (where the predictor table reaches)."""
+    X, y = big
+    exact = posterior(X, y, HYP)
+    approx = hilbert_posterior(X, y, HYP)
+    u = np.linspace(X.min() - 13.0, X.max() + 13.0, 1_500)
+    me, ve = exact.predict(u)
+    ma, va = approx.predict(u)
+    sf, sn2 = HYP.signal_std, HYP.noise_std**2
+    err_mean = np.max(np.abs(me - ma)) / sf
+    err_std = np.max(np.abs(np.sqrt(ve + sn2) - np.sqrt(va + sn2))) / sf
+    assert err_mean < 1e-3 and err_std < 1e-3
+    # Far tighter in fact (measured 1e-7 / 1e-9): the basis drops < 1e-20 of the prior.
+    assert err_mean < 1e-5 and err_std < 1e-6
+    assert approx.M < 200  # ~3 features per length-scale over data + 2 x 15 l, not m
+
+
+def test_lml_and_gradient_match_exact(big: tuple) -> None:
+    X, y = big
+    for h in (HYP, Hyper(0.7, 1.0, 0.05), Hyper(3.1, 5.0, 0.02)):
+        theta = h.as_log()
+        f, g = hilbert_lml(X, y, theta)
+        fe, ge = log_marginal_likelihood(X, y, theta)
+        # LMLs of ~1e4 nats; the approximation's share is below 1e-3 nats.
+        assert abs(f - fe) < 1e-3
+        assert_allclose(g, ge, rtol=1e-6, atol=1e-3)
+
+
+def _fd(fn, theta: np.ndarray, step: float = 1e-5) -> np.ndarray:
+    out = np.empty(3)
+    for j in range(3):
+        e = np.zeros(3)
+        e[j] = step
+        out[j] = (fn(theta + e) - fn(theta - e)) / (2 * step)
+    return out
+
+
+@pytest.mark.parametrize("hetero", [False, True])
+def test_gradient_is_the_derivative_of_the_approximate_lml(hetero: bool) -> None:
+    rng = np.random.default_rng(2)
+    X = np.sort(rng.uniform(-10.0, 0.0, 800))
+    y = signal(X) + 0.02 * rng.standard_normal(X.size)
+    extra = 1e-3 * (1.0 + np.sin(X)) ** 2 if hetero else None
+    # l = 1.3 lies inside the octave [1, 2): the basis is the same at theta +- step.
+    theta = HYP.as_log()
+    _, g = hilbert_lml(X, y, theta, extra=extra)
+    fd = _fd(lambda t: hilbert_lml(X, y, t, np.zeros(3, bool), extra=extra)[0], theta)
+    # central differences of an LML of ~2e3 nats at step 1e-5: ~1e-5 relative noise
+    assert_allclose(g, fd, rtol=1e-5, atol=1e-4)
+    _, g_l = hilbert_lml(X, y, theta, np.array([True, False, False]), extra=extra)
+    assert_allclose(g_l, g[:1])
+
+
+def test_fit_reaches_the_exact_optimum() -> None:
+    rng = np.random.default_rng(3)
+    X = np.sort(rng.uniform(-15.0, 0.0, 1_200))
+    y = signal(X) + 0.01 * rng.standard_normal(X.size)
+    b = default_bounds(X, y)
+    start = default_start(X, y, b)
+    opt = frozenset(HYPER_NAMES)
+    approx = fit_hilbert(X, y, start, opt, b, restarts=1)
+    exact = fit_gp(X, y, start, opt, b, restarts=1)
+    at_approx = log_marginal_likelihood(X, y, approx.posterior.hyper.as_log())[0]
+    # the exact LML at the reduced-rank optimum is the exact optimum to within 1e-3 nats
+    assert at_approx > exact.log_marginal_likelihood - 1e-3
+    assert_allclose(approx.posterior.hyper.lengthscale, exact.posterior.hyper.lengthscale,
+                    rtol=1e-3)  # fmt: skip
+    assert approx.lengthscale_floor <= b["lengthscale"][1]
+
+
+def test_heteroscedastic_posterior_matches_exact() -> None:
+    rng = np.random.default_rng(4)
+    X = np.sort(rng.uniform(-12.0, 0.0, 1_500))
+    y = signal(X) + 0.02 * rng.standard_normal(X.size)
+    extra = 0.05 * np.exp(-((X + 6.0) ** 2))  # two demonstrations disagreeing around -6
+    exact = posterior(X, y, HYP, extra)
+    approx = hilbert_posterior(X, y, HYP, extra)
+    u = np.linspace(-20.0, 8.0, 800)
+    me, ve = exact.predict(u)
+    ma, va = approx.predict(u)
+    assert np.max(np.abs(me - ma)) < 1e-5 * HYP.signal_std
+    assert np.max(np.abs(np.sqrt(ve) - np.sqrt(va))) < 1e-5 * HYP.signal_std
+    assert_allclose(approx.log_marginal_likelihood, exact.log_marginal_likelihood, atol=1e-3)
+
+
+def test_tiny_noise_at_60000_samples_stays_positive_definite() -> None:
+    """sigma_f / sigma_n = 2.5e4 at m = 60 000: a plain running sum made A indefinite here
+    (Z's smallest eigenvalue -0.17); the compensated sums keep Z >= I - 2e-3."""
+    X = np.linspace(-50.0, 0.0, 60_000)
+    rng = np.random.default_rng(5)
+    y = 2.0 * np.sin(1.2 * X + 1.0) * np.exp(0.02 * X) + 1e-3 * rng.standard_normal(X.size)
+    h = Hyper(3.4, 25.5, 1e-3)
+    post = hilbert_posterior(X, y, h)
+    assert post.lift == 0.0
+    m, v = post.predict(X[::997])
+    assert np.all(np.isfinite(m)) and v is not None and np.all(v >= 0)
+    assert np.max(np.abs(m - y[::997])) < 1e-2  # noise 1e-3, signal ~2
+
+
+def test_trig_sums_and_features_match_direct_evaluation() -> None:
+    rng = np.random.default_rng(6)
+    theta = rng.uniform(0.0, np.pi, 3_001)
+    w = rng.uniform(0.5, 2.0, (2, theta.size))
+    C, S = _trig_sums(theta, w, w[::-1].copy(), 81, 70)
+    n = np.arange(81)
+    C_ref = (np.cos(np.outer(n, theta)) @ w.T)
+    S_ref = np.sin(np.outer(np.arange(1, 71), theta)) @ w[::-1].T
+    # sums of ~3e3 terms of size ~1: absolute rounding ~1e-12
+    assert_allclose(C, C_ref, rtol=0, atol=1e-10)
+    assert_allclose(S, S_ref, rtol=0, atol=1e-10)
+    sn, cs = features(theta[:50], 200)
+    j = np.arange(1, 201)
+    assert_allclose(sn, np.sin(np.outer(theta[:50], j)), atol=1e-12)
+    assert_allclose(cs, np.cos(np.outer(theta[:50], j)), atol=1e-12)
+
+
+def test_basis_choice() -> None:
+    assert spectral_cutoff(10, 1.0, 1.0) >= 6.0
+    assert spectral_cutoff(60_000, 100.0, 1e-6) > spectral_cutoff(1_000, 100.0, 1e-6)
+    b = make_basis(-5.0, 0.0, 0.5, 2.5, 10.0)
+    assert b.centre == -2.5 and b.half_width == 5.0
+    assert b.omega[-1] * 0.5 >= 10.0  # reaches the cutoff
+    s = b.sqrt_spectrum(Hyper(0.5, 2.0, 0.1))
+    # the features' prior variance sum_j s_j^2 phi_j(x)^2 is sigma_f^2 away from the ends
+    sn, _ = features(b.angle(np.array([-2.5, -1.0])), b.n)
+    assert_allclose((sn**2 / b.half_width) @ s**2, 4.0, rtol=1e-10)
+
+
+def test_errors() -> None:
+    with pytest.raises(FitError, match="invalid basis"):
+        Basis(0.0, -1.0, 3)
+    with pytest.raises(FitError, match="spectral_cutoff needs"):
+        spectral_cutoff(0, 1.0, 1.0)
+    X = np.linspace(-10.0, 0.0, 500)
+    with pytest.raises(FitError, match="max_basis"):
+        hilbert_posterior(X, np.sin(X), Hyper(0.01, 1.0, 0.1), max_basis=100)
+    with pytest.raises(FitError, match=r"raise \[gp\] max_basis"):
+        fit_hilbert(X, np.sin(X), Hyper(0.01, 1.0, 0.1), frozenset({"lengthscale"}),
+                    {"lengthscale": (0.001, 0.002)}, max_basis=64)  # fmt: skip
+    with pytest.raises(FitError, match="GramCache was made for other inputs"):
+        fit_hilbert(X, np.sin(X), HYP, frozenset({"lengthscale"}), {"lengthscale": (0.5, 5.0)},
+                    grams=GramCache(X[:10]))  # fmt: skip
+
+
+def test_gram_cache_is_shared_and_exact() -> None:
+    X = np.linspace(-8.0, 0.0, 2_000)
+    grams = GramCache(X)
+    opt = frozenset(HYPER_NAMES)
+    b = default_bounds(X, np.sin(X))
+    for y in (np.sin(X), np.cos(1.5 * X)):
+        shared = fit_hilbert(X, y, default_start(X, y, b), opt, b, restarts=0, grams=grams)
+        alone = fit_hilbert(X, y, default_start(X, y, b), opt, b, restarts=0)
+        assert shared.posterior.hyper == alone.posterior.hyper
+    assert len(grams._grams) >= 1
+
+
+def test_table_of_exact_posterior_matches_exact_with_tiny_noise() -> None:
+    """The table of an exact posterior (kernel expanded in the sine basis) against the exact
+    GP's stable predict, at sigma_f / sigma_n = 1e5 where an explicit K^-1 loses the variance."""
+    X = np.linspace(-6.0, 0.0, 1_000)
+    y = signal(X)
+    h = Hyper(0.8, 3.0, 3e-5)
+    post = posterior(X, y, h)
+    table = table_from_gp([post])
+    u = np.linspace(-14.0, 7.9, 1_777)
+    m_t, s_t = table.evaluate(u)
+    m_e, v_e = post.predict(u)
+    assert v_e is not None and s_t is not None
+    assert np.max(np.abs(m_t[:, 0] - m_e)) < 1e-6 * h.signal_std
+    assert np.max(np.abs(s_t[:, 0] - np.sqrt(v_e + h.noise_std**2))) < 1e-6 * h.signal_std
+
+
+def _demo(T: int, phase_shift: float = 0.0) -> Demonstration:
+    t = np.linspace(0.0, 20.0, T)
+    x = np.stack([np.sin(0.5 * t + phase_shift), 0.3 * t + np.cos(0.8 * t)], axis=1)
+    xd = np.gradient(x, t, axis=0)
+    xdd = np.gradient(xd, t, axis=0)
+    return Demonstration(t=t, x=x, xd=xd, xdd=xdd, mask=np.ones(T, bool), source="synthetic")
+
+
+def test_train_agent_switches_above_exact_max_and_says_so() -> None:
+    p = DmpParams(alpha=10.0, beta=2.5, gamma=1.0, tau=20.0)
+    demos = [_demo(2_500)]
+    hyper = {"lengthscale": (0.2,), "noise_std": (0.01,)}  # signal_std: RMS of the targets
+    approx = train_agent("a", demos, p, hyper=hyper, optimize=frozenset(), exact_max=1_000)
+    exact = train_agent("a", demos, p, hyper=hyper, optimize=frozenset(), method="exact")
+    assert approx.gp_method == "hilbert" and exact.gp_method == "exact"
+    assert approx.basis is not None and approx.basis_weights is not None
+    assert any("reduced-rank GP" in n and "error estimate" in n for n in approx.notes)
+    assert any("auto: m > exact_max = 1000" in n for n in approx.notes)
+    u = np.linspace(float(approx.X.min()) - 3.0, float(approx.X.max()) + 3.0, 2_000)
+    ma, sa = approx.table.evaluate(u)
+    me, se = exact.table.evaluate(u)
+    assert sa is not None and se is not None
+    sf = approx.signal_std  # (2,), the targets' RMS: 86 and 207
+    # sigma_f / sigma_n = 2e4 with 500 samples per length-scale: the exact GP itself is only
+    # good to ~1e-4 sigma_f here (iterative refinement of its solve moves the mean by 4e-4
+    # sigma_f 3 length-scales beyond the data). The issue's bound, 1e-3 sigma_f, holds.
+    assert np.all(np.max(np.abs(ma - me), axis=0) < 1e-3 * sf)
+    assert np.all(np.max(np.abs(sa - se), axis=0) < 1e-6 * sf)
+    # the stored weights reproduce the mean: mean(x) = sum_j w_j sin(j theta(x)) / sqrt(L)
+    c, half, n = approx.basis[0]
+    b = Basis(c, half, n)
+    near = u[(u > approx.X.min() - 1.0) & (u < approx.X.max() + 1.0)]  # inside the table
+    sn, _ = features(b.angle(near), n)
+    mean = sn @ approx.basis_weights[0] / math.sqrt(half)
+    # the table's interpolation error bound is 1e-7 sigma_f
+    assert_allclose(mean, approx.table.evaluate(near)[0][:, 0], rtol=0, atol=1e-7 * sf[0])
+
+
+def test_train_agent_several_demonstrations_reduced_rank() -> None:
+    p = DmpParams(alpha=10.0, beta=2.5, gamma=1.0, tau=20.0)
+    demos = [_demo(1_500), _demo(1_500, phase_shift=0.05)]
+    model = train_agent("a", demos, p, restarts=0, exact_max=1_000)
+    assert model.gp_method == "hilbert" and model.extra_noise is not None
+    assert model.X.shape[0] == 3_000
+    assert np.all(np.isfinite(model.log_marginal_likelihood))
+
+
+def test_auto_below_exact_max_searches_reduced_rank_and_reports_exact_lml() -> None:
+    p = DmpParams(alpha=10.0, beta=2.5, gamma=1.0, tau=20.0)
+    model = train_agent("a", [_demo(600)], p, restarts=0)
+    assert model.gp_method == "exact"
+    lines = [n for n in model.notes if "log marginal likelihood at the fitted" in n]
+    assert len(lines) == 2  # one per dimension
