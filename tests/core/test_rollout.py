@@ -182,6 +182,47 @@ def test_ring_of_five_converges_to_formation_and_goals(scheme: str) -> None:
     assert err[-1] < 1e-5  # formation and goals agree: the same residual as above
 
 
+def _graph(kind: str, N: int) -> list[tuple[int, int]]:
+    if kind == "chain":
+        return [(i, i + 1) for i in range(N - 1)]
+    if kind == "ring":
+        return [(i, (i + 1) % N) for i in range(N)]
+    return [(i, j) for i in range(N) for j in range(i + 1, N)]  # complete
+
+
+@pytest.mark.parametrize("graph", ["chain", "ring", "complete"])
+@pytest.mark.parametrize("scheme", ["constant", "dynamic"])
+def test_ten_agents_in_3d_keep_any_graph_and_reach_their_goals(graph: str, scheme: str) -> None:
+    """Ten 3-D agents with different knowledge, linked as a chain, a ring or a complete graph
+    (45 links, rigid), start perturbed from a formation taken from a random configuration and
+    carry it to a new place at 1 kHz: every link's length is restored and every goal reached."""
+    N = 10
+    rng = np.random.default_rng(10)
+    shape = rng.uniform(-2.0, 2.0, size=(N, 3))
+    links = _graph(graph, N)
+    a, b = np.array(links).T
+    dist = np.linalg.norm(shape[a] - shape[b], axis=1)
+    x0 = shape + rng.normal(scale=0.3, size=shape.shape)
+    goal = shape + np.array([8.0, -3.0, 2.0])
+    p = DmpParams(alpha=2.0, beta=0.5, gamma=0.5)
+    agents = [AgentDynamics(p, _taught_table((-1.0 - 0.3 * i, -0.3 * i), 3)) for i in range(N)]
+    coop = _coop(N, links, dist, scheme=scheme, kappa_max=5.0 * N, eta=0.01)
+    dt = 1e-3
+    ro = rollout(agents, coop, x0, np.zeros((N, 3)), goal, 20.0, dt)
+    err = np.abs(np.linalg.norm(ro.x[:, a] - ro.x[:, b], axis=2) - dist).max(axis=1)
+    alone = rollout(agents, _coop(N, links, dist, scheme="none"), x0, np.zeros((N, 3)), goal,
+                    2.0, dt)  # fmt: skip
+    err_alone = np.abs(np.linalg.norm(alone.x[:, a] - alone.x[:, b], axis=2) - dist).max(axis=1)
+    assert np.all(np.isfinite(ro.x))
+    assert err[0] > 0.3  # the perturbation breaks the formation
+    k1 = round(1.0 / dt)
+    assert err[k1] < 0.1 * err[0] and np.max(err[k1:]) < 0.1 * err[0]
+    assert err[k1] < 0.5 * err_alone[k1]  # the coupling restores it, not the springs alone
+    # critically damped, w = 1/s: after 20 s the residual is ~4e-8 of the ~9-unit move
+    assert np.max(np.linalg.norm(ro.x[-1] - goal, axis=1)) < 1e-5
+    assert err[-1] < 1e-5
+
+
 def test_coincident_starts_separate_to_the_desired_distance() -> None:
     p = DmpParams(alpha=2.0, beta=0.5, gamma=0.5)
     agents = [AgentDynamics(p, _zero_table(2)) for _ in range(2)]
