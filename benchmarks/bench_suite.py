@@ -3,28 +3,58 @@
     python benchmarks/bench_suite.py [--quick] [--json out.json]
 
 One table per comparison on stdout, every number in the JSON file (default
-``bench_suite.json`` in the current folder). BLAS is set to one thread (OPENBLAS_NUM_THREADS=1,
-OMP_NUM_THREADS=1, before numpy is imported): on a 2-core machine competing BLAS threads distort
-timings by up to 26x, and a control loop owns one core anyway. Times are medians of a few
-repeats; the numba compilation of the replay kernel is measured apart and excluded.
+``bench_suite.json`` in the current folder), and a final "targets" list whose met / not met
+and values are computed from the measurements of this run (no number is typed in).
 
-Every fit and every memory measurement runs in its own subprocess (this script with
-``--worker``), so a slow O(m^3) fit can be stopped by a timeout, a refused fit (FitError) is
-reported as "not available: <message>" instead of ending the run, and the peak resident set
-size (``resource.getrusage(RUSAGE_SELF).ru_maxrss``) belongs to that one measurement.
+How the timings are taken
+=========================
 
-1. Fit with hyperparameter optimisation (l, sigma_f, sigma_n; same data-derived bounds, start
-   and number of restarts, L-BFGS-B) vs scikit-learn's GaussianProcessRegressor
-   (ConstantKernel * RBF + WhiteKernel) at m = 1 000 ... 60 000 samples of one output
-   dimension; synthetic forcing targets over a fixed log-phase span (100 s at Table I gains:
-   s~ in [-5, 0]) holding a fixed number of length-scales; also fit time vs that number at
-   fixed m.
-2. Per agent-step cost of the compiled cooperative replay (N = 2, 3, 10 agents, 3-D, dynamic
-   cooperation, ring links for N >= 3, RK4 at 1 kHz) with the tables of the trained models,
-   vs one scikit-learn ``predict(return_std=True)`` query.
-3. A 1 000-sample 2-D demonstration: gpdmp train + replay vs movement_primitives' DMP.
-4. Peak memory of train and replay at m = 60 000.
-5. A 10-agent ring, 1 kHz, 100 s replay: wall time, formation error, goal convergence.
+- BLAS runs on one thread (OPENBLAS_NUM_THREADS=1, OMP_NUM_THREADS=1, set before numpy is
+  imported): on a 2-core machine competing BLAS threads distort timings by up to 26x, and a
+  control loop owns one core anyway. scikit-learn runs under the same setting.
+- Every fit and every memory measurement runs in its own subprocess (this script with
+  ``--worker``): a slow O(m^3) fit is stopped by a timeout, a refused fit (FitError) is
+  reported as "not available: <message>" instead of ending the run, and the peak memory
+  belongs to that one measurement. Peak memory is the kernel's high-water mark of the
+  process's resident set, ``VmHWM`` in /proc/self/status (reset with /proc/self/clear_refs
+  where one phase is measured). ``ru_maxrss`` is *not* used: Linux carries it across execve,
+  so a worker spawned from a parent that once held 800 MB reports 800 MB.
+- A fit worker first runs one small train_agent (m = 300) with the same method, so numba's
+  cache load / compilation of the reduced-rank kernels is excluded from the fit time; it is
+  reported as "warm-up". The fit time is the whole train_agent call (training set, search,
+  posterior, predictor table, notes); scikit-learn's is GaussianProcessRegressor.fit only.
+  Times are medians of a few repeats where a fit takes < ~1 s, one call otherwise.
+- Replay times exclude the numba compilation of the replay kernel (measured apart).
+
+Sections
+========
+
+1. Fit with hyperparameter optimisation (l, sigma_f, sigma_n; train_agent defaults: method
+   "auto", 2 restarts) at m = 1 000 ... 60 000 samples of one output dimension, vs
+   scikit-learn's GaussianProcessRegressor (ConstantKernel * RBF + WhiteKernel, the same
+   data-derived bounds, start and number of restarts, L-BFGS-B) where its O(m^3) time,
+   extrapolated from m = 1 000, fits in the timeout. Synthetic forcing targets over a fixed
+   log-phase span (100 s at Table I gains: s~ in [-5, 0]) holding 50 length-scales.
+   Approximation error, relative to sigma_f, max over the data range and 3 length-scales
+   beyond: for m <= 5 000 measured directly against the exact GP (``core.gp.posterior``) at
+   the SAME hyperparameters, on a model fitted with method "hilbert" (the timed model itself
+   when it is reduced-rank, else a refit) so that the reduced-rank posterior is what is
+   measured -- both the posterior (rebuilt on the model's basis) and the predictor table the
+   replay uses; for m > 5 000 (the exact GP is refused or too slow) the error estimate of
+   train_agent's notes (the posterior against a second basis).
+2. Headline: one train_agent call (defaults) on a 3-D demonstration of 60 s at 1 kHz
+   (m = 60 000 per dimension, about 50 length-scales): time, method, M, fitted
+   hyperparameters, the notes' error estimate, peak RSS of the subprocess.
+3. Fit time vs m (the rows of 1) and vs the number of length-scales spanned at fixed m.
+4. Exact-size fits (m = 1 000): gpdmp "auto" (reduced-rank search, exact posterior), gpdmp
+   "exact" and scikit-learn, each with its time and the EXACT log marginal likelihood at its
+   optimum (``core.gp.log_marginal_likelihood``, also at scikit-learn's hyperparameters).
+5. Per agent-step cost of the compiled cooperative replay (N = 2, 3, 10 agents, 3-D, dynamic
+   cooperation, ring links for N >= 3, RK4 at 1 kHz) with the tables of trained models, vs
+   one scikit-learn ``predict(return_std=True)`` query (m = 1 000, 5 000).
+6. A 1 000-sample 2-D demonstration: gpdmp train + replay vs movement_primitives' DMP.
+7. Peak memory of train and replay at m = 60 000.
+8. A 10-agent ring, 1 kHz, 100 s replay: wall time, formation error, goal convergence.
 """
 
 from __future__ import annotations
@@ -40,7 +70,7 @@ import json
 import math
 import pickle
 import platform
-import resource
+import re
 import statistics
 import subprocess
 import sys
@@ -58,22 +88,37 @@ import numpy as np
 # Synthetic data
 # --------------------------------------------------------------------------------------------
 
-#: Synthetic demonstrations: 100 s at the Table I gains, so s~ = -0.05 t runs over [-5, 0].
-SPAN = 5.0
+#: Synthetic demonstrations of sections 1 and 3: 100 s at the Table I gains (gamma = 0.05,
+#: tau = 1), so s~ = -0.05 t runs over [-5, 0].
 DURATION = 100.0
 SIGNAL_STD = 2.5e-3  # forcing targets [unit/s^2]; x responds with ~f / (alpha beta) = 1 unit
 NOISE_REL = 1e-2  # target noise std relative to SIGNAL_STD
 N_FEATURES = 400  # random Fourier features of the synthetic GP sample
+N_SCALES = 50  # generating length-scales over the span (sections 1, 2, 4)
+#: Approximation error is measured directly (against the exact GP) up to this m.
+DIRECT_ERROR_MAX_M = 5_000
+ERROR_REACH = 3.0  # ... over the data range and this many length-scales beyond
+ERROR_POINTS_PER_L = 16  # query points per length-scale of that comparison
+ERROR_TARGET = 1e-3  # [signal_std]
+#: "Equal" log marginal likelihood: within max(LML_TOL_ABS, LML_TOL_REL |LML|) nats.
+LML_TOL_ABS, LML_TOL_REL = 1e-3, 1e-6
 
 
-def forcing_signal(u: np.ndarray, n_scales: float, seed: int = 0) -> np.ndarray:
-    """A sample of a zero-mean SE GP with l = SPAN / n_scales at log-phases u (m,).
+def span_of(duration: float) -> float:
+    """Log-phase span of a demonstration of this duration at the default DmpParams."""
+    from gpdmp_cli.core.dmp import DmpParams
+
+    p = DmpParams()
+    return p.gamma * duration / p.tau
+
+
+def forcing_signal(u: np.ndarray, ell: float, seed: int = 0) -> np.ndarray:
+    """A sample of a zero-mean SE GP with length-scale ell at log-phases u (m,).
 
     Random Fourier features (Rahimi & Recht 2007): f(u) = sigma sqrt(2/R) sum cos(w_r u + b_r),
     w_r ~ N(0, 1/l^2), b_r ~ U(0, 2 pi), the same function for every m (seeded).
     """
     rng = np.random.default_rng(seed)
-    ell = SPAN / n_scales
     w = rng.standard_normal(N_FEATURES) / ell
     b = rng.uniform(0.0, 2.0 * np.pi, N_FEATURES)
     out = np.zeros_like(u)
@@ -82,10 +127,13 @@ def forcing_signal(u: np.ndarray, n_scales: float, seed: int = 0) -> np.ndarray:
     return SIGNAL_STD * math.sqrt(2.0 / N_FEATURES) * out
 
 
-def synthetic_demo(m: int, n_scales: float, n_dims: int = 1, seed: int = 0):
-    """A Demonstration of m samples whose eq. (3) forcing targets are a GP sample plus noise.
+def synthetic_demo(
+    m: int, n_scales: float, n_dims: int = 1, duration: float = DURATION, seed: int = 0
+):
+    """A Demonstration of m samples over duration [s] whose eq. (3) forcing targets are GP
+    samples (length-scale span / n_scales, one per dimension) plus noise.
 
-    x: a minimum-jerk move from 0 to 1 over 100 s; xd its derivative; xdd is *set* so that
+    x: a minimum-jerk move from 0 to 1; xd its derivative; xdd is *set* so that
     forcing_targets(x, xd, xdd, x[-1]) = f(s~) + noise exactly (the demo is not a physical
     trajectory; only its training targets matter for the fit).
     """
@@ -93,15 +141,16 @@ def synthetic_demo(m: int, n_scales: float, n_dims: int = 1, seed: int = 0):
     from gpdmp_cli.core.dmp import DmpParams, log_phase
 
     p = DmpParams()
-    t = np.linspace(0.0, DURATION, m)
-    s = t / DURATION
+    t = np.linspace(0.0, duration, m)
+    s = t / duration
     x1 = 10 * s**3 - 15 * s**4 + 6 * s**5
-    xd1 = (30 * s**2 - 60 * s**3 + 30 * s**4) / DURATION
+    xd1 = (30 * s**2 - 60 * s**3 + 30 * s**4) / duration
     u = log_phase(t, p)
+    ell = span_of(duration) / n_scales
     rng = np.random.default_rng(seed + 1)
     x = np.repeat(x1[:, None], n_dims, axis=1)
     xd = np.repeat(xd1[:, None], n_dims, axis=1)
-    f = np.stack([forcing_signal(u, n_scales, seed + 10 * d) for d in range(n_dims)], axis=1)
+    f = np.stack([forcing_signal(u, ell, seed + 10 * d) for d in range(n_dims)], axis=1)
     f += NOISE_REL * SIGNAL_STD * rng.standard_normal(f.shape)
     goal = x[-1]
     xdd = (f + p.alpha * (p.beta * (goal[None, :] - x) - p.tau * xd)) / p.tau**2
@@ -122,42 +171,89 @@ def median_time(fn, repeats: int) -> float:
     return statistics.median(times)
 
 
-def maxrss_mb() -> float:
-    """Peak resident set size of this process so far [MB] (Linux: ru_maxrss in kB)."""
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+def _status_mb(field: str) -> float:
+    """A memory field of /proc/self/status (VmHWM: peak RSS, VmRSS: current RSS) [MB]."""
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            if line.startswith(field + ":"):
+                return int(line.split()[1]) / 1024.0
+    return math.nan
+
+
+def peak_rss_mb() -> float:
+    """Peak resident set size of this process since exec or the last reset_peak() [MB]."""
+    return _status_mb("VmHWM")
 
 
 def rss_now_mb() -> float:
-    """Current resident set size of this process [MB] (Linux /proc/self/statm)."""
-    with open("/proc/self/statm") as fh:
-        return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+    return _status_mb("VmRSS")
 
 
-def sparse_status() -> tuple[bool, int | None]:
-    """(does train_agent have a sparse path, its exact/sparse switch m or None), from the source."""
-    import gpdmp_cli.core.train as train
-
-    src = inspect.getsource(train).lower()
-    has_sparse = any(k in src for k in ("vfe", "sparse", "inducing", "exact_max"))
-    switch = getattr(train, "EXACT_MAX", None) if has_sparse else None
-    return has_sparse, switch
-
-
-def fit_method_from_notes(notes: list[str]) -> str:
-    text = " ".join(notes).lower()
-    for key, label in (("vfe", "VFE"), ("sparse", "sparse"), ("inducing", "sparse")):
-        if key in text:
-            return label
-    return "exact"
+def reset_peak() -> bool:
+    """Reset VmHWM to the current RSS (Linux >= 4.0: write 5 to /proc/self/clear_refs)."""
+    try:
+        with open("/proc/self/clear_refs", "w") as fh:
+            fh.write("5")
+        return True
+    except OSError:
+        return False
 
 
-def approx_notes(notes: list[str]) -> list[str]:
-    keys = ("vfe", "sparse", "inducing", "approx", "error", "gap", "kl ")
-    return [n for n in notes if any(k in n.lower() for k in keys)]
+def code_version() -> str:
+    """The git commit of the repository, "+ modified" if gpdmp_cli has uncommitted changes."""
+    root = Path(__file__).resolve().parent.parent
+    try:
+
+        def git(*a: str) -> str:
+            return subprocess.run(
+                ["git", *a], cwd=root, text=True, capture_output=True, timeout=10
+            ).stdout.strip()
+
+        head, dirty = git("rev-parse", "--short", "HEAD"), git("status", "--porcelain", "gpdmp_cli")
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return (head or "unknown") + (" + modified gpdmp_cli" if dirty else "")
+
+
+def train_defaults() -> dict[str, Any]:
+    """The defaults of train_agent's keyword arguments, read from its signature."""
+    from gpdmp_cli.core.train import train_agent
+
+    out = {}
+    for k, v in inspect.signature(train_agent).parameters.items():
+        if v.default is not inspect.Parameter.empty:
+            d = v.default
+            out[k] = sorted(d) if isinstance(d, frozenset) else d
+    return out
+
+
+_ERR_NOTE = re.compile(r"error estimate \(against a second basis\): mean (\S+), std (\S+) signal")
+_SEARCH_M = re.compile(r"reduced-rank (\S+) \(M = (\d+)\)")
+
+
+def notes_error_estimates(notes: list[str]) -> list[tuple[float, float]]:
+    """(mean, std) error estimates [signal_std] of the reduced-rank posterior, one per dim."""
+    found = (_ERR_NOTE.search(n) for n in notes)
+    return [(float(mo.group(1)), float(mo.group(2))) for mo in found if mo]
+
+
+def notes_search_lml(notes: list[str]) -> list[tuple[float, int]]:
+    """(reduced-rank LML, M of the search) per dim, from the notes of an exact-posterior fit."""
+    found = (_SEARCH_M.search(n) for n in notes)
+    return [(float(mo.group(1)), int(mo.group(2))) for mo in found if mo]
+
+
+def exact_lml(X: np.ndarray, y: np.ndarray, l: float, sf: float, sn: float) -> float:
+    """The exact GP log marginal likelihood [nats] at these hyperparameters (O(m^3))."""
+    from gpdmp_cli.core.gp import log_marginal_likelihood
+
+    return float(log_marginal_likelihood(X, y, np.log([l, sf, sn]), np.zeros(3, bool))[0])
 
 
 def tile_table(table, n: int):
-    """The 1-D table (G, 1) repeated over n dimensions (each dimension the same forcing term)."""
+    """A 1-D table (G, 1) repeated over n dimensions (each dimension the same forcing term)."""
+    if table.n_dims == n:
+        return table
     rep = {
         k: np.repeat(getattr(table, k), n, axis=-1)
         for k in (
@@ -199,50 +295,150 @@ def sk_kernel(start, b):
     ) + WhiteKernel(start.noise_std**2, tuple(v**2 for v in b["noise_std"]))
 
 
+def fmt(r: dict, key: str, spec: str = ".2f", idx: int | None = None) -> str:
+    """r[key] (or r[key][idx]) formatted, "n/a" for a failed measurement or a missing value."""
+    if r.get("status") != "ok" or r.get(key) is None:
+        return "n/a"
+    v = r[key] if idx is None else r[key][idx]
+    return "n/a" if v is None else format(v, spec)
+
+
+def status_lines(label: str, r: dict) -> None:
+    if r.get("status") != "ok":
+        print(f"  {label}: {r.get('status')}")
+
+
 # --------------------------------------------------------------------------------------------
 # Workers (run in a subprocess: python bench_suite.py --worker '<json>')
 # --------------------------------------------------------------------------------------------
 
 
+def direct_error(model) -> dict:
+    """Approximation error of a reduced-rank model vs the exact GP at the same hyperparameters.
+
+    Per dimension, max over u in [min X - 3 l, max X + 3 l] (16 points per length-scale) of
+    |mean - exact mean| and |std - exact std| / sigma_f, std = sqrt(V + sigma_n^2) (predictive,
+    as in the table), for (a) the reduced-rank posterior rebuilt on the model's own basis and
+    (b) the model's predictor table. Also the gap between the rebuilt and the model's stored
+    weights (a check that (a) is the model's posterior).
+    """
+    from gpdmp_cli.core.gp import Hyper, posterior
+    from gpdmp_cli.core.hilbert import Basis, hilbert_posterior
+
+    X = model.X
+    out: dict[str, list] = {k: [] for k in ("post_mean", "post_std", "table_mean", "table_std",
+                                            "weights_gap", "points")}  # fmt: skip
+    for d in range(model.Y.shape[1]):
+        y = model.Y[:, d]
+        h = Hyper(float(model.lengthscale[d]), float(model.signal_std[d]),
+                  float(model.noise_std[d]))  # fmt: skip
+        ex = None if model.extra_noise is None else model.extra_noise[:, d]
+        l, sf, sn2 = h.lengthscale, h.signal_std, h.noise_std**2
+        lo, hi = float(X.min()) - ERROR_REACH * l, float(X.max()) + ERROR_REACH * l
+        u = np.linspace(lo, hi, max(200, math.ceil(ERROR_POINTS_PER_L * (hi - lo) / l)))
+        gp = posterior(X, y, h, ex)
+        me, ve = gp.predict(u)
+        assert ve is not None
+        del gp
+        se = np.sqrt(ve + sn2)
+        tm, ts = model.table.evaluate(u)
+        out["table_mean"].append(float(np.max(np.abs(tm[:, d] - me))) / sf)
+        out["table_std"].append(float(np.max(np.abs(ts[:, d] - se))) / sf)
+        if model.gp_method == "hilbert" and model.basis is not None:
+            c, half, n = model.basis[d]
+            hp = hilbert_posterior(X, y, h, ex, basis=Basis(c, half, n), max_basis=n)
+            mh, vh = hp.predict(u)
+            assert vh is not None
+            out["post_mean"].append(float(np.max(np.abs(mh - me))) / sf)
+            out["post_std"].append(float(np.max(np.abs(np.sqrt(vh + sn2) - se))) / sf)
+            w = np.asarray(model.basis_weights[d])
+            out["weights_gap"].append(float(np.max(np.abs(hp.weights - w)) / np.max(np.abs(w))))
+        out["points"].append(int(u.size))
+    return out
+
+
 def worker_fit(spec: dict) -> dict:
-    """train_agent with hyperparameter optimisation on the synthetic demo; pickles the table."""
+    """train_agent on a synthetic demo (default arguments unless the spec names them)."""
     from gpdmp_cli.core.dmp import DmpParams
     from gpdmp_cli.core.train import train_agent
     from gpdmp_cli.errors import GpdmpError
 
-    demo = synthetic_demo(spec["m"], spec["n_scales"])
-    base = maxrss_mb()
-    times, model = [], None
-    for _ in range(spec["repeats"]):
-        t0 = time.perf_counter()
+    kw = {k: spec[k] for k in ("method", "restarts") if spec.get(k) is not None}
+    t0 = time.perf_counter()
+    # numba cache load / compile of the kernels, excluded from the timing: both posteriors
+    for warm_kw in ({**kw, "method": "hilbert"}, kw):
         try:
-            model = train_agent("a", [demo], DmpParams(), restarts=spec["restarts"])
+            train_agent("warm", [synthetic_demo(300, 10)], DmpParams(), **warm_kw)
+        except GpdmpError:
+            pass
+    warm = time.perf_counter() - t0
+    demo = synthetic_demo(spec["m"], spec["n_scales"], spec.get("n_dims", 1),
+                          spec.get("duration", DURATION))  # fmt: skip
+    base = rss_now_mb()
+    reset_peak()
+    times, cpu, model = [], [], None
+    for _ in range(spec["repeats"]):
+        t0, c0 = time.perf_counter(), time.process_time()
+        try:
+            model = train_agent("a", [demo], DmpParams(), **kw)
         except GpdmpError as e:
             return {"status": f"not available: {e}"}
         times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
     assert model is not None
+    peak = peak_rss_mb()  # before the error check below (which holds exact (m, m) matrices)
     if spec.get("table_path"):
         with open(spec["table_path"], "wb") as fh:
             pickle.dump(model.table, fh)
     notes = list(model.notes)
-    return {
+    span = float(np.ptp(model.X))
+    out: dict[str, Any] = {
         "status": "ok",
+        "kwargs": kw,
         "time_s": statistics.median(times),
         "times_s": times,
-        "lml": float(model.log_marginal_likelihood[0]),
-        "lengthscale": float(model.lengthscale[0]),
-        "signal_std": float(model.signal_std[0]),
-        "noise_std": float(model.noise_std[0]),
-        "spanned_lengthscales": SPAN / float(model.lengthscale[0]),
-        "fit_rmse": float(model.fit_rmse[0]),
+        "cpu_s": statistics.median(cpu),
+        "warmup_s": warm,
+        "method": model.gp_method,
+        "M": None if model.basis is None else [int(b[2]) for b in model.basis],
+        "search": [{"lml_reduced_rank": a, "M": b} for a, b in notes_search_lml(notes)],
+        "lml": model.log_marginal_likelihood.tolist(),
+        "lengthscale": model.lengthscale.tolist(),
+        "signal_std": model.signal_std.tolist(),
+        "noise_std": model.noise_std.tolist(),
+        "spanned_lengthscales": (span / model.lengthscale).tolist(),
+        "fit_rmse": model.fit_rmse.tolist(),
         "table_nodes": model.table.n_nodes,
         "table_error_mean": model.table.error_mean,
-        "method": fit_method_from_notes(notes),
+        "table_error_std": model.table.error_std,
+        "table_error_rel": max(model.table.error_mean, model.table.error_std)
+        / float(np.min(model.signal_std)),
+        "notes_error": notes_error_estimates(notes),
         "notes": notes,
-        "approx_notes": approx_notes(notes),
-        "rss_after_data_mb": base,
-        "peak_rss_mb": maxrss_mb(),
+        "rss_before_fit_mb": base,
+        "peak_rss_fit_mb": peak,
     }
+    if spec.get("exact_lml"):
+        out["lml_exact"] = [
+            exact_lml(model.X, model.Y[:, d], model.lengthscale[d], model.signal_std[d],
+                      model.noise_std[d]) for d in range(model.Y.shape[1])
+        ]  # fmt: skip
+    if spec.get("error_check"):
+        em: Any = model
+        if model.gp_method != "hilbert":
+            try:
+                em = train_agent("e", [demo], DmpParams(), **{**kw, "method": "hilbert"})
+            except GpdmpError as e:
+                out["error"] = {"status": f"not available: {e}"}
+                em = None
+        if em is not None:
+            out["error"] = {"status": "ok", "model": "timed" if em is model else "hilbert refit",
+                            "method": em.gp_method, **direct_error(em)}  # fmt: skip
+            if em is not model:  # the timed (exact-posterior) model: its table vs the exact GP
+                own = direct_error(model)
+                out["error"]["timed_table_mean"] = own["table_mean"]
+                out["error"]["timed_table_std"] = own["table_std"]
+    return out
 
 
 def worker_sklearn_fit(spec: dict) -> dict:
@@ -255,6 +451,8 @@ def worker_sklearn_fit(spec: dict) -> dict:
     X, y = ts.X, ts.Y[:, 0]
     b = default_bounds(X, y)
     kernel = sk_kernel(default_start(X, y, b), b)
+    base = rss_now_mb()
+    reset_peak()
     times, gpr = [], None
     for _ in range(spec["repeats"]):
         t0 = time.perf_counter()
@@ -265,21 +463,27 @@ def worker_sklearn_fit(spec: dict) -> dict:
             ).fit(X[:, None], y)
         times.append(time.perf_counter() - t0)
     assert gpr is not None
+    peak = peak_rss_mb()
     k = gpr.kernel_
+    l = float(k.k1.k2.length_scale)
+    sf = float(np.sqrt(k.k1.k1.constant_value))
+    sn = float(np.sqrt(k.k2.noise_level))
     return {
         "status": "ok",
         "time_s": statistics.median(times),
         "times_s": times,
-        "lml": float(gpr.log_marginal_likelihood_value_),
-        "lengthscale": float(k.k1.k2.length_scale),
-        "signal_std": float(np.sqrt(k.k1.k1.constant_value)),
-        "noise_std": float(np.sqrt(k.k2.noise_level)),
-        "peak_rss_mb": maxrss_mb(),
+        "lml_sklearn": float(gpr.log_marginal_likelihood_value_),
+        "lml_exact": exact_lml(X, y, l, sf, sn) if spec.get("exact_lml") else None,
+        "lengthscale": l,
+        "signal_std": sf,
+        "noise_std": sn,
+        "rss_before_fit_mb": base,
+        "peak_rss_fit_mb": peak,
     }
 
 
 def worker_replay_mem(spec: dict) -> dict:
-    """Peak memory of a replay with a pickled table: ru_maxrss and tracemalloc."""
+    """Peak memory of a replay with a pickled table: VmHWM during the replay, and tracemalloc."""
     from gpdmp_cli.core.dmp import DmpParams
     from gpdmp_cli.core.rollout import AgentDynamics, rollout, warm_up
 
@@ -291,21 +495,24 @@ def worker_replay_mem(spec: dict) -> dict:
     agents = [AgentDynamics(DmpParams(), table) for _ in range(N)]
     coop = ring(N, 1.0)
     x0, goal = rng.standard_normal((N, 3)), rng.standard_normal((N, 3))
-    before = maxrss_mb()
+    peak_before = peak_rss_mb()  # imports, numba kernel, table
     now_before = rss_now_mb()
+    reset = reset_peak()
     tracemalloc.start()
-    rollout(agents, coop, x0, np.zeros((N, 3)), goal, spec["seconds"], 1e-3)
+    ro = rollout(agents, coop, x0, np.zeros((N, 3)), goal, spec["seconds"], 1e-3)
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     return {
         "status": "ok",
-        "rss_before_replay_mb": before,
-        "peak_rss_mb": maxrss_mb(),
-        "tracemalloc_peak_mb": peak / 2**20,
+        "peak_rss_before_replay_mb": peak_before,
+        "peak_rss_replay_mb": peak_rss_mb() if reset else None,
         "rss_now_before_mb": now_before,
         "rss_now_after_mb": rss_now_mb(),
+        "tracemalloc_peak_mb": peak / 2**20,
+        "result_mb": sum(a.nbytes for a in (ro.t, ro.x, ro.kappa)) / 2**20,
         "table_nodes": table.n_nodes,
-        "table_mb": 6 * table.mean.nbytes / 2**20,
+        "table_dims": table.n_dims,
+        "table_mb": 4 * table.mean.nbytes / 2**20,
     }
 
 
@@ -332,141 +539,313 @@ def run_worker(kind: str, spec: dict, timeout: float) -> dict:
 
 
 # --------------------------------------------------------------------------------------------
-# 1. Fit
+# 1. Fit vs m, with the approximation error; vs scikit-learn
 # --------------------------------------------------------------------------------------------
 
 
-def fmt_status(r: dict, key: str = "time_s", spec: str = ".2f") -> str:
-    if r.get("status") == "ok":
-        return format(r[key], spec)
-    return "n/a"
+def error_summary(r: dict) -> tuple[str, float | None, float | None]:
+    """(source, max mean error, max std error) [signal_std] of a fit row, over its dims."""
+    if r.get("status") != "ok":
+        return "-", None, None
+    e = r.get("error")
+    if e and e.get("status") == "ok" and e["post_mean"]:
+        src = "direct" if e["model"] == "timed" else "refit"
+        return src, max(e["post_mean"]), max(e["post_std"])
+    if r.get("notes_error"):
+        return "estimate", max(a for a, _ in r["notes_error"]), max(b for _, b in r["notes_error"])
+    return "-", None, None
+
+
+def m_label(o: dict) -> str:
+    """The basis size of a fit row: posterior M, or (search M) for an exact posterior."""
+    if o.get("status") != "ok":
+        return "-"
+    if o["M"] is not None:
+        return ",".join(str(v) for v in o["M"])
+    return f"({','.join(str(s['M']) for s in o['search'])})" if o["search"] else "-"
 
 
 def bench_fit(cfg: dict, tmp: Path) -> dict:
-    has_sparse, switch = sparse_status()
-    print(
-        f"\n[1] fit: train_agent sparse path present: {has_sparse}"
-        + (f" (exact/sparse switch constant: {switch})" if switch is not None else "")
-    )
     rows = []
-    t_exact_1k = None
     sk_1k = None
     for m in cfg["fit_ms"]:
         spec = {
             "m": m,
-            "n_scales": cfg["n_scales"],
-            "restarts": cfg["restarts"],
+            "n_scales": N_SCALES,
             "repeats": cfg["fit_repeats"] if m <= 1000 else 1,
             "table_path": str(tmp / f"table_{m}.pkl"),
+            "error_check": m <= DIRECT_ERROR_MAX_M,
+            "exact_lml": m <= cfg["exact_m"],
         }
-        ours: dict[str, Any]
-        exact_path = not has_sparse or (switch is not None and m <= switch)
-        est = None if t_exact_1k is None else t_exact_1k * (m / 1000) ** 3
-        if exact_path and est is not None and est > cfg["timeout"] and m > 1000:
-            if switch is not None and not has_sparse and m > switch:
-                # expected: refused quickly (FitError)
-                ours = run_worker("fit", spec, cfg["timeout"])
-            else:
-                ours = {"status": f"skipped: exact O(m^3) path, ~{est:.0f} s estimated"}
-        else:
-            ours = run_worker("fit", spec, cfg["timeout"])
-        if m == 1000 and ours.get("status") == "ok":
-            t_exact_1k = ours["time_s"]
+        ours = run_worker("fit", spec, cfg["timeout"])
         sk: dict[str, Any]
-        if m <= cfg["sklearn_max_m"]:
+        est = None
+        if sk_1k is not None:
+            est = sk_1k["time_s"] * (m / sk_1k["m"]) ** 3
+        if sk_1k is not None and est is not None and est > cfg["timeout"]:
+            sk = {"status": f"skipped: O(m^3), ~{est:.0f} s estimated from m = {sk_1k['m']}",
+                  "estimate_s": est}  # fmt: skip
+        else:
             sk = run_worker(
                 "sklearn_fit",
-                {"m": m, "n_scales": cfg["n_scales"], "restarts": cfg["restarts"],
-                 "repeats": cfg["fit_repeats"] if m <= 1000 else 1},
+                {"m": m, "n_scales": N_SCALES, "restarts": cfg["restarts"],
+                 "repeats": cfg["sk_repeats"] if m <= 1000 else 1, "exact_lml": m <= 5000},
                 cfg["timeout"],
             )  # fmt: skip
-            if m == 1000:
-                sk_1k = sk
-        else:
-            if sk_1k is not None and sk_1k.get("status") == "ok":
-                sk = {
-                    "status": "skipped: O(m^3), "
-                    f"~{sk_1k['time_s'] * (m / 1000) ** 3:.0f} s estimated from m = 1000"
-                }
-            else:
-                sk = {"status": "skipped: O(m^3)"}
+            if sk.get("status") == "ok" and sk_1k is None:
+                sk_1k = {**sk, "m": m}
         rows.append({"m": m, "gpdmp": ours, "sklearn": sk})
 
+    d = train_defaults()
     print(
-        f"fit with hyperparameter optimisation, {cfg['restarts']} restarts, one output dim, "
-        f"fixed span s~ in [-{SPAN:g}, 0] holding {cfg['n_scales']} generating length-scales"
+        f"\n[1] fit with hyperparameter optimisation vs m: one output dim, 100 s at Table I "
+        f"gains (s~ in [-5, 0]) holding {N_SCALES} generating length-scales; train_agent "
+        f"defaults (method {d['method']!r}, restarts {d['restarts']}, optimize "
+        f"{'/'.join(d['optimize'])}, exact_max {d['exact_max']}, max_basis {d['max_basis']}); "
+        f"scikit-learn with the same bounds, start and {cfg['restarts']} restarts"
     )
-    hdr = (
-        f"{'m':>6} {'method':>7} {'gpdmp [s]':>10} {'gpdmp LML':>12} {'l fit':>8} "
-        f"{'span/l':>7} {'sklearn [s]':>12} {'sklearn LML':>12} {'speed-up':>9}"
+    print(
+        "  err: max |mean diff| and max |std diff| / sigma_f over the data and "
+        f"{ERROR_REACH:g} length-scales beyond, of the reduced-rank posterior; direct = the timed "
+        "model vs the exact GP at the same hyperparameters; refit = the same on a "
+        f'method "hilbert" refit (the timed posterior is exact; m <= {DIRECT_ERROR_MAX_M}); '
+        "estimate = train_agent's note (vs a second basis). M: sine features of the posterior, "
+        "(M) those of the search when the posterior is exact"
     )
-    print(hdr)
+    print(
+        f"{'m':>6} {'method':>7} {'M':>5} {'gpdmp [s]':>10} {'l fit':>8} {'span/l':>7} "
+        f"{'err mean':>9} {'err std':>9} {'err src':>8} {'sklearn [s]':>12} {'speed-up':>9}"
+    )
     for r in rows:
         o, s = r["gpdmp"], r["sklearn"]
         ok_o, ok_s = o.get("status") == "ok", s.get("status") == "ok"
         sp = f"{s['time_s'] / o['time_s']:.1f}x" if ok_o and ok_s else "-"
+        src, em, es = error_summary(o)
+        M = m_label(o)
+        sk_t = fmt(s, "time_s") if ok_s else (f"~{s['estimate_s']:.0f} est" if "estimate_s" in s
+                                               else "n/a")  # fmt: skip
         print(
-            f"{r['m']:>6} {o.get('method', '-'):>7} {fmt_status(o):>10} "
-            f"{fmt_status(o, 'lml', '.2f'):>12} {fmt_status(o, 'lengthscale', '.4f'):>8} "
-            f"{fmt_status(o, 'spanned_lengthscales', '.1f'):>7} {fmt_status(s):>12} "
-            f"{fmt_status(s, 'lml', '.2f'):>12} {sp:>9}"
+            f"{r['m']:>6} {o.get('method', '-'):>7} {M:>5} {fmt(o, 'time_s'):>10} "
+            f"{fmt(o, 'lengthscale', '.4f', 0):>8} {fmt(o, 'spanned_lengthscales', '.1f', 0):>7} "
+            f"{'n/a' if em is None else format(em, '.1e'):>9} "
+            f"{'n/a' if es is None else format(es, '.1e'):>9} {src:>8} {sk_t:>12} {sp:>9}"
         )
     for r in rows:
-        for who in ("gpdmp", "sklearn"):
-            st = r[who].get("status", "")
-            if st != "ok":
-                print(f"  m = {r['m']} {who}: {st}")
+        status_lines(f"m = {r['m']} gpdmp", r["gpdmp"])
+        status_lines(f"m = {r['m']} sklearn", r["sklearn"])
         o = r["gpdmp"]
-        if o.get("status") == "ok" and o.get("method") != "exact":
-            for n in o.get("approx_notes", []):
-                print(f"  m = {r['m']} gpdmp note: {n}")
+        e = o.get("error") if o.get("status") == "ok" else None
+        if e and e.get("status") == "ok":
+            line = (
+                f"  m = {r['m']}: direct check on the {e['model']} model ({e['method']}, "
+                f"{e['points'][0]} points): posterior mean {max(e['post_mean']):.2e}, std "
+                f"{max(e['post_std']):.2e}; its table mean {max(e['table_mean']):.2e}, std "
+                f"{max(e['table_std']):.2e} signal_std (rebuilt vs stored weights: "
+                f"{max(e['weights_gap']):.1e} rel.)"
+            )
+            if "timed_table_mean" in e:
+                line += (
+                    f"; the timed {o['method']}-posterior model's table: mean "
+                    f"{max(e['timed_table_mean']):.2e}, std {max(e['timed_table_std']):.2e}"
+                )
+            print(line)
+        elif e:
+            print(f"  m = {r['m']}: direct error check {e.get('status')}")
+        if o.get("status") == "ok" and o["notes_error"] and (not e or e.get("status") != "ok"):
+            a, b = o["notes_error"][0]
+            print(f"  m = {r['m']}: notes' error estimate (vs a second basis): mean {a:.2g}, "
+                  f"std {b:.2g} signal_std")  # fmt: skip
     for r in rows:
         o, s = r["gpdmp"], r["sklearn"]
         if o.get("status") == "ok" and s.get("status") == "ok":
             print(
-                f"  m = {r['m']}: LML gpdmp - sklearn = {o['lml'] - s['lml']:+.3e}; sklearn "
-                f"l = {s['lengthscale']:.4f}, sigma_f = {s['signal_std']:.3g}, sigma_n = "
-                f"{s['noise_std']:.3g}; gpdmp sigma_f = {o['signal_std']:.3g}, sigma_n = "
-                f"{o['noise_std']:.3g}"
+                f"  m = {r['m']}: sklearn l = {s['lengthscale']:.4f}, sigma_f = "
+                f"{s['signal_std']:.4g}, sigma_n = {s['noise_std']:.4g}; gpdmp l = "
+                f"{o['lengthscale'][0]:.4f}, sigma_f = {o['signal_std'][0]:.4g}, sigma_n = "
+                f"{o['noise_std'][0]:.4g}"
             )
-
-    scale_rows = []
-    m_s = cfg["scales_m"]
-    for k in cfg["scales_list"]:
-        spec = {"m": m_s, "n_scales": k, "restarts": cfg["restarts"], "repeats": 1}
-        same = [r["gpdmp"] for r in rows if r["m"] == m_s and k == cfg["n_scales"]]
-        if same:
-            res = same[0]
-        elif not has_sparse and t_exact_1k is not None and m_s > 1000:
-            est = t_exact_1k * (m_s / 1000) ** 3
-            if switch is not None and m_s > switch:
-                res = run_worker("fit", spec, cfg["timeout"])
-            else:
-                res = {"status": f"skipped: exact O(m^3) path, ~{est:.0f} s estimated"}
-        else:
-            res = run_worker("fit", spec, cfg["timeout"])
-        scale_rows.append({"m": m_s, "n_scales": k, "gpdmp": res})
-    print(f"\nfit time vs spanned length-scales at m = {m_s} ({cfg['restarts']} restarts)")
-    print(f"{'generating':>10} {'method':>7} {'fit [s]':>8} {'l fit':>8} {'span/l':>7} {'LML':>12}")
-    for r in scale_rows:
-        o = r["gpdmp"]
+    ok = [r["gpdmp"] for r in rows if r["gpdmp"].get("status") == "ok"]
+    if ok:
         print(
-            f"{r['n_scales']:>10} {o.get('method', '-'):>7} {fmt_status(o):>8} "
-            f"{fmt_status(o, 'lengthscale', '.4f'):>8} "
-            f"{fmt_status(o, 'spanned_lengthscales', '.1f'):>7} {fmt_status(o, 'lml', '.2f'):>12}"
+            f"  warm-up excluded (numba cache load + a 300-sample fit): "
+            f"{min(o['warmup_s'] for o in ok):.2f}-{max(o['warmup_s'] for o in ok):.2f} s"
         )
+    return {"rows": rows, "train_defaults": d}
+
+
+# --------------------------------------------------------------------------------------------
+# 2. Headline: 60 s at 1 kHz, 3 dimensions
+# --------------------------------------------------------------------------------------------
+
+
+def bench_headline(cfg: dict, tmp: Path) -> dict:
+    rate, secs, n_dims = 1000.0, 60.0, 3
+    m = round(secs * rate)
+    spec = {
+        "m": m,
+        "n_scales": N_SCALES,
+        "n_dims": n_dims,
+        "duration": (m - 1) / rate,  # m samples 1 ms apart
+        "repeats": cfg["headline_repeats"],
+        "table_path": str(tmp / "table_headline.pkl"),
+    }
+    r = run_worker("fit", spec, cfg["timeout"])
+    d = train_defaults()
+    print(
+        f"\n[2] HEADLINE: one train_agent call (defaults: method {d['method']!r}, restarts "
+        f"{d['restarts']}, optimize {'/'.join(d['optimize'])}) on a {secs:g} s, "
+        f"{rate / 1e3:g} kHz, {n_dims}-D recording: m = {m} per dimension, "
+        f"{N_SCALES} generating length-scales per dimension"
+    )
+    if r.get("status") != "ok":
+        print(f"  {r.get('status')}")
+        return {"spec": spec, "result": r}
+    times = ", ".join(f"{t:.2f}" for t in r["times_s"])
+    print(f"  fit time      {r['time_s']:.2f} s wall (median of {len(r['times_s'])}: {times} s; "
+          f"process CPU {r['cpu_s']:.2f} s; warm-up {r['warmup_s']:.2f} s excluded)   "
+          f"target <= 10 s: {'met' if r['time_s'] <= 10 else 'NOT met'}")  # fmt: skip
+    print(f"  method        {r['method']} posterior; M = {r['M']}")
+    print(f"  {'dim':>3} {'l':>9} {'sigma_f':>10} {'sigma_n':>10} {'span/l':>7} "
+          f"{'LML':>12} {'err mean':>9} {'err std':>9}")  # fmt: skip
+    for k in range(n_dims):
+        e = r["notes_error"][k] if k < len(r["notes_error"]) else (math.nan, math.nan)
+        print(
+            f"  {k:>3} {r['lengthscale'][k]:>9.4g} {r['signal_std'][k]:>10.4g} "
+            f"{r['noise_std'][k]:>10.4g} {r['spanned_lengthscales'][k]:>7.1f} "
+            f"{r['lml'][k]:>12.2f} {e[0]:>9.1e} {e[1]:>9.1e}"
+        )
+    print("      (err: the notes' estimate, posterior vs a second basis, [signal_std])")
+    print(
+        f"  peak RSS      {r['peak_rss_fit_mb']:.0f} MB (VmHWM of the subprocess during the "
+        f"fit; {r['rss_before_fit_mb']:.0f} MB before it: interpreter, imports, data)"
+    )
+    print(
+        f"  table         {r['table_nodes']} nodes; interpolation error "
+        f"{r['table_error_mean']:.1e} (mean), {r['table_error_std']:.1e} (std) [target units]: "
+        f"{r['table_error_rel']:.1e} min sigma_f"
+    )
+    return {"spec": spec, "result": r}
+
+
+# --------------------------------------------------------------------------------------------
+# 3. Fit time vs m and vs spanned length-scales
+# --------------------------------------------------------------------------------------------
+
+
+def bench_growth(cfg: dict, fit: dict) -> dict:
+    m_s = cfg["scales_m"]
+    rows = []
+    for k in cfg["scales_list"]:
+        same = [r["gpdmp"] for r in fit["rows"] if r["m"] == m_s and k == N_SCALES]
+        res = same[0] if same else run_worker(
+            "fit", {"m": m_s, "n_scales": k, "repeats": 1}, cfg["timeout"]
+        )  # fmt: skip
+        rows.append({"m": m_s, "n_scales": k, "gpdmp": res})
+    print("\n[3] fit time growth (train_agent defaults, one output dim)")
+    print(f"  vs m ({N_SCALES} length-scales; rows of [1]):")
+    print(f"  {'m':>6} {'method':>7} {'M':>5} {'fit [s]':>8} {'us/sample':>10} {'x time':>7} "
+          f"{'x m':>5}   (x: vs the previous row)")  # fmt: skip
+    prev = None
+    for r in fit["rows"]:
+        o = r["gpdmp"]
         if o.get("status") != "ok":
-            print(f"  {r['n_scales']} length-scales: {o.get('status')}")
-    return {"sparse_path_present": has_sparse, "switch": switch, "rows": rows,
-            "lengthscale_rows": scale_rows}  # fmt: skip
+            print(f"  {r['m']:>6} {o.get('status')}")
+            continue
+        grow = "-" if prev is None else f"{o['time_s'] / prev[1]:.2f}"
+        gm = "-" if prev is None else f"{r['m'] / prev[0]:.0f}"
+        M = m_label(o)
+        print(f"  {r['m']:>6} {o['method']:>7} {M:>5} {o['time_s']:>8.2f} "
+              f"{1e6 * o['time_s'] / r['m']:>10.1f} {grow:>7} {gm:>5}")  # fmt: skip
+        prev = (r["m"], o["time_s"])
+    print(f"  vs spanned length-scales (m = {m_s}):")
+    print(f"  {'generating':>10} {'method':>7} {'M':>5} {'fit [s]':>8} {'l fit':>8} "
+          f"{'span/l':>7} {'err mean':>9} {'err std':>9}")  # fmt: skip
+    for r in rows:
+        o = r["gpdmp"]
+        if o.get("status") != "ok":
+            print(f"  {r['n_scales']:>10} {o.get('status')}")
+            continue
+        M = m_label(o)
+        src, em, es = error_summary(o)
+        print(
+            f"  {r['n_scales']:>10} {o['method']:>7} {M:>5} {o['time_s']:>8.2f} "
+            f"{o['lengthscale'][0]:>8.4f} {o['spanned_lengthscales'][0]:>7.1f} "
+            f"{'n/a' if em is None else format(em, '.1e'):>9} "
+            f"{'n/a' if es is None else format(es, '.1e'):>9}  ({src})"
+        )
+    return {"m": m_s, "lengthscale_rows": rows}
 
 
 # --------------------------------------------------------------------------------------------
-# 2. Replay cost
+# 4. Exact-size fits: optimum quality
 # --------------------------------------------------------------------------------------------
 
 
-def bench_replay(cfg: dict, tmp: Path, compile_s: float) -> dict:
+def lml_equal_or_better(a: float, b: float) -> bool:
+    """a >= b up to the optimiser tolerance max(LML_TOL_ABS, LML_TOL_REL |b|)."""
+    return a >= b - max(LML_TOL_ABS, LML_TOL_REL * abs(b))
+
+
+def bench_exact_size(cfg: dict, fit: dict) -> dict:
+    m = cfg["exact_m"]
+    row = next((r for r in fit["rows"] if r["m"] == m), None)
+    if row is not None:
+        auto, sk = row["gpdmp"], row["sklearn"]
+    else:
+        base = {"m": m, "n_scales": N_SCALES, "exact_lml": True}
+        auto = run_worker("fit", {**base, "repeats": cfg["fit_repeats"]}, cfg["timeout"])
+        sk = run_worker(
+            "sklearn_fit",
+            {**base, "restarts": cfg["restarts"], "repeats": cfg["sk_repeats"]},
+            cfg["timeout"],
+        )
+    exact = run_worker(
+        "fit",
+        {"m": m, "n_scales": N_SCALES, "repeats": cfg["fit_repeats"], "method": "exact",
+         "exact_lml": True},
+        cfg["timeout"],
+    )  # fmt: skip
+
+    def flat(r: dict) -> dict:
+        if r.get("status") != "ok":
+            return r
+        one = {k: (v[0] if isinstance(v, list) else v) for k, v in r.items()
+               if k in ("lengthscale", "signal_std", "noise_std", "lml_exact")}  # fmt: skip
+        return {"status": "ok", "time_s": r["time_s"], "times_s": r["times_s"], **one}
+
+    rows = {
+        'gpdmp method "auto" (reduced-rank search, exact posterior)': flat(auto),
+        'gpdmp method "exact"': flat(exact),
+        "scikit-learn GaussianProcessRegressor": flat(sk),
+    }
+    ok = [r["lml_exact"] for r in rows.values() if r.get("status") == "ok"]
+    best = max(ok) if ok else math.nan
+    print(
+        f"\n[4] exact-size fits, m = {m}, one output dim, {cfg['restarts']} restarts, the same "
+        "bounds and start; LML = exact log marginal likelihood (core.gp) at each optimum"
+    )
+    print(f"  {'fit':<58} {'time [s]':>9} {'l':>8} {'sigma_f':>10} {'sigma_n':>10} "
+          f"{'exact LML':>13} {'- best':>10}")  # fmt: skip
+    for name, r in rows.items():
+        if r.get("status") != "ok":
+            print(f"  {name:<58} {r.get('status')}")
+            continue
+        print(
+            f"  {name:<58} {r['time_s']:>9.3f} {r['lengthscale']:>8.5f} {r['signal_std']:>10.5g} "
+            f"{r['noise_std']:>10.5g} {r['lml_exact']:>13.4f} {r['lml_exact'] - best:>10.2e}"
+        )
+    if sk.get("status") == "ok":
+        print(f"  (scikit-learn's own LML value at its optimum: {sk['lml_sklearn']:.4f})")
+    print(f"  equal optimum: within max({LML_TOL_ABS:g}, {LML_TOL_REL:g} |LML|) nats")
+    return {"m": m, "rows": rows, "exact_raw": {k: v for k, v in exact.items() if k != "notes"}}
+
+
+# --------------------------------------------------------------------------------------------
+# 5. Replay cost
+# --------------------------------------------------------------------------------------------
+
+
+def bench_replay(cfg: dict, tmp: Path, compile_s: float, headline_m: int) -> dict:
     from sklearn.gaussian_process import GaussianProcessRegressor
     from sklearn.gaussian_process.kernels import RBF, ConstantKernel
 
@@ -476,10 +855,10 @@ def bench_replay(cfg: dict, tmp: Path, compile_s: float) -> dict:
 
     rng = np.random.default_rng(0)
     sk_rows = []
-    hyper = Hyper(lengthscale=SPAN / cfg["n_scales"], signal_std=SIGNAL_STD,
+    hyper = Hyper(lengthscale=span_of(DURATION) / N_SCALES, signal_std=SIGNAL_STD,
                   noise_std=NOISE_REL * SIGNAL_STD)  # fmt: skip
     for m in cfg["sk_predict_ms"]:
-        ts = training_set([synthetic_demo(m, cfg["n_scales"])], DmpParams())
+        ts = training_set([synthetic_demo(m, N_SCALES)], DmpParams())
         gpr = GaussianProcessRegressor(
             ConstantKernel(hyper.signal_std**2, "fixed") * RBF(hyper.lengthscale, "fixed"),
             alpha=hyper.noise_std**2,
@@ -494,10 +873,15 @@ def bench_replay(cfg: dict, tmp: Path, compile_s: float) -> dict:
 
     rows = []
     for m in cfg["replay_ms"]:
-        path = tmp / f"table_{m}.pkl"
-        if not path.exists():
-            rows.append({"m": m, "status": "not available: no trained model at this m (see [1])"})
+        # A real 3-D model where there is one (the headline's), else a 1-D model tiled to 3-D:
+        # the per-step cost depends on the table's size, not on its values.
+        cands = [(tmp / "table_headline.pkl", "3-D headline model")] if m == headline_m else []
+        cands.append((tmp / f"table_{m}.pkl", "1-D model of [1] tiled to 3 dims"))
+        found = [(p, src) for p, src in cands if p.exists()]
+        if not found:
+            rows.append({"m": m, "status": "not available: no trained model at this m"})
             continue
+        path, source = found[0]
         with open(path, "rb") as fh:
             table = tile_table(pickle.load(fh), 3)
         for N in cfg["teams"]:
@@ -515,38 +899,41 @@ def bench_replay(cfg: dict, tmp: Path, compile_s: float) -> dict:
             run()
             per = 1e6 * median_time(run, cfg["replay_repeats"]) / (steps * N)
             rows.append({"m": m, "N": N, "status": "ok", "gpdmp_us": per,
-                         "table_nodes": table.n_nodes})  # fmt: skip
+                         "table_nodes": table.n_nodes, "source": source})  # fmt: skip
 
     print(
-        f"\n[2] replay: per agent-step cost (3 dims, dynamic cooperation, ring links for N >= 3,"
-        f" RK4 at 1 kHz, {cfg['replay_s']:g} s) vs one scikit-learn predict(return_std=True)"
+        f"\n[5] replay: per agent-step cost (3 dims, dynamic cooperation, ring links for N >= 3,"
+        f" RK4 at 1 kHz, {cfg['replay_s']:g} s, median of {cfg['replay_repeats']}) vs one "
+        "scikit-learn predict(return_std=True)"
     )
-    print(f"numba compile/cache load of the replay kernel: {compile_s:.2f} s (excluded)")
-    print(f"{'m':>6} {'N':>3} {'gpdmp [us]':>11} {'table nodes':>12} {'target <=1us':>13}")
+    print(f"  numba compile/cache load of the replay kernel: {compile_s:.2f} s (excluded)")
+    print(f"  {'m':>6} {'N':>3} {'gpdmp [us]':>11} {'table nodes':>12} {'target <=1us':>13}  table")
     for r in rows:
         if r["status"] != "ok":
-            print(f"{r['m']:>6}   - {r['status']}")
+            print(f"  {r['m']:>6}   - {r['status']}")
             continue
         print(
-            f"{r['m']:>6} {r['N']:>3} {r['gpdmp_us']:>11.3f} {r['table_nodes']:>12} "
-            f"{'met' if r['gpdmp_us'] <= 1.0 else 'NOT met':>13}"
+            f"  {r['m']:>6} {r['N']:>3} {r['gpdmp_us']:>11.3f} {r['table_nodes']:>12} "
+            f"{'met' if r['gpdmp_us'] <= 1.0 else 'NOT met':>13}  {r['source']}"
         )
-    print(f"{'m':>6} {'sklearn [us]':>13} {'vs slowest gpdmp row':>21}")
+    print(f"  {'m':>6} {'sklearn [us]':>13} {'vs slowest gpdmp row':>21}")
     ok_rows = [r for r in rows if r["status"] == "ok"]
     worst = max((r["gpdmp_us"] for r in ok_rows), default=float("nan"))
     for r in sk_rows:
         r["speedup_vs_slowest"] = r["sklearn_us"] / worst
-        print(f"{r['m']:>6} {r['sklearn_us']:>13.1f} {r['speedup_vs_slowest']:>20.0f}x")
-    print("    60000  sklearn: infeasible (the exact predictor needs a 60 000^2 K: 29 GB)")
+        print(f"  {r['m']:>6} {r['sklearn_us']:>13.1f} {r['speedup_vs_slowest']:>20.0f}x")
+    gb = 8 * 60000**2 / 1e9
+    print(f"  {60000:>6}  sklearn: not run (its exact predictor holds a 60 000^2 K: {gb:.0f} GB)")
     return {"gpdmp": rows, "sklearn": sk_rows, "compile_s": compile_s, "sklearn_at": sk}
 
 
 # --------------------------------------------------------------------------------------------
-# 3. Single-agent 2-D demo vs movement_primitives
+# 6. Single-agent 2-D demo vs movement_primitives
 # --------------------------------------------------------------------------------------------
 
 
 OPT_ROW = "gpdmp optimised (l, sigma_f, sigma_n)"
+MP_ROW = "movement_primitives DMP (10 weights/dim)"
 
 
 def curve_demo(T: int = 1000, dt: float = 1e-3):
@@ -591,14 +978,13 @@ def bench_peer(cfg: dict) -> dict:
     coop = Cooperation(n_agents=1, links=np.zeros((0, 2), dtype=np.int64),
                        distance=np.zeros(0), weight=np.zeros(0), scheme="none")  # fmt: skip
     reps = cfg["peer_repeats"]
+    train_agent("warm", [demo], p)  # numba cache load of the reduced-rank search, excluded
 
     def gp_run(optimize: frozenset[str], hyper=None, reps=reps) -> tuple[float, float, float, Any]:
         box: dict[str, Any] = {}
 
         def train() -> None:
-            box["m"] = train_agent(
-                "a", [demo], p, hyper=hyper, optimize=optimize, restarts=cfg["restarts"]
-            )
+            box["m"] = train_agent("a", [demo], p, hyper=hyper, optimize=optimize)
 
         t_train = median_time(train, reps)
         model = box["m"]
@@ -611,25 +997,20 @@ def bench_peer(cfg: dict) -> dict:
         ro = box["r"]
         return t_train, t_rep, rmse_to_demo(ro.t, ro.x[:, 0], demo), model
 
+    def row(t_tr: float, t_rep: float, err: float, mdl: Any) -> dict:
+        return {"train_s": t_tr, "replay_s": t_rep, "total_s": t_tr + t_rep, "rmse": err,
+                "method": mdl.gp_method, "lengthscale": mdl.lengthscale.tolist(),
+                "noise_std": mdl.noise_std.tolist()}  # fmt: skip
+
     rows: dict[str, Any] = {}
-    t_tr, t_rep, err, mdl = gp_run(frozenset())
-    rows["gpdmp fixed (data-derived)"] = {
-        "train_s": t_tr, "replay_s": t_rep, "total_s": t_tr + t_rep, "rmse": err,
-        "lengthscale": mdl.lengthscale.tolist(), "noise_std": mdl.noise_std.tolist(),
-    }  # fmt: skip
-    t_tr, t_rep, err, mdl = gp_run(
-        frozenset(("lengthscale", "signal_std", "noise_std")), reps=cfg["peer_opt_repeats"]
-    )
-    rows[OPT_ROW] = {
-        "train_s": t_tr, "replay_s": t_rep, "total_s": t_tr + t_rep, "rmse": err,
-        "lengthscale": mdl.lengthscale.tolist(), "noise_std": mdl.noise_std.tolist(),
-    }  # fmt: skip
+    rows["gpdmp fixed (data-derived)"] = row(*gp_run(frozenset()))
+    res = gp_run(frozenset(("lengthscale", "signal_std", "noise_std")),
+                 reps=cfg["peer_opt_repeats"])  # fmt: skip
+    rows[OPT_ROW] = row(*res)
+    mdl = res[3]
     fixed_opt = {k: tuple(getattr(mdl, k).tolist()) for k in ("lengthscale", "signal_std",
                                                               "noise_std")}  # fmt: skip
-    t_tr, t_rep, err, _ = gp_run(frozenset(), hyper=fixed_opt)
-    rows["gpdmp fixed (= optimised values)"] = {
-        "train_s": t_tr, "replay_s": t_rep, "total_s": t_tr + t_rep, "rmse": err,
-    }  # fmt: skip
+    rows["gpdmp fixed (= optimised values)"] = row(*gp_run(frozenset(), hyper=fixed_opt))
     mp_status = "ok"
     try:
         from movement_primitives.dmp import DMP
@@ -651,72 +1032,84 @@ def bench_peer(cfg: dict) -> dict:
         t_im = median_time(mp_imitate, reps)
         t_ol = median_time(mp_open, reps)
         Tm, Ym = box["out"]
-        rows["movement_primitives DMP (10 weights/dim)"] = {
-            "train_s": t_im, "replay_s": t_ol, "total_s": t_im + t_ol,
-            "rmse": rmse_to_demo(Tm, Ym, demo),
-        }  # fmt: skip
+        rows[MP_ROW] = {"train_s": t_im, "replay_s": t_ol, "total_s": t_im + t_ol,
+                        "rmse": rmse_to_demo(Tm, Ym, demo)}  # fmt: skip
     except Exception as e:  # a missing or broken peer is reported, not fatal
         mp_status = f"not available: {type(e).__name__}: {e}"
 
     print(
-        f"\n[3] single agent, 1 000-sample 2-D curve (min-jerk + bump, unit scale), "
+        f"\n[6] single agent, 1 000-sample 2-D curve (min-jerk + bump, unit scale), "
         f"{D:.3f} s at dt = {dt * 1e3:g} ms; gpdmp gains alpha = 25, beta = 6.25, "
-        f"gamma = ln 100, tau = {D:.3f} s (= movement_primitives' defaults); numba compile excluded"
+        f"gamma = ln 100, tau = {D:.3f} s (= movement_primitives' defaults); numba compile "
+        f"excluded; medians of {reps} ({cfg['peer_opt_repeats']} for the optimised fit)"
     )
-    print(f"{'method':<42} {'train [ms]':>11} {'replay [ms]':>12} {'total [ms]':>11} {'RMSE':>10}")
+    print(f"  {'method':<42} {'posterior':>9} {'train [ms]':>11} {'replay [ms]':>12} "
+          f"{'total [ms]':>11} {'RMSE':>10}")  # fmt: skip
     for name, r in rows.items():
         print(
-            f"{name:<42} {1e3 * r['train_s']:>11.2f} {1e3 * r['replay_s']:>12.2f} "
-            f"{1e3 * r['total_s']:>11.2f} {r['rmse']:>10.2e}"
+            f"  {name:<42} {r.get('method', '-'):>9} {1e3 * r['train_s']:>11.2f} "
+            f"{1e3 * r['replay_s']:>12.2f} {1e3 * r['total_s']:>11.2f} {r['rmse']:>10.2e}"
         )
     if mp_status != "ok":
-        print(f"movement_primitives: {mp_status}")
+        print(f"  movement_primitives: {mp_status}")
     return {"rows": rows, "movement_primitives": mp_status, "gains": {
         "alpha": p.alpha, "beta": p.beta, "gamma": p.gamma, "tau": p.tau}}  # fmt: skip
 
 
 # --------------------------------------------------------------------------------------------
-# 4. Memory
+# 7. Memory
 # --------------------------------------------------------------------------------------------
 
 
-def bench_memory(cfg: dict, tmp: Path, fit: dict) -> dict:
+def bench_memory(cfg: dict, tmp: Path, fit: dict, head: dict) -> dict:
     m = cfg["mem_m"]
     row = next((r for r in fit["rows"] if r["m"] == m), None)
-    train = row["gpdmp"] if row else {"status": f"not measured (m = {m} not in the fit sizes)"}
-    path = tmp / f"table_{m}.pkl"
+    trains = []
+    if row is not None:
+        trains.append(("1-D (row of [1])", row["gpdmp"]))
+    if head["spec"]["m"] == m:
+        trains.append((f"{head['spec']['n_dims']}-D (headline [2])", head["result"]))
+    path = tmp / "table_headline.pkl"
+    if not path.exists() or head["spec"]["m"] != m:
+        path = tmp / f"table_{m}.pkl"
     if path.exists():
         spec = {"table_path": str(path), "N": 3, "seconds": cfg["mem_replay_s"]}
         rep = run_worker("replay_mem", spec, cfg["timeout"])
     else:
-        rep = {"status": "not available: no trained model at this m (see [1])"}
+        rep = {"status": f"not available: no trained model at m = {m}"}
     print(
-        f"\n[4] peak memory at m = {m} (each in its own subprocess; RSS = ru_maxrss, "
+        f"\n[7] peak memory at m = {m} (each in its own subprocess; peak RSS = VmHWM; "
         "tracemalloc = Python/numpy allocations during the replay only)"
     )
-    if train.get("status") == "ok":
-        print(
-            f"train  ({train['method']}): peak RSS {train['peak_rss_mb']:.0f} MB "
-            f"(process after imports + data: {train['rss_after_data_mb']:.0f} MB; "
-            f"increase {train['peak_rss_mb'] - train['rss_after_data_mb']:.0f} MB)"
-        )
-    else:
-        print(f"train: {train.get('status')}")
+    for label, t in trains:
+        if t.get("status") == "ok":
+            print(
+                f"  train {label:<22} ({t['method']}): peak RSS {t['peak_rss_fit_mb']:.0f} MB; "
+                f"before the fit {t['rss_before_fit_mb']:.0f} MB (interpreter, imports, data): "
+                f"+{t['peak_rss_fit_mb'] - t['rss_before_fit_mb']:.0f} MB for the fit"
+            )
+        else:
+            print(f"  train {label}: {t.get('status')}")
+    if not trains:
+        print(f"  train: not measured (m = {m} neither in [1] nor the headline)")
     if rep.get("status") == "ok":
+        during = rep["peak_rss_replay_mb"]
         print(
-            f"replay (3 agents, {cfg['mem_replay_s']:g} s at 1 kHz, table {rep['table_nodes']} "
-            f"nodes, {rep['table_mb']:.1f} MB): peak RSS {rep['peak_rss_mb']:.0f} MB (before "
-            f"the replay {rep['rss_before_replay_mb']:.0f} MB); tracemalloc peak "
-            f"{rep['tracemalloc_peak_mb']:.1f} MB; current RSS {rep['rss_now_before_mb']:.0f} -> "
-            f"{rep['rss_now_after_mb']:.0f} MB (the peak RSS is numba's kernel load)"
+            f"  replay (3 agents, {rep['table_dims']}-D table of {rep['table_nodes']} nodes, "
+            f"{rep['table_mb']:.1f} MB, {cfg['mem_replay_s']:g} s at 1 kHz): peak RSS during the "
+            f"replay {'n/a' if during is None else format(during, '.0f')} MB (before it: peak "
+            f"{rep['peak_rss_before_replay_mb']:.0f} MB, current {rep['rss_now_before_mb']:.0f}"
+            f" MB; after {rep['rss_now_after_mb']:.0f} MB); tracemalloc peak "
+            f"{rep['tracemalloc_peak_mb']:.1f} MB (the result arrays: {rep['result_mb']:.1f} MB)"
         )
     else:
-        print(f"replay: {rep.get('status')}")
-    return {"m": m, "train": {k: v for k, v in train.items() if k != "notes"}, "replay": rep}
+        print(f"  replay: {rep.get('status')}")
+    return {"m": m, "train": {lab: {k: v for k, v in t.items() if k != "notes"}
+                              for lab, t in trains}, "replay": rep}  # fmt: skip
 
 
 # --------------------------------------------------------------------------------------------
-# 5. Ten-agent ring
+# 8. Ten-agent ring
 # --------------------------------------------------------------------------------------------
 
 
@@ -727,7 +1120,7 @@ def bench_team(cfg: dict, tmp: Path) -> dict:
 
     path = tmp / "table_1000.pkl"
     if not path.exists():
-        print("\n[5] 10-agent ring: not available (no m = 1000 model)")
+        print("\n[8] 10-agent ring: not available (no m = 1000 model)")
         return {"status": "not available"}
     with open(path, "rb") as fh:
         table = tile_table(pickle.load(fh), 3)
@@ -768,21 +1161,25 @@ def bench_team(cfg: dict, tmp: Path) -> dict:
         "kappa_sum_mean": float(ro.kappa.sum(axis=1).mean()),
     }
     print(
-        f"\n[5] 10-agent ring, 3-D, dynamic cooperation, 1 kHz RK4, {seconds:g} s, no IK "
+        f"\n[8] 10-agent ring, 3-D, dynamic cooperation, 1 kHz RK4, {seconds:g} s, no IK "
         "(Table I gains, the m = 1000 forcing term on every agent and dim; start on a noisy "
         "unit circle, goals on the circle moved by (2, 1, 0.5), d_ij = goal ring distances)"
     )
-    print(f"wall time          {wall:.3f} s ({out['per_agent_step_us']:.3f} us per agent-step)  "
-          f"target < 10 s: {'met' if wall < 10 else 'NOT met'}")  # fmt: skip
-    print(f"formation error    initial max {out['formation_error_initial_max']:.3g}, max "
+    print(f"  wall time          {wall:.3f} s (median of {cfg['team_repeats']}; "
+          f"{out['per_agent_step_us']:.3f} us per agent-step)  target < 10 s: "
+          f"{'met' if wall < 10 else 'NOT met'}")  # fmt: skip
+    print(f"  formation error    initial max {out['formation_error_initial_max']:.3g}, max "
           f"{out['formation_error_max']:.3g}, RMS {out['formation_error_rms']:.3g}, final max "
           f"{out['formation_error_final_max']:.3g}")  # fmt: skip
-    print(f"goal error         initial max {out['goal_error_initial_max']:.3g}, final max "
+    print(f"  goal error         initial max {out['goal_error_initial_max']:.3g}, final max "
           f"{out['goal_error_final_max']:.3g}, "
-          f"final mean {out['goal_error_final_mean']:.3g}")  # fmt: skip
+          f"final mean {out['goal_error_final_mean']:.3g} (Table I gains converge slowly: "
+          "the 100 s replay ends before the goal)")  # fmt: skip
     return out
 
 
+# --------------------------------------------------------------------------------------------
+# Targets
 # --------------------------------------------------------------------------------------------
 
 
@@ -792,11 +1189,60 @@ def targets(res: dict) -> list[dict]:
     def add(name: str, ok: bool | None, value: str) -> None:
         out.append({"target": name, "met": ok, "value": value})
 
+    # headline
+    h = res["headline"]["result"]
+    name = "60 s / 1 kHz / 3-D fit (m = 60 000 per dim, defaults) <= 10 s"
+    if h.get("status") == "ok":
+        add(name, h["time_s"] <= 10.0,
+            f"{h['time_s']:.2f} s ({h['method']}, M = {h['M']}, peak RSS "
+            f"{h['peak_rss_fit_mb']:.0f} MB)")  # fmt: skip
+    else:
+        add(name, False, h.get("status", "not measured"))
+    # approximation error
+    for r in res["fit"]["rows"]:
+        src, em, es = error_summary(r["gpdmp"])
+        if r["m"] <= DIRECT_ERROR_MAX_M:
+            name = (f"m = {r['m']}: reduced-rank mean and std within {ERROR_TARGET:g} sigma_f "
+                    "of the exact GP (direct)")  # fmt: skip
+            if src in ("direct", "refit") and em is not None and es is not None:
+                add(name, em <= ERROR_TARGET and es <= ERROR_TARGET,
+                    f"mean {em:.1e}, std {es:.1e} sigma_f")  # fmt: skip
+            else:
+                e = r["gpdmp"].get("error", {})
+                add(name, False, (e or {}).get("status") or r["gpdmp"].get("status", "n/a"))
+        elif src == "estimate" and em is not None and es is not None:
+            add(f"m = {r['m']}: error estimate (notes) within {ERROR_TARGET:g} sigma_f",
+                em <= ERROR_TARGET and es <= ERROR_TARGET,
+                f"mean {em:.1e}, std {es:.1e} sigma_f")  # fmt: skip
+    if h.get("status") == "ok" and h["notes_error"]:
+        em = max(a for a, _ in h["notes_error"])
+        es = max(b for _, b in h["notes_error"])
+        add(
+            f"headline: error estimate (notes) within {ERROR_TARGET:g} sigma_f, every dim",
+            em <= ERROR_TARGET and es <= ERROR_TARGET,
+            f"mean {em:.1e}, std {es:.1e} sigma_f",
+        )
+    # exact-size fits
+    ex = res["exact_size"]["rows"]
+    sk = ex["scikit-learn GaussianProcessRegressor"]
+    for name, r in ex.items():
+        if not name.startswith("gpdmp"):
+            continue
+        label = f"m = {res['exact_size']['m']}: {name.split(' (')[0]} as fast as sklearn at an "
+        label += "equal or better exact optimum"
+        if r.get("status") == "ok" and sk.get("status") == "ok":
+            add(label, r["time_s"] <= sk["time_s"] and lml_equal_or_better(r["lml_exact"],
+                                                                            sk["lml_exact"]),
+                f"{r['time_s']:.2f} s vs {sk['time_s']:.2f} s ({sk['time_s'] / r['time_s']:.1f}x"
+                f"); LML - sklearn's = {r['lml_exact'] - sk['lml_exact']:+.2e}")  # fmt: skip
+        else:
+            add(label, False, r.get("status") if r.get("status") != "ok" else sk.get("status"))
+    # replay
     rep = [r for r in res["replay"]["gpdmp"] if r["status"] == "ok"]
     if rep:
         worst = max(r["gpdmp_us"] for r in rep)
         ms = sorted({r["m"] for r in rep})
-        add("replay <= 1 us per agent-step at any m", worst <= 1.0,
+        add("replay <= 1 us per agent-step at any m and N", worst <= 1.0,
             f"worst {worst:.3f} us over m = {ms}")  # fmt: skip
     missing = [r["m"] for r in res["replay"]["gpdmp"] if r["status"] != "ok"]
     if missing:
@@ -806,8 +1252,9 @@ def targets(res: dict) -> list[dict]:
         worst = max(r["gpdmp_us"] for r in rep)
         add(">= 1000x faster than sklearn predict at m = 5000", sk5 / worst >= 1000,
             f"{sk5 / worst:.0f}x (sklearn {sk5:.0f} us vs worst gpdmp {worst:.3f} us)")  # fmt: skip
+    # peer
     peer = res["peer"]["rows"]
-    mp = peer.get("movement_primitives DMP (10 weights/dim)")
+    mp = peer.get(MP_ROW)
     fx = peer["gpdmp fixed (data-derived)"]
     op = peer[OPT_ROW]
     if mp:
@@ -816,16 +1263,21 @@ def targets(res: dict) -> list[dict]:
             f"({fx['total_s'] / mp['total_s']:.2f}x)")  # fmt: skip
         add("gpdmp (fixed) lower RMSE than movement_primitives", fx["rmse"] < mp["rmse"],
             f"{fx['rmse']:.2e} vs {mp['rmse']:.2e}")  # fmt: skip
+    else:
+        add("movement_primitives comparison", None, res["peer"]["movement_primitives"])
     add("gpdmp optimised train + replay < 1 s", op["total_s"] < 1.0, f"{op['total_s']:.3f} s")
+    # team
     t = res["team"]
     if t.get("status") == "ok":
         add("10-agent ring 100 s replay < 10 s", t["wall_s"] < 10.0, f"{t['wall_s']:.2f} s")
+    else:
+        add("10-agent ring 100 s replay < 10 s", False, t.get("status", "not measured"))
     return out
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="fewer repeats, smaller sizes (~1 min)")
+    ap.add_argument("--quick", action="store_true", help="fewer repeats and sizes (~1 min)")
     ap.add_argument("--json", default="bench_suite.json", help="output JSON path")
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -834,46 +1286,59 @@ def main() -> None:
         print(json.dumps(WORKERS[spec.pop("kind")](spec)))
         return
     if args.quick:
-        cfg = dict(fit_ms=[1000], sklearn_max_m=1000, restarts=0, fit_repeats=1,
-                   n_scales=50, scales_m=1000, scales_list=[10, 50, 200], timeout=30.0,
-                   sk_predict_ms=[1000, 5000], sk_q=30, replay_ms=[1000], teams=[2, 3, 10],
-                   replay_s=2.0, replay_repeats=3, peer_repeats=3, peer_opt_repeats=1,
-                   mem_m=1000, mem_replay_s=10.0, team_s=100.0, team_repeats=1)  # fmt: skip
+        cfg = dict(fit_ms=[1000, 5000], restarts=2, fit_repeats=1, sk_repeats=1, exact_m=1000,
+                   headline_repeats=1, scales_m=5000, scales_list=[10, 50, 200], timeout=60.0,
+                   sk_predict_ms=[1000, 5000], sk_q=30, replay_ms=[1000, 60000],
+                   teams=[2, 3, 10], replay_s=2.0, replay_repeats=3, peer_repeats=3,
+                   peer_opt_repeats=1, mem_m=60000, mem_replay_s=10.0, team_s=100.0,
+                   team_repeats=1)  # fmt: skip
     else:
-        cfg = dict(fit_ms=[1000, 5000, 20000, 60000], sklearn_max_m=1000, restarts=2,
-                   fit_repeats=3, n_scales=50, scales_m=20000, scales_list=[10, 50, 200],
-                   timeout=240.0, sk_predict_ms=[1000, 5000], sk_q=200, replay_ms=[1000, 60000],
-                   teams=[2, 3, 10], replay_s=20.0, replay_repeats=5, peer_repeats=5,
-                   peer_opt_repeats=1,
-                   mem_m=60000, mem_replay_s=100.0, team_s=100.0, team_repeats=3)  # fmt: skip
+        cfg = dict(fit_ms=[1000, 5000, 20000, 60000], restarts=2, fit_repeats=3, sk_repeats=1,
+                   exact_m=1000, headline_repeats=3, scales_m=20000,
+                   scales_list=[10, 25, 50, 100, 200], timeout=240.0, sk_predict_ms=[1000, 5000],
+                   sk_q=200, replay_ms=[1000, 60000], teams=[2, 3, 10], replay_s=20.0,
+                   replay_repeats=5, peer_repeats=5, peer_opt_repeats=3, mem_m=60000,
+                   mem_replay_s=100.0, team_s=100.0, team_repeats=3)  # fmt: skip
     print(
         f"gpdmp benchmark suite ({'quick' if args.quick else 'full'}); BLAS threads: "
         f"OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']} "
         f"OMP_NUM_THREADS={os.environ['OMP_NUM_THREADS']} (set before numpy is imported); "
-        f"{platform.python_version()}, numpy {np.__version__}, {os.cpu_count()} CPUs"
+        f"{platform.python_version()}, numpy {np.__version__}, {os.cpu_count()} CPUs; "
+        f"per-measurement timeout {cfg['timeout']:g} s; code {code_version()}"
     )
     from gpdmp_cli.core.rollout import warm_up
 
     t_start = time.perf_counter()
+    load0 = os.getloadavg()
+    print(f"load average at start (1, 5, 15 min): {', '.join(f'{v:.2f}' for v in load0)}"
+          " -- other processes on the machine distort the timings")  # fmt: skip
     compile_s = warm_up()
     res: dict[str, Any] = {"quick": args.quick, "config": cfg, "env": {
         "OPENBLAS_NUM_THREADS": os.environ["OPENBLAS_NUM_THREADS"],
         "OMP_NUM_THREADS": os.environ["OMP_NUM_THREADS"], "python": platform.python_version(),
-        "numpy": np.__version__, "cpus": os.cpu_count()}}  # fmt: skip
+        "numpy": np.__version__, "cpus": os.cpu_count(), "code": code_version()}}  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp_s:
         tmp = Path(tmp_s)
         res["fit"] = bench_fit(cfg, tmp)
-        res["replay"] = bench_replay(cfg, tmp, compile_s)
+        res["headline"] = bench_headline(cfg, tmp)
+        res["growth"] = bench_growth(cfg, res["fit"])
+        res["exact_size"] = bench_exact_size(cfg, res["fit"])
+        res["replay"] = bench_replay(cfg, tmp, compile_s, res["headline"]["spec"]["m"])
         res["peer"] = bench_peer(cfg)
-        res["memory"] = bench_memory(cfg, tmp, res["fit"])
+        res["memory"] = bench_memory(cfg, tmp, res["fit"], res["headline"])
         res["team"] = bench_team(cfg, tmp)
     res["targets"] = targets(res)
     res["total_wall_s"] = time.perf_counter() - t_start
-    print("\ntargets")
+    res["env"]["loadavg_start"] = load0
+    res["env"]["loadavg_end"] = os.getloadavg()
+    print("\ntargets (computed from the measurements above)")
     for t in res["targets"]:
         mark = "met" if t["met"] else ("NOT met" if t["met"] is False else "n/a")
         print(f"  [{mark:>7}] {t['target']}: {t['value']}")
-    print(f"\ntotal wall time {res['total_wall_s']:.0f} s; JSON: {args.json}")
+    print(
+        f"\ntotal wall time {res['total_wall_s']:.0f} s; load average at the end: "
+        f"{', '.join(f'{v:.2f}' for v in res['env']['loadavg_end'])}; JSON: {args.json}"
+    )
     Path(args.json).write_text(json.dumps(res, indent=1, default=float))
 
 

@@ -49,12 +49,12 @@ Pure numpy/scipy/numba; no I/O. Errors are :class:`~gpdmp_cli.errors.FitError`.
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numba
 import numpy as np
-import scipy.linalg
 import scipy.optimize
 from scipy.linalg import cho_solve, cholesky, lapack, solve_triangular
 
@@ -288,21 +288,32 @@ def _project(
 
 class GramCache:
     """Phi^T Phi of one set of inputs X per basis, shared by the output dimensions of an agent
-    (homoscedastic noise: the Gram depends on X and the basis only). Not thread-safe."""
+    (homoscedastic noise: the Gram depends on X and the basis only). Thread-safe: dimensions
+    fitted in parallel wait for a Gram another one is making instead of making it again."""
 
     def __init__(self, X: np.ndarray) -> None:
         self.X = np.asarray(X, dtype=float)
         self._grams: dict[tuple[int, float, float], np.ndarray] = {}
+        self._lock = threading.Lock()
+        self._making: dict[tuple[int, float, float], threading.Lock] = {}
 
     def gram(self, basis: Basis, theta: np.ndarray) -> np.ndarray:
-        """A0 (M, M) = Phi^T Phi on this basis (theta: basis.angle(X))."""
+        """A0 (M, M) = Phi^T Phi on this basis (theta: basis.angle(X)); read-only."""
         key = (basis.n, basis.half_width, basis.centre)
-        A0 = self._grams.get(key)
-        if A0 is None:
-            m = theta.shape[0]
-            C, _ = _trig_sums(theta, np.ones((1, m)), np.zeros((0, m)), 2 * basis.n + 1, 0)
-            A0 = _gram(C[:, 0], basis.n, basis.half_width)
-            self._grams[key] = A0
+        with self._lock:
+            A0 = self._grams.get(key)
+            if A0 is not None:
+                return A0
+            making = self._making.setdefault(key, threading.Lock())
+        with making:
+            A0 = self._grams.get(key)
+            if A0 is None:
+                m = theta.shape[0]
+                C, _ = _trig_sums(theta, np.ones((1, m)), np.zeros((0, m)), 2 * basis.n + 1, 0)
+                A0 = _gram(C[:, 0], basis.n, basis.half_width)
+                A0.flags.writeable = False
+                with self._lock:
+                    self._grams[key] = A0
         return A0
 
 
@@ -374,7 +385,10 @@ def _solve_qr(basis: Basis, X: np.ndarray, y: np.ndarray, lam: np.ndarray,
         Bc = sn * (s * sq)
         Bc *= w[sl, None]
         bt += Bc.T @ (y[sl] * w[sl])
-        R = scipy.linalg.qr(np.vstack([R, Bc]), mode="r", check_finite=False)[0][:M]
+        qr, _, _, info = lapack.dgeqrf(np.vstack([R, Bc]), overwrite_a=1)
+        if info != 0:
+            return None
+        R = np.triu(qr[:M])
     d = np.diagonal(R)
     if not np.all(np.isfinite(R)) or np.any(d == 0):
         return None
@@ -579,8 +593,22 @@ class HilbertPosterior:
         Xs_arr = np.asarray(Xs, dtype=float)
         if Xs_arr.ndim > 1 or not np.all(np.isfinite(Xs_arr)):
             raise FitError(f"GP query inputs must be a finite scalar or (q,), got {Xs_arr.shape}")
+        if not return_var:
+            return self._mean(Xs_arr.reshape(-1)).reshape(Xs_arr.shape), None
         mean, _, var, _ = self.predict_with_derivatives(Xs_arr.reshape(-1))
-        return mean.reshape(Xs_arr.shape), (var.reshape(Xs_arr.shape) if return_var else None)
+        return mean.reshape(Xs_arr.shape), var.reshape(Xs_arr.shape)
+
+    def _mean(self, xs: np.ndarray, chunk: int = 8192) -> np.ndarray:
+        """The mean alone, O(M) per query (the prior's 0 where predict_with_derivatives has it)."""
+        out = np.empty(xs.shape[0])
+        bs = self.basis
+        w = self.weights / math.sqrt(bs.half_width)
+        for i0 in range(0, xs.shape[0], chunk):
+            sl = slice(i0, min(xs.shape[0], i0 + chunk))
+            out[sl] = features(bs.angle(xs[sl]), bs.n)[0] @ w
+        tail = (PREDICT_REACH - REACH) * self.hyper.lengthscale
+        out[(xs < self.x_min - tail) | (xs > self.x_max + tail)] = 0.0
+        return out
 
 
 def posterior_basis(X: np.ndarray, hyper: Hyper, cutoff: float) -> Basis:

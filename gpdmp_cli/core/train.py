@@ -8,7 +8,9 @@ model's ``notes``.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -175,10 +177,10 @@ def train_agent(
         + ("" if post_hilbert else "; hyperparameters searched on the reduced-rank likelihood"
            if search_hilbert and optimize else "")
     )  # fmt: skip
-    posts: list[GPPosterior | HilbertPosterior] = []
-    lml = np.empty(n)
-    rmse = np.empty(n)
-    for d in range(n):
+
+    def fit_dim(d: int) -> tuple[GPPosterior | HilbertPosterior, float, float, list[str]]:
+        """Fit dimension d: (posterior, LML [nats], fit RMSE, its notes)."""
+        dn: list[str] = []
         y = ts.Y[:, d]
         derived = default_bounds(Xin, y)
         b = {k: (bounds.get(k) or derived[k]) for k in HYPER_NAMES}
@@ -194,20 +196,20 @@ def train_agent(
             )  # fmt: skip
             hp = res.posterior
             if "lengthscale" in optimize and res.lengthscale_floor > b["lengthscale"][0]:
-                notes.append(
+                dn.append(
                     f"dim {d}: lengthscale searched from {res.lengthscale_floor:.3g} up (asked "
                     f"{b['lengthscale'][0]:.3g}): the smallest {max_basis} sine features "
                     "resolve ([gp] max_basis)"
                 )  # fmt: skip
                 if hp.hyper.lengthscale <= res.lengthscale_floor * (1 + 1e-6):
-                    notes.append(
+                    dn.append(
                         f"warning: dim {d}: fitted lengthscale at that floor; raise [gp] max_basis"
                     )
             if post_hilbert:
                 post = hp
-                lml[d] = hp.log_marginal_likelihood
+                lml_d = hp.log_marginal_likelihood
                 e_mean, e_std = _self_consistency(hp, Xin, y, ex, res.cutoff)
-                notes.append(
+                dn.append(
                     f"dim {d}: reduced-rank GP (Hilbert-space basis, Solin & Sarkka 2020): "
                     f"M = {hp.M} sine features on [{hp.basis.centre - hp.basis.half_width:.4g}, "
                     f"{hp.basis.centre + hp.basis.half_width:.4g}], frequencies up to "
@@ -215,37 +217,51 @@ def train_agent(
                     f"mean {e_mean:.2g}, std {e_std:.2g} signal_std"
                 )  # fmt: skip
                 if hp.lift > 0:
-                    notes.append(f"dim {d}: rounding lifted Z's spectrum by {hp.lift:.3g}")
+                    dn.append(f"dim {d}: rounding lifted Z's spectrum by {hp.lift:.3g}")
             else:
                 post = posterior(Xin, y, hp.hyper, ex)
-                lml[d] = post.log_marginal_likelihood
+                lml_d = post.log_marginal_likelihood
                 if optimize:
-                    notes.append(
+                    dn.append(
                         f"dim {d}: log marginal likelihood at the fitted hyperparameters: exact "
-                        f"{lml[d]:.8g}, reduced-rank {hp.log_marginal_likelihood:.8g} "
+                        f"{lml_d:.8g}, reduced-rank {hp.log_marginal_likelihood:.8g} "
                         f"(M = {hp.M})"
                     )
         else:  # method "exact", or a fixed-hyperparameter exact posterior
             res = fit_gp(Xin, y, start, optimize, {k: b[k] for k in optimize}, restarts, extra=ex)
             post = res.posterior
-            lml[d] = res.log_marginal_likelihood
-        posts.append(post)
-        rmse[d] = float(np.sqrt(np.mean((post.predict(Xin, return_var=False)[0] - y) ** 2)))
+            lml_d = res.log_marginal_likelihood
+        rmse_d = float(np.sqrt(np.mean((post.predict(Xin, return_var=False)[0] - y) ** 2)))
         for k in HYPER_NAMES:
             val = getattr(post.hyper, k)
             if k in optimize:
                 src = "config" if given[k][d] is not None else "data-derived"
                 bsrc = "config" if bounds.get(k) else "data-derived"
-                notes.append(
+                dn.append(
                     f"dim {d}: {k} fitted = {val:.4g} (start {getattr(start, k):.4g} {src}, "
                     f"bounds [{b[k][0]:.3g}, {b[k][1]:.3g}] {bsrc})"
                 )
             elif given[k][d] is None:
-                notes.append(f"dim {d}: {k} = {val:.4g} (fixed, derived from the data)")
+                dn.append(f"dim {d}: {k} = {val:.4g} (fixed, derived from the data)")
         if not res.converged:
-            notes.append(f"dim {d}: optimiser did not report convergence: {res.message}")
+            dn.append(f"dim {d}: optimiser did not report convergence: {res.message}")
         if isinstance(post, GPPosterior) and post.jitter > 0:
-            notes.append(f"dim {d}: added jitter {post.jitter:.3g} to the diagonal")
+            dn.append(f"dim {d}: added jitter {post.jitter:.3g} to the diagonal")
+        return post, lml_d, rmse_d, dn
+
+    # The dimensions are independent: fit them on all cores (numba and LAPACK release the GIL;
+    # one BLAS thread each). Results and notes come back in dimension order.
+    workers = min(n, os.cpu_count() or 1)
+    if workers > 1:
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            results = list(pool.map(fit_dim, range(n)))
+    else:
+        results = [fit_dim(d) for d in range(n)]
+    posts = [r[0] for r in results]
+    lml = np.array([r[1] for r in results])
+    rmse = np.array([r[2] for r in results])
+    for r in results:
+        notes.extend(r[3])
     table = table_from_gp(
         posts, input_kind, extra_var=spread.evaluate if spread is not None else None
     )
