@@ -30,28 +30,43 @@ import numpy as np
 
 SMOOTHING_SPACINGS = 5.0  # rho in median input spacings
 GRID_PER_RHO = 4
+REACH_RHO = 9.0  # bumps beyond 9 rho are dropped: phi < exp(-40.5) ~ 3e-18 of the peak
 
 
 @dataclass(frozen=True, eq=False)
 class SpreadNoise:
-    """v(s~) as a sum of Gaussian bumps: centres (G,) [log-phase], weights (G, n) [target^2],
-    rho [log-phase]."""
+    """v(s~) as a sum of Gaussian bumps: centres (G,) [log-phase] on a uniform grid (spacing
+    rho / GRID_PER_RHO), weights (G, n) [target^2], rho [log-phase]."""
 
     centres: np.ndarray
     weights: np.ndarray
     rho: float
 
     def evaluate(self, log_phase: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """v (q, n) and dv/ds~ (q, n) at log-phases (q,)."""
+        """v (q, n) and dv/ds~ (q, n) at log-phases (q,).
+
+        Only the bumps within REACH_RHO rho of a query count (a window of the uniform grid),
+        so the cost is O(q) whatever G: at 1 kHz, 60 s, G ~ 1e5.
+        """
         u = np.atleast_1d(np.asarray(log_phase, dtype=float))
-        out = np.zeros((u.shape[0], self.weights.shape[1]))
+        G, n = self.weights.shape
+        out = np.zeros((u.shape[0], n))
         dout = np.zeros_like(out)
-        with np.errstate(invalid="ignore", over="ignore"):  # s~ = -inf: phi = 0, d phi = 0
-            for a in range(0, u.shape[0], 2048):
-                d = (u[a : a + 2048, None] - self.centres[None, :]) / self.rho
-                phi = np.exp(-0.5 * d * d)
-                out[a : a + 2048] = phi @ self.weights
-                dout[a : a + 2048] = np.nan_to_num(-d / self.rho * phi) @ self.weights
+        c0 = float(self.centres[0])
+        h = float(self.centres[1] - self.centres[0]) if G > 1 else self.rho
+        half = int(np.ceil(REACH_RHO * self.rho / h))
+        offsets = np.arange(-half, half + 1)
+        finite = np.flatnonzero(np.isfinite(u))  # s~ = -inf: v = 0, dv = 0
+        for a in range(0, finite.size, 4096):
+            idx = finite[a : a + 4096]
+            near = np.rint((u[idx] - c0) / h).astype(np.int64)[:, None] + offsets  # (c, W)
+            valid = (near >= 0) & (near < G)
+            near = np.clip(near, 0, G - 1)
+            d = (u[idx, None] - self.centres[near]) / self.rho
+            phi = np.where(valid, np.exp(-0.5 * d * d), 0.0)
+            w = self.weights[near]  # (c, W, n)
+            out[idx] = np.einsum("cw,cwn->cn", phi, w)
+            dout[idx] = np.einsum("cw,cwn->cn", -d / self.rho * phi, w)
         return out, dout
 
 

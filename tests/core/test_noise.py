@@ -94,3 +94,23 @@ def test_spread_vanishes_where_fewer_than_two_demonstrations_have_data() -> None
     # units from the overlap's edge the Gaussian smoothing (rho = 0.05) has decayed to ~0
     assert v[0, 0] == pytest.approx(0.5, rel=1e-3)
     assert v[1, 0] < 1e-12
+
+
+def test_windowed_evaluation_equals_the_full_sum() -> None:
+    """SpreadNoise.evaluate sums only the bumps within 9 rho: the same as all of them to
+    ~1e-17 of the peak (exp(-40.5)), and 0 at s~ = -inf."""
+    from gpdmp_cli.core.noise import SpreadNoise
+
+    rng = np.random.default_rng(7)
+    centres = -3.0 + 0.01 * np.arange(400)
+    weights = rng.uniform(0.0, 2.0, (400, 2))
+    sp = SpreadNoise(centres=centres, weights=weights, rho=0.04)
+    u = np.concatenate([rng.uniform(-4.0, 2.0, 500), [-np.inf, centres[0], centres[-1]]])
+    v, dv = sp.evaluate(u)
+    finite = np.isfinite(u)
+    d = (u[finite, None] - centres[None, :]) / sp.rho
+    phi = np.exp(-0.5 * d * d)
+    # the dropped bumps weigh < 2 exp(-40.5) of the largest weight; the rest is rounding
+    np.testing.assert_allclose(v[finite], phi @ weights, rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(dv[finite], (-d / sp.rho * phi) @ weights, rtol=1e-12, atol=1e-12)
+    assert np.all(v[~finite] == 0.0) and np.all(dv[~finite] == 0.0)
