@@ -32,7 +32,8 @@ only scales them), because sin(j t) sin(k t) = (cos((j - k) t) - cos((j + k) t))
 only the 2M + 1 sums C_n = sum_i cos(n theta_i) / lam_i, made in one compiled pass over the data
 (angle-addition recurrence, re-seeded every 32 steps). A log marginal likelihood and its
 analytic gradient then cost O(M^3), independent of m. With heteroscedastic noise and a free
-sigma_n the sums are redone per evaluation (O(m M)).
+sigma_n the sums are redone per evaluation (O(m M)); :func:`fit_hilbert` therefore searches
+on the homoscedastic likelihood and refines on the heteroscedastic one.
 
 Choice of the basis (derived from the data, not tuned): the interval holds the data and
 ``REACH`` length-scales either side (kernel error at the data ~ exp(-2 REACH^2) ~ 2e-22); the
@@ -77,7 +78,8 @@ PREDICT_REACH = 15.0
 #: Default of ``[gp] max_basis``: the most basis functions of one approximation.
 MAX_BASIS = 1_024
 _RESEED = 32  # recurrence steps between exact cos/sin evaluations
-_BLOCK = 16  # samples per block of the compensated sums
+_BLOCK = 16  # samples per block of the compensated sums (a multiple of _LANES)
+_LANES = 8  # samples whose recurrences _trig_sums advances together
 
 
 def spectral_cutoff(m: int, signal_hi: float, noise_lo: float, eps: float = 1e-3) -> float:
@@ -155,8 +157,10 @@ def _trig_sums(
     """C (n_cos, p): C[n, a] = sum_i wc[a, i] cos(n theta_i), n = 0..n_cos-1;
     S (n_sin, r): S[j, b] = sum_i ws[b, i] sin((j + 1) theta_i). theta (m,), wc (p, m), ws (r, m).
 
-    Summed in blocks of _BLOCK samples, the block sums compensated (Kahan): a plain running sum
-    over m = 60 000 samples erred by ~m eps relative, which made A indefinite by more than the
+    _LANES samples advance their recurrences together: one sample's recurrence is a chain of
+    dependent multiplications (latency-bound); independent lanes run ~2x faster. Summed in
+    blocks of _BLOCK samples, the block sums compensated (Kahan): a plain running sum over
+    m = 60 000 samples erred by ~m eps relative, which made A indefinite by more than the
     identity in Z can absorb at sigma_f / sigma_n ~ 1e4.
     """
     m = theta.shape[0]
@@ -169,24 +173,48 @@ def _trig_sums(
     Cb = np.zeros((n_cos, p))  # block sums
     Sb = np.zeros((n_sin, r))
     top = max(n_cos - 1, n_sin)
-    for i in range(m):
-        t = theta[i]
-        c1 = math.cos(t)
-        s1 = math.sin(t)
-        c = 1.0
-        s = 0.0
+    K = _LANES
+    t = np.zeros(K)
+    c1 = np.zeros(K)
+    s1 = np.zeros(K)
+    c = np.zeros(K)
+    s = np.zeros(K)
+    wcl = np.zeros((p, K))  # the lanes' weights; 0 for lanes past the end
+    wsl = np.zeros((r, K))
+    for i0 in range(0, m, K):
+        g = min(K, m - i0)
+        for k in range(K):
+            t[k] = theta[i0 + k] if k < g else 0.0
+            for a in range(p):
+                wcl[a, k] = wc[a, i0 + k] if k < g else 0.0
+            for b in range(r):
+                wsl[b, k] = ws[b, i0 + k] if k < g else 0.0
+            c1[k] = math.cos(t[k])
+            s1[k] = math.sin(t[k])
+            c[k] = 1.0
+            s[k] = 0.0
         for n in range(top + 1):
             if n > 0 and n % _RESEED == 0:
-                c = math.cos(n * t)
-                s = math.sin(n * t)
+                for k in range(K):
+                    c[k] = math.cos(n * t[k])
+                    s[k] = math.sin(n * t[k])
             if n < n_cos:
                 for a in range(p):
-                    Cb[n, a] += wc[a, i] * c
+                    acc = 0.0
+                    for k in range(K):
+                        acc += wcl[a, k] * c[k]
+                    Cb[n, a] += acc
             if 1 <= n <= n_sin:
                 for b in range(r):
-                    Sb[n - 1, b] += ws[b, i] * s
-            c, s = c * c1 - s * s1, s * c1 + c * s1
-        if (i + 1) % _BLOCK == 0 or i == m - 1:
+                    acc = 0.0
+                    for k in range(K):
+                        acc += wsl[b, k] * s[k]
+                    Sb[n - 1, b] += acc
+            for k in range(K):
+                cn = c[k] * c1[k] - s[k] * s1[k]
+                s[k] = s[k] * c1[k] + c[k] * s1[k]
+                c[k] = cn
+        if (i0 + K) % _BLOCK == 0 or i0 + K >= m:
             for n in range(n_cos):
                 for a in range(p):
                     yv = Cb[n, a] - Cc[n, a]
@@ -252,6 +280,53 @@ class _Projection:
     trW: float = 0.0
 
 
+@dataclass(frozen=True, eq=False)
+class _Groups:
+    """Training inputs grouped by equal value: x (u,) the distinct inputs, count (u,) samples
+    at each, inverse (m,) the group of each sample. Several demonstrations resampled at one
+    rate share their inputs (the same time since the start), so a projection over u groups
+    with summed weights is exact and K times cheaper for K such demonstrations."""
+
+    x: np.ndarray
+    count: np.ndarray
+    inverse: np.ndarray
+    first: np.ndarray  # (u,) a sample of each group
+
+    @staticmethod
+    def of(X: np.ndarray) -> _Groups:
+        x, first, inv, cnt = np.unique(
+            X, return_index=True, return_inverse=True, return_counts=True
+        )
+        return _Groups(x, cnt.astype(float), inv.reshape(-1), first)
+
+    @staticmethod
+    def identity(X: np.ndarray) -> _Groups:
+        idx = np.arange(X.shape[0])
+        return _Groups(X, np.ones(X.shape[0]), idx, idx)
+
+    def sum(self, v: np.ndarray) -> np.ndarray:
+        """(u,) per-group sums of the per-sample values v (m,)."""
+        return np.bincount(self.inverse, weights=v, minlength=self.x.shape[0])
+
+    def per_group(self, v: np.ndarray) -> np.ndarray | None:
+        """(u,) the value of v (m,) in each group if it is the same for all its samples, else
+        None (extra noise that is not a function of the input alone cannot be merged)."""
+        vu = v[self.first]
+        return vu if np.array_equal(vu[self.inverse], v) else None
+
+
+def _groups_for(X: np.ndarray, extra: np.ndarray | None) -> tuple[_Groups, np.ndarray | None]:
+    """Groups of X and the extra noise per group (identity groups if extra is not constant
+    within a group)."""
+    g = _Groups.of(X)
+    if extra is None:
+        return g, None
+    eu = g.per_group(extra)
+    if eu is None:
+        return _Groups.identity(X), extra
+    return g, eu
+
+
 def _sin_sums(basis: Basis, theta: np.ndarray, ws: np.ndarray) -> np.ndarray:
     """(M, r): Phi^T ws^T for weight rows ws (r, m)."""
     _, S = _trig_sums(theta, np.zeros((0, theta.shape[0])), ws, 0, basis.n)
@@ -259,14 +334,26 @@ def _sin_sums(basis: Basis, theta: np.ndarray, ws: np.ndarray) -> np.ndarray:
 
 
 def _project(
-    basis: Basis, theta: np.ndarray, y: np.ndarray, lam: np.ndarray, second: bool = False
+    basis: Basis,
+    g: _Groups,
+    y: np.ndarray,
+    lam: np.ndarray,
+    lam_u: np.ndarray,
+    second: bool = False,
 ) -> _Projection:
-    """Project data onto the basis with weights 1 / lam (and 1 / lam^2 if second)."""
+    """Project data onto the basis with weights 1 / lam (and 1 / lam^2 if second); y, lam
+    (m,) per sample, lam_u (u,) per group of g."""
     M, L = basis.n, basis.half_width
+    theta = basis.angle(g.x)
     w = 1.0 / lam
+    wu = 1.0 / lam_u
+    ysum = g.sum(y)
     if second:
-        w2 = w * w
-        C, S = _trig_sums(theta, np.stack([w, w2]), np.stack([w * y, w2 * y]), 2 * M + 1, M)
+        w2u = wu * wu
+        C, S = _trig_sums(
+            theta, np.stack([g.count * wu, g.count * w2u]), np.stack([ysum * wu, ysum * w2u]),
+            2 * M + 1, M,
+        )  # fmt: skip
         return _Projection(
             A=_gram(C[:, 0], M, L),
             b=S[:, 0] / math.sqrt(L),
@@ -274,10 +361,10 @@ def _project(
             sum_log_lam=float(np.sum(np.log(lam))),
             A2=_gram(C[:, 1], M, L),
             b2=S[:, 1] / math.sqrt(L),
-            yW2y=float(np.sum(w2 * y * y)),
+            yW2y=float(np.sum(w * w * y * y)),
             trW=float(np.sum(w)),
         )
-    C, S = _trig_sums(theta, w[None, :], (w * y)[None, :], 2 * M + 1, M)
+    C, S = _trig_sums(theta, (g.count * wu)[None, :], (ysum * wu)[None, :], 2 * M + 1, M)
     return _Projection(
         A=_gram(C[:, 0], M, L),
         b=S[:, 0] / math.sqrt(L),
@@ -293,12 +380,13 @@ class GramCache:
 
     def __init__(self, X: np.ndarray) -> None:
         self.X = np.asarray(X, dtype=float)
+        self.groups = _Groups.of(self.X)
         self._grams: dict[tuple[int, float, float], np.ndarray] = {}
         self._lock = threading.Lock()
         self._making: dict[tuple[int, float, float], threading.Lock] = {}
 
-    def gram(self, basis: Basis, theta: np.ndarray) -> np.ndarray:
-        """A0 (M, M) = Phi^T Phi on this basis (theta: basis.angle(X)); read-only."""
+    def gram(self, basis: Basis) -> np.ndarray:
+        """A0 (M, M) = Phi^T Phi on this basis; read-only."""
         key = (basis.n, basis.half_width, basis.centre)
         with self._lock:
             A0 = self._grams.get(key)
@@ -308,8 +396,9 @@ class GramCache:
         with making:
             A0 = self._grams.get(key)
             if A0 is None:
-                m = theta.shape[0]
-                C, _ = _trig_sums(theta, np.ones((1, m)), np.zeros((0, m)), 2 * basis.n + 1, 0)
+                g = self.groups
+                C, _ = _trig_sums(basis.angle(g.x), g.count[None, :],
+                                  np.zeros((0, g.x.shape[0])), 2 * basis.n + 1, 0)  # fmt: skip
                 A0 = _gram(C[:, 0], basis.n, basis.half_width)
                 A0.flags.writeable = False
                 with self._lock:
@@ -378,13 +467,17 @@ def _solve_qr(basis: Basis, X: np.ndarray, y: np.ndarray, lam: np.ndarray,
     R = np.eye(M)
     bt = np.zeros(M)
     sq = 1.0 / math.sqrt(basis.half_width)
-    w = 1.0 / np.sqrt(lam)
-    for i0 in range(0, X.shape[0], _QR_CHUNK):
-        sl = slice(i0, min(X.shape[0], i0 + _QR_CHUNK))
-        sn, _ = features(basis.angle(X[sl]), M)
+    g, lam_u = _groups_for(X, lam)  # equal inputs: one row of weight count / lam (exact)
+    assert lam_u is not None
+    row_w = np.sqrt(g.count / lam_u)
+    ywt = g.sum(y) / lam_u
+    xu = g.x
+    for i0 in range(0, xu.shape[0], _QR_CHUNK):
+        sl = slice(i0, min(xu.shape[0], i0 + _QR_CHUNK))
+        sn, _ = features(basis.angle(xu[sl]), M)
         Bc = sn * (s * sq)
-        Bc *= w[sl, None]
-        bt += Bc.T @ (y[sl] * w[sl])
+        bt += Bc.T @ ywt[sl]
+        Bc *= row_w[sl, None]
         qr, _, _, info = lapack.dgeqrf(np.vstack([R, Bc]), overwrite_a=1)
         if info != 0:
             return None
@@ -423,7 +516,11 @@ class _Evaluator:
         if grams is not None and grams.X.shape != X.shape:
             raise FitError("GramCache was made for other inputs")
         self.grams = grams if grams is not None else GramCache(X)
+        self.ysum = self.grams.groups.sum(y)  # (u,) targets summed per group of equal inputs
+        if extra is not None:
+            self.hetero_groups, self.extra_u = _groups_for(X, extra)
         self._b: dict[tuple[int, float], np.ndarray] = {}
+        self._last: tuple[tuple[int, float, float, bool], _Projection] | None = None
 
     def basis_for(self, l: float) -> Basis:
         """The octave basis of length-scale l (fit interval, REACH of the octave's top)."""
@@ -454,7 +551,6 @@ class _Evaluator:
             l, sn = hyper.lengthscale, hyper.noise_std
             sn2 = sn * sn
             basis = self.basis_for(l)
-            ang = basis.angle(self.X)
             s = basis.sqrt_spectrum(hyper)
             extra = self.extra
             homo = extra is None
@@ -462,15 +558,22 @@ class _Evaluator:
             if extra is None:
                 # Lambda = sigma_n^2 I: A = A0 / sigma_n^2, b = b0 / sigma_n^2; the scale goes
                 # into s (s A s = (s / sigma_n) A0 (s / sigma_n)), so A0 is never copied.
-                A0 = self.grams.gram(basis, ang)
+                A0 = self.grams.gram(basis)
                 key = (basis.n, basis.half_width)
                 b0 = self._b.get(key)
                 if b0 is None:
-                    b0 = _sin_sums(basis, ang, self.y[None, :])[:, 0]
+                    g = self.grams.groups
+                    b0 = _sin_sums(basis, basis.angle(g.x), self.ysum[None, :])[:, 0]
                     self._b[key] = b0
                 sol = _solve(A0, b0 / sn, s / sn, self.yy / sn2, self.m * math.log(sn2), self.m)
             else:
-                P = _project(basis, ang, self.y, sn2 + extra, second=bool(free[2]))
+                pkey = (basis.n, basis.half_width, sn2, bool(free[2]))
+                if self._last is not None and self._last[0] == pkey:
+                    P = self._last[1]  # sigma_n fixed (or unchanged): the same weights
+                else:
+                    P = _project(basis, self.hetero_groups, self.y, sn2 + extra,
+                                 sn2 + self.extra_u, second=bool(free[2]))  # fmt: skip
+                    self._last = (pkey, P)
                 sol = _solve(P.A, P.b, s, P.yWy, P.sum_log_lam, self.m)
             if sol is None:
                 return -math.inf, np.zeros(k)
@@ -729,7 +832,13 @@ def fit_hilbert(
     :func:`~gpdmp_cli.core.gp.fit_gp` (L-BFGS-B in log space, restarts from
     np.random.default_rng(0)). The lengthscale lower bound is raised to the smallest
     length-scale max_basis functions resolve (reported as lengthscale_floor). grams: a
-    :class:`GramCache` of X shared with the agent's other dimensions (used without extra).
+    :class:`GramCache` of X shared with the agent's other dimensions.
+
+    With extra noise the start and the restarts are optimised on the homoscedastic
+    likelihood (extra = 0; its projections are cached, O(M^3) per evaluation), and the best of
+    them is the start of one L-BFGS-B run on the heteroscedastic likelihood (O(m M) per
+    evaluation): at m = 120 000 this is seconds instead of minutes. The result is a local
+    optimum of the heteroscedastic likelihood; converged/message are that run's.
     """
     X, y = _check_data(X, y)
     extra = _check_extra(extra, X.shape[0])
@@ -742,6 +851,10 @@ def fit_hilbert(
         X.shape[0], max(sf_hi, start.signal_std, _rms(y)), min(sn_lo, start.noise_std)
     )
     ev = _Evaluator(X, y, extra, cutoff, max_basis, grams)
+    # With extra noise the search's restarts run on the homoscedastic likelihood (projections
+    # cached per octave, O(M^3) per evaluation); one local run on the heteroscedastic one
+    # (O(m M) per evaluation) then starts from its optimum.
+    ev_search = ev if extra is None else _Evaluator(X, y, None, cutoff, max_basis, grams)
     floor = ev.smallest_lengthscale() if free[0] else start.lengthscale
     if not free.any():
         post = hilbert_posterior(X, y, start, extra, cutoff=cutoff, max_basis=max_basis)
@@ -763,26 +876,30 @@ def fit_hilbert(
     rng = np.random.default_rng(0)
     starts = [theta[free].copy(), *rng.uniform(log_lo, log_hi, size=(restarts, len(names)))]
 
-    def objective(x: np.ndarray) -> tuple[float, np.ndarray]:
-        theta[free] = x
-        f, g = ev(theta, free)
-        if not math.isfinite(f):
-            return math.inf, np.zeros_like(x)
-        return -f, -g
+    def run(evaluator: _Evaluator, x0: np.ndarray) -> scipy.optimize.OptimizeResult:
+        def objective(x: np.ndarray) -> tuple[float, np.ndarray]:
+            theta[free] = x
+            f, g = evaluator(theta, free)
+            if not math.isfinite(f):
+                return math.inf, np.zeros_like(x)
+            return -f, -g
+
+        return scipy.optimize.minimize(
+            objective, x0, jac=True, method="L-BFGS-B", bounds=list(zip(log_lo, log_hi, strict=True))
+        )
 
     best: scipy.optimize.OptimizeResult | None = None
     n_eval = 0
     for x0 in starts:
-        res = scipy.optimize.minimize(
-            objective,
-            x0,
-            jac=True,
-            method="L-BFGS-B",
-            bounds=list(zip(log_lo, log_hi, strict=True)),
-        )
+        res = run(ev_search, x0)
         n_eval += int(res.nfev)
         if math.isfinite(res.fun) and (best is None or res.fun < best.fun):
             best = res
+    if ev_search is not ev:
+        x0 = best.x if best is not None else starts[0]
+        res = run(ev, x0)
+        n_eval += int(res.nfev)
+        best = res if math.isfinite(res.fun) else None
     if best is None:
         raise FitError(
             f"reduced-rank GP hyperparameter optimisation failed from all {len(starts)} start(s) "

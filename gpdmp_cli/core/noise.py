@@ -9,8 +9,11 @@ therefore adds to sigma_n^2 a noise variance that is a smooth function of the lo
           interpolated within its own training segments); 0 where fewer than 2 have data
     v(s~) = sum_g v_g phi((s~ - u_g) / rho) h / (rho sqrt(2 pi))     (Gaussian smoothing)
 
-with grid spacing h = rho / 4 and rho = 5 x the median spacing of the pooled training inputs
-(derived from the data). Every training sample k gets the noise variance sigma_n^2 + v(s~_k)
+with grid spacing h = rho / 4 and rho = the larger of 5 x the median spacing of the pooled
+training inputs and 1/200 of their span (derived from the data). The span floor makes rho
+independent of the sampling rate: the sample variance of K demonstrations at one point is a
+noisy estimate (relative std sqrt(2 / (K - 1))) and is averaged over at least 1/200 of the
+movement; at 1 kHz five spacings would be 5 ms, where v(s~) follows the sensor noise. Every training sample k gets the noise variance sigma_n^2 + v(s~_k)
 (``core.gp``: ``extra``), and the predictive std of the replay is
 sigma(s~) = sqrt(V(s~) + sigma_n^2 + v(s~)): where the demonstrations disagree, sigma and so
 sigma_hat = clip((sigma - sigma_n) / (sigma_f - sigma_n), 0, 1) rise; where they agree (v = 0)
@@ -28,7 +31,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-SMOOTHING_SPACINGS = 5.0  # rho in median input spacings
+SMOOTHING_SPACINGS = 5.0  # rho in median input spacings, at least
+SMOOTHING_SPAN = 1.0 / 200.0  # rho as a fraction of the pooled training span, at least
 GRID_PER_RHO = 4
 REACH_RHO = 9.0  # bumps beyond 9 rho are dropped: phi < exp(-40.5) ~ 3e-18 of the peak
 
@@ -89,9 +93,9 @@ def spread_noise(
     steps = steps[steps > 0]
     if steps.size == 0:
         return None
-    rho = SMOOTHING_SPACINGS * float(np.median(steps))
-    h = rho / GRID_PER_RHO
     lo, hi = float(pooled[0]), float(pooled[-1])
+    rho = max(SMOOTHING_SPACINGS * float(np.median(steps)), SMOOTHING_SPAN * (hi - lo))
+    h = rho / GRID_PER_RHO
     grid = lo + h * np.arange(int(np.ceil((hi - lo) / h)) + 1)
     n = demos[0][1].shape[1]
     values = np.full((len(demos), grid.size, n), np.nan)

@@ -168,7 +168,7 @@ def train_agent(
             f"(smoothing {spread.rho:.3g} log-phase; max extra noise std "
             f"{', '.join(f'{v:.3g}' for v in np.sqrt(extra.max(axis=0)))})"
         )
-    grams = GramCache(Xin) if extra is None else None
+    grams = GramCache(Xin)  # shared by the dimensions' searches
     why = {"auto": f"auto: m {'>' if post_hilbert else '<='} exact_max = {exact_max}"}.get(
         method, f"method = {method}"
     )

@@ -291,3 +291,66 @@ def test_auto_below_exact_max_searches_reduced_rank_and_reports_exact_lml() -> N
     assert model.gp_method == "exact"
     lines = [n for n in model.notes if "log marginal likelihood at the fitted" in n]
     assert len(lines) == 2  # one per dimension
+
+
+@pytest.mark.parametrize("noise", ["homo", "hetero", "hetero-per-sample"])
+def test_equal_inputs_are_merged_exactly(noise: str) -> None:
+    """Three demonstrations sharing their inputs (resampled at one rate): the projections sum
+    over the 900 distinct inputs; LML, gradient and posterior equal the exact GP's on all
+    2 700 samples. Extra noise that is not a function of the input alone (per-sample) is not
+    merged and must give the exact result too."""
+    rng = np.random.default_rng(11)
+    x = np.sort(rng.uniform(-9.0, 0.0, 900))
+    X = np.concatenate([x, x, x])
+    y = signal(X) + 0.05 * rng.standard_normal(X.size)
+    extra = None
+    if noise == "hetero":
+        extra = 0.01 * np.exp(-((X + 4.0) ** 2))
+    elif noise == "hetero-per-sample":
+        extra = 0.01 * np.exp(-((X + 4.0) ** 2)) + 1e-3 * rng.uniform(size=X.size)
+    h = Hyper(1.3, 2.0, 0.05)
+    f, g = hilbert_lml(X, y, h.as_log(), extra=extra)
+    fe, ge = log_marginal_likelihood(X, y, h.as_log(), extra=extra)
+    assert abs(f - fe) < 1e-4
+    assert_allclose(g, ge, rtol=1e-6, atol=1e-4)
+    exact = posterior(X, y, h, extra)
+    approx = hilbert_posterior(X, y, h, extra)
+    u = np.linspace(-15.0, 6.0, 700)
+    me, ve = exact.predict(u)
+    ma, va = approx.predict(u)
+    assert np.max(np.abs(me - ma)) < 1e-6 * h.signal_std
+    assert np.max(np.abs(np.sqrt(ve) - np.sqrt(va))) < 1e-6 * h.signal_std
+    assert_allclose(approx.log_marginal_likelihood, exact.log_marginal_likelihood, atol=1e-4)
+
+
+def test_heteroscedastic_search_reaches_the_full_search_optimum() -> None:
+    """fit_hilbert searches with extra noise on the homoscedastic likelihood and refines on
+    the heteroscedastic one; its optimum must be as good as L-BFGS-B from the same starts run
+    directly on the heteroscedastic likelihood (hilbert_lml), within 1e-3 nats."""
+    import scipy.optimize
+
+    rng = np.random.default_rng(12)
+    X = np.sort(rng.uniform(-12.0, 0.0, 1_500))
+    extra = 0.5 * np.exp(-((X + 6.0) ** 2))  # demonstrations disagree strongly around -6
+    y = signal(X) + np.sqrt(0.02**2 + extra) * rng.standard_normal(X.size)
+    b = default_bounds(X, y)
+    start = default_start(X, y, b)
+    opt = frozenset(HYPER_NAMES)
+    two_stage = fit_hilbert(X, y, start, opt, b, restarts=2, extra=extra)
+    # the same box as fit_hilbert's: the lengthscale from the floor max_basis features resolve
+    lo = np.log([max(b["lengthscale"][0], two_stage.lengthscale_floor), b["signal_std"][0],
+                 b["noise_std"][0]])  # fmt: skip
+    hi = np.log([b[k][1] for k in HYPER_NAMES])
+    starts = [np.clip(start.as_log(), lo, hi), *np.random.default_rng(0).uniform(lo, hi, (2, 3))]
+    best = -math.inf
+    for x0 in starts:
+        res = scipy.optimize.minimize(
+            lambda t: tuple(-v for v in hilbert_lml(X, y, t, extra=extra)), x0, jac=True,
+            method="L-BFGS-B", bounds=list(zip(lo, hi, strict=True)),
+        )  # fmt: skip
+        best = max(best, -res.fun)
+    at_two_stage = hilbert_lml(X, y, two_stage.posterior.hyper.as_log(), extra=extra)[0]
+    assert at_two_stage > best - 1e-3
+    # and the heteroscedastic optimum is not the homoscedastic one: sigma_n is smaller
+    homo = fit_hilbert(X, y, start, opt, b, restarts=2)
+    assert two_stage.posterior.hyper.noise_std < 0.8 * homo.posterior.hyper.noise_std
