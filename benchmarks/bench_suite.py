@@ -19,11 +19,17 @@ How the timings are taken
   process's resident set, ``VmHWM`` in /proc/self/status (reset with /proc/self/clear_refs
   where one phase is measured). ``ru_maxrss`` is *not* used: Linux carries it across execve,
   so a worker spawned from a parent that once held 800 MB reports 800 MB.
-- A fit worker first runs one small train_agent (m = 300) with the same method, so numba's
-  cache load / compilation of the reduced-rank kernels is excluded from the fit time; it is
-  reported as "warm-up". The fit time is the whole train_agent call (training set, search,
-  posterior, predictor table, notes); scikit-learn's is GaussianProcessRegressor.fit only.
-  Times are medians of a few repeats where a fit takes < ~1 s, one call otherwise.
+- A fit worker first runs small train_agent fits (m = 300; method "hilbert" and the method
+  timed), so numba's cache load / compilation of the reduced-rank kernels is excluded from the
+  fit time; it is reported as "warm-up". The fit time is the wall time of the whole
+  train_agent call (training set, search, posterior, predictor table, notes);
+  scikit-learn's is GaussianProcessRegressor.fit only (summed over output dims). Times are
+  medians of a few repeats where a fit takes < ~1 s (and for the headline), one call
+  otherwise. train_agent may run the dimensions of an agent in threads: the headline also
+  reports the process CPU time, and the 1-minute load average before it (the machine's other
+  work, e.g. a test run, takes a core and slows every number here).
+- scikit-learn is fitted only where its time, extrapolated as t(1 000) (m / 1 000)^3, fits in
+  the per-subprocess timeout; elsewhere the extrapolation is shown as "~N est".
 - Replay times exclude the numba compilation of the replay kernel (measured apart).
 
 Sections
@@ -44,16 +50,24 @@ Sections
    train_agent's notes (the posterior against a second basis).
 2. Headline: one train_agent call (defaults) on a 3-D demonstration of 60 s at 1 kHz
    (m = 60 000 per dimension, about 50 length-scales): time, method, M, fitted
-   hyperparameters, the notes' error estimate, peak RSS of the subprocess.
-3. Fit time vs m (the rows of 1) and vs the number of length-scales spanned at fixed m.
+   hyperparameters, the notes' error estimate, peak RSS of the subprocess. Its table also
+   serves the m = 60 000 rows of 5 and the replay of 7.
+3. Fit time vs m (the rows of 1), vs the number of length-scales spanned at fixed m, and vs
+   the number of demonstrations (K recordings of the headline's movement: m = K x 60 000).
 4. Exact-size fits (m = 1 000): gpdmp "auto" (reduced-rank search, exact posterior), gpdmp
    "exact" and scikit-learn, each with its time and the EXACT log marginal likelihood at its
-   optimum (``core.gp.log_marginal_likelihood``, also at scikit-learn's hyperparameters).
+   optimum (``core.gp.log_marginal_likelihood``, also at scikit-learn's hyperparameters), per
+   output dim. Two cases: the synthetic data of 1 (a GP sample, sigma_f / sigma_n = 100), and
+   (full run) the 2-D curve of 6, a smooth, nearly noise-free movement whose optimum sits at
+   the noise lower bound (sigma_f / sigma_n ~ 1e6), where the search is hardest.
 5. Per agent-step cost of the compiled cooperative replay (N = 2, 3, 10 agents, 3-D, dynamic
    cooperation, ring links for N >= 3, RK4 at 1 kHz) with the tables of trained models, vs
    one scikit-learn ``predict(return_std=True)`` query (m = 1 000, 5 000).
-6. A 1 000-sample 2-D demonstration: gpdmp train + replay vs movement_primitives' DMP.
-7. Peak memory of train and replay at m = 60 000.
+6. A 1 000-sample 2-D demonstration: gpdmp train (fixed data-derived hyperparameters, and
+   optimised) + replay vs movement_primitives' DMP.imitate + open_loop, time and RMSE to the
+   demonstration, both at movement_primitives' gains, dt = 1 ms.
+7. Peak memory at m = 60 000: train (the fit subprocesses of 1 and 2, VmHWM during the fit)
+   and replay (3 agents with the headline's table, 100 s; VmHWM reset just before it).
 8. A 10-agent ring, 1 kHz, 100 s replay: wall time, formation error, goal convergence.
 """
 
@@ -128,10 +142,16 @@ def forcing_signal(u: np.ndarray, ell: float, seed: int = 0) -> np.ndarray:
 
 
 def synthetic_demo(
-    m: int, n_scales: float, n_dims: int = 1, duration: float = DURATION, seed: int = 0
+    m: int,
+    n_scales: float,
+    n_dims: int = 1,
+    duration: float = DURATION,
+    seed: int = 0,
+    noise_seed: int | None = None,
 ):
     """A Demonstration of m samples over duration [s] whose eq. (3) forcing targets are GP
-    samples (length-scale span / n_scales, one per dimension) plus noise.
+    samples (length-scale span / n_scales, one per dimension) plus noise (drawn with
+    noise_seed, default seed + 1: demonstrations of one movement differ in it only).
 
     x: a minimum-jerk move from 0 to 1; xd its derivative; xdd is *set* so that
     forcing_targets(x, xd, xdd, x[-1]) = f(s~) + noise exactly (the demo is not a physical
@@ -147,7 +167,7 @@ def synthetic_demo(
     xd1 = (30 * s**2 - 60 * s**3 + 30 * s**4) / duration
     u = log_phase(t, p)
     ell = span_of(duration) / n_scales
-    rng = np.random.default_rng(seed + 1)
+    rng = np.random.default_rng(seed + 1 if noise_seed is None else noise_seed)
     x = np.repeat(x1[:, None], n_dims, axis=1)
     xd = np.repeat(xd1[:, None], n_dims, axis=1)
     f = np.stack([forcing_signal(u, ell, seed + 10 * d) for d in range(n_dims)], axis=1)
@@ -155,6 +175,31 @@ def synthetic_demo(
     goal = x[-1]
     xdd = (f + p.alpha * (p.beta * (goal[None, :] - x) - p.tau * xd)) / p.tau**2
     return Demonstration(t=t, x=x, xd=xd, xdd=xdd, mask=np.ones(m, dtype=bool), source="synthetic")
+
+
+def peer_params(duration: float):
+    """movement_primitives' DMP gains (alpha_y = 25, beta_y = 6.25 = alpha/4, critically damped;
+    tau = execution time; its phase reaches 0.01 at the end: alpha_z = ln 100) as DmpParams."""
+    from gpdmp_cli.core.dmp import DmpParams
+
+    return DmpParams(alpha=25.0, beta=6.25, gamma=math.log(100.0), tau=duration)
+
+
+def case_data(spec: dict):
+    """(demonstrations, DmpParams) of a worker spec: data "synthetic" (default; m, n_scales,
+    n_dims, duration, n_demos: that many demonstrations of one movement, differing in their
+    noise) or "curve" (the 2-D curve of section 6 at movement_primitives' gains)."""
+    from gpdmp_cli.core.dmp import DmpParams
+
+    if spec.get("data", "synthetic") == "curve":
+        demo = curve_demo()
+        return [demo], peer_params(demo.duration)
+    demos = [
+        synthetic_demo(spec["m"], spec["n_scales"], spec.get("n_dims", 1),
+                       spec.get("duration", DURATION), noise_seed=100 + k)  # fmt: skip
+        for k in range(spec.get("n_demos", 1))
+    ]
+    return demos, DmpParams()
 
 
 # --------------------------------------------------------------------------------------------
@@ -372,15 +417,14 @@ def worker_fit(spec: dict) -> dict:
         except GpdmpError:
             pass
     warm = time.perf_counter() - t0
-    demo = synthetic_demo(spec["m"], spec["n_scales"], spec.get("n_dims", 1),
-                          spec.get("duration", DURATION))  # fmt: skip
+    demos, params = case_data(spec)
     base = rss_now_mb()
     reset_peak()
     times, cpu, model = [], [], None
     for _ in range(spec["repeats"]):
         t0, c0 = time.perf_counter(), time.process_time()
         try:
-            model = train_agent("a", [demo], DmpParams(), **kw)
+            model = train_agent("a", demos, params, **kw)
         except GpdmpError as e:
             return {"status": f"not available: {e}"}
         times.append(time.perf_counter() - t0)
@@ -427,7 +471,7 @@ def worker_fit(spec: dict) -> dict:
         em: Any = model
         if model.gp_method != "hilbert":
             try:
-                em = train_agent("e", [demo], DmpParams(), **{**kw, "method": "hilbert"})
+                em = train_agent("e", demos, params, **{**kw, "method": "hilbert"})
             except GpdmpError as e:
                 out["error"] = {"status": f"not available: {e}"}
                 em = None
@@ -442,43 +486,55 @@ def worker_fit(spec: dict) -> dict:
 
 
 def worker_sklearn_fit(spec: dict) -> dict:
+    """scikit-learn's GaussianProcessRegressor on each output dim of the case (one GP per dim,
+    as train_agent does); time_s is the median over repeats of the summed fit times."""
     from sklearn.gaussian_process import GaussianProcessRegressor
 
-    from gpdmp_cli.core.dmp import DmpParams, training_set
+    from gpdmp_cli.core.dmp import training_set
     from gpdmp_cli.core.gp import default_bounds, default_start
 
-    ts = training_set([synthetic_demo(spec["m"], spec["n_scales"])], DmpParams())
-    X, y = ts.X, ts.Y[:, 0]
-    b = default_bounds(X, y)
-    kernel = sk_kernel(default_start(X, y, b), b)
+    demos, params = case_data(spec)
+    ts = training_set(demos, params)
+    X = ts.X
     base = rss_now_mb()
     reset_peak()
-    times, gpr = [], None
-    for _ in range(spec["repeats"]):
-        t0 = time.perf_counter()
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            gpr = GaussianProcessRegressor(
-                kernel, alpha=0.0, n_restarts_optimizer=spec["restarts"], random_state=0
-            ).fit(X[:, None], y)
-        times.append(time.perf_counter() - t0)
-    assert gpr is not None
-    peak = peak_rss_mb()
-    k = gpr.kernel_
-    l = float(k.k1.k2.length_scale)
-    sf = float(np.sqrt(k.k1.k1.constant_value))
-    sn = float(np.sqrt(k.k2.noise_level))
+    totals = []
+    out: dict[str, list] = {k: [] for k in ("lengthscale", "signal_std", "noise_std",
+                                            "lml_sklearn", "lml_exact")}  # fmt: skip
+    for rep in range(spec["repeats"]):
+        total = 0.0
+        for d in range(ts.Y.shape[1]):
+            y = ts.Y[:, d]
+            b = default_bounds(X, y)
+            kernel = sk_kernel(default_start(X, y, b), b)
+            t0 = time.perf_counter()
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                gpr = GaussianProcessRegressor(
+                    kernel, alpha=0.0, n_restarts_optimizer=spec["restarts"], random_state=0
+                ).fit(X[:, None], y)
+            total += time.perf_counter() - t0
+            if rep == 0:
+                k = gpr.kernel_
+                l = float(k.k1.k2.length_scale)
+                sf = float(np.sqrt(k.k1.k1.constant_value))
+                sn = float(np.sqrt(k.k2.noise_level))
+                out["lengthscale"].append(l)
+                out["signal_std"].append(sf)
+                out["noise_std"].append(sn)
+                out["lml_sklearn"].append(float(gpr.log_marginal_likelihood_value_))
+                if spec.get("exact_lml"):
+                    out["lml_exact"].append(exact_lml(X, y, l, sf, sn))
+            del gpr
+        totals.append(total)
     return {
         "status": "ok",
-        "time_s": statistics.median(times),
-        "times_s": times,
-        "lml_sklearn": float(gpr.log_marginal_likelihood_value_),
-        "lml_exact": exact_lml(X, y, l, sf, sn) if spec.get("exact_lml") else None,
-        "lengthscale": l,
-        "signal_std": sf,
-        "noise_std": sn,
+        "time_s": statistics.median(totals),
+        "times_s": totals,
+        **out,
+        "lml_exact": out["lml_exact"] or None,
         "rss_before_fit_mb": base,
-        "peak_rss_fit_mb": peak,
+        "peak_rss_fit_mb": peak_rss_mb(),
     }
 
 
@@ -523,18 +579,24 @@ def run_worker(kind: str, spec: dict, timeout: float) -> dict:
     """Run one worker in a fresh interpreter; its last stdout line is the JSON result."""
     payload = json.dumps({"kind": kind, **spec})
     cmd = [sys.executable, os.path.abspath(__file__), "--worker", payload]
+    load = os.getloadavg()[0]  # other work on the machine slows the measurement
     t0 = time.perf_counter()
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
     except subprocess.TimeoutExpired:
-        return {"status": f"timed out after {timeout:.0f} s", "wall_s": timeout}
+        return {"status": f"timed out after {timeout:.0f} s", "wall_s": timeout, "load1": load}
     wall = time.perf_counter() - t0
     lines = proc.stdout.strip().splitlines()
     if proc.returncode != 0 or not lines:
         err = proc.stderr.strip().splitlines()
-        return {"status": f"error: {err[-1] if err else proc.returncode}", "wall_s": wall}
+        return {
+            "status": f"error: {err[-1] if err else proc.returncode}",
+            "wall_s": wall,
+            "load1": load,
+        }
     out = json.loads(lines[-1])
     out["wall_s"] = wall
+    out["load1"] = load
     return out
 
 
@@ -622,8 +684,11 @@ def bench_fit(cfg: dict, tmp: Path) -> dict:
         sp = f"{s['time_s'] / o['time_s']:.1f}x" if ok_o and ok_s else "-"
         src, em, es = error_summary(o)
         M = m_label(o)
-        sk_t = fmt(s, "time_s") if ok_s else (f"~{s['estimate_s']:.0f} est" if "estimate_s" in s
-                                               else "n/a")  # fmt: skip
+        sk_t = "n/a"
+        if ok_s:
+            sk_t = fmt(s, "time_s")
+        elif "estimate_s" in s:
+            sk_t = f"~{s['estimate_s']:.{'0f' if s['estimate_s'] < 1e5 else '1e'}} est"
         print(
             f"{r['m']:>6} {o.get('method', '-'):>7} {M:>5} {fmt(o, 'time_s'):>10} "
             f"{fmt(o, 'lengthscale', '.4f', 0):>8} {fmt(o, 'spanned_lengthscales', '.1f', 0):>7} "
@@ -659,8 +724,8 @@ def bench_fit(cfg: dict, tmp: Path) -> dict:
         o, s = r["gpdmp"], r["sklearn"]
         if o.get("status") == "ok" and s.get("status") == "ok":
             print(
-                f"  m = {r['m']}: sklearn l = {s['lengthscale']:.4f}, sigma_f = "
-                f"{s['signal_std']:.4g}, sigma_n = {s['noise_std']:.4g}; gpdmp l = "
+                f"  m = {r['m']}: sklearn l = {s['lengthscale'][0]:.4f}, sigma_f = "
+                f"{s['signal_std'][0]:.4g}, sigma_n = {s['noise_std'][0]:.4g}; gpdmp l = "
                 f"{o['lengthscale'][0]:.4f}, sigma_f = {o['signal_std'][0]:.4g}, sigma_n = "
                 f"{o['noise_std'][0]:.4g}"
             )
@@ -702,8 +767,11 @@ def bench_headline(cfg: dict, tmp: Path) -> dict:
         return {"spec": spec, "result": r}
     times = ", ".join(f"{t:.2f}" for t in r["times_s"])
     print(f"  fit time      {r['time_s']:.2f} s wall (median of {len(r['times_s'])}: {times} s; "
-          f"process CPU {r['cpu_s']:.2f} s; warm-up {r['warmup_s']:.2f} s excluded)   "
-          f"target <= 10 s: {'met' if r['time_s'] <= 10 else 'NOT met'}")  # fmt: skip
+          f"warm-up {r['warmup_s']:.2f} s excluded)   target <= 10 s: "
+          f"{'met' if r['time_s'] <= 10 else 'NOT met'}")  # fmt: skip
+    print(f"                process CPU {r['cpu_s']:.2f} s (all threads; CPU / wall "
+          f"{r['cpu_s'] / r['time_s']:.2f}); load average before the subprocess "
+          f"{r['load1']:.2f} on {os.cpu_count()} CPUs")  # fmt: skip
     print(f"  method        {r['method']} posterior; M = {r['M']}")
     print(f"  {'dim':>3} {'l':>9} {'sigma_f':>10} {'sigma_n':>10} {'span/l':>7} "
           f"{'LML':>12} {'err mean':>9} {'err std':>9}")  # fmt: skip
@@ -732,7 +800,7 @@ def bench_headline(cfg: dict, tmp: Path) -> dict:
 # --------------------------------------------------------------------------------------------
 
 
-def bench_growth(cfg: dict, fit: dict) -> dict:
+def bench_growth(cfg: dict, fit: dict, head: dict) -> dict:
     m_s = cfg["scales_m"]
     rows = []
     for k in cfg["scales_list"]:
@@ -773,7 +841,29 @@ def bench_growth(cfg: dict, fit: dict) -> dict:
             f"{'n/a' if em is None else format(em, '.1e'):>9} "
             f"{'n/a' if es is None else format(es, '.1e'):>9}  ({src})"
         )
-    return {"m": m_s, "lengthscale_rows": rows}
+    # vs demonstrations: K recordings of the headline's movement (60 s, 1 kHz, 3-D), differing
+    # in their noise; K >= 2 adds the spread noise (heteroscedastic fit)
+    base = {k: v for k, v in head["spec"].items() if k not in ("table_path", "repeats")}
+    demo_rows = []
+    for K in cfg["demos_list"]:
+        if K == 1 and head["result"].get("status") == "ok":
+            res = head["result"]
+        else:
+            res = run_worker("fit", {**base, "n_demos": K, "repeats": 1}, cfg["timeout"])
+        demo_rows.append({"n_demos": K, "m": K * base["m"], "gpdmp": res})
+    print(f"  vs demonstrations (each {base['m']} samples, 3-D, as in [2]):")
+    print(f"  {'demos':>5} {'m':>7} {'method':>7} {'M':>15} {'fit [s]':>8} {'peak RSS [MB]':>14} "
+          f"{'table nodes':>11}  noise")  # fmt: skip
+    for r in demo_rows:
+        o = r["gpdmp"]
+        if o.get("status") != "ok":
+            print(f"  {r['n_demos']:>5} {r['m']:>7} {o.get('status')}")
+            continue
+        hetero = any("phase-dependent noise" in n for n in o["notes"])
+        print(f"  {r['n_demos']:>5} {r['m']:>7} {o['method']:>7} {str(o['M']):>15} "
+              f"{o['time_s']:>8.2f} {o['peak_rss_fit_mb']:>14.0f} {o['table_nodes']:>11}  "
+              f"{'+ spread (heteroscedastic)' if hetero else 'homoscedastic'}")  # fmt: skip
+    return {"m": m_s, "lengthscale_rows": rows, "demo_rows": demo_rows}
 
 
 # --------------------------------------------------------------------------------------------
@@ -786,58 +876,62 @@ def lml_equal_or_better(a: float, b: float) -> bool:
     return a >= b - max(LML_TOL_ABS, LML_TOL_REL * abs(b))
 
 
+AUTO_ROW = 'gpdmp "auto" (reduced-rank search, exact posterior)'
+EXACT_ROW = 'gpdmp "exact"'
+SK_ROW = "scikit-learn GaussianProcessRegressor"
+
+
 def bench_exact_size(cfg: dict, fit: dict) -> dict:
+    """Per case: the three fits with their times and exact LMLs per output dim."""
     m = cfg["exact_m"]
-    row = next((r for r in fit["rows"] if r["m"] == m), None)
-    if row is not None:
-        auto, sk = row["gpdmp"], row["sklearn"]
-    else:
-        base = {"m": m, "n_scales": N_SCALES, "exact_lml": True}
-        auto = run_worker("fit", {**base, "repeats": cfg["fit_repeats"]}, cfg["timeout"])
-        sk = run_worker(
-            "sklearn_fit",
-            {**base, "restarts": cfg["restarts"], "repeats": cfg["sk_repeats"]},
-            cfg["timeout"],
-        )
-    exact = run_worker(
-        "fit",
-        {"m": m, "n_scales": N_SCALES, "repeats": cfg["fit_repeats"], "method": "exact",
-         "exact_lml": True},
-        cfg["timeout"],
-    )  # fmt: skip
-
-    def flat(r: dict) -> dict:
-        if r.get("status") != "ok":
-            return r
-        one = {k: (v[0] if isinstance(v, list) else v) for k, v in r.items()
-               if k in ("lengthscale", "signal_std", "noise_std", "lml_exact")}  # fmt: skip
-        return {"status": "ok", "time_s": r["time_s"], "times_s": r["times_s"], **one}
-
-    rows = {
-        'gpdmp method "auto" (reduced-rank search, exact posterior)': flat(auto),
-        'gpdmp method "exact"': flat(exact),
-        "scikit-learn GaussianProcessRegressor": flat(sk),
-    }
-    ok = [r["lml_exact"] for r in rows.values() if r.get("status") == "ok"]
-    best = max(ok) if ok else math.nan
+    cases = [("synthetic", f"synthetic, m = {m}, 1-D ({N_SCALES} length-scales; as in [1])")]
+    if cfg["exact_curve"]:
+        cases.append(("curve", "the 2-D curve of [6], m = 1000 per dim, its gains"))
+    out = {}
     print(
-        f"\n[4] exact-size fits, m = {m}, one output dim, {cfg['restarts']} restarts, the same "
-        "bounds and start; LML = exact log marginal likelihood (core.gp) at each optimum"
+        f"\n[4] exact-size fits, {cfg['restarts']} restarts, the same bounds and start; time = all "
+        "dims (train_agent: the whole call; sklearn: the sum of its per-dim fits); LML = exact "
+        "log marginal likelihood (core.gp) at each optimum, per dim; - best: vs the best of the "
+        f"three per dim; equal optimum = within max({LML_TOL_ABS:g}, {LML_TOL_REL:g} |LML|) nats"
     )
-    print(f"  {'fit':<58} {'time [s]':>9} {'l':>8} {'sigma_f':>10} {'sigma_n':>10} "
-          f"{'exact LML':>13} {'- best':>10}")  # fmt: skip
-    for name, r in rows.items():
-        if r.get("status") != "ok":
-            print(f"  {name:<58} {r.get('status')}")
-            continue
-        print(
-            f"  {name:<58} {r['time_s']:>9.3f} {r['lengthscale']:>8.5f} {r['signal_std']:>10.5g} "
-            f"{r['noise_std']:>10.5g} {r['lml_exact']:>13.4f} {r['lml_exact'] - best:>10.2e}"
+    for data, title in cases:
+        base = {"data": data, "m": m, "n_scales": N_SCALES, "exact_lml": True}
+        row = next((r for r in fit["rows"] if r["m"] == m), None) if data == "synthetic" else None
+        if row is not None:
+            auto, sk = row["gpdmp"], row["sklearn"]
+        else:
+            auto = run_worker("fit", {**base, "repeats": cfg["fit_repeats"]}, cfg["timeout"])
+            sk = run_worker(
+                "sklearn_fit",
+                {**base, "restarts": cfg["restarts"], "repeats": cfg["sk_repeats"]},
+                cfg["timeout"],
+            )
+        exact = run_worker(
+            "fit", {**base, "repeats": cfg["exact_repeats"], "method": "exact"}, cfg["timeout"]
         )
-    if sk.get("status") == "ok":
-        print(f"  (scikit-learn's own LML value at its optimum: {sk['lml_sklearn']:.4f})")
-    print(f"  equal optimum: within max({LML_TOL_ABS:g}, {LML_TOL_REL:g} |LML|) nats")
-    return {"m": m, "rows": rows, "exact_raw": {k: v for k, v in exact.items() if k != "notes"}}
+        keep = ("status", "time_s", "times_s", "lengthscale", "signal_std", "noise_std",
+                "lml_exact", "method")  # fmt: skip
+        rows = {name: {k: r[k] for k in keep if k in r}
+                for name, r in ((AUTO_ROW, auto), (EXACT_ROW, exact), (SK_ROW, sk))}  # fmt: skip
+        ok = [r for r in rows.values() if r.get("status") == "ok" and r.get("lml_exact")]
+        n_dims = len(ok[0]["lml_exact"]) if ok else 0
+        best = [max(r["lml_exact"][d] for r in ok) for d in range(n_dims)]
+        print(f"  {title}")
+        print(f"  {'fit':<52} {'time [s]':>9} {'dim':>3} {'l':>9} {'sigma_f':>10} "
+              f"{'sigma_n':>10} {'exact LML':>13} {'- best':>10}")  # fmt: skip
+        for name, r in rows.items():
+            if r.get("status") != "ok":
+                print(f"  {name:<52} {r.get('status')}")
+                continue
+            for d in range(n_dims):
+                head = f"{name:<52} {r['time_s']:>9.3f}" if d == 0 else " " * 62
+                print(
+                    f"  {head} {d:>3} {r['lengthscale'][d]:>9.5g} {r['signal_std'][d]:>10.5g} "
+                    f"{r['noise_std'][d]:>10.5g} {r['lml_exact'][d]:>13.4f} "
+                    f"{r['lml_exact'][d] - best[d]:>10.2e}"
+                )
+        out[data] = {"title": title, "rows": rows, "best": best}
+    return {"m": m, "cases": out}
 
 
 # --------------------------------------------------------------------------------------------
@@ -965,16 +1059,14 @@ def rmse_to_demo(t: np.ndarray, x: np.ndarray, demo) -> float:
 
 def bench_peer(cfg: dict) -> dict:
     from gpdmp_cli.core.cooperation import Cooperation
-    from gpdmp_cli.core.dmp import DmpParams
     from gpdmp_cli.core.rollout import AgentDynamics, rollout
     from gpdmp_cli.core.train import train_agent
 
     demo = curve_demo()
     D, dt = demo.duration, 1e-3
-    # The gains of movement_primitives' DMP (alpha_y = 25, beta_y = 6.25 = alpha/4, critically
-    # damped; tau = execution time; its phase reaches 0.01 at the end: alpha_z = ln 100), so both
-    # integrate the same transformation system over the same duration at the same dt.
-    p = DmpParams(alpha=25.0, beta=6.25, gamma=math.log(100.0), tau=D)
+    # movement_primitives' gains, so both integrate the same transformation system over the same
+    # duration at the same dt.
+    p = peer_params(D)
     coop = Cooperation(n_agents=1, links=np.zeros((0, 2), dtype=np.int64),
                        distance=np.zeros(0), weight=np.zeros(0), scheme="none")  # fmt: skip
     reps = cfg["peer_repeats"]
@@ -1223,20 +1315,23 @@ def targets(res: dict) -> list[dict]:
             f"mean {em:.1e}, std {es:.1e} sigma_f",
         )
     # exact-size fits
-    ex = res["exact_size"]["rows"]
-    sk = ex["scikit-learn GaussianProcessRegressor"]
-    for name, r in ex.items():
-        if not name.startswith("gpdmp"):
-            continue
-        label = f"m = {res['exact_size']['m']}: {name.split(' (')[0]} as fast as sklearn at an "
-        label += "equal or better exact optimum"
-        if r.get("status") == "ok" and sk.get("status") == "ok":
-            add(label, r["time_s"] <= sk["time_s"] and lml_equal_or_better(r["lml_exact"],
-                                                                            sk["lml_exact"]),
-                f"{r['time_s']:.2f} s vs {sk['time_s']:.2f} s ({sk['time_s'] / r['time_s']:.1f}x"
-                f"); LML - sklearn's = {r['lml_exact'] - sk['lml_exact']:+.2e}")  # fmt: skip
-        else:
-            add(label, False, r.get("status") if r.get("status") != "ok" else sk.get("status"))
+    for data, case in res["exact_size"]["cases"].items():
+        sk = case["rows"][SK_ROW]
+        for name in (AUTO_ROW, EXACT_ROW):
+            r = case["rows"][name]
+            label = (f"exact-size ({data}, m = {res['exact_size']['m']}): {name.split(' (')[0]} "
+                     "as fast as sklearn at an equal or better exact optimum")  # fmt: skip
+            if r.get("status") == "ok" and sk.get("status") == "ok" and sk.get("lml_exact"):
+                gaps = [a - b for a, b in zip(r["lml_exact"], sk["lml_exact"], strict=True)]
+                better = all(lml_equal_or_better(a, b) for a, b in
+                             zip(r["lml_exact"], sk["lml_exact"], strict=True))  # fmt: skip
+                add(label, r["time_s"] <= sk["time_s"] and better,
+                    f"{r['time_s']:.2f} s vs {sk['time_s']:.2f} s "
+                    f"({sk['time_s'] / r['time_s']:.1f}x); exact LML - sklearn's per dim: "
+                    + ", ".join(f"{g:+.2e}" for g in gaps))  # fmt: skip
+            else:
+                bad = r if r.get("status") != "ok" else sk
+                add(label, False, bad.get("status", "no exact LML"))
     # replay
     rep = [r for r in res["replay"]["gpdmp"] if r["status"] == "ok"]
     if rep:
@@ -1275,6 +1370,53 @@ def targets(res: dict) -> list[dict]:
     return out
 
 
+#: Sizes, repeats and limits of a full run (~5 min on 2 cores) and of --quick (~1 min).
+FULL: dict[str, Any] = {
+    "fit_ms": [1000, 5000, 20000, 60000],  # [1]
+    "restarts": 2,  # sklearn's n_restarts_optimizer (train_agent: its default, also 2)
+    "fit_repeats": 3,  # median of this many for fits at m <= 1000
+    "sk_repeats": 1,
+    "timeout": 240.0,  # per subprocess [s]
+    "headline_repeats": 3,  # [2]
+    "scales_m": 20000,  # [3]
+    "scales_list": [10, 25, 50, 100, 200],
+    "demos_list": [1, 2, 4],
+    "exact_m": 1000,  # [4]
+    "exact_curve": True,
+    "exact_repeats": 1,
+    "sk_predict_ms": [1000, 5000],  # [5]
+    "sk_q": 200,
+    "replay_ms": [1000, 60000],
+    "teams": [2, 3, 10],
+    "replay_s": 20.0,
+    "replay_repeats": 5,
+    "peer_repeats": 5,  # [6]
+    "peer_opt_repeats": 3,
+    "mem_m": 60000,  # [7]
+    "mem_replay_s": 100.0,
+    "team_s": 100.0,  # [8]
+    "team_repeats": 3,
+}
+QUICK: dict[str, Any] = {
+    **FULL,
+    "fit_ms": [1000, 5000],
+    "fit_repeats": 1,
+    "timeout": 60.0,
+    "headline_repeats": 1,
+    "scales_m": 5000,
+    "scales_list": [10, 50, 200],
+    "demos_list": [1, 2],
+    "exact_curve": False,
+    "sk_q": 30,
+    "replay_s": 2.0,
+    "replay_repeats": 3,
+    "peer_repeats": 3,
+    "peer_opt_repeats": 1,
+    "mem_replay_s": 10.0,
+    "team_repeats": 1,
+}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats and sizes (~1 min)")
@@ -1285,20 +1427,7 @@ def main() -> None:
         spec = json.loads(args.worker)
         print(json.dumps(WORKERS[spec.pop("kind")](spec)))
         return
-    if args.quick:
-        cfg = dict(fit_ms=[1000, 5000], restarts=2, fit_repeats=1, sk_repeats=1, exact_m=1000,
-                   headline_repeats=1, scales_m=5000, scales_list=[10, 50, 200], timeout=60.0,
-                   sk_predict_ms=[1000, 5000], sk_q=30, replay_ms=[1000, 60000],
-                   teams=[2, 3, 10], replay_s=2.0, replay_repeats=3, peer_repeats=3,
-                   peer_opt_repeats=1, mem_m=60000, mem_replay_s=10.0, team_s=100.0,
-                   team_repeats=1)  # fmt: skip
-    else:
-        cfg = dict(fit_ms=[1000, 5000, 20000, 60000], restarts=2, fit_repeats=3, sk_repeats=1,
-                   exact_m=1000, headline_repeats=3, scales_m=20000,
-                   scales_list=[10, 25, 50, 100, 200], timeout=240.0, sk_predict_ms=[1000, 5000],
-                   sk_q=200, replay_ms=[1000, 60000], teams=[2, 3, 10], replay_s=20.0,
-                   replay_repeats=5, peer_repeats=5, peer_opt_repeats=3, mem_m=60000,
-                   mem_replay_s=100.0, team_s=100.0, team_repeats=3)  # fmt: skip
+    cfg = QUICK if args.quick else FULL
     print(
         f"gpdmp benchmark suite ({'quick' if args.quick else 'full'}); BLAS threads: "
         f"OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']} "
@@ -1321,7 +1450,7 @@ def main() -> None:
         tmp = Path(tmp_s)
         res["fit"] = bench_fit(cfg, tmp)
         res["headline"] = bench_headline(cfg, tmp)
-        res["growth"] = bench_growth(cfg, res["fit"])
+        res["growth"] = bench_growth(cfg, res["fit"], res["headline"])
         res["exact_size"] = bench_exact_size(cfg, res["fit"])
         res["replay"] = bench_replay(cfg, tmp, compile_s, res["headline"]["spec"]["m"])
         res["peer"] = bench_peer(cfg)
