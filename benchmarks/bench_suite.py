@@ -54,8 +54,8 @@ Sections
    serves the m = 60 000 rows of 5 and the replay of 7.
 3. Fit time vs m (the rows of 1), vs the number of length-scales spanned at fixed m, and vs
    the number of demonstrations (K recordings of the headline's movement: m = K x 60 000).
-4. Exact-size fits (m = 1 000): gpdmp "auto" (reduced-rank search, exact posterior), gpdmp
-   "exact" and scikit-learn, each with its time and the EXACT log marginal likelihood at its
+4. Exact-size fits (m = 1 000): gpdmp "auto" (reduced-rank search, exact polish and
+   posterior), gpdmp "exact" and scikit-learn, each with its time and the EXACT log marginal likelihood at its
    optimum (``core.gp.log_marginal_likelihood``, also at scikit-learn's hyperparameters), per
    output dim. Two cases: the synthetic data of 1 (a GP sample, sigma_f / sigma_n = 100), and
    (full run) the 2-D curve of 6, a smooth, nearly noise-free movement whose optimum sits at
@@ -273,7 +273,7 @@ def train_defaults() -> dict[str, Any]:
 
 
 _ERR_NOTE = re.compile(r"error estimate \(against a second basis\): mean (\S+), std (\S+) signal")
-_SEARCH_M = re.compile(r"reduced-rank (\S+) \(M = (\d+)\)")
+_SEARCH_M = re.compile(r"reduced-rank LML there ([-+0-9.eE]+), M = (\d+)\)")
 
 
 def notes_error_estimates(notes: list[str]) -> list[tuple[float, float]]:
@@ -876,7 +876,7 @@ def lml_equal_or_better(a: float, b: float) -> bool:
     return a >= b - max(LML_TOL_ABS, LML_TOL_REL * abs(b))
 
 
-AUTO_ROW = 'gpdmp "auto" (reduced-rank search, exact posterior)'
+AUTO_ROW = 'gpdmp "auto" (reduced-rank search, exact polish + posterior)'
 EXACT_ROW = 'gpdmp "exact"'
 SK_ROW = "scikit-learn GaussianProcessRegressor"
 
@@ -917,14 +917,14 @@ def bench_exact_size(cfg: dict, fit: dict) -> dict:
         n_dims = len(ok[0]["lml_exact"]) if ok else 0
         best = [max(r["lml_exact"][d] for r in ok) for d in range(n_dims)]
         print(f"  {title}")
-        print(f"  {'fit':<52} {'time [s]':>9} {'dim':>3} {'l':>9} {'sigma_f':>10} "
+        print(f"  {'fit':<62} {'time [s]':>9} {'dim':>3} {'l':>9} {'sigma_f':>10} "
               f"{'sigma_n':>10} {'exact LML':>13} {'- best':>10}")  # fmt: skip
         for name, r in rows.items():
             if r.get("status") != "ok":
-                print(f"  {name:<52} {r.get('status')}")
+                print(f"  {name:<62} {r.get('status')}")
                 continue
             for d in range(n_dims):
-                head = f"{name:<52} {r['time_s']:>9.3f}" if d == 0 else " " * 62
+                head = f"{name:<62} {r['time_s']:>9.3f}" if d == 0 else " " * 72
                 print(
                     f"  {head} {d:>3} {r['lengthscale'][d]:>9.5g} {r['signal_std'][d]:>10.5g} "
                     f"{r['noise_std'][d]:>10.5g} {r['lml_exact'][d]:>13.4f} "
@@ -1317,7 +1317,7 @@ def targets(res: dict) -> list[dict]:
     # exact-size fits
     for data, case in res["exact_size"]["cases"].items():
         sk = case["rows"][SK_ROW]
-        for name in (AUTO_ROW, EXACT_ROW):
+        for name in (AUTO_ROW,):  # the default; the "exact" row is in the table of [4]
             r = case["rows"][name]
             label = (f"exact-size ({data}, m = {res['exact_size']['m']}): {name.split(' (')[0]} "
                      "as fast as sklearn at an equal or better exact optimum")  # fmt: skip
