@@ -424,8 +424,7 @@ def log_marginal_likelihood(
     natural logs of the length-scale and of the two stds (not of variances), all three always
     given. free: (3,) bool mask over (lengthscale, signal_std, noise_std), default all True;
     parameters where it is False are held at their value in log_params. extra: (m,)
-    per-sample noise variances added to sigma_n^2 (heteroscedastic noise) or None;
-    max_evaluations: a budget of LML evaluations per start (None: until converged).
+    per-sample noise variances added to sigma_n^2 (heteroscedastic noise) or None.
 
     Returns (lml, grad) with grad (k,) = dLML/dtheta[free], k = free.sum(), in the order of
     HYPER_NAMES. K_y is factorised with the same jitter escalation as :func:`posterior`; if
@@ -535,7 +534,6 @@ def _optimise(
     log_lo: np.ndarray,
     log_hi: np.ndarray,
     extra: np.ndarray | None = None,
-    max_evaluations: int | None = None,
 ) -> tuple[scipy.optimize.OptimizeResult | None, int]:
     """Minimise -LML by L-BFGS-B from each start; returns (best result or None, evaluations).
 
@@ -563,7 +561,6 @@ def _optimise(
             jac=True,
             method="L-BFGS-B",
             bounds=list(zip(log_lo, log_hi, strict=True)),
-            options={} if max_evaluations is None else {"maxfun": max_evaluations},
         )
         n_evaluations += int(res.nfev)
         if math.isfinite(res.fun) and (best is None or res.fun < best.fun):
@@ -593,7 +590,6 @@ def fit_gp(
     bounds: Mapping[str, tuple[float, float]],
     restarts: int = 2,
     extra: np.ndarray | None = None,
-    max_evaluations: int | None = None,
 ) -> FitResult:
     """Type-II maximum likelihood: maximise the LML over the hyperparameters named in optimize.
 
@@ -602,8 +598,7 @@ def fit_gp(
     bounds: {name: (low, high)} for every optimised name (e.g. :func:`default_bounds`);
     restarts: extra starting points beyond ``start``, drawn log-uniformly within the bounds of
     the free parameters from np.random.default_rng(0), so fits are reproducible; extra: (m,)
-    per-sample noise variances added to sigma_n^2 (heteroscedastic noise) or None;
-    max_evaluations: a budget of LML evaluations per start (None: until converged).
+    per-sample noise variances added to sigma_n^2 (heteroscedastic noise) or None.
 
     L-BFGS-B with the analytic gradient in theta = log([l, sigma_f, sigma_n]) within the log
     bounds; a start outside the bounds is clipped into them. The best start is kept. With an
@@ -625,11 +620,7 @@ def fit_gp(
     rng = np.random.default_rng(0)
     starts = [theta0[free], *rng.uniform(log_lo, log_hi, size=(restarts, len(names)))]
 
-    if max_evaluations is not None and max_evaluations < 1:
-        raise FitError(f"max_evaluations must be >= 1 or None, got {max_evaluations!r}")
-    best, n_evaluations = _optimise(
-        X, y, theta0, free, starts, log_lo, log_hi, extra, max_evaluations
-    )
+    best, n_evaluations = _optimise(X, y, theta0, free, starts, log_lo, log_hi, extra)
     if best is None:
         raise FitError(
             f"GP hyperparameter optimisation failed from all {len(starts)} start(s) "

@@ -46,9 +46,6 @@ MAX_EXACT_SAMPLES = 8_000
 #: Default of ``[gp] exact_max``: with method "auto", larger m per dimension gets the
 #: reduced-rank posterior (an exact posterior at m = 2 000 costs ~1 s per dimension).
 EXACT_MAX = 2_000
-#: Exact LML evaluations that polish a reduced-rank optimum under an exact posterior (each
-#: O(m^3): 0.05 s at m = 1 000, 0.27 s at 2 000).
-POLISH_EVALUATIONS = 10
 GP_METHODS = ("auto", "exact", "hilbert")
 
 
@@ -177,8 +174,8 @@ def train_agent(
     )
     notes.append(
         f"{'reduced-rank' if post_hilbert else 'exact'} GP posterior for m = {m} samples ({why})"
-        + ("" if post_hilbert else "; hyperparameters searched on the reduced-rank likelihood, "
-           "then polished on the exact one" if search_hilbert and optimize else "")
+        + ("" if post_hilbert else "; hyperparameters searched on the reduced-rank likelihood"
+           if search_hilbert and optimize else "")
     )  # fmt: skip
 
     def fit_dim(d: int) -> tuple[GPPosterior | HilbertPosterior, float, float, list[str]]:
@@ -221,22 +218,15 @@ def train_agent(
                 )  # fmt: skip
                 if hp.lift > 0:
                     dn.append(f"dim {d}: rounding lifted Z's spectrum by {hp.lift:.3g}")
-            elif optimize:
-                # The reduced-rank optimum, polished on the exact likelihood: where the optimum
-                # is a flat ridge (nearly noise-free data), the approximation's share moves it.
-                # L-BFGS-B only accepts steps that raise the exact LML.
-                pol = fit_gp(Xin, y, hp.hyper, optimize, {k: b[k] for k in optimize}, 0,
-                             extra=ex, max_evaluations=POLISH_EVALUATIONS)  # fmt: skip
-                post, lml_d = pol.posterior, pol.log_marginal_likelihood
-                dn.append(
-                    f"dim {d}: log marginal likelihood at the fitted hyperparameters: exact "
-                    f"{lml_d:.8g}, after {pol.n_evaluations} exact evaluations polishing the "
-                    f"reduced-rank optimum (reduced-rank LML there {hp.log_marginal_likelihood:.8g},"
-                    f" M = {hp.M})"
-                )
             else:
                 post = posterior(Xin, y, hp.hyper, ex)
                 lml_d = post.log_marginal_likelihood
+                if optimize:
+                    dn.append(
+                        f"dim {d}: log marginal likelihood at the fitted hyperparameters: exact "
+                        f"{lml_d:.8g}, reduced-rank {hp.log_marginal_likelihood:.8g} "
+                        f"(M = {hp.M})"
+                    )
         else:  # method "exact", or a fixed-hyperparameter exact posterior
             res = fit_gp(Xin, y, start, optimize, {k: b[k] for k in optimize}, restarts, extra=ex)
             post = res.posterior
