@@ -54,8 +54,8 @@ Sections
    serves the m = 60 000 rows of 5 and the replay of 7.
 3. Fit time vs m (the rows of 1), vs the number of length-scales spanned at fixed m, and vs
    the number of demonstrations (K recordings of the headline's movement: m = K x 60 000).
-4. Exact-size fits (m = 1 000): gpdmp "auto" (reduced-rank search, exact polish and
-   posterior), gpdmp "exact" and scikit-learn, each with its time and the EXACT log marginal likelihood at its
+4. Exact-size fits (m = 1 000): gpdmp "auto" (reduced-rank search, exact posterior), gpdmp
+   "exact" and scikit-learn, each with its time and the EXACT log marginal likelihood at its
    optimum (``core.gp.log_marginal_likelihood``, also at scikit-learn's hyperparameters), per
    output dim. Two cases: the synthetic data of 1 (a GP sample, sigma_f / sigma_n = 100), and
    (full run) the 2-D curve of 6, a smooth, nearly noise-free movement whose optimum sits at
@@ -273,7 +273,7 @@ def train_defaults() -> dict[str, Any]:
 
 
 _ERR_NOTE = re.compile(r"error estimate \(against a second basis\): mean (\S+), std (\S+) signal")
-_SEARCH_M = re.compile(r"reduced-rank LML there ([-+0-9.eE]+), M = (\d+)\)")
+_SEARCH_M = re.compile(r"reduced-rank (\S+) \(M = (\d+)\)")
 
 
 def notes_error_estimates(notes: list[str]) -> list[tuple[float, float]]:
@@ -293,6 +293,16 @@ def exact_lml(X: np.ndarray, y: np.ndarray, l: float, sf: float, sn: float) -> f
     from gpdmp_cli.core.gp import log_marginal_likelihood
 
     return float(log_marginal_likelihood(X, y, np.log([l, sf, sn]), np.zeros(3, bool))[0])
+
+
+def exact_lml_rounding(X: np.ndarray, y: np.ndarray, l: float, sf: float, sn: float) -> float:
+    """|exact_lml - the same LML by core.gp.posterior| [nats]: two float64 computations of one
+    number, so a lower bound of its rounding error. At sigma_f / sigma_n ~ 1e6 (K_y's condition
+    ~ 1e15) it reaches 0.01-0.1 nats: optima closer than that cannot be ranked."""
+    from gpdmp_cli.core.gp import Hyper, posterior
+
+    alt = posterior(X, y, Hyper(l, sf, sn)).log_marginal_likelihood
+    return abs(exact_lml(X, y, l, sf, sn) - float(alt))
 
 
 def tile_table(table, n: int):
@@ -463,10 +473,12 @@ def worker_fit(spec: dict) -> dict:
         "peak_rss_fit_mb": peak,
     }
     if spec.get("exact_lml"):
-        out["lml_exact"] = [
-            exact_lml(model.X, model.Y[:, d], model.lengthscale[d], model.signal_std[d],
-                      model.noise_std[d]) for d in range(model.Y.shape[1])
-        ]  # fmt: skip
+        hyp = [(model.lengthscale[d], model.signal_std[d], model.noise_std[d])
+               for d in range(model.Y.shape[1])]  # fmt: skip
+        out["lml_exact"] = [exact_lml(model.X, model.Y[:, d], *h) for d, h in enumerate(hyp)]
+        out["lml_rounding"] = [
+            exact_lml_rounding(model.X, model.Y[:, d], *h) for d, h in enumerate(hyp)
+        ]
     if spec.get("error_check"):
         em: Any = model
         if model.gp_method != "hilbert":
@@ -500,7 +512,8 @@ def worker_sklearn_fit(spec: dict) -> dict:
     reset_peak()
     totals = []
     out: dict[str, list] = {k: [] for k in ("lengthscale", "signal_std", "noise_std",
-                                            "lml_sklearn", "lml_exact")}  # fmt: skip
+                                            "lml_sklearn", "lml_exact",
+                                            "lml_rounding")}  # fmt: skip
     for rep in range(spec["repeats"]):
         total = 0.0
         for d in range(ts.Y.shape[1]):
@@ -525,6 +538,7 @@ def worker_sklearn_fit(spec: dict) -> dict:
                 out["lml_sklearn"].append(float(gpr.log_marginal_likelihood_value_))
                 if spec.get("exact_lml"):
                     out["lml_exact"].append(exact_lml(X, y, l, sf, sn))
+                    out["lml_rounding"].append(exact_lml_rounding(X, y, l, sf, sn))
             del gpr
         totals.append(total)
     return {
@@ -533,6 +547,7 @@ def worker_sklearn_fit(spec: dict) -> dict:
         "times_s": totals,
         **out,
         "lml_exact": out["lml_exact"] or None,
+        "lml_rounding": out["lml_rounding"] or None,
         "rss_before_fit_mb": base,
         "peak_rss_fit_mb": peak_rss_mb(),
     }
@@ -871,12 +886,18 @@ def bench_growth(cfg: dict, fit: dict, head: dict) -> dict:
 # --------------------------------------------------------------------------------------------
 
 
-def lml_equal_or_better(a: float, b: float) -> bool:
-    """a >= b up to the optimiser tolerance max(LML_TOL_ABS, LML_TOL_REL |b|)."""
-    return a >= b - max(LML_TOL_ABS, LML_TOL_REL * abs(b))
+def lml_tolerance(b: float, rounding: float = 0.0) -> float:
+    """What "equal" means for exact LMLs near b: the optimiser tolerance max(LML_TOL_ABS,
+    LML_TOL_REL |b|), or the LMLs' own rounding (``exact_lml_rounding``) if larger."""
+    return max(LML_TOL_ABS, LML_TOL_REL * abs(b), rounding)
 
 
-AUTO_ROW = 'gpdmp "auto" (reduced-rank search, exact polish + posterior)'
+def lml_equal_or_better(a: float, b: float, rounding: float = 0.0) -> bool:
+    """a >= b up to lml_tolerance(b, rounding)."""
+    return a >= b - lml_tolerance(b, rounding)
+
+
+AUTO_ROW = 'gpdmp "auto" (reduced-rank search, exact posterior)'
 EXACT_ROW = 'gpdmp "exact"'
 SK_ROW = "scikit-learn GaussianProcessRegressor"
 
@@ -892,7 +913,9 @@ def bench_exact_size(cfg: dict, fit: dict) -> dict:
         f"\n[4] exact-size fits, {cfg['restarts']} restarts, the same bounds and start; time = all "
         "dims (train_agent: the whole call; sklearn: the sum of its per-dim fits); LML = exact "
         "log marginal likelihood (core.gp) at each optimum, per dim; - best: vs the best of the "
-        f"three per dim; equal optimum = within max({LML_TOL_ABS:g}, {LML_TOL_REL:g} |LML|) nats"
+        f"three per dim; equal optimum = within max({LML_TOL_ABS:g}, {LML_TOL_REL:g} |LML|, "
+        "rounding) nats, rounding = |exact LML - the same by core.gp.posterior| (the larger "
+        "of the two compared)"
     )
     for data, title in cases:
         base = {"data": data, "m": m, "n_scales": N_SCALES, "exact_lml": True}
@@ -910,7 +933,7 @@ def bench_exact_size(cfg: dict, fit: dict) -> dict:
             "fit", {**base, "repeats": cfg["exact_repeats"], "method": "exact"}, cfg["timeout"]
         )
         keep = ("status", "time_s", "times_s", "lengthscale", "signal_std", "noise_std",
-                "lml_exact", "method")  # fmt: skip
+                "lml_exact", "lml_rounding", "method")  # fmt: skip
         rows = {name: {k: r[k] for k in keep if k in r}
                 for name, r in ((AUTO_ROW, auto), (EXACT_ROW, exact), (SK_ROW, sk))}  # fmt: skip
         ok = [r for r in rows.values() if r.get("status") == "ok" and r.get("lml_exact")]
@@ -918,7 +941,7 @@ def bench_exact_size(cfg: dict, fit: dict) -> dict:
         best = [max(r["lml_exact"][d] for r in ok) for d in range(n_dims)]
         print(f"  {title}")
         print(f"  {'fit':<62} {'time [s]':>9} {'dim':>3} {'l':>9} {'sigma_f':>10} "
-              f"{'sigma_n':>10} {'exact LML':>13} {'- best':>10}")  # fmt: skip
+              f"{'sigma_n':>10} {'exact LML':>13} {'- best':>10} {'rounding':>9}")  # fmt: skip
         for name, r in rows.items():
             if r.get("status") != "ok":
                 print(f"  {name:<62} {r.get('status')}")
@@ -928,7 +951,7 @@ def bench_exact_size(cfg: dict, fit: dict) -> dict:
                 print(
                     f"  {head} {d:>3} {r['lengthscale'][d]:>9.5g} {r['signal_std'][d]:>10.5g} "
                     f"{r['noise_std'][d]:>10.5g} {r['lml_exact'][d]:>13.4f} "
-                    f"{r['lml_exact'][d] - best[d]:>10.2e}"
+                    f"{r['lml_exact'][d] - best[d]:>10.2e} {r['lml_rounding'][d]:>9.1e}"
                 )
         out[data] = {"title": title, "rows": rows, "best": best}
     return {"m": m, "cases": out}
@@ -1323,12 +1346,15 @@ def targets(res: dict) -> list[dict]:
                      "as fast as sklearn at an equal or better exact optimum")  # fmt: skip
             if r.get("status") == "ok" and sk.get("status") == "ok" and sk.get("lml_exact"):
                 gaps = [a - b for a, b in zip(r["lml_exact"], sk["lml_exact"], strict=True)]
-                better = all(lml_equal_or_better(a, b) for a, b in
-                             zip(r["lml_exact"], sk["lml_exact"], strict=True))  # fmt: skip
+                rnd = [max(a, b) for a, b in
+                       zip(r["lml_rounding"], sk["lml_rounding"], strict=True)]  # fmt: skip
+                better = all(lml_equal_or_better(a, b, e) for a, b, e in
+                             zip(r["lml_exact"], sk["lml_exact"], rnd, strict=True))  # fmt: skip
                 add(label, r["time_s"] <= sk["time_s"] and better,
                     f"{r['time_s']:.2f} s vs {sk['time_s']:.2f} s "
                     f"({sk['time_s'] / r['time_s']:.1f}x); exact LML - sklearn's per dim: "
-                    + ", ".join(f"{g:+.2e}" for g in gaps))  # fmt: skip
+                    + ", ".join(f"{g:+.2e} (tolerance {lml_tolerance(b, e):.1e})" for g, b, e
+                                in zip(gaps, sk["lml_exact"], rnd, strict=True)))  # fmt: skip
             else:
                 bad = r if r.get("status") != "ok" else sk
                 add(label, False, bad.get("status", "no exact LML"))
