@@ -1,5 +1,6 @@
 """Benchmark suite of gpdmp (issue 6): fit, replay, a DMP peer, memory, a 10-agent team.
 
+    pip install -e ".[test,bench]"   # scikit-learn; movement_primitives, the DMP peer
     python benchmarks/bench_suite.py [--quick] [--json out.json]
 
 One table per comparison on stdout, every number in the JSON file (default
