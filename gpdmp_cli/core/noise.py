@@ -4,9 +4,11 @@ The posterior variance of a homoscedastic GP depends only on *where* the samples
 whether several demonstrations agree there. With K >= 2 demonstrations of one agent, gpdmp
 therefore adds to sigma_n^2 a noise variance that is a smooth function of the log-phase:
 
-    v_g = sample variance (ddof = 1) across the demonstrations that have training data at
-          grid point u_g of a uniform log-phase grid (each demonstration's targets linearly
-          interpolated within its own training segments); 0 where fewer than 2 have data
+    v_g = sample variance (ddof = 1) across the demonstrations that have training data,
+          averaged over the bin of width h around grid point u_g of a uniform log-phase grid
+          (the variance taken on a sub-grid of about the sample spacing, each demonstration's
+          targets linearly interpolated within its own training segments; 0 where fewer than
+          2 have data)
     v(s~) = sum_g v_g phi((s~ - u_g) / rho) h / (rho sqrt(2 pi))     (Gaussian smoothing)
 
 with grid spacing h = rho / 4 and rho = the larger of 5 x the median spacing of the pooled
@@ -30,6 +32,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.ndimage import uniform_filter1d
 
 SMOOTHING_SPACINGS = 5.0  # rho in median input spacings, at least
 SMOOTHING_SPAN = 1.0 / 200.0  # rho as a fraction of the pooled training span, at least
@@ -94,25 +97,33 @@ def spread_noise(
     if steps.size == 0:
         return None
     lo, hi = float(pooled[0]), float(pooled[-1])
-    rho = max(SMOOTHING_SPACINGS * float(np.median(steps)), SMOOTHING_SPAN * (hi - lo))
+    step = float(np.median(steps))
+    rho = max(SMOOTHING_SPACINGS * step, SMOOTHING_SPAN * (hi - lo))
     h = rho / GRID_PER_RHO
-    grid = lo + h * np.arange(int(np.ceil((hi - lo) / h)) + 1)
+    # The variance is taken on a fine grid of about the sample spacing (every sample counts)
+    # and averaged over each bump's bin of width h: at 1 kHz a bin holds ~100 samples, and a
+    # variance read at the bump centres alone would scatter by ~50 % (two demonstrations).
+    sub = max(1, int(np.ceil(h / step)))
+    fine = lo + (h / sub) * np.arange(sub * int(np.ceil((hi - lo) / h)) + 1)
     n = demos[0][1].shape[1]
-    values = np.full((len(demos), grid.size, n), np.nan)
+    values = np.full((len(demos), fine.size, n), np.nan)
     for k, (u, f, mask) in enumerate(demos):
         order = np.argsort(u)
         us, fs, ms = u[order], f[order], mask[order]
         for a, b in _segments(ms):
             if b - a < 2:
                 continue
-            inside = (grid >= us[a]) & (grid <= us[b - 1])
+            inside = (fine >= us[a]) & (fine <= us[b - 1])
             for d in range(n):
-                values[k, inside, d] = np.interp(grid[inside], us[a:b], fs[a:b, d])
+                values[k, inside, d] = np.interp(fine[inside], us[a:b], fs[a:b, d])
     count = np.sum(~np.isnan(values[:, :, 0]), axis=0)
     ok = count >= 2
     if not ok.any():
         return None
-    var = np.zeros((grid.size, n))
+    var = np.zeros((fine.size, n))
     var[ok] = np.nanvar(values[:, ok], axis=0, ddof=1)
+    if sub > 1:  # the mean of each bin centred on a bump (0 beyond the data)
+        var = np.maximum(uniform_filter1d(var, sub, axis=0, mode="constant"), 0.0)
+    grid, var = fine[::sub], var[::sub]
     weights = var * h / (rho * np.sqrt(2.0 * np.pi))
     return SpreadNoise(centres=grid, weights=weights, rho=rho)

@@ -114,3 +114,28 @@ def test_windowed_evaluation_equals_the_full_sum() -> None:
     np.testing.assert_allclose(v[finite], phi @ weights, rtol=1e-13, atol=1e-15)
     np.testing.assert_allclose(dv[finite], (-d / sp.rho * phi) @ weights, rtol=1e-12, atol=1e-12)
     assert np.all(v[~finite] == 0.0) and np.all(dv[~finite] == 0.0)
+
+
+def test_smoothing_does_not_shrink_with_the_sampling_rate() -> None:
+    """The same two demonstrations at 10 Hz and at 1 kHz: rho is at least 1/200 of the span,
+    so at 1 kHz it is not 5 ms (where v would follow the sensor noise), and the spread model is
+    the same function at both rates."""
+    rng = np.random.default_rng(3)
+    models = {}
+    for rate in (10.0, 1000.0):
+        u = np.arange(0.0, -5.0, -0.05 / rate)  # 100 s at gamma = 0.05
+        f = np.sin(u)[:, None]
+        detour = 0.5 * np.exp(-0.5 * ((u + 2.5) / 0.3) ** 2)[:, None]
+        noise = 0.1 * rng.standard_normal(f.shape)  # sensor noise, independent per sample
+        mask = np.ones(u.size, dtype=bool)
+        models[rate] = spread_noise([(u, f, mask), (u, f + detour + noise, mask)])
+    slow, fast = models[10.0], models[1000.0]
+    assert slow is not None and fast is not None
+    assert fast.rho == pytest.approx(5.0 / 200.0, rel=1e-4)  # span 5 - one spacing
+    q = np.linspace(-4.5, -0.5, 200)
+    v_slow, v_fast = slow.evaluate(q)[0][:, 0], fast.evaluate(q)[0][:, 0]
+    # E[v] = detour^2 / 2 + noise variance (0.01) / 2; at 1 kHz every sample counts (bins of
+    # ~125 samples; measured max error 0.004), at 10 Hz ~5 samples per rho (measured 0.028)
+    truth = 0.5 * (0.5 * np.exp(-0.5 * ((q + 2.5) / 0.3) ** 2)) ** 2 + 0.005
+    assert np.max(np.abs(v_fast - truth)) < 0.01
+    assert np.max(np.abs(v_slow - truth)) < 0.05
