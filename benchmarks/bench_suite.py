@@ -196,8 +196,13 @@ def case_data(spec: dict):
         demo = curve_demo()
         return [demo], peer_params(demo.duration)
     demos = [
-        synthetic_demo(spec["m"], spec["n_scales"], spec.get("n_dims", 1),
-                       spec.get("duration", DURATION), noise_seed=100 + k)  # fmt: skip
+        synthetic_demo(
+            spec["m"],
+            spec["n_scales"],
+            spec.get("n_dims", 1),
+            spec.get("duration", DURATION),
+            noise_seed=100 + k,
+        )
         for k in range(spec.get("n_demos", 1))
     ]
     return demos, DmpParams()
@@ -876,7 +881,7 @@ def bench_growth(cfg: dict, fit: dict, head: dict) -> dict:
             print(f"  {r['n_demos']:>5} {r['m']:>7} {o.get('status')}")
             continue
         hetero = any("phase-dependent noise" in n for n in o["notes"])
-        print(f"  {r['n_demos']:>5} {r['m']:>7} {o['method']:>7} {str(o['M']):>15} "
+        print(f"  {r['n_demos']:>5} {r['m']:>7} {o['method']:>7} {o['M']!s:>15} "
               f"{o['time_s']:>8.2f} {o['peak_rss_fit_mb']:>14.0f} {o['table_nodes']:>11}  "
               f"{'+ spread (heteroscedastic)' if hetero else 'homoscedastic'}")  # fmt: skip
     return {"m": m_s, "lengthscale_rows": rows, "demo_rows": demo_rows}

@@ -517,8 +517,11 @@ class _Evaluator:
             raise FitError("GramCache was made for other inputs")
         self.grams = grams if grams is not None else GramCache(X)
         self.ysum = self.grams.groups.sum(y)  # (u,) targets summed per group of equal inputs
+        self.hetero_groups, self.extra_u = self.grams.groups, np.zeros(0)
         if extra is not None:
-            self.hetero_groups, self.extra_u = _groups_for(X, extra)
+            groups, extra_u = _groups_for(X, extra)
+            assert extra_u is not None
+            self.hetero_groups, self.extra_u = groups, extra_u
         self._b: dict[tuple[int, float], np.ndarray] = {}
         self._last: tuple[tuple[int, float, float, bool], _Projection] | None = None
 
@@ -885,7 +888,11 @@ def fit_hilbert(
             return -f, -g
 
         return scipy.optimize.minimize(
-            objective, x0, jac=True, method="L-BFGS-B", bounds=list(zip(log_lo, log_hi, strict=True))
+            objective,
+            x0,
+            jac=True,
+            method="L-BFGS-B",
+            bounds=list(zip(log_lo, log_hi, strict=True)),
         )
 
     best: scipy.optimize.OptimizeResult | None = None

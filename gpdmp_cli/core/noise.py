@@ -15,8 +15,9 @@ with grid spacing h = rho / 4 and rho = the larger of 5 x the median spacing of 
 training inputs and 1/200 of their span (derived from the data). The span floor makes rho
 independent of the sampling rate: the sample variance of K demonstrations at one point is a
 noisy estimate (relative std sqrt(2 / (K - 1))) and is averaged over at least 1/200 of the
-movement; at 1 kHz five spacings would be 5 ms, where v(s~) follows the sensor noise. Every training sample k gets the noise variance sigma_n^2 + v(s~_k)
-(``core.gp``: ``extra``), and the predictive std of the replay is
+movement; at 1 kHz five spacings would be 5 ms, where v(s~) follows the sensor noise.
+Every training sample k gets the noise variance sigma_n^2 + v(s~_k) (``core.gp``:
+``extra``), and the predictive std of the replay is
 sigma(s~) = sqrt(V(s~) + sigma_n^2 + v(s~)): where the demonstrations disagree, sigma and so
 sigma_hat = clip((sigma - sigma_n) / (sigma_f - sigma_n), 0, 1) rise; where they agree (v = 0)
 nothing changes, and with one demonstration the GP is the homoscedastic one of the paper.

@@ -171,7 +171,7 @@ def test_trig_sums_and_features_match_direct_evaluation() -> None:
     w = rng.uniform(0.5, 2.0, (2, theta.size))
     C, S = _trig_sums(theta, w, w[::-1].copy(), 81, 70)
     n = np.arange(81)
-    C_ref = (np.cos(np.outer(n, theta)) @ w.T)
+    C_ref = np.cos(np.outer(n, theta)) @ w.T
     S_ref = np.sin(np.outer(np.arange(1, 71), theta)) @ w[::-1].T
     # sums of ~3e3 terms of size ~1: absolute rounding ~1e-12
     assert_allclose(C, C_ref, rtol=0, atol=1e-10)
