@@ -46,6 +46,10 @@ MAX_EXACT_SAMPLES = 8_000
 #: Default of ``[gp] exact_max``: with method "auto", larger m per dimension gets the
 #: reduced-rank posterior (an exact posterior at m = 2 000 costs ~1 s per dimension).
 EXACT_MAX = 2_000
+#: The predictor table's interpolation error bound relative to min sigma_f (see
+#: ``core.predictor``), unless the posterior's own error estimate is larger.
+TABLE_TOL = 1e-7
+TABLE_TOL_MAX = 1e-6
 GP_METHODS = ("auto", "exact", "hilbert")
 
 
@@ -178,9 +182,11 @@ def train_agent(
            if search_hilbert and optimize else "")
     )  # fmt: skip
 
-    def fit_dim(d: int) -> tuple[GPPosterior | HilbertPosterior, float, float, list[str]]:
-        """Fit dimension d: (posterior, LML [nats], fit RMSE, its notes)."""
+    def fit_dim(d: int) -> tuple[GPPosterior | HilbertPosterior, float, float, list[str], float]:
+        """Fit dimension d: (posterior, LML [nats], fit RMSE, its notes, the reduced-rank
+        posterior's error estimate [target units], 0 for an exact one)."""
         dn: list[str] = []
+        err = 0.0
         y = ts.Y[:, d]
         derived = default_bounds(Xin, y)
         b = {k: (bounds.get(k) or derived[k]) for k in HYPER_NAMES}
@@ -209,6 +215,7 @@ def train_agent(
                 post = hp
                 lml_d = hp.log_marginal_likelihood
                 e_mean, e_std = _self_consistency(hp, Xin, y, ex, res.cutoff)
+                err = max(e_mean, e_std) * hp.hyper.signal_std
                 dn.append(
                     f"dim {d}: reduced-rank GP (Hilbert-space basis, Solin & Sarkka 2020): "
                     f"M = {hp.M} sine features on [{hp.basis.centre - hp.basis.half_width:.4g}, "
@@ -247,7 +254,7 @@ def train_agent(
             dn.append(f"dim {d}: optimiser did not report convergence: {res.message}")
         if isinstance(post, GPPosterior) and post.jitter > 0:
             dn.append(f"dim {d}: added jitter {post.jitter:.3g} to the diagonal")
-        return post, lml_d, rmse_d, dn
+        return post, lml_d, rmse_d, dn, err
 
     # The dimensions are independent: fit them on all cores (numba and LAPACK release the GIL;
     # one BLAS thread each). Results and notes come back in dimension order.
@@ -262,14 +269,23 @@ def train_agent(
     rmse = np.array([r[2] for r in results])
     for r in results:
         notes.extend(r[3])
+    # The table need not be more exact than what it tabulates: up to TABLE_TOL_MAX, the
+    # reduced-rank posterior's own error estimate (refining below it chases its rounding).
+    sf_min = float(np.min([p.hyper.signal_std for p in posts]))
+    tol = max(TABLE_TOL, min(TABLE_TOL_MAX, max(r[4] for r in results) / sf_min))
+    if tol > TABLE_TOL:
+        notes.append(
+            f"predictor table to within {tol:.2g} signal_std (the reduced-rank posterior's "
+            f"error estimate, at most {TABLE_TOL_MAX:g}; {TABLE_TOL:g} otherwise)"
+        )
     table = table_from_gp(
-        posts, input_kind, extra_var=spread.evaluate if spread is not None else None
+        posts, input_kind, tol=tol, extra_var=spread.evaluate if spread is not None else None
     )
-    bound = 1e-6 * float(np.min([p.hyper.signal_std for p in posts]))
-    if max(table.error_mean, table.error_std) > bound:
+    if max(table.error_mean, table.error_std) > 10.0 * tol * sf_min:
         notes.append(
             f"warning: the predictor table's interpolation error ({table.error_mean:.2g} mean, "
-            f"{table.error_std:.2g} std) exceeds 1e-6 signal_std even after refinement"
+            f"{table.error_std:.2g} std) exceeds {10.0 * tol:.2g} signal_std even after "
+            "refinement"
         )
     return AgentModel(
         name=name,

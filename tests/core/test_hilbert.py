@@ -272,8 +272,12 @@ def test_train_agent_switches_above_exact_max_and_says_so() -> None:
     near = u[(u > approx.X.min() - 1.0) & (u < approx.X.max() + 1.0)]  # inside the table
     sn, _ = features(b.angle(near), n)
     mean = sn @ approx.basis_weights[0] / math.sqrt(half)
-    # the table's interpolation error bound is 1e-7 sigma_f
-    assert_allclose(mean, approx.table.evaluate(near)[0][:, 0], rtol=0, atol=1e-7 * sf[0])
+    # the table's interpolation error bound: 1e-7 min sigma_f, or the posterior's error
+    # estimate where larger (here, sigma_f / sigma_n = 2e4: "predictor table to within ...")
+    tol = next((float(n.split()[4]) for n in approx.notes
+                if n.startswith("predictor table to within")), 1e-7)  # fmt: skip
+    assert tol == 1e-6  # the estimate (7e-4 of min sigma_f) is above the cap
+    assert_allclose(mean, approx.table.evaluate(near)[0][:, 0], rtol=0, atol=tol * sf.min())
 
 
 def test_train_agent_several_demonstrations_reduced_rank() -> None:
@@ -354,3 +358,18 @@ def test_heteroscedastic_search_reaches_the_full_search_optimum() -> None:
     # and the heteroscedastic optimum is not the homoscedastic one: sigma_n is smaller
     homo = fit_hilbert(X, y, start, opt, b, restarts=2)
     assert two_stage.posterior.hyper.noise_std < 0.8 * homo.posterior.hyper.noise_std
+
+
+def test_table_tolerance_follows_the_reduced_rank_error_estimate() -> None:
+    """Here the reduced-rank posterior's error estimate (2.4e-7 sigma_f in dim 0) exceeds the
+    table's 1e-7: the table is built to the estimate, says so, and every interval meets it."""
+    p = DmpParams(alpha=10.0, beta=2.5, gamma=1.0, tau=20.0)
+    model = train_agent("a", [_demo(3_000)], p, restarts=0, exact_max=1_000)
+    assert model.gp_method == "hilbert"
+    tol_note = [n for n in model.notes if n.startswith("predictor table to within")]
+    assert len(tol_note) == 1
+    tol = float(tol_note[0].split()[4])
+    assert 1e-7 < tol < 1e-6
+    worst = max(model.table.error_mean, model.table.error_std) / float(np.min(model.signal_std))
+    assert worst <= tol * 1.0001
+    assert not any("predictor table's interpolation error" in n for n in model.notes)
