@@ -102,7 +102,7 @@ def spread_noise(
     rho = max(SMOOTHING_SPACINGS * step, SMOOTHING_SPAN * (hi - lo))
     h = rho / GRID_PER_RHO
     # The variance is taken on a fine grid of about the sample spacing (every sample counts)
-    # and averaged over each bump's bin of width h: at 1 kHz a bin holds ~100 samples, and a
+    # and averaged over each bump's bin of width h: at 1 kHz a bin holds tens of samples, and a
     # variance read at the bump centres alone would scatter by ~50 % (two demonstrations).
     sub = max(1, int(np.ceil(h / step)))
     fine = lo + (h / sub) * np.arange(sub * int(np.ceil((hi - lo) / h)) + 1)
