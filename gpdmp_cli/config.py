@@ -18,6 +18,17 @@ from gpdmp_cli.errors import ConfigError
 
 HYPER_NAMES = ("lengthscale", "signal_std", "noise_std")
 SCHEMES = ("none", "constant", "dynamic", "leader")
+FORMATIONS = ("distance", "displacement")
+#: Default of [cooperation] handover_rate [1/s at tau = 1 s], chosen by measurement (README,
+#: "Carrying an object"): the follower's tracking error falls roughly as 1/rho and levels off
+#: from about 20 (Exp 2, right arm: 59 / 3.0 / 1.05 / 0.37 / 0.34 mm at rho = 0 / 2 / 5 / 20
+#: / 50), while the RK4 step limit (``core.rollout``) tightens as rho grows.
+HANDOVER_RATE = 20.0
+#: Default of [cooperation] certainty_floor [1] (sigma_hat units), chosen by measurement
+#: (README, "Carrying an object"): 0.01 removes the leader chatter where both agents are
+#: certain (Exp 2: 163 switches in 45-55 s at 0, 1 at 0.01) at the least cost in tracking
+#: (Sim 3 without hand-over: 0.44 / 0.68 / 1.32 at 0 / 0.01 / 0.05).
+CERTAINTY_FLOOR = 0.01
 RERUN_MODES = ("auto", "none", "save", "spawn", "connect", "serve")
 RECORDING_FORMATS = ("auto", "cartesian_csv", "joint_csv", "fri_csv", "rosbag", "hdf5")
 
@@ -160,7 +171,12 @@ class CooperationConfig:
 
     kappa_max [1]: team total for "constant" and "dynamic", each follower's gain for "leader";
     None means Table I's 5N. eta [1]: the constant phase-slowing gain of eq. (6); eta_max [1]: its
-    bound for ``eta_scheme = "dynamic"`` (None: eta).
+    bound for ``eta_scheme = "dynamic"`` (None: eta). formation: every link's kind unless the
+    link sets its own ("distance": eq. (7); "displacement": the whole relative position).
+    handover_rate [1/s at tau = 1 s]: the velocity hand-over rho (0: the paper's model);
+    certainty_floor [1]: eps added to every sigma_hat in eq. (16) and the margin by which a new
+    leader must be more certain (0: the paper's model). Paper mode: formation = "distance",
+    handover_rate = 0, certainty_floor = 0 (see ``core.cooperation``).
     """
 
     scheme: str = "dynamic"
@@ -169,6 +185,9 @@ class CooperationConfig:
     eta: float = 0.0005
     eta_scheme: str = "constant"
     eta_max: float | None = None
+    formation: str = "displacement"
+    handover_rate: float = HANDOVER_RATE
+    certainty_floor: float = CERTAINTY_FLOOR
 
     def __post_init__(self) -> None:
         if self.scheme not in SCHEMES:
@@ -183,9 +202,21 @@ class CooperationConfig:
             raise ConfigError(
                 f'[cooperation] eta_scheme must be "constant" or "dynamic", got {self.eta_scheme!r}'
             )
+        if self.formation not in FORMATIONS:
+            raise ConfigError(
+                f'[cooperation] formation must be "distance" or "displacement", '
+                f"got {self.formation!r}"
+            )
         _positive("cooperation", "kappa_max", self.kappa_max, allow_zero=True)
         _positive("cooperation", "eta", self.eta, allow_zero=True)
         _positive("cooperation", "eta_max", self.eta_max, allow_zero=True)
+        _positive("cooperation", "handover_rate", self.handover_rate, allow_zero=True)
+        _positive("cooperation", "certainty_floor", self.certainty_floor, allow_zero=True)
+        if self.certainty_floor > 1.0:
+            raise ConfigError(
+                f"[cooperation] certainty_floor must be in [0, 1] (sigma_hat lies in [0, 1]), "
+                f"got {self.certainty_floor!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -368,12 +399,17 @@ class AgentConfig:
 
 @dataclass(frozen=True)
 class LinkConfig:
-    """[[link]]: between two agents; distance [position units] (None: the distance at the
-    start of the demonstrations); weight delta_ij [1]."""
+    """[[link]]: between two agents (first, second); formation: "distance" | "displacement"
+    (None: [cooperation] formation); distance d [position units] of a distance link (None: the
+    distance at the start of the demonstrations); offset = desired x_second - x_first
+    [position units] of a displacement link (None: the demonstrated starts' difference);
+    weight delta_ij [1]."""
 
     between: tuple[str, str]
     distance: float | None = None
     weight: float = 1.0
+    formation: str | None = None
+    offset: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         _positive("link", "distance", self.distance)
@@ -382,6 +418,34 @@ class LinkConfig:
             raise ConfigError(
                 f"[[link]] between must name two different agents, got {list(self.between)}"
             )
+        if self.formation is not None and self.formation not in FORMATIONS:
+            raise ConfigError(
+                f'[[link]] {list(self.between)}: formation must be "distance" or '
+                f'"displacement", got {self.formation!r}'
+            )
+        if self.offset is not None and (not self.offset or not any(self.offset)):
+            raise ConfigError(
+                f"[[link]] {list(self.between)}: offset must be [x, y, z] (one value per "
+                f"position dimension, not all zero), got {list(self.offset)}"
+            )
+
+    def kind(self, team_default: str) -> str:
+        """This link's formation kind, given the [cooperation] default; ConfigError when the
+        link sets the key of the other kind (distance on a displacement link, or offset on a
+        distance link)."""
+        kind = self.formation or team_default
+        where = f"[[link]] {list(self.between)}"
+        if kind == "displacement" and self.distance is not None:
+            raise ConfigError(
+                f"{where}: distance is for a distance link, this one is a displacement link; "
+                'give offset = [dx, dy, dz] (desired x_second - x_first) or formation = "distance"'
+            )
+        if kind == "distance" and self.offset is not None:
+            raise ConfigError(
+                f"{where}: offset is for a displacement link, this one is a distance link; "
+                'give distance = ... or formation = "displacement"'
+            )
+        return kind
 
 
 @dataclass(frozen=True)
@@ -418,6 +482,7 @@ class Config:
             if key in seen:
                 raise ConfigError(f"[[link]] between {list(link.between)} is given twice")
             seen.add(key)
+            link.kind(self.cooperation.formation)
 
     @property
     def agent_names(self) -> tuple[str, ...]:
@@ -493,23 +558,82 @@ def _optimize(value: Any) -> frozenset[str]:
     raise ConfigError(f"[gp] optimize must be true, false or a list of names, got {value!r}")
 
 
-def config_from_text(text: str, base_dir: Path, path: Path | None = None) -> Config:
-    """Parse TOML ``text``; relative recording paths are resolved against ``base_dir``."""
-    where = str(path) if path else "config"
+def _num(section: str, *keys: str) -> dict[str, Any]:
+    return {k: _number(section, k) for k in keys}
+
+
+def _parse_toml(text: str, where: str, top: set[str], ignore: frozenset[str] = frozenset()) -> Any:
+    """TOML text -> dict; unknown top-level keys (not in ``top`` or ``ignore``) are an error."""
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{where}: not valid TOML: {exc}") from None
-    top = {"dmp", "gp", "lwr", "cooperation", "record", "replay", "ik", "agent", "link"}
     for key in raw:
-        if key not in top:
-            raise ConfigError(f"{where}: unknown key or section {key!r}; known: {sorted(top)}")
+        if key not in top | ignore:
+            raise ConfigError(
+                f"{where}: unknown key or section {key!r}; known: {sorted(top | ignore)}"
+            )
+    return raw
 
-    def num(section: str, *keys: str) -> dict[str, Any]:
-        return {k: _number(section, k) for k in keys}
 
+def _cooperation(raw: dict[str, Any]) -> CooperationConfig:
+    return _take(
+        "cooperation",
+        raw.get("cooperation", {}),
+        CooperationConfig,
+        _num("cooperation", "kappa_max", "eta", "eta_max", "handover_rate", "certainty_floor"),
+    )
+
+
+def _replay(raw: dict[str, Any]) -> ReplayConfig:
+    return _take(
+        "replay",
+        raw.get("replay", {}),
+        ReplayConfig,
+        _num("replay", "dt", "duration", "display_rate"),
+    )
+
+
+def _ik(raw: dict[str, Any]) -> IkConfig:
+    return _take("ik", raw.get("ik", {}), IkConfig, _num("ik", "tolerance"))
+
+
+def _links(raw: dict[str, Any], where: str) -> tuple[LinkConfig, ...]:
+    links_raw = raw.get("link", [])
+    if not isinstance(links_raw, list):
+        raise ConfigError(f"{where}: links are given as [[link]] tables (an array), not [link]")
+
+    def between(v: Any) -> tuple[str, str]:
+        if not (isinstance(v, list) and len(v) == 2 and all(isinstance(s, str) for s in v)):
+            raise ConfigError(f"[[link]] between must be two agent names, got {v!r}")
+        return (v[0], v[1])
+
+    links = []
+    for i, lk in enumerate(links_raw):
+        if "between" not in lk:
+            raise ConfigError(f"[[link]] number {i + 1} has no between = [a, b]")
+        links.append(
+            _take(
+                "link",
+                lk,
+                LinkConfig,
+                {
+                    "between": between,
+                    "offset": _numbers("link", "offset"),
+                    **_num("link", "distance", "weight"),
+                },
+            )
+        )
+    return tuple(links)
+
+
+def config_from_text(text: str, base_dir: Path, path: Path | None = None) -> Config:
+    """Parse TOML ``text``; relative recording paths are resolved against ``base_dir``."""
+    where = str(path) if path else "config"
+    top = {"dmp", "gp", "lwr", "cooperation", "record", "replay", "ik", "agent", "link"}
+    raw = _parse_toml(text, where, top)
     dmp = _take(
-        "dmp", raw.get("dmp", {}), DmpConfig, num("dmp", "alpha", "beta", "gamma", "tau", "s0")
+        "dmp", raw.get("dmp", {}), DmpConfig, _num("dmp", "alpha", "beta", "gamma", "tau", "s0")
     )
     gp = _take(
         "gp",
@@ -522,28 +646,15 @@ def config_from_text(text: str, base_dir: Path, path: Path | None = None) -> Con
         },
     )
     lwr = _take("lwr", raw.get("lwr", {}), LwrConfig)
-    coop = _take(
-        "cooperation",
-        raw.get("cooperation", {}),
-        CooperationConfig,
-        num("cooperation", "kappa_max", "eta", "eta_max"),
-    )
     record = _take(
         "record",
         raw.get("record", {}),
         RecordConfig,
-        num(
+        _num(
             "record", "force_threshold", "hysteresis", "min_segment", "rate", "smooth_window",
             "savgol_window", "idle_speed",
         ),
     )  # fmt: skip
-    replay = _take(
-        "replay",
-        raw.get("replay", {}),
-        ReplayConfig,
-        num("replay", "dt", "duration", "display_rate"),
-    )
-    ik = _take("ik", raw.get("ik", {}), IkConfig, num("ik", "tolerance"))
 
     def paths(v: Any) -> tuple[Path, ...]:
         items = v if isinstance(v, list) else [v]
@@ -573,35 +684,72 @@ def config_from_text(text: str, base_dir: Path, path: Path | None = None) -> Con
                 },
             )
         )
-    links_raw = raw.get("link", [])
-    if not isinstance(links_raw, list):
-        raise ConfigError(f"{where}: links are given as [[link]] tables (an array), not [link]")
-
-    def between(v: Any) -> tuple[str, str]:
-        if not (isinstance(v, list) and len(v) == 2 and all(isinstance(s, str) for s in v)):
-            raise ConfigError(f"[[link]] between must be two agent names, got {v!r}")
-        return (v[0], v[1])
-
-    links = []
-    for i, lk in enumerate(links_raw):
-        if "between" not in lk:
-            raise ConfigError(f"[[link]] number {i + 1} has no between = [a, b]")
-        links.append(
-            _take("link", lk, LinkConfig, {"between": between, **num("link", "distance", "weight")})
-        )
     return Config(
         agents=tuple(agents),
-        links=tuple(links),
+        links=_links(raw, where),
         dmp=dmp,
         gp=gp,
         lwr=lwr,
-        cooperation=coop,
+        cooperation=_cooperation(raw),
         record=record,
-        replay=replay,
-        ik=ik,
+        replay=_replay(raw),
+        ik=_ik(raw),
         path=path,
         text=text,
     )
+
+
+@dataclass(frozen=True)
+class ReplaySettingsFile:
+    """The replay-time tables of a config file, for ``gpdmp replay --config``: each holds only
+    the keys the file sets (validated like a full config). links: per [[link]] its between
+    and the keys it sets."""
+
+    cooperation: dict[str, Any]
+    replay: dict[str, Any]
+    ik: dict[str, Any]
+    links: tuple[dict[str, Any], ...]
+    path: Path | None = None
+
+
+def _present(obj: Any, table: Any) -> dict[str, Any]:
+    """The fields of dataclass ``obj`` whose keys the TOML table sets."""
+    return {k: getattr(obj, k) for k in (table or {})}
+
+
+def replay_settings_from_text(text: str, path: Path | None = None) -> ReplaySettingsFile:
+    """Read [cooperation], [replay], [ik] and [[link]] of a config (other tables are ignored,
+    [[agent]] is not required)."""
+    where = str(path) if path else "config"
+    top = {"cooperation", "replay", "ik", "link"}
+    raw = _parse_toml(text, where, top, frozenset({"dmp", "gp", "lwr", "record", "agent"}))
+    links = _links(raw, where)
+    return ReplaySettingsFile(
+        cooperation=_present(_cooperation(raw), raw.get("cooperation")),
+        replay=_present(_replay(raw), raw.get("replay")),
+        ik=_present(_ik(raw), raw.get("ik")),
+        links=tuple(
+            {"between": lk.between, **_present(lk, table)}
+            for lk, table in zip(links, raw.get("link", []), strict=True)
+        ),
+        path=path,
+    )
+
+
+def load_replay_settings(path: str | Path) -> ReplaySettingsFile:
+    """``replay_settings_from_text`` of a file; ConfigError with the file name on a problem."""
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"--config: file {p} does not exist")
+    try:
+        text = p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"cannot read --config file {p}: {exc}") from None
+    try:
+        return replay_settings_from_text(text, p.resolve())
+    except ConfigError as exc:
+        msg = str(exc)
+        raise ConfigError(msg if msg.startswith(str(p.resolve())) else f"{p}: {msg}") from None
 
 
 def load_config(path: str | Path) -> Config:

@@ -8,11 +8,12 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
-from gpdmp_cli.config import AgentConfig, Config
-from gpdmp_cli.core.cooperation import Cooperation
+from gpdmp_cli.config import AgentConfig, Config, LinkConfig, ReplaySettingsFile
+from gpdmp_cli.core.cooperation import Cooperation, offsets_along
 from gpdmp_cli.core.demo import Demonstration
 from gpdmp_cli.core.dmp import DmpParams
 from gpdmp_cli.core.model import AgentModel, IkSettings, RobotSpec, TeamModel
@@ -21,26 +22,44 @@ from gpdmp_cli.errors import ConfigError, FitError
 
 
 def cooperation_from_config(config: Config, agents: Sequence[AgentModel]) -> Cooperation:
-    """Team graph and gains; a link without distance gets the distance of the demonstrated
-    starts (the mean first sample of each agent's demonstrations)."""
+    """Team graph and gains. A distance link without distance gets the distance of the
+    demonstrated starts (the mean first sample of each agent's demonstrations), a displacement
+    link without offset their difference; every link keeps both (a distance link's offset is
+    its distance along the starts' direction), for the other kind's metrics."""
     names = [a.name for a in agents]
-    links, dist, weight = [], [], []
+    links, dist, weight, kinds, offsets = [], [], [], [], []
     for lk in config.links:
         i, j = names.index(lk.between[0]), names.index(lk.between[1])
         if agents[i].n_dims != agents[j].n_dims:
             raise FitError(f"link {list(lk.between)} joins agents of different dimensions")
-        d = lk.distance
-        if d is None:
-            d = float(np.linalg.norm(agents[i].start - agents[j].start))
-            if d <= 0:
+        kind = lk.kind(config.cooperation.formation)
+        rel = agents[j].start - agents[i].start
+        start_d = float(np.linalg.norm(rel))
+        if lk.offset is not None:
+            off = np.asarray(lk.offset, dtype=float)
+            if off.shape != rel.shape:
+                raise ConfigError(
+                    f"[[link]] {list(lk.between)}: offset has {off.size} values, the agents "
+                    f"have {rel.size} position dimension(s)"
+                )
+            d = float(np.linalg.norm(off))
+        else:
+            d = start_d if lk.distance is None else lk.distance
+            key = "distance" if kind == "distance" else "offset"
+            if start_d <= 0 and (lk.distance is None or kind == "displacement"):
                 raise ConfigError(
                     f"link {list(lk.between)}: the agents start at the same point, so the "
-                    "distance cannot be taken from the start; give distance = ..."
+                    f"{key} cannot be taken from the start; give {key} = ..."
                 )
+            starts = np.stack([agents[i].start, agents[j].start])
+            off = offsets_along(starts, np.array([[0, 1]]), np.array([d]))[0]
         links.append((i, j))
         dist.append(d)
         weight.append(lk.weight)
+        kinds.append(kind)
+        offsets.append(off)
     c = config.cooperation
+    n = agents[0].n_dims
     return Cooperation(
         n_agents=len(agents),
         links=np.array(links, dtype=np.int64).reshape(-1, 2),
@@ -52,6 +71,10 @@ def cooperation_from_config(config: Config, agents: Sequence[AgentModel]) -> Coo
         eta=c.eta,
         eta_scheme=c.eta_scheme,
         eta_max=c.eta if c.eta_max is None else c.eta_max,
+        formation=tuple(kinds),
+        offset=np.array(offsets, dtype=float).reshape(len(links), n),
+        handover_rate=c.handover_rate,
+        certainty_floor=c.certainty_floor,
     )
 
 
@@ -149,3 +172,91 @@ def _with_robot(agent: AgentModel, ac: AgentConfig) -> AgentModel:
             )
     spec = RobotSpec(robot=ac.robot, base=ac.base, q_init=ac.q_init, tool=ac.tool)
     return dataclasses.replace(agent, robot=spec)
+
+
+@dataclass(frozen=True)
+class CooperationFlags:
+    """Replay-time command-line settings (None: not given). formation applies to every link;
+    kappa_max, eta, handover_rate, certainty_floor as in [cooperation]."""
+
+    formation: str | None = None
+    kappa_max: float | None = None
+    eta: float | None = None
+    handover_rate: float | None = None
+    certainty_floor: float | None = None
+
+
+def _file_links(team: TeamModel, coop: Cooperation, settings: ReplaySettingsFile) -> Cooperation:
+    """The [[link]] tables of a replay settings file applied to the model's links (matched by
+    their two agents, in either order; an unknown link is an error)."""
+    names = list(team.names)
+    pairs = [(names[int(i)], names[int(j)]) for i, j in coop.links]
+    kinds = list(coop.kinds)
+    dist = coop.distance.astype(float).copy()
+    weight = coop.weight.astype(float).copy()
+    offset = None if coop.offset is None else coop.offset.copy()
+    team_kind = settings.cooperation.get("formation")
+    for entry in settings.links:
+        a, b = entry["between"]
+        if (a, b) in pairs:
+            e, sign = pairs.index((a, b)), 1.0
+        elif (b, a) in pairs:
+            e, sign = pairs.index((b, a)), -1.0
+        else:
+            raise ConfigError(
+                f"--config: [[link]] between {[a, b]} is not a link of the model; its links "
+                f"are {[list(p) for p in pairs]}"
+            )
+        link = LinkConfig(**entry)
+        kind = link.kind(link.formation or team_kind or kinds[e])
+        if link.offset is not None:
+            off = sign * np.asarray(link.offset, dtype=float)
+            if offset is None or off.shape != offset[e].shape:
+                raise ConfigError(
+                    f"--config: [[link]] {[a, b]}: offset has {off.size} values, the agents "
+                    f"have {team.agents[0].n_dims} position dimension(s)"
+                )
+            offset[e] = off
+            dist[e] = float(np.linalg.norm(off))
+        if link.distance is not None:
+            if offset is not None and dist[e] > 0:
+                offset[e] *= link.distance / dist[e]
+            dist[e] = link.distance
+        if "weight" in entry:
+            weight[e] = link.weight
+        kinds[e] = kind
+    return dataclasses.replace(
+        coop, distance=dist, weight=weight, formation=tuple(kinds), offset=offset
+    )
+
+
+def replay_settings(
+    team: TeamModel, settings: ReplaySettingsFile | None, flags: CooperationFlags
+) -> TeamModel:
+    """The team with its replay-time settings replaced: flag > ``settings`` (a config file's
+    [cooperation], [replay], [ik], [[link]], key by key) > the model's."""
+    coop = team.cooperation
+    if settings is not None:
+        c = dict(settings.cooperation)
+        if "kappa_max" in c and c["kappa_max"] is None:
+            c["kappa_max"] = 5.0 * len(team.agents)
+        if "eta" in c and c.get("eta_max") is None:
+            c["eta_max"] = c["eta"]  # [cooperation] eta_max defaults to eta
+        if "formation" in c:
+            coop = dataclasses.replace(coop, formation=(c["formation"],) * coop.links.shape[0])
+        coop = dataclasses.replace(coop, **{k: v for k, v in c.items() if k != "formation"})
+        coop = _file_links(team, coop, settings)
+        team = dataclasses.replace(
+            team,
+            ik=dataclasses.replace(team.ik, **settings.ik),
+            **{k: v for k, v in settings.replay.items()},
+        )
+    given = {k: v for k, v in dataclasses.asdict(flags).items() if v is not None}
+    if "formation" in given:
+        given["formation"] = (given["formation"],) * coop.links.shape[0]
+    if "eta" in given:
+        given.setdefault("eta_max", given["eta"])
+    coop = dataclasses.replace(coop, **given)
+    if "displacement" in coop.kinds and coop.offset is None:
+        raise ConfigError("a displacement formation needs the links' offsets; give offset = ...")
+    return dataclasses.replace(team, cooperation=coop)

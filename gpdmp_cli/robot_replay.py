@@ -21,7 +21,8 @@ from pathlib import Path
 import numpy as np
 
 from gpdmp_cli.core.model import TeamModel
-from gpdmp_cli.core.replay import ReplayResult, formation_error, tracking_rmse
+from gpdmp_cli.core.replay import ReplayResult, tracking_rmse
+from gpdmp_cli.core.team_metrics import goal_mismatch, team_metrics
 from gpdmp_cli.errors import ReplayError
 from gpdmp_cli.io.h5util import publish
 from gpdmp_cli.robot import (
@@ -119,9 +120,10 @@ def joint_metrics(
             joint_limit_violations=int(np.count_nonzero(arm.at_limit)),
             joint_velocity_violations=int(np.count_nonzero(arm.velocity_exceeded)),
         )
-    fe = formation_error(reached, result.settings.cooperation)
-    m["formation_error_max"] = float(fe.max()) if fe.size else None
-    m["formation_error_rms"] = float(np.sqrt(np.mean(fe**2))) if fe.size else None
+    st = result.settings
+    mismatch = goal_mismatch(st.goal, st.cooperation)
+    team_m, fe = team_metrics(ro.t, reached, st.cooperation, st.pushes, team.names, mismatch)
+    m.update(team_m)
     return dataclasses.replace(result, formation_error=fe, metrics=m)
 
 

@@ -6,15 +6,17 @@ dropped and duplicated samples, see data/generate_robot.py) and trained once, re
 constant and dynamic cooperation at the configs' 1 kHz, and every arm is solved by IK; tracking
 and formation are measured on p_tool, the forward kinematics of the joint trajectories.
 
-The left arm is taught first ([0, 55] s), the right arm second ([45, 100] s). The claim "no
-cooperation tracks best" holds for the arm taught first only: an arm whose taught part follows
-an untaught one enters it with the wrong internal velocity z (eq. (4) integrates z with f = 0
-while the arm had no data, and Table I's slow gains take tens of seconds to correct it), with
-or without cooperation. The tests state that limit instead of hiding it.
+The left arm is taught first ([0, 55] s), the right arm second ([45, 100] s). With gpdmp's
+defaults (displacement formation, velocity hand-over, certainty floor) both arms reproduce the
+part each was taught while the object stays level: the paper's claim for Exp 2 (Fig. 9). The
+paper's model (distance formation, eq. (7); no hand-over), replayed from the same model, does
+not: the arm taught second neither follows across the link nor enters its part with the right
+velocity, and the object tilts. Both are measured here.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +31,7 @@ from gpdmp_cli.robot_replay import joint_metrics, solve_arms
 
 REPO = Path(__file__).resolve().parents[1]
 SCHEMES = ("none", "constant", "dynamic")
+NAMES = ("left", "right")
 
 
 def run_experiment(name: str) -> dict:
@@ -40,6 +43,12 @@ def run_experiment(name: str) -> dict:
         result = replay(team, scheme=scheme)
         arms = solve_arms(team, result)
         out[scheme] = (joint_metrics(team, result, arms), arms)
+    paper = dataclasses.replace(
+        team.cooperation, formation=("distance",), handover_rate=0.0, certainty_floor=0.0
+    )
+    result = replay(team, cooperation=paper)
+    arms = solve_arms(team, result)
+    out["paper"] = (joint_metrics(team, result, arms), arms)
     return out
 
 
@@ -54,7 +63,7 @@ def metric(exp: dict, scheme: str, key: str, agent: str | None = None) -> float:
 
 
 def test_ik_reproduces_the_reproduced_path(experiment: dict) -> None:
-    for scheme in SCHEMES:
+    for scheme in (*SCHEMES, "paper"):
         result, arms = experiment[scheme]
         for i, arm in enumerate(arms):
             # fk(ik(p)) = p to 0.1 mm (the issue's bound; the solver's tolerance is 10 um)
@@ -65,6 +74,32 @@ def test_ik_reproduces_the_reproduced_path(experiment: dict) -> None:
             assert not arm.velocity_exceeded.any()
 
 
+def test_dynamic_carries_the_object_and_both_arms_reproduce_their_parts(
+    experiment: dict,
+) -> None:
+    """Fig. 9's claim, with the issue's numbers (measured: tracking 0.1-0.5 mm, tilt < 0.01 deg,
+    distance error ~1e-5 m, one leader switch, goal errors 0.3 mm)."""
+    result = experiment["dynamic"][0]
+    m = result.metrics
+    for name in NAMES:
+        assert m["agents"][name]["tracking_rmse"] <= 5e-3, name  # [m] on the IK tool path
+        assert m["agents"][name]["goal_error"] <= 2e-3, name
+    link = m["links"][0]
+    assert link["formation"] == "displacement"
+    assert m["tilt_max_deg"] <= 1.0
+    assert link["distance_error_max"] <= 1e-3
+    t = result.rollout.t
+    leader = result.rollout.leader[(t >= 45.0) & (t <= 55.0)]
+    assert np.count_nonzero(np.diff(leader)) <= 1  # both taught: no chatter
+
+
+def test_dynamic_tracks_better_than_constant_on_each_arm(experiment: dict) -> None:
+    for name in NAMES:
+        dyn = metric(experiment, "dynamic", "tracking_rmse", name)
+        const = metric(experiment, "constant", "tracking_rmse", name)
+        assert dyn < const, (name, dyn, const)
+
+
 def test_dynamic_keeps_the_formation_of_constant(experiment: dict) -> None:
     for key in ("formation_error_max", "formation_error_rms"):
         dyn, const = metric(experiment, "dynamic", key), metric(experiment, "constant", key)
@@ -72,23 +107,23 @@ def test_dynamic_keeps_the_formation_of_constant(experiment: dict) -> None:
         assert abs(dyn - const) <= max(0.01 * const, 2e-4), (key, dyn, const)
 
 
-def test_dynamic_tracks_better_than_constant(experiment: dict) -> None:
-    names = ("left", "right")
-    dyn = [metric(experiment, "dynamic", "tracking_rmse", n) for n in names]
-    const = [metric(experiment, "constant", "tracking_rmse", n) for n in names]
-    assert np.mean(dyn) < np.mean(const), (dyn, const)
-    # the arm taught first tracks much better; the one taught second at least not worse
-    assert dyn[0] < 0.5 * const[0]
-    assert dyn[1] <= 1.001 * const[1]
-
-
-def test_no_cooperation_tracks_best_but_breaks_the_formation(experiment: dict) -> None:
+def test_no_cooperation_tracks_the_first_arm_but_breaks_the_formation(experiment: dict) -> None:
     none = metric(experiment, "none", "tracking_rmse", "left")
     for scheme in ("constant", "dynamic"):
         assert none < metric(experiment, scheme, "tracking_rmse", "left")
-    # the left arm's own data, followed almost perfectly (Fig. 7 i): an order of magnitude
-    # closer than with dynamic cooperation (0.1 mm from the raw logs' noise, vs >= 1.5 mm)
-    assert none < 0.1 * metric(experiment, "dynamic", "tracking_rmse", "left")
-    fe_none = metric(experiment, "none", "formation_error_max")
-    fe_dyn = metric(experiment, "dynamic", "formation_error_max")
+    fe_none = metric(experiment, "none", "links")[0]["distance_error_max"]  # type: ignore[index]
+    fe_dyn = metric(experiment, "dynamic", "links")[0]["distance_error_max"]  # type: ignore[index]
     assert fe_none >= 5.0 * fe_dyn, (fe_none, fe_dyn)
+
+
+def test_the_papers_model_loses_the_second_arm_and_tilts_the_object(experiment: dict) -> None:
+    """The limit that made gpdmp go beyond the paper, measured on the same model: with the
+    distance formation and no hand-over the distance is kept (<= 1 mm) while the object tilts
+    by tens of degrees and the arm taught second misses its part by centimetres (measured:
+    Exp 1 24.7 deg, 50 mm; Exp 2 33 deg, 178 mm)."""
+    m = experiment["paper"][0].metrics
+    dyn = experiment["dynamic"][0].metrics
+    assert m["links"][0]["distance_error_max"] <= 1e-3
+    assert m["tilt_max_deg"] >= 10.0
+    right = m["agents"]["right"]["tracking_rmse"]
+    assert right >= 0.02 and right >= 20 * dyn["agents"]["right"]["tracking_rmse"]

@@ -15,13 +15,14 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import functools
 import sys
+import warnings
 from collections.abc import Callable
 from typing import Any
 
 import typer
 
 from gpdmp_cli import __version__
-from gpdmp_cli.errors import GpdmpError
+from gpdmp_cli.errors import GpdmpError, GpdmpWarning
 
 EXIT_ERROR = 1
 
@@ -44,13 +45,30 @@ def fail(message: str) -> None:
     raise typer.Exit(EXIT_ERROR)
 
 
+def _show_warning(
+    message: Warning | str, category: type[Warning], *args: Any, **kwargs: Any
+) -> None:
+    """Print a GpdmpWarning as one line on stderr ("warning: ..."); others as Python does."""
+    if issubclass(category, GpdmpWarning):
+        typer.echo(f"warning: {' '.join(str(message).split())}", err=True)
+    else:
+        _PYTHON_SHOWWARNING(message, category, *args, **kwargs)
+
+
+_PYTHON_SHOWWARNING = warnings.showwarning
+
+
 def guarded(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """Turn GpdmpError (and a few OS errors) into a one-line message and exit code 1."""
+    """Turn GpdmpError (and a few OS errors) into a one-line message and exit code 1; print
+    every GpdmpWarning as it is raised."""
 
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         try:
-            return fn(*args, **kwargs)
+            with warnings.catch_warnings():
+                warnings.simplefilter("always", GpdmpWarning)
+                warnings.showwarning = _show_warning
+                return fn(*args, **kwargs)
         except GpdmpError as exc:
             fail(" ".join(str(exc).split()))
         except KeyboardInterrupt:

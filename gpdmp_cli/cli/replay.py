@@ -12,15 +12,16 @@ import numpy as np
 import typer
 
 from gpdmp_cli.cli.app import app, guarded
-from gpdmp_cli.config import RERUN_MODES
+from gpdmp_cli.config import FORMATIONS, RERUN_MODES, load_replay_settings
 from gpdmp_cli.core.cooperation import SCHEME_CODES
 from gpdmp_cli.core.model import TeamModel
 from gpdmp_cli.core.replay import ReplayResult
 from gpdmp_cli.core.replay import replay as run_replay
-from gpdmp_cli.core.rollout import warm_up
+from gpdmp_cli.core.rollout import Push, warm_up
 from gpdmp_cli.errors import ConfigError, ReplayError
 from gpdmp_cli.io.model import read_model
 from gpdmp_cli.io.replay_file import metrics_json, write_replay, write_text_atomic
+from gpdmp_cli.pipeline import CooperationFlags, replay_settings
 
 
 def parse_assignments(option: str, items: list[str] | None) -> dict[str, np.ndarray]:
@@ -42,6 +43,55 @@ def parse_assignments(option: str, items: list[str] | None) -> dict[str, np.ndar
             raise ConfigError(f"--{option} names agent {name.strip()!r} twice")
         out[name.strip()] = values
     return out
+
+
+#: Inconsistent goals of a robot team (in metres) are reported above this mismatch (or 1 % of
+#: the link's offset, if larger): 1 mm.
+GOAL_TOLERANCE_M = 1e-3
+
+
+def parse_pushes(items: list[str] | None) -> list[tuple[str, float, np.ndarray]]:
+    """["left@30=0,0.02,0", ...] -> [("left", 30.0, array([0, 0.02, 0]))]; ConfigError on a
+    bad item."""
+    out = []
+    for item in items or []:
+        head, sep, rest = item.partition("=")
+        name, at, when = head.partition("@")
+        if not sep or not at or not name.strip() or not rest.strip():
+            raise ConfigError(
+                f"--push {item!r}: expected NAME@T=DX[,DY[,DZ]], e.g. right@30=0,0.02,0"
+            )
+        try:
+            t = float(when)
+            dx = np.array([float(v) for v in rest.split(",")])
+        except ValueError:
+            raise ConfigError(
+                f"--push {item!r}: T [s] and the displacement must be numbers"
+            ) from None
+        if not (np.isfinite(t) and t >= 0 and np.all(np.isfinite(dx))):
+            raise ConfigError(f"--push {item!r}: T must be >= 0 s and DX finite numbers")
+        out.append((name.strip(), t, dx))
+    return out
+
+
+def _unknown(name: str, team: TeamModel) -> Push:
+    raise ConfigError(f"--push names unknown agent {name!r}; agents are {list(team.names)}")
+
+
+def check_flags(flags: CooperationFlags) -> None:
+    """ConfigError for a replay-time cooperation flag out of its range."""
+    if flags.formation is not None and flags.formation not in FORMATIONS:
+        raise ConfigError(f"--formation must be one of {list(FORMATIONS)}, got {flags.formation!r}")
+    for opt, v in (
+        ("kappa-max", flags.kappa_max),
+        ("eta", flags.eta),
+        ("handover-rate", flags.handover_rate),
+        ("certainty-floor", flags.certainty_floor),
+    ):
+        if v is not None and not (np.isfinite(v) and v >= 0):
+            raise ConfigError(f"--{opt} must be a number >= 0, got {v}")
+    if flags.certainty_floor is not None and flags.certainty_floor > 1:
+        raise ConfigError(f"--certainty-floor must be in [0, 1], got {flags.certainty_floor}")
 
 
 def _num(v: Any, fmt: str = "{:.4g}") -> str:
@@ -202,6 +252,55 @@ def replay(
         "continue (report, write the replay with the steps flagged). Default: the config's [ik] "
         "on_unreachable.",
     ),
+    config: Path | None = typer.Option(
+        None,
+        "--config",
+        metavar="FILE.toml",
+        help="Replay-time settings from a config file: only its [cooperation], [replay], [ik] "
+        "and [[link]] tables are read (links matched by between), key by key over the model's; "
+        "flags override it. It never trains.",
+    ),
+    formation: str | None = typer.Option(
+        None,
+        "--formation",
+        metavar="KIND",
+        help="distance (the paper's eq. (7): keep each link's length) | displacement (keep the "
+        "whole relative position: the carried object stays level), for every link. Default: "
+        "the model's.",
+    ),
+    kappa_max: float | None = typer.Option(
+        None,
+        "--kappa-max",
+        metavar="K",
+        help="Team coupling gain kappa_max [1] (>= 0; the paper: 5 N). Default: the model's.",
+    ),
+    handover_rate: float | None = typer.Option(
+        None,
+        "--handover-rate",
+        metavar="RHO",
+        help="Velocity hand-over rate rho [1/s at tau = 1 s] (>= 0; 0 = the paper's model). "
+        "Default: the model's.",
+    ),
+    certainty_floor: float | None = typer.Option(
+        None,
+        "--certainty-floor",
+        metavar="EPS",
+        help="Certainty floor eps added to every sigma_hat in eq. (16) [1] (0..1; 0 = the "
+        "paper's model). Default: the model's.",
+    ),
+    eta: float | None = typer.Option(
+        None,
+        "--eta",
+        metavar="ETA",
+        help="Phase-slowing gain eta of eq. (6) [1] (>= 0). Default: the model's.",
+    ),
+    push: list[str] | None = typer.Option(
+        None,
+        "--push",
+        metavar="NAME@T=DX[,DY[,DZ]]",
+        help="Push agent NAME at replay time T [s] by (DX, DY, DZ) [position unit]: its x jumps "
+        "at the first control step at or after T, its velocity state is unchanged. Repeatable.",
+    ),
 ) -> None:
     """Simulate the cooperative reproduction (eqs. (4)-(6)), solve the arms' IK, stream to
     Rerun and print the metrics."""
@@ -209,6 +308,8 @@ def replay(
         model, cooperation=cooperation, goal=goal, start=start, tau=tau, duration=duration,
         dt=dt, output=output, metrics=metrics, no_robots=no_robots, rerun=rerun, rrd=rrd,
         url=url, display_rate=display_rate, export=export, on_unreachable=on_unreachable,
+        config=config, push=push,
+        flags=CooperationFlags(formation, kappa_max, eta, handover_rate, certainty_floor),
     )  # fmt: skip
 
 
@@ -230,6 +331,9 @@ def replay_files(
     display_rate: float | None = None,
     export: Path | None = None,
     on_unreachable: str | None = None,
+    config: Path | None = None,
+    push: list[str] | None = None,
+    flags: CooperationFlags = CooperationFlags(),
     echo: Callable[[str], None] = typer.echo,
 ) -> tuple[TeamModel, ReplayResult, list[Any]]:
     """The whole `gpdmp replay` (options as on the command line); returns the team, the
@@ -248,13 +352,20 @@ def replay_files(
         raise ConfigError(f"--rerun must be one of {list(RERUN_MODES)}, got {rerun!r}")
     if on_unreachable is not None and on_unreachable not in ("stop", "continue"):
         raise ConfigError(f"--on-unreachable must be stop or continue, got {on_unreachable!r}")
+    check_flags(flags)
     goals = parse_assignments("goal", goal)
     starts = parse_assignments("start", start)
+    push_items = parse_pushes(push)
+    settings = load_replay_settings(config) if config is not None else None
     for target in (output, metrics, export, rrd):
         if target is not None and not target.resolve().parent.is_dir():
             raise ConfigError(f"cannot write {target}: folder {target.parent} does not exist")
     model_path = model if model is not None else prepare_bundled()
-    team = read_model(model_path)
+    team = replay_settings(read_model(model_path), settings, flags)
+    pushes = [
+        Push(team.index(name), t, tuple(dx)) if name in team.names else _unknown(name, team)
+        for name, t, dx in push_items
+    ]
     robots = team.has_robots and not no_robots
     mode = rerun or team.rerun
     if mode == "auto":
@@ -273,8 +384,9 @@ def replay_files(
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     result = run_replay(
-        team, scheme=cooperation, goals=goals, starts=starts, tau=tau, duration=duration, dt=dt
-    )
+        team, scheme=cooperation, goals=goals, starts=starts, tau=tau, duration=duration,
+        dt=dt, pushes=pushes, goal_tolerance=GOAL_TOLERANCE_M if team.has_robots else 0.0,
+    )  # fmt: skip
     timings["simulation"] = time.perf_counter() - t0
     arms: list[Any] = [None] * len(team.agents)
     if robots:

@@ -5,14 +5,17 @@ Metrics (all in the position unit of the recordings):
   to the demonstration's sample times (scaled by tau_replay / tau_train), and the processed
   demonstration over that agent's training samples; tracking_rmse_all: over all its samples.
 - goal_error: ||x(end) - g||.
-- formation error: |‖x_i - x_j‖ - d_ij| per link and time; its max and RMS (None without links).
+- per link (``core.team_metrics``): distance error |‖x_j - x_i‖ - d_ij|, displacement error
+  ‖(x_j - x_i) - offset‖ and tilt, the angle between x_j - x_i and the offset; the formation
+  error is each link's error in its own kind; leader switches; the recovery from pushes.
 
 Shapes: T samples, N agents, n dims, L links.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import warnings
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -20,13 +23,15 @@ import numpy as np
 
 from gpdmp_cli.core.cooperation import Cooperation
 from gpdmp_cli.core.model import AgentModel, TeamModel
-from gpdmp_cli.core.rollout import AgentDynamics, Rollout, rollout
-from gpdmp_cli.errors import ReplayError
+from gpdmp_cli.core.rollout import AgentDynamics, Push, Rollout, rollout
+from gpdmp_cli.core.team_metrics import goal_mismatch, leader_switches, team_metrics
+from gpdmp_cli.errors import GpdmpWarning, ReplayError
 
 
 @dataclass(frozen=True, eq=False)
 class ReplaySettings:
-    """What a replay ran with. tau [s/s]; duration, dt [s]; goal, start: (N, n)."""
+    """What a replay ran with. tau [s/s]; duration, dt [s]; goal, start: (N, n); pushes as
+    applied (agent index, time of the step [s], dx)."""
 
     cooperation: Cooperation
     tau: float
@@ -35,13 +40,14 @@ class ReplaySettings:
     dt: float
     goal: np.ndarray
     start: np.ndarray
+    pushes: tuple[Push, ...] = ()
 
 
 @dataclass(frozen=True, eq=False)
 class ReplayResult:
     settings: ReplaySettings
     rollout: Rollout
-    formation_error: np.ndarray  # (T, L)
+    formation_error: np.ndarray  # (T, L), each link in its own kind
     metrics: dict[str, Any]
 
 
@@ -57,8 +63,8 @@ def _override(
         v = np.asarray(v, dtype=float).ravel()
         if v.shape != (agents[i].n_dims,):
             raise ReplayError(
-                f"--{name} {key}= has {v.size} components, agent {key!r} has "
-                f"{agents[i].n_dims} dimensions"
+                f"--{name} {key}={','.join(f'{c:g}' for c in v)} has {v.size} components, "
+                f"agent {key!r} has {agents[i].n_dims} dimensions"
             )
         if not np.all(np.isfinite(v)):
             raise ReplayError(f"--{name} {key}= must be finite numbers")
@@ -67,11 +73,11 @@ def _override(
 
 
 def formation_error(x: np.ndarray, coop: Cooperation) -> np.ndarray:
-    """|‖x_i - x_j‖ - d_ij| (T, L) for positions x (T, N, n)."""
-    if coop.links.shape[0] == 0:
-        return np.zeros((x.shape[0], 0))
-    diff = x[:, coop.links[:, 0]] - x[:, coop.links[:, 1]]
-    return np.abs(np.linalg.norm(diff, axis=2) - coop.distance[None, :])
+    """Each link's formation error in its own kind (T, L) for positions x (T, N, n):
+    |‖x_i - x_j‖ - d_ij| (distance) or ‖(x_j - x_i) - offset‖ (displacement)."""
+    from gpdmp_cli.core.team_metrics import link_errors
+
+    return link_errors(x, coop).own
 
 
 def tracking_rmse(
@@ -94,17 +100,25 @@ def replay(
     team: TeamModel,
     *,
     scheme: str | None = None,
+    cooperation: Cooperation | None = None,
     goals: Mapping[str, np.ndarray] | None = None,
     starts: Mapping[str, np.ndarray] | None = None,
     tau: float | None = None,
     duration: float | None = None,
     dt: float | None = None,
+    pushes: Sequence[Push] = (),
+    goal_tolerance: float = 0.0,
 ) -> ReplayResult:
     """Simulate the cooperative reproduction of ``team`` and compute its metrics.
 
-    scheme: cooperation override; goals/starts: {agent: (n,)} overrides; tau: replay time scale
-    (default: the trained tau); duration [s] (default: the model's, else 1.5 x the longest
-    demonstration x tau / tau_train); dt [s] control step (default: the model's).
+    cooperation: settings replacing the model's (default: the model's); scheme: replaces the
+    scheme of those; goals/starts: {agent: (n,)} overrides; tau: replay time scale (default:
+    the trained tau); duration [s] (default: the model's, else 1.5 x the longest demonstration
+    x tau / tau_train); dt [s] control step (default: the model's); pushes: moves of an
+    agent's x during the replay. goal_tolerance [position unit]: a displacement link whose
+    goals disagree with its offset by more than max(goal_tolerance, 1 % of ‖offset‖) gets a
+    GpdmpWarning (the rigid formation then cannot reach both goals; the metrics' per-link
+    ``goal_mismatch`` holds the number either way).
     """
     agents = team.agents
     tau_train = agents[0].params.tau
@@ -112,7 +126,9 @@ def replay(
     if not (np.isfinite(tau_new) and tau_new > 0):
         raise ReplayError(f"--tau must be > 0, got {tau}")
     scale = tau_new / tau_train
-    coop = team.cooperation if scheme is None else replace(team.cooperation, scheme=scheme)
+    coop = team.cooperation if cooperation is None else cooperation
+    if scheme is not None:
+        coop = replace(coop, scheme=scheme)
     goal = _override("goal", "goal", goals or {}, agents)
     start = _override("start", "start", starts or {}, agents)
     if duration is None:
@@ -125,8 +141,28 @@ def replay(
     dyn = [AgentDynamics(replace(a.params, tau=a.params.tau * scale), a.table) for a in agents]
     # z = tau x' is invariant under a change of tau; the trained z0 = tau_train v0.
     z0 = np.stack([a.params.tau * a.v0 for a in agents])
-    ro = rollout(dyn, coop, start, z0, goal, float(duration), dt)
-    fe = formation_error(ro.x, coop)
+    ro = rollout(dyn, coop, start, z0, goal, float(duration), dt, pushes)
+    mismatch = goal_mismatch(goal, coop)
+    for e, miss in enumerate(mismatch):
+        if coop.kinds[e] != "displacement" or coop.offset is None:
+            continue
+        limit = max(goal_tolerance, 0.01 * float(np.linalg.norm(coop.offset[e])))
+        if miss > limit:
+            first, second = (agents[int(k)].name for k in coop.links[e])
+            warnings.warn(
+                f"link [{first}, {second}]: the goals differ from the link's offset by {miss:.3g} "
+                f"(more than {limit:.3g}); a displacement formation keeps the offset, so each "
+                "agent stops about half of that short of its goal. Move a goal (--goal), set "
+                "the link's offset, or use formation distance",
+                GpdmpWarning,
+                stacklevel=2,
+            )
+    applied = tuple(
+        sorted(
+            (replace(p, t=float(ro.t[int(np.ceil(p.t / dt - 1e-9))])) for p in pushes),
+            key=lambda p: p.t,
+        )
+    )
     per_agent = {}
     for i, a in enumerate(agents):
         tr, tr_all = tracking_rmse(ro.t, ro.x[:, i], a, scale)
@@ -135,13 +171,18 @@ def replay(
             "tracking_rmse_all": tr_all,
             "goal_error": float(np.linalg.norm(ro.x[-1, i] - goal[i])),
         }
+    team_m, own = team_metrics(ro.t, ro.x, coop, applied, team.names, mismatch)
     metrics: dict[str, Any] = {
         "cooperation": coop.scheme,
+        "formation": sorted(set(coop.kinds)),
+        "handover_rate": coop.handover_rate,
+        "certainty_floor": coop.certainty_floor,
+        "kappa_max": coop.kappa_max,
         "dt": dt,
         "duration": float(ro.t[-1]),
-        "formation_error_max": float(fe.max()) if fe.size else None,
-        "formation_error_rms": float(np.sqrt(np.mean(fe**2))) if fe.size else None,
+        **team_m,
+        "leader_switches": leader_switches(ro.leader),
         "agents": per_agent,
     }
-    settings = ReplaySettings(coop, tau_new, tau_train, float(ro.t[-1]), dt, goal, start)
-    return ReplayResult(settings=settings, rollout=ro, formation_error=fe, metrics=metrics)
+    settings = ReplaySettings(coop, tau_new, tau_train, float(ro.t[-1]), dt, goal, start, applied)
+    return ReplayResult(settings=settings, rollout=ro, formation_error=own, metrics=metrics)

@@ -1,32 +1,57 @@
 """The cooperative rollout, eqs. (4)-(6), compiled with numba.
 
-    tau z_i' = alpha_i (beta_i (g_i - x_i) - z_i) + f_i(s~_i)        eq. (4)
+    tau z_i' = alpha_i (beta_i (g_i - x_i) - z_i) + f_i(s~_i) + h_i  eq. (4) + velocity hand-over
     tau x_i' = z_i + kappa_i c_i                                     eq. (5)
     tau s~_i' = -gamma_i / (1 + ||eta_i c_i||^2)                      eq. (6) with its minus sign,
                                                                       written for s~ = ln s
 
+c_i is the formation coupling of each link's kind (eq. (7) for "distance", the displacement
+form otherwise) and h_i = rho sigma_hat_i sum_j delta_ij (z_j - z_i) the hand-over (zero in the
+paper's model); see ``core.cooperation``, the numpy reference of every term.
+
 Integrator: classic fourth-order Runge-Kutta with a fixed step dt on the state (x, z, s~) of the
-whole team; f, sigma_hat, kappa, eta and c are re-evaluated at every stage, so the phase is
+whole team; f, sigma_hat, kappa, eta, c and h are re-evaluated at every stage, so the phase is
 integrated together with the state (f at stage k sees the phase of stage k, never one step
 early). The phase is integrated as s~ = ln s: open loop this is exact (linear in t). Sample k of
 the output is the state at t_k = k dt and the signals evaluated at that state; T = steps + 1.
+A push (``Push``) moves an agent's x at the start of its step, before that sample is taken.
+The leader of the leader scheme with a certainty floor is decided once per step, at stage 0.
 
-A single agent without links is the plain DMP of eqs. (1)-(2). Shapes: N agents, n dims, T samples.
+A single agent without links is the plain DMP of eqs. (1)-(2). Shapes: N agents, n dims, T samples,
+L links, P pushes.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
-from gpdmp_cli.core.cooperation import ETA_CODES, NORMALIZE_CODES, SCHEME_CODES, Cooperation
+from gpdmp_cli.core.cooperation import (
+    CERTAIN_SUM,
+    ETA_CODES,
+    FORMATION_CODES,
+    NORMALIZE_CODES,
+    SCHEME_CODES,
+    Cooperation,
+)
 from gpdmp_cli.core.dmp import DmpParams
 from gpdmp_cli.core.predictor import PhaseTable
 from gpdmp_cli.errors import ReplayError
+
+# The compiled loop compares against these codes; they are the cooperation module's.
+_NONE, _CONSTANT, _DYNAMIC, _LEADER = (SCHEME_CODES[s] for s in SCHEME_CODES)
+_TEAM = NORMALIZE_CODES["team"]
+_ETA_CONSTANT = ETA_CODES["constant"]
+_DISPLACEMENT = FORMATION_CODES["displacement"]
+#: RK4 is stable for a decaying mode of rate r when r dt <= 2.785; the replay refuses steps
+#: beyond this (with margin) instead of integrating garbage.
+RK4_STEP_LIMIT = 2.5
 
 
 @dataclass(frozen=True, eq=False)
@@ -37,9 +62,21 @@ class AgentDynamics:
     table: PhaseTable
 
 
+@dataclass(frozen=True)
+class Push:
+    """At the first control step at or after ``t`` [s], agent ``agent`` (index) is moved by
+    ``dx`` (n,) [position unit]; its velocity state z is unchanged."""
+
+    agent: int
+    t: float
+    dx: tuple[float, ...]
+
+
 @dataclass(frozen=True, eq=False)
 class Rollout:
-    """t (T,) [s]; x, xd, c (T, N, n); phase s (T, N) (not ln s); sigma_hat, kappa, eta (T, N).
+    """t (T,) [s]; x, xd, c (T, N, n); phase s (T, N) (not ln s); sigma_hat, kappa, eta (T, N);
+    leader (T,) index of the leading agent (the compiled twin of
+    ``core.cooperation.leader_sequence``; -1: no agent has a variance).
 
     sigma_hat is NaN for an agent without variance (LWR).
     """
@@ -52,54 +89,79 @@ class Rollout:
     kappa: np.ndarray
     eta: np.ndarray
     c: np.ndarray
+    leader: np.ndarray
 
-    @property
-    def leader(self) -> np.ndarray:
-        """(T,) index of the agent with the lowest sigma_hat (lowest index on ties; -1 if none)."""
-        s = np.where(np.isnan(self.sigma_hat), np.inf, self.sigma_hat)
-        out = np.argmin(s, axis=1)
-        out[np.all(np.isinf(s), axis=1)] = -1
-        return out
+
+class AgentTables(NamedTuple):
+    """Per-agent arrays of the compiled loop. gains (N, 6): alpha, beta, gamma, tau, table lo,
+    table h; n_nodes (N,); mean, dmean, std, dstd (N, G, n); tails (N, 4, n): low mean, low
+    std, high mean, high std; noise_std, signal_std (N, n); has_var (N,); goal (N, n)."""
+
+    gains: np.ndarray
+    n_nodes: np.ndarray
+    mean: np.ndarray
+    dmean: np.ndarray
+    std: np.ndarray
+    dstd: np.ndarray
+    tails: np.ndarray
+    noise_std: np.ndarray
+    signal_std: np.ndarray
+    has_var: np.ndarray
+    goal: np.ndarray
+
+
+class LinkTables(NamedTuple):
+    """Per-link arrays: first, second (L,) agent indices; kind (L,) formation code; distance
+    (L,); offset (L, n); weight (L,); neighbours (N, N) bool."""
+
+    first: np.ndarray
+    second: np.ndarray
+    kind: np.ndarray
+    distance: np.ndarray
+    offset: np.ndarray
+    weight: np.ndarray
+    neighbours: np.ndarray
+
+
+class Gains(NamedTuple):
+    """Scheme codes and gains (``core.cooperation``)."""
+
+    scheme: int
+    normalize: int
+    eta_scheme: int
+    kappa_max: float
+    eta: float
+    eta_max: float
+    handover_rate: float
+    certainty_floor: float
+
+
+class PushTable(NamedTuple):
+    """step (P,) control step of each push (sorted); agent (P,); dx (P, n)."""
+
+    step: np.ndarray
+    agent: np.ndarray
+    dx: np.ndarray
+
+
+class Outputs(NamedTuple):
+    """x, xd, c (T, N, n); lns, sigma, kappa, eta (T, N); leader (T,): filled by the loop."""
+
+    x: np.ndarray
+    xd: np.ndarray
+    c: np.ndarray
+    lns: np.ndarray
+    sigma: np.ndarray
+    kappa: np.ndarray
+    eta: np.ndarray
+    leader: np.ndarray
 
 
 @njit(cache=True)
-def _rollout(
-    x0,
-    z0,
-    lns0,
-    ap,
-    tab_G,
-    t_mean,
-    t_dmean,
-    t_std,
-    t_dstd,
-    tails,
-    sn,
-    sf,
-    has_var,
-    goal,
-    li,
-    lj,
-    ld,
-    lw,
-    nbr,
-    opts_i,
-    opts_f,
-    need_sigma,
-    dt,
-    steps,
-    out_x,
-    out_xd,
-    out_lns,
-    out_sig,
-    out_kappa,
-    out_eta,
-    out_c,
-):  # pragma: no cover - compiled
+def _rollout(x0, z0, lns0, ag, lk, gn, pushes, need_sigma, dt, steps, out):  # pragma: no cover
     """RK4 over (x, z, ln s) of the team; one function so nothing is called per stage."""
     N, n = x0.shape
-    scheme, normalize, eta_scheme = opts_i[0], opts_i[1], opts_i[2]
-    kappa_max, eta_c, eta_max = opts_f[0], opts_f[1], opts_f[2]
+    L = lk.first.shape[0]
     x = x0.copy()
     z = z0.copy()
     lns = lns0.copy()
@@ -111,11 +173,21 @@ def _rollout(
     kap = np.empty(N)
     eta = np.empty(N)
     c = np.empty((N, n))
+    hz = np.zeros((N, n))
     kx = np.empty((4, N, n))
     kz = np.empty((4, N, n))
     kl = np.empty((4, N))
     stage_w = (0.0, 0.5, 0.5, 1.0)
+    floor = gn.certainty_floor
+    handing = gn.handover_rate > 0.0 and gn.scheme != _NONE
+    leader = -1
+    next_push = 0
     for k in range(steps + 1):
+        while next_push < pushes.step.shape[0] and pushes.step[next_push] <= k:
+            a = pushes.agent[next_push]
+            for d in range(n):
+                x[a, d] += pushes.dx[next_push, d]
+            next_push += 1
         for stage in range(4):
             if stage > 0:
                 w = stage_w[stage] * dt
@@ -133,9 +205,9 @@ def _rollout(
             want_sigma = need_sigma or stage == 0
             # forcing term and predictive std: cubic Hermite on the agent's log-phase table
             for i in range(N):
-                lo = ap[i, 4]
-                hh = ap[i, 5]
-                G = tab_G[i]
+                lo = ag.gains[i, 4]
+                hh = ag.gains[i, 5]
+                G = ag.n_nodes[i]
                 pos = (ls[i] - lo) / hh
                 inside = pos >= 0.0 and pos <= G - 1
                 if inside:
@@ -151,31 +223,31 @@ def _rollout(
                     h11 = (t3 - t2) * hh
                     for d in range(n):
                         f[i, d] = (
-                            h00 * t_mean[i, j, d]
-                            + h10 * t_dmean[i, j, d]
-                            + h01 * t_mean[i, j + 1, d]
-                            + h11 * t_dmean[i, j + 1, d]
+                            h00 * ag.mean[i, j, d]
+                            + h10 * ag.dmean[i, j, d]
+                            + h01 * ag.mean[i, j + 1, d]
+                            + h11 * ag.dmean[i, j + 1, d]
                         )
                 else:
                     tail = 0 if pos < 0.0 else 2
                     for d in range(n):
-                        f[i, d] = tails[i, tail, d]
-                if has_var[i] and want_sigma:
+                        f[i, d] = ag.tails[i, tail, d]
+                if ag.has_var[i] and want_sigma:
                     acc = 0.0
                     for d in range(n):
                         if inside:
                             sd = (
-                                h00 * t_std[i, j, d]
-                                + h10 * t_dstd[i, j, d]
-                                + h01 * t_std[i, j + 1, d]
-                                + h11 * t_dstd[i, j + 1, d]
+                                h00 * ag.std[i, j, d]
+                                + h10 * ag.dstd[i, j, d]
+                                + h01 * ag.std[i, j + 1, d]
+                                + h11 * ag.dstd[i, j + 1, d]
                             )
                         else:
-                            sd = tails[i, 1 if pos < 0.0 else 3, d]
-                        span = sf[i, d] - sn[i, d]
+                            sd = ag.tails[i, 1 if pos < 0.0 else 3, d]
+                        span = ag.signal_std[i, d] - ag.noise_std[i, d]
                         if span < 1e-300:
                             span = 1e-300
-                        v = (sd - sn[i, d]) / span
+                        v = (sd - ag.noise_std[i, d]) / span
                         if v < 0.0:
                             v = 0.0
                         elif v > 1.0:
@@ -184,20 +256,35 @@ def _rollout(
                     sig[i] = acc / n
                 else:
                     sig[i] = np.nan
-            # coupling term, eq. (7)
+            # the leader: lowest sigma_hat (lowest index on ties), with the floor's hysteresis
+            if stage == 0:
+                best = -1
+                for i in range(N):
+                    if ag.has_var[i] and (best < 0 or sig[i] < sig[best]):
+                        best = i
+                if best < 0 or floor == 0.0 or leader < 0 or sig[best] + floor < sig[leader]:
+                    leader = best
+                out.leader[k] = leader
+            # formation coupling, per link kind (eq. (7) or the displacement form)
             for i in range(N):
                 for d in range(n):
                     c[i, d] = 0.0
-            for e in range(li.shape[0]):
-                a = li[e]
-                b = lj[e]
+            for e in range(L):
+                a = lk.first[e]
+                b = lk.second[e]
+                if lk.kind[e] == _DISPLACEMENT:
+                    for d in range(n):
+                        term = lk.weight[e] * (xs[a, d] - xs[b, d] + lk.offset[e, d])
+                        c[a, d] -= term
+                        c[b, d] += term
+                    continue
                 dist2 = 0.0
                 for d in range(n):
                     dd = xs[a, d] - xs[b, d]
                     dist2 += dd * dd
                 dist = np.sqrt(dist2)
-                mag = lw[e] * (dist - ld[e])
-                if dist < 1e-12 * (1.0 + ld[e]):
+                mag = lk.weight[e] * (dist - lk.distance[e])
+                if dist < 1e-12 * (1.0 + lk.distance[e]):
                     c[a, 0] -= mag
                     c[b, 0] += mag
                 else:
@@ -205,54 +292,87 @@ def _rollout(
                         term = mag * (xs[a, d] - xs[b, d]) / dist
                         c[a, d] -= term
                         c[b, d] += term
-            # kappa shares, eqs. (14)-(16)
-            if scheme == 0:
+            # kappa shares, eqs. (14)-(16), with the certainty floor
+            if gn.scheme == _NONE:
                 for i in range(N):
                     kap[i] = 0.0
-            elif scheme == 1:
+            elif gn.scheme == _CONSTANT:
                 for i in range(N):
                     kap[i] = 1.0 / N
-            elif scheme == 3:
+            elif gn.scheme == _LEADER:
                 best = 0
                 for i in range(1, N):
                     if sig[i] < sig[best]:
                         best = i
+                if floor > 0.0:
+                    best = leader  # decided once per step, at stage 0 (below)
                 for i in range(N):
                     kap[i] = 1.0
                 kap[best] = 0.0
-            elif normalize == 0:
+            elif gn.normalize == _TEAM:
                 total = 0.0
                 for i in range(N):
-                    total += sig[i]
+                    total += sig[i] + floor
                 for i in range(N):
-                    kap[i] = 1.0 / N if total < 1e-9 else sig[i] / total
+                    kap[i] = 1.0 / N if total < CERTAIN_SUM else (sig[i] + floor) / total
             else:
                 for i in range(N):
-                    total = sig[i]
+                    total = sig[i] + floor
                     count = 1
                     for jj in range(N):
-                        if nbr[i, jj]:
-                            total += sig[jj]
+                        if lk.neighbours[i, jj]:
+                            total += sig[jj] + floor
                             count += 1
-                    kap[i] = 1.0 / count if total < 1e-9 else sig[i] / total
+                    kap[i] = 1.0 / count if total < CERTAIN_SUM else (sig[i] + floor) / total
             for i in range(N):
-                if scheme == 0:
+                if gn.scheme == _NONE:
                     eta[i] = 0.0
-                elif eta_scheme == 0:
-                    eta[i] = eta_c
+                elif gn.eta_scheme == _ETA_CONSTANT:
+                    eta[i] = gn.eta
                 else:
-                    eta[i] = eta_max * kap[i]
-                kap[i] *= kappa_max
+                    eta[i] = gn.eta_max * kap[i]
+                kap[i] *= gn.kappa_max
+            # velocity hand-over: rho sigma_hat_i sum_j delta_ij (z_j - z_i)
+            if handing:
+                for i in range(N):
+                    for d in range(n):
+                        hz[i, d] = 0.0
+                for e in range(L):
+                    a = lk.first[e]
+                    b = lk.second[e]
+                    if lk.kind[e] == _DISPLACEMENT:
+                        for d in range(n):
+                            dz = lk.weight[e] * (zs[b, d] - zs[a, d])
+                            hz[a, d] += dz
+                            hz[b, d] -= dz
+                        continue
+                    # a distance link hands over the velocity along the link only
+                    dist2 = 0.0
+                    along = 0.0
+                    for d in range(n):
+                        dd = xs[a, d] - xs[b, d]
+                        dist2 += dd * dd
+                        along += dd * (zs[b, d] - zs[a, d])
+                    if dist2 < 1e-24 * (1.0 + lk.distance[e]) ** 2:
+                        continue
+                    for d in range(n):
+                        dz = lk.weight[e] * along * (xs[a, d] - xs[b, d]) / dist2
+                        hz[a, d] += dz
+                        hz[b, d] -= dz
+                for i in range(N):
+                    r = gn.handover_rate * sig[i]
+                    for d in range(n):
+                        hz[i, d] *= r
             # eqs. (4)-(6)
             for i in range(N):
-                alpha = ap[i, 0]
-                beta = ap[i, 1]
-                gamma = ap[i, 2]
-                tau = ap[i, 3]
+                alpha = ag.gains[i, 0]
+                beta = ag.gains[i, 1]
+                gamma = ag.gains[i, 2]
+                tau = ag.gains[i, 3]
                 ec2 = 0.0
                 for d in range(n):
                     kz[stage, i, d] = (
-                        alpha * (beta * (goal[i, d] - xs[i, d]) - zs[i, d]) + f[i, d]
+                        alpha * (beta * (ag.goal[i, d] - xs[i, d]) - zs[i, d]) + f[i, d] + hz[i, d]
                     ) / tau
                     kx[stage, i, d] = (zs[i, d] + kap[i] * c[i, d]) / tau
                     ec = eta[i] * c[i, d]
@@ -261,13 +381,13 @@ def _rollout(
             if stage == 0:
                 for i in range(N):
                     for d in range(n):
-                        out_x[k, i, d] = x[i, d]
-                        out_xd[k, i, d] = kx[0, i, d]
-                        out_c[k, i, d] = c[i, d]
-                    out_lns[k, i] = lns[i]
-                    out_sig[k, i] = sig[i]
-                    out_kappa[k, i] = kap[i]
-                    out_eta[k, i] = eta[i]
+                        out.x[k, i, d] = x[i, d]
+                        out.xd[k, i, d] = kx[0, i, d]
+                        out.c[k, i, d] = c[i, d]
+                    out.lns[k, i] = lns[i]
+                    out.sigma[k, i] = sig[i]
+                    out.kappa[k, i] = kap[i]
+                    out.eta[k, i] = eta[i]
                 if k == steps:
                     break
         if k == steps:
@@ -282,12 +402,84 @@ def _rollout(
 
 @dataclass(frozen=True, eq=False)
 class PackedTeam:
-    """The team's tables and gains as flat arrays for the compiled loop (built once per replay)."""
+    """The team's tables and gains as arrays for the compiled loop (built once per replay).
+    fastest_rate [1/s]: a bound on the decay rate of the team's fastest mode (``fastest_rate``)."""
 
-    args: tuple
+    agents: AgentTables
+    links: LinkTables
+    gains: Gains
     need_sigma: bool
     n_agents: int
     n_dims: int
+    fastest_rate: float
+
+
+def fastest_rate(agents: Sequence[AgentDynamics], coop: Cooperation) -> float:
+    """Bound [1/s] on the fastest decay rate of the team's linearised dynamics: the spring
+    alpha / tau plus the largest coupling gain (kappa_max for c, rho for the hand-over) times
+    the largest eigenvalue of the weighted graph Laplacian, which is at most the largest
+    deg_i + deg_j over the links (Anderson and Morley 1985), over the smallest tau."""
+    tau = min(a.params.tau for a in agents)
+    spring = max(a.params.alpha / a.params.tau for a in agents)
+    if coop.scheme == "none" or coop.links.shape[0] == 0:
+        return spring
+    deg = coop.weights().sum(axis=1)
+    lam = max(deg[i] + deg[j] for i, j in coop.links)
+    return spring + max(coop.kappa_max, coop.handover_rate) * float(lam) / tau
+
+
+def _agent_tables(agents: Sequence[AgentDynamics], goal: np.ndarray) -> AgentTables:
+    N = len(agents)
+    n = agents[0].table.n_dims
+    G = max(a.table.n_nodes for a in agents)
+    t = AgentTables(
+        gains=np.zeros((N, 6)),
+        n_nodes=np.zeros(N, dtype=np.int64),
+        mean=np.zeros((N, G, n)),
+        dmean=np.zeros((N, G, n)),
+        std=np.zeros((N, G, n)),
+        dstd=np.zeros((N, G, n)),
+        tails=np.zeros((N, 4, n)),
+        noise_std=np.ones((N, n)),
+        signal_std=np.ones((N, n)),
+        has_var=np.zeros(N, dtype=np.bool_),
+        goal=np.ascontiguousarray(goal, dtype=float),
+    )
+    for i, a in enumerate(agents):
+        tb, p = a.table, a.params
+        g = tb.n_nodes
+        t.n_nodes[i] = g
+        t.gains[i] = (p.alpha, p.beta, p.gamma, p.tau, tb.lo, tb.h)
+        t.mean[i, :g] = tb.mean
+        t.dmean[i, :g] = tb.dmean
+        t.tails[i, 0] = tb.tail_lo_mean
+        t.tails[i, 2] = tb.tail_hi_mean
+        if tb.std is not None and tb.dstd is not None:
+            t.has_var[i] = True
+            t.std[i, :g] = tb.std
+            t.dstd[i, :g] = tb.dstd
+            t.tails[i, 1] = tb.tail_lo_std
+            t.tails[i, 3] = tb.tail_hi_std
+            t.noise_std[i] = tb.noise_std
+            t.signal_std[i] = tb.signal_std
+    return t
+
+
+def _link_tables(coop: Cooperation, n: int) -> LinkTables:
+    links = coop.links.astype(np.int64).reshape(-1, 2)
+    L = links.shape[0]
+    offset = np.zeros((L, n)) if coop.offset is None else coop.offset
+    if offset.shape != (L, n):
+        raise ReplayError(f"link offsets have {offset.shape[1]} components, the team has {n} dims")
+    return LinkTables(
+        first=np.ascontiguousarray(links[:, 0]),
+        second=np.ascontiguousarray(links[:, 1]),
+        kind=np.array([FORMATION_CODES[k] for k in coop.kinds], dtype=np.int64).reshape(L),
+        distance=coop.distance.astype(float),
+        offset=np.ascontiguousarray(offset, dtype=float),
+        weight=coop.weight.astype(float),
+        neighbours=coop.neighbours(),
+    )
 
 
 def pack_team(agents: Sequence[AgentDynamics], coop: Cooperation, goal: np.ndarray) -> PackedTeam:
@@ -300,77 +492,75 @@ def pack_team(agents: Sequence[AgentDynamics], coop: Cooperation, goal: np.ndarr
         raise ReplayError("all agents of a team must have the same number of position dimensions")
     if coop.n_agents != N:
         raise ReplayError(f"cooperation settings are for {coop.n_agents} agents, the team has {N}")
-    G = max(a.table.n_nodes for a in agents)
-    t_mean = np.zeros((N, G, n))
-    t_dmean = np.zeros((N, G, n))
-    t_std = np.zeros((N, G, n))
-    t_dstd = np.zeros((N, G, n))
-    tails = np.zeros((N, 4, n))
-    sn = np.ones((N, n))
-    sf = np.ones((N, n))
-    has_var = np.zeros(N, dtype=np.bool_)
-    ap = np.zeros((N, 6))
-    tab_G = np.zeros(N, dtype=np.int64)
-    for i, a in enumerate(agents):
-        tb, p = a.table, a.params
-        g = tb.n_nodes
-        tab_G[i] = g
-        ap[i] = (p.alpha, p.beta, p.gamma, p.tau, tb.lo, tb.h)
-        t_mean[i, :g] = tb.mean
-        t_dmean[i, :g] = tb.dmean
-        tails[i, 0] = tb.tail_lo_mean
-        tails[i, 2] = tb.tail_hi_mean
-        if tb.std is not None and tb.dstd is not None:
-            has_var[i] = True
-            t_std[i, :g] = tb.std
-            t_dstd[i, :g] = tb.dstd
-            tails[i, 1] = tb.tail_lo_std
-            tails[i, 3] = tb.tail_hi_std
-            sn[i] = tb.noise_std
-            sf[i] = tb.signal_std
-    need_sigma = coop.scheme in ("dynamic", "leader") or (
-        coop.eta_scheme == "dynamic" and coop.scheme != "none"
+    tables = _agent_tables(agents, goal)
+    by_scheme = coop.scheme in ("dynamic", "leader") or (
+        coop.scheme != "none" and coop.eta_scheme == "dynamic"
     )
-    if need_sigma and not has_var.all():
+    by_handover = coop.scheme != "none" and coop.handover_rate > 0 and coop.links.shape[0] > 0
+    if (by_scheme or by_handover) and not tables.has_var.all():
+        what = f"cooperation {coop.scheme!r}" if by_scheme else "the velocity hand-over"
+        fix = "use --cooperation none or constant" if by_scheme else "use --handover-rate 0"
         raise ReplayError(
-            f"cooperation {coop.scheme!r} needs each agent's GP variance, but an agent's forcing "
-            'term has none (regressor "lwr"); use --cooperation none or constant, or train with '
-            'regressor = "gp"'
+            f"{what} needs each agent's GP variance, but an agent's forcing term has none "
+            f'(regressor "lwr"); {fix}, or train with regressor = "gp"'
         )
-    opts_i = np.array(
-        [SCHEME_CODES[coop.scheme], NORMALIZE_CODES[coop.normalize], ETA_CODES[coop.eta_scheme]],
-        dtype=np.int64,
+    gains = Gains(
+        scheme=SCHEME_CODES[coop.scheme],
+        normalize=NORMALIZE_CODES[coop.normalize],
+        eta_scheme=ETA_CODES[coop.eta_scheme],
+        kappa_max=float(coop.kappa_max),
+        eta=float(coop.eta),
+        eta_max=float(coop.eta_max),
+        handover_rate=float(coop.handover_rate),
+        certainty_floor=float(coop.certainty_floor),
     )
-    opts_f = np.array([coop.kappa_max, coop.eta, coop.eta_max], dtype=float)
-    links = coop.links.astype(np.int64).reshape(-1, 2)
-    args = (
-        ap,
-        tab_G,
-        t_mean,
-        t_dmean,
-        t_std,
-        t_dstd,
-        tails,
-        sn,
-        sf,
-        has_var,
-        np.ascontiguousarray(goal, dtype=float),
-        np.ascontiguousarray(links[:, 0]),
-        np.ascontiguousarray(links[:, 1]),
-        coop.distance.astype(float),
-        coop.weight.astype(float),
-        coop.neighbours(),
-        opts_i,
-        opts_f,
+    return PackedTeam(
+        agents=tables,
+        links=_link_tables(coop, n),
+        gains=gains,
+        need_sigma=bool(by_scheme or by_handover),
+        n_agents=N,
+        n_dims=n,
+        fastest_rate=fastest_rate(agents, coop),
     )
-    return PackedTeam(args=args, need_sigma=need_sigma, n_agents=N, n_dims=n)
+
+
+def _push_table(pushes: Sequence[Push], N: int, n: int, dt: float, steps: int) -> PushTable:
+    """Pushes -> control steps (the first step at or after t), sorted by step."""
+    rows = []
+    for p in pushes:
+        if not 0 <= p.agent < N:
+            raise ReplayError(f"a push names agent index {p.agent}, the team has {N} agents")
+        dx = np.asarray(p.dx, dtype=float).ravel()
+        if dx.shape != (n,) or not np.all(np.isfinite(dx)):
+            raise ReplayError(f"a push needs {n} finite components, got {list(p.dx)}")
+        if not (math.isfinite(p.t) and p.t >= 0):
+            raise ReplayError(f"a push time must be >= 0 seconds, got {p.t}")
+        step = math.ceil(p.t / dt - 1e-9)
+        if step > steps:
+            raise ReplayError(
+                f"a push at t = {p.t} s is after the end of the replay ({steps * dt:.6g} s)"
+            )
+        rows.append((step, p.agent, dx))
+    rows.sort(key=lambda r: r[0])
+    return PushTable(
+        step=np.array([r[0] for r in rows], dtype=np.int64),
+        agent=np.array([r[1] for r in rows], dtype=np.int64),
+        dx=np.array([r[2] for r in rows], dtype=float).reshape(len(rows), n),
+    )
 
 
 def rollout_packed(
-    packed: PackedTeam, x0: np.ndarray, z0: np.ndarray, lns0: np.ndarray, duration: float, dt: float
+    packed: PackedTeam,
+    x0: np.ndarray,
+    z0: np.ndarray,
+    lns0: np.ndarray,
+    duration: float,
+    dt: float,
+    pushes: Sequence[Push] = (),
 ) -> Rollout:
     """Integrate the packed team from (x0, z0 (N, n), lns0 (N,)) for ``duration`` [s] at
-    ``dt`` [s]."""
+    ``dt`` [s], applying ``pushes``."""
     if not (np.isfinite(dt) and dt > 0):
         raise ReplayError(f"dt must be > 0 seconds, got {dt}")
     if not (np.isfinite(duration) and duration > 0):
@@ -380,40 +570,49 @@ def rollout_packed(
         raise ReplayError(f"duration {duration} s is shorter than one step of {dt} s")
     if steps > 50_000_000:
         raise ReplayError(f"{steps} steps is too many; use a larger --dt or a shorter --duration")
+    if packed.fastest_rate * dt > RK4_STEP_LIMIT:
+        limit = RK4_STEP_LIMIT / packed.fastest_rate
+        raise ReplayError(
+            f"the control step dt = {dt:g} s is too large for these gains: the team's fastest "
+            f"mode decays at up to {packed.fastest_rate:.4g} 1/s (kappa_max, handover rate and "
+            f"link weights), and RK4 needs dt <= {limit:.3g} s; use a smaller dt, or lower "
+            "kappa_max or the handover rate"
+        )
     N, n = packed.n_agents, packed.n_dims
     T = steps + 1
-    out_x = np.empty((T, N, n))
-    out_xd = np.empty((T, N, n))
-    out_c = np.empty((T, N, n))
-    out_lns = np.empty((T, N))
-    out_sig = np.empty((T, N))
-    out_kappa = np.empty((T, N))
-    out_eta = np.empty((T, N))
-    _rollout(  # type: ignore[call-arg]
+    out = Outputs(
+        x=np.empty((T, N, n)),
+        xd=np.empty((T, N, n)),
+        c=np.empty((T, N, n)),
+        lns=np.empty((T, N)),
+        sigma=np.empty((T, N)),
+        kappa=np.empty((T, N)),
+        eta=np.empty((T, N)),
+        leader=np.empty(T, dtype=np.int64),
+    )
+    _rollout(
         np.ascontiguousarray(x0, dtype=float),
         np.ascontiguousarray(z0, dtype=float),
         np.ascontiguousarray(lns0, dtype=float),
-        *packed.args,
+        packed.agents,
+        packed.links,
+        packed.gains,
+        _push_table(pushes, N, n, float(dt), steps),
         packed.need_sigma,
         float(dt),
         steps,
-        out_x,
-        out_xd,
-        out_lns,
-        out_sig,
-        out_kappa,
-        out_eta,
-        out_c,
+        out,
     )
     return Rollout(
         t=dt * np.arange(T),
-        x=out_x,
-        xd=out_xd,
-        phase=np.exp(out_lns),
-        sigma_hat=out_sig,
-        kappa=out_kappa,
-        eta=out_eta,
-        c=out_c,
+        x=out.x,
+        xd=out.xd,
+        phase=np.exp(out.lns),
+        sigma_hat=out.sigma,
+        kappa=out.kappa,
+        eta=out.eta,
+        c=out.c,
+        leader=out.leader,
     )
 
 
@@ -425,6 +624,7 @@ def rollout(
     goal: np.ndarray,
     duration: float,
     dt: float = 1e-3,
+    pushes: Sequence[Push] = (),
 ) -> Rollout:
     """Cooperative rollout of eqs. (4)-(6). x0, z0, goal: (N, n); duration, dt [s].
 
@@ -432,7 +632,7 @@ def rollout(
     """
     packed = pack_team(agents, coop, goal)
     lns0 = np.array([np.log(a.params.s0) for a in agents])
-    return rollout_packed(packed, x0, z0, lns0, duration, dt)
+    return rollout_packed(packed, x0, z0, lns0, duration, dt, pushes)
 
 
 def warm_up() -> float:

@@ -5,9 +5,12 @@ Layout (schema 1.x; root attrs ``format = "gpdmp-model"``, ``schema_version``, `
 
     /dmp                      attrs alpha, beta, gamma, tau, s0
     /team                     attrs scheme, kappa_max, normalize, eta, eta_scheme, eta_max, dt,
-                              duration (NaN: default), rerun, display_rate [Hz]; datasets
-                              links (L, 2) int (agent
-                              indices in agent_order), distance (L,), weight (L,)
+                              duration (NaN: default), rerun, display_rate [Hz], formation
+                              (JSON list, one kind per link), handover_rate, certainty_floor
+                              (absent: the paper's model, "distance" links, 0, 0); datasets
+                              links (L, 2) int (agent indices in agent_order), distance (L,),
+                              weight (L,), offset (L, n) desired x_second - x_first (absent:
+                              along the starts, at the link's distance)
     /agents/<name>            attrs regressor, input, n_dims, notes (JSON list of strings);
                               datasets start, goal, v0 (n,)
     /ik                       attrs orientation, tolerance [m], max_iterations, on_unreachable
@@ -40,7 +43,7 @@ import h5py
 import numpy as np
 
 from gpdmp_cli import __version__
-from gpdmp_cli.core.cooperation import Cooperation
+from gpdmp_cli.core.cooperation import Cooperation, offsets_along
 from gpdmp_cli.core.demo import Demonstration
 from gpdmp_cli.core.dmp import DmpParams
 from gpdmp_cli.core.lwr import LwrModel
@@ -79,9 +82,14 @@ def write_model(path: str | Path, team: TeamModel) -> None:
         for k in ("orientation", "tolerance", "max_iterations", "on_unreachable"):
             ik.attrs[k] = getattr(team.ik, k)
         tg.attrs["duration"] = np.nan if team.duration is None else team.duration
+        tg.attrs["formation"] = json.dumps(list(c.kinds))
+        tg.attrs["handover_rate"] = c.handover_rate
+        tg.attrs["certainty_floor"] = c.certainty_floor
         tg["links"] = c.links.astype(np.int64).reshape(-1, 2)
         tg["distance"] = c.distance
         tg["weight"] = c.weight
+        if c.offset is not None:
+            tg["offset"] = c.offset
         for a in team.agents:
             ag = f.create_group(f"agents/{a.name}")
             ag.attrs["regressor"] = a.regressor
@@ -255,10 +263,20 @@ def read_model(path: str | Path) -> TeamModel:
                 )
             tg = f["team"]
             ta = tg.attrs
+            links = tg["links"][()].reshape(-1, 2)
+            distance = tg["distance"][()]
+            # files written before formation kinds (no "formation" attr) hold the paper's
+            # model: distance links, no hand-over, no floor; their offsets (for the
+            # displacement and tilt metrics) lie along the demonstrated starts
+            offset = (
+                tg["offset"][()]
+                if "offset" in tg
+                else offsets_along(np.stack([a.start for a in agents]), links, distance)
+            )
             coop = Cooperation(
                 n_agents=len(names),
-                links=tg["links"][()].reshape(-1, 2),
-                distance=tg["distance"][()],
+                links=links,
+                distance=distance,
                 weight=tg["weight"][()],
                 scheme=_s(ta["scheme"]),
                 kappa_max=float(ta["kappa_max"]),
@@ -266,6 +284,10 @@ def read_model(path: str | Path) -> TeamModel:
                 eta=float(ta["eta"]),
                 eta_scheme=_s(ta["eta_scheme"]),
                 eta_max=float(ta["eta_max"]),
+                formation=tuple(json.loads(_s(ta["formation"]))) if "formation" in ta else None,
+                offset=offset.reshape(links.shape[0], -1) if links.shape[0] else None,
+                handover_rate=float(ta.get("handover_rate", 0.0)),
+                certainty_floor=float(ta.get("certainty_floor", 0.0)),
             )
             duration = float(ta["duration"])
             ika = f["ik"].attrs

@@ -10,7 +10,7 @@ from numpy.testing import assert_allclose
 
 from gpdmp_cli.config import config_from_text
 from gpdmp_cli.core import gp
-from gpdmp_cli.core.cooperation import Cooperation
+from gpdmp_cli.core.cooperation import Cooperation, leader_sequence
 from gpdmp_cli.core.demo import Demonstration
 from gpdmp_cli.core.dmp import DmpParams
 from gpdmp_cli.core.gp import Hyper
@@ -83,24 +83,12 @@ def test_single_agent_is_the_critically_damped_spring() -> None:
     assert np.all(ro.kappa == 0.0) and np.all(ro.c == 0.0)
 
 
-def test_leader_property() -> None:
+def test_leader_sequence() -> None:
     nan = np.nan
     sig = np.array([[0.3, 0.1, 0.5], [0.2, 0.2, 0.9], [nan, 0.4, 0.1], [nan, nan, nan]])
-    T = sig.shape[0]
-    z = np.zeros((T, 3, 1))
-    ro = Rollout(
-        t=np.arange(T, dtype=float),
-        x=z,
-        xd=z,
-        phase=np.ones((T, 3)),
-        sigma_hat=sig,
-        kappa=np.zeros((T, 3)),
-        eta=np.zeros((T, 3)),
-        c=z,
-    )
     # lowest sigma_hat leads; ties go to the lowest index; NaN (no variance) never leads;
     # nobody with a variance: -1
-    assert ro.leader.tolist() == [1, 0, 2, -1]
+    assert leader_sequence(sig, 0.0).tolist() == [1, 0, 2, -1]
 
 
 def _taught_table(window: tuple[float, float], n: int = 1) -> PhaseTable:
