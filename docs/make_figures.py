@@ -5,9 +5,10 @@
 - ``sim2_reproduction.png``: Sim 2 (two 1-D agents, data split between them) replayed with
   constant and dynamic cooperation, with the demonstrations; below, kappa_i(t) and
   sigma_hat_i(t) of the dynamic replay (cf. Fig. 4 of Fanger et al., IROS 2016).
-- ``exp2_paths.png``: Exp 2 (two KUKA LWR 4+ arms, an arc in the zy-plane) replayed with no,
-  constant and dynamic cooperation: tool paths, demonstrations and the held object at five
-  instants (cf. Fig. 9).
+- ``exp2_paths.png``: Exp 2 (two KUKA LWR 4+ arms, an arc in the zy-plane) replayed with
+  dynamic cooperation twice from one model, side by side: the paper's model (distance
+  formation, no velocity hand-over) and gpdmp's defaults (displacement formation, hand-over,
+  certainty floor): tool paths, demonstrations and the held object at five instants (cf. Fig. 9).
 
 Each scenario is recorded, trained and replayed at the config's 1 kHz step in a temporary
 folder (about 20 s in all on a 2-core machine). The same inputs give the same PNG bytes.
@@ -37,6 +38,7 @@ from gpdmp_cli.config import load_config
 from gpdmp_cli.core.model import TeamModel
 from gpdmp_cli.io.model import read_model
 from gpdmp_cli.io.replay_read import ReplayData, read_replay
+from gpdmp_cli.pipeline import CooperationFlags
 from gpdmp_cli.viz import figures
 from gpdmp_cli.viz.plotdata import plane_axes
 
@@ -48,25 +50,33 @@ def _quiet(_line: str) -> None:
     pass
 
 
+PAPER = CooperationFlags("distance", handover_rate=0.0, certainty_floor=0.0)
+
+
 def replays(
-    name: str, schemes: tuple[str, ...], folder: Path
+    name: str, runs: dict[str, tuple[str, CooperationFlags]], folder: Path
 ) -> tuple[TeamModel, list[ReplayData]]:
-    """Record, train and replay ``configs/<name>.toml``; the team and the replays."""
+    """Record, train and replay ``configs/<name>.toml``, one replay per entry of ``runs``
+    {label: (scheme, replay-time settings)}; the team and the replays."""
     cfg = load_config(REPO / "configs" / f"{name}.toml")
     d = folder / name
     d.mkdir()
     with contextlib.redirect_stderr(io.StringIO()):
         record_files(cfg, d / "demos.h5", echo=_quiet)
         train_files(d / "demos.h5", cfg, d / "model.h5", echo=_quiet)
-        for s in schemes:
-            out = d / f"{s}.h5"
-            replay_files(d / "model.h5", cooperation=s, output=out, rerun="none", echo=_quiet)
-    return read_model(d / "model.h5"), [read_replay(d / f"{s}.h5") for s in schemes]
+        for k, (scheme, flags) in enumerate(runs.values()):
+            replay_files(
+                d / "model.h5", cooperation=scheme, output=d / f"run{k}.h5", rerun="none",
+                flags=flags, echo=_quiet,
+            )  # fmt: skip
+    return read_model(d / "model.h5"), [read_replay(d / f"run{k}.h5") for k in range(len(runs))]
 
 
 @figures.styled
 def sim2_figure(folder: Path) -> Figure:
-    team, runs = replays("sim2", ("constant", "dynamic"), folder)
+    team, runs = replays(
+        "sim2", {s: (s, CooperationFlags()) for s in ("constant", "dynamic")}, folder
+    )
     demos = {a.name: a.demos for a in team.agents}
     fig = Figure(figsize=(9.0, 6.6), layout="constrained")
     subs = fig.subfigures(2, 1, height_ratios=[1.2, 1.0], squeeze=False)
@@ -83,13 +93,16 @@ def sim2_figure(folder: Path) -> Figure:
 
 
 def exp2_figure(folder: Path) -> Figure:
-    team, runs = replays("exp2", ("none", "constant", "dynamic"), folder)
+    labels = ("the paper's model (distance, no hand-over)", "gpdmp (displacement, hand-over)")
+    team, runs = replays(
+        "exp2", {labels[0]: ("dynamic", PAPER), labels[1]: ("dynamic", CooperationFlags())}, folder
+    )
     demos = {a.name: a.demos for a in team.agents}
     motion = np.max([np.ptp(a.position, axis=0) for r in runs for a in r.agents], axis=0)
     t_end = max(a.duration for a in team.agents)
-    return figures.paths_figure(
-        runs, [r.cooperation for r in runs], demos, "m", plane_axes(None, motion),
-        t_end=t_end, title="Exp 2: tool paths of two KUKA arms linked at d = 0.4 m",
+    return figures.comparison_figure(
+        runs, labels, demos, "m", plane_axes(None, motion), t_end=t_end,
+        title="Exp 2: two KUKA arms carrying a 0.4 m object, dynamic cooperation",
     )  # fmt: skip
 
 

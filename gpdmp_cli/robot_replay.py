@@ -22,7 +22,7 @@ import numpy as np
 
 from gpdmp_cli.core.model import TeamModel
 from gpdmp_cli.core.replay import ReplayResult, tracking_rmse
-from gpdmp_cli.core.team_metrics import goal_mismatch, team_metrics
+from gpdmp_cli.core.team_metrics import goal_mismatch, link_errors, team_metrics
 from gpdmp_cli.errors import ReplayError
 from gpdmp_cli.io.h5util import publish
 from gpdmp_cli.robot import (
@@ -212,9 +212,11 @@ def stream_to_rerun(
         demos = tuple((d.x, d.mask) for d in agent.demos)
         agents.append(SceneAgent(name=agent.name, x=x, demos=demos, arm=scene_arm))
     coop = result.settings.cooperation
+    shown = np.stack([a.x for a in agents], axis=1)  # what the scene draws (p_tool for arms)
     signals = Signals(
         t=ro.t, sigma=ro.sigma_hat, kappa=ro.kappa, eta=ro.eta, phase=ro.phase, leader=ro.leader,
         formation_error=result.formation_error, links=coop.links, distance=coop.distance,
+        tilt=link_errors(shown, coop).tilt_deg if coop.offset is not None else None,
     )  # fmt: skip
     return stream_replay(
         agents, signals, mode=mode, path=path, url=url, display_rate=display_rate,

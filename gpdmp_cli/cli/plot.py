@@ -24,6 +24,7 @@ from gpdmp_cli.errors import ConfigError, GpdmpError, ModelFileError
 from gpdmp_cli.io.h5util import write_bytes_atomic
 from gpdmp_cli.io.model import read_model
 from gpdmp_cli.io.replay_read import ReplayData, read_replay
+from gpdmp_cli.pipeline import CooperationFlags
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -393,6 +394,18 @@ def report_files(
             echo(f"replaying with {scheme} cooperation (dt = {step:g} s) ...")
             replay_files(model, cooperation=scheme, dt=step, output=path, rerun="none", echo=_quiet)
         paths.append(path)
+    labels = list(schemes)
+    if "dynamic" in schemes and team.cooperation.links.shape[0] and not team.cooperation.paper_mode:
+        # the paper's model on the same trained model, for the side-by-side comparison
+        path = folder / f"replay-dynamic-paper-dt{step:g}.h5"
+        if fresh or not path.is_file():
+            echo(f"replaying with dynamic cooperation, the paper's model (dt = {step:g} s) ...")
+            replay_files(
+                model, cooperation="dynamic", dt=step, output=path, rerun="none", echo=_quiet,
+                flags=CooperationFlags("distance", handover_rate=0.0, certainty_floor=0.0),
+            )  # fmt: skip
+        paths.append(path)
+        labels.append("dynamic (paper's model)")
     runs = read_runs(paths)
     timings["replays"] = time.perf_counter() - t0
 
@@ -403,14 +416,20 @@ def report_files(
     intro.append(f"config: {config.name} (scenario key {key}); position unit: {unit}")
     for a in team.agents:
         intro += agent_summary(a)[:2]
+    c = team.cooperation
     intro.append(
-        f"replays: {', '.join(schemes)} cooperation; dt = {step:g} s, "
+        f"replays (cooperation): {', '.join(labels)}; dt = {step:g} s, "
         f"duration {runs[0].duration:g} s"
     )
+    intro.append(
+        "model: " + ("the paper's (distance formation, no hand-over, no floor)" if c.paper_mode
+                     else f"formation {', '.join(sorted(set(c.kinds)))}, hand-over rate "
+                     f"{c.handover_rate:g}, certainty floor {c.certainty_floor:g}")
+    )  # fmt: skip
     if "dynamic" not in schemes:
         intro.append("dynamic cooperation: not replayed, an LWR model has no variance")
     title = f"gpdmp report: {config.stem}"
-    report = build_report(title, intro, team, runs, schemes, unit)
+    report = build_report(title, intro, team, runs, labels, unit)
     data = pdf_bytes(report) if fmt == "pdf" else html_text(report).encode("utf-8")
     timings["figures"] = time.perf_counter() - t0
     t0 = time.perf_counter()

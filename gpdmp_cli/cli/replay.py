@@ -130,8 +130,26 @@ def metrics_table(metrics: dict[str, Any]) -> str:
             lines.append("  ".join("-" * w for w in widths))
     if metrics["formation_error_max"] is not None:
         lines.append(
-            f"formation error: max {_num(metrics['formation_error_max'])}, "
-            f"RMS {_num(metrics['formation_error_rms'])}"
+            f"formation error (each link in its own kind): max "
+            f"{_num(metrics['formation_error_max'])}, RMS {_num(metrics['formation_error_rms'])}"
+        )
+    for link in metrics.get("links", []):
+        tilt = link["tilt_max_deg"]
+        lines.append(
+            f"link {link['between'][0]}-{link['between'][1]} ({link['formation']}): distance "
+            f"error max {_num(link['distance_error_max'])} RMS {_num(link['distance_error_rms'])}"
+            f"; displacement error max {_num(link['displacement_error_max'])} RMS "
+            f"{_num(link['displacement_error_rms'])}"
+            + (f"; tilt max {tilt:.3g} deg" if tilt is not None else "")
+        )
+    if "leader_switches" in metrics:
+        lines.append(f"leader switches: {metrics['leader_switches']}")
+    for push in metrics.get("pushes", []):
+        rec = push["recovery_time"]
+        lines.append(
+            f"push {push['agent']} at {push['t']:.4g} s by {push['dx']}: formation error peak "
+            f"{_num(push['error_peak'])}, "
+            + ("not recovered" if rec is None else f"recovered after {rec:.3g} s")
         )
     return "\n".join(lines)
 

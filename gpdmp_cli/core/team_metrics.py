@@ -141,7 +141,11 @@ def team_metrics(
     for k, (p, k0) in enumerate(zip(pushes, steps, strict=True)):
         k_end = steps[k + 1] if k + 1 < len(steps) and steps[k + 1] > k0 else t.shape[0]
         mine = [e for e, (i, j) in enumerate(coop.links) if p.agent in (int(i), int(j))]
-        entry: dict[str, Any] = {"agent": names[p.agent], "t": float(t[k0]), "dx": list(p.dx)}
+        entry: dict[str, Any] = {
+            "agent": names[p.agent],
+            "t": float(t[k0]),
+            "dx": [float(v) for v in p.dx],
+        }
         if mine:
             peak, rec = push_recovery(t, fe[:, mine].max(axis=1), k0, k_end)
             entry |= {"error_peak": peak, "recovery_time": rec}

@@ -19,8 +19,12 @@ Layout (schema 1.x; root attrs ``format = "gpdmp-replay"``, ``schema_version``, 
     /agents/<name>/p_tool   (T, 3) tool position from forward kinematics of q [m]
     /agents/<name>/ik_converged, at_limit, velocity_exceeded  (T,) bool flags per step
     /team/leader            (T,) index (in agent_order) of the agent with the lowest sigma_hat
-    /team/links             (L, 2) agent indices; /team/distance (L,) d_ij
-    /team/formation_error   (T, L) |‖x_i - x_j‖ - d_ij|
+    /team/links             (L, 2) agent indices; /team/distance (L,) d_ij; attrs formation
+                            (JSON list, one kind per link), handover_rate, certainty_floor
+    /team/offset            (L, n) desired x_second - x_first of each link (when known)
+    /team/formation_error   (T, L) each link's error in its own kind: |‖x_j - x_i‖ - d_ij|
+                            (distance) or ‖(x_j - x_i) - offset‖ (displacement)
+    /team/tilt              (T, L) angle between x_j - x_i and the offset [deg] (NaN in 1-D)
 """
 
 from __future__ import annotations
@@ -37,6 +41,7 @@ import numpy as np
 from gpdmp_cli import __version__
 from gpdmp_cli.core.model import TeamModel
 from gpdmp_cli.core.replay import ReplayResult
+from gpdmp_cli.core.team_metrics import link_errors
 from gpdmp_cli.io.h5util import atomic_h5, write_bytes_atomic
 
 FORMAT = "gpdmp-replay"
@@ -99,10 +104,21 @@ def write_replay(
                 g.attrs["robot"] = arm.robot.name
                 g.attrs["joint_names"] = json.dumps(list(arm.robot.joint_names))
         tg = f.create_group("team")
+        coop = st.cooperation
+        tg.attrs["formation"] = json.dumps(list(coop.kinds))
+        tg.attrs["handover_rate"] = coop.handover_rate
+        tg.attrs["certainty_floor"] = coop.certainty_floor
         tg["leader"] = ro.leader
-        tg["links"] = st.cooperation.links.astype(np.int64).reshape(-1, 2)
-        tg["distance"] = st.cooperation.distance
+        tg["links"] = coop.links.astype(np.int64).reshape(-1, 2)
+        tg["distance"] = coop.distance
         tg["formation_error"] = result.formation_error
+        if coop.offset is not None:
+            reached = ro.x.copy()
+            for i, arm in enumerate(arms or ()):
+                if arm is not None:
+                    reached[:, i] = arm.p_tool
+            tg["offset"] = coop.offset
+            tg["tilt"] = link_errors(reached, coop).tilt_deg
 
 
 def write_text_atomic(path: str | Path, text: str) -> None:

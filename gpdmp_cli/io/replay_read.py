@@ -57,9 +57,12 @@ class ReplayData:
     """A whole replay file.
 
     t: (T,) time from 0 [s]; leader: (T,) index (in ``agents``) of the most certain agent;
-    links: (L, 2) agent indices; distance: (L,) d_ij [unit]; formation_error: (T, L) [unit].
-    cooperation: the scheme name; dt, duration [s]; tau [1]; model_file: the model it was
-    replayed from (absolute path as written, may be ""); metrics: the metrics dict.
+    links: (L, 2) agent indices; distance: (L,) d_ij [unit]; formation_error: (T, L) [unit],
+    each link in its own kind. cooperation: the scheme name; dt, duration [s]; tau [1];
+    model_file: the model it was replayed from (absolute path as written, may be "");
+    metrics: the metrics dict. formation: (L,) link kinds; handover_rate, certainty_floor [1];
+    offset (L, n) and tilt (T, L) [deg], or None (files written before formation kinds, which
+    are in paper mode).
     """
 
     path: Path
@@ -75,6 +78,20 @@ class ReplayData:
     links: np.ndarray
     distance: np.ndarray
     formation_error: np.ndarray
+    formation: tuple[str, ...] = ()
+    handover_rate: float = 0.0
+    certainty_floor: float = 0.0
+    offset: np.ndarray | None = None
+    tilt: np.ndarray | None = None
+
+    @property
+    def paper_mode(self) -> bool:
+        """The paper's model: distance links, no hand-over, no certainty floor."""
+        return (
+            all(k == "distance" for k in self.formation)
+            and self.handover_rate == 0.0
+            and self.certainty_floor == 0.0
+        )
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -139,6 +156,13 @@ def read_replay(path: str | Path) -> ReplayData:
                 links=tg["links"][()].reshape(-1, 2),
                 distance=tg["distance"][()],
                 formation_error=tg["formation_error"][()],
+                formation=tuple(json.loads(_s(tg.attrs["formation"])))
+                if "formation" in tg.attrs
+                else ("distance",) * tg["links"].shape[0],
+                handover_rate=float(tg.attrs.get("handover_rate", 0.0)),
+                certainty_floor=float(tg.attrs.get("certainty_floor", 0.0)),
+                offset=tg["offset"][()] if "offset" in tg else None,
+                tilt=tg["tilt"][()] if "tilt" in tg else None,
             )
         except GpdmpError:
             raise
@@ -166,6 +190,10 @@ def _check_shapes(d: ReplayData) -> None:
         bad.append(f"team/leader {d.leader.shape}")
     if d.distance.shape != (L,) or d.formation_error.shape != (T, L):
         bad.append(f"team/formation_error {d.formation_error.shape} with {L} link(s)")
+    if len(d.formation) != L:
+        bad.append(f"team formation names {len(d.formation)} link(s), there are {L}")
+    if d.tilt is not None and d.tilt.shape != (T, L):
+        bad.append(f"team/tilt {d.tilt.shape}")
     if len({a.position.shape[1] for a in d.agents}) != 1:
         bad.append("agents of different dimensions")
     if bad:

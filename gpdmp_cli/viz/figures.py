@@ -6,7 +6,8 @@ IROS 2016): data in, a ``matplotlib.figure.Figure`` out.
 ``reproduction_figure``      Figs. 2, 4, 7: x(t) per dimension, demonstrations, replays
 ``cooperation_figure``       Fig. 4 (lower): kappa_i(t), sigma_hat_i(t), eta_i(t), leader
 ``paths_figure``             Figs. 5, 9: spatial paths, formation at a few instants
-``formation_figure``         Fig. 8: |‖x_i - x_j‖ - d_ij| over time per link
+``formation_figure``         Fig. 8: each link's formation error over time
+``tilt_figure``              the carried object's tilt over time per link
 ``kappa_figure``             Fig. 3: kappa_i of eq. (16) over sigma_i, sigma_j
 ===========================  =========================================================
 
@@ -339,6 +340,7 @@ def paths_figure(
     t_end: float | None = None,
     fig: Canvas | None = None,
     title: str = "Spatial paths",
+    legend: bool = True,
 ) -> Figure:
     """Figs. 5, 9: the team's paths in the plane ``dims`` = (horizontal, vertical) or in 3-D
     (0, 1, 2), the demonstrations, and the formation (links) at ``n_instants`` times evenly
@@ -391,10 +393,42 @@ def paths_figure(
     if three_d:
         ax.set_zlabel(axis_names[2])
     ax.set_aspect("equal", **({} if three_d else {"adjustable": "datalim"}))
+    if legend:
+        _legend(canvas, _paths_handles(names, labels, styles, demos is not None))
+    canvas.suptitle(title)
+    return root
+
+
+def _paths_handles(
+    names: Sequence[str], labels: Sequence[str], styles: Sequence[str], demos: bool
+) -> list[Any]:
     handles = _agent_handles(names) + _run_handles(labels, styles)
     handles.append(Line2D([], [], color="0.25", lw=0.9, marker="o", ms=3, label="formation"))
-    _legend(canvas, handles + (_demo_handles() if demos is not None else []))
-    canvas.suptitle(title)
+    return handles + (_demo_handles() if demos else [])
+
+
+@styled
+def comparison_figure(
+    runs: Sequence[ReplayData],
+    labels: Sequence[str],
+    demos: Mapping[str, Sequence[Demonstration]] | None,
+    unit: str,
+    dims: tuple[int, ...],
+    t_end: float | None = None,
+    title: str = "Spatial paths, side by side",
+) -> Figure:
+    """``paths_figure`` of each replay in its own panel, side by side (e.g. the paper's model
+    and gpdmp's on the same model), with each panel titled by its label."""
+    root = Figure(figsize=(6.0 * len(runs), 5.4), layout="constrained")
+    subs = np.atleast_1d(root.subfigures(1, len(runs), squeeze=False)).ravel()
+    for sub, run, label in zip(subs, runs, labels, strict=True):
+        tilt = run.metrics.get("tilt_max_deg")
+        paths_figure(
+            [run], [label], demos, unit, dims, t_end=t_end, fig=sub, legend=False,
+            title=label + (f" (tilt max {tilt:.2g}°)" if tilt is not None else ""),
+        )  # fmt: skip
+    _legend(root, _paths_handles(runs[0].names, ["as each panel is titled"], ["-"], demos is not None))
+    root.suptitle(title)
     return root
 
 
@@ -407,16 +441,64 @@ def formation_figure(
     fig: Canvas | None = None,
     title: str = "Formation error",
 ) -> Figure:
-    """Fig. 8: the formation error |‖x_i - x_j‖ - d_ij| over time, one panel per link, one line
-    per replay. yscale: "linear", "log", or "auto" (log when the replays' largest errors differ
-    by more than a factor 100)."""
-    if yscale not in ("linear", "log", "auto"):
-        raise ConfigError(f"--yscale must be linear, log or auto, got {yscale!r}")
+    """Fig. 8: each link's formation error in its own kind (|‖x_i - x_j‖ - d_ij| for a
+    distance link, ‖(x_j - x_i) - offset‖ for a displacement link) over time, one panel per
+    link, one line per replay. yscale: "linear", "log", or "auto" (log when the replays'
+    largest errors differ by more than a factor 100)."""
     L = runs[0].links.shape[0]
     if L == 0:
         raise ConfigError(f"{runs[0].path} has no links ([[link]]): there is no formation error")
+
+    def label(_run: ReplayData, li: int) -> str:
+        kinds = {r.formation[li] if r.formation else "distance" for r in runs}
+        if kinds == {"distance"}:
+            return rf"$|\,\|x_i - x_j\| - d_{{ij}}|$ [{unit}]"
+        if kinds == {"displacement"}:
+            return rf"$\|(x_j - x_i) - r_{{ij}}\|$ [{unit}]"
+        return f"error in each replay's kind [{unit}]"
+
+    return _link_series_figure(
+        runs, labels, [r.formation_error for r in runs], label, yscale, fig, title,
+        lambda d: f"d = {d:.4g} {unit}",
+    )  # fmt: skip
+
+
+@styled
+def tilt_figure(
+    runs: Sequence[ReplayData],
+    labels: Sequence[str],
+    fig: Canvas | None = None,
+    title: str = "Tilt of the carried object",
+) -> Figure:
+    """The angle between x_j - x_i and the link's offset (the orientation the object was
+    taught with) over time [deg], one panel per link, one line per replay with a tilt."""
+    use = [k for k, r in enumerate(runs) if r.tilt is not None]
+    if not use or runs[0].links.shape[0] == 0:
+        raise ConfigError(f"{runs[0].path} has no tilt (no links with an offset, or 1-D)")
+    sel = [runs[k] for k in use]
+    tilts = [cast(np.ndarray, r.tilt) for r in sel]
+    return _link_series_figure(
+        sel, [labels[k] for k in use], tilts, lambda _r, _li: "tilt [deg]", "linear", fig,
+        title, lambda _d: "angle to the offset",
+    )  # fmt: skip
+
+
+def _link_series_figure(
+    runs: Sequence[ReplayData],
+    labels: Sequence[str],
+    values: Sequence[np.ndarray],
+    ylabel: Callable[[ReplayData, int], str],
+    yscale: str,
+    fig: Canvas | None,
+    title: str,
+    about: Callable[[float], str],
+) -> Figure:
+    """One panel per link of a (T, L) series per replay (``values``), one line per replay."""
+    if yscale not in ("linear", "log", "auto"):
+        raise ConfigError(f"--yscale must be linear, log or auto, got {yscale!r}")
+    L = runs[0].links.shape[0]
     if yscale == "auto":
-        peaks = [float(np.max(r.formation_error)) for r in runs]
+        peaks = [float(np.nanmax(v, initial=0.0)) for v in values]
         pos = [p for p in peaks if p > 0]
         yscale = "log" if pos and max(pos) > 100 * min(pos) else "linear"
     styles = run_styles([r.cooperation for r in runs])
@@ -425,20 +507,20 @@ def formation_figure(
     axs = canvas.subplots(L, 1, sharex=True, squeeze=False)[:, 0]
     for li, ax in enumerate(axs):
         a, b = runs[0].links[li]
-        for k, run in enumerate(runs):
-            y = run.formation_error[:, li]
-            idx = thin_indices(y)
+        for k, (run, v) in enumerate(zip(runs, values, strict=True)):
+            y = v[:, li]
+            idx = thin_indices(np.nan_to_num(y))
             color = RUN_COLORS[k % len(RUN_COLORS)]
             lw = 1.2 + 0.8 * (len(runs) - 1 - k)  # earlier runs wider: equal curves stay visible
             ax.plot(run.t[idx], y[idx], color=color, ls=styles[k], lw=lw, gid=f"formation:{k}:{li}")
         ax.set_yscale(yscale)
         if yscale == "log":  # zeros (the start) are not drawn; keep six decades below the peak
-            peak = max(float(np.max(r.formation_error[:, li])) for r in runs)
+            peak = max(float(np.nanmax(v[:, li], initial=0.0)) for v in values)
             if peak > 0:
                 ax.set_ylim(bottom=max(ax.get_ylim()[0], peak * 1e-6))
         d = runs[0].distance[li]
-        ax.set_title(f"link {names[a]} – {names[b]} (d = {d:.4g} {unit})", loc="left")
-        ax.set_ylabel(rf"$|\,\|x_i - x_j\| - d_{{ij}}|$ [{unit}]")
+        ax.set_title(f"link {names[a]} – {names[b]} ({about(d)})", loc="left")
+        ax.set_ylabel(ylabel(runs[0], li))
     axs[-1].set_xlabel("time [s]")
     handles = [
         Line2D(

@@ -167,7 +167,8 @@ def metrics_rows(
 ) -> tuple[list[str], list[list[str]]]:
     """The metrics of several replays as a table: header and one row per replay and agent.
 
-    The formation error (a team quantity) is on the first row of each replay."""
+    The formation error (each link in its own kind), and with links that have an offset the
+    largest distance error and tilt (team quantities), are on the first row of each replay."""
     robots = any("ik_residual_max" in a for m in metrics for a in m["agents"].values())
     header = [
         "replay",
@@ -179,6 +180,9 @@ def metrics_rows(
     if robots:
         header += ["IK residual max [m]", "limit hits", "velocity hits"]
     header += [f"formation max [{unit}]", f"formation RMS [{unit}]"]
+    tilted = any(m.get("tilt_max_deg") is not None for m in metrics)
+    if tilted:
+        header += [f"distance error max [{unit}]", "tilt max [deg]"]
     rows = []
     for label, m in zip(labels, metrics, strict=True):
         for k, (name, a) in enumerate(m["agents"].items()):
@@ -194,6 +198,11 @@ def metrics_rows(
             if k == 0:
                 row += [_num(m.get("formation_error_max")), _num(m.get("formation_error_rms"))]
             else:
+                row += ["", ""]
+            if tilted and k == 0:
+                dist = [lk["distance_error_max"] for lk in m.get("links", [])]
+                row += [_num(max(dist) if dist else None), _num(m.get("tilt_max_deg"), "{:.3g}")]
+            elif tilted:
                 row += ["", ""]
             rows.append(row)
     return header, rows

@@ -70,12 +70,20 @@ def summary_figure(
     ax = fig.add_axes((0.05, 0.05, 0.9, max(top - 0.05, 0.1)))
     ax.axis("off")
     ax.set_title("Metrics of the replays", loc="left", fontsize=10, weight="bold")
-    table = ax.table(cellText=rows, colLabels=header, loc="upper left", cellLoc="right")
+    heads = [_two_lines(h) for h in header]
+    table = ax.table(cellText=rows, colLabels=heads, loc="upper left", cellLoc="right")
     table.auto_set_font_size(False)
     table.set_fontsize(8)
-    table.auto_set_column_width(list(range(len(header))))
-    table.scale(1.0, 1.45)
+    # columns as wide as their longest line, scaled together to the page's width
+    chars = [
+        max([len(line) for line in heads[c].splitlines()] + [len(r[c]) for r in rows]) + 2
+        for c in range(len(header))
+    ]
+    # rows of ~0.044 of the page's height, fewer when many rows must fit
+    row_h = min(0.0435 / max(top - 0.05, 0.1), 1.0 / (len(rows) + 2))
     for (r, c), cell in table.get_celld().items():
+        cell.set_width(chars[c] / sum(chars))
+        cell.set_height(row_h * (2 if r == 0 else 1))
         cell.set_linewidth(0.4)
         if r == 0:
             cell.set_facecolor("0.9")
@@ -83,6 +91,15 @@ def summary_figure(
         if c < 2:
             cell.set_text_props(ha="left")
     return fig
+
+
+def _two_lines(text: str) -> str:
+    """A long header on two lines, split at the space nearest its middle."""
+    if len(text) <= 14 or " " not in text:
+        return text
+    spaces = [k for k, ch in enumerate(text) if ch == " "]
+    k = min(spaces, key=lambda k: abs(k - len(text) / 2))
+    return text[:k] + "\n" + text[k + 1 :]
 
 
 def build_report(
@@ -151,12 +168,50 @@ def build_report(
         pages.append(
             Page(
                 "Formation error",
-                "|‖x_i − x_j‖ − d_ij| over time per link, one line per replay (cf. Fig. 8).",
+                "Each link's formation error in its own kind over time (|‖x_i − x_j‖ − d_ij| "
+                "for a distance link, ‖(x_j − x_i) − r_ij‖ for a displacement link), one line "
+                "per replay (cf. Fig. 8).",
                 figures.formation_figure(runs, labels, unit, title="Formation error (cf. Fig. 8)"),
             )
         )
     else:
         notes.append("Formation error: not drawn, the team has no links.")
+    if runs[0].links.shape[0] and runs[0].n_dims >= 2 and any(r.tilt is not None for r in runs):
+        pages.append(
+            Page(
+                "Tilt of the carried object",
+                "The angle between x_j − x_i and the link's offset (the relative position "
+                "taught at the start) over time: how far an object held between the two agents "
+                "is rotated. A distance formation can keep |x_j − x_i| while the object tilts.",
+                figures.tilt_figure(runs, labels),
+            )
+        )
+    paper_k = next(
+        (k for k, r in enumerate(runs) if r.paper_mode and r.cooperation == "dynamic"), None
+    )
+    own_k = next(
+        (k for k, r in enumerate(runs) if not r.paper_mode and r.cooperation == "dynamic"), None
+    )
+    if paper_k is not None and own_k is not None and runs[0].n_dims >= 2:
+        dims = plane_axes(None, motion)
+        pages.append(
+            Page(
+                "The paper's model and gpdmp's",
+                "The same trained model replayed with dynamic cooperation twice: with the "
+                "paper's model (distance formation, eq. (7); no velocity hand-over; eq. (16) "
+                "without a floor) and with gpdmp's (the config's formation, hand-over and "
+                "certainty floor). Paths, demonstrations and the formation at five instants.",
+                figures.comparison_figure(
+                    [runs[paper_k], runs[own_k]],
+                    [labels[paper_k], labels[own_k]],
+                    demos,
+                    unit,
+                    dims,
+                    t_end=t_demo,
+                    title="The paper's model and gpdmp's (dynamic cooperation)",
+                ),
+            )
+        )
     sigma, K = kappa_grid(1.0)
     pages.append(
         Page(

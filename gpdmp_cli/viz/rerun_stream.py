@@ -15,8 +15,9 @@ an agent name, ``<robot>`` the robot name in its URDF and ``<a>-<b>`` a link:
                                       training samples (mask True) and of the filtered-out ones
     /object/<a>-<b>                   LineStrips3D bar between a and b (display rate), green at
                                       zero formation error, red at ERROR_RED_FRACTION * max(d)
-    /signals/{sigma,kappa,eta,phase}/<a>, /signals/formation_error/<a>-<b>, /signals/leader
-                                      Scalars (control rate), styled by static SeriesLines
+    /signals/{sigma,kappa,eta,phase}/<a>, /signals/{formation_error,tilt}/<a>-<b>,
+    /signals/leader                   Scalars (control rate), styled by static SeriesLines; tilt
+                                      [deg] only when the signals have it
 
 Positions are in the world frame, in the position unit of the model (metres for arms); radii
 are in UI points, so the drawing does not depend on that unit. Demonstrations are drawn with
@@ -50,7 +51,8 @@ SERIES_TITLES = {
     "kappa": "κ coupling gain [1]",
     "eta": "η [1]",
     "phase": "phase s [1]",
-    "formation_error": "formation error |‖x_i − x_j‖ − d_ij|",
+    "formation_error": "formation error (each link's kind)",
+    "tilt": "object tilt [deg]",
     "leader": "leader (agent index)",
 }
 PALETTE = np.array(
@@ -255,6 +257,11 @@ def _log_signals(
         label = f"{agents[a].name}-{agents[b].name}"
         entity = f"signals/formation_error/{_link_part(agents, a, b)}"
         series(entity, signals.formation_error[:, link], label, PALETTE[(link + 3) % len(PALETTE)])
+    if signals.tilt is not None:
+        for link, (a, b) in enumerate(signals.links):
+            label = f"{agents[a].name}-{agents[b].name}"
+            series(f"signals/tilt/{_link_part(agents, a, b)}", signals.tilt[:, link], label,
+                   PALETTE[(link + 3) % len(PALETTE)])  # fmt: skip
     series(
         "signals/leader",
         signals.leader.astype(np.float64),

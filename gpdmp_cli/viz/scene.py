@@ -109,7 +109,9 @@ class Signals:
 
     t: (T,) [s], increasing. sigma: (T, N) normalised uncertainty σ̂ in [0, 1] (NaN allowed);
     kappa, eta, phase: (T, N) [1]. leader: (T,) agent index. formation_error: (T, L) in the
-    position unit; links: (L, 2) agent indices; distance: (L,) desired distances d_ij.
+    position unit (each link in its own kind); links: (L, 2) agent indices; distance: (L,)
+    desired distances d_ij; tilt: (T, L) angle of each link against its offset [deg] (NaN
+    allowed), or None (not drawn).
     """
 
     t: np.ndarray
@@ -121,6 +123,7 @@ class Signals:
     formation_error: np.ndarray
     links: np.ndarray
     distance: np.ndarray
+    tilt: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         t = _array(self.t, "t", 1)
@@ -150,6 +153,11 @@ class Signals:
             )
         if n_links and (links.min() < 0 or links.max() >= n_agents):
             raise ReplayError(f"links must be agent indices in 0..{n_agents - 1}")
+        if self.tilt is not None:
+            tilt = _array(self.tilt, "tilt", 2, finite=False)
+            if tilt.shape != (n_t, n_links):
+                raise ReplayError(f"tilt must be ({n_t}, {n_links}), got {tilt.shape}")
+            object.__setattr__(self, "tilt", tilt)
         for key, arr in per_agent.items():
             object.__setattr__(self, key, arr)
         object.__setattr__(self, "t", t)

@@ -1,0 +1,189 @@
+"""Replay-time cooperation settings through the CLI: --config (only [cooperation], [replay],
+[ik], [[link]], key by key), --formation, --kappa-max, --handover-rate, --certainty-floor,
+--eta, --push; the goal-consistency warning; formation settings in a config; model files
+written before formation kinds."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import h5py
+import pytest
+from typer.testing import CliRunner, Result
+
+from gpdmp_cli.cli import app as app_module
+from gpdmp_cli.config import config_from_text
+from gpdmp_cli.errors import ConfigError
+
+app_module._register()
+app = app_module.app
+runner = CliRunner()
+REPO = Path(__file__).resolve().parents[2]
+
+
+def run(*args: str | Path) -> Result:
+    return runner.invoke(app, [str(a) for a in args])
+
+
+def assert_clean_error(res: Result, match: str) -> None:
+    assert res.exit_code == 1, res.output
+    assert "Traceback" not in res.output
+    lines = res.stderr.strip().splitlines()
+    assert lines[-1].startswith("error: ") and match in lines[-1], lines
+
+
+@pytest.fixture(scope="module")
+def sim2(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """Sim 2 (paper mode) recorded and trained once."""
+    d = tmp_path_factory.mktemp("sim2-settings")
+    assert run("record", REPO / "configs" / "sim2.toml", "-o", d / "demos.h5").exit_code == 0
+    assert run("train", d / "demos.h5", "-o", d / "model.h5").exit_code == 0
+    return {"dir": d, "model": d / "model.h5"}
+
+
+def replay_metrics(sim2: dict[str, Path], name: str, *args: str | Path) -> dict:
+    d = sim2["dir"]
+    res = run(
+        "replay", sim2["model"], "--dt", "0.01", "-o", d / f"{name}.h5",
+        "--metrics", d / f"{name}.json", *args,
+    )  # fmt: skip
+    assert res.exit_code == 0, res.output
+    return json.loads((d / f"{name}.json").read_text())
+
+
+def test_config_sets_only_the_keys_it_has_and_flags_win(sim2: dict[str, Path]) -> None:
+    d = sim2["dir"]
+    base = replay_metrics(sim2, "base")
+    assert base["formation"] == ["distance"] and base["handover_rate"] == 0.0  # paper mode
+    cfg = d / "settings.toml"
+    cfg.write_text(
+        "[gp]\nlengthscale = 99.0\n"  # ignored: replay reads no [gp]
+        "[cooperation]\nhandover_rate = 20.0\nkappa_max = 4.0\n"
+        '[[link]]\nbetween = ["agent2", "agent1"]\nformation = "displacement"\n'
+        "offset = [-100.0]\n"
+        "[replay]\nduration = 140.0\n"
+    )
+    m = replay_metrics(sim2, "cfg", "--config", cfg)
+    assert m["handover_rate"] == 20.0 and m["kappa_max"] == 4.0
+    assert m["certainty_floor"] == 0.0  # not in the file: the model's
+    assert m["duration"] == pytest.approx(140.0)
+    link = m["links"][0]
+    # matched in the other order: offset -100 of agent1 - agent2 is +100 of agent2 - agent1
+    assert link["formation"] == "displacement" and link["offset"] == [100.0]
+    m2 = replay_metrics(sim2, "flag", "--config", cfg, "--kappa-max", "6", "--formation",
+                        "distance")  # fmt: skip
+    assert m2["kappa_max"] == 6.0 and m2["links"][0]["formation"] == "distance"
+    # the hand-over is what makes Sim 2 track: paper 8.3 / 18.6, with it ~0.5 / 0.9 units
+    for a in ("agent1", "agent2"):
+        assert m["agents"][a]["tracking_rmse"] < 0.3 * base["agents"][a]["tracking_rmse"]
+
+
+def test_push_is_applied_and_recovered(sim2: dict[str, Path]) -> None:
+    m = replay_metrics(
+        sim2, "push", "--handover-rate", "20", "--push", "agent2@40=5", "--push", "agent1@60.004=-3"
+    )
+    first, second = m["pushes"]
+    assert first["agent"] == "agent2" and first["t"] == pytest.approx(40.0)
+    assert second["t"] == pytest.approx(60.01)  # the first 10 ms step at or after 60.004 s
+    assert first["dx"] == [5.0]
+    # kappa1 + kappa2 = 10: the distance error decays at ~10/s, recovered within a second
+    assert first["error_peak"] == pytest.approx(5.0, abs=0.3)
+    assert first["recovery_time"] is not None and first["recovery_time"] < 1.0
+
+
+@pytest.mark.parametrize(
+    ("args", "match"),
+    [
+        (["--formation", "rigid"], "--formation must be one of ['distance', 'displacement']"),
+        (["--kappa-max", "-1"], "--kappa-max must be a number >= 0"),
+        (["--handover-rate", "nan"], "--handover-rate must be a number >= 0"),
+        (["--certainty-floor", "2"], "--certainty-floor must be in [0, 1]"),
+        (["--push", "agent1=3"], "expected NAME@T=DX[,DY[,DZ]]"),
+        (["--push", "agent1@x=3"], "T [s] and the displacement must be numbers"),
+        (["--push", "agent1@-1=3"], "T must be >= 0 s"),
+        (["--push", "nobody@1=3"], "--push names unknown agent 'nobody'"),
+        (["--push", "agent1@1=3,4"], "a push needs 1 finite components"),
+        (["--push", "agent1@1000=3"], "after the end of the replay"),
+        (["--config", "missing.toml"], "--config: file missing.toml does not exist"),
+    ],
+)
+def test_replay_setting_errors(sim2: dict[str, Path], args: list[str], match: str) -> None:
+    out = sim2["dir"] / "never.h5"
+    assert_clean_error(run("replay", sim2["model"], "--dt", "0.01", "-o", out, *args), match)
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ('[[link]]\nbetween = ["agent1", "nobody"]\n', "is not a link of the model"),
+        (
+            '[cooperation]\nformation = "displacement"\n[[link]]\nbetween = ["agent1", "agent2"]'
+            "\ndistance = 50.0\n",
+            "distance is for a distance link, this one is a displacement link",
+        ),
+        (
+            '[[link]]\nbetween = ["agent1", "agent2"]\noffset = [1.0]\n',
+            "offset is for a displacement link",
+        ),  # fmt: skip
+        ("[cooperation]\nhandover_rate = -1\n", "handover_rate must be a finite number >= 0"),
+        ("[cooperation]\nspeed = 1\n", "unknown key 'speed' in [cooperation]"),
+        ("[plot]\n", "unknown key or section 'plot'"),
+    ],
+)
+def test_replay_config_errors(sim2: dict[str, Path], text: str, match: str) -> None:
+    cfg = sim2["dir"] / "bad.toml"
+    cfg.write_text(text)
+    assert_clean_error(run("replay", sim2["model"], "--dt", "0.01", "--config", cfg), match)
+
+
+def test_inconsistent_goals_warn(sim2: dict[str, Path]) -> None:
+    d = sim2["dir"]
+    res = run("replay", sim2["model"], "--dt", "0.01", "-o", d / "w.h5", "--formation",
+              "displacement", "--goal", "agent2=370")  # fmt: skip
+    assert res.exit_code == 0, res.output
+    warning = [line for line in res.stderr.splitlines() if line.startswith("warning: ")]
+    assert len(warning) == 1 and "link [agent1, agent2]" in warning[0], res.stderr
+    assert "differ from the link's offset by 30" in warning[0]
+
+
+def test_model_written_before_formation_kinds_replays_in_paper_mode(
+    sim2: dict[str, Path],
+) -> None:
+    """A model.h5 of before this change has no formation, offset, handover_rate or
+    certainty_floor: it is the paper's model and replays as such, with identical numbers."""
+    d = sim2["dir"]
+    new = replay_metrics(sim2, "new", "--handover-rate", "0", "--certainty-floor", "0")
+    old = d / "old_model.h5"
+    old.write_bytes(sim2["model"].read_bytes())
+    with h5py.File(old, "a") as f:
+        for key in ("formation", "handover_rate", "certainty_floor"):
+            del f["team"].attrs[key]
+        del f["team/offset"]
+    res = run("replay", old, "--dt", "0.01", "-o", d / "old.h5", "--metrics", d / "old.json")
+    assert res.exit_code == 0, res.output
+    assert json.loads((d / "old.json").read_text()) == new
+
+
+def test_config_formation_errors() -> None:
+    head = '[[agent]]\nname = "a"\n[[agent]]\nname = "b"\n'
+    cases = [
+        ('[cooperation]\nformation = "rigid"\n', '[cooperation] formation must be "distance"'),
+        ('[[link]]\nbetween = ["a", "b"]\ndistance = 1.0\n', "distance is for a distance link"),
+        (
+            '[cooperation]\nformation = "distance"\n[[link]]\nbetween = ["a", "b"]\n'
+            "offset = [1.0]\n",
+            "offset is for a displacement link",
+        ),
+        ('[[link]]\nbetween = ["a", "b"]\nformation = "line"\n', "formation must be"),
+        ('[[link]]\nbetween = ["a", "b"]\noffset = [0.0, 0.0]\n', "not all zero"),
+        ("[cooperation]\ncertainty_floor = 1.5\n", "certainty_floor must be in [0, 1]"),
+    ]
+    for text, match in cases:
+        with pytest.raises(ConfigError, match=match.replace("[", r"\[").replace("]", r"\]")):
+            config_from_text(head + text, Path("."))
+    cfg = config_from_text(head + '[[link]]\nbetween = ["a", "b"]\nformation = "distance"\n'
+                           "distance = 2.0\n", Path("."))  # fmt: skip
+    assert cfg.links[0].kind(cfg.cooperation.formation) == "distance"
+    assert cfg.cooperation.formation == "displacement"  # the team default
