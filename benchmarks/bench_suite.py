@@ -333,11 +333,27 @@ def tile_table(table, n: int):
     return replace(table, **rep)
 
 
-def ring(N: int, d: float | np.ndarray):
+#: The two models a replay can run: the paper's (distance links, eq. (7); no hand-over; eq. (16)
+#: as printed) and gpdmp's defaults (displacement links, velocity hand-over, certainty floor).
+MODELS = ("paper", "gpdmp")
+
+
+def ring(N: int, d: float | np.ndarray, model: str = "paper"):
+    from gpdmp_cli.config import CERTAINTY_FLOOR, HANDOVER_RATE
     from gpdmp_cli.core.cooperation import Cooperation
 
     links = np.array([(i, (i + 1) % N) for i in range(N)] if N > 2 else [(0, 1)])
     dist = np.broadcast_to(np.asarray(d, dtype=float), (len(links),)).copy()
+    extra = {}
+    if model == "gpdmp":  # offsets of length d, in the xy-plane around the ring
+        ang = 2 * np.pi * np.arange(len(links)) / len(links)
+        offset = dist[:, None] * np.stack([np.cos(ang), np.sin(ang), 0 * ang], axis=1)
+        extra = {
+            "formation": ("displacement",) * len(links),
+            "offset": offset,
+            "handover_rate": HANDOVER_RATE,
+            "certainty_floor": CERTAINTY_FLOOR,
+        }
     return Cooperation(
         n_agents=N,
         links=links,
@@ -345,6 +361,7 @@ def ring(N: int, d: float | np.ndarray):
         weight=np.ones(len(links)),
         scheme="dynamic",
         kappa_max=5.0 * N,
+        **extra,
     )
 
 
@@ -1007,9 +1024,9 @@ def bench_replay(cfg: dict, tmp: Path, compile_s: float, headline_m: int) -> dic
         path, source = found[0]
         with open(path, "rb") as fh:
             table = tile_table(pickle.load(fh), 3)
-        for N in cfg["teams"]:
+        for N, model in ((N, model) for N in cfg["teams"] for model in MODELS):
             agents = [AgentDynamics(DmpParams(), table) for _ in range(N)]
-            coop = ring(N, 1.0)
+            coop = ring(N, 1.0, model)
             goal = rng.standard_normal((N, 3))
             packed = pack_team(agents, coop, goal)
             x0 = rng.standard_normal((N, 3))
@@ -1021,7 +1038,7 @@ def bench_replay(cfg: dict, tmp: Path, compile_s: float, headline_m: int) -> dic
 
             run()
             per = 1e6 * median_time(run, cfg["replay_repeats"]) / (steps * N)
-            rows.append({"m": m, "N": N, "status": "ok", "gpdmp_us": per,
+            rows.append({"m": m, "N": N, "model": model, "status": "ok", "gpdmp_us": per,
                          "table_nodes": table.n_nodes, "source": source})  # fmt: skip
 
     print(
@@ -1030,14 +1047,18 @@ def bench_replay(cfg: dict, tmp: Path, compile_s: float, headline_m: int) -> dic
         "scikit-learn predict(return_std=True)"
     )
     print(f"  numba compile/cache load of the replay kernel: {compile_s:.2f} s (excluded)")
-    print(f"  {'m':>6} {'N':>3} {'gpdmp [us]':>11} {'table nodes':>12} {'target <=1us':>13}  table")
+    print(
+        f"  {'m':>6} {'N':>3} {'model':>6} {'gpdmp [us]':>11} {'table nodes':>12} "
+        f"{'target <=1us':>13}  table"
+    )
     for r in rows:
         if r["status"] != "ok":
             print(f"  {r['m']:>6}   - {r['status']}")
             continue
         print(
-            f"  {r['m']:>6} {r['N']:>3} {r['gpdmp_us']:>11.3f} {r['table_nodes']:>12} "
-            f"{'met' if r['gpdmp_us'] <= 1.0 else 'NOT met':>13}  {r['source']}"
+            f"  {r['m']:>6} {r['N']:>3} {r['model']:>6} {r['gpdmp_us']:>11.3f} "
+            f"{r['table_nodes']:>12} {'met' if r['gpdmp_us'] <= 1.0 else 'NOT met':>13}  "
+            f"{r['source']}"
         )
     print(f"  {'m':>6} {'sklearn [us]':>13} {'vs slowest gpdmp row':>21}")
     ok_rows = [r for r in rows if r["status"] == "ok"]

@@ -427,7 +427,8 @@ def comparison_figure(
             [run], [label], demos, unit, dims, t_end=t_end, fig=sub, legend=False,
             title=label + (f" (tilt max {tilt:.2g}°)" if tilt is not None else ""),
         )  # fmt: skip
-    _legend(root, _paths_handles(runs[0].names, ["as each panel is titled"], ["-"], demos is not None))
+    handles = _paths_handles(runs[0].names, ["as each panel is titled"], ["-"], demos is not None)
+    _legend(root, handles)
     root.suptitle(title)
     return root
 

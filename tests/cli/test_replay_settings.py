@@ -126,7 +126,7 @@ def test_replay_setting_errors(sim2: dict[str, Path], args: list[str], match: st
         (
             '[[link]]\nbetween = ["agent1", "agent2"]\noffset = [1.0]\n',
             "offset is for a displacement link",
-        ),  # fmt: skip
+        ),
         ("[cooperation]\nhandover_rate = -1\n", "handover_rate must be a finite number >= 0"),
         ("[cooperation]\nspeed = 1\n", "unknown key 'speed' in [cooperation]"),
         ("[plot]\n", "unknown key or section 'plot'"),

@@ -82,6 +82,7 @@ def _scene() -> tuple[list[SceneAgent], Signals]:
         formation_error=0.02 * np.abs(np.sin(t))[:, None],
         links=np.array([[0, 1]]),
         distance=np.array([1.0]),
+        tilt=30.0 * np.abs(np.sin(t))[:, None],
     )
     return agents, signals
 
@@ -124,8 +125,12 @@ def test_every_entity_of_the_scene_and_the_signals_is_stored(saved: dict[str, An
         for k in range(N_DEMOS):
             expected |= {f"/{name}/demos/demo_{k}/{p}" for p in ("path", "train", "filtered")}
         expected |= {f"/signals/{key}/{name}" for key in SERIES}
-    expected |= {"/signals/formation_error/left-right", "/signals/leader"}
+    expected |= {"/signals/formation_error/left-right", "/signals/tilt/left-right"}
+    expected |= {"/signals/leader"}
     assert expected <= entities, sorted(expected - entities)
+    # the tilt at the control rate, as given
+    tilt = _column(saved["chunks"], "/signals/tilt/left-right", "Scalars:scalars")
+    assert_allclose(np.concatenate(tilt), saved["signals"].tilt[:, 0])
     meshes = [
         e
         for e in entities
@@ -216,7 +221,9 @@ def test_file_has_a_blueprint_and_passes_rrd_verify(saved: dict[str, Any], tmp_p
         if "ViewBlueprint:class_identifier" in rb.schema.names:
             kind = rb["ViewBlueprint:class_identifier"].to_pylist()[0][0]
             views.add((kind, rb["ViewBlueprint:space_origin"].to_pylist()[0][0]))
-    plots = {("TimeSeries", f"/signals/{k}") for k in (*SERIES, "formation_error", "leader")}
+    plots = {
+        ("TimeSeries", f"/signals/{k}") for k in (*SERIES, "formation_error", "tilt", "leader")
+    }
     assert views == {("3D", "/")} | plots
     exe = Path(sys.executable).with_name("rerun")
     cli = str(exe) if exe.is_file() else shutil.which("rerun")
