@@ -31,11 +31,11 @@ from pathlib import Path
 
 import numpy as np
 
-from gpdmp_cli.cli.record import ingest, record_files
 from gpdmp_cli.config import config_from_text
-from gpdmp_cli.io import sim_logs
+from gpdmp_cli.pipeline.record import ingest, record_files
 from gpdmp_cli.robot.force import forces_from_joint_torques
 from gpdmp_cli.robot.models import load_robot
+from gpdmp_cli.testing import sim_logs
 
 RECORD = """
 [record]

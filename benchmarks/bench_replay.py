@@ -21,16 +21,17 @@ import tempfile
 import time
 from pathlib import Path
 
-from gpdmp_cli.bundled import bundled_config
-from gpdmp_cli.cli.record import record_files
-from gpdmp_cli.cli.replay import replay_files
-from gpdmp_cli.cli.train import train_files
 from gpdmp_cli.config import load_config
 from gpdmp_cli.core.replay import replay
 from gpdmp_cli.core.rollout import warm_up
 from gpdmp_cli.io.model import read_model
 from gpdmp_cli.io.replay_file import write_replay
-from gpdmp_cli.robot_replay import joint_metrics, solve_arms, stream_to_rerun
+from gpdmp_cli.pipeline.bundled import bundled_config
+from gpdmp_cli.pipeline.record import record_files
+from gpdmp_cli.pipeline.replay import ReplayOptions, joint_metrics, replay_files
+from gpdmp_cli.pipeline.train import train_files
+from gpdmp_cli.robot.arms import solve_arms
+from gpdmp_cli.viz.replay_scene import stream_to_rerun
 
 
 def quiet(_: str) -> None:
@@ -72,7 +73,7 @@ def main() -> None:
         ends = []
         for _ in range(args.repeats):
             t0 = time.perf_counter()
-            replay_files(d / "model.h5", output=d / "e2e.h5", echo=quiet)
+            replay_files(d / "model.h5", ReplayOptions(output=d / "e2e.h5"), quiet)
             ends.append(time.perf_counter() - t0)
         print(f"\nExp 2 replay: {real:.0f} s at 1 kHz ({steps} steps), 2 arms, dynamic cooperation")
         print(f"{'part':<12} {'median [s]':>11} {'per step [us]':>14}")

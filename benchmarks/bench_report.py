@@ -25,8 +25,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from gpdmp_cli.cli.plot import report_files
 from gpdmp_cli.core.rollout import warm_up
+from gpdmp_cli.pipeline.report import report_files
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -17,6 +17,12 @@ recordings are the same movements as the Cartesian ``exp{1,2}_{left,right}.csv``
 real arms would have recorded them. ``simulate_teaching`` is the whole simulation as a pure
 function (numbers in, arrays out); the writers only format its output.
 
+The pieces are those of the test fixtures' simulator, ``gpdmp_cli.testing``: the IK along the
+tool path (``motion``), the envelope and the push along the motion (``guiding``), the torque
+and sensor models (``sensors``), jitter, stamps, log times and defects (``timing``), the CSV and
+gzip writers (``files``) and the bag writer (``bags``). This script holds the scenario: the
+constants below, the draw order, the file formats and the topics.
+
 Geometry and movement (as ``data/generate.py``; world frame, metres)
 ---------------------------------------------------------------------
 Left arm base at (-0.75, 0, 0), right arm base at (0.75, 0, 0) yawed by pi (the arms face each
@@ -128,19 +134,23 @@ from __future__ import annotations
 
 import argparse
 import functools
-import gzip
 import math
 import runpy
-import shutil
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
-from gpdmp_cli.robot import load_robot, solve_point, solve_trajectory, tool_jacobian
+from gpdmp_cli.robot import load_robot
+from gpdmp_cli.robot.force import tool_jacobians
+from gpdmp_cli.testing.bags import JOINT_STATE, WRENCH_STAMPED, Stream, write_bag
+from gpdmp_cli.testing.files import csv_text as table_csv_text
+from gpdmp_cli.testing.files import gzip_bytes, joint_csv_columns, replacing
+from gpdmp_cli.testing.guiding import PushModel, SineSignals, push_force
+from gpdmp_cli.testing.motion import follow_tool_path
+from gpdmp_cli.testing.sensors import external_torques, read_sensor
+from gpdmp_cli.testing.timing import Defects, jittered, log_times_ns, stamps_ns
 
 _GEN = runpy.run_path(str(Path(__file__).resolve().with_name("generate.py")))
 exp_tool_path = _GEN["exp_tool_path"]
@@ -158,12 +168,15 @@ BASES = {
 TOOL_X = {"left": -0.2, "right": 0.2}  # [m]
 GUIDED = {"left": (0.0, 55.0), "right": (45.0, 100.0)}  # [s]
 
-FORCE_MEAN = 10.0  # [N] along the velocity
-FORCE_VARIATION = 1.5  # [N] amplitude of the smooth magnitude variation
-FORCE_LATERAL = 1.0  # [N] amplitude per component of the lateral push
-FORCE_RAMP = 0.3  # [s] raised-cosine ramps on and off
-N_SINES = 4  # sinusoids per smooth random signal xi_j
-SINE_FREQ = (0.05, 0.5)  # [Hz]
+PUSH = PushModel(
+    mean=10.0,  # [N] along the velocity
+    variation=1.5,  # [N] amplitude of the smooth magnitude variation
+    lateral=1.0,  # [N] amplitude per component of the lateral push
+    ramp=0.3,  # [s] raised-cosine ramps on and off
+    n_sines=4,  # sinusoids per smooth random signal xi_j
+    freq=(0.05, 0.5),  # [Hz]
+)
+FORCE_RAMP = PUSH.ramp
 
 Q_NOISE = 1e-5  # [rad] encoder noise std
 Q_STEP = 2.0**-24  # [rad] encoder resolution
@@ -188,6 +201,7 @@ MIN_GAP_NS = 1_000  # log times strictly increasing per topic by at least this [
 
 BAG_NAME = "exp2_teaching"
 T_FMT, Q_FMT, TAU_FMT = "%.4f", "%.7f", "%.4f"
+DECIMALS = (4, 7, 4)  # of T_FMT, Q_FMT, TAU_FMT: the values are rounded to them first
 
 
 @dataclass(frozen=True, eq=False)
@@ -249,113 +263,34 @@ def kinematics(number: int, side: str) -> tuple[np.ndarray, np.ndarray, np.ndarr
     robot = load_robot(ROBOT, BASES[side])
     t = sample_times()
     p, _ = tool_path(t, number, side)
-    q0, residual, ok = solve_point(robot, p[0], robot.q_neutral)
-    if not ok:
-        raise RuntimeError(f"exp{number} {side}: start not reachable ({residual:.3g} m)")
-    ik = solve_trajectory(robot, p, q0, dt=1.0 / RATE)
-    if not ik.converged.all():
-        raise RuntimeError(f"exp{number} {side}: IK failed ({ik.residual.max():.3g} m)")
-    jp = np.empty((t.size, 3, robot.nq))
-    for k in range(t.size):
-        jp[k] = tool_jacobian(robot, ik.q[k])[:3]
-    return _readonly(t, p, ik.q, jp)  # type: ignore[return-value]
+    q = follow_tool_path(robot, p, 1.0 / RATE, f"exp{number} {side}")
+    return _readonly(t, p, q, tool_jacobians(robot, q))  # type: ignore[return-value]
 
 
-def ramp(s: np.ndarray) -> np.ndarray:
-    """r(s) = (1 - cos(pi clip(s, 0, 1))) / 2: 0 before, 1 after, raised cosine in between."""
-    return (1.0 - np.cos(math.pi * np.clip(s, 0.0, 1.0))) / 2.0
-
-
-@dataclass(frozen=True)
-class ForceParams:
-    """Random parameters of one arm's guiding force: amp, freq [Hz], phase [rad], each (4, 4):
-    signal j (0: magnitude, 1-3: lateral x, y, z) by sinusoid i."""
-
-    amp: np.ndarray
-    freq: np.ndarray
-    phase: np.ndarray
-
-    @classmethod
-    def draw(cls, rng: np.random.Generator) -> ForceParams:
-        shape = (4, N_SINES)
-        return cls(
-            amp=rng.uniform(0.5, 1.0, shape),
-            freq=rng.uniform(*SINE_FREQ, shape),
-            phase=rng.uniform(0.0, 2.0 * math.pi, shape),
-        )
-
-    def xi(self, t: np.ndarray) -> np.ndarray:
-        """The smooth random signals xi_j(t), (T, 4), each within [-1, 1]."""
-        arg = 2.0 * math.pi * t[:, None, None] * self.freq + self.phase  # (T, 4, N_SINES)
-        return np.sum(self.amp * np.sin(arg), axis=2) / self.amp.sum(axis=1)
-
-
-def guidance_force(t: np.ndarray, number: int, side: str, params: ForceParams) -> np.ndarray:
+def guidance_force(t: np.ndarray, number: int, side: str, signals: SineSignals) -> np.ndarray:
     """F(t) (T, 3) [N, world] of the module docstring: 0 outside the arm's guided interval."""
-    a, b = GUIDED[side]
     _, v = tool_path(t, number, side)
-    speed = np.linalg.norm(v, axis=1, keepdims=True)
-    moving = speed > 1e-12
-    u = np.where(moving, v / np.where(moving, speed, 1.0), np.array([0.0, 1.0, 0.0]))
-    xi = params.xi(t)
-    m = FORCE_MEAN + FORCE_VARIATION * xi[:, :1]
-    d = FORCE_LATERAL * xi[:, 1:]
-    d_perp = d - np.sum(d * u, axis=1, keepdims=True) * u
-    e = ramp((t - a) / FORCE_RAMP) * ramp((b - t) / FORCE_RAMP)
-    return e[:, None] * (m * u + d_perp)
-
-
-def draw_defects(
-    rng: np.random.Generator, n: int = N_SAMPLES
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Sorted sample indices (dropped, duplicated, swapped): distinct, in [10, n - 11], at
-    least 5 apart (one per slot of 8 samples, offset 0-3 within it)."""
-    total = N_DROPPED + N_DUPLICATED + N_SWAPPED
-    slots = rng.choice((n - 21) // 8, size=total, replace=False)
-    idx = 10 + 8 * slots + rng.integers(0, 4, size=total)
-    dropped = np.sort(idx[:N_DROPPED])
-    duplicated = np.sort(idx[N_DROPPED : N_DROPPED + N_DUPLICATED])
-    swapped = np.sort(idx[N_DROPPED + N_DUPLICATED :])
-    return dropped, duplicated, swapped
-
-
-def recording_order(
-    n: int, dropped: np.ndarray, duplicated: np.ndarray, swapped: np.ndarray
-) -> np.ndarray:
-    """The sample index of each recorded row, in recording order: 0 ... n - 1 without the
-    dropped ones, the duplicated ones twice, each swapped s written after s + 1."""
-    reps = np.ones(n, dtype=np.int64)
-    reps[duplicated] = 2
-    reps[dropped] = 0
-    order = np.repeat(np.arange(n), reps)
-    pos = np.searchsorted(order, swapped)
-    order[pos], order[pos + 1] = order[pos + 1].copy(), order[pos].copy()
-    return order
+    return push_force(t, v, [GUIDED[side]], PUSH, signals)
 
 
 def simulate_arm(number: int, side: str, rng: np.random.Generator) -> Teaching:
     """One arm's teaching of Exp ``number`` (1 or 2); draws from ``rng`` in a fixed order."""
     t, p, q_true, jp = kinematics(number, side)
-    params = ForceParams.draw(rng)
-    force = guidance_force(t, number, side, params)
+    signals = PUSH.draw_signals(rng)
+    force = guidance_force(t, number, side, signals)
     tau_bias = rng.uniform(-TAU_BIAS, TAU_BIAS, 7)
-    tau_noise = rng.normal(0.0, 1.0, (t.size, 7)) * np.asarray(TAU_NOISE)
-    tau_ext = np.einsum("kij,ki->kj", jp, force) + tau_bias + tau_noise
-    q_noisy = q_true + rng.normal(0.0, Q_NOISE, q_true.shape)
-    q = np.round(q_noisy / Q_STEP) * Q_STEP
-    jitter = np.clip(rng.normal(0.0, JITTER, t.size), -JITTER_MAX, JITTER_MAX)
-    jitter[0] = 0.0  # the stamps count from the first sample
-    dropped, duplicated, swapped = draw_defects(rng, t.size)
+    tau_ext = external_torques(jp, force, rng, np.asarray(TAU_NOISE), bias=tau_bias)
+    q = read_sensor(q_true, rng, Q_NOISE, Q_STEP)
+    stamp = jittered(t, rng, JITTER, JITTER_MAX)
+    defects = Defects.draw(rng, t.size, N_DROPPED, N_DUPLICATED, N_SWAPPED)
     n_w = round(DURATION * WRENCH_RATE) + 2  # brackets [0, DURATION]
     wrench_t = WRENCH_START + np.arange(n_w) / WRENCH_RATE
-    wrench_true = guidance_force(wrench_t, number, side, params)
-    wrench = wrench_true + rng.normal(0.0, WRENCH_NOISE, wrench_true.shape)
-    wrench = np.round(wrench / WRENCH_STEP) * WRENCH_STEP
+    wrench_true = guidance_force(wrench_t, number, side, signals)
     a, b = GUIDED[side]
     return Teaching(
         side=side,
         t=t,
-        stamp=t + jitter,
+        stamp=stamp,
         p=p,
         q_true=q_true,
         q=q,
@@ -363,12 +298,12 @@ def simulate_arm(number: int, side: str, rng: np.random.Generator) -> Teaching:
         tau_ext=tau_ext,
         tau_bias=tau_bias,
         guided=(t >= a) & (t <= b),
-        dropped=dropped,
-        duplicated=duplicated,
-        swapped=swapped,
-        order=recording_order(t.size, dropped, duplicated, swapped),
+        dropped=defects.dropped,
+        duplicated=defects.duplicated,
+        swapped=defects.swapped,
+        order=defects.order(t.size),
         wrench_t=wrench_t,
-        wrench_force=wrench,
+        wrench_force=read_sensor(wrench_true, rng, WRENCH_NOISE, WRENCH_STEP),
         wrench_force_true=wrench_true,
     )
 
@@ -385,28 +320,23 @@ def simulate_teaching(number: int, rng: np.random.Generator) -> dict[str, Teachi
     return {side: simulate_arm(number, side, rng) for side in SIDES}
 
 
-def csv_header() -> str:
-    """``t,q1,...,q7,tau_ext1,...,tau_ext7``."""
-    return ",".join(["t", *(f"q{i}" for i in range(1, 8)), *(f"tau_ext{i}" for i in range(1, 8))])
-
-
 def csv_text(teaching: Teaching) -> str:
     """The joint CSV of one arm (header and rows in recording order, fixed formats)."""
     o = teaching.order
+    d_t, d_q, d_tau = DECIMALS
     cols = [
-        np.round(teaching.stamp[o], 4)[:, None],
-        np.round(teaching.q[o], 7),
-        np.round(teaching.tau_ext[o], 4),
+        np.round(teaching.stamp[o], d_t)[:, None],
+        np.round(teaching.q[o], d_q),
+        np.round(teaching.tau_ext[o], d_tau),
     ]
     table = np.hstack(cols) + 0.0  # + 0.0: no "-0.0000"
-    line = ",".join([T_FMT] + [Q_FMT] * 7 + [TAU_FMT] * 7)
-    rows = "\n".join(line % tuple(r) for r in table.tolist())
-    return csv_header() + "\n" + rows + "\n"
+    formats = [T_FMT] + [Q_FMT] * 7 + [TAU_FMT] * 7
+    return table_csv_text(joint_csv_columns(7), table, formats)
 
 
 def csv_gz_bytes(teaching: Teaching) -> bytes:
     """``csv_text`` gzip-compressed (level 9, mtime 0, no file name): deterministic bytes."""
-    return gzip.compress(csv_text(teaching).encode("ascii"), compresslevel=9, mtime=0)
+    return gzip_bytes(csv_text(teaching))
 
 
 def write_exp1(out: Path) -> list[Path]:
@@ -414,113 +344,44 @@ def write_exp1(out: Path) -> list[Path]:
     paths = []
     for side, teaching in simulate_teaching(1, make_rng(1)).items():
         path = out / f"exp1_{side}_joints.csv.gz"
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_bytes(csv_gz_bytes(teaching))
-        tmp.replace(path)
+        with replacing(path) as staged:
+            staged.write_bytes(csv_gz_bytes(teaching))
         paths.append(path)
     return paths
 
 
-def _log_times(stamp_ns: np.ndarray, latency_ns: int) -> np.ndarray:
-    """stamp + latency, made strictly increasing by at least MIN_GAP_NS: r'_j = max(r_j,
-    r'_{j-1} + gap) = j gap + cummax(r_i - i gap)."""
-    j = np.arange(stamp_ns.size, dtype=np.int64) * MIN_GAP_NS
-    return j + np.maximum.accumulate(stamp_ns + latency_ns - j)
-
-
-def bag_streams(
-    teachings: dict[str, Teaching],
-) -> list[tuple[str, str, np.ndarray, np.ndarray, np.ndarray]]:
-    """The bag's four topics as (topic, msgtype, header stamps [ns], log times [ns], values):
-    values (M, 7) joint positions or (W, 3) forces, in recording order."""
+def bag_streams(teachings: dict[str, Teaching]) -> list[Stream]:
+    """The bag's four topics, joint states (left, right) then wrenches (left, right), each in
+    recording order with its header stamps and log times."""
+    names = load_robot(ROBOT).joint_names
     streams = []
     for side in SIDES:
         tc = teachings[side]
-        stamps = T0_NS + np.round(tc.stamp[tc.order] * 1e9).astype(np.int64)
+        ns = stamps_ns(tc.stamp[tc.order], T0_NS)
+        log = log_times_ns(ns, LATENCY_JOINTS_NS, MIN_GAP_NS)
         streams.append(
-            (
-                f"/{side}/joint_states",
-                "sensor_msgs/msg/JointState",
-                stamps,
-                _log_times(stamps, LATENCY_JOINTS_NS),
-                tc.q[tc.order],
-            )
+            Stream(f"/{side}/joint_states", JOINT_STATE, ns, log, tc.q[tc.order], names=names)
         )
     for side in SIDES:
         tc = teachings[side]
-        stamps = T0_NS + np.round(tc.wrench_t * 1e9).astype(np.int64)
+        ns = stamps_ns(tc.wrench_t, T0_NS)
+        log = log_times_ns(ns, LATENCY_WRENCH_NS, MIN_GAP_NS)
         streams.append(
-            (
-                f"/{side}/wrench",
-                "geometry_msgs/msg/WrenchStamped",
-                stamps,
-                _log_times(stamps, LATENCY_WRENCH_NS),
-                tc.wrench_force,
-            )
+            Stream(f"/{side}/wrench", WRENCH_STAMPED, ns, log, tc.wrench_force, frame_id="world")
         )
     return streams
 
 
-def write_bag(path: Path, teachings: dict[str, Teaching]) -> Path:
-    """Write the ROS 2 bag directory ``path`` (must not exist): MCAP storage, zstd chunks."""
-    from rosbags.rosbag2 import Writer
-    from rosbags.rosbag2.enums import CompressionFormat, CompressionMode, StoragePlugin
-    from rosbags.typesys import Stores, get_typestore
-
-    ts = get_typestore(Stores.ROS2_HUMBLE)
-    JointState = ts.types["sensor_msgs/msg/JointState"]
-    WrenchStamped = ts.types["geometry_msgs/msg/WrenchStamped"]
-    Header = ts.types["std_msgs/msg/Header"]
-    Time = ts.types["builtin_interfaces/msg/Time"]
-    Wrench = ts.types["geometry_msgs/msg/Wrench"]
-    Vector3 = ts.types["geometry_msgs/msg/Vector3"]
-    names = list(load_robot(ROBOT).joint_names)
-    empty = np.zeros(0, dtype=np.float64)
-
-    def header(ns: int, frame: str) -> Any:
-        return Header(stamp=Time(sec=ns // 10**9, nanosec=ns % 10**9), frame_id=frame)
-
-    def joint_msg(ns: int, q: np.ndarray) -> memoryview:
-        msg = JointState(
-            header=header(ns, ""), name=names, position=q, velocity=empty, effort=empty
-        )
-        return ts.serialize_cdr(msg, JointState.__msgtype__)
-
-    def wrench_msg(ns: int, f: np.ndarray) -> memoryview:
-        w = Wrench(force=Vector3(x=f[0], y=f[1], z=f[2]), torque=Vector3(x=0.0, y=0.0, z=0.0))
-        msg = WrenchStamped(header=header(ns, "world"), wrench=w)
-        return ts.serialize_cdr(msg, WrenchStamped.__msgtype__)
-
-    streams = bag_streams(teachings)
-    log = np.concatenate([s[3] for s in streams])
-    which = np.concatenate([np.full(s[3].size, i) for i, s in enumerate(streams)])
-    within = np.concatenate([np.arange(s[3].size) for s in streams])
-    sequence = np.lexsort((within, which, log))  # by log time, then topic, then index
-    writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
-    writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)  # before open()
-    writer.set_custom_data("generator", "data/generate_robot.py")
-    with writer:
-        conns = [writer.add_connection(s[0], s[1], typestore=ts) for s in streams]
-        for i, j in zip(which[sequence].tolist(), within[sequence].tolist(), strict=True):
-            _, msgtype, stamps, logs, values = streams[i]
-            ns = int(stamps[j])
-            row = values[j]
-            data = joint_msg(ns, row) if msgtype.endswith("JointState") else wrench_msg(ns, row)
-            writer.write(conns[i], int(logs[j]), data)
-    return path
-
-
 def write_exp2(out: Path) -> Path:
     """Exp 2 as one ROS 2 bag ``exp2_teaching/`` (replaced if present)."""
-    teachings = simulate_teaching(2, make_rng(2))
-    final = out / BAG_NAME
-    with tempfile.TemporaryDirectory(dir=out, prefix=".bag-") as tmp:
-        bag = Path(tmp) / BAG_NAME
-        write_bag(bag, teachings)
-        if final.exists():
-            shutil.rmtree(final)
-        bag.replace(final)
-    return final
+    streams = bag_streams(simulate_teaching(2, make_rng(2)))
+    return write_bag(
+        out / BAG_NAME,
+        streams,
+        storage="mcap",
+        compression="zstd",
+        custom_data={"generator": "data/generate_robot.py"},
+    )
 
 
 def generate(out: Path) -> list[Path]:

@@ -31,14 +31,13 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from gpdmp_cli.cli.record import record_files
-from gpdmp_cli.cli.replay import replay_files
-from gpdmp_cli.cli.train import train_files
 from gpdmp_cli.config import load_config
 from gpdmp_cli.core.model import TeamModel
 from gpdmp_cli.io.model import read_model
-from gpdmp_cli.io.replay_read import ReplayData, read_replay
-from gpdmp_cli.pipeline import CooperationFlags
+from gpdmp_cli.io.replay_file import ReplayData, read_replay
+from gpdmp_cli.pipeline.record import record_files
+from gpdmp_cli.pipeline.replay import CooperationFlags, ReplayOptions, replay_files
+from gpdmp_cli.pipeline.train import train_files
 from gpdmp_cli.viz import figures
 from gpdmp_cli.viz.plotdata import plane_axes
 
@@ -65,10 +64,10 @@ def replays(
         record_files(cfg, d / "demos.h5", echo=_quiet)
         train_files(d / "demos.h5", cfg, d / "model.h5", echo=_quiet)
         for k, (scheme, flags) in enumerate(runs.values()):
-            replay_files(
-                d / "model.h5", cooperation=scheme, output=d / f"run{k}.h5", rerun="none",
-                flags=flags, echo=_quiet,
-            )  # fmt: skip
+            opts = ReplayOptions(
+                cooperation=scheme, output=d / f"run{k}.h5", rerun="none", flags=flags
+            )
+            replay_files(d / "model.h5", opts)
     return read_model(d / "model.h5"), [read_replay(d / f"run{k}.h5") for k in range(len(runs))]
 
 

@@ -13,7 +13,8 @@ c_i                     formation coupling term (7)
 sigma_hat_i in [0, 1]   normalised predictive std of agent i (eq. (16) numerator)
 ======================  ==========================================================
 
-Layers: ``core`` (pure numerics) <- ``io`` (files) <- ``cli`` (typer).
+Layers (docs/architecture.md): cli -> pipeline -> {io, viz} -> robot -> core; config is read
+by pipeline and cli and builds the core's settings.
 """
 
 __version__ = "0.1.0"

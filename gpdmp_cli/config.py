@@ -14,11 +14,25 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from gpdmp_cli.core.cooperation import (
+    ETA,
+    ETA_SCHEMES,
+    FORMATIONS,
+    NORMALIZES,
+    SCHEMES,
+    default_kappa_max,
+)
+from gpdmp_cli.core.dmp import DmpParams
+from gpdmp_cli.core.gp import HYPER_NAMES
+from gpdmp_cli.core.hilbert import MAX_BASIS
+from gpdmp_cli.core.model import CONTROL_DT, DISPLAY_RATE, IkSettings
+from gpdmp_cli.core.preprocess import DERIVATIVES
+from gpdmp_cli.core.train import EXACT_MAX, GP_METHODS, TrainSettings
 from gpdmp_cli.errors import ConfigError
 
-HYPER_NAMES = ("lengthscale", "signal_std", "noise_std")
-SCHEMES = ("none", "constant", "dynamic", "leader")
-FORMATIONS = ("distance", "displacement")
+# The core's vocabulary (every name and default the core defines is taken from it)
+_GAINS = DmpParams()  # Table I
+_IK = IkSettings()
 #: Default of [cooperation] handover_rate [1/s at tau = 1 s], chosen by measurement (README,
 #: "Carrying an object"): the follower's tracking error falls roughly as 1/rho and levels off
 #: from about 20 (Exp 2, right arm: 59 / 3.0 / 1.05 / 0.37 / 0.34 mm at rho = 0 / 2 / 5 / 20
@@ -79,11 +93,11 @@ def _bounds(key: str, value: Any) -> tuple[float, float] | None:
 class DmpConfig:
     """[dmp]: gains of eqs. (1)-(2). alpha, beta, gamma [1]; tau [s] (time scaling); s0 [1]."""
 
-    alpha: float = 0.1
-    beta: float = 0.025
-    gamma: float = 0.05
-    tau: float = 1.0
-    s0: float = 1.0
+    alpha: float = _GAINS.alpha
+    beta: float = _GAINS.beta
+    gamma: float = _GAINS.gamma
+    tau: float = _GAINS.tau
+    s0: float = _GAINS.s0
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -110,11 +124,11 @@ class GpConfig:
     signal_std_bounds: tuple[float, float] | None = None
     noise_std_bounds: tuple[float, float] | None = None
     method: str = "auto"
-    exact_max: int = 2_000
-    max_basis: int = 1_024
+    exact_max: int = EXACT_MAX
+    max_basis: int = MAX_BASIS
 
     def __post_init__(self) -> None:
-        if self.method not in ("auto", "exact", "hilbert"):
+        if self.method not in GP_METHODS:
             raise ConfigError(
                 f'[gp] method must be "auto", "exact" or "hilbert", got {self.method!r}'
             )
@@ -182,7 +196,7 @@ class CooperationConfig:
     scheme: str = "dynamic"
     kappa_max: float | None = None
     normalize: str = "team"
-    eta: float = 0.0005
+    eta: float = ETA
     eta_scheme: str = "constant"
     eta_max: float | None = None
     formation: str = "displacement"
@@ -194,11 +208,11 @@ class CooperationConfig:
             raise ConfigError(
                 f"[cooperation] scheme must be one of {list(SCHEMES)}, got {self.scheme!r}"
             )
-        if self.normalize not in ("team", "neighbours"):
+        if self.normalize not in NORMALIZES:
             raise ConfigError(
                 f'[cooperation] normalize must be "team" or "neighbours", got {self.normalize!r}'
             )
-        if self.eta_scheme not in ("constant", "dynamic"):
+        if self.eta_scheme not in ETA_SCHEMES:
             raise ConfigError(
                 f'[cooperation] eta_scheme must be "constant" or "dynamic", got {self.eta_scheme!r}'
             )
@@ -257,7 +271,7 @@ class RecordConfig:
                 f"[record] hysteresis ({self.hysteresis} N) must be below force_threshold "
                 f"({self.force_threshold} N)"
             )
-        if self.derivative not in ("central", "savgol"):
+        if self.derivative not in DERIVATIVES:
             raise ConfigError(
                 f'[record] derivative must be "central" or "savgol", got {self.derivative!r}'
             )
@@ -278,10 +292,10 @@ class ReplayConfig:
     "spawn", "connect", "serve"; display_rate [Hz] of the 3-D scene in Rerun (the signals are
     logged at the control rate)."""
 
-    dt: float = 0.001
+    dt: float = CONTROL_DT
     duration: float | None = None
     rerun: str = "auto"
-    display_rate: float = 50.0
+    display_rate: float = DISPLAY_RATE
 
     def __post_init__(self) -> None:
         _positive("replay", "dt", self.dt)
@@ -303,10 +317,10 @@ class IkConfig:
     (report, write the replay with the flagged steps).
     """
 
-    orientation: str = "hold"
-    tolerance: float = 1e-5
-    max_iterations: int = 50
-    on_unreachable: str = "stop"
+    orientation: str = _IK.orientation
+    tolerance: float = _IK.tolerance
+    max_iterations: int = _IK.max_iterations
+    on_unreachable: str = _IK.on_unreachable
 
     def __post_init__(self) -> None:
         if self.orientation not in ("hold", "free"):
@@ -488,11 +502,32 @@ class Config:
     def agent_names(self) -> tuple[str, ...]:
         return tuple(a.name for a in self.agents)
 
+    def dmp_params(self) -> DmpParams:
+        """The core's DMP gains (eqs. (1)-(2)) from [dmp]."""
+        d = self.dmp
+        return DmpParams(alpha=d.alpha, beta=d.beta, gamma=d.gamma, tau=d.tau, s0=d.s0)
+
+    def train_settings(self) -> TrainSettings:
+        """The core's training settings from [gp] and [lwr]."""
+        gp = self.gp
+        return TrainSettings(
+            regressor=gp.regressor,
+            input_kind=gp.input,
+            hyper={k: getattr(gp, k) for k in HYPER_NAMES},
+            bounds={k: getattr(gp, f"{k}_bounds") for k in HYPER_NAMES},
+            optimize=gp.optimize,
+            restarts=gp.restarts,
+            method=gp.method,
+            exact_max=gp.exact_max,
+            max_basis=gp.max_basis,
+            n_basis=self.lwr.n_basis,
+        )
+
     @property
     def kappa_max(self) -> float:
         """kappa_max as configured, or Table I's 5N."""
         k = self.cooperation.kappa_max
-        return 5.0 * len(self.agents) if k is None else float(k)
+        return default_kappa_max(len(self.agents)) if k is None else float(k)
 
 
 def _take(section: str, table: Any, cls: type, convert: Mapping[str, Any] | None = None) -> Any:

@@ -13,6 +13,12 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    """The fast tier (-m "not slow") draws fewer Hypothesis examples (tests/examples.py)."""
+    if "not slow" in (config.getoption("markexpr") or ""):
+        os.environ["GPDMP_FAST_TESTS"] = "1"
+
+
 @pytest.fixture(autouse=True)
 def _isolated_cache(
     tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.MonkeyPatch
@@ -31,10 +37,10 @@ def _quiet(_line: str) -> None:
 def _plot_scenario(base: Path, name: str, schemes: tuple[str, ...]) -> dict[str, Path]:
     """record -> train -> replay (each scheme at DT_PLOT) of a bundled config, once per
     session: the folder under ``base`` is shared by every test module that asks."""
-    from gpdmp_cli.cli.record import record_files
-    from gpdmp_cli.cli.replay import replay_files
-    from gpdmp_cli.cli.train import train_files
     from gpdmp_cli.config import load_config
+    from gpdmp_cli.pipeline.record import record_files
+    from gpdmp_cli.pipeline.replay import ReplayOptions, replay_files
+    from gpdmp_cli.pipeline.train import train_files
 
     d = base / f"plot-{name}"
     out = {"dir": d, "model": d / "model.h5"} | {s: d / f"{s}.h5" for s in schemes}
@@ -46,7 +52,7 @@ def _plot_scenario(base: Path, name: str, schemes: tuple[str, ...]) -> dict[str,
     train_files(d / "demos.h5", cfg, out["model"], echo=_quiet)
     for s in schemes:
         replay_files(
-            out["model"], cooperation=s, dt=DT_PLOT, output=out[s], rerun="none", echo=_quiet
+            out["model"], ReplayOptions(cooperation=s, dt=DT_PLOT, output=out[s], rerun="none")
         )
     (d / "done").write_text("ok")
     return out

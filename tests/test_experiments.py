@@ -22,12 +22,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gpdmp_cli.cli.record import ingest
 from gpdmp_cli.config import load_config
 from gpdmp_cli.core.replay import replay
-from gpdmp_cli.pipeline import train_team
+from gpdmp_cli.pipeline.record import ingest
+from gpdmp_cli.pipeline.replay import joint_metrics
+from gpdmp_cli.pipeline.train import train_team
 from gpdmp_cli.robot import tool_positions
-from gpdmp_cli.robot_replay import joint_metrics, solve_arms
+from gpdmp_cli.robot.arms import solve_arms
+
+pytestmark = pytest.mark.slow  # the bundled robot experiments through IK (about 75 s)
 
 REPO = Path(__file__).resolve().parents[1]
 SCHEMES = ("none", "constant", "dynamic")

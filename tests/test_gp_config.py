@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from gpdmp_cli.cli.record import record_files
-from gpdmp_cli.cli.train import train_files
 from gpdmp_cli.config import config_from_text
 from gpdmp_cli.errors import ConfigError
 from gpdmp_cli.io.model import read_model
+from gpdmp_cli.pipeline.record import record_files
+from gpdmp_cli.pipeline.train import train_files
 
 REPO = Path(__file__).resolve().parents[1]
 SIM2 = (REPO / "configs" / "sim2.toml").read_text()

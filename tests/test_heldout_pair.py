@@ -15,7 +15,9 @@ import pytest
 from gpdmp_cli.config import config_from_text
 from gpdmp_cli.core.demo import Demonstration
 from gpdmp_cli.core.replay import replay
-from gpdmp_cli.pipeline import train_team
+from gpdmp_cli.pipeline.train import train_team
+
+pytestmark = pytest.mark.slow  # a two-agent team trained and replayed (about 12 s)
 
 DURATION = 80.0  # [s]
 OFFSET = np.array([0.0, 0.35, 0.0])  # [m] second minus first

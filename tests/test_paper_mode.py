@@ -17,7 +17,9 @@ import pytest
 from test_scenarios import _load
 
 from gpdmp_cli.core.replay import replay
-from gpdmp_cli.pipeline import train_team
+from gpdmp_cli.pipeline.train import train_team
+
+pytestmark = pytest.mark.slow  # the bundled Sims, trained and replayed at 1 kHz
 
 REFERENCE = json.loads((Path(__file__).parent / "data" / "paper_mode_sims.json").read_text())
 RUNS = REFERENCE["runs"]

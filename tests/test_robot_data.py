@@ -18,6 +18,8 @@ import pytest
 from gpdmp_cli.config import load_config
 from gpdmp_cli.robot import load_robot, tool_pose, tool_positions
 
+pytestmark = pytest.mark.slow  # regenerates the bundled robot logs (about 25 s)
+
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "data"
 BAG = DATA / "exp2_teaching"

@@ -18,7 +18,9 @@ from gpdmp_cli.core.model import TeamModel
 from gpdmp_cli.core.preprocess import process_recording
 from gpdmp_cli.core.replay import ReplayResult, replay
 from gpdmp_cli.io.recording import read_cartesian_csv
-from gpdmp_cli.pipeline import train_team
+from gpdmp_cli.pipeline.train import train_team
+
+pytestmark = pytest.mark.slow  # the bundled Sims, trained and replayed at 1 kHz
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = ROOT / "configs"

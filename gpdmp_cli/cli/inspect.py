@@ -1,57 +1,15 @@
-"""``gpdmp inspect``: what a demos, model or replay file holds."""
+"""``gpdmp inspect``: a file -> :func:`gpdmp_cli.io.inspect.describe` -> text."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
-import h5py
 import typer
 
-from gpdmp_cli.cli.app import app, guarded
-from gpdmp_cli.io.h5util import open_gpdmp_h5
-
-_SKIP_ATTRS = {"config", "metrics"}
+from gpdmp_cli.cli.common import guarded
+from gpdmp_cli.io.inspect import describe
 
 
-def describe(path: Path) -> list[str]:
-    """Lines describing a gpdmp HDF5 file: root attributes, then every group and dataset."""
-    lines: list[str] = []
-    with open_gpdmp_h5(path) as f:
-        lines.append(f"{path}: {f.attrs['format']} (schema {f.attrs['schema_version']})")
-        for key, val in f.attrs.items():
-            if key in ("format", "schema_version"):
-                continue
-            if key in _SKIP_ATTRS:
-                text = val.decode() if isinstance(val, bytes) else str(val)
-                lines.append(f"  @{key}: {len(text.splitlines())} lines")
-                continue
-            lines.append(f"  @{key}: {val}")
-        if "metrics" in f.attrs:
-            m = json.loads(f.attrs["metrics"])
-            lines.append(f"  metrics: formation_error_max={m.get('formation_error_max')}")
-            for name, am in m.get("agents", {}).items():
-                lines.append(
-                    "    "
-                    + name
-                    + ": "
-                    + ", ".join(f"{k}={v:.4g}" for k, v in am.items() if v is not None)
-                )
-
-        def visit(name: str, obj: object) -> None:
-            depth = name.count("/")
-            if isinstance(obj, h5py.Dataset):
-                lines.append(f"  {'  ' * depth}{name.split('/')[-1]}  {obj.dtype} {obj.shape}")
-            elif isinstance(obj, h5py.Group):
-                attrs = {k: v for k, v in obj.attrs.items() if k != "notes"}
-                extra = "  " + ", ".join(f"{k}={v}" for k, v in attrs.items()) if attrs else ""
-                lines.append(f"  {'  ' * depth}{name.split('/')[-1]}/{extra}")
-
-        f.visititems(visit)
-    return lines
-
-
-@app.command("inspect")
 @guarded
 def inspect(
     file: Path = typer.Argument(..., help="A demos.h5, model.h5 or replay.h5 written by gpdmp."),

@@ -1,262 +1,18 @@
-"""``gpdmp record``: raw recordings -> ``demos.h5``.
-
-For each ``[[agent]]`` of the config and each of its recordings: read it in its format
-(:func:`gpdmp_cli.io.sources.read_recording`: Cartesian CSV, joint CSV, FRI CSV, ROS bags,
-HDF5; joint-space logs through the agent's robot model), resample, smooth, differentiate,
-force-filter and trim it (:func:`gpdmp_cli.core.preprocess.process_recording_report`), then
-write every demonstration at once (:func:`gpdmp_cli.io.demos.write_demos`, atomic: on any error
-the output is not touched). Settings come from ``[record]``; command-line options override
-them. ``--report`` prints what the ingest did to each recording (:func:`ingest_report`).
-"""
+"""``gpdmp record``: options -> :func:`gpdmp_cli.pipeline.record.record_files` -> text."""
 
 from __future__ import annotations
 
-import dataclasses
-from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any
+from typing import Annotated
 
 import typer
 
-from gpdmp_cli.cli.app import app, guarded
-from gpdmp_cli.config import AgentConfig, Config, RecordConfig, load_config
-from gpdmp_cli.core.demo import Demonstration
-from gpdmp_cli.core.preprocess import ProcessReport, mean_rate, process_recording_report
-from gpdmp_cli.errors import ConfigError, ModelFileError, RecordingError
-from gpdmp_cli.io.demos import write_demos
-from gpdmp_cli.io.raw import RawRecording
-from gpdmp_cli.io.sources import detect_format, read_recording
-
-if TYPE_CHECKING:
-    from gpdmp_cli.robot.models import RobotModel
+from gpdmp_cli.cli.common import guarded
+from gpdmp_cli.config import load_config
+from gpdmp_cli.errors import ConfigError
+from gpdmp_cli.pipeline.record import record_files, with_record_overrides
 
 
-def _with_overrides(
-    cfg: Config, rate: float | None, force_threshold: float | None, smooth_window: float | None
-) -> Config:
-    """CLI option > config file > defaults, for the [record] settings."""
-    changes: dict[str, Any] = {
-        k: v
-        for k, v in (
-            ("rate", rate),
-            ("force_threshold", force_threshold),
-            ("smooth_window", smooth_window),
-        )
-        if v is not None
-    }
-    if not changes:
-        return cfg
-    try:
-        record = dataclasses.replace(cfg.record, **changes)
-    except ConfigError as exc:
-        raise ConfigError(f"command-line option: {exc}") from None
-    return dataclasses.replace(cfg, record=record)
-
-
-@dataclass(frozen=True, eq=False)
-class Ingested:
-    """One recording through ``gpdmp record``: as read, as processed, and the report."""
-
-    raw: RawRecording
-    demo: Demonstration
-    report: ProcessReport
-
-
-def _robot(agent: AgentConfig) -> RobotModel | None:
-    if agent.robot is None:
-        return None
-    from gpdmp_cli.robot.models import load_robot
-
-    try:
-        return load_robot(agent.robot, agent.base, agent.tool)
-    except ConfigError as exc:
-        raise ConfigError(f"agent {agent.name!r}: {exc}") from None
-
-
-def ingest(cfg: Config) -> dict[str, list[Ingested]]:
-    """Read and process every recording of ``cfg`` (agent name -> one Ingested per recording,
-    in order); check the position dimensions agree. Raises RecordingError or ConfigError."""
-    out: dict[str, list[Ingested]] = {}
-    for agent in cfg.agents:
-        if not agent.recording:
-            raise RecordingError(
-                f'agent {agent.name!r} has no recording; add recording = "file.csv" (or a list '
-                f"of files) to its [[agent]] table in {cfg.path}"
-            )
-        robot: RobotModel | None = None
-        items: list[Ingested] = []
-        for path in agent.recording:
-            try:
-                fmt = agent.format if agent.format != "auto" else detect_format(path)
-                if robot is None and fmt != "cartesian_csv":  # Cartesian CSV needs no model
-                    robot = _robot(agent)
-                raw = read_recording(path, agent, robot)
-                demo, rep = process_recording_report(
-                    raw.t, raw.x, raw.force, cfg.record, source=str(path)
-                )
-            except RecordingError as exc:
-                raise RecordingError(f"agent {agent.name!r}: {exc}") from None
-            if items and demo.n_dims != items[0].demo.n_dims:
-                first = items[0].raw.path
-                raise RecordingError(
-                    f"agent {agent.name!r}: {path.name} has {demo.n_dims} position column(s) "
-                    f"but {first.name} has {items[0].demo.n_dims}; all demonstrations of an "
-                    "agent need the same columns x[, y[, z]]"
-                )
-            items.append(Ingested(raw, demo, rep))
-        out[agent.name] = items
-    names = list(out)
-    dims = {name: items[0].demo.n_dims for name, items in out.items()}
-    for name in names[1:]:
-        if dims[name] != dims[names[0]]:
-            raise RecordingError(
-                f"agent {name!r} has {dims[name]}-D positions but agent {names[0]!r} has "
-                f"{dims[names[0]]}-D; cooperating agents share one position space, so every "
-                "recording needs the same columns x[, y[, z]]"
-            )
-    return out
-
-
-def _summary(cfg: Config, done: dict[str, list[Ingested]]) -> str:
-    header = ("file", "samples", "span [s]", "recorded [Hz]", "resampled [Hz]", "training samples")
-    lines = []
-    notes = []
-    for name, items in done.items():
-        n = len(items)
-        lines.append(
-            f"agent {name}: {n} demonstration{'s' if n != 1 else ''}, {items[0].demo.n_dims}-D"
-        )
-        table = [header]
-        for it in items:
-            rec, demo = it.raw, it.demo
-            kept = int(demo.mask.sum())
-            T = demo.t.shape[0]
-            table.append(
-                (
-                    rec.path.name,
-                    f"{rec.n_samples}",
-                    f"{rec.duration:.3f}",
-                    f"{mean_rate(rec.t):.4g}",
-                    f"{mean_rate(demo.t):.4g}" if it.report.rate is not None else "not resampled",
-                    f"{kept} of {T} ({100.0 * kept / T:.1f}%)",
-                )
-            )
-            fixes = [f"{s.name}: {s.repair.describe()}" for s in rec.streams if s.repair.repaired]
-            if fixes:
-                notes.append(f"note: {rec.path.name}: " + "; ".join(fixes) + " (see --report)")
-        widths = [max(len(row[j]) for row in table) for j in range(len(header))]
-        for row in table:
-            cells = [row[0].ljust(widths[0])] + [
-                c.rjust(w) for c, w in zip(row[1:], widths[1:], strict=True)
-            ]
-            lines.append("  " + "  ".join(cells))
-    return "\n".join(lines + notes)
-
-
-def _span(a: float, b: float) -> str:
-    return f"[{a:.3f}, {b:.3f}] s"
-
-
-def _report_rows(rc: RecordConfig, it: Ingested) -> list[tuple[str, str]]:
-    raw, rep, demo = it.raw, it.report, it.demo
-    t0 = float(raw.t[0])
-    rows = [
-        ("format", f"{raw.format} ({'detected' if raw.detected else 'from the config'})"),
-        ("read", f"{raw.n_samples} samples, {_span(t0, float(raw.t[-1]))} ({raw.duration:.3f} s)"),
-    ]
-    if raw.format == "rosbag":
-        rows[-1] = (rows[-1][0], rows[-1][1] + ", times from the first joint stamp")
-    for s in raw.streams:
-        rows.append(("stream", f"{s.name}: {s.n_samples} samples at {s.rate:.4g} Hz"))
-    rows.append(("force", raw.force_source or "none: every sample is a training sample"))
-    for s in raw.streams:
-        rows.append(("repairs", f"{s.name}: {s.repair.describe()}"))
-    if len(raw.streams) > 1:
-        outside = ""
-        if raw.n_outside:
-            outside = f", {raw.n_outside} joint samples outside its span dropped"
-        rows.append(
-            ("merged", f"{raw.streams[1].name} interpolated onto {raw.t.shape[0]} stamps{outside}")
-        )
-    if rep.rate is None:
-        rows.append(("resampled", f"no, kept as recorded ({rep.rate_in:.4g} Hz)"))
-    else:
-        rows.append(("resampled", f"to {rep.rate:.4g} Hz (recorded {rep.rate_in:.4g} Hz)"))
-    if rep.derivative == "savgol":
-        what = f"Savitzky-Golay, window {rep.window} samples, order {rc.savgol_order}"
-    else:
-        smooth = f"moving average of {rep.window} samples" if rep.window > 1 else "no smoothing"
-        what = f"central differences, {smooth}"
-    rows.append(("derivative", what))
-    if rep.trimmed is None:
-        rows.append(("idle trim", "off"))
-    else:
-        a, b = rep.trimmed
-        kept = _span(t0 + rep.t_offset, t0 + rep.t_offset + demo.duration)
-        rows.append(("idle trim", f"{a:.3f} s at the start, {b:.3f} s at the end; kept {kept}"))
-    if demo.force is None:
-        rows.append(("force filter", "none (no force recorded)"))
-    else:
-        rule = f"threshold {rc.force_threshold:g} N, hysteresis {rc.hysteresis:g} N"
-        if rc.min_segment > 0:
-            rule += f", min_segment {rc.min_segment:g} s"
-        rows.append(("force filter", rule))
-        segs = rep.segments
-        shown = ", ".join(_span(t0 + a, t0 + b) for a, b in segs[:6])
-        more = f", ... ({len(segs) - 6} more)" if len(segs) > 6 else ""
-        dropped = f"; {rep.n_short} shorter dropped" if rep.n_short else ""
-        rows.append(("segments", f"{len(segs)}: {shown}{more}{dropped}"))
-    pct = 100.0 * rep.n_training / rep.n_out
-    rows.append(("training", f"{rep.n_training} of {rep.n_out} samples ({pct:.1f}%)"))
-    for note in (*raw.notes, *rep.notes):
-        rows.append(("note", note))
-    return rows
-
-
-def ingest_report(cfg: Config, done: dict[str, list[Ingested]]) -> str:
-    """What the ingest did, per agent and demonstration (``gpdmp record --report``). Times are
-    the recording's own (bags: from the first joint stamp)."""
-    out = []
-    for name, items in done.items():
-        for k, it in enumerate(items):
-            out.append("")
-            out.append(f"agent {name}, demonstration {k + 1} of {len(items)}: {it.raw.path}")
-            rows = _report_rows(cfg.record, it)
-            width = max(len(key) for key, _ in rows)
-            out.extend(f"  {key.ljust(width)}  {text}" for key, text in rows)
-    return "\n".join(out)
-
-
-def record_files(
-    cfg: Config,
-    output: Path,
-    echo: Callable[[str], None] = typer.echo,
-    *,
-    report: bool = False,
-) -> dict[str, list[Demonstration]]:
-    """Process every recording of ``cfg``, write ``output`` (demos.h5) atomically, and ``echo``
-    the per-demonstration summary (and, with ``report``, :func:`ingest_report`). Returns agent
-    name -> demonstrations, in agent order.
-
-    Raises RecordingError (bad recording, nothing left after filtering, mismatched dimensions),
-    ConfigError (unknown robot) or ModelFileError (output folder missing) before anything is
-    written.
-    """
-    if not output.parent.is_dir():
-        raise ModelFileError(f"cannot write {output}: folder {output.parent} does not exist")
-    done = ingest(cfg)
-    demos = {name: [it.demo for it in items] for name, items in done.items()}
-    write_demos(output, demos, cfg)
-    echo(_summary(cfg, done))
-    if report:
-        echo(ingest_report(cfg, done))
-    n_demos = sum(len(ds) for ds in demos.values())
-    echo(f"wrote {output}: {len(demos)} agent(s), {n_demos} demonstration(s)")
-    return demos
-
-
-@app.command("record")
 @guarded
 def record(
     config: Annotated[
@@ -331,9 +87,9 @@ def record(
     ] = False,
 ) -> None:
     """Read, resample, smooth, differentiate and force-filter recordings into DEMOS.h5."""
-    cfg = _with_overrides(load_config(config), rate, force_threshold, smooth_window)
+    cfg = with_record_overrides(load_config(config), rate, force_threshold, smooth_window)
     if output.is_dir():
         raise ConfigError(
             f"--output {output} is a folder; give a file name such as {output / 'demos.h5'}"
         )
-    record_files(cfg, output, report=report)
+    record_files(cfg, output, typer.echo, report=report)

@@ -57,6 +57,13 @@ ETA_CODES = {name: code for code, name in enumerate(ETA_SCHEMES)}
 FORMATION_CODES = {name: code for code, name in enumerate(FORMATIONS)}
 #: Below this total normalised uncertainty everyone is "certain" and shares are equal.
 CERTAIN_SUM = 1e-9
+#: Table I: the phase-slowing gain eta of eq. (6).
+ETA = 0.0005
+
+
+def default_kappa_max(n_agents: int) -> float:
+    """Table I's kappa_max = 5 N for a team of ``n_agents``."""
+    return 5.0 * n_agents
 
 
 @dataclass(frozen=True, eq=False)
@@ -78,9 +85,9 @@ class Cooperation:
     scheme: str = "dynamic"
     kappa_max: float = 10.0
     normalize: str = "team"
-    eta: float = 0.0005
+    eta: float = ETA
     eta_scheme: str = "constant"
-    eta_max: float = 0.0005
+    eta_max: float = ETA
     formation: tuple[str, ...] | None = None
     offset: np.ndarray | None = None
     handover_rate: float = 0.0

@@ -29,170 +29,63 @@ theta (3,)        log([l, sigma_f, sigma_n]): natural logs of the stds, not vari
 ``jitter`` is an extra diagonal term, 0.0 unless K + sigma_n^2 I is numerically singular; it is
 escalated from 1e-10 sigma_f^2 by factors of 10 up to 1e-6 sigma_f^2 and recorded in the
 posterior. Pure numpy/scipy; no I/O. Errors are :class:`~gpdmp_cli.errors.FitError`.
+
+Layout
+======
+
+This module holds the posterior (:func:`posterior`, [RW2006] Alg. 2.1 l.1-6) and the fit
+(:func:`fit_gp`, type-II maximum likelihood), and is the public face of the exact GP: it
+re-exports the names of the modules it is built on, ::
+
+    core.hyper     Hyper, HYPER_NAMES, default_bounds, default_start, check_fit_args
+    core.gp_data   validators of the training data
+    core.kernel    se_kernel, the jittered Cholesky of K_y     eq. (8), Alg. 2.1 l.2
+    core.gp_lml    log_marginal_likelihood                     Alg. 2.1 l.7, eq. (5.9)
+    core.optimise  the multi-start L-BFGS-B search (shared with core.hilbert)
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.optimize
 from scipy.linalg import lapack, solve_triangular
 
+from gpdmp_cli.core.gp_data import check_data, check_extra
+from gpdmp_cli.core.gp_lml import LmlEvaluator, log_marginal_likelihood
+from gpdmp_cli.core.hyper import (
+    HYPER_NAMES,
+    Hyper,
+    SearchSpace,
+    check_fit_args,
+    default_bounds,
+    default_start,
+)
+from gpdmp_cli.core.kernel import LOG_2PI, cholesky_with_jitter, se_kernel, sq
+from gpdmp_cli.core.optimise import maximise, restart_points, restart_rng
 from gpdmp_cli.errors import FitError
 
-HYPER_NAMES = ("lengthscale", "signal_std", "noise_std")
-"""Order of the hyperparameters in every length-3 vector of this module."""
+__all__ = [
+    "HYPER_NAMES",
+    "FitResult",
+    "GPPosterior",
+    "Hyper",
+    "check_fit_args",
+    "default_bounds",
+    "default_start",
+    "fit_gp",
+    "log_marginal_likelihood",
+    "posterior",
+    "se_kernel",
+]
 
-_LOG_2PI = math.log(2.0 * math.pi)
-_JITTERS = (0.0, 1e-10, 1e-9, 1e-8, 1e-7, 1e-6)  # relative to sigma_f^2
 _PREDICT_CHUNK = 1 << 22  # elements of one k* block in predict (32 MB of float64)
-_EXP_FLOOR = 300.0  # kernel entries below exp(-300) ~ 5e-131 (relative to sigma_f^2) become 0
-_EXP_FLOOR_VALUE = math.exp(-_EXP_FLOOR)
-
-
-def _exp_neg_inplace(arg: np.ndarray) -> np.ndarray:
-    """exp(arg) in place for arg <= 0, with entries below exp(-300) set to exactly 0.
-
-    Clamping keeps exp off its slow underflow path and the factorisations free of denormals
-    (2-3x faster at short length-scales); the change, <= 5e-131 per entry, is far below the
-    rounding of entries near 1.
-    """
-    np.maximum(arg, -_EXP_FLOOR, out=arg)
-    np.exp(arg, out=arg)
-    arg -= _EXP_FLOOR_VALUE
-    return arg
-
-
-@dataclass(frozen=True)
-class Hyper:
-    """SE-kernel hyperparameters, eq. (8) of [Fanger2016].
-
-    lengthscale: l [GP-input units]; signal_std: sigma_f [target units];
-    noise_std: sigma_n [target units]. All finite and > 0.
-    """
-
-    lengthscale: float
-    signal_std: float
-    noise_std: float
-
-    def __post_init__(self) -> None:
-        for name in HYPER_NAMES:
-            value = getattr(self, name)
-            try:
-                if isinstance(value, str | bytes | bool):
-                    raise TypeError
-                v = float(value)
-            except (TypeError, ValueError):
-                raise FitError(f"{name} must be a number, got {value!r}") from None
-            if not (math.isfinite(v) and v > 0):
-                raise FitError(f"{name} must be finite and > 0, got {value!r}")
-            object.__setattr__(self, name, v)
-
-    def as_log(self) -> np.ndarray:
-        """theta (3,): log([l, sigma_f, sigma_n])."""
-        return np.log([self.lengthscale, self.signal_std, self.noise_std])
-
-    @classmethod
-    def from_log(cls, theta: np.ndarray) -> Hyper:
-        """Inverse of :meth:`as_log`; theta (3,)."""
-        l, sf, sn = np.exp(np.asarray(theta, dtype=float))
-        return cls(float(l), float(sf), float(sn))
-
-
-def se_kernel(a: np.ndarray, b: np.ndarray, lengthscale: float, signal_std: float) -> np.ndarray:
-    """Squared-exponential kernel matrix, eq. (8) of [Fanger2016].
-
-    a: (p,), b: (q,) inputs [GP-input units]; lengthscale l [GP-input units];
-    signal_std sigma_f [target units]. Returns (p, q): sigma_f^2 exp(-(a_i - b_j)^2 / (2 l^2)),
-    with entries below 5e-131 sigma_f^2 (beyond 24.5 length-scales) set to exactly 0.
-    """
-    a = np.atleast_1d(np.asarray(a, dtype=float))
-    b = np.atleast_1d(np.asarray(b, dtype=float))
-    if a.ndim != 1 or b.ndim != 1:
-        raise FitError(f"se_kernel takes 1-D inputs, got shapes {a.shape} and {b.shape}")
-    out = np.subtract.outer(a, b)
-    with np.errstate(over="ignore", divide="ignore"):
-        out /= lengthscale  # divide first: a tiny l gives inf off the diagonal, never 0 * inf
-        np.square(out, out=out)
-        out *= -0.5
-        _exp_neg_inplace(out)
-        out *= _sq(signal_std)
-    return out
-
-
-def _sq(v: float) -> float:
-    """v^2 in float64, inf on overflow (Python's ``**`` would raise OverflowError)."""
-    with np.errstate(over="ignore"):
-        return float(np.square(np.float64(v)))
-
-
-def _check_data(X: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Validate and copy training data: X (m,), y (m,), m >= 1, finite."""
-    try:
-        X = np.array(X, dtype=float)
-        y = np.array(y, dtype=float)
-    except (TypeError, ValueError) as e:
-        raise FitError(f"GP inputs and targets must be real numbers: {e}") from None
-    if X.ndim != 1:
-        raise FitError(
-            f"GP inputs X must be 1-D (m,), got shape {X.shape}; pass X.ravel() for one column"
-        )
-    if y.ndim != 1:
-        raise FitError(f"GP targets y must be 1-D (m,), got shape {y.shape}; fit one GP per column")
-    if X.shape != y.shape:
-        raise FitError(
-            f"GP inputs and targets differ in length: X has {X.shape[0]}, y has {y.shape[0]}"
-        )
-    if X.shape[0] == 0:
-        raise FitError("GP needs at least one training sample, got m = 0")
-    for name, v in (("X", X), ("y", y)):
-        bad = np.flatnonzero(~np.isfinite(v))
-        if bad.size:
-            raise FitError(
-                f"GP {'inputs' if name == 'X' else 'targets'} {name} contain {bad.size} "
-                f"non-finite value(s) (NaN or inf), first at index {bad[0]}; "
-                "drop or interpolate those samples"
-            )
-    return X, y
-
-
-def _sq_dist(X: np.ndarray) -> np.ndarray:
-    """D2 (m, m): (X_i - X_j)^2."""
-    D2 = np.subtract.outer(X, X)
-    np.square(D2, out=D2)
-    return D2
-
-
-def _cholesky(
-    E: np.ndarray, K: np.ndarray, sf2: float, sn2: float, extra: np.ndarray | None = None
-) -> tuple[np.ndarray | None, float]:
-    """Cholesky of K_y = sf2 E + (sn2 + jitter) I + diag(extra) with bounded jitter escalation.
-
-    extra (m,): per-sample noise variances on top of sn2 (heteroscedastic noise), or None.
-
-    E (m, m): exp(-D2 / (2 l^2)), left intact; K (m, m): C-contiguous work buffer, overwritten
-    by the factor. Returns (L, jitter) with L (m, m) a lower-triangular F-ordered view of K, or
-    (None, nan) when every jitter level failed.
-    """
-    m = E.shape[0]
-    for rel in _JITTERS:
-        jitter = rel * sf2
-        np.multiply(E, sf2, out=K)
-        K.flat[:: m + 1] += sn2 + jitter
-        if extra is not None:
-            K.flat[:: m + 1] += extra
-        # K is symmetric, so K.T (F-contiguous) is the same matrix and LAPACK works in place.
-        L, info = lapack.dpotrf(K.T, lower=1, clean=1, overwrite_a=1)  # [RW2006] Alg. 2.1 l.2
-        if info == 0 and np.all(np.isfinite(np.diagonal(L))):
-            return L, jitter
-    return None, math.nan
 
 
 def _fail_message(m: int, hyper: Hyper) -> str:
-    overflow = not math.isfinite(_sq(hyper.signal_std))
+    overflow = not math.isfinite(sq(hyper.signal_std))
     return (
         f"GP covariance K + sigma_n^2 I is not positive definite (m = {m}, "
         f"lengthscale = {hyper.lengthscale:.6g}, signal_std = {hyper.signal_std:.6g}, "
@@ -263,7 +156,7 @@ class GPPosterior:
         xs = Xs_arr.reshape(-1)
         q = xs.shape[0]
         h = self.hyper
-        sf2 = _sq(h.signal_std)
+        sf2 = sq(h.signal_std)
         mean = np.empty(q)
         var = np.empty(q) if return_var else None
         step = max(1, _PREDICT_CHUNK // self.m)
@@ -298,17 +191,8 @@ class GPPosterior:
         """log p(y | X, hyper) [nats], [RW2006] Alg. 2.1 l.7."""
         m = self.m
         return float(
-            -0.5 * (self.y @ self.alpha) - np.sum(np.log(np.diagonal(self.L))) - 0.5 * m * _LOG_2PI
+            -0.5 * (self.y @ self.alpha) - np.sum(np.log(np.diagonal(self.L))) - 0.5 * m * LOG_2PI
         )
-
-
-def _check_extra(extra: np.ndarray | None, m: int) -> np.ndarray | None:
-    if extra is None:
-        return None
-    e = np.array(extra, dtype=float).reshape(-1)
-    if e.shape != (m,) or not np.all(np.isfinite(e)) or np.any(e < 0):
-        raise FitError(f"extra noise variances must be (m,) = ({m},) finite values >= 0")
-    return e
 
 
 def posterior(
@@ -321,11 +205,13 @@ def posterior(
     :class:`GPPosterior`. Raises FitError on bad data or when K + sigma_n^2 I cannot be
     factorised even with jitter up to 1e-6 sigma_f^2.
     """
-    X, y = _check_data(X, y)
+    X, y = check_data(X, y)
     m = X.shape[0]
-    extra = _check_extra(extra, m)
+    extra = check_extra(extra, m)
     E = se_kernel(X, X, hyper.lengthscale, 1.0)
-    L, jitter = _cholesky(E, np.empty_like(E), _sq(hyper.signal_std), _sq(hyper.noise_std), extra)
+    L, jitter = cholesky_with_jitter(
+        E, np.empty_like(E), sq(hyper.signal_std), sq(hyper.noise_std), extra
+    )
     del E
     if L is None:
         raise FitError(_fail_message(m, hyper))
@@ -335,176 +221,6 @@ def posterior(
     for a in (X, y, L, alpha):
         a.flags.writeable = False
     return GPPosterior(X=X, y=y, hyper=hyper, L=L, alpha=alpha, jitter=float(jitter), extra=extra)
-
-
-class _Evaluator:
-    """LML and gradient for fixed data, reusing D2 and two (m, m) work buffers across calls.
-
-    Memory: three (m, m) float64 matrices (D2, E, K), i.e. 24 m^2 bytes (600 MB at m = 5 000).
-    """
-
-    def __init__(self, X: np.ndarray, y: np.ndarray, extra: np.ndarray | None = None) -> None:
-        self.y = y
-        self.m = X.shape[0]
-        self.extra = extra
-        self.D2 = _sq_dist(X)
-        self.E = np.empty_like(self.D2)
-        self.K = np.empty_like(self.D2)
-
-    def __call__(self, theta: np.ndarray, free: np.ndarray) -> tuple[float, np.ndarray]:
-        """theta (3,) full log-parameters; free (3,) bool. Returns (LML, dLML/dtheta[free])."""
-        m, y, D2, E = self.m, self.y, self.D2, self.E
-        with np.errstate(over="ignore", under="ignore", invalid="ignore", divide="ignore"):
-            l, sf, sn = np.exp(theta)
-            l2, sf2, sn2 = l * l, sf * sf, sn * sn
-            np.multiply(D2, -0.5 / l2, out=E)
-            _exp_neg_inplace(E)  # E = exp(-D2 / (2 l^2)), eq. (8) without sigma_f^2
-            L, jitter = _cholesky(E, self.K, sf2, sn2, self.extra)  # [RW2006] Alg. 2.1 l.2
-            if L is None:
-                return -math.inf, np.zeros(int(np.count_nonzero(free)))
-            alpha, _ = lapack.dpotrs(L, y, lower=1)  # [RW2006] Alg. 2.1 l.3
-            ya = float(y @ alpha)
-            lml = -0.5 * ya - float(np.sum(np.log(np.diagonal(L)))) - 0.5 * m * _LOG_2PI
-            if not math.isfinite(lml):
-                return -math.inf, np.zeros(int(np.count_nonzero(free)))
-            if not free.any():
-                return lml, np.zeros(0)
-            # [RW2006] eq. (5.9): dLML/dtheta_j = 1/2 (alpha^T dK_j alpha - tr(K_y^-1 dK_j)).
-            s = sn2 + jitter
-            aa = float(alpha @ alpha)
-            grad = np.zeros(3)
-            if free[0]:
-                # K_y^-1 in the lower triangle; the upper is zero (dpotrf clean=1).
-                Kinv, _ = lapack.dpotri(L, lower=1, overwrite_c=1)
-                diag_inv = np.diagonal(Kinv).copy()
-                tr_inv = float(diag_inv.sum())
-                # dK/dlog l = sigma_f^2 E o D2 / l^2 (o: elementwise); its diagonal is zero, so
-                # tr(K_y^-1 dK) = 2 sum(tril(K_y^-1) o dK). Kinv.T is C-ordered like E.
-                np.multiply(E, D2, out=E)
-                c = sf2 / l2
-                tr_dl = 2.0 * c * float(np.dot(Kinv.T.reshape(-1), E.reshape(-1)))
-                grad[0] = 0.5 * (c * float(alpha @ (E @ alpha)) - tr_dl)
-            else:
-                Linv, _ = lapack.dtrtri(L, lower=1, overwrite_c=1)
-                diag_inv = np.einsum("ij,ij->j", Linv, Linv)  # diag(K_y^-1) = col norms of L^-1
-                tr_inv = float(diag_inv.sum())  # tr(K_y^-1) = |L^-1|_F^2
-            # dK/dlog sigma_f = 2 sigma_f^2 E = 2 (K_y - s I): alpha^T dK alpha / 2 =
-            # y^T alpha - s alpha^T alpha and tr(K_y^-1 dK) / 2 = m - s tr(K_y^-1).
-            grad[1] = (ya - s * aa) - (m - s * tr_inv)
-            if self.extra is not None:  # K_y - s I also holds diag(extra), which sigma_f leaves
-                grad[1] -= float(self.extra @ (alpha * alpha)) - float(self.extra @ diag_inv)
-            # dK/dlog sigma_n = 2 sigma_n^2 I.
-            grad[2] = sn2 * (aa - tr_inv)
-        if not np.all(np.isfinite(grad)):
-            return -math.inf, np.zeros(int(np.count_nonzero(free)))
-        return lml, grad[free]
-
-
-def _check_free(free: Iterable[bool] | np.ndarray | None) -> np.ndarray:
-    if free is None:
-        return np.ones(3, dtype=bool)
-    mask = np.asarray(free)
-    if mask.shape != (3,) or mask.dtype != np.bool_:
-        raise FitError(
-            f"free must be a boolean mask of shape (3,) over {HYPER_NAMES}, got {free!r}"
-        )
-    return mask
-
-
-def log_marginal_likelihood(
-    X: np.ndarray,
-    y: np.ndarray,
-    log_params: np.ndarray,
-    free: Iterable[bool] | np.ndarray | None = None,
-    extra: np.ndarray | None = None,
-) -> tuple[float, np.ndarray]:
-    """Log marginal likelihood [nats] and its analytic gradient in log space.
-
-    X: (m,) inputs; y: (m,) targets; log_params: (3,) theta = log([l, sigma_f, sigma_n]), the
-    natural logs of the length-scale and of the two stds (not of variances), all three always
-    given. free: (3,) bool mask over (lengthscale, signal_std, noise_std), default all True;
-    parameters where it is False are held at their value in log_params. extra: (m,)
-    per-sample noise variances added to sigma_n^2 (heteroscedastic noise) or None.
-
-    Returns (lml, grad) with grad (k,) = dLML/dtheta[free], k = free.sum(), in the order of
-    HYPER_NAMES. K_y is factorised with the same jitter escalation as :func:`posterior`; if
-    that fails, returns (-inf, zeros(k)) instead of raising, so that an optimiser can step back.
-    Cost O(m^3): one dpotrf and one dpotri (dtrtri if the length-scale is fixed).
-    """
-    X, y = _check_data(X, y)
-    theta = np.asarray(log_params, dtype=float)
-    if theta.shape != (3,) or not np.all(np.isfinite(theta)):
-        raise FitError(f"log_params must be 3 finite numbers log({HYPER_NAMES}), got {theta!r}")
-    return _Evaluator(X, y, _check_extra(extra, X.shape[0]))(theta, _check_free(free))
-
-
-def default_bounds(X: np.ndarray, y: np.ndarray) -> dict[str, tuple[float, float]]:
-    """Data-derived hyperparameter bounds {name: (low, high)}, not tuned to any data set.
-
-    X: (m,) inputs; y: (m,) targets. With scale = RMS(y) (1.0 if y is all zero) [target units]:
-
-    - lengthscale [GP-input units] in [0.5 * median spacing of the sorted unique X,
-      2 * (max X - min X)]: below about half the sample spacing neighbouring samples are
-      uncorrelated and the GP explains everything as noise; beyond twice the data range the
-      data see only the flat top of the kernel, and l trades off against sigma_f along a ridge.
-      With fewer than two distinct inputs l is not identifiable: (1e-3, 1e3).
-    - signal_std in [1e-3, 1e2] * scale: from a negligible signal to one far larger than the
-      data (a long l with a large sigma_f mimics a low-order polynomial).
-    - noise_std in [1e-6, 1] * scale: from near-interpolation (the jitter of :func:`posterior`
-      takes over below that) to all-noise.
-
-    The RMS, not the std, is the scale because the prior mean is zero (targets are only ever
-    multiplied, never centred; see PAPER_NOTES).
-    """
-    X, y = _check_data(X, y)
-    scale = float(np.sqrt(np.mean(y * y)))
-    if not scale > 0:
-        scale = 1.0
-    u = np.unique(X)
-    if u.size >= 2:
-        ls = (0.5 * float(np.median(np.diff(u))), 2.0 * float(u[-1] - u[0]))
-    else:
-        ls = (1e-3, 1e3)
-    return {
-        "lengthscale": ls,
-        "signal_std": (1e-3 * scale, 1e2 * scale),
-        "noise_std": (1e-6 * scale, 1.0 * scale),
-    }
-
-
-def _check_bounds(
-    bounds: Mapping[str, tuple[float, float]], names: Iterable[str]
-) -> dict[str, tuple[float, float]]:
-    out = {}
-    for name in names:
-        if name not in bounds:
-            raise FitError(f"no bounds given for the free hyperparameter {name!r}")
-        try:
-            lo, hi = (float(v) for v in bounds[name])
-        except (TypeError, ValueError):
-            raise FitError(f"bounds of {name} must be (low, high), got {bounds[name]!r}") from None
-        if not (0 < lo <= hi and math.isfinite(hi)):
-            raise FitError(f"bounds of {name} must satisfy 0 < low <= high < inf, got {(lo, hi)}")
-        out[name] = (lo, hi)
-    return out
-
-
-def default_start(X: np.ndarray, y: np.ndarray, bounds: Mapping[str, tuple[float, float]]) -> Hyper:
-    """Data-derived starting point, each value clipped into ``bounds`` (all three names needed).
-
-    X: (m,) inputs; y: (m,) targets. l = (max X - min X) / 10 (geometric mean of its bounds if
-    the range is zero), sigma_f = RMS(y), sigma_n = 1e-2 RMS(y) (RMS 1.0 if y is all zero).
-    """
-    X, y = _check_data(X, y)
-    b = _check_bounds(bounds, HYPER_NAMES)
-    scale = float(np.sqrt(np.mean(y * y)))
-    if not scale > 0:
-        scale = 1.0
-    rng = float(np.ptp(X))
-    lo, hi = b["lengthscale"]
-    l = rng / 10.0 if rng > 0 else math.sqrt(lo * hi)
-    values = {"lengthscale": l, "signal_std": scale, "noise_std": 1e-2 * scale}
-    return Hyper(**{k: min(max(v, b[k][0]), b[k][1]) for k, v in values.items()})
 
 
 @dataclass(frozen=True)
@@ -525,63 +241,6 @@ class FitResult:
     message: str
 
 
-def _optimise(
-    X: np.ndarray,
-    y: np.ndarray,
-    theta0: np.ndarray,
-    free: np.ndarray,
-    starts: list[np.ndarray],
-    log_lo: np.ndarray,
-    log_hi: np.ndarray,
-    extra: np.ndarray | None = None,
-) -> tuple[scipy.optimize.OptimizeResult | None, int]:
-    """Minimise -LML by L-BFGS-B from each start; returns (best result or None, evaluations).
-
-    theta0 (3,): full log-parameters (the fixed ones are used); free (3,) bool; starts: (k,)
-    vectors of the free log-parameters; log_lo, log_hi (k,): log bounds. The (m, m) work
-    buffers live only as long as this call.
-    """
-    evaluator = _Evaluator(X, y, extra)
-    theta = theta0.copy()
-
-    def objective(x: np.ndarray) -> tuple[float, np.ndarray]:
-        theta[free] = x
-        lml, grad = evaluator(theta, free)
-        if not math.isfinite(lml):
-            # L-BFGS-B rejects the step and ends at the last finite point; no exception.
-            return math.inf, np.zeros_like(x)
-        return -lml, -grad
-
-    best: scipy.optimize.OptimizeResult | None = None
-    n_evaluations = 0
-    for x0 in starts:
-        res = scipy.optimize.minimize(
-            objective,
-            x0,
-            jac=True,
-            method="L-BFGS-B",
-            bounds=list(zip(log_lo, log_hi, strict=True)),
-        )
-        n_evaluations += int(res.nfev)
-        if math.isfinite(res.fun) and (best is None or res.fun < best.fun):
-            best = res
-    return best, n_evaluations
-
-
-def check_fit_args(optimize: Iterable[str], restarts: object) -> np.ndarray:
-    """Validate ``optimize`` and ``restarts`` of a fit; the (3,) bool mask of free parameters."""
-    names = set(optimize)
-    unknown = names - set(HYPER_NAMES)
-    if unknown:
-        raise FitError(
-            f"cannot optimise unknown hyperparameter(s) {sorted(unknown)}; "
-            f"choose from {list(HYPER_NAMES)}"
-        )
-    if isinstance(restarts, bool) or not isinstance(restarts, int | np.integer) or restarts < 0:
-        raise FitError(f"restarts must be a whole number >= 0, got {restarts!r}")
-    return np.array([name in names for name in HYPER_NAMES])
-
-
 def fit_gp(
     X: np.ndarray,
     y: np.ndarray,
@@ -590,6 +249,8 @@ def fit_gp(
     bounds: Mapping[str, tuple[float, float]],
     restarts: int = 2,
     extra: np.ndarray | None = None,
+    *,
+    rng: np.random.Generator | None = None,
 ) -> FitResult:
     """Type-II maximum likelihood: maximise the LML over the hyperparameters named in optimize.
 
@@ -597,48 +258,41 @@ def fit_gp(
     the parameters not optimised, fixed) hyperparameters; optimize: subset of HYPER_NAMES;
     bounds: {name: (low, high)} for every optimised name (e.g. :func:`default_bounds`);
     restarts: extra starting points beyond ``start``, drawn log-uniformly within the bounds of
-    the free parameters from np.random.default_rng(0), so fits are reproducible; extra: (m,)
-    per-sample noise variances added to sigma_n^2 (heteroscedastic noise) or None.
+    the free parameters from rng; extra: (m,) per-sample noise variances added to sigma_n^2
+    (heteroscedastic noise) or None. rng: the generator of the restarts (consumed: its state
+    advances); None means np.random.default_rng(0), a fresh generator per call, so that fits
+    are reproducible and equal to those made before rng existed.
 
     L-BFGS-B with the analytic gradient in theta = log([l, sigma_f, sigma_n]) within the log
-    bounds; a start outside the bounds is clipped into them. The best start is kept. With an
-    empty optimize, returns posterior(X, y, start) with starts = 0.
+    bounds (``core.optimise``); a start outside the bounds is clipped into them. The best
+    start is kept. With an empty optimize, returns posterior(X, y, start) with starts = 0.
     """
-    X, y = _check_data(X, y)
-    extra = _check_extra(extra, X.shape[0])
+    X, y = check_data(X, y)
+    extra = check_extra(extra, X.shape[0])
     free = check_fit_args(optimize, restarts)
     if not free.any():
         post = posterior(X, y, start, extra)
         return FitResult(post, post.log_marginal_likelihood, 0, 0, True, "no optimisation")
 
-    names = [n for n in HYPER_NAMES if n in optimize]
-    b = _check_bounds(bounds, names)
-    log_lo = np.log([b[n][0] for n in names])
-    log_hi = np.log([b[n][1] for n in names])
-    theta0 = start.as_log()
-    theta0[free] = np.clip(theta0[free], log_lo, log_hi)
-    rng = np.random.default_rng(0)
-    starts = [theta0[free], *rng.uniform(log_lo, log_hi, size=(restarts, len(names)))]
-
-    best, n_evaluations = _optimise(X, y, theta0, free, starts, log_lo, log_hi, extra)
+    space = SearchSpace.of(start, optimize, bounds)
+    log_lo, log_hi = space.log_bounds()
+    theta0 = space.theta0()
+    starts = restart_points(theta0[free], log_lo, log_hi, restarts, restart_rng(rng))
+    # The (m, m) work buffers of the evaluator live only as long as the search.
+    search = maximise(LmlEvaluator(X, y, extra), theta0, free, starts, log_lo, log_hi)
+    best = search.best
     if best is None:
         raise FitError(
             f"GP hyperparameter optimisation failed from all {len(starts)} start(s) "
             f"(m = {X.size}): the covariance was never positive definite; raise the noise_std "
             "bounds, lower the lengthscale bounds, or remove duplicate inputs"
         )
-    # exp(log(high)) may exceed high by an ulp: clip back into the bounds.
-    fitted = {
-        n: min(max(math.exp(v), b[n][0]), b[n][1]) for n, v in zip(names, best.x, strict=True)
-    }
-    # Fixed parameters are taken from start as given, not through a log/exp round trip.
-    hyper = Hyper(**{n: fitted.get(n, getattr(start, n)) for n in HYPER_NAMES})
-    post = posterior(X, y, hyper, extra)
+    post = posterior(X, y, space.hyper_at(best.x), extra)
     return FitResult(
         posterior=post,
         log_marginal_likelihood=post.log_marginal_likelihood,
-        n_evaluations=n_evaluations,
+        n_evaluations=search.n_evaluations,
         starts=len(starts),
-        converged=bool(best.success),
-        message=str(best.message),
+        converged=best.converged,
+        message=best.message,
     )

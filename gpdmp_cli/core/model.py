@@ -1,6 +1,11 @@
 """Trained models: one GP-DMP (or LWR-DMP) per agent, and the team around them.
 
-Shapes: n position dims, m training samples, L links.
+An agent's forcing term is either a ``GpForcing`` (one GP per output dimension, each with its
+``DimFit``: hyperparameters, likelihood, method, basis, error estimate, convergence) or an
+``LwrForcing`` (the LWR baseline), both in ``core.forcing``. What ``gpdmp train`` says about a
+fit is rendered from these fields (``core.fit_notes``); nothing is parsed back from text.
+
+Shapes: n position dims, m training samples, L links, M_d sine features of dimension d.
 """
 
 from __future__ import annotations
@@ -12,8 +17,27 @@ import numpy as np
 from gpdmp_cli.core.cooperation import Cooperation
 from gpdmp_cli.core.demo import Demonstration
 from gpdmp_cli.core.dmp import DmpParams
+from gpdmp_cli.core.fit_notes import render_notes
+from gpdmp_cli.core.forcing import BOUND_RTOL, DimFit, GpForcing, LwrForcing
 from gpdmp_cli.core.lwr import LwrModel
 from gpdmp_cli.core.predictor import PhaseTable
+
+__all__ = [
+    "BOUND_RTOL",
+    "CONTROL_DT",
+    "DISPLAY_RATE",
+    "AgentModel",
+    "DimFit",
+    "GpForcing",
+    "IkSettings",
+    "LwrForcing",
+    "RobotSpec",
+    "TeamModel",
+]
+
+#: The control step of the robots [s] (1 kHz) and the rate of the Rerun scene [Hz].
+CONTROL_DT = 1e-3
+DISPLAY_RATE = 50.0
 
 
 @dataclass(frozen=True)
@@ -43,47 +67,25 @@ class IkSettings:
 class AgentModel:
     """A trained agent.
 
-    regressor: "gp" or "lwr"; input_kind: "log_phase" or "phase" (the GP's input).
     start, goal, v0: (n,) demonstrated start, goal [position unit], initial velocity [unit/s].
     X: (m,) training log-phases; Y: (m, n) forcing targets (eq. (3)), unscaled.
-    lengthscale, signal_std, noise_std: (n,) GP hyperparameters (NaN for LWR), in the units of
-        the GP input and of the targets.
-    log_marginal_likelihood, fit_rmse: (n,) per dimension (LML NaN for LWR).
-    table: the real-time predictor; lwr: the LWR weights (None for a GP).
+    forcing: the trained forcing term (GP or LWR); table: its real-time predictor.
     demos: the processed demonstrations it was trained on (for metrics and plots).
-    notes: what was chosen for this agent (hyperparameter starts, bounds), as printable lines.
-    extra_noise: (m, n) per-sample noise variances beyond noise_std^2 from the spread between
-        several demonstrations (``core.noise``), or None (one demonstration).
-    gp_method: "exact" or "hilbert" (``core.hilbert``), the posterior the table was built from.
-    basis: per dimension (centre, half-width [GP-input units], M) of the reduced-rank GP's sine
-        basis, or None (exact).
-    basis_weights: per dimension the (M_d,) posterior mean weights of the sine features
-        (mean(x) = sum_j w_j sin(j theta(x)) / sqrt(half-width), ``core.hilbert``), or None.
+    robot: the arm the agent drives, or None.
+    The properties below read the forcing term (NaN for a GP quantity of an LWR agent).
     """
 
     name: str
-    regressor: str
-    input_kind: str
     params: DmpParams
     start: np.ndarray
     goal: np.ndarray
     v0: np.ndarray
     X: np.ndarray
     Y: np.ndarray
-    lengthscale: np.ndarray
-    signal_std: np.ndarray
-    noise_std: np.ndarray
-    log_marginal_likelihood: np.ndarray
-    fit_rmse: np.ndarray
+    forcing: GpForcing | LwrForcing
     table: PhaseTable
     demos: tuple[Demonstration, ...]
-    lwr: LwrModel | None = None
-    notes: tuple[str, ...] = ()
     robot: RobotSpec | None = None
-    extra_noise: np.ndarray | None = None
-    gp_method: str = "exact"
-    basis: tuple[tuple[float, float, int], ...] | None = None
-    basis_weights: tuple[np.ndarray, ...] | None = None
 
     @property
     def n_dims(self) -> int:
@@ -93,6 +95,73 @@ class AgentModel:
     def duration(self) -> float:
         """Longest demonstration [s]."""
         return max(d.duration for d in self.demos)
+
+    @property
+    def regressor(self) -> str:
+        return "gp" if isinstance(self.forcing, GpForcing) else "lwr"
+
+    @property
+    def input_kind(self) -> str:
+        return self.forcing.input_kind if isinstance(self.forcing, GpForcing) else "log_phase"
+
+    def _gp(self, name: str) -> np.ndarray:
+        if isinstance(self.forcing, GpForcing):
+            return self.forcing.per_dim(name)
+        return np.full(self.n_dims, np.nan)
+
+    @property
+    def lengthscale(self) -> np.ndarray:
+        return self._gp("lengthscale")
+
+    @property
+    def signal_std(self) -> np.ndarray:
+        return self._gp("signal_std")
+
+    @property
+    def noise_std(self) -> np.ndarray:
+        return self._gp("noise_std")
+
+    @property
+    def log_marginal_likelihood(self) -> np.ndarray:
+        return self._gp("log_marginal_likelihood")
+
+    @property
+    def fit_rmse(self) -> np.ndarray:
+        f = self.forcing
+        return f.per_dim("fit_rmse") if isinstance(f, GpForcing) else f.fit_rmse
+
+    @property
+    def lwr(self) -> LwrModel | None:
+        return self.forcing.lwr if isinstance(self.forcing, LwrForcing) else None
+
+    @property
+    def extra_noise(self) -> np.ndarray | None:
+        return self.forcing.extra_noise if isinstance(self.forcing, GpForcing) else None
+
+    @property
+    def gp_method(self) -> str:
+        return self.forcing.method if isinstance(self.forcing, GpForcing) else "exact"
+
+    @property
+    def basis(self) -> tuple[tuple[float, float, int], ...] | None:
+        """Per dimension (centre, half-width, M) of a reduced-rank posterior, or None."""
+        f = self.forcing
+        if not isinstance(f, GpForcing) or any(d.basis is None for d in f.dims):
+            return None
+        return tuple(d.basis for d in f.dims if d.basis is not None)
+
+    @property
+    def basis_weights(self) -> tuple[np.ndarray, ...] | None:
+        """Per dimension the (M_d,) weights of a reduced-rank posterior's mean, or None."""
+        f = self.forcing
+        if not isinstance(f, GpForcing) or any(d.basis_weights is None for d in f.dims):
+            return None
+        return tuple(d.basis_weights for d in f.dims if d.basis_weights is not None)
+
+    @property
+    def notes(self) -> tuple[str, ...]:
+        """What was chosen and found for this agent, as printable lines (``core.fit_notes``)."""
+        return render_notes(self)
 
 
 @dataclass(frozen=True, eq=False)
@@ -107,12 +176,12 @@ class TeamModel:
 
     agents: tuple[AgentModel, ...]
     cooperation: Cooperation
-    dt: float = 1e-3
+    dt: float = CONTROL_DT
     duration: float | None = None
     provenance: dict[str, str] = field(default_factory=dict)
     ik: IkSettings = field(default_factory=IkSettings)
     rerun: str = "auto"
-    display_rate: float = 50.0
+    display_rate: float = DISPLAY_RATE
 
     @property
     def has_robots(self) -> bool:

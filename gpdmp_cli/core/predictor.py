@@ -16,6 +16,9 @@ The build checks itself: it compares the interpolant with the exact posterior at
 every grid interval (where cubic Hermite error peaks) and halves the spacing until the error is
 below ``tol`` times the signal scale. The measured errors are stored in the table.
 
+The values tabulated come from ``core.posterior_derivatives`` (an exact posterior by its kernel
+expanded in a sine basis or windowed, a reduced-rank one from its factor).
+
 Shapes: G grid nodes, n output dimensions, m training points, q queries.
 """
 
@@ -26,24 +29,25 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.linalg import solve_triangular
 
 from gpdmp_cli.core.gp import GPPosterior
-from gpdmp_cli.core.hilbert import (
-    PREDICT_REACH,
-    REACH,
-    HilbertPosterior,
-    features,
-    posterior_basis,
-    spectral_cutoff,
-)
+
+# The table reaches as far beyond the data as a posterior is evaluated before it becomes the
+# prior; defined in core.hilbert, whose posterior interval (PREDICT_REACH) is derived from it.
+from gpdmp_cli.core.hilbert import TAIL_LENGTHSCALES, HilbertPosterior
+from gpdmp_cli.core.posterior_derivatives import derivative_evaluator
 from gpdmp_cli.errors import FitError
 
-#: How many length-scales beyond the data the table reaches; exp(-W^2/2) ~ 2e-22.
-TAIL_LENGTHSCALES = 10.0
-#: Window of training points for the variance term, in length-scales either side of a query
-#: chunk: the neglected k* entries are < exp(-32) sigma_f^2 ~ 1e-14 sigma_f^2.
-VARIANCE_REACH = 8.0
+__all__ = [
+    "MAX_NODES",
+    "NODES_PER_LENGTHSCALE",
+    "TAIL_LENGTHSCALES",
+    "PhaseTable",
+    "hermite",
+    "table_from_function",
+    "table_from_gp",
+]
+
 #: Initial grid nodes per length-scale (refined until the error bound holds).
 NODES_PER_LENGTHSCALE = 24
 #: The largest table the build will make [nodes].
@@ -138,135 +142,80 @@ def hermite(
     return out
 
 
-# --- exact evaluation of a posterior with its derivative, windowed over the SE kernel support ---
+def _uniform_nodes(lo: float, hi: float, h: float) -> np.ndarray:
+    """Nodes lo + h k, k = 0..G-1, the last at or beyond hi [log-phase]."""
+    G = int(np.ceil((hi - lo) / h)) + 1
+    return lo + h * np.arange(G)
 
 
-class _WindowedGP:
-    """Exact GP posterior mean/variance and their input derivatives at many points.
+@dataclass(frozen=True)
+class _Grid:
+    """The table's range [lo, hi] and initial spacing h0 [log-phase]; raw_phase: the GP input
+    is the phase s = exp(s~) instead of the log-phase s~."""
 
-    The variance term k*^T (K + sigma_n^2 I)^-1 k* is computed with k* restricted to the training
-    points within VARIANCE_REACH length-scales of the query chunk (the SE kernel is negligible
-    beyond), using
-    the full inverse's sub-block: O(q w^2) with w the points in the window, instead of O(q m^2).
-    The mean uses every training point (it is cheap, and K^-1 y can oscillate; see PERFORMANCE.md).
-    """
+    lo: float
+    hi: float
+    h0: float
+    raw_phase: bool
 
-    def __init__(self, post: GPPosterior) -> None:
-        order = np.argsort(post.X, kind="stable")
-        self.X = post.X[order]
-        self.alpha = post.alpha[order]
-        self.Kinv = post.inverse()[np.ix_(order, order)]
-        self.ell = post.hyper.lengthscale
-        self.sf2 = post.hyper.signal_std**2
-        self.sn2 = post.hyper.noise_std**2
+    @staticmethod
+    def of(input_kind: str, x_lo: float, x_hi: float, ell: np.ndarray) -> _Grid:
+        """The grid for GP inputs in [x_lo, x_hi] and length-scales ell (n,) [GP-input units]:
+        TAIL_LENGTHSCALES of the longest beyond the data, NODES_PER_LENGTHSCALE nodes per the
+        shortest (in log-phase units)."""
+        reach = TAIL_LENGTHSCALES * float(np.max(ell))
+        if input_kind == "log_phase":
+            h0 = float(np.min(ell)) / NODES_PER_LENGTHSCALE
+            return _Grid(x_lo - reach, x_hi + reach, h0, raw_phase=False)
+        # GP input u = s = exp(s~); the s~-length-scale is ell/u, smallest at the largest u.
+        u_hi = x_hi + reach
+        u_lo = 1e-9 * float(np.min(ell))  # below this, m(u) = m(0) to ~1e-9 sigma_f
+        h0 = float(np.min(ell)) / (NODES_PER_LENGTHSCALE * u_hi)
+        return _Grid(float(np.log(u_lo)), float(np.log(u_hi)), h0, raw_phase=True)
 
-    def __call__(self, u: np.ndarray, chunk: int = 128) -> tuple[np.ndarray, ...]:
-        """u (q,) sorted ascending -> mean, dmean/du, var, dvar/du, each (q,)."""
-        q = u.shape[0]
-        mean = np.empty(q)
-        dmean = np.empty(q)
-        var = np.empty(q)
-        dvar = np.empty(q)
-        reach = VARIANCE_REACH * self.ell
-        for a in range(0, q, chunk):
-            b = min(a + chunk, q)
-            uc = u[a:b]
-            diff = uc[:, None] - self.X[None, :]
-            ks = self.sf2 * np.exp(-0.5 * (diff / self.ell) ** 2)
-            dks = -diff / self.ell**2 * ks
-            mean[a:b] = ks @ self.alpha  # eq. (9)
-            dmean[a:b] = dks @ self.alpha
-            i0 = int(np.searchsorted(self.X, uc[0] - reach, side="left"))
-            i1 = int(np.searchsorted(self.X, uc[-1] + reach, side="right"))
-            if i1 > i0:
-                kw = ks[:, i0:i1]
-                kinv_k = kw @ self.Kinv[i0:i1, i0:i1]
-                var[a:b] = self.sf2 - np.einsum("ij,ij->i", kinv_k, kw)  # eq. (10)
-                dvar[a:b] = -2.0 * np.einsum("ij,ij->i", kinv_k, dks[:, i0:i1])
-            else:
-                var[a:b] = self.sf2
-                dvar[a:b] = 0.0
-        np.maximum(var, 0.0, out=var)
-        return mean, dmean, var, dvar
+    def nodes(self, h: float) -> np.ndarray:
+        """(G,) nodes of spacing h [log-phase]."""
+        return _uniform_nodes(self.lo, self.hi, h)
+
+    def to_input(self, s_log: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """GP input u (q,) at log-phases s_log (q,) and du/ds~ (q,)."""
+        if not self.raw_phase:
+            return s_log, np.ones_like(s_log)
+        u = np.exp(s_log)
+        return u, u
 
 
-class _ExpandedGP:
-    """Exact GP posterior mean/variance and their input derivatives at many points, with the
-    kernel column k(x, X) expanded in the sine basis of ``core.hilbert``:
-    k(x, X_i) = sum_j s_j^2 phi_j(x) phi_j(X_i) up to ~1e-20 sigma_f^2 (spectral cutoff of
-    :func:`~gpdmp_cli.core.hilbert.spectral_cutoff`, at least 9.5: erfc(9.5 / sqrt 2) ~ 2e-21;
-    interval 15 length-scales beyond the data). Then mean(x) = phi(x)^T u with
-    u = diag(s^2) Phi^T alpha, and V(x) = sigma_f^2 - |L^-1 k(x, X)|^2 = sigma_f^2 -
-    phi(x)^T W phi(x) with W = B^T B, B = L^-1 Phi diag(s^2): O(m^2 M) once and O(M^2) per
-    point instead of O(m^2) per point, and the variance in the backward-stable form of
-    [RW2006] Alg. 2.1 l.5-6 (an explicit K^-1 loses it when sigma_n << sigma_f).
-    """
+class _PosteriorColumns:
+    """f, df/ds~, the predictive std sigma and dsigma/ds~ (each (q, n)) of n posteriors at
+    log-phases (q,): what :func:`table_from_gp` tabulates. noise_std (n,): sigma_n; extra_var:
+    as in :func:`table_from_gp`."""
 
-    def __init__(self, post: GPPosterior, basis_n: int) -> None:
-        h = post.hyper
-        self.basis = posterior_basis(post.X, h, _expansion_cutoff(post))
-        self.sf2 = h.signal_std**2
-        self.x_lo, self.x_hi = float(np.min(post.X)), float(np.max(post.X))
-        self.tail = (PREDICT_REACH - REACH) * h.lengthscale
-        s2 = self.basis.sqrt_spectrum(h) ** 2
-        sn, _ = features(self.basis.angle(post.X), self.basis.n)
-        KX = sn * (s2 / np.sqrt(self.basis.half_width))  # (m, M): k(X_i, x) = KX[i] . sin(j t)
-        # phi_j(x) = sin(j t(x)) / sqrt(L): the 1 / sqrt(L) of phi(x) goes into u and W.
-        self.u = (KX.T @ post.alpha) / np.sqrt(self.basis.half_width)
-        B = solve_triangular(post.L, KX, lower=True, check_finite=False, overwrite_b=True)
-        self.W = (B.T @ B) / self.basis.half_width
+    def __init__(
+        self,
+        posts: Sequence[GPPosterior | HilbertPosterior],
+        grid: _Grid,
+        noise_std: np.ndarray,
+        extra_var: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None,
+    ) -> None:
+        self.evaluators = [derivative_evaluator(p) for p in posts]
+        self.grid = grid
+        self.sn = noise_std
+        self.extra_var = extra_var
 
-    def __call__(self, x: np.ndarray, chunk: int = 8192) -> tuple[np.ndarray, ...]:
-        """x (q,) -> mean, dmean/dx, var, dvar/dx, each (q,); the prior beyond 10 length-scales
-        from the data (as exact there as the table's tails)."""
-        q = x.shape[0]
-        out = [np.empty(q) for _ in range(4)]
-        bs = self.basis
-        om = bs.omega
-        for i0 in range(0, q, chunk):
-            sl = slice(i0, min(q, i0 + chunk))
-            sn, cs = features(bs.angle(x[sl]), bs.n)
-            dcs = cs * om
-            out[0][sl] = sn @ self.u
-            out[1][sl] = dcs @ self.u
-            Ws = sn @ self.W
-            out[2][sl] = self.sf2 - np.einsum("ij,ij->i", Ws, sn)
-            out[3][sl] = -2.0 * np.einsum("ij,ij->i", Ws, dcs)
-        outside = (x < self.x_lo - self.tail) | (x > self.x_hi + self.tail)
-        if outside.any():
-            out[0][outside] = out[1][outside] = out[3][outside] = 0.0
-            out[2][outside] = self.sf2
-        np.maximum(out[2], 0.0, out=out[2])
-        return out[0], out[1], out[2], out[3]
-
-
-#: The expansion of :class:`_ExpandedGP` is used while its basis has at most this many
-#: functions per training sample (beyond, the windowed evaluation is cheaper).
-EXPANSION_MAX_RATIO = 0.5
-
-
-def _expansion_cutoff(post: GPPosterior) -> float:
-    h = post.hyper
-    scale = max(h.signal_std, float(np.sqrt(np.mean(post.y * post.y))))
-    return max(9.5, spectral_cutoff(post.m, scale, h.noise_std))
-
-
-def _exact_evaluator(post: GPPosterior) -> _WindowedGP | _ExpandedGP:
-    n = posterior_basis(post.X, post.hyper, _expansion_cutoff(post)).n
-    if n <= EXPANSION_MAX_RATIO * post.m:
-        return _ExpandedGP(post, n)
-    return _WindowedGP(post)
-
-
-class _HilbertGP:
-    """Reduced-rank posterior mean/variance and their input derivatives: O(M) / O(M^2) per
-    point, from the M x M factor only (no training data, no m x m matrix)."""
-
-    def __init__(self, post: HilbertPosterior) -> None:
-        self.post = post
-
-    def __call__(self, u: np.ndarray) -> tuple[np.ndarray, ...]:
-        return self.post.predict_with_derivatives(u)
+    def __call__(self, s_log: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        u, du = self.grid.to_input(s_log)
+        cols = [w(u) for w in self.evaluators]
+        mean = np.stack([c[0] for c in cols], axis=1)
+        dmean = np.stack([c[1] for c in cols], axis=1) * du[:, None]
+        var = np.stack([c[2] for c in cols], axis=1)
+        dvar = np.stack([c[3] for c in cols], axis=1) * du[:, None]
+        if self.extra_var is not None:
+            v, dv = self.extra_var(s_log)
+            var = var + v
+            dvar = dvar + dv
+        std = np.sqrt(var + self.sn**2)
+        dstd = dvar / (2.0 * std)
+        return mean, dmean, std, dstd
 
 
 def _data_range(post: GPPosterior | HilbertPosterior) -> tuple[float, float]:
@@ -339,58 +288,19 @@ def table_from_gp(
     """
     if input_kind not in ("log_phase", "phase"):
         raise FitError(f'GP input must be "log_phase" or "phase", got {input_kind!r}')
-    wins: list[_WindowedGP | _ExpandedGP | _HilbertGP] = [
-        _HilbertGP(p) if isinstance(p, HilbertPosterior) else _exact_evaluator(p) for p in posts
-    ]
     ell = np.array([p.hyper.lengthscale for p in posts])
     sf = np.array([p.hyper.signal_std for p in posts])
     sn = np.array([p.hyper.noise_std for p in posts])
     x_lo = min(_data_range(p)[0] for p in posts)
     x_hi = max(_data_range(p)[1] for p in posts)
-    reach = TAIL_LENGTHSCALES * float(np.max(ell))
-
-    if input_kind == "log_phase":
-        lo, hi = x_lo - reach, x_hi + reach
-        h0 = float(np.min(ell)) / NODES_PER_LENGTHSCALE
-
-        def to_input(s_log: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            return s_log, np.ones_like(s_log)
-    else:
-        # GP input u = s = exp(s~); the s~-length-scale is ell/u, smallest at the largest u.
-        u_hi = x_hi + reach
-        u_lo = 1e-9 * float(np.min(ell))  # below this, m(u) = m(0) to ~1e-9 sigma_f
-        lo, hi = float(np.log(u_lo)), float(np.log(u_hi))
-        h0 = float(np.min(ell)) / (NODES_PER_LENGTHSCALE * u_hi)
-
-        def to_input(s_log: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            u = np.exp(s_log)
-            return u, u
-
-    def grid_for(h: float) -> np.ndarray:
-        G = int(np.ceil((hi - lo) / h)) + 1
-        return lo + h * np.arange(G)
-
-    def exact(s_log: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        u, du = to_input(s_log)
-        cols = [w(u) for w in wins]
-        mean = np.stack([c[0] for c in cols], axis=1)
-        dmean = np.stack([c[1] for c in cols], axis=1) * du[:, None]
-        var = np.stack([c[2] for c in cols], axis=1)
-        dvar = np.stack([c[3] for c in cols], axis=1) * du[:, None]
-        if extra_var is not None:
-            v, dv = extra_var(s_log)
-            var = var + v
-            dvar = dvar + dv
-        std = np.sqrt(var + sn**2)
-        dstd = dvar / (2.0 * std)
-        return mean, dmean, std, dstd
-
+    grid = _Grid.of(input_kind, x_lo, x_hi, ell)
+    exact = _PosteriorColumns(posts, grid, sn, extra_var)
     nodes, step, vals, e_mean, e_std = _build(
-        grid_for, exact, h0, float(np.min(sf)), tol, max_refine
+        grid.nodes, exact, grid.h0, float(np.min(sf)), tol, max_refine
     )
     mean, dmean, std, dstd = vals
     prior_std = np.sqrt(sf**2 + sn**2)
-    if input_kind == "log_phase":
+    if not grid.raw_phase:
         tail_lo_mean = np.zeros_like(sf)
         tail_lo_std = prior_std
     else:
@@ -431,8 +341,7 @@ def table_from_function(
     """
 
     def grid_for(h: float) -> np.ndarray:
-        G = int(np.ceil((hi - lo) / h)) + 1
-        return lo + h * np.arange(G)
+        return _uniform_nodes(lo, hi, h)
 
     def exact(u: np.ndarray) -> tuple[np.ndarray, np.ndarray, None, None]:
         f, df = fn(u)

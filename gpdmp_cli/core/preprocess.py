@@ -29,11 +29,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, Protocol
 
 import numpy as np
 
-from gpdmp_cli.config import RecordConfig
 from gpdmp_cli.core.demo import Demonstration
 from gpdmp_cli.errors import RecordingError
 
@@ -54,6 +53,38 @@ IDLE_FRACTION = 0.02
 
 TRIM_MARGIN = 5
 """Samples kept before the first and after the last non-idle sample by the idle trim."""
+
+
+DERIVATIVES = ("central", "savgol")
+"""How positions are differentiated: moving average + central differences, or Savitzky-Golay."""
+
+
+class RecordSettings(Protocol):
+    """What the preprocessing reads (``config.RecordConfig`` is one): rate [Hz] (None: keep
+    the recorded samples); smooth_window [s]; derivative (one of DERIVATIVES); savgol_window
+    [s] (None: SAVGOL_WINDOW) and savgol_order; force_threshold, hysteresis [N]; min_segment
+    [s]; trim_idle and idle_speed [unit/s] (None: IDLE_FRACTION of the peak speed)."""
+
+    @property
+    def rate(self) -> float | None: ...
+    @property
+    def smooth_window(self) -> float: ...
+    @property
+    def derivative(self) -> str: ...
+    @property
+    def savgol_window(self) -> float | None: ...
+    @property
+    def savgol_order(self) -> int: ...
+    @property
+    def force_threshold(self) -> float: ...
+    @property
+    def hysteresis(self) -> float: ...
+    @property
+    def min_segment(self) -> float: ...
+    @property
+    def trim_idle(self) -> bool: ...
+    @property
+    def idle_speed(self) -> float | None: ...
 
 
 def mean_rate(t: np.ndarray) -> float:
@@ -371,7 +402,7 @@ def _resample(
 
 
 def _nothing_left(
-    source: str, cfg: RecordConfig, force: np.ndarray, why: str, n_segments: int, longest: float
+    source: str, cfg: RecordSettings, force: np.ndarray, why: str, n_segments: int, longest: float
 ) -> RecordingError:
     if why == "threshold":
         f_max = float(np.max(np.linalg.norm(force, axis=1)))
@@ -398,7 +429,7 @@ def process_recording_report(
     t: np.ndarray,
     x: np.ndarray,
     force: np.ndarray | None,
-    cfg: RecordConfig,
+    cfg: RecordSettings,
     source: str,
 ) -> tuple[Demonstration, ProcessReport]:
     """Raw recording -> (:class:`Demonstration`, :class:`ProcessReport`), the pipeline of the
@@ -503,7 +534,7 @@ def process_recording(
     t: np.ndarray,
     x: np.ndarray,
     force: np.ndarray | None,
-    cfg: RecordConfig,
+    cfg: RecordSettings,
     source: str,
 ) -> Demonstration:
     """Raw recording -> :class:`Demonstration`: :func:`process_recording_report` without the

@@ -1,24 +1,28 @@
 """Training: demonstrations of one agent -> an AgentModel (forcing term + real-time predictor).
 
 One GP per output dimension on the pooled training samples (``core.dmp.training_set``), with
-hyperparameters fixed or fitted by maximum log marginal likelihood (``core.gp.fit_gp``); or the
-LWR baseline. Every value not given in the config is derived from the data, and said so in the
-model's ``notes``.
+hyperparameters fixed or fitted by maximum log marginal likelihood (``core.gp.fit_gp``, or the
+reduced-rank ``core.hilbert.fit_hilbert`` for long recordings); or the LWR baseline. Every value
+not given in the settings is derived from the data; the model's fit record says which
+(``core.model.DimFit``, rendered by ``core.fit_notes``).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from gpdmp_cli.core.demo import Demonstration
-from gpdmp_cli.core.dmp import DmpParams, training_set
+from gpdmp_cli.core.dmp import DmpParams, TrainingSet, training_set
+from gpdmp_cli.core.fit_notes import TABLE_TOL, TABLE_TOL_MAX
 from gpdmp_cli.core.gp import (
     HYPER_NAMES,
-    FitResult,
     GPPosterior,
     Hyper,
     default_bounds,
@@ -29,14 +33,13 @@ from gpdmp_cli.core.gp import (
 from gpdmp_cli.core.hilbert import (
     MAX_BASIS,
     GramCache,
-    HilbertFitResult,
     HilbertPosterior,
     fit_hilbert,
     hilbert_posterior,
     make_basis,
 )
 from gpdmp_cli.core.lwr import fit_lwr
-from gpdmp_cli.core.model import AgentModel
+from gpdmp_cli.core.model import AgentModel, DimFit, GpForcing, LwrForcing
 from gpdmp_cli.core.noise import spread_noise
 from gpdmp_cli.core.predictor import table_from_function, table_from_gp
 from gpdmp_cli.errors import FitError
@@ -46,11 +49,43 @@ MAX_EXACT_SAMPLES = 8_000
 #: Default of ``[gp] exact_max``: with method "auto", larger m per dimension gets the
 #: reduced-rank posterior (an exact posterior at m = 2 000 costs ~1 s per dimension).
 EXACT_MAX = 2_000
-#: The predictor table's interpolation error bound relative to min sigma_f (see
-#: ``core.predictor``), unless the posterior's own error estimate is larger.
-TABLE_TOL = 1e-7
-TABLE_TOL_MAX = 1e-6
 GP_METHODS = ("auto", "exact", "hilbert")
+REGRESSORS = ("gp", "lwr")
+INPUTS = ("log_phase", "phase")
+#: The seed of each dimension's deterministic restarts (the same model on every run).
+RESTART_SEED = 0
+
+
+@dataclass(frozen=True)
+class TrainSettings:
+    """How to train one agent (``config`` builds it from ``[gp]`` and ``[lwr]``).
+
+    regressor: "gp" | "lwr"; input_kind: "log_phase" | "phase" (the GP's input); hyper: per
+    hyperparameter name one value or one per dimension (None: derived from the data); bounds:
+    per name (low, high) (None: derived); optimize: the names fitted by maximum likelihood;
+    restarts: extra random starts; method: "auto" | "exact" | "hilbert"; exact_max: the
+    largest m of an exact posterior under "auto"; max_basis: the most sine features of the
+    reduced-rank GP; n_basis: LWR basis functions (None: derived)."""
+
+    regressor: str = "gp"
+    input_kind: str = "log_phase"
+    hyper: Mapping[str, tuple[float, ...] | None] = field(default_factory=dict)
+    bounds: Mapping[str, tuple[float, float] | None] = field(default_factory=dict)
+    optimize: frozenset[str] = frozenset(HYPER_NAMES)
+    restarts: int = 2
+    method: str = "auto"
+    exact_max: int = EXACT_MAX
+    max_basis: int = MAX_BASIS
+    n_basis: int | None = None
+
+    def __post_init__(self) -> None:
+        for value, allowed, what in (
+            (self.regressor, REGRESSORS, "regressor"),
+            (self.input_kind, INPUTS, "input"),
+            (self.method, GP_METHODS, "method"),
+        ):
+            if value not in allowed:
+                raise FitError(f"unknown {what} {value!r}; use one of {list(allowed)}")
 
 
 def _per_dim(name: str, value: tuple[float, ...] | None, n: int) -> list[float | None]:
@@ -91,228 +126,165 @@ def train_agent(
     name: str,
     demos: Sequence[Demonstration],
     params: DmpParams,
-    *,
-    regressor: str = "gp",
-    input_kind: str = "log_phase",
-    hyper: dict[str, tuple[float, ...] | None] | None = None,
-    bounds: dict[str, tuple[float, float] | None] | None = None,
-    optimize: frozenset[str] = frozenset(HYPER_NAMES),
-    restarts: int = 2,
-    n_basis: int | None = None,
-    method: str = "auto",
-    exact_max: int = EXACT_MAX,
-    max_basis: int = MAX_BASIS,
+    settings: TrainSettings | None = None,
+    **changes: Any,
 ) -> AgentModel:
-    """Train one agent. hyper/bounds: per hyperparameter name, config values or None (derive).
+    """Train one agent with ``settings`` (default: TrainSettings()), the fields named in
+    ``changes`` replaced (e.g. ``train_agent(name, demos, params, restarts=0)``).
 
-    method: "exact": exact GP (``core.gp``) for the hyperparameter search and the posterior,
-    refused beyond MAX_EXACT_SAMPLES; "hilbert": the reduced-rank GP (``core.hilbert``, at
-    most max_basis sine features) for both; "auto": hyperparameters searched on the
-    reduced-rank likelihood, posterior exact when m <= exact_max, else reduced-rank. The notes
-    say which ran, the basis size and the error estimates.
+    method "exact": exact GP (``core.gp``) for the hyperparameter search and the posterior,
+    refused beyond MAX_EXACT_SAMPLES; "hilbert": the reduced-rank GP (``core.hilbert``, at most
+    max_basis sine features) for both; "auto": hyperparameters searched on the reduced-rank
+    likelihood, posterior exact when m <= exact_max, else reduced-rank.
     """
+    s = dataclasses.replace(settings or TrainSettings(), **changes)
     ts = training_set(demos, params)
+    if s.regressor == "lwr":
+        return _train_lwr(name, ts, demos, params, s)
+    return _train_gp(name, ts, demos, params, s)
+
+
+def _train_lwr(
+    name: str, ts: TrainingSet, demos: Sequence[Demonstration], params: DmpParams,
+    s: TrainSettings,
+) -> AgentModel:  # fmt: skip
+    lwr = fit_lwr(ts.X, ts.Y, s.n_basis)
+    pred = lwr.evaluate(ts.X)[0]
+    scale = max(float(np.max(np.abs(ts.Y))), 1e-300)
+    wmax = max(float(np.max(np.abs(lwr.weights))), 1e-300)
+    lo = min(float(ts.X.min()) - 1.0, float(np.log(1e-9 * scale / wmax)))
+    hi = float(ts.X.max()) + 1.0
+    h0 = float(np.min(np.abs(np.diff(np.log(lwr.centres))))) / 24.0
+    table = table_from_function(lwr.evaluate, lo, hi, h0, scale)
+    forcing = LwrForcing(
+        lwr=lwr,
+        fit_rmse=np.sqrt(np.mean((pred - ts.Y) ** 2, axis=0)),
+        n_basis_derived=s.n_basis is None,
+    )
+    return AgentModel(
+        name=name, params=params, start=ts.start, goal=ts.goal, v0=ts.v0, X=ts.X, Y=ts.Y,
+        forcing=forcing, table=table, demos=tuple(demos),
+    )  # fmt: skip
+
+
+@dataclass(frozen=True, eq=False)
+class _Job:
+    """What every dimension's fit shares."""
+
+    Xin: np.ndarray
+    Y: np.ndarray
+    extra: np.ndarray | None
+    given: dict[str, list[float | None]]
+    settings: TrainSettings
+    post_hilbert: bool
+    search_hilbert: bool
+    grams: GramCache
+
+
+def _train_gp(
+    name: str, ts: TrainingSet, demos: Sequence[Demonstration], params: DmpParams,
+    s: TrainSettings,
+) -> AgentModel:  # fmt: skip
     m, n = ts.Y.shape
-    notes: list[str] = []
-    if regressor == "lwr":
-        lwr = fit_lwr(ts.X, ts.Y, n_basis)
-        B = lwr.centres.shape[0]
-        notes.append(
-            f"LWR with {B} basis functions" + (" (derived: m // 5)" if n_basis is None else "")
-        )
-        pred = lwr.evaluate(ts.X)[0]
-        scale = max(float(np.max(np.abs(ts.Y))), 1e-300)
-        wmax = max(float(np.max(np.abs(lwr.weights))), 1e-300)
-        lo = min(float(ts.X.min()) - 1.0, float(np.log(1e-9 * scale / wmax)))
-        hi = float(ts.X.max()) + 1.0
-        h0 = float(np.min(np.abs(np.diff(np.log(lwr.centres))))) / 24.0
-        table = table_from_function(lwr.evaluate, lo, hi, h0, scale)
-        nan = np.full(n, np.nan)
-        return AgentModel(
-            name=name,
-            regressor="lwr",
-            input_kind="log_phase",
-            params=params,
-            start=ts.start,
-            goal=ts.goal,
-            v0=ts.v0,
-            X=ts.X,
-            Y=ts.Y,
-            lengthscale=nan,
-            signal_std=nan.copy(),
-            noise_std=nan.copy(),
-            log_marginal_likelihood=nan.copy(),
-            fit_rmse=np.sqrt(np.mean((pred - ts.Y) ** 2, axis=0)),
-            table=table,
-            demos=tuple(demos),
-            lwr=lwr,
-            notes=tuple(notes),
-        )
-    if regressor != "gp":
-        raise FitError(f'unknown regressor {regressor!r}; use "gp" or "lwr"')
-    if method not in GP_METHODS:
-        raise FitError(f"[gp] method must be one of {list(GP_METHODS)}, got {method!r}")
-    post_hilbert = method == "hilbert" or (method == "auto" and m > exact_max)
-    search_hilbert = method != "exact"
+    post_hilbert = s.method == "hilbert" or (s.method == "auto" and m > s.exact_max)
     if not post_hilbert and m > MAX_EXACT_SAMPLES:
         raise FitError(
             f"agent {name!r} has {m} training samples; the exact GP handles up to "
             f'{MAX_EXACT_SAMPLES} — use [gp] method = "auto" or "hilbert", or lower [record] '
             "rate (Hz) to downsample"
         )
-    hyper = hyper or {}
-    bounds = bounds or {}
-    given = {k: _per_dim(k, hyper.get(k), n) for k in HYPER_NAMES}
-    Xin = ts.X if input_kind == "log_phase" else np.exp(ts.X)
+    Xin = ts.X if s.input_kind == "log_phase" else np.exp(ts.X)
     spread = spread_noise(ts.per_demo)
     extra = spread.evaluate(ts.X)[0] if spread is not None else None
-    if spread is not None and extra is not None:
-        notes.append(
-            f"{len(demos)} demonstrations: phase-dependent noise from their spread "
-            f"(smoothing {spread.rho:.3g} log-phase; max extra noise std "
-            f"{', '.join(f'{v:.3g}' for v in np.sqrt(extra.max(axis=0)))})"
-        )
-    grams = GramCache(Xin)  # shared by the dimensions' searches
-    why = {"auto": f"auto: m {'>' if post_hilbert else '<='} exact_max = {exact_max}"}.get(
-        method, f"method = {method}"
-    )
-    notes.append(
-        f"{'reduced-rank' if post_hilbert else 'exact'} GP posterior for m = {m} samples ({why})"
-        + ("" if post_hilbert else "; hyperparameters searched on the reduced-rank likelihood"
-           if search_hilbert and optimize else "")
+    job = _Job(
+        Xin=Xin, Y=ts.Y, extra=extra,
+        given={k: _per_dim(k, s.hyper.get(k), n) for k in HYPER_NAMES}, settings=s,
+        post_hilbert=post_hilbert, search_hilbert=s.method != "exact",
+        grams=GramCache(Xin),  # shared by the dimensions' searches
     )  # fmt: skip
-
-    def fit_dim(d: int) -> tuple[GPPosterior | HilbertPosterior, float, float, list[str], float]:
-        """Fit dimension d: (posterior, LML [nats], fit RMSE, its notes, the reduced-rank
-        posterior's error estimate [target units], 0 for an exact one)."""
-        dn: list[str] = []
-        err = 0.0
-        y = ts.Y[:, d]
-        derived = default_bounds(Xin, y)
-        b = {k: (bounds.get(k) or derived[k]) for k in HYPER_NAMES}
-        start_default = default_start(Xin, y, b)
-        start = Hyper(**{k: (given[k][d] or getattr(start_default, k)) for k in HYPER_NAMES})
-        ex = None if extra is None else extra[:, d]
-        post: GPPosterior | HilbertPosterior
-        res: FitResult | HilbertFitResult
-        if search_hilbert and (optimize or post_hilbert):
-            res = fit_hilbert(
-                Xin, y, start, optimize, {k: b[k] for k in optimize}, restarts, ex,
-                max_basis=max_basis, grams=grams,
-            )  # fmt: skip
-            hp = res.posterior
-            if "lengthscale" in optimize and res.lengthscale_floor > b["lengthscale"][0]:
-                dn.append(
-                    f"dim {d}: lengthscale searched from {res.lengthscale_floor:.3g} up (asked "
-                    f"{b['lengthscale'][0]:.3g}): the smallest {max_basis} sine features "
-                    "resolve ([gp] max_basis)"
-                )  # fmt: skip
-                if hp.hyper.lengthscale <= res.lengthscale_floor * (1 + 1e-6):
-                    dn.append(
-                        f"warning: dim {d}: fitted lengthscale at that floor; raise [gp] max_basis"
-                    )
-            if post_hilbert:
-                post = hp
-                lml_d = hp.log_marginal_likelihood
-                e_mean, e_std = _self_consistency(hp, Xin, y, ex, res.cutoff)
-                err = max(e_mean, e_std) * hp.hyper.signal_std
-                dn.append(
-                    f"dim {d}: reduced-rank GP (Hilbert-space basis, Solin & Sarkka 2020): "
-                    f"M = {hp.M} sine features on [{hp.basis.centre - hp.basis.half_width:.4g}, "
-                    f"{hp.basis.centre + hp.basis.half_width:.4g}], frequencies up to "
-                    f"{res.cutoff:.3g} / lengthscale; error estimate (against a second basis): "
-                    f"mean {e_mean:.2g}, std {e_std:.2g} signal_std"
-                )  # fmt: skip
-                if hp.lift > 0:
-                    dn.append(f"dim {d}: rounding lifted Z's spectrum by {hp.lift:.3g}")
-            else:
-                post = posterior(Xin, y, hp.hyper, ex)
-                lml_d = post.log_marginal_likelihood
-                if optimize:
-                    dn.append(
-                        f"dim {d}: log marginal likelihood at the fitted hyperparameters: exact "
-                        f"{lml_d:.8g}, reduced-rank {hp.log_marginal_likelihood:.8g} "
-                        f"(M = {hp.M})"
-                    )
-        else:  # method "exact", or a fixed-hyperparameter exact posterior
-            res = fit_gp(Xin, y, start, optimize, {k: b[k] for k in optimize}, restarts, extra=ex)
-            post = res.posterior
-            lml_d = res.log_marginal_likelihood
-        rmse_d = float(np.sqrt(np.mean((post.predict(Xin, return_var=False)[0] - y) ** 2)))
-        for k in HYPER_NAMES:
-            val = getattr(post.hyper, k)
-            if k in optimize:
-                src = "config" if given[k][d] is not None else "data-derived"
-                bsrc = "config" if bounds.get(k) else "data-derived"
-                dn.append(
-                    f"dim {d}: {k} fitted = {val:.4g} (start {getattr(start, k):.4g} {src}, "
-                    f"bounds [{b[k][0]:.3g}, {b[k][1]:.3g}] {bsrc})"
-                )
-            elif given[k][d] is None:
-                dn.append(f"dim {d}: {k} = {val:.4g} (fixed, derived from the data)")
-        if not res.converged:
-            dn.append(f"dim {d}: optimiser did not report convergence: {res.message}")
-        if isinstance(post, GPPosterior) and post.jitter > 0:
-            dn.append(f"dim {d}: added jitter {post.jitter:.3g} to the diagonal")
-        return post, lml_d, rmse_d, dn, err
-
     # The dimensions are independent: fit them on all cores (numba and LAPACK release the GIL;
-    # one BLAS thread each). Results and notes come back in dimension order.
+    # one BLAS thread each). Results come back in dimension order.
     workers = min(n, os.cpu_count() or 1)
     if workers > 1:
         with ThreadPoolExecutor(max_workers=workers) as pool:
-            results = list(pool.map(fit_dim, range(n)))
+            results = list(pool.map(lambda d: _fit_dim(job, d), range(n)))
     else:
-        results = [fit_dim(d) for d in range(n)]
+        results = [_fit_dim(job, d) for d in range(n)]
     posts = [r[0] for r in results]
-    lml = np.array([r[1] for r in results])
-    rmse = np.array([r[2] for r in results])
-    for r in results:
-        notes.extend(r[3])
+    fits = tuple(r[1] for r in results)
     # The table need not be more exact than what it tabulates: up to TABLE_TOL_MAX, the
     # reduced-rank posterior's own error estimate (refining below it chases its rounding).
     sf_min = float(np.min([p.hyper.signal_std for p in posts]))
-    tol = max(TABLE_TOL, min(TABLE_TOL_MAX, max(r[4] for r in results) / sf_min))
-    if tol > TABLE_TOL:
-        notes.append(
-            f"predictor table to within {tol:.2g} signal_std (the reduced-rank posterior's "
-            f"error estimate, at most {TABLE_TOL_MAX:g}; {TABLE_TOL:g} otherwise)"
-        )
+    err = max(max(f.error_mean, f.error_std) * f.hyper.signal_std for f in fits)
+    tol = max(TABLE_TOL, min(TABLE_TOL_MAX, err / sf_min))
     table = table_from_gp(
-        posts, input_kind, tol=tol, extra_var=spread.evaluate if spread is not None else None
+        posts, s.input_kind, tol=tol, extra_var=spread.evaluate if spread is not None else None
     )
-    if max(table.error_mean, table.error_std) > 10.0 * tol * sf_min:
-        notes.append(
-            f"warning: the predictor table's interpolation error ({table.error_mean:.2g} mean, "
-            f"{table.error_std:.2g} std) exceeds {10.0 * tol:.2g} signal_std even after "
-            "refinement"
-        )
+    why = {"auto": f"auto: m {'>' if post_hilbert else '<='} exact_max = {s.exact_max}"}.get(
+        s.method, f"method = {s.method}"
+    )
+    forcing = GpForcing(
+        input_kind=s.input_kind, dims=fits, method="hilbert" if post_hilbert else "exact",
+        why=why, searched_reduced_rank=not post_hilbert and job.search_hilbert,
+        extra_noise=extra, spread_rho=spread.rho if spread is not None else None, table_tol=tol,
+    )  # fmt: skip
     return AgentModel(
-        name=name,
-        regressor="gp",
-        input_kind=input_kind,
-        params=params,
-        start=ts.start,
-        goal=ts.goal,
-        v0=ts.v0,
-        X=ts.X,
-        Y=ts.Y,
-        lengthscale=np.array([p.hyper.lengthscale for p in posts]),
-        signal_std=np.array([p.hyper.signal_std for p in posts]),
-        noise_std=np.array([p.hyper.noise_std for p in posts]),
-        log_marginal_likelihood=lml,
-        fit_rmse=rmse,
-        table=table,
-        demos=tuple(demos),
-        lwr=None,
-        notes=tuple(notes),
-        extra_noise=extra,
-        gp_method="hilbert" if post_hilbert else "exact",
-        basis=tuple(
-            (p.basis.centre, p.basis.half_width, p.basis.n)
-            for p in posts
-            if isinstance(p, HilbertPosterior)
-        )
-        or None,
-        basis_weights=tuple(p.weights for p in posts if isinstance(p, HilbertPosterior)) or None,
-    )
+        name=name, params=params, start=ts.start, goal=ts.goal, v0=ts.v0, X=ts.X, Y=ts.Y,
+        forcing=forcing, table=table, demos=tuple(demos),
+    )  # fmt: skip
+
+
+def _fit_dim(job: _Job, d: int) -> tuple[GPPosterior | HilbertPosterior, DimFit]:
+    """Fit dimension d: its posterior and its fit record."""
+    s = job.settings
+    y = job.Y[:, d]
+    derived = default_bounds(job.Xin, y)
+    b = {k: (s.bounds.get(k) or derived[k]) for k in HYPER_NAMES}
+    start_default = default_start(job.Xin, y, b)
+    start = Hyper(**{k: (job.given[k][d] or getattr(start_default, k)) for k in HYPER_NAMES})
+    ex = None if job.extra is None else job.extra[:, d]
+    rng = np.random.default_rng(RESTART_SEED)
+    rec: dict[str, Any] = {}
+    if job.search_hilbert and (s.optimize or job.post_hilbert):
+        res = fit_hilbert(
+            job.Xin, y, start, s.optimize, {k: b[k] for k in s.optimize}, s.restarts, ex,
+            max_basis=s.max_basis, grams=job.grams, rng=rng,
+        )  # fmt: skip
+        hp = res.posterior
+        if "lengthscale" in s.optimize and res.lengthscale_floor > b["lengthscale"][0]:
+            rec |= {"lengthscale_floor": res.lengthscale_floor, "max_basis": s.max_basis}
+        post: GPPosterior | HilbertPosterior
+        if job.post_hilbert:
+            post = hp
+            e_mean, e_std = _self_consistency(hp, job.Xin, y, ex, res.cutoff)
+            rec |= {
+                "method": "hilbert", "basis": (hp.basis.centre, hp.basis.half_width, hp.M),
+                "basis_weights": hp.weights, "cutoff": res.cutoff, "error_mean": e_mean,
+                "error_std": e_std, "lift": hp.lift,
+                "log_marginal_likelihood": hp.log_marginal_likelihood,
+            }  # fmt: skip
+        else:
+            post = posterior(job.Xin, y, hp.hyper, ex)
+            rec |= {
+                "log_marginal_likelihood": post.log_marginal_likelihood,
+                "search_lml": hp.log_marginal_likelihood,
+                "search_basis_size": hp.M,
+            }
+        converged, message = res.converged, res.message
+    else:  # method "exact", or a fixed-hyperparameter exact posterior
+        fit = fit_gp(job.Xin, y, start, s.optimize, {k: b[k] for k in s.optimize}, s.restarts,
+                     extra=ex, rng=rng)  # fmt: skip
+        post = fit.posterior
+        rec["log_marginal_likelihood"] = fit.log_marginal_likelihood
+        converged, message = fit.converged, fit.message
+    rmse = float(np.sqrt(np.mean((post.predict(job.Xin, return_var=False)[0] - y) ** 2)))
+    record = DimFit(
+        hyper=post.hyper, fit_rmse=rmse, start=start,
+        bounds={k: b[k] for k in s.optimize}, optimized=tuple(k for k in HYPER_NAMES
+                                                              if k in s.optimize),
+        given=tuple(k for k in HYPER_NAMES if job.given[k][d] is not None),
+        bounds_given=tuple(k for k in HYPER_NAMES if s.bounds.get(k)),
+        converged=converged, message=message,
+        jitter=post.jitter if isinstance(post, GPPosterior) else 0.0, **rec,
+    )  # fmt: skip
+    return post, record

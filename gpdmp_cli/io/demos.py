@@ -33,17 +33,17 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import h5py
 import numpy as np
 
 from gpdmp_cli import __version__
-from gpdmp_cli.config import Config, config_from_text
 from gpdmp_cli.core.demo import Demonstration
 from gpdmp_cli.core.preprocess import mean_rate
 from gpdmp_cli.errors import GpdmpError, ModelFileError
-from gpdmp_cli.io.h5util import atomic_h5, open_gpdmp_h5
+from gpdmp_cli.io.atomic import atomic_h5
+from gpdmp_cli.io.h5util import open_gpdmp_h5
 
 FORMAT = "gpdmp-demos"
 _DEMO = re.compile(r"demo_(\d+)")
@@ -68,13 +68,30 @@ class DemoFile:
     def agent_names(self) -> tuple[str, ...]:
         return tuple(self.demos)
 
-    def config(self) -> Config:
-        """The stored config, parsed again (paths relative to ``config_dir``)."""
-        return config_from_text(self.config_text, Path(self.config_dir or "."))
+
+class _RecordSettings(Protocol):
+    @property
+    def rate(self) -> float | None: ...
+    @property
+    def smooth_window(self) -> float: ...
+    @property
+    def force_threshold(self) -> float: ...
+
+
+class DemosProvenance(Protocol):
+    """What a demos file records of the config it was made with (a ``config.Config`` has it):
+    the TOML text, the file's path (None: not from a file) and the [record] settings."""
+
+    @property
+    def text(self) -> str: ...
+    @property
+    def path(self) -> Path | None: ...
+    @property
+    def record(self) -> _RecordSettings: ...
 
 
 def write_demos(
-    path: str | Path, demos: Mapping[str, Sequence[Demonstration]], config: Config
+    path: str | Path, demos: Mapping[str, Sequence[Demonstration]], config: DemosProvenance
 ) -> None:
     """Write ``demos`` (agent name -> demonstrations, in agent order) to ``path`` atomically.
 

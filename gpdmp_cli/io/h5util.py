@@ -1,76 +1,13 @@
-"""Shared HDF5 helpers: atomic writes and checked opening of gpdmp files."""
+"""Shared HDF5 helpers: checked opening of gpdmp files (writing: ``io.atomic``)."""
 
 from __future__ import annotations
 
-import contextlib
-import os
-import tempfile
-from collections.abc import Iterator
 from pathlib import Path
 
 import h5py
 
 from gpdmp_cli.errors import ModelFileError
-
-SCHEMA_MAJOR = 1
-SCHEMA_VERSION = "1.0"
-
-
-def publish(tmp: str | Path, target: str | Path) -> None:
-    """Give a finished temp file the usual mode (mkstemp makes 0600) and move it onto target."""
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)
-    os.replace(tmp, target)
-
-
-def write_bytes_atomic(path: str | Path, data: bytes) -> None:
-    """Write ``data`` to a temp file beside ``path``, fsync, and move it onto ``path``.
-
-    On any exception the temp file is removed and ``path`` is left as it was.
-    """
-    target = Path(path)
-    if not target.resolve().parent.is_dir():
-        raise ModelFileError(f"cannot write {target}: folder {target.parent} does not exist")
-    fd, tmp = tempfile.mkstemp(
-        prefix=f".{target.name}.", suffix=".tmp", dir=target.resolve().parent
-    )
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        publish(tmp, target)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-
-
-@contextlib.contextmanager
-def atomic_h5(path: str | Path, fmt: str) -> Iterator[h5py.File]:
-    """Write an HDF5 file atomically: a temp file beside ``path``, fsync, then ``os.replace``.
-
-    On any exception the temp file is removed and ``path`` is left as it was. The root gets the
-    attributes ``format`` (= ``fmt``) and ``schema_version``.
-    """
-    target = Path(path)
-    if target.parent and not target.parent.exists():
-        raise ModelFileError(f"cannot write {target}: folder {target.parent} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent or ".")
-    os.close(fd)
-    try:
-        with h5py.File(tmp, "w") as f:
-            f.attrs["format"] = fmt
-            f.attrs["schema_version"] = SCHEMA_VERSION
-            yield f
-        with open(tmp, "rb") as fh:
-            os.fsync(fh.fileno())
-        publish(tmp, target)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
+from gpdmp_cli.io.atomic import SCHEMA_MAJOR
 
 
 def open_gpdmp_h5(path: str | Path, fmt: str | None = None) -> h5py.File:

@@ -22,9 +22,14 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from gpdmp_cli.config import AgentConfig
 from gpdmp_cli.errors import RecordingError
-from gpdmp_cli.io.raw import RawRecording, from_joint_angles, repaired_stream, require_robot
+from gpdmp_cli.io.raw import (
+    RawRecording,
+    SourceSettings,
+    from_joint_angles,
+    repaired_stream,
+    require_robot,
+)
 
 if TYPE_CHECKING:
     from gpdmp_cli.robot.models import RobotModel
@@ -101,7 +106,7 @@ def _roles(f: Any, p: Path, roles: dict[str, str]) -> tuple[str, str]:
 
 
 def read_hdf5(
-    path: str | Path, agent: AgentConfig, robot: RobotModel | None, *, detected: bool = False
+    path: str | Path, agent: SourceSettings, robot: RobotModel | None, *, detected: bool = False
 ) -> RawRecording:
     """Read one HDF5 recording (the module docstring) -> :class:`RawRecording`: t (T,) [s],
     x (T, n) (tool positions [m, world] from q, or the file's x), force (T, k) [N] or None."""

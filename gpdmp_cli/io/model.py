@@ -11,8 +11,8 @@ Layout (schema 1.x; root attrs ``format = "gpdmp-model"``, ``schema_version``, `
                               links (L, 2) int (agent indices in agent_order), distance (L,),
                               weight (L,), offset (L, n) desired x_second - x_first (absent:
                               along the starts, at the link's distance)
-    /agents/<name>            attrs regressor, input, n_dims, notes (JSON list of strings);
-                              datasets start, goal, v0 (n,)
+    /agents/<name>            attrs regressor, input, n_dims, notes (JSON list of strings, as
+                              printed by train); datasets start, goal, v0 (n,)
     /ik                       attrs orientation, tolerance [m], max_iterations, on_unreachable
     /agents/<name>/robot      attrs robot, base (6,) [m, rad], tool (3,) [m], q_init (nq,)
                               [rad] (absent: the robot's default) — only for robot agents
@@ -22,11 +22,16 @@ Layout (schema 1.x; root attrs ``format = "gpdmp-model"``, ``schema_version``, `
                               unscaled: target_scale = 1); log_marginal_likelihood, fit_rmse (n,);
                               extra_noise (m, n) per-sample noise variances beyond noise_std^2
                               from the spread of several demonstrations (absent for one);
-                              attr method "exact" | "hilbert" (absent: "exact"); for
-                              "hilbert" basis (n, 3) [centre, half-width, M] and basis_weights
-                              (n, M) (rows NaN-padded to the largest M_d) — no m x m or m x M
-                              matrices
-    /agents/<name>/lwr        centres (B,), widths (B,), weights (B, n) — LWR only
+                              attrs method "exact" | "hilbert" (absent: "exact"), why,
+                              searched_reduced_rank, spread_rho, table_tol; for "hilbert" basis
+                              (n, 3) [centre, half-width, M] and basis_weights (n, M) (rows
+                              NaN-padded to the largest M_d) — no m x m or m x M matrices
+    /agents/<name>/gp/fits/dim_<d>  attrs: the fit record of dimension d (``core.model.DimFit``:
+                              start, bounds, optimized, given, converged, message, jitter,
+                              cutoff, error estimates, lengthscale_floor, ...; collections as
+                              ``<name>.json``); absent in files written before fit records
+    /agents/<name>/lwr        centres (B,), widths (B,), weights (B, n) — LWR only; attr
+                              n_basis_derived
     /agents/<name>/predictor  mean, dmean, std, dstd (G, n) (std/dstd absent for LWR);
                               tail_lo_mean, tail_lo_std, tail_hi_mean, tail_hi_std,
                               noise_std, signal_std (n,); attrs lo, h, error_mean, error_std
@@ -35,6 +40,7 @@ Layout (schema 1.x; root attrs ``format = "gpdmp-model"``, ``schema_version``, `
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as _dt
 import json
 from pathlib import Path
@@ -46,13 +52,42 @@ from gpdmp_cli import __version__
 from gpdmp_cli.core.cooperation import Cooperation, offsets_along
 from gpdmp_cli.core.demo import Demonstration
 from gpdmp_cli.core.dmp import DmpParams
+from gpdmp_cli.core.gp import Hyper
 from gpdmp_cli.core.lwr import LwrModel
-from gpdmp_cli.core.model import AgentModel, IkSettings, RobotSpec, TeamModel
+from gpdmp_cli.core.model import (
+    AgentModel,
+    DimFit,
+    GpForcing,
+    IkSettings,
+    LwrForcing,
+    RobotSpec,
+    TeamModel,
+)
 from gpdmp_cli.core.predictor import PhaseTable
 from gpdmp_cli.errors import GpdmpError, ModelFileError
-from gpdmp_cli.io.h5util import atomic_h5, open_gpdmp_h5
+from gpdmp_cli.io.atomic import atomic_h5
+from gpdmp_cli.io.h5fields import get_fields, put_fields
+from gpdmp_cli.io.h5util import open_gpdmp_h5
 
 FORMAT = "gpdmp-model"
+#: Attribute lists shared by the writer and the reader.
+DMP_ATTRS = tuple(f.name for f in dataclasses.fields(DmpParams))
+IK_ATTRS = tuple(f.name for f in dataclasses.fields(IkSettings))
+COOP_ATTRS = ("scheme", "kappa_max", "normalize", "eta", "eta_scheme", "eta_max",
+              "handover_rate", "certainty_floor")  # fmt: skip
+TEAM_ATTRS = ("dt", "rerun", "display_rate")
+GP_DATASETS = ("lengthscale", "signal_std", "noise_std", "log_marginal_likelihood", "fit_rmse")
+FORCING_ATTRS = ("why", "searched_reduced_rank", "spread_rho", "table_tol")
+#: DimFit fields stored in fits/dim_<d> (the rest: hyper and the GP datasets above).
+FIT_ATTRS = tuple(
+    f.name
+    for f in dataclasses.fields(DimFit)
+    if f.name not in ("hyper", "log_marginal_likelihood", "fit_rmse", "basis", "basis_weights")
+)
+TABLE_ATTRS = ("lo", "h", "error_mean", "error_std")
+TABLE_ARRAYS = ("tail_lo_mean", "tail_lo_std", "tail_hi_mean", "tail_hi_std", "noise_std",
+                "signal_std")  # fmt: skip
+DEMO_ARRAYS = ("t", "x", "xd", "xdd", "mask")
 
 
 def _s(value: object) -> str:
@@ -67,132 +102,196 @@ def write_model(path: str | Path, team: TeamModel) -> None:
         f.attrs["gpdmp_version"] = __version__
         f.attrs["created"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
         f.attrs["agent_order"] = json.dumps(list(team.names))
-        p = team.agents[0].params
-        g = f.create_group("dmp")
-        for k in ("alpha", "beta", "gamma", "tau", "s0"):
-            g.attrs[k] = getattr(p, k)
-        c = team.cooperation
-        tg = f.create_group("team")
-        for k in ("scheme", "kappa_max", "normalize", "eta", "eta_scheme", "eta_max"):
-            tg.attrs[k] = getattr(c, k)
-        tg.attrs["dt"] = team.dt
-        tg.attrs["rerun"] = team.rerun
-        tg.attrs["display_rate"] = team.display_rate
-        ik = f.create_group("ik")
-        for k in ("orientation", "tolerance", "max_iterations", "on_unreachable"):
-            ik.attrs[k] = getattr(team.ik, k)
-        tg.attrs["duration"] = np.nan if team.duration is None else team.duration
-        tg.attrs["formation"] = json.dumps(list(c.kinds))
-        tg.attrs["handover_rate"] = c.handover_rate
-        tg.attrs["certainty_floor"] = c.certainty_floor
-        tg["links"] = c.links.astype(np.int64).reshape(-1, 2)
-        tg["distance"] = c.distance
-        tg["weight"] = c.weight
-        if c.offset is not None:
-            tg["offset"] = c.offset
+        put_fields(f.create_group("dmp"), team.agents[0].params, DMP_ATTRS)
+        put_fields(f.create_group("ik"), team.ik, IK_ATTRS)
+        _write_team(f.create_group("team"), team)
         for a in team.agents:
-            ag = f.create_group(f"agents/{a.name}")
-            ag.attrs["regressor"] = a.regressor
-            ag.attrs["input"] = a.input_kind
-            ag.attrs["n_dims"] = a.n_dims
-            ag.attrs["notes"] = json.dumps(list(a.notes))
-            for k in ("start", "goal", "v0"):
-                ag[k] = getattr(a, k)
-            if a.robot is not None:
-                rg = ag.create_group("robot")
-                rg.attrs["robot"] = a.robot.robot
-                rg.attrs["base"] = np.asarray(a.robot.base, dtype=float)
-                rg.attrs["tool"] = np.asarray(a.robot.tool, dtype=float)
-                if a.robot.q_init is not None:
-                    rg.attrs["q_init"] = np.asarray(a.robot.q_init, dtype=float)
-            gp = ag.create_group("gp")
-            for k in (
-                "lengthscale",
-                "signal_std",
-                "noise_std",
-                "log_marginal_likelihood",
-                "fit_rmse",
-            ):
-                gp[k] = getattr(a, k)
-            gp["X"] = a.X if a.input_kind == "log_phase" else np.exp(a.X)
-            gp["Y"] = a.Y
-            if a.extra_noise is not None:
-                gp["extra_noise"] = a.extra_noise
-            gp.attrs["method"] = a.gp_method
-            if a.basis is not None and a.basis_weights is not None:
-                gp["basis"] = np.array(a.basis, dtype=float).reshape(-1, 3)
-                rows = a.basis_weights
-                pad = np.full((len(rows), max(r.shape[0] for r in rows)), np.nan)
-                for i, r in enumerate(rows):
-                    pad[i, : r.shape[0]] = r
-                gp["basis_weights"] = pad
-            gp.attrs["target_scale"] = 1.0
-            gp.attrs["input"] = a.input_kind
-            if a.lwr is not None:
-                lw = ag.create_group("lwr")
-                lw["centres"] = a.lwr.centres
-                lw["widths"] = a.lwr.widths
-                lw["weights"] = a.lwr.weights
-            tb = a.table
-            pr = ag.create_group("predictor")
-            pr.attrs["lo"] = tb.lo
-            pr.attrs["h"] = tb.h
-            pr.attrs["error_mean"] = tb.error_mean
-            pr.attrs["error_std"] = tb.error_std
-            pr["mean"] = tb.mean
-            pr["dmean"] = tb.dmean
-            if tb.std is not None and tb.dstd is not None:
-                pr["std"] = tb.std
-                pr["dstd"] = tb.dstd
-            for k in (
-                "tail_lo_mean",
-                "tail_lo_std",
-                "tail_hi_mean",
-                "tail_hi_std",
-                "noise_std",
-                "signal_std",
-            ):
-                pr[k] = getattr(tb, k)
-            for idx, d in enumerate(a.demos):
-                dg = ag.create_group(f"demos/demo_{idx}")
-                for key in ("t", "x", "xd", "xdd", "mask"):
-                    dg[key] = getattr(d, key)
-                dg.attrs["source"] = d.source
+            _write_agent(f.create_group(f"agents/{a.name}"), a)
+
+
+def _write_team(tg: h5py.Group, team: TeamModel) -> None:
+    c = team.cooperation
+    put_fields(tg, c, COOP_ATTRS)
+    put_fields(tg, team, TEAM_ATTRS)
+    tg.attrs["duration"] = np.nan if team.duration is None else team.duration
+    tg.attrs["formation"] = json.dumps(list(c.kinds))
+    tg["links"] = c.links.astype(np.int64).reshape(-1, 2)
+    tg["distance"] = c.distance
+    tg["weight"] = c.weight
+    if c.offset is not None:
+        tg["offset"] = c.offset
+
+
+def _write_agent(ag: h5py.Group, a: AgentModel) -> None:
+    ag.attrs["regressor"] = a.regressor
+    ag.attrs["input"] = a.input_kind
+    ag.attrs["n_dims"] = a.n_dims
+    ag.attrs["notes"] = json.dumps(list(a.notes))
+    for k in ("start", "goal", "v0"):
+        ag[k] = getattr(a, k)
+    if a.robot is not None:
+        rg = ag.create_group("robot")
+        rg.attrs["robot"] = a.robot.robot
+        rg.attrs["base"] = np.asarray(a.robot.base, dtype=float)
+        rg.attrs["tool"] = np.asarray(a.robot.tool, dtype=float)
+        if a.robot.q_init is not None:
+            rg.attrs["q_init"] = np.asarray(a.robot.q_init, dtype=float)
+    gp = ag.create_group("gp")
+    for k in GP_DATASETS:
+        gp[k] = getattr(a, k)
+    gp["X"] = a.X if a.input_kind == "log_phase" else np.exp(a.X)
+    gp["Y"] = a.Y
+    gp.attrs["method"] = a.gp_method
+    gp.attrs["target_scale"] = 1.0
+    gp.attrs["input"] = a.input_kind
+    if isinstance(a.forcing, GpForcing):
+        _write_gp(gp, a.forcing)
+    else:
+        lw = ag.create_group("lwr")
+        lw["centres"] = a.forcing.lwr.centres
+        lw["widths"] = a.forcing.lwr.widths
+        lw["weights"] = a.forcing.lwr.weights
+        lw.attrs["n_basis_derived"] = a.forcing.n_basis_derived
+    tb = a.table
+    pr = ag.create_group("predictor")
+    put_fields(pr, tb, TABLE_ATTRS)
+    pr["mean"] = tb.mean
+    pr["dmean"] = tb.dmean
+    if tb.std is not None and tb.dstd is not None:
+        pr["std"] = tb.std
+        pr["dstd"] = tb.dstd
+    for k in TABLE_ARRAYS:
+        pr[k] = getattr(tb, k)
+    for idx, d in enumerate(a.demos):
+        dg = ag.create_group(f"demos/demo_{idx}")
+        for key in DEMO_ARRAYS:
+            dg[key] = getattr(d, key)
+        dg.attrs["source"] = d.source
+
+
+def _write_gp(gp: h5py.Group, forcing: GpForcing) -> None:
+    if forcing.extra_noise is not None:
+        gp["extra_noise"] = forcing.extra_noise
+    put_fields(gp, forcing, FORCING_ATTRS)
+    rows = [d.basis_weights for d in forcing.dims if d.basis_weights is not None]
+    if rows and len(rows) == len(forcing.dims):
+        gp["basis"] = np.array([d.basis for d in forcing.dims], dtype=float).reshape(-1, 3)
+        pad = np.full((len(rows), max(r.shape[0] for r in rows)), np.nan)
+        for i, r in enumerate(rows):
+            pad[i, : r.shape[0]] = r
+        gp["basis_weights"] = pad
+    for d, fit in enumerate(forcing.dims):
+        put_fields(gp.create_group(f"fits/dim_{d}"), fit, FIT_ATTRS)
 
 
 def _read_table(pr: h5py.Group) -> PhaseTable:
     has_std = "std" in pr
+    arrays = {k: pr[k][()] for k in ("mean", "dmean", *TABLE_ARRAYS)}
+    scalars = {k: float(v) for k, v in get_fields(pr, TABLE_ATTRS).items()}
     return PhaseTable(
-        lo=float(pr.attrs["lo"]),
-        h=float(pr.attrs["h"]),
-        mean=pr["mean"][()],
-        dmean=pr["dmean"][()],
         std=pr["std"][()] if has_std else None,
         dstd=pr["dstd"][()] if has_std else None,
-        tail_lo_mean=pr["tail_lo_mean"][()],
-        tail_lo_std=pr["tail_lo_std"][()],
-        tail_hi_mean=pr["tail_hi_mean"][()],
-        tail_hi_std=pr["tail_hi_std"][()],
-        noise_std=pr["noise_std"][()],
-        signal_std=pr["signal_std"][()],
-        error_mean=float(pr.attrs["error_mean"]),
-        error_std=float(pr.attrs["error_std"]),
+        **arrays,
+        **scalars,  # type: ignore[arg-type]
     )
 
 
-def _rows(gp: h5py.Group, key: str) -> tuple[np.ndarray, ...] | None:
-    """NaN-padded (n, M) dataset -> per-row arrays, or None when absent."""
-    if key not in gp:
-        return None
-    pad = gp[key][()]
-    return tuple(r[~np.isnan(r)] for r in pad)
+def _read_fit(gp: h5py.Group, d: int, hyper: Hyper, lml: float, rmse: float) -> DimFit:
+    """The fit record of dimension d (a bare one for files written before fit records)."""
+    basis = None
+    weights = None
+    if "basis" in gp:
+        c, h, n = gp["basis"][()].reshape(-1, 3)[d]
+        basis = (float(c), float(h), int(n))
+        row = gp["basis_weights"][d]
+        weights = row[~np.isnan(row)]
+    rec = get_fields(gp[f"fits/dim_{d}"], FIT_ATTRS) if f"fits/dim_{d}" in gp else {}
+    if isinstance(rec.get("start"), dict):
+        rec["start"] = Hyper(**rec["start"])
+    if "bounds" in rec:
+        rec["bounds"] = {k: tuple(v) for k, v in rec["bounds"].items()}
+    rec.setdefault("method", _s(gp.attrs.get("method", "exact")))
+    return DimFit(hyper=hyper, log_marginal_likelihood=lml, fit_rmse=rmse, basis=basis,
+                  basis_weights=weights, **rec)  # fmt: skip
 
 
-def _basis(gp: h5py.Group) -> tuple[tuple[float, float, int], ...] | None:
-    """(n, 3) [centre, half-width, M] -> per-dimension tuples, or None when absent."""
-    if "basis" not in gp:
-        return None
-    return tuple((float(c), float(h), int(n)) for c, h, n in gp["basis"][()].reshape(-1, 3))
+def _read_forcing(ag: h5py.Group, n: int) -> GpForcing | LwrForcing:
+    gp = ag["gp"]
+    arrays = {k: gp[k][()] for k in GP_DATASETS}
+    if "lwr" in ag:
+        lw = ag["lwr"]
+        return LwrForcing(
+            lwr=LwrModel(lw["centres"][()], lw["widths"][()], lw["weights"][()]),
+            fit_rmse=arrays["fit_rmse"],
+            n_basis_derived=bool(lw.attrs.get("n_basis_derived", True)),
+        )
+    dims = tuple(
+        _read_fit(
+            gp, d, Hyper(*(float(arrays[k][d]) for k in ("lengthscale", "signal_std",
+                                                         "noise_std"))),
+            float(arrays["log_marginal_likelihood"][d]), float(arrays["fit_rmse"][d]),
+        )
+        for d in range(n)
+    )  # fmt: skip
+    old = "fits" not in gp  # written before fit records: keep the notes it was written with
+    return GpForcing(
+        input_kind=_s(ag.attrs["input"]),
+        dims=dims,
+        method=_s(gp.attrs.get("method", "exact")),
+        extra_noise=gp["extra_noise"][()] if "extra_noise" in gp else None,
+        stored_notes=tuple(json.loads(_s(ag.attrs["notes"]))) if old else (),
+        **get_fields(gp, FORCING_ATTRS),
+    )
+
+
+def _read_agent(ag: h5py.Group, name: str, params: DmpParams) -> AgentModel:
+    input_kind = _s(ag.attrs["input"])
+    X = ag["gp/X"][()]
+    demos = []
+    for k in range(len(ag["demos"])):
+        d = ag[f"demos/demo_{k}"]
+        arrays = {key: d[key][()] for key in DEMO_ARRAYS}
+        arrays["mask"] = arrays["mask"].astype(bool)
+        demos.append(Demonstration(**arrays, source=_s(d.attrs["source"])))
+    robot = None
+    if "robot" in ag:
+        ra = ag["robot"].attrs
+        robot = RobotSpec(
+            robot=_s(ra["robot"]),
+            base=tuple(float(v) for v in ra["base"]),
+            q_init=tuple(float(v) for v in ra["q_init"]) if "q_init" in ra else None,
+            tool=tuple(float(v) for v in ra["tool"]),
+        )
+    start = ag["start"][()]
+    return AgentModel(
+        name=name, params=params, start=start, goal=ag["goal"][()], v0=ag["v0"][()],
+        X=X if input_kind == "log_phase" else np.log(X), Y=ag["gp/Y"][()],
+        forcing=_read_forcing(ag, int(start.shape[0])), table=_read_table(ag["predictor"]),
+        demos=tuple(demos), robot=robot,
+    )  # fmt: skip
+
+
+def _read_team(tg: h5py.Group, agents: tuple[AgentModel, ...]) -> Cooperation:
+    ta = tg.attrs
+    links = tg["links"][()].reshape(-1, 2)
+    distance = tg["distance"][()]
+    # files written before formation kinds (no "formation" attr) hold the paper's model:
+    # distance links, no hand-over, no floor; their offsets (for the displacement and tilt
+    # metrics) lie along the demonstrated starts
+    offset = (
+        tg["offset"][()]
+        if "offset" in tg
+        else offsets_along(np.stack([a.start for a in agents]), links, distance)
+    )
+    return Cooperation(
+        n_agents=len(agents),
+        links=links,
+        distance=distance,
+        weight=tg["weight"][()],
+        formation=tuple(json.loads(_s(ta["formation"]))) if "formation" in ta else None,
+        offset=offset.reshape(links.shape[0], -1) if links.shape[0] else None,
+        **get_fields(tg, COOP_ATTRS),
+    )
 
 
 def read_model(path: str | Path) -> TeamModel:
@@ -200,115 +299,20 @@ def read_model(path: str | Path) -> TeamModel:
     with open_gpdmp_h5(path, FORMAT) as f:
         try:
             names = json.loads(_s(f.attrs["agent_order"]))
-            dg = f["dmp"].attrs
-            params = DmpParams(**{k: float(dg[k]) for k in ("alpha", "beta", "gamma", "tau", "s0")})
-            agents = []
-            for name in names:
-                ag = f[f"agents/{name}"]
-                gp = ag["gp"]
-                input_kind = _s(ag.attrs["input"])
-                X = gp["X"][()]
-                demos = []
-                for k in range(len(ag["demos"])):
-                    d = ag[f"demos/demo_{k}"]
-                    demos.append(
-                        Demonstration(
-                            t=d["t"][()],
-                            x=d["x"][()],
-                            xd=d["xd"][()],
-                            xdd=d["xdd"][()],
-                            mask=d["mask"][()].astype(bool),
-                            source=_s(d.attrs["source"]),
-                        )
-                    )
-                robot = None
-                if "robot" in ag:
-                    ra = ag["robot"].attrs
-                    robot = RobotSpec(
-                        robot=_s(ra["robot"]),
-                        base=tuple(float(v) for v in ra["base"]),
-                        q_init=tuple(float(v) for v in ra["q_init"]) if "q_init" in ra else None,
-                        tool=tuple(float(v) for v in ra["tool"]),
-                    )
-                lwr = None
-                if "lwr" in ag:
-                    lw = ag["lwr"]
-                    lwr = LwrModel(lw["centres"][()], lw["widths"][()], lw["weights"][()])
-                agents.append(
-                    AgentModel(
-                        name=name,
-                        regressor=_s(ag.attrs["regressor"]),
-                        input_kind=input_kind,
-                        params=params,
-                        start=ag["start"][()],
-                        goal=ag["goal"][()],
-                        v0=ag["v0"][()],
-                        X=X if input_kind == "log_phase" else np.log(X),
-                        Y=gp["Y"][()],
-                        lengthscale=gp["lengthscale"][()],
-                        signal_std=gp["signal_std"][()],
-                        noise_std=gp["noise_std"][()],
-                        log_marginal_likelihood=gp["log_marginal_likelihood"][()],
-                        fit_rmse=gp["fit_rmse"][()],
-                        table=_read_table(ag["predictor"]),
-                        demos=tuple(demos),
-                        lwr=lwr,
-                        notes=tuple(json.loads(_s(ag.attrs["notes"]))),
-                        robot=robot,
-                        extra_noise=gp["extra_noise"][()] if "extra_noise" in gp else None,
-                        gp_method=_s(gp.attrs.get("method", "exact")),
-                        basis=_basis(gp),
-                        basis_weights=_rows(gp, "basis_weights"),
-                    )
-                )
+            params = DmpParams(**{k: float(v) for k, v in get_fields(f["dmp"], DMP_ATTRS).items()})
+            agents = tuple(_read_agent(f[f"agents/{name}"], name, params) for name in names)
             tg = f["team"]
-            ta = tg.attrs
-            links = tg["links"][()].reshape(-1, 2)
-            distance = tg["distance"][()]
-            # files written before formation kinds (no "formation" attr) hold the paper's
-            # model: distance links, no hand-over, no floor; their offsets (for the
-            # displacement and tilt metrics) lie along the demonstrated starts
-            offset = (
-                tg["offset"][()]
-                if "offset" in tg
-                else offsets_along(np.stack([a.start for a in agents]), links, distance)
-            )
-            coop = Cooperation(
-                n_agents=len(names),
-                links=links,
-                distance=distance,
-                weight=tg["weight"][()],
-                scheme=_s(ta["scheme"]),
-                kappa_max=float(ta["kappa_max"]),
-                normalize=_s(ta["normalize"]),
-                eta=float(ta["eta"]),
-                eta_scheme=_s(ta["eta_scheme"]),
-                eta_max=float(ta["eta_max"]),
-                formation=tuple(json.loads(_s(ta["formation"]))) if "formation" in ta else None,
-                offset=offset.reshape(links.shape[0], -1) if links.shape[0] else None,
-                handover_rate=float(ta.get("handover_rate", 0.0)),
-                certainty_floor=float(ta.get("certainty_floor", 0.0)),
-            )
-            duration = float(ta["duration"])
-            ika = f["ik"].attrs
-            ik = IkSettings(
-                orientation=_s(ika["orientation"]),
-                tolerance=float(ika["tolerance"]),
-                max_iterations=int(ika["max_iterations"]),
-                on_unreachable=_s(ika["on_unreachable"]),
-            )
+            duration = float(tg.attrs["duration"])
             provenance = {
                 k: _s(f.attrs[k]) for k in ("config", "demos_sha256", "demos_file") if k in f.attrs
             }
             return TeamModel(
-                agents=tuple(agents),
-                cooperation=coop,
-                dt=float(ta["dt"]),
+                agents=agents,
+                cooperation=_read_team(tg, agents),
                 duration=None if np.isnan(duration) else duration,
                 provenance=provenance,
-                ik=ik,
-                rerun=_s(ta["rerun"]),
-                display_rate=float(ta["display_rate"]),
+                ik=IkSettings(**get_fields(f["ik"], IK_ATTRS)),
+                **get_fields(tg, TEAM_ATTRS),
             )
         except GpdmpError:
             raise

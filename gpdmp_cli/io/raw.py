@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
@@ -24,6 +24,25 @@ from gpdmp_cli.errors import RecordingError
 
 if TYPE_CHECKING:
     from gpdmp_cli.robot.models import RobotModel
+
+
+class SourceSettings(Protocol):
+    """How to read one agent's recordings (the config's ``[[agent]]`` table has these keys):
+    format ("auto" or a format name); joint_topic, wrench_topic (None: no wrench): the ROS bag
+    topics; joints: the joint names to take from a bag, in the robot's order (None: all);
+    datasets: (role, dataset path) pairs of an HDF5 recording."""
+
+    @property
+    def format(self) -> str: ...
+    @property
+    def joint_topic(self) -> str: ...
+    @property
+    def wrench_topic(self) -> str | None: ...
+    @property
+    def joints(self) -> tuple[str, ...] | None: ...
+    @property
+    def datasets(self) -> tuple[tuple[str, str], ...]: ...
+
 
 LIMIT_SLACK = 0.2
 """[rad] joint angles further than this outside the robot's limits are refused (wrong unit,

@@ -1,4 +1,5 @@
-"""The replay file ``replay.h5`` and ``metrics.json``.
+"""The replay file ``replay.h5`` (written by ``write_replay``, read back into plain arrays by
+``read_replay`` for plots and scripts) and ``metrics.json``.
 
 Layout (schema 1.x; root attrs ``format = "gpdmp-replay"``, ``schema_version``, ``cooperation``,
 ``dt`` [s], ``duration`` [s], ``tau``, ``model_file``, ``metrics`` (the metrics as JSON),
@@ -33,6 +34,7 @@ import datetime as _dt
 import json
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -42,9 +44,15 @@ from gpdmp_cli import __version__
 from gpdmp_cli.core.model import TeamModel
 from gpdmp_cli.core.replay import ReplayResult
 from gpdmp_cli.core.team_metrics import link_errors
-from gpdmp_cli.io.h5util import atomic_h5, write_bytes_atomic
+from gpdmp_cli.errors import GpdmpError, ModelFileError
+from gpdmp_cli.io.atomic import atomic_h5, write_bytes_atomic
+from gpdmp_cli.io.h5util import open_gpdmp_h5
 
 FORMAT = "gpdmp-replay"
+
+
+def _s(value: object) -> str:
+    return value.decode() if isinstance(value, bytes) else str(value)
 
 
 def _clean(value: Any) -> Any:
@@ -124,3 +132,182 @@ def write_replay(
 def write_text_atomic(path: str | Path, text: str) -> None:
     """Write a small text file (metrics.json) atomically."""
     write_bytes_atomic(path, text.encode("utf-8"))
+
+
+@dataclass(frozen=True, eq=False)
+class AgentTrack:
+    """One agent of a replay.
+
+    x, xd, c: (T, n) reproduced position [unit], velocity [unit/s], coupling term eq. (7).
+    phase, sigma, kappa, eta: (T,) phase s, normalised sigma_hat in [0, 1] (NaN without
+        variance), coupling gain kappa and phase-slowing gain eta.
+    goal, start: (n,) [unit].
+    p_tool: (T, 3) tool position from the forward kinematics of q [m], or None (Cartesian).
+    q: (T, nq) joint trajectory [rad] or None; robot: the robot's name or None.
+    """
+
+    name: str
+    x: np.ndarray
+    xd: np.ndarray
+    phase: np.ndarray
+    sigma: np.ndarray
+    kappa: np.ndarray
+    eta: np.ndarray
+    c: np.ndarray
+    goal: np.ndarray
+    start: np.ndarray
+    p_tool: np.ndarray | None = None
+    q: np.ndarray | None = None
+    robot: str | None = None
+
+    @property
+    def position(self) -> np.ndarray:
+        """(T, n): the tool position when the arm was solved, else the reproduced x."""
+        return self.p_tool if self.p_tool is not None else self.x
+
+
+@dataclass(frozen=True, eq=False)
+class ReplayData:
+    """A whole replay file.
+
+    t: (T,) time from 0 [s]; leader: (T,) index (in ``agents``) of the most certain agent;
+    links: (L, 2) agent indices; distance: (L,) d_ij [unit]; formation_error: (T, L) [unit],
+    each link in its own kind. cooperation: the scheme name; dt, duration [s]; tau [1];
+    model_file: the model it was replayed from (absolute path as written, may be "");
+    metrics: the metrics dict. formation: (L,) link kinds; handover_rate, certainty_floor [1];
+    offset (L, n) and tilt (T, L) [deg], or None (files written before formation kinds, which
+    are in paper mode).
+    """
+
+    path: Path
+    cooperation: str
+    dt: float
+    duration: float
+    tau: float
+    model_file: str
+    metrics: dict[str, Any]
+    t: np.ndarray
+    agents: tuple[AgentTrack, ...]
+    leader: np.ndarray
+    links: np.ndarray
+    distance: np.ndarray
+    formation_error: np.ndarray
+    formation: tuple[str, ...] = ()
+    handover_rate: float = 0.0
+    certainty_floor: float = 0.0
+    offset: np.ndarray | None = None
+    tilt: np.ndarray | None = None
+
+    @property
+    def paper_mode(self) -> bool:
+        """The paper's model: distance links, no hand-over, no certainty floor."""
+        return (
+            all(k == "distance" for k in self.formation)
+            and self.handover_rate == 0.0
+            and self.certainty_floor == 0.0
+        )
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(a.name for a in self.agents)
+
+    @property
+    def n_dims(self) -> int:
+        """Dimensions of the plotted positions (3 for solved arms)."""
+        return int(self.agents[0].position.shape[1])
+
+    @property
+    def has_robots(self) -> bool:
+        return any(a.p_tool is not None for a in self.agents)
+
+
+def read_replay(path: str | Path) -> ReplayData:
+    """Read a replay file; ModelFileError if it is missing, not a replay, or incomplete."""
+    p = Path(path)
+    with open_gpdmp_h5(p, FORMAT) as f:
+        try:
+            names = json.loads(_s(f.attrs["agent_order"]))
+            agents = []
+            t = None
+            for name in names:
+                g = f[f"agents/{name}"]
+                ta = g["t"][()]
+                if t is None:
+                    t = ta
+                elif ta.shape != t.shape or not np.array_equal(ta, t):
+                    raise ModelFileError(f"{p}: agent {name!r} has a different time axis")
+                opt = {k: g[k][()] for k in ("p_tool", "q") if k in g}
+                agents.append(
+                    AgentTrack(
+                        name=name,
+                        **{k: g[k][()] for k in ("x", "xd", "phase", "sigma", "kappa", "eta")},
+                        c=g["c"][()],
+                        goal=g["goal"][()],
+                        start=g["start"][()],
+                        p_tool=opt.get("p_tool"),
+                        q=opt.get("q"),
+                        robot=_s(g.attrs["robot"]) if "robot" in g.attrs else None,
+                    )
+                )
+            if t is None:
+                raise ModelFileError(f"{p} is a replay file without agents")
+            tg = f["team"]
+            data = ReplayData(
+                path=p,
+                cooperation=_s(f.attrs["cooperation"]),
+                dt=float(f.attrs["dt"]),
+                duration=float(f.attrs["duration"]),
+                tau=float(f.attrs["tau"]),
+                model_file=_s(f.attrs.get("model_file", "")),
+                metrics=json.loads(_s(f.attrs["metrics"])),
+                t=t,
+                agents=tuple(agents),
+                leader=tg["leader"][()],
+                links=tg["links"][()].reshape(-1, 2),
+                distance=tg["distance"][()],
+                formation_error=tg["formation_error"][()],
+                formation=tuple(json.loads(_s(tg.attrs["formation"])))
+                if "formation" in tg.attrs
+                else ("distance",) * tg["links"].shape[0],
+                handover_rate=float(tg.attrs.get("handover_rate", 0.0)),
+                certainty_floor=float(tg.attrs.get("certainty_floor", 0.0)),
+                offset=tg["offset"][()] if "offset" in tg else None,
+                tilt=tg["tilt"][()] if "tilt" in tg else None,
+            )
+        except GpdmpError:
+            raise
+        except (KeyError, ValueError, TypeError, json.JSONDecodeError) as exc:
+            raise ModelFileError(f"{p} is an incomplete or corrupt replay file ({exc})") from None
+    _check_shapes(data)
+    return data
+
+
+def _check_shapes(d: ReplayData) -> None:
+    T = d.t.shape[0]
+    L = d.links.shape[0]
+    bad = []
+    for a in d.agents:
+        n = a.x.shape[1] if a.x.ndim == 2 else -1
+        for key in ("x", "xd", "c"):
+            if getattr(a, key).shape != (T, n):
+                bad.append(f"agents/{a.name}/{key} {getattr(a, key).shape}")
+        for key in ("phase", "sigma", "kappa", "eta"):
+            if getattr(a, key).shape != (T,):
+                bad.append(f"agents/{a.name}/{key} {getattr(a, key).shape}")
+        if a.p_tool is not None and a.p_tool.shape != (T, 3):
+            bad.append(f"agents/{a.name}/p_tool {a.p_tool.shape}")
+    if d.leader.shape != (T,):
+        bad.append(f"team/leader {d.leader.shape}")
+    if d.distance.shape != (L,) or d.formation_error.shape != (T, L):
+        bad.append(f"team/formation_error {d.formation_error.shape} with {L} link(s)")
+    if len(d.formation) != L:
+        bad.append(f"team formation names {len(d.formation)} link(s), there are {L}")
+    if d.tilt is not None and d.tilt.shape != (T, L):
+        bad.append(f"team/tilt {d.tilt.shape}")
+    if len({a.position.shape[1] for a in d.agents}) != 1:
+        bad.append("agents of different dimensions")
+    if bad:
+        raise ModelFileError(
+            f"{d.path} is a corrupt replay file: unexpected shapes ({'; '.join(bad)}) for "
+            f"T = {T} samples; re-run gpdmp replay"
+        )

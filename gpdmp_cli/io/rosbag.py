@@ -21,10 +21,15 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from gpdmp_cli.config import AgentConfig
 from gpdmp_cli.core.streams import merge_onto
 from gpdmp_cli.errors import RecordingError
-from gpdmp_cli.io.raw import RawRecording, from_joint_angles, repaired_stream, require_robot
+from gpdmp_cli.io.raw import (
+    RawRecording,
+    SourceSettings,
+    from_joint_angles,
+    repaired_stream,
+    require_robot,
+)
 from gpdmp_cli.io.ros_decode import JOINT_STATE, WRENCH_STAMPED, decode_uniform, xyz
 
 if TYPE_CHECKING:
@@ -59,7 +64,7 @@ def _topic(reader: Any, bag: Path, topic: str, msgtype: str, key: str) -> list[A
 
 
 def _joint_columns(
-    bag: Path, topic: str, names: list[str], agent: AgentConfig, robot: RobotModel
+    bag: Path, topic: str, names: list[str], agent: SourceSettings, robot: RobotModel
 ) -> list[int]:
     """Indices into the message's joints of the robot's joints, in the robot's order."""
     nq = robot.nq
@@ -90,7 +95,7 @@ def _stamp_ns(m: Any) -> int:
 
 
 def _joint_states(
-    reader: Any, raws: list[bytes], ros2: bool, bag: Path, agent: AgentConfig, robot: RobotModel
+    reader: Any, raws: list[bytes], ros2: bool, bag: Path, agent: SourceSettings, robot: RobotModel
 ) -> tuple[np.ndarray, np.ndarray, list[str]]:
     """-> (header stamps [ns] (M,), joint angles (M, nq) [rad] in the robot's order, names)."""
     topic = agent.joint_topic
@@ -142,7 +147,7 @@ def _wrenches(reader: Any, raws: list[bytes], ros2: bool) -> tuple[np.ndarray, n
 
 
 def _read_bag(
-    bag: Path, agent: AgentConfig, robot: RobotModel, ros2: bool
+    bag: Path, agent: SourceSettings, robot: RobotModel, ros2: bool
 ) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray, list[str]], tuple | None]:
     """-> ((stamps, bag times [ns], q, names) of the joint topic, (stamps, bag times, forces,
     frame) of the wrench topic or None)."""
@@ -176,7 +181,7 @@ def _read_bag(
 
 
 def read_rosbag(
-    path: str | Path, agent: AgentConfig, robot: RobotModel | None, *, detected: bool = False
+    path: str | Path, agent: SourceSettings, robot: RobotModel | None, *, detected: bool = False
 ) -> RawRecording:
     """Read one ROS 1 or ROS 2 bag (the module docstring) -> :class:`RawRecording` with t (T,)
     [s], tool positions x (T, 3) [m, world], force (T, 3) [N] or None, q (T, nq) [rad]."""

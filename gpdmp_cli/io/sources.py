@@ -28,10 +28,9 @@ import zlib
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from gpdmp_cli.config import AgentConfig
 from gpdmp_cli.core.preprocess import mean_rate
 from gpdmp_cli.errors import RecordingError
-from gpdmp_cli.io.raw import RawRecording, StreamInfo
+from gpdmp_cli.io.raw import RawRecording, SourceSettings, StreamInfo
 from gpdmp_cli.io.recording import read_cartesian_csv
 
 if TYPE_CHECKING:
@@ -125,7 +124,7 @@ def _cartesian(path: Path, detected: bool) -> RawRecording:
 
 
 def read_recording(
-    path: str | Path, agent: AgentConfig, robot: RobotModel | None = None
+    path: str | Path, agent: SourceSettings, robot: RobotModel | None = None
 ) -> RawRecording:
     """Read one recording of ``agent`` in its configured (or detected) format.
 

@@ -37,7 +37,7 @@ from gpdmp_cli.errors import ConfigError
 from gpdmp_cli.viz.plotdata import DIM_NAMES, ForcingCurves, thin_indices
 
 if TYPE_CHECKING:  # the figures read these plain-array containers; no file access here
-    from gpdmp_cli.io.replay_read import ReplayData
+    from gpdmp_cli.io.replay_file import ReplayData
 
 STYLE: dict[Any, Any] = {
     "font.size": 9,

@@ -34,7 +34,7 @@ from gpdmp_cli.viz.plotdata import (
 )
 
 if TYPE_CHECKING:
-    from gpdmp_cli.io.replay_read import ReplayData
+    from gpdmp_cli.io.replay_file import ReplayData
 
 #: A4 landscape [in], the size of the summary page.
 A4_LANDSCAPE = (11.69, 8.27)

@@ -81,7 +81,7 @@ def log_robot(
 ) -> None:
     """The robot's geometry, its root attached to the world at T_world_base, its joints."""
     with _ros_package_path(robot.arm.urdf_path):
-        robot.tree.log_urdf_to_recording(rec)
+        robot.tree.log_to_recording(rec)
     T = robot.arm.T_world_base
     base = rr.Transform3D(
         translation=T[:3, 3], mat3x3=T[:3, :3], parent_frame="tf#/", child_frame=robot.root_frame

@@ -13,7 +13,6 @@ from typer.testing import CliRunner, Result
 
 from gpdmp_cli.cli import app as app_module
 
-app_module._register()
 app = app_module.app
 runner = CliRunner()
 REPO = Path(__file__).resolve().parents[2]
@@ -248,6 +247,7 @@ def test_train_errors(tmp_path: Path, sim2: dict[str, Path]) -> None:
     assert not (tmp_path / "m.h5").exists()
 
 
+@pytest.mark.slow
 def test_bundled_replay_without_model(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """`gpdmp replay` with no argument records and trains the bundled scenario into the cache
     (XDG_CACHE_HOME is a temp folder in the tests) and replays into the current folder."""

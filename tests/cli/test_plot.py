@@ -15,7 +15,6 @@ from typer.testing import CliRunner, Result
 
 from gpdmp_cli.cli import app as app_module
 
-app_module._register()
 app = app_module.app
 runner = CliRunner()
 REPO = Path(__file__).resolve().parents[2]
@@ -93,6 +92,7 @@ def test_default_output_is_in_the_current_folder(
     assert (tmp_path / "cooperation.png").read_bytes().startswith(MAGIC["png"])
 
 
+@pytest.mark.slow
 def test_same_input_same_bytes(sim2: dict[str, Path], tmp_path: Path) -> None:
     for fmt in ("png", "pdf"):
         a, b = tmp_path / f"a.{fmt}", tmp_path / f"b.{fmt}"
@@ -102,6 +102,7 @@ def test_same_input_same_bytes(sim2: dict[str, Path], tmp_path: Path) -> None:
         assert a.read_bytes() == b.read_bytes(), fmt
 
 
+@pytest.mark.slow
 def test_report_pdf_and_html_for_sim2(tmp_path: Path) -> None:
     config = REPO / "configs" / "sim2.toml"
     pdf = tmp_path / "sim2.pdf"
@@ -150,6 +151,7 @@ def broken(sim2: dict[str, Path], tmp_path_factory: pytest.TempPathFactory) -> d
     return {"orphan": orphan, "foreign": foreign}
 
 
+@pytest.mark.slow
 def test_a_replay_whose_model_is_gone_plots_without_demonstrations(
     broken: dict[str, Path], tmp_path: Path
 ) -> None:

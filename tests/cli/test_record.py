@@ -13,7 +13,6 @@ from typer.testing import CliRunner, Result
 from gpdmp_cli.cli import app as app_module
 from gpdmp_cli.io.demos import read_demos
 
-app_module._register()
 app = app_module.app
 runner = CliRunner()
 
@@ -278,9 +277,9 @@ wrench_topic = "/wrench"
 @pytest.fixture
 def robot_setup(tmp_path: Path) -> Path:
     """A joint CSV (with 2 repeated rows) and a ROS 2 MCAP bag (wrench at half the rate)."""
-    from gpdmp_cli.io import sim_logs
     from gpdmp_cli.robot.force import forces_from_joint_torques
     from gpdmp_cli.robot.models import load_robot
+    from gpdmp_cli.testing import sim_logs
 
     (tmp_path / "cfg.toml").write_text(ROBOT_CONFIG)
     left = load_robot("kuka_lwr4", (-0.75, 0, 0, 0, 0, 0))

@@ -16,7 +16,6 @@ from gpdmp_cli.cli import app as app_module
 from gpdmp_cli.config import config_from_text
 from gpdmp_cli.errors import ConfigError
 
-app_module._register()
 app = app_module.app
 runner = CliRunner()
 REPO = Path(__file__).resolve().parents[2]

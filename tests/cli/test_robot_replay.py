@@ -17,7 +17,8 @@ from typer.testing import CliRunner, Result
 from gpdmp_cli.cli import app as app_module
 from gpdmp_cli.robot import load_robot, tool_positions
 
-app_module._register()
+pytestmark = pytest.mark.slow  # records and trains the bundled Exp 1 (about 25 s)
+
 app = app_module.app
 runner = CliRunner()
 REPO = Path(__file__).resolve().parents[2]

@@ -8,6 +8,7 @@ import itertools
 
 import numpy as np
 import pytest
+from examples import examples
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
@@ -109,7 +110,7 @@ def test_none_and_constant_schemes() -> None:
     assert_allclose(eta, [0.002] * 3, rtol=1e-15)  # eta_scheme "constant"
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(
     st.lists(st.floats(0.0, 1.0), min_size=1, max_size=6),
     st.floats(0.1, 100.0),
@@ -133,7 +134,7 @@ def test_dynamic_equal_shares_when_everyone_is_certain() -> None:
         assert_allclose(kappa, [5.0] * 4, rtol=1e-15)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(
     st.lists(st.floats(0.01, 1.0), min_size=2, max_size=5),
     st.integers(0, 4),

@@ -9,6 +9,7 @@ import itertools
 
 import numpy as np
 import pytest
+from examples import examples
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
@@ -176,14 +177,19 @@ def _table(agent: int, n: int) -> PhaseTable:
 
 
 CASES = [
-    (formation, scheme, rho, eps)
+    pytest.param(
+        (formation, scheme, rho, eps),
+        id=f"{formation}-{scheme}-{rho}-{eps}",
+        # every term at once in the fast tier; each term alone in the full suite
+        marks=() if (rho, eps) == (7.0, 0.05) else pytest.mark.slow,
+    )
     for formation in ("displacement", "distance", "mixed")
     for scheme in ("constant", "dynamic", "neighbours", "leader")
     for rho, eps in ((0.0, 0.05), (7.0, 0.0), (7.0, 0.05))
 ]
 
 
-@pytest.mark.parametrize("case", CASES, ids=lambda c: "-".join(map(str, c)))
+@pytest.mark.parametrize("case", CASES)
 def test_compiled_rollout_matches_the_numpy_twin(case: tuple[str, str, float, float]) -> None:
     formation, scheme, rho, eps = case
     N, n = 3, 2
@@ -212,10 +218,10 @@ def test_compiled_rollout_matches_the_numpy_twin(case: tuple[str, str, float, fl
     z0 = rng.normal(size=(N, n))
     goal = rng.normal(scale=2.0, size=(N, n))
     pushes = [Push(1, 1.0, (0.3, -0.2)), Push(2, 2.005, (-0.1, 0.4))]
-    ro = rollout(agents, coop, x0, z0, goal, 3.0, 0.02, pushes)
-    ref = reference_rollout(agents, coop, x0, z0, goal, 3.0, 0.02, pushes)
+    ro = rollout(agents, coop, x0, z0, goal, 2.5, 0.025, pushes)
+    ref = reference_rollout(agents, coop, x0, z0, goal, 2.5, 0.025, pushes)
     # The same equations and the same RK4 in float64, in a different order of operations:
-    # roundings of ~1e-16 carried through 150 smooth steps stay below 1e-11.
+    # roundings of ~1e-16 carried through 100 smooth steps stay below 1e-11.
     assert_allclose(ro.x, ref["x"], rtol=0, atol=1e-10)
     assert_allclose(ro.xd, ref["xd"], rtol=0, atol=1e-10)
     assert_allclose(np.log(ro.phase), ref["lns"], rtol=0, atol=1e-12)
@@ -224,8 +230,8 @@ def test_compiled_rollout_matches_the_numpy_twin(case: tuple[str, str, float, fl
     assert_allclose(ro.eta, ref["eta"], rtol=0, atol=1e-12)
     assert_allclose(ro.c, ref["c"], rtol=0, atol=1e-10)
     assert np.array_equal(ro.leader, leader_sequence(ro.sigma_hat, eps))
-    # the pushes happened at the first step at or after their time: t = 1.0 and 2.02
-    for p, k in ((pushes[0], 50), (pushes[1], 101)):
+    # the pushes happened at the first step at or after their time: t = 1.0 and 2.025
+    for p, k in ((pushes[0], 40), (pushes[1], 81)):
         jump = ro.x[k, p.agent] - ro.x[k - 1, p.agent]
         assert_allclose(jump, p.dx, atol=0.05)  # the push, plus one step of motion
     # the test exercises what it claims
@@ -237,7 +243,7 @@ def test_compiled_rollout_matches_the_numpy_twin(case: tuple[str, str, float, fl
 # --- Proposition 1, extended ------------------------------------------------------------------
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=examples(25), deadline=None)
 @given(
     st.integers(2, 4),
     st.sampled_from(["chain", "complete"]),

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from examples import examples
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
@@ -254,7 +255,7 @@ def _spaced_problem(draw):
     return X, y, ell, sf
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=examples(40), deadline=None)
 @given(_spaced_problem())
 def test_noise_free_points_are_interpolated(problem) -> None:
     X, y, ell, sf = problem
@@ -268,7 +269,7 @@ def test_noise_free_points_are_interpolated(problem) -> None:
     assert np.all(var <= 2 * sn**2)
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=examples(40), deadline=None)
 @given(_spaced_problem(), st.floats(0.01, 1.0))
 def test_far_from_data_reverts_to_prior(problem, noise) -> None:
     X, y, ell, sf = problem

@@ -37,7 +37,6 @@ from gpdmp_cli.core.gp import (
 from gpdmp_cli.core.hilbert import (
     Basis,
     GramCache,
-    _trig_sums,
     features,
     fit_hilbert,
     hilbert_lml,
@@ -45,6 +44,7 @@ from gpdmp_cli.core.hilbert import (
     make_basis,
     spectral_cutoff,
 )
+from gpdmp_cli.core.hilbert import trig_sums as _trig_sums
 from gpdmp_cli.core.predictor import table_from_gp
 from gpdmp_cli.core.train import train_agent
 from gpdmp_cli.errors import FitError
@@ -65,6 +65,7 @@ def big() -> tuple[np.ndarray, np.ndarray]:
     return X, signal(X) + 0.01 * rng.standard_normal(X.size)
 
 
+@pytest.mark.slow
 def test_posterior_matches_exact_gp_at_5000_samples(big: tuple) -> None:
     """The issue's bound: mean and std within 1e-3 sigma_f of the exact GP, same hyperparameters,
     over the data, the gap and 10 length-scales beyond (where the predictor table reaches)."""
@@ -83,6 +84,7 @@ def test_posterior_matches_exact_gp_at_5000_samples(big: tuple) -> None:
     assert approx.M < 200  # ~3 features per length-scale over data + 2 x 15 l, not m
 
 
+@pytest.mark.slow
 def test_lml_and_gradient_match_exact(big: tuple) -> None:
     X, y = big
     for h in (HYP, Hyper(0.7, 1.0, 0.05), Hyper(3.1, 5.0, 0.02)):
@@ -119,6 +121,7 @@ def test_gradient_is_the_derivative_of_the_approximate_lml(hetero: bool) -> None
     assert_allclose(g_l, g[:1])
 
 
+@pytest.mark.slow
 def test_fit_reaches_the_exact_optimum() -> None:
     rng = np.random.default_rng(3)
     X = np.sort(rng.uniform(-15.0, 0.0, 1_200))
@@ -210,6 +213,7 @@ def test_errors() -> None:
                     grams=GramCache(X[:10]))  # fmt: skip
 
 
+@pytest.mark.slow
 def test_gram_cache_is_shared_and_exact() -> None:
     X = np.linspace(-8.0, 0.0, 2_000)
     grams = GramCache(X)
@@ -246,6 +250,7 @@ def _demo(T: int, phase_shift: float = 0.0) -> Demonstration:
     return Demonstration(t=t, x=x, xd=xd, xdd=xdd, mask=np.ones(T, bool), source="synthetic")
 
 
+@pytest.mark.slow
 def test_train_agent_switches_above_exact_max_and_says_so() -> None:
     p = DmpParams(alpha=10.0, beta=2.5, gamma=1.0, tau=20.0)
     demos = [_demo(2_500)]
@@ -280,6 +285,7 @@ def test_train_agent_switches_above_exact_max_and_says_so() -> None:
     assert_allclose(mean, approx.table.evaluate(near)[0][:, 0], rtol=0, atol=tol * sf.min())
 
 
+@pytest.mark.slow
 def test_train_agent_several_demonstrations_reduced_rank() -> None:
     p = DmpParams(alpha=10.0, beta=2.5, gamma=1.0, tau=20.0)
     demos = [_demo(1_500), _demo(1_500, phase_shift=0.05)]
@@ -297,6 +303,7 @@ def test_auto_below_exact_max_searches_reduced_rank_and_reports_exact_lml() -> N
     assert len(lines) == 2  # one per dimension
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("noise", ["homo", "hetero", "hetero-per-sample"])
 def test_equal_inputs_are_merged_exactly(noise: str) -> None:
     """Three demonstrations sharing their inputs (resampled at one rate): the projections sum
@@ -327,6 +334,7 @@ def test_equal_inputs_are_merged_exactly(noise: str) -> None:
     assert_allclose(approx.log_marginal_likelihood, exact.log_marginal_likelihood, atol=1e-4)
 
 
+@pytest.mark.slow
 def test_heteroscedastic_search_reaches_the_full_search_optimum() -> None:
     """fit_hilbert searches with extra noise on the homoscedastic likelihood and refines on
     the heteroscedastic one; its optimum must be as good as L-BFGS-B from the same starts run
@@ -360,6 +368,7 @@ def test_heteroscedastic_search_reaches_the_full_search_optimum() -> None:
     assert two_stage.posterior.hyper.noise_std < 0.8 * homo.posterior.hyper.noise_std
 
 
+@pytest.mark.slow
 def test_table_tolerance_follows_the_reduced_rank_error_estimate() -> None:
     """Here the reduced-rank posterior's error estimate (2.4e-7 sigma_f in dim 0) exceeds the
     table's 1e-7: the table is built to the estimate, says so, and every interval meets it."""

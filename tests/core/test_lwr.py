@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from examples import examples
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
@@ -58,7 +59,7 @@ def test_derivative_matches_finite_differences() -> None:
     assert_allclose(df, fd, rtol=1e-5, atol=1e-6 * np.max(np.abs(model.weights)))
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=examples(30), deadline=None)
 @given(st.floats(-200.0, 0.0), st.integers(0, 10_000))
 def test_forcing_term_vanishes_with_the_phase(s_log: float, seed: int) -> None:
     """f = s * (a convex combination of the weights): |f| <= s max|w|, so f -> 0 as s~ -> -inf."""

@@ -94,6 +94,15 @@ def _cases() -> list[Case]:
 
 
 CASES = _cases()
+#: the three-dimension case costs as much as all others together: the full suite only
+SLOW_CASES = {"three-dims-different-hypers"}
+
+
+def _params(cases: list[Case]) -> list:
+    return [
+        pytest.param(c, id=c.name, marks=pytest.mark.slow if c.name in SLOW_CASES else ())
+        for c in cases
+    ]
 
 
 def _posteriors(case: Case, seed: int = 1) -> list[GPPosterior]:
@@ -132,7 +141,7 @@ def _queries(table: PhaseTable, X: np.ndarray, kind: str, rng: np.random.Generat
     return np.concatenate(parts)
 
 
-@pytest.mark.parametrize("case", CASES, ids=lambda c: c.name)
+@pytest.mark.parametrize("case", _params(CASES))
 def test_table_matches_exact_posterior(case: Case) -> None:
     posts = _posteriors(case)
     table = table_from_gp(posts, case.kind)
@@ -150,7 +159,7 @@ def test_table_matches_exact_posterior(case: Case) -> None:
     assert table.error_std <= REL_TOL * sf.min()
 
 
-@pytest.mark.parametrize("case", [c for c in CASES if c.kind == "log_phase"], ids=lambda c: c.name)
+@pytest.mark.parametrize("case", _params([c for c in CASES if c.kind == "log_phase"]))
 def test_log_phase_tails_are_the_prior(case: Case) -> None:
     """Proposition 1: as s~ -> -inf the mean is 0 and the std sqrt(sigma_f^2 + sigma_n^2)."""
     posts = _posteriors(case)
@@ -264,6 +273,7 @@ def test_table_from_function_tails_and_accuracy() -> None:
     assert_allclose(above[0], fn(np.array([table.hi]))[0][0], rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_rollout_interpolation_matches_table() -> None:
     """The compiled interpolation of the rollout is PhaseTable.evaluate.
 

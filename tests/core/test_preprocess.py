@@ -7,6 +7,7 @@ import sys
 
 import numpy as np
 import pytest
+from examples import examples
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose, assert_array_equal
@@ -257,7 +258,7 @@ def test_hysteresis_switches_on_above_threshold_and_off_below_threshold_minus_hy
     assert_array_equal(hysteresis_mask(f, 3.0, 0.0), force_mask(f, 3.0))  # no hysteresis
 
 
-@settings(max_examples=80, deadline=None)
+@settings(max_examples=examples(80), deadline=None)
 @given(
     st.lists(st.floats(0.0, 10.0), min_size=1, max_size=60),
     st.floats(0.5, 6.0),

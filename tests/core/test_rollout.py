@@ -18,7 +18,7 @@ from gpdmp_cli.core.predictor import PhaseTable, table_from_gp
 from gpdmp_cli.core.replay import replay
 from gpdmp_cli.core.rollout import AgentDynamics, Rollout, rollout
 from gpdmp_cli.errors import GpdmpError, ReplayError
-from gpdmp_cli.pipeline import train_team
+from gpdmp_cli.pipeline.train import train_team
 
 
 def _zero_table(n: int, sf: float = 1.0, sn: float = 0.01) -> PhaseTable:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from examples import examples
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose, assert_array_equal
@@ -52,7 +53,7 @@ def test_a_single_stamp_is_refused() -> None:
         repair_stamps(np.zeros(1), "a")
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(st.lists(st.integers(0, 50), min_size=2, max_size=80))
 def test_repair_gives_increasing_stamps_each_first_occurrence(ticks: list[int]) -> None:
     t = np.array(ticks, dtype=float) * 0.01

@@ -15,8 +15,9 @@ from gpdmp_cli import __version__
 from gpdmp_cli.config import config_from_text
 from gpdmp_cli.core.demo import Demonstration
 from gpdmp_cli.errors import ModelFileError
+from gpdmp_cli.io.atomic import atomic_h5
 from gpdmp_cli.io.demos import read_demos, write_demos
-from gpdmp_cli.io.h5util import atomic_h5
+from gpdmp_cli.pipeline.train import stored_config
 
 TOML = """
 [record]
@@ -78,7 +79,7 @@ def test_round_trip(tmp_path: Path, demos: dict[str, list[Demonstration]]) -> No
             assert b.source == a.source
     assert back.config_text == TOML
     assert back.config_dir == str(tmp_path)
-    assert back.config().agent_names == ("right", "left")
+    assert stored_config(back).agent_names == ("right", "left")
     attrs = back.attrs
     assert attrs["format"] == "gpdmp-demos"
     assert attrs["schema_version"] == "1.0"

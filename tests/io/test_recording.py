@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from examples import examples
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose, assert_array_equal
@@ -173,8 +174,11 @@ def _csv_text(draw: st.DrawFn) -> str:
     return text
 
 
+@pytest.mark.slow
 @settings(
-    max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+    max_examples=examples(300),
+    deadline=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
 )
 @given(text=_csv_text())
 def test_fuzz_malformed_csv_gives_a_recording_or_a_recording_error(
@@ -199,7 +203,9 @@ def test_fuzz_malformed_csv_gives_a_recording_or_a_recording_error(
 
 
 @settings(
-    max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+    max_examples=examples(100),
+    deadline=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
 )
 @given(data=st.binary(max_size=200), gz=st.booleans())
 def test_fuzz_arbitrary_bytes_give_a_recording_error(tmp_path: Path, data: bytes, gz: bool) -> None:

@@ -15,9 +15,10 @@ from rosbags.typesys import Stores, get_typestore
 
 from gpdmp_cli.config import AgentConfig
 from gpdmp_cli.errors import RecordingError
-from gpdmp_cli.io import ros_decode, sim_logs
+from gpdmp_cli.io import ros_decode
 from gpdmp_cli.io.sources import read_recording
 from gpdmp_cli.robot.models import load_robot
+from gpdmp_cli.testing import sim_logs
 
 KINDS = ["ros1", "sqlite3", "mcap"]
 JS, WS = "sensor_msgs/msg/JointState", "geometry_msgs/msg/WrenchStamped"

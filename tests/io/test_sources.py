@@ -10,19 +10,20 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from examples import examples
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose, assert_array_equal
 
-from gpdmp_cli.cli.record import record_files
 from gpdmp_cli.config import AgentConfig, RecordConfig, config_from_text
 from gpdmp_cli.core.preprocess import mask_segments, process_recording_report
 from gpdmp_cli.errors import ConfigError, RecordingError
-from gpdmp_cli.io import sim_logs
 from gpdmp_cli.io.recording import read_cartesian_csv
 from gpdmp_cli.io.sources import detect_format, read_recording
+from gpdmp_cli.pipeline.record import record_files
 from gpdmp_cli.robot.force import DAMPING, forces_from_joint_torques, tool_jacobians
 from gpdmp_cli.robot.models import load_robot, tool_positions
+from gpdmp_cli.testing import sim_logs
 
 BASE = (-0.75, 0.1, 0.0, 0.0, 0.0, 0.3)
 TOOL = (0.0, 0.0, 0.05)
@@ -378,7 +379,7 @@ def _ingest_must_fail_cleanly_or_succeed(
         return True
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(60), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     header=st.lists(st.sampled_from(_JOINT_NAMES), min_size=1, max_size=18),
     rows=st.lists(st.lists(_CELLS, min_size=0, max_size=18), min_size=0, max_size=12),
@@ -404,7 +405,7 @@ _MUTATION = st.tuples(
 )
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(60), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     which=st.sampled_from(["arm.csv", "arm_fri.csv"]),
     mutations=st.lists(_MUTATION, max_size=4),
@@ -447,7 +448,7 @@ _ARRAYS = st.one_of(
 )
 
 
-@settings(max_examples=50, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(50), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     content=st.dictionaries(
         st.sampled_from(["t", "q", "x", "tau_ext", "force", "g/q"]), _ARRAYS, max_size=5

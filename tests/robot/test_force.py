@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from gpdmp_cli.io.sim_logs import simulate_guiding
 from gpdmp_cli.robot.force import DAMPING, forces_from_joint_torques, tool_jacobians
 from gpdmp_cli.robot.models import load_robot, tool_jacobian
+from gpdmp_cli.testing.sim_logs import simulate_guiding
 
 BASE = (0.4, -0.3, 0.2, 0.1, -0.05, 0.6)  # [m], [rad]: moved, yawed and tilted
 TOOL = (0.02, -0.01, 0.08)  # [m] in the flange frame

@@ -3,6 +3,7 @@
 import numpy as np
 import pinocchio as pin
 import pytest
+from examples import examples
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
@@ -51,7 +52,7 @@ def test_fk_of_ik_reproduces_the_trajectory(robot, hold):
         assert np.isnan(r.orientation_error).all()
 
 
-@settings(max_examples=20, deadline=None)
+@settings(max_examples=examples(20), deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), name=st.sampled_from(ROBOT_NAMES))
 def test_solve_point_reaches_nearby_reachable_points(seed, name):
     r = load_robot(name, base=BASE, tool=TOOL)

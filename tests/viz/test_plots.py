@@ -20,7 +20,7 @@ from gpdmp_cli.core.lwr import fit_lwr
 from gpdmp_cli.core.model import TeamModel
 from gpdmp_cli.errors import ConfigError
 from gpdmp_cli.io.model import read_model
-from gpdmp_cli.io.replay_read import ReplayData, read_replay
+from gpdmp_cli.io.replay_file import ReplayData, read_replay
 from gpdmp_cli.viz import figures
 from gpdmp_cli.viz.plotdata import (
     forcing_curves,
@@ -181,6 +181,7 @@ def test_reproduction_figure_shows_each_replay_and_the_demonstrations(
     assert_drawn(fig)
 
 
+@pytest.mark.slow
 def test_reproduction_of_a_robot_replay_plots_the_tool_positions(exp1: dict[str, Any]) -> None:
     team, runs = exp1["team"], exp1["runs"]
     fig = figures.reproduction_figure(runs, ["dynamic"], demos_of(team), "m")
@@ -232,6 +233,7 @@ def test_paths_figure_2d_shows_paths_and_formations(sim3: dict[str, Any]) -> Non
     assert_drawn(fig)
 
 
+@pytest.mark.slow
 def test_paths_figure_3d_of_a_robot_replay(exp1: dict[str, Any]) -> None:
     team, runs = exp1["team"], exp1["runs"]
     fig = figures.paths_figure(runs, ["dynamic"], demos_of(team), "m", (0, 1, 2))
@@ -279,6 +281,7 @@ def test_kappa_figure_is_eq_16() -> None:
     assert_drawn(fig)
 
 
+@pytest.mark.slow
 def test_figure_bytes_are_deterministic(sim2: dict[str, Any]) -> None:
     def build() -> Any:
         return figures.reproduction_figure(sim2["runs"], ["c", "d"], demos_of(sim2["team"]), "u")
@@ -303,6 +306,7 @@ def test_metrics_rows_hold_every_agent_of_every_run(sim2: dict[str, Any]) -> Non
     assert rows[2][2] == f"{runs[1].metrics['agents']['agent1']['tracking_rmse']:.4g}"
 
 
+@pytest.mark.slow
 def test_report_pages_and_formats(sim2: dict[str, Any]) -> None:
     team, runs = sim2["team"], sim2["runs"]
     report = build_report("t", ["intro"], team, runs, ["constant", "dynamic"], "units")

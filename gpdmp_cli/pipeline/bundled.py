@@ -1,10 +1,11 @@
 """The bundled scenarios (configs/ and data/ of the repository, or their copy in the wheel)
-and the cache that ``gpdmp replay`` without a model file uses."""
+and the cache that ``gpdmp replay`` without a model file uses (``prepare_bundled``)."""
 
 from __future__ import annotations
 
 import hashlib
 import os
+from collections.abc import Callable
 from pathlib import Path
 
 from gpdmp_cli import __version__
@@ -17,8 +18,8 @@ DEFAULT_SCENARIO = "exp2"
 
 def bundled_root() -> Path:
     """The folder holding configs/ and data/ (wheel copy first, then the source checkout)."""
-    here = Path(__file__).resolve().parent
-    for root in (here / "bundled", here.parent):
+    package = Path(__file__).resolve().parents[1]  # gpdmp_cli/
+    for root in (package / "bundled", package.parent):
         if (root / "configs").is_dir() and (root / "data").is_dir():
             return root
     raise ConfigError("the bundled configs/ and data/ folders are missing from this installation")
@@ -48,3 +49,22 @@ def scenario_key(config_path: Path) -> str:
                 h.update(path.name.encode())
                 h.update(path.read_bytes())
     return h.hexdigest()[:16]
+
+
+def prepare_bundled(echo: Callable[[str], None]) -> Path:
+    """Record and train the default bundled scenario into the cache (if needed); model path."""
+    from gpdmp_cli.pipeline.record import record_files
+    from gpdmp_cli.pipeline.train import train_files
+
+    cfg_path = bundled_config(DEFAULT_SCENARIO)
+    folder = cache_dir() / f"{DEFAULT_SCENARIO}-{scenario_key(cfg_path)}"
+    model = folder / "model.h5"
+    if model.is_file():
+        echo(f"bundled scenario {DEFAULT_SCENARIO}: using the cached model {model}")
+        return model
+    folder.mkdir(parents=True, exist_ok=True)
+    echo(f"bundled scenario {DEFAULT_SCENARIO} ({cfg_path}): recording and training into {folder}")
+    cfg = load_config(cfg_path)
+    record_files(cfg, folder / "demos.h5", echo)
+    train_files(folder / "demos.h5", cfg, model, echo)
+    return model

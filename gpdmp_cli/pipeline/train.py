@@ -1,24 +1,29 @@
-"""Orchestration between the config, the demonstrations and the core: config -> TeamModel.
+"""The train workflow: demos.h5 + config -> model.h5 (``gpdmp train``).
 
-Kept out of ``core`` so that the core never sees a config file; kept out of ``cli`` so that
-scripts and tests can train without typer.
+``train_team`` is the step between the config, the demonstrations and the core (config ->
+TeamModel): kept out of ``core`` so that the core never sees a config file, out of ``cli`` so
+that scripts and tests train without typer. ``train_files`` adds the files around it.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import sys
+import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
-from gpdmp_cli.config import AgentConfig, Config, LinkConfig, ReplaySettingsFile
+from gpdmp_cli.config import AgentConfig, Config, config_from_text
 from gpdmp_cli.core.cooperation import Cooperation, offsets_along
 from gpdmp_cli.core.demo import Demonstration
-from gpdmp_cli.core.dmp import DmpParams
 from gpdmp_cli.core.model import AgentModel, IkSettings, RobotSpec, TeamModel
 from gpdmp_cli.core.train import train_agent
 from gpdmp_cli.errors import ConfigError, FitError
+from gpdmp_cli.io.demos import DemoFile, read_demos
+from gpdmp_cli.io.model import write_model
 
 
 def cooperation_from_config(config: Config, agents: Sequence[AgentModel]) -> Cooperation:
@@ -91,39 +96,14 @@ def train_team(
             f"the demonstrations have no agent(s) {missing} (they have {sorted(demos)}); "
             "record them with this config"
         )
-    dmp = config.dmp
-    params = DmpParams(alpha=dmp.alpha, beta=dmp.beta, gamma=dmp.gamma, tau=dmp.tau, s0=dmp.s0)
-    gp = config.gp
+    params = config.dmp_params()
+    settings = config.train_settings()
     agents = []
     for name in config.agent_names:
         if progress:
             progress(name)
         try:
-            agents.append(
-                train_agent(
-                    name,
-                    demos[name],
-                    params,
-                    regressor=gp.regressor,
-                    input_kind=gp.input,
-                    hyper={
-                        "lengthscale": gp.lengthscale,
-                        "signal_std": gp.signal_std,
-                        "noise_std": gp.noise_std,
-                    },
-                    bounds={
-                        "lengthscale": gp.lengthscale_bounds,
-                        "signal_std": gp.signal_std_bounds,
-                        "noise_std": gp.noise_std_bounds,
-                    },
-                    optimize=gp.optimize,
-                    restarts=gp.restarts,
-                    n_basis=config.lwr.n_basis,
-                    method=gp.method,
-                    exact_max=gp.exact_max,
-                    max_basis=gp.max_basis,
-                )
-            )
+            agents.append(train_agent(name, demos[name], params, settings))
         except FitError as exc:
             raise FitError(f"agent {name!r}: {exc}") from None
     dims = {a.name: a.n_dims for a in agents}
@@ -174,89 +154,82 @@ def _with_robot(agent: AgentModel, ac: AgentConfig) -> AgentModel:
     return dataclasses.replace(agent, robot=spec)
 
 
-@dataclass(frozen=True)
-class CooperationFlags:
-    """Replay-time command-line settings (None: not given). formation applies to every link;
-    kappa_max, eta, handover_rate, certainty_floor as in [cooperation]."""
-
-    formation: str | None = None
-    kappa_max: float | None = None
-    eta: float | None = None
-    handover_rate: float | None = None
-    certainty_floor: float | None = None
+def file_sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
-def _file_links(team: TeamModel, coop: Cooperation, settings: ReplaySettingsFile) -> Cooperation:
-    """The [[link]] tables of a replay settings file applied to the model's links (matched by
-    their two agents, in either order; an unknown link is an error)."""
-    names = list(team.names)
-    pairs = [(names[int(i)], names[int(j)]) for i, j in coop.links]
-    kinds = list(coop.kinds)
-    dist = coop.distance.astype(float).copy()
-    weight = coop.weight.astype(float).copy()
-    offset = None if coop.offset is None else coop.offset.copy()
-    team_kind = settings.cooperation.get("formation")
-    for entry in settings.links:
-        a, b = entry["between"]
-        if (a, b) in pairs:
-            e, sign = pairs.index((a, b)), 1.0
-        elif (b, a) in pairs:
-            e, sign = pairs.index((b, a)), -1.0
-        else:
-            raise ConfigError(
-                f"--config: [[link]] between {[a, b]} is not a link of the model; its links "
-                f"are {[list(p) for p in pairs]}"
-            )
-        link = LinkConfig(**entry)
-        kind = link.kind(link.formation or team_kind or kinds[e])
-        if link.offset is not None:
-            off = sign * np.asarray(link.offset, dtype=float)
-            if offset is None or off.shape != offset[e].shape:
-                raise ConfigError(
-                    f"--config: [[link]] {[a, b]}: offset has {off.size} values, the agents "
-                    f"have {team.agents[0].n_dims} position dimension(s)"
-                )
-            offset[e] = off
-            dist[e] = float(np.linalg.norm(off))
-        if link.distance is not None:
-            if offset is not None and dist[e] > 0:
-                offset[e] *= link.distance / dist[e]
-            dist[e] = link.distance
-        if "weight" in entry:
-            weight[e] = link.weight
-        kinds[e] = kind
-    return dataclasses.replace(
-        coop, distance=dist, weight=weight, formation=tuple(kinds), offset=offset
-    )
+def _fmt(values: np.ndarray) -> str:
+    return ", ".join(f"{v:.4g}" for v in values)
 
 
-def replay_settings(
-    team: TeamModel, settings: ReplaySettingsFile | None, flags: CooperationFlags
-) -> TeamModel:
-    """The team with its replay-time settings replaced: flag > ``settings`` (a config file's
-    [cooperation], [replay], [ik], [[link]], key by key) > the model's."""
-    coop = team.cooperation
-    if settings is not None:
-        c = dict(settings.cooperation)
-        if "kappa_max" in c and c["kappa_max"] is None:
-            c["kappa_max"] = 5.0 * len(team.agents)
-        if "eta" in c and c.get("eta_max") is None:
-            c["eta_max"] = c["eta"]  # [cooperation] eta_max defaults to eta
-        if "formation" in c:
-            coop = dataclasses.replace(coop, formation=(c["formation"],) * coop.links.shape[0])
-        coop = dataclasses.replace(coop, **{k: v for k, v in c.items() if k != "formation"})
-        coop = _file_links(team, coop, settings)
-        team = dataclasses.replace(
-            team,
-            ik=dataclasses.replace(team.ik, **settings.ik),
-            **{k: v for k, v in settings.replay.items()},
+def agent_summary(a: AgentModel) -> list[str]:
+    """Printable per-agent summary lines."""
+    m = a.X.shape[0]
+    lines = [
+        f"agent {a.name}: {a.regressor.upper()}, {a.n_dims}-D, m = {m} training samples "
+        f"from {len(a.demos)} demonstration(s)"
+    ]
+    if a.regressor == "gp":
+        lines.append(
+            f"  lengthscale [{a.input_kind.replace('_', '-')}] = {_fmt(a.lengthscale)}; "
+            f"signal_std = {_fmt(a.signal_std)}; noise_std = {_fmt(a.noise_std)}"
         )
-    given = {k: v for k, v in dataclasses.asdict(flags).items() if v is not None}
-    if "formation" in given:
-        given["formation"] = (given["formation"],) * coop.links.shape[0]
-    if "eta" in given:
-        given.setdefault("eta_max", given["eta"])
-    coop = dataclasses.replace(coop, **given)
-    if "displacement" in coop.kinds and coop.offset is None:
-        raise ConfigError("a displacement formation needs the links' offsets; give offset = ...")
-    return dataclasses.replace(team, cooperation=coop)
+        lines.append(f"  log marginal likelihood = {_fmt(a.log_marginal_likelihood)}")
+    lines.append(
+        f"  fit RMSE of the forcing targets = {_fmt(a.fit_rmse)} "
+        f"(targets RMS {_fmt(np.sqrt(np.mean(a.Y**2, axis=0)))})"
+    )
+    tb = a.table
+    lines.append(
+        f"  predictor: {tb.n_nodes} log-phase nodes in [{tb.lo:.3f}, {tb.hi:.3f}], "
+        f"max interpolation error mean {tb.error_mean:.2g}, std {tb.error_std:.2g}"
+    )
+    lines.extend(f"  {note}" for note in a.notes)
+    return lines
+
+
+def stored_config(df: DemoFile) -> Config:
+    """The config a demos file was recorded with, parsed again (paths relative to the folder
+    of the config file it came from)."""
+    return config_from_text(df.config_text, Path(df.config_dir or "."))
+
+
+def _quiet(_line: str) -> None:
+    """An echo that drops every line."""
+
+
+def train_files(
+    demos_path: Path,
+    config: Config | None,
+    output: Path,
+    echo: Callable[[str], None] = _quiet,
+) -> TeamModel:
+    """Read demos, train, write the model; returns the team. ``config`` None: the stored one.
+    Progress ("training agent ...") goes to stderr, the summary to ``echo``."""
+    df = read_demos(demos_path)
+    cfg = config if config is not None else stored_config(df)
+    t0 = time.perf_counter()
+
+    def progress(name: str) -> None:
+        print(f"training agent {name} ...", file=sys.stderr, flush=True)
+
+    team = train_team(
+        cfg,
+        df.demos,
+        provenance={
+            "config": cfg.text,
+            "demos_sha256": file_sha256(demos_path),
+            "demos_file": str(demos_path.resolve()),
+        },
+        progress=progress,
+    )
+    write_model(output, team)
+    for a in team.agents:
+        for line in agent_summary(a):
+            echo(line)
+    echo(f"wrote {output} ({time.perf_counter() - t0:.1f} s)")
+    return team

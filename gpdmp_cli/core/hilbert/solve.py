@@ -1,0 +1,123 @@
+"""Factorising Z = I + diag(s) A diag(s) and evaluating the reduced-rank LML on one basis.
+
+Notation of ``core.hilbert``. Two ways to the same :class:`Solved`: :func:`solve` from the
+projections A, b (O(M^3); the likelihood of a fit, where A is cached), and :func:`solve_qr`
+from the features by a streamed QR factorisation, without forming A (O(m M^2); the posterior,
+where the squared condition number of A would cost accuracy). Both give
+
+    LML = -1/2 (y^T Lambda^-1 y - bt^T a + sum(log lam) + log|Z| + m log 2 pi)
+
+(Woodbury and the matrix determinant lemma on Phi diag(s^2) Phi^T + Lambda), or None where it
+is not finite.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import cho_solve, cholesky, lapack
+
+from gpdmp_cli.core.hilbert.basis import Basis
+from gpdmp_cli.core.hilbert.projection import groups_for
+from gpdmp_cli.core.hilbert.sums import features
+from gpdmp_cli.core.kernel import LOG_2PI
+
+_QR_CHUNK = 4_096  # rows per block of the streamed QR
+
+
+@dataclass(frozen=True)
+class Solved:
+    """Z factorised on one basis: L_Z (M, M) lower, L_Z L_Z^T = Z (+ lift I); a (M,) = Z^-1 bt;
+    bt (M,) = s * b; lml [nats]; lift: the diagonal added when rounding made Z indefinite."""
+
+    L_Z: np.ndarray
+    a: np.ndarray
+    bt: np.ndarray
+    lml: float
+    lift: float
+
+
+def solve(
+    A: np.ndarray, b: np.ndarray, s: np.ndarray, yWy: float, sum_log_lam: float, m: int
+) -> Solved | None:
+    """Factor Z = I + diag(s) A diag(s) and evaluate the LML (None if not finite).
+
+    A (M, M), b (M,): the projections; s (M,); yWy = y^T Lambda^-1 y; sum_log_lam = sum(log
+    lam); m: number of samples.
+    """
+    Z = s[:, None] * A
+    Z *= s[None, :]
+    Z.flat[:: Z.shape[0] + 1] += 1.0
+    lift = 0.0
+    try:
+        L_Z = cholesky(Z, lower=True, check_finite=False, overwrite_a=True)
+    except np.linalg.LinAlgError:
+        # Z >= I in exact arithmetic; rounding of A (~eps |A|, amplified by s^2) can push an
+        # eigenvalue below 0. Lift the spectrum back to >= 1 (a change of the order of that
+        # rounding in the directions the data do not determine).
+        Z = s[:, None] * A * s[None, :]
+        Z.flat[:: Z.shape[0] + 1] += 1.0
+        if not np.all(np.isfinite(Z)):
+            return None
+        lift = 1.0 - float(np.linalg.eigvalsh(Z)[0])
+        Z.flat[:: Z.shape[0] + 1] += lift
+        try:
+            L_Z = cholesky(Z, lower=True, check_finite=False)
+        except np.linalg.LinAlgError:
+            return None
+    bt = s * b
+    a = cho_solve((L_Z, True), bt, check_finite=False)
+    lml = -0.5 * (
+        yWy
+        - float(bt @ a)
+        + sum_log_lam
+        + 2.0 * float(np.sum(np.log(np.diagonal(L_Z))))
+        + m * LOG_2PI
+    )
+    if not math.isfinite(lml):
+        return None
+    return Solved(L_Z, a, bt, lml, lift)
+
+
+def solve_qr(basis: Basis, X: np.ndarray, y: np.ndarray, lam: np.ndarray,
+             s: np.ndarray) -> Solved | None:  # fmt: skip
+    """The posterior's factorisation without forming A: Z = R^T R from a QR factorisation of
+    [I; Lambda^-1/2 Phi diag(s)], streamed over blocks of samples (O(m M^2), O(M * block)
+    memory). Forming A squares the condition number of the features: at sigma_f / sigma_n
+    ~ 2e4 with 500 samples per length-scale the mean 3 length-scales beyond the data moved by
+    5e-3 sigma_f that way, by 3e-4 sigma_f (the exact GP's own rounding) this way.
+
+    X, y, lam (m,): inputs, targets, noise variances; s (M,). lift is always 0.
+    """
+    M = basis.n
+    R = np.eye(M)
+    bt = np.zeros(M)
+    sq = 1.0 / math.sqrt(basis.half_width)
+    g, lam_u = groups_for(X, lam)  # equal inputs: one row of weight count / lam (exact)
+    row_w = np.sqrt(g.count / lam_u)
+    ywt = g.sum(y) / lam_u
+    xu = g.x
+    for i0 in range(0, xu.shape[0], _QR_CHUNK):
+        sl = slice(i0, min(xu.shape[0], i0 + _QR_CHUNK))
+        sn, _ = features(basis.angle(xu[sl]), M)
+        Bc = sn * (s * sq)
+        bt += Bc.T @ ywt[sl]
+        Bc *= row_w[sl, None]
+        qr, _, _, info = lapack.dgeqrf(np.vstack([R, Bc]), overwrite_a=1)
+        if info != 0:
+            return None
+        R = np.triu(qr[:M])
+    d = np.diagonal(R)
+    if not np.all(np.isfinite(R)) or np.any(d == 0):
+        return None
+    L_Z = (R * np.sign(d)[:, None]).T  # lower, positive diagonal: L_Z L_Z^T = R^T R = Z
+    a = cho_solve((L_Z, True), bt, check_finite=False)
+    lml = -0.5 * (
+        float(np.sum(y * y / lam)) - float(bt @ a) + float(np.sum(np.log(lam)))
+        + 2.0 * float(np.sum(np.log(np.abs(d)))) + X.shape[0] * LOG_2PI
+    )  # fmt: skip
+    if not math.isfinite(lml):
+        return None
+    return Solved(np.ascontiguousarray(L_Z), a, bt, lml, 0.0)

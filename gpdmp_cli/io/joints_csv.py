@@ -1,0 +1,63 @@
+"""Export of the arms' joint trajectories as CSV files: ``joints.csv`` -> one
+``joints_<agent>.csv`` per arm with columns time [s], q1..qn [rad] at the control rate.
+
+Nothing is written unless every arm's trajectory is within its joint position, velocity and
+acceleration limits (``robot.limits``), and then every file is published together
+(``io.atomic``). Shapes: T samples, nq joints.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from gpdmp_cli.errors import ReplayError
+from gpdmp_cli.io.atomic import AtomicFiles
+from gpdmp_cli.robot.arms import ArmReplay
+from gpdmp_cli.robot.limits import check_joint_trajectory, describe
+
+
+def export_paths(path: Path, arms: Sequence[ArmReplay | None]) -> list[tuple[ArmReplay, Path]]:
+    """joints.csv -> joints_<agent>.csv for every arm."""
+    return [(a, path.with_name(f"{path.stem}_{a.name}{path.suffix or '.csv'}")) for a in arms if a]
+
+
+def check_export(arms: Sequence[ArmReplay | None], dt: float) -> None:
+    """ReplayError naming agent, joint, time and excess if an arm's joint trajectory violates
+    its position, velocity or acceleration limits (checked at the control rate dt [s])."""
+    if not any(arm is not None for arm in arms):
+        raise ReplayError("--export needs agents with robots; this replay has none")
+    for arm in arms:
+        if arm is None:
+            continue
+        violations = check_joint_trajectory(arm.robot, arm.q, dt)
+        if violations:
+            order = {"position": 0, "velocity": 1, "acceleration": 2}
+            kind = min((v.kind for v in violations), key=order.__getitem__)
+            worst = max(
+                (v for v in violations if v.kind == kind),
+                key=lambda v: v.excess / max(v.limit, 1e-12),
+            )  # the most basic kind first: position, then velocity, then acceleration
+            more = f" (and {len(violations) - 1} more)" if len(violations) > 1 else ""
+            raise ReplayError(
+                f"not exporting: agent {arm.name!r}: {describe(worst)}{more}; slow the replay "
+                "down with --tau > 1 or move the goal"
+            )
+
+
+def export_joints(
+    path: Path, arms: Sequence[ArmReplay | None], t: np.ndarray, dt: float
+) -> list[Path]:
+    """Check the limits (``check_export``), then write ``<stem>_<agent>.csv`` (columns time
+    [s], q1..qn [rad]) for each arm. Nothing is written if any arm violates a limit."""
+    check_export(arms, dt)
+    targets = export_paths(path, arms)
+    with AtomicFiles() as out:
+        for arm, target in targets:
+            header = ",".join(["time", *(f"q{k + 1}" for k in range(arm.q.shape[1]))])
+            with out.open(target, "w", encoding="ascii") as fh:
+                np.savetxt(fh, np.column_stack([t, arm.q]), delimiter=",", header=header,
+                           comments="", fmt="%.9f")  # fmt: skip
+    return [target for _, target in targets]

@@ -1,0 +1,201 @@
+"""The package's layers, checked on its own source:
+
+    cli -> pipeline -> {io, viz} -> robot -> core -> errors      (viz may import io)
+    config -> core; config is read by pipeline and cli; testing -> {robot, core}
+
+A module may import its own layer and the layers below it (the arrows), nothing above; no
+``cli`` module imports another except ``cli.app`` (which registers them) and ``cli.common``
+(which they share); the module graph has no cycle; and the core imports none of the heavy or
+interactive third-party packages. Every module of the package is imported, so an import that
+fails or a module that the rules do not know is caught. Each rule has a control that shows it
+can fail.
+"""
+
+from __future__ import annotations
+
+import ast
+import importlib
+import json
+import pkgutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import gpdmp_cli
+
+PACKAGE = Path(gpdmp_cli.__file__).resolve().parent
+#: layer -> the layers it may import (besides itself)
+ALLOWED = {
+    "errors": set(),
+    "core": {"errors"},
+    "robot": {"core", "errors"},
+    "io": {"robot", "core", "errors"},
+    "viz": {"io", "robot", "core", "errors"},
+    "config": {"core", "errors"},
+    "pipeline": {"io", "viz", "robot", "core", "config", "errors"},
+    "cli": {"pipeline", "io", "viz", "robot", "core", "config", "errors"},
+    "testing": {"robot", "core", "errors"},
+}
+CORE_FORBIDDEN = ["h5py", "typer", "rerun", "pinocchio", "matplotlib"]
+
+
+def layer(module: str) -> str:
+    """gpdmp_cli.<layer>.<...> -> layer; the package root and errors are "errors"."""
+    parts = module.split(".")
+    if len(parts) == 1 or parts[1] in ("errors", "__init__"):
+        return "errors"
+    return parts[1]
+
+
+def modules() -> list[str]:
+    names = ["gpdmp_cli"]
+    for info in pkgutil.walk_packages([str(PACKAGE)], prefix="gpdmp_cli."):
+        names.append(info.name)
+    return sorted(names)
+
+
+def source_of(module: str) -> Path:
+    rel = Path(*module.split(".")[1:])
+    path = PACKAGE / rel
+    return path / "__init__.py" if path.is_dir() else path.with_suffix(".py")
+
+
+def imports_of(module: str, source: str) -> set[str]:
+    """The gpdmp_cli modules ``source`` imports, anywhere in the file (module level or inside
+    functions; not in ``if TYPE_CHECKING:`` blocks); ``from gpdmp_cli.x import y`` counts as
+    x.y when that is a module, else x."""
+    out = set()
+    package = module if source_of(module).name == "__init__.py" else module.rsplit(".", 1)[0]
+    tree = ast.parse(source)
+    typing_only = {  # ``if TYPE_CHECKING:`` blocks are for the type checker, not run
+        id(n)
+        for block in ast.walk(tree)
+        if isinstance(block, ast.If) and ast.unparse(block.test).endswith("TYPE_CHECKING")
+        for stmt in block.body
+        for n in ast.walk(stmt)
+    }
+    for node in ast.walk(tree):
+        if id(node) in typing_only:
+            continue
+        if isinstance(node, ast.Import):
+            out |= {a.name for a in node.names if a.name.startswith("gpdmp_cli")}
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                base = ".".join(package.split(".")[: len(package.split(".")) - node.level + 1])
+                base = f"{base}.{node.module}" if node.module else base
+            if not base.startswith("gpdmp_cli"):
+                continue
+            for a in node.names:
+                full = f"{base}.{a.name}"
+                out.add(full if (PACKAGE.parent / Path(*full.split("."))).exists()
+                        or source_of(full).is_file() else base)  # fmt: skip
+    return out - {module}
+
+
+def violations(module: str, imported: set[str]) -> list[str]:
+    """The layer rules broken by ``module`` importing ``imported``."""
+    own = layer(module)
+    if own not in ALLOWED:
+        return [f"{module}: unknown layer {own!r}"]
+    bad = []
+    for target in sorted(imported):
+        to = layer(target)
+        if to != own and to not in ALLOWED[own]:
+            bad.append(f"{module} ({own}) imports {target} ({to})")
+        if (
+            own == to == "cli"
+            and module != "gpdmp_cli.cli.app"
+            and target != "gpdmp_cli.cli.common"
+        ):
+            bad.append(f"{module} imports another cli module {target}")
+    return bad
+
+
+def graph() -> dict[str, set[str]]:
+    return {m: imports_of(m, source_of(m).read_text()) for m in modules()}
+
+
+def cycles(edges: dict[str, set[str]]) -> list[list[str]]:
+    """Every cycle found by a depth-first search (each reported once, from its first node)."""
+    found, state, stack = [], {}, []
+
+    def visit(node: str) -> None:
+        state[node] = "open"
+        stack.append(node)
+        for nxt in sorted(edges.get(node, ())):
+            if state.get(nxt) == "open":
+                found.append([*stack[stack.index(nxt) :], nxt])
+            elif nxt not in state:
+                visit(nxt)
+        stack.pop()
+        state[node] = "done"
+
+    for node in sorted(edges):
+        if node not in state:
+            visit(node)
+    return found
+
+
+def test_every_module_imports() -> None:
+    for m in modules():
+        importlib.import_module(m)
+
+
+def test_every_module_keeps_to_its_layer() -> None:
+    bad = [v for m, imported in graph().items() for v in violations(m, imported)]
+    assert bad == []
+
+
+def test_the_package_has_no_import_cycle() -> None:
+    assert cycles(graph()) == []
+
+
+@pytest.mark.parametrize(
+    ("module", "source", "expected"),
+    [
+        ("gpdmp_cli.core.x", "from gpdmp_cli.config import Config\n", "imports gpdmp_cli.config"),
+        ("gpdmp_cli.core.x", "def f():\n    import gpdmp_cli.io.model\n", "(io)"),
+        ("gpdmp_cli.robot.x", "from gpdmp_cli.viz import figures\n", "(viz)"),
+        ("gpdmp_cli.testing.x", "from gpdmp_cli.io.demos import read_demos\n", "(io)"),
+        ("gpdmp_cli.cli.train", "from gpdmp_cli.cli.record import record\n", "another cli"),
+        ("gpdmp_cli.gadgets", "import numpy\n", "unknown layer"),
+    ],
+)
+def test_the_rules_catch_a_wrong_import(module: str, source: str, expected: str) -> None:
+    """Controls: each kind of wrong import is reported."""
+    found = violations(module, imports_of(module, source))
+    assert any(expected in v for v in found), found
+
+
+def test_the_cycle_search_finds_a_cycle() -> None:
+    assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c", "a"]]
+
+
+def _imported_after(names: list[str]) -> dict[str, list[str]]:
+    """In a fresh interpreter, import ``names``; the forbidden top-level packages then in
+    sys.modules."""
+    code = (
+        "import importlib, json, sys\n"
+        f"for m in {names!r}:\n"
+        "    importlib.import_module(m)\n"
+        f"bad = sorted({{k.split('.')[0] for k in sys.modules}} & set({CORE_FORBIDDEN!r}))\n"
+        "print(json.dumps({'bad': bad}))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], check=True, capture_output=True, text=True, timeout=120
+    )
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def test_core_does_not_import_io_cli_or_viewers() -> None:
+    core = [m for m in modules() if layer(m) == "core"]
+    assert len(core) >= 15  # every core module, imported together
+    assert _imported_after(core)["bad"] == []
+
+
+def test_the_probe_sees_a_forbidden_import() -> None:
+    """Control: the HDF5 helpers of the io layer do import h5py, and the probe reports it."""
+    assert _imported_after(["gpdmp_cli.io.h5util"])["bad"] == ["h5py"]
