@@ -2,8 +2,7 @@
 
 Each table below is (TOML text, the distinctive part of the ConfigError message): read as
 documentation, it lists every mistake ``gpdmp_cli.config`` refuses and what it answers. The
-messages name the section and the key, say what is expected and show what was found. Cases
-marked xfail (strict) are known faults of the current code; the reason says what it should do.
+messages name the section and the key, say what is expected and show what was found.
 """
 
 from __future__ import annotations
@@ -66,19 +65,6 @@ def refused(text: str, message: str) -> None:
         config_from_text(text, BASE)
 
 
-def bug(
-    *values: object,
-    reason: str,
-    raises: type[BaseException] = AssertionError,
-    id: str | None = None,
-) -> object:
-    """A parameter set for a known fault: xfail(strict) until the code does what reason says.
-    raises: AssertionError (the message does not match), pytest.fail.Exception (the input is
-    accepted: DID NOT RAISE) or the exception type the input crashes with."""
-    mark = pytest.mark.xfail(strict=True, raises=raises, reason=reason)
-    return pytest.param(*values, marks=mark, id=id)
-
-
 # ---------------------------------------------------------------------------------------------
 # [dmp]: alpha, beta, gamma, tau, s0: finite numbers > 0
 
@@ -95,12 +81,9 @@ DMP_ERRORS = [
         "alpah = 0.1",
         "unknown key 'alpah' in [dmp]; known keys: ['alpha', 'beta', 'gamma', 's0', 'tau']",
     ),
-    bug(
+    pytest.param(
         f"alpha = {HUGE}",
         "[dmp] alpha must be a finite number > 0",
-        reason="an integer beyond float range crashes float() with OverflowError; "
-        "expected the ConfigError 'must be a finite number > 0'",
-        raises=OverflowError,
         id="alpha = 9...9 (400 digits)",
     ),
 ]
@@ -171,12 +154,9 @@ GP_ERRORS = [
     ("restarts = 51", "[gp] restarts must be between 0 and 50, got 51"),
     ("restarts = -1", "[gp] restarts must be between 0 and 50, got -1"),
     ("inducing_points = 100", "unknown key 'inducing_points' in [gp]; known keys: ["),
-    bug(
+    pytest.param(
         f"lengthscale = {HUGE}",
         "[gp] lengthscale must be positive numbers",
-        reason="an integer beyond float range crashes math.isfinite with OverflowError; "
-        "expected the ConfigError 'must be positive numbers'",
-        raises=OverflowError,
         id="lengthscale = 9...9 (400 digits)",
     ),
 ]
@@ -271,12 +251,9 @@ RECORD_ERRORS = [
     ("trim_idle = 1", "[record] trim_idle must be true or false, got 1"),
     ('trim_idle = "yes"', "[record] trim_idle must be true or false, got 'yes'"),
     ("threshold = 1.0", "unknown key 'threshold' in [record]; known keys: ["),
-    bug(
+    pytest.param(
         "force_threshold = 0\nhysteresis = 5.0",
         "[record] hysteresis (5.0 N) must be below force_threshold (0.0 N)",
-        reason="hysteresis > 0 with force_threshold = 0 is accepted although the docstring "
-        "requires hysteresis < force_threshold (it would keep a segment on below 0 N)",
-        raises=pytest.fail.Exception,
     ),
 ]
 
@@ -334,10 +311,6 @@ def test_ik_errors(body: str, message: str) -> None:
 # ---------------------------------------------------------------------------------------------
 # [[agent]]: the keys of one agent (named "a")
 
-SECTION_NAME = (
-    "the message should say [[agent]] / [[link]], as the user wrote it (and as the error for "
-    '[agent] demands), not "[agent]" / "[link]"'
-)
 
 AGENT_ERRORS = [
     ('robot = ""', "[[agent]] a: robot must be a robot name, got ''"),
@@ -372,42 +345,28 @@ AGENT_ERRORS = [
         'recording = ["a.csv", 2]',
         "[[agent]] recording must be a path or a list of paths, got ['a.csv', 2]",
     ),
-    ('base = "origin"', "[agent] base must be a list of numbers, got 'origin'"),
+    ('base = "origin"', "[[agent]] a: base must be a list of numbers, got 'origin'"),
     (
         'robot = "panda"\nq_init = [0, "x"]',
-        "[agent] q_init must be a list of numbers, got [0, 'x']",
+        "[[agent]] a: q_init must be a list of numbers, got [0, 'x']",
     ),
-    ("tool = [0, 0, true]", "[agent] tool must be a list of numbers, got [0, 0, True]"),
-    ("joints = []", "[agent] joints must be a list of names, got []"),
-    ('joints = "a1"', "[agent] joints must be a list of names, got 'a1'"),
-    ('joints = ["a1", ""]', "[agent] joints must be a list of names, got ['a1', '']"),
+    ("tool = [0, 0, true]", "[[agent]] a: tool must be a list of numbers, got [0, 0, True]"),
+    ("joints = []", "[[agent]] a: joints must be a list of names, got []"),
+    ('joints = "a1"', "[[agent]] a: joints must be a list of names, got 'a1'"),
+    ('joints = ["a1", ""]', "[[agent]] a: joints must be a list of names, got ['a1', '']"),
     (
         'colour = "red"',
-        "unknown key 'colour' in [agent]; known keys: ['base', 'datasets', 'format', "
+        "unknown key 'colour' in [[agent]] a; known keys: ['base', 'datasets', 'format', "
         "'joint_topic', 'joints', 'name', 'q_init', 'recording', 'robot', 'tool', 'wrench_topic']",
     ),
-    bug('colour = "red"', "unknown key 'colour' in [[agent]]", reason=SECTION_NAME),
-    bug('base = "origin"', "[[agent]] a: base must be a list of numbers", reason=SECTION_NAME),
-    bug(
+    pytest.param('colour = "red"', "unknown key 'colour' in [[agent]]"),
+    pytest.param('base = "origin"', "[[agent]] a: base must be a list of numbers"),
+    pytest.param(
         'robot = "panda"\nbase = [nan, 0, 0, 0, 0, 0]',
-        "[agent] base must be a list of finite numbers",
-        reason="a list of numbers with nan or inf is refused as 'must be a list of numbers', "
-        "which it is; the message should say the numbers must be finite",
+        "[[agent]] a: base must be a list of finite numbers",
     ),
-    bug(
-        "joint_topic = 1",
-        "[[agent]] a: joint_topic must be",
-        reason="joint_topic is not validated: a non-string is accepted; expected a ConfigError "
-        "'joint_topic must be a topic name'",
-        raises=pytest.fail.Exception,
-    ),
-    bug(
-        'wrench_topic = ""',
-        "[[agent]] a: wrench_topic must be",
-        reason="wrench_topic is not validated: an empty name is accepted (io.rosbag then treats "
-        "it both as absent and as a topic); expected a ConfigError",
-        raises=pytest.fail.Exception,
-    ),
+    pytest.param("joint_topic = 1", "[[agent]] a: joint_topic must be"),
+    pytest.param('wrench_topic = ""', "[[agent]] a: wrench_topic must be"),
 ]
 
 
@@ -428,7 +387,7 @@ AGENT_LIST_ERRORS = [
         '[agent]\nname = "a"\n',
         "config: agents are given as [[agent]] tables (an array), not [agent]",
     ),
-    ('agent = ["name"]', "[agent] must be a table, got str"),
+    ('agent = ["name"]', "[[agent]] number 1 must be a table, got 'name'"),
     ('[[agent]]\nrecording = "a.csv"\n', "[[agent]] number 1 has no name"),
     ('[[agent]]\nname = "a"\n[[agent]]\nrobot = "panda"\n', "[[agent]] number 2 has no name"),
     ('[[agent]]\nname = ""\n', "[[agent]] name must be a non-empty string"),
@@ -444,19 +403,8 @@ AGENT_LIST_ERRORS = [
         "[[agent]] names must be unique; repeated: ['a']",
     ),
     (eleven_agents(), "at most 10 agents are supported, the config has 11"),
-    bug(
-        "agent = [1]",
-        "[[agent]] number 1 must be a table",
-        reason="an [[agent]] entry that is not a table crashes with TypeError "
-        "('argument of type int is not iterable'); expected a ConfigError",
-        raises=TypeError,
-    ),
-    bug(
-        'agent = ["a"]',
-        "[[agent]] number 1 must be a table",
-        reason="a string entry is reported as 'has no name'; it should say the entry must "
-        "be a table",
-    ),
+    pytest.param("agent = [1]", "[[agent]] number 1 must be a table"),
+    pytest.param('agent = ["a"]', "[[agent]] number 1 must be a table"),
 ]
 
 
@@ -490,19 +438,30 @@ LINK_ERRORS = [
         "not all zero), got []",
     ),
     ('between = ["a", "b"]\noffset = [0, 0, 0]', "not all zero), got [0.0, 0.0, 0.0]"),
-    ('between = ["a", "b"]\noffset = "x"', "[link] offset must be a list of numbers, got 'x'"),
-    ('between = ["a", "b"]\ndistance = 0', "[link] distance must be a finite number > 0, got 0.0"),
-    ('between = ["a", "b"]\nweight = -1', "[link] weight must be a finite number > 0, got -1.0"),
-    ('between = ["a", "b"]\ndistance = "far"', "[link] distance must be a number, got 'far'"),
+    (
+        'between = ["a", "b"]\noffset = "x"',
+        "[[link]] ['a', 'b']: offset must be a list of numbers, got 'x'",
+    ),
+    (
+        'between = ["a", "b"]\ndistance = 0',
+        "[[link]] ['a', 'b']: distance must be a finite number > 0, got 0.0",
+    ),
+    (
+        'between = ["a", "b"]\nweight = -1',
+        "[[link]] ['a', 'b']: weight must be a finite number > 0, got -1.0",
+    ),
+    (
+        'between = ["a", "b"]\ndistance = "far"',
+        "[[link]] ['a', 'b']: distance must be a number, got 'far'",
+    ),
     (
         'between = ["a", "b"]\nstiffness = 1',
-        "unknown key 'stiffness' in [link]; known keys: ['between', 'distance', 'formation', "
-        "'offset', 'weight']",
+        "unknown key 'stiffness' in [[link]] ['a', 'b']; known keys: ['between', 'distance', "
+        "'formation', 'offset', 'weight']",
     ),
-    bug(
+    pytest.param(
         'between = ["a", "b"]\nweight = -1',
         "[[link]] ['a', 'b']: weight must be a finite number > 0",
-        reason=SECTION_NAME + "; and the message should name the link",
     ),
 ]
 
@@ -552,12 +511,6 @@ def test_link_key_of_the_other_kind(body: str, cooperation: str, message: str) -
         pytest.param(replay_settings_from_text, id="replay-settings"),
     ],
 )
-@pytest.mark.xfail(
-    strict=True,
-    raises=TypeError,
-    reason="a [[link]] entry that is not a table crashes with TypeError ('argument of type int "
-    "is not iterable'); expected a ConfigError '[[link]] number 1 must be a table'",
-)
 def test_link_entry_not_a_table(read: Callable[[str], object]) -> None:
     with pytest.raises(ConfigError, match=re.escape("[[link]] number 1 must be a table")):
         read("link = [1]\n")
@@ -588,7 +541,7 @@ TOP_LEVEL_ERRORS = [
         TWO_AGENTS + '[link]\nbetween = ["a", "b"]\n',
         "config: links are given as [[link]] tables (an array), not [link]",
     ),
-    ('link = ["between"]\n' + TWO_AGENTS, "[link] must be a table, got str"),
+    ('link = ["between"]\n' + TWO_AGENTS, "[[link]] number 1 must be a table, got 'between'"),
 ]
 
 
@@ -694,15 +647,17 @@ def test_directory_is_refused_with_its_name(tmp_path: Path, load: Loader) -> Non
 
 
 @pytest.mark.parametrize("load", [load_config, load_replay_settings])
-@pytest.mark.xfail(
-    strict=True,
-    raises=AssertionError,
-    reason="a directory given as the config file is reported as 'does not exist'; it exists: "
-    "the message should say it is a directory, not a file",
-)
 def test_directory_message_says_it_is_a_directory(tmp_path: Path, load: Loader) -> None:
-    with pytest.raises(ConfigError, match=r"is a directory|is not a file"):
+    with pytest.raises(ConfigError, match=r"is a folder, not a file"):
         load(tmp_path)
+
+
+@pytest.mark.parametrize("load", [load_config, load_replay_settings])
+def test_a_byte_order_mark_is_read(tmp_path: Path, load: Loader) -> None:
+    """Editors on Windows may write a UTF-8 byte-order mark; TOML has none."""
+    p = tmp_path / "bom.toml"
+    p.write_bytes(b"\xef\xbb\xbf" + ("[replay]\ndt = 0.002\n" + TWO_AGENTS).encode())
+    assert load(p).replay is not None
 
 
 @pytest.mark.parametrize("load", [load_config, load_replay_settings])

@@ -12,8 +12,25 @@ import numpy as np
 from gpdmp_cli.errors import RecordingError
 
 
+class TimedPositions:
+    """What every container of sampled positions has: times t (T,) [s] and positions x (T, n);
+    its number of position dimensions and its time span."""
+
+    t: np.ndarray
+    x: np.ndarray
+
+    @property
+    def n_dims(self) -> int:
+        return int(self.x.shape[1])
+
+    @property
+    def duration(self) -> float:
+        """Time span t[-1] - t[0] [s]."""
+        return float(self.t[-1] - self.t[0])
+
+
 @dataclass(frozen=True, eq=False)
-class Demonstration:
+class Demonstration(TimedPositions):
     """One processed demonstration of one agent.
 
     t: (T,) sample times [s], starting at 0, strictly increasing.
@@ -54,12 +71,3 @@ class Demonstration:
             raise RecordingError(f"{self.source}: force must be (T, k), got {self.force.shape}")
         if not np.all(np.diff(self.t) > 0):
             raise RecordingError(f"{self.source}: time must be strictly increasing")
-
-    @property
-    def n_dims(self) -> int:
-        return int(self.x.shape[1])
-
-    @property
-    def duration(self) -> float:
-        """Duration [s]."""
-        return float(self.t[-1] - self.t[0])

@@ -96,6 +96,27 @@ def tracking_rmse(
     return float(np.sqrt(tr.mean())) if tr.size else float("nan"), float(np.sqrt(al.mean()))
 
 
+def _warn_inconsistent_goals(
+    mismatch: np.ndarray, coop: Cooperation, names: Sequence[str], tolerance: float
+) -> None:
+    """A GpdmpWarning for every displacement link whose goals differ from its offset by more
+    than max(tolerance, 1 % of ‖offset‖)."""
+    for e, miss in enumerate(mismatch):
+        if coop.kinds[e] != "displacement" or coop.offset is None:
+            continue
+        limit = max(tolerance, 0.01 * float(np.linalg.norm(coop.offset[e])))
+        if miss > limit:
+            first, second = (names[int(k)] for k in coop.links[e])
+            warnings.warn(
+                f"link [{first}, {second}]: the goals differ from the link's offset by "
+                f"{miss:.3g} (more than {limit:.3g}); a displacement formation keeps the "
+                "offset, so each agent stops about half of that short of its goal. Move a "
+                "goal (--goal), set the link's offset, or use formation distance",
+                GpdmpWarning,
+                stacklevel=3,
+            )
+
+
 def replay(
     team: TeamModel,
     *,
@@ -143,20 +164,7 @@ def replay(
     z0 = np.stack([a.params.tau * a.v0 for a in agents])
     ro = rollout(dyn, coop, start, z0, goal, float(duration), dt, pushes)
     mismatch = goal_mismatch(goal, coop)
-    for e, miss in enumerate(mismatch):
-        if coop.kinds[e] != "displacement" or coop.offset is None:
-            continue
-        limit = max(goal_tolerance, 0.01 * float(np.linalg.norm(coop.offset[e])))
-        if miss > limit:
-            first, second = (agents[int(k)].name for k in coop.links[e])
-            warnings.warn(
-                f"link [{first}, {second}]: the goals differ from the link's offset by {miss:.3g} "
-                f"(more than {limit:.3g}); a displacement formation keeps the offset, so each "
-                "agent stops about half of that short of its goal. Move a goal (--goal), set "
-                "the link's offset, or use formation distance",
-                GpdmpWarning,
-                stacklevel=2,
-            )
+    _warn_inconsistent_goals(mismatch, coop, team.names, goal_tolerance)
     applied = tuple(
         sorted(
             (replace(p, t=float(ro.t[int(np.ceil(p.t / dt - 1e-9))])) for p in pushes),

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
+from gpdmp_cli.core.demo import TimedPositions
 from gpdmp_cli.core.preprocess import mean_rate
 from gpdmp_cli.core.streams import StampRepair, repair_stamps
 from gpdmp_cli.errors import RecordingError
@@ -62,7 +63,7 @@ class StreamInfo:
 
 
 @dataclass(frozen=True, eq=False)
-class RawRecording:
+class RawRecording(TimedPositions):
     """One recording as read, before :func:`gpdmp_cli.core.preprocess.process_recording`.
 
     t: (T,) strictly increasing times [s] (as in the file for CSV; from the first joint stamp
@@ -92,15 +93,6 @@ class RawRecording:
     def n_samples(self) -> int:
         """Samples of the primary stream as read (before the stamp repair)."""
         return self.streams[0].n_samples if self.streams else int(self.t.shape[0])
-
-    @property
-    def n_dims(self) -> int:
-        return int(self.x.shape[1])
-
-    @property
-    def duration(self) -> float:
-        """Time span t[-1] - t[0] [s]."""
-        return float(self.t[-1] - self.t[0])
 
 
 def repaired_stream(t: np.ndarray, name: str, source: str) -> tuple[np.ndarray, StreamInfo]:

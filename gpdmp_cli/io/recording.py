@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gpdmp_cli.core.demo import TimedPositions
 from gpdmp_cli.errors import RecordingError
 
 POSITION_COLUMNS = ("x", "y", "z")
@@ -33,7 +34,7 @@ _EXPECTED = "expected columns t, x[, y[, z]] and optionally fx[, fy[, fz]] or f"
 
 
 @dataclass(frozen=True, eq=False)
-class CartesianRecording:
+class CartesianRecording(TimedPositions):
     """One raw recording as read from a file.
 
     t: (T,) sample times [s], strictly increasing (not shifted to 0).
@@ -50,15 +51,6 @@ class CartesianRecording:
     @property
     def n_samples(self) -> int:
         return int(self.t.shape[0])
-
-    @property
-    def n_dims(self) -> int:
-        return int(self.x.shape[1])
-
-    @property
-    def duration(self) -> float:
-        """Time span t[-1] - t[0] [s]."""
-        return float(self.t[-1] - self.t[0])
 
 
 def read_text(p: Path) -> str:

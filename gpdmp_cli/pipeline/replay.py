@@ -20,14 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from gpdmp_cli.config import (
-    FORMATIONS,
-    RERUN_MODES,
-    LinkConfig,
-    ReplaySettingsFile,
-    load_replay_settings,
-)
-from gpdmp_cli.core.cooperation import SCHEMES, Cooperation, default_kappa_max
+from gpdmp_cli.config import RERUN_MODES, load_replay_settings
+from gpdmp_cli.core.cooperation import SCHEMES
 from gpdmp_cli.core.model import TeamModel
 from gpdmp_cli.core.replay import ReplayResult, tracking_rmse
 from gpdmp_cli.core.replay import replay as run_replay
@@ -36,98 +30,23 @@ from gpdmp_cli.core.team_metrics import goal_mismatch, team_metrics
 from gpdmp_cli.errors import ConfigError, ReplayError
 from gpdmp_cli.io.model import read_model
 from gpdmp_cli.io.replay_file import metrics_json, write_replay, write_text_atomic
+from gpdmp_cli.pipeline.replay_settings import CooperationFlags, check_flags, replay_settings
+from gpdmp_cli.pipeline.replay_text import metrics_table
+
+__all__ = [
+    "GOAL_TOLERANCE_M",
+    "CooperationFlags",
+    "ReplayOptions",
+    "ReplayRun",
+    "joint_metrics",
+    "metrics_table",
+    "replay_files",
+    "replay_settings",
+]
 
 #: Inconsistent goals of a robot team (in metres) are reported above this mismatch (or 1 % of
 #: the link's offset, if larger): 1 mm.
 GOAL_TOLERANCE_M = 1e-3
-
-
-@dataclass(frozen=True)
-class CooperationFlags:
-    """Replay-time command-line settings (None: not given). formation applies to every link;
-    kappa_max, eta, handover_rate, certainty_floor as in [cooperation]."""
-
-    formation: str | None = None
-    kappa_max: float | None = None
-    eta: float | None = None
-    handover_rate: float | None = None
-    certainty_floor: float | None = None
-
-
-def _file_links(team: TeamModel, coop: Cooperation, settings: ReplaySettingsFile) -> Cooperation:
-    """The [[link]] tables of a replay settings file applied to the model's links (matched by
-    their two agents, in either order; an unknown link is an error)."""
-    names = list(team.names)
-    pairs = [(names[int(i)], names[int(j)]) for i, j in coop.links]
-    kinds = list(coop.kinds)
-    dist = coop.distance.astype(float).copy()
-    weight = coop.weight.astype(float).copy()
-    offset = None if coop.offset is None else coop.offset.copy()
-    team_kind = settings.cooperation.get("formation")
-    for entry in settings.links:
-        a, b = entry["between"]
-        if (a, b) in pairs:
-            e, sign = pairs.index((a, b)), 1.0
-        elif (b, a) in pairs:
-            e, sign = pairs.index((b, a)), -1.0
-        else:
-            raise ConfigError(
-                f"--config: [[link]] between {[a, b]} is not a link of the model; its links "
-                f"are {[list(p) for p in pairs]}"
-            )
-        link = LinkConfig(**entry)
-        kind = link.kind(link.formation or team_kind or kinds[e])
-        if link.offset is not None:
-            off = sign * np.asarray(link.offset, dtype=float)
-            if offset is None or off.shape != offset[e].shape:
-                raise ConfigError(
-                    f"--config: [[link]] {[a, b]}: offset has {off.size} values, the agents "
-                    f"have {team.agents[0].n_dims} position dimension(s)"
-                )
-            offset[e] = off
-            dist[e] = float(np.linalg.norm(off))
-        if link.distance is not None:
-            if offset is not None and dist[e] > 0:
-                offset[e] *= link.distance / dist[e]
-            dist[e] = link.distance
-        if "weight" in entry:
-            weight[e] = link.weight
-        kinds[e] = kind
-    return dataclasses.replace(
-        coop, distance=dist, weight=weight, formation=tuple(kinds), offset=offset
-    )
-
-
-def replay_settings(
-    team: TeamModel, settings: ReplaySettingsFile | None, flags: CooperationFlags
-) -> TeamModel:
-    """The team with its replay-time settings replaced: flag > ``settings`` (a config file's
-    [cooperation], [replay], [ik], [[link]], key by key) > the model's."""
-    coop = team.cooperation
-    if settings is not None:
-        c = dict(settings.cooperation)
-        if "kappa_max" in c and c["kappa_max"] is None:
-            c["kappa_max"] = default_kappa_max(len(team.agents))
-        if "eta" in c and c.get("eta_max") is None:
-            c["eta_max"] = c["eta"]  # [cooperation] eta_max defaults to eta
-        if "formation" in c:
-            coop = dataclasses.replace(coop, formation=(c["formation"],) * coop.links.shape[0])
-        coop = dataclasses.replace(coop, **{k: v for k, v in c.items() if k != "formation"})
-        coop = _file_links(team, coop, settings)
-        team = dataclasses.replace(
-            team,
-            ik=dataclasses.replace(team.ik, **settings.ik),
-            **{k: v for k, v in settings.replay.items()},
-        )
-    given = {k: v for k, v in dataclasses.asdict(flags).items() if v is not None}
-    if "formation" in given:
-        given["formation"] = (given["formation"],) * coop.links.shape[0]
-    if "eta" in given:
-        given.setdefault("eta_max", given["eta"])
-    coop = dataclasses.replace(coop, **given)
-    if "displacement" in coop.kinds and coop.offset is None:
-        raise ConfigError("a displacement formation needs the links' offsets; give offset = ...")
-    return dataclasses.replace(team, cooperation=coop)
 
 
 @dataclass(frozen=True)
@@ -186,22 +105,6 @@ class ReplayOptions:
             if not (np.isfinite(t) and t >= 0 and np.all(np.isfinite(dx))):
                 raise ConfigError(f"--push {name}@{t}: T must be >= 0 s and DX finite numbers")
         check_flags(self.flags)
-
-
-def check_flags(flags: CooperationFlags) -> None:
-    """ConfigError for a replay-time cooperation flag out of its range."""
-    if flags.formation is not None and flags.formation not in FORMATIONS:
-        raise ConfigError(f"--formation must be one of {list(FORMATIONS)}, got {flags.formation!r}")
-    for opt, v in (
-        ("kappa-max", flags.kappa_max),
-        ("eta", flags.eta),
-        ("handover-rate", flags.handover_rate),
-        ("certainty-floor", flags.certainty_floor),
-    ):
-        if v is not None and not (np.isfinite(v) and v >= 0):
-            raise ConfigError(f"--{opt} must be a number >= 0, got {v}")
-    if flags.certainty_floor is not None and flags.certainty_floor > 1:
-        raise ConfigError(f"--certainty-floor must be in [0, 1], got {flags.certainty_floor}")
 
 
 def joint_metrics(team: TeamModel, result: ReplayResult, arms: Sequence[Any]) -> ReplayResult:
@@ -383,63 +286,3 @@ def _stream(
         display_rate=opts.display_rate or team.display_rate, on_serve=served,
     )  # fmt: skip
     return [rrd] if mode == "save" else []
-
-
-def _num(v: Any, fmt: str = "{:.4g}") -> str:
-    return "-" if v is None or (isinstance(v, float) and not np.isfinite(v)) else fmt.format(v)
-
-
-def metrics_table(metrics: dict[str, Any]) -> str:
-    """The metrics as a fixed-width text table (joint-space columns when arms were solved)."""
-    robots = any("ik_residual_max" in m for m in metrics["agents"].values())
-    head = ["agent", "tracking RMSE", "RMSE all", "goal error"]
-    if robots:
-        head += ["IK residual max", "limit hits", "velocity hits"]
-    rows = [tuple(head)]
-    for name, m in metrics["agents"].items():
-        row = [name, _num(m["tracking_rmse"]), _num(m["tracking_rmse_all"]), _num(m["goal_error"])]
-        if robots:
-            row += [
-                _num(m.get("ik_residual_max")),
-                _num(m.get("joint_limit_violations"), "{}"),
-                _num(m.get("joint_velocity_violations"), "{}"),
-            ]
-        rows.append(tuple(row))
-    widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
-    lines = [
-        f"cooperation: {metrics['cooperation']}, duration {metrics['duration']:.4g} s, "
-        f"dt {metrics['dt']:.4g} s"
-    ]
-    for k, r in enumerate(rows):
-        lines.append(
-            "  ".join(
-                c.ljust(w) if i == 0 else c.rjust(w)
-                for i, (c, w) in enumerate(zip(r, widths, strict=True))
-            )
-        )
-        if k == 0:
-            lines.append("  ".join("-" * w for w in widths))
-    if metrics["formation_error_max"] is not None:
-        lines.append(
-            f"formation error (each link in its own kind): max "
-            f"{_num(metrics['formation_error_max'])}, RMS {_num(metrics['formation_error_rms'])}"
-        )
-    for link in metrics.get("links", []):
-        tilt = link["tilt_max_deg"]
-        lines.append(
-            f"link {link['between'][0]}-{link['between'][1]} ({link['formation']}): distance "
-            f"error max {_num(link['distance_error_max'])} RMS {_num(link['distance_error_rms'])}"
-            f"; displacement error max {_num(link['displacement_error_max'])} RMS "
-            f"{_num(link['displacement_error_rms'])}"
-            + (f"; tilt max {tilt:.3g} deg" if tilt is not None else "")
-        )
-    if "leader_switches" in metrics:
-        lines.append(f"leader switches: {metrics['leader_switches']}")
-    for push in metrics.get("pushes", []):
-        rec = push["recovery_time"]
-        lines.append(
-            f"push {push['agent']} at {push['t']:.4g} s by {push['dx']}: formation error peak "
-            f"{_num(push['error_peak'])}, "
-            + ("not recovered" if rec is None else f"recovered after {rec:.3g} s")
-        )
-    return "\n".join(lines)

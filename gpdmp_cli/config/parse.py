@@ -1,0 +1,318 @@
+"""Reading config files: TOML text -> the dataclasses of ``config.sections`` and
+``config.team`` (unknown keys are an error naming the key; paths are relative to the file),
+and the replay-time tables that ``gpdmp replay --config`` reads."""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+from gpdmp_cli.config.sections import (
+    HYPER_NAMES,
+    CooperationConfig,
+    DmpConfig,
+    GpConfig,
+    IkConfig,
+    LwrConfig,
+    RecordConfig,
+    ReplayConfig,
+    _bounds,
+    _hyper_tuple,
+    as_float,
+    where,
+)
+from gpdmp_cli.config.team import AgentConfig, Config, LinkConfig
+from gpdmp_cli.errors import ConfigError
+
+
+def _take(section: str, table: Any, cls: type, convert: Mapping[str, Any] | None = None) -> Any:
+    """Build dataclass ``cls`` from a TOML table, rejecting unknown keys."""
+    if not isinstance(table, dict):
+        raise ConfigError(f"{where(section)} must be a table, got {type(table).__name__}")
+    allowed = {f.name for f in fields(cls)}
+    for key in table:
+        if key not in allowed:
+            raise ConfigError(
+                f"unknown key {key!r} in {where(section).rstrip(':')}; known keys: "
+                f"{sorted(allowed)}"
+            )
+    kwargs = dict(table)
+    for key, fn in (convert or {}).items():
+        if key in kwargs:
+            kwargs[key] = fn(kwargs[key])
+    try:
+        return cls(**kwargs)
+    except TypeError as exc:  # e.g. a string where a number is expected
+        raise ConfigError(f"{where(section)} {exc}") from None
+
+
+def _number(section: str, key: str) -> Any:
+    def conv(v: Any) -> float:
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise ConfigError(f"{where(section)} {key} must be a number, got {v!r}")
+        return as_float(v)
+
+    return conv
+
+
+def _numbers(section: str, key: str) -> Any:
+    def conv(v: Any) -> tuple[float, ...]:
+        if not isinstance(v, list) or not all(
+            isinstance(x, int | float) and not isinstance(x, bool) for x in v
+        ):
+            raise ConfigError(f"{where(section)} {key} must be a list of numbers, got {v!r}")
+        if not all(math.isfinite(as_float(x)) for x in v):
+            raise ConfigError(f"{where(section)} {key} must be a list of finite numbers, got {v!r}")
+        return tuple(float(x) for x in v)
+
+    return conv
+
+
+def _strings(section: str, key: str) -> Any:
+    def conv(v: Any) -> tuple[str, ...]:
+        if not isinstance(v, list) or not v or not all(isinstance(x, str) and x for x in v):
+            raise ConfigError(f"{where(section)} {key} must be a list of names, got {v!r}")
+        return tuple(v)
+
+    return conv
+
+
+def _datasets(v: Any) -> tuple[tuple[str, str], ...]:
+    if not isinstance(v, dict) or not all(isinstance(p, str) and p for p in v.values()):
+        raise ConfigError(f"[[agent]] datasets must be a table of dataset paths, got {v!r}")
+    return tuple(sorted(v.items()))
+
+
+def _optimize(value: Any) -> frozenset[str]:
+    if value is True:
+        return frozenset(HYPER_NAMES)
+    if value is False:
+        return frozenset()
+    if isinstance(value, list) and all(isinstance(v, str) for v in value):
+        return frozenset(value)
+    raise ConfigError(f"[gp] optimize must be true, false or a list of names, got {value!r}")
+
+
+def _num(section: str, *keys: str) -> dict[str, Any]:
+    return {k: _number(section, k) for k in keys}
+
+
+def _parse_toml(text: str, where: str, top: set[str], ignore: frozenset[str] = frozenset()) -> Any:
+    """TOML text -> dict; unknown top-level keys (not in ``top`` or ``ignore``) are an error."""
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{where}: not valid TOML: {exc}") from None
+    for key in raw:
+        if key not in top | ignore:
+            raise ConfigError(
+                f"{where}: unknown key or section {key!r}; known: {sorted(top | ignore)}"
+            )
+    return raw
+
+
+def _cooperation(raw: dict[str, Any]) -> CooperationConfig:
+    return _take(
+        "cooperation",
+        raw.get("cooperation", {}),
+        CooperationConfig,
+        _num("cooperation", "kappa_max", "eta", "eta_max", "handover_rate", "certainty_floor"),
+    )
+
+
+def _replay(raw: dict[str, Any]) -> ReplayConfig:
+    return _take(
+        "replay",
+        raw.get("replay", {}),
+        ReplayConfig,
+        _num("replay", "dt", "duration", "display_rate"),
+    )
+
+
+def _ik(raw: dict[str, Any]) -> IkConfig:
+    return _take("ik", raw.get("ik", {}), IkConfig, _num("ik", "tolerance"))
+
+
+def _links(raw: dict[str, Any], where: str) -> tuple[LinkConfig, ...]:
+    links_raw = raw.get("link", [])
+    if not isinstance(links_raw, list):
+        raise ConfigError(f"{where}: links are given as [[link]] tables (an array), not [link]")
+
+    def between(v: Any) -> tuple[str, str]:
+        if not (isinstance(v, list) and len(v) == 2 and all(isinstance(s, str) for s in v)):
+            raise ConfigError(f"[[link]] between must be two agent names, got {v!r}")
+        return (v[0], v[1])
+
+    links = []
+    for i, lk in enumerate(links_raw):
+        if not isinstance(lk, dict):
+            raise ConfigError(f"[[link]] number {i + 1} must be a table, got {lk!r}")
+        if "between" not in lk:
+            raise ConfigError(f"[[link]] number {i + 1} has no between = [a, b]")
+        label = f"[[link]] {lk['between']!r}:"
+        links.append(
+            _take(
+                label,
+                lk,
+                LinkConfig,
+                {
+                    "between": between,
+                    "offset": _numbers(label, "offset"),
+                    **_num(label, "distance", "weight"),
+                },
+            )
+        )
+    return tuple(links)
+
+
+def config_from_text(text: str, base_dir: Path, path: Path | None = None) -> Config:
+    """Parse TOML ``text``; relative recording paths are resolved against ``base_dir``."""
+    where = str(path) if path else "config"
+    top = {"dmp", "gp", "lwr", "cooperation", "record", "replay", "ik", "agent", "link"}
+    raw = _parse_toml(text, where, top)
+    dmp = _take(
+        "dmp", raw.get("dmp", {}), DmpConfig, _num("dmp", "alpha", "beta", "gamma", "tau", "s0")
+    )
+    gp = _take(
+        "gp",
+        raw.get("gp", {}),
+        GpConfig,
+        {
+            **{k: (lambda v, k=k: _hyper_tuple(k, v)) for k in HYPER_NAMES},
+            **{f"{k}_bounds": (lambda v, k=k: _bounds(f"{k}_bounds", v)) for k in HYPER_NAMES},
+            "optimize": _optimize,
+        },
+    )
+    lwr = _take("lwr", raw.get("lwr", {}), LwrConfig)
+    record = _take(
+        "record",
+        raw.get("record", {}),
+        RecordConfig,
+        _num(
+            "record", "force_threshold", "hysteresis", "min_segment", "rate", "smooth_window",
+            "savgol_window", "idle_speed",
+        ),
+    )  # fmt: skip
+
+    def paths(v: Any) -> tuple[Path, ...]:
+        items = v if isinstance(v, list) else [v]
+        if not items or not all(isinstance(p, str) and p for p in items):
+            raise ConfigError(f"[[agent]] recording must be a path or a list of paths, got {v!r}")
+        return tuple((base_dir / p).resolve() for p in items)
+
+    agents_raw = raw.get("agent", [])
+    if not isinstance(agents_raw, list):
+        raise ConfigError(f"{where}: agents are given as [[agent]] tables (an array), not [agent]")
+    agents = []
+    for i, a in enumerate(agents_raw):
+        if not isinstance(a, dict):
+            raise ConfigError(f"[[agent]] number {i + 1} must be a table, got {a!r}")
+        if "name" not in a:
+            raise ConfigError(f"[[agent]] number {i + 1} has no name")
+        label = f"[[agent]] {a['name']}:"
+        agents.append(
+            _take(
+                label,
+                a,
+                AgentConfig,
+                {
+                    "recording": paths,
+                    "base": _numbers(label, "base"),
+                    "tool": _numbers(label, "tool"),
+                    "q_init": _numbers(label, "q_init"),
+                    "joints": _strings(label, "joints"),
+                    "datasets": _datasets,
+                },
+            )
+        )
+    return Config(
+        agents=tuple(agents),
+        links=_links(raw, where),
+        dmp=dmp,
+        gp=gp,
+        lwr=lwr,
+        cooperation=_cooperation(raw),
+        record=record,
+        replay=_replay(raw),
+        ik=_ik(raw),
+        path=path,
+        text=text,
+    )
+
+
+@dataclass(frozen=True)
+class ReplaySettingsFile:
+    """The replay-time tables of a config file, for ``gpdmp replay --config``: each holds only
+    the keys the file sets (validated like a full config). links: per [[link]] its between
+    and the keys it sets."""
+
+    cooperation: dict[str, Any]
+    replay: dict[str, Any]
+    ik: dict[str, Any]
+    links: tuple[dict[str, Any], ...]
+    path: Path | None = None
+
+
+def _present(obj: Any, table: Any) -> dict[str, Any]:
+    """The fields of dataclass ``obj`` whose keys the TOML table sets."""
+    return {k: getattr(obj, k) for k in (table or {})}
+
+
+def replay_settings_from_text(text: str, path: Path | None = None) -> ReplaySettingsFile:
+    """Read [cooperation], [replay], [ik] and [[link]] of a config (other tables are ignored,
+    [[agent]] is not required)."""
+    where = str(path) if path else "config"
+    top = {"cooperation", "replay", "ik", "link"}
+    raw = _parse_toml(text, where, top, frozenset({"dmp", "gp", "lwr", "record", "agent"}))
+    links = _links(raw, where)
+    return ReplaySettingsFile(
+        cooperation=_present(_cooperation(raw), raw.get("cooperation")),
+        replay=_present(_replay(raw), raw.get("replay")),
+        ik=_present(_ik(raw), raw.get("ik")),
+        links=tuple(
+            {"between": lk.between, **_present(lk, table)}
+            for lk, table in zip(links, raw.get("link", []), strict=True)
+        ),
+        path=path,
+    )
+
+
+def _read(path: str | Path, what: str) -> tuple[Path, str]:
+    """The file and its text (UTF-8, a byte-order mark allowed); ConfigError naming it."""
+    p = Path(path)
+    if p.is_dir():
+        raise ConfigError(f"{what} {p} is a folder, not a file; give the path of a .toml file")
+    if not p.is_file():
+        raise ConfigError(f"{what} {p} does not exist")
+    try:
+        return p, p.read_text(encoding="utf-8-sig")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"cannot read {what} {p}: {exc}") from None
+
+
+def _named(p: Path, exc: ConfigError) -> ConfigError:
+    """The error with the file's name in front (once)."""
+    msg = str(exc)
+    return ConfigError(msg if msg.startswith(str(p.resolve())) else f"{p}: {msg}")
+
+
+def load_replay_settings(path: str | Path) -> ReplaySettingsFile:
+    """``replay_settings_from_text`` of a file; ConfigError with the file name on a problem."""
+    p, text = _read(path, "--config: file")
+    try:
+        return replay_settings_from_text(text, p.resolve())
+    except ConfigError as exc:
+        raise _named(p, exc) from None
+
+
+def load_config(path: str | Path) -> Config:
+    """Read and validate a config file. Raises ConfigError with the file name on any problem."""
+    p, text = _read(path, "config file")
+    try:
+        return config_from_text(text, p.resolve().parent, p.resolve())
+    except ConfigError as exc:
+        raise _named(p, exc) from None

@@ -1,0 +1,350 @@
+"""The config's section tables, each a frozen dataclass that validates itself: [dmp], [gp],
+[lwr], [cooperation], [record], [replay], [ik]. Names and defaults the core defines are taken
+from the core; a message names the section and key and says what is expected."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Any
+
+from gpdmp_cli.core.cooperation import (
+    ETA,
+    ETA_SCHEMES,
+    FORMATIONS,
+    NORMALIZES,
+    SCHEMES,
+)
+from gpdmp_cli.core.dmp import DmpParams
+from gpdmp_cli.core.gp import HYPER_NAMES
+from gpdmp_cli.core.hilbert import MAX_BASIS
+from gpdmp_cli.core.model import CONTROL_DT, DISPLAY_RATE, IkSettings
+from gpdmp_cli.core.preprocess import DERIVATIVES
+from gpdmp_cli.core.train import EXACT_MAX, GP_METHODS
+from gpdmp_cli.errors import ConfigError
+
+# The core's vocabulary (every name and default the core defines is taken from it)
+_GAINS = DmpParams()  # Table I
+_IK = IkSettings()
+#: Default of [cooperation] handover_rate [1/s at tau = 1 s], chosen by measurement (README,
+#: "Carrying an object"): the follower's tracking error falls roughly as 1/rho and levels off
+#: from about 20 (Exp 2, right arm: 59 / 3.0 / 1.05 / 0.37 / 0.34 mm at rho = 0 / 2 / 5 / 20
+#: / 50), while the RK4 step limit (``core.rollout``) tightens as rho grows.
+HANDOVER_RATE = 20.0
+#: Default of [cooperation] certainty_floor [1] (sigma_hat units), chosen by measurement
+#: (README, "Carrying an object"): 0.01 removes the leader chatter where both agents are
+#: certain (Exp 2: 163 switches in 45-55 s at 0, 1 at 0.01) at the least cost in tracking
+#: (Sim 3 without hand-over: 0.44 / 0.68 / 1.32 at 0 / 0.01 / 0.05).
+CERTAINTY_FLOOR = 0.01
+RERUN_MODES = ("auto", "none", "save", "spawn", "connect", "serve")
+RECORDING_FORMATS = ("auto", "cartesian_csv", "joint_csv", "fri_csv", "rosbag", "hdf5")
+
+
+def where(section: str) -> str:
+    """How a message names a section: "dmp" -> "[dmp]"; a label such as "[[agent]] a:" as is."""
+    return section if section.startswith("[") else f"[{section}]"
+
+
+def as_float(v: int | float) -> float:
+    """float(v), with an integer beyond float range as +-inf (so that it is refused as not
+    finite rather than crashing)."""
+    try:
+        return float(v)
+    except OverflowError:
+        return math.inf if v > 0 else -math.inf
+
+
+def _positive(section: str, key: str, value: float | None, *, allow_zero: bool = False) -> None:
+    if value is None:
+        return
+    ok = value >= 0 if allow_zero else value > 0
+    if not (isinstance(value, int | float) and math.isfinite(value) and ok):
+        bound = ">= 0" if allow_zero else "> 0"
+        raise ConfigError(f"{where(section)} {key} must be a finite number {bound}, got {value!r}")
+
+
+def _hyper_tuple(key: str, value: Any) -> tuple[float, ...] | None:
+    """One value or one per output dimension -> tuple of positive floats (or None)."""
+    if value is None:
+        return None
+    values = value if isinstance(value, list) else [value]
+    if not values:
+        raise ConfigError(f"[gp] {key} must be a number or a non-empty list of numbers")
+    out = []
+    for v in values:
+        if (
+            isinstance(v, bool)
+            or not isinstance(v, int | float)
+            or not (v > 0 and math.isfinite(as_float(v)))
+        ):
+            raise ConfigError(f"[gp] {key} must be positive numbers, got {value!r}")
+        out.append(float(v))
+    return tuple(out)
+
+
+def _bounds(key: str, value: Any) -> tuple[float, float] | None:
+    if value is None:
+        return None
+    if (
+        not isinstance(value, list)
+        or len(value) != 2
+        or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+        or not 0 < value[0] < value[1]
+        or not math.isfinite(value[1])
+    ):
+        raise ConfigError(f"[gp] {key} must be [low, high] with 0 < low < high, got {value!r}")
+    return (float(value[0]), float(value[1]))
+
+
+@dataclass(frozen=True)
+class DmpConfig:
+    """[dmp]: gains of eqs. (1)-(2). alpha, beta, gamma [1]; tau [s] (time scaling); s0 [1]."""
+
+    alpha: float = _GAINS.alpha
+    beta: float = _GAINS.beta
+    gamma: float = _GAINS.gamma
+    tau: float = _GAINS.tau
+    s0: float = _GAINS.s0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            _positive("dmp", f.name, getattr(self, f.name))
+
+
+@dataclass(frozen=True)
+class GpConfig:
+    """[gp]: the forcing-term regressor.
+
+    Hyperparameters are in the units of the forcing targets (signal_std, noise_std) and of the
+    GP input (lengthscale: log-phase units, or phase units with ``input = "phase"``). None means
+    "derive from the data" (the chosen values are printed by ``gpdmp train``).
+    """
+
+    regressor: str = "gp"
+    input: str = "log_phase"
+    lengthscale: tuple[float, ...] | None = None
+    signal_std: tuple[float, ...] | None = None
+    noise_std: tuple[float, ...] | None = None
+    optimize: frozenset[str] = frozenset(HYPER_NAMES)
+    restarts: int = 2
+    lengthscale_bounds: tuple[float, float] | None = None
+    signal_std_bounds: tuple[float, float] | None = None
+    noise_std_bounds: tuple[float, float] | None = None
+    method: str = "auto"
+    exact_max: int = EXACT_MAX
+    max_basis: int = MAX_BASIS
+
+    def __post_init__(self) -> None:
+        if self.method not in GP_METHODS:
+            raise ConfigError(
+                f'[gp] method must be "auto", "exact" or "hilbert", got {self.method!r}'
+            )
+        if (
+            isinstance(self.exact_max, bool)
+            or not isinstance(self.exact_max, int)
+            or not 1 <= self.exact_max <= 8_000
+        ):
+            raise ConfigError(
+                f"[gp] exact_max must be a whole number in 1..8000 (the exact GP is O(m^3)), "
+                f"got {self.exact_max!r}"
+            )
+        mb = self.max_basis
+        if isinstance(mb, bool) or not isinstance(mb, int) or not 16 <= mb <= 8_192:
+            raise ConfigError(
+                f"[gp] max_basis must be a whole number in 16..8192 (the reduced-rank GP costs "
+                f"O(max_basis^3) per likelihood evaluation), got {mb!r}"
+            )
+        if self.regressor not in ("gp", "lwr"):
+            raise ConfigError(f'[gp] regressor must be "gp" or "lwr", got {self.regressor!r}')
+        if self.input not in ("log_phase", "phase"):
+            raise ConfigError(f'[gp] input must be "log_phase" or "phase", got {self.input!r}')
+        unknown = set(self.optimize) - set(HYPER_NAMES)
+        if unknown:
+            raise ConfigError(
+                f"[gp] optimize names unknown hyperparameter(s) {sorted(unknown)}; "
+                f"use true, false or a list of {list(HYPER_NAMES)}"
+            )
+        if isinstance(self.restarts, bool) or not isinstance(self.restarts, int):
+            raise ConfigError(f"[gp] restarts must be a whole number >= 0, got {self.restarts!r}")
+        if not 0 <= self.restarts <= 50:
+            raise ConfigError(f"[gp] restarts must be between 0 and 50, got {self.restarts}")
+
+
+@dataclass(frozen=True)
+class LwrConfig:
+    """[lwr]: the locally weighted regression baseline (normalised Gaussian basis functions).
+
+    n_basis: number of basis functions; None derives it from the data (see ``core.lwr``).
+    """
+
+    n_basis: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.n_basis is not None and (
+            isinstance(self.n_basis, bool) or not isinstance(self.n_basis, int) or self.n_basis < 2
+        ):
+            raise ConfigError(f"[lwr] n_basis must be a whole number >= 2, got {self.n_basis!r}")
+
+
+@dataclass(frozen=True)
+class CooperationConfig:
+    """[cooperation]: eqs. (5)-(7) and (12)-(16).
+
+    kappa_max [1]: team total for "constant" and "dynamic", each follower's gain for "leader";
+    None means Table I's 5N. eta [1]: the constant phase-slowing gain of eq. (6); eta_max [1]: its
+    bound for ``eta_scheme = "dynamic"`` (None: eta). formation: every link's kind unless the
+    link sets its own ("distance": eq. (7); "displacement": the whole relative position).
+    handover_rate [1/s at tau = 1 s]: the velocity hand-over rho (0: the paper's model);
+    certainty_floor [1]: eps added to every sigma_hat in eq. (16) and the margin by which a new
+    leader must be more certain (0: the paper's model). Paper mode: formation = "distance",
+    handover_rate = 0, certainty_floor = 0 (see ``core.cooperation``).
+    """
+
+    scheme: str = "dynamic"
+    kappa_max: float | None = None
+    normalize: str = "team"
+    eta: float = ETA
+    eta_scheme: str = "constant"
+    eta_max: float | None = None
+    formation: str = "displacement"
+    handover_rate: float = HANDOVER_RATE
+    certainty_floor: float = CERTAINTY_FLOOR
+
+    def __post_init__(self) -> None:
+        if self.scheme not in SCHEMES:
+            raise ConfigError(
+                f"[cooperation] scheme must be one of {list(SCHEMES)}, got {self.scheme!r}"
+            )
+        if self.normalize not in NORMALIZES:
+            raise ConfigError(
+                f'[cooperation] normalize must be "team" or "neighbours", got {self.normalize!r}'
+            )
+        if self.eta_scheme not in ETA_SCHEMES:
+            raise ConfigError(
+                f'[cooperation] eta_scheme must be "constant" or "dynamic", got {self.eta_scheme!r}'
+            )
+        if self.formation not in FORMATIONS:
+            raise ConfigError(
+                f'[cooperation] formation must be "distance" or "displacement", '
+                f"got {self.formation!r}"
+            )
+        _positive("cooperation", "kappa_max", self.kappa_max, allow_zero=True)
+        _positive("cooperation", "eta", self.eta, allow_zero=True)
+        _positive("cooperation", "eta_max", self.eta_max, allow_zero=True)
+        _positive("cooperation", "handover_rate", self.handover_rate, allow_zero=True)
+        _positive("cooperation", "certainty_floor", self.certainty_floor, allow_zero=True)
+        if self.certainty_floor > 1.0:
+            raise ConfigError(
+                f"[cooperation] certainty_floor must be in [0, 1] (sigma_hat lies in [0, 1]), "
+                f"got {self.certainty_floor!r}"
+            )
+
+
+@dataclass(frozen=True)
+class RecordConfig:
+    """[record]: turning recordings into demonstrations.
+
+    force_threshold [N]: a sample becomes training data while the external force norm is above
+    it; hysteresis [N] (>= 0, < force_threshold): once on, it stays on until the force drops
+    below force_threshold - hysteresis; min_segment [s]: training segments shorter than this
+    are dropped (sensor noise must not chop the data into slivers); rate [Hz] (None: keep the
+    recorded rate); smooth_window [s] (0: no smoothing); derivative: "central" (moving average
+    + central differences) or "savgol" (Savitzky-Golay, noise-robust) with savgol_window [s]
+    (None: 0.2 s) and savgol_order; trim_idle: drop the idle start and end (tool speed below
+    idle_speed [unit/s]; None: 2 % of the peak speed).
+    """
+
+    force_threshold: float = 1.0
+    hysteresis: float = 0.0
+    min_segment: float = 0.0
+    rate: float | None = None
+    smooth_window: float = 0.0
+    derivative: str = "central"
+    savgol_window: float | None = None
+    savgol_order: int = 3
+    trim_idle: bool = False
+    idle_speed: float | None = None
+
+    def __post_init__(self) -> None:
+        _positive("record", "force_threshold", self.force_threshold, allow_zero=True)
+        _positive("record", "hysteresis", self.hysteresis, allow_zero=True)
+        _positive("record", "min_segment", self.min_segment, allow_zero=True)
+        _positive("record", "rate", self.rate)
+        _positive("record", "smooth_window", self.smooth_window, allow_zero=True)
+        _positive("record", "savgol_window", self.savgol_window)
+        _positive("record", "idle_speed", self.idle_speed)
+        if self.hysteresis > 0 and self.hysteresis >= self.force_threshold:
+            raise ConfigError(
+                f"[record] hysteresis ({self.hysteresis} N) must be below force_threshold "
+                f"({self.force_threshold} N)"
+            )
+        if self.derivative not in DERIVATIVES:
+            raise ConfigError(
+                f'[record] derivative must be "central" or "savgol", got {self.derivative!r}'
+            )
+        if (
+            isinstance(self.savgol_order, bool)
+            or not isinstance(self.savgol_order, int)
+            or not 2 <= self.savgol_order <= 7
+        ):
+            raise ConfigError(f"[record] savgol_order must be 2..7, got {self.savgol_order!r}")
+        if not isinstance(self.trim_idle, bool):
+            raise ConfigError(f"[record] trim_idle must be true or false, got {self.trim_idle!r}")
+
+
+@dataclass(frozen=True)
+class ReplayConfig:
+    """[replay]: dt [s] control step; duration [s] (None: 1.5 x the demonstration, scaled by
+    tau); rerun: "auto" (save an .rrd when the agents have robots, else none), "none", "save",
+    "spawn", "connect", "serve"; display_rate [Hz] of the 3-D scene in Rerun (the signals are
+    logged at the control rate)."""
+
+    dt: float = CONTROL_DT
+    duration: float | None = None
+    rerun: str = "auto"
+    display_rate: float = DISPLAY_RATE
+
+    def __post_init__(self) -> None:
+        _positive("replay", "dt", self.dt)
+        _positive("replay", "duration", self.duration)
+        _positive("replay", "display_rate", self.display_rate)
+        if self.rerun not in RERUN_MODES:
+            raise ConfigError(
+                f"[replay] rerun must be one of {list(RERUN_MODES)}, got {self.rerun!r}"
+            )
+
+
+@dataclass(frozen=True)
+class IkConfig:
+    """[ik]: inverse kinematics of the robot replay.
+
+    orientation: "hold" (keep the tool orientation of the start, as the paper locked rotations)
+    or "free" (position only); tolerance [m] on the tool position; max_iterations per control
+    step; on_unreachable: "stop" (report and exit non-zero, nothing written) or "continue"
+    (report, write the replay with the flagged steps).
+    """
+
+    orientation: str = _IK.orientation
+    tolerance: float = _IK.tolerance
+    max_iterations: int = _IK.max_iterations
+    on_unreachable: str = _IK.on_unreachable
+
+    def __post_init__(self) -> None:
+        if self.orientation not in ("hold", "free"):
+            raise ConfigError(
+                f'[ik] orientation must be "hold" or "free", got {self.orientation!r}'
+            )
+        _positive("ik", "tolerance", self.tolerance)
+        if (
+            isinstance(self.max_iterations, bool)
+            or not isinstance(self.max_iterations, int)
+            or not (1 <= self.max_iterations <= 10_000)
+        ):
+            raise ConfigError(
+                f"[ik] max_iterations must be a whole number in 1..10000, "
+                f"got {self.max_iterations!r}"
+            )
+        if self.on_unreachable not in ("stop", "continue"):
+            raise ConfigError(
+                f'[ik] on_unreachable must be "stop" or "continue", got {self.on_unreachable!r}'
+            )

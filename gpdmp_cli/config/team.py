@@ -1,0 +1,226 @@
+"""The team of a config: its [[agent]] and [[link]] tables and the whole ``Config`` that holds
+every section, with the cross-checks between them (unique names, links between known agents,
+each link's keys agreeing with its formation kind)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from gpdmp_cli.config.sections import (
+    FORMATIONS,
+    RECORDING_FORMATS,
+    CooperationConfig,
+    DmpConfig,
+    GpConfig,
+    IkConfig,
+    LwrConfig,
+    RecordConfig,
+    ReplayConfig,
+    _positive,
+)
+from gpdmp_cli.core.cooperation import default_kappa_max
+from gpdmp_cli.core.dmp import DmpParams
+from gpdmp_cli.core.gp import HYPER_NAMES
+from gpdmp_cli.core.train import TrainSettings
+from gpdmp_cli.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """[[agent]]: name and recording (one path or several, relative to the config file).
+
+    robot: None (a Cartesian agent) or a robot name (see ``gpdmp_cli.robot.ROBOT_NAMES``);
+    base: [x, y, z, roll, pitch, yaw] of the robot base in the world [m, rad]; q_init: start
+    configuration [rad] (None: the robot's default); tool: tool-point offset from the flange,
+    in the flange frame [m]. Demonstrated positions are the tool point's, in the world frame.
+
+    format: "auto" (from the file and its header), "cartesian_csv", "joint_csv", "fri_csv",
+    "rosbag" (ROS 1 .bag, ROS 2 sqlite3 or MCAP) or "hdf5". joint_topic, wrench_topic: the
+    sensor_msgs/JointState and optional geometry_msgs/WrenchStamped topics of a bag; joints:
+    the joint names to take from it, in the robot's order (None: all, in message order).
+    datasets: for "hdf5", dataset paths by role ({t = "...", q = "..." or x = "...",
+    tau_ext = "..." or force = "..."}).
+    """
+
+    name: str
+    recording: tuple[Path, ...] = ()
+    robot: str | None = None
+    base: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    q_init: tuple[float, ...] | None = None
+    tool: tuple[float, ...] = (0.0, 0.0, 0.0)
+    format: str = "auto"
+    joint_topic: str = "/joint_states"
+    wrench_topic: str | None = None
+    joints: tuple[str, ...] | None = None
+    datasets: tuple[tuple[str, str], ...] = ()
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise ConfigError("[[agent]] name must be a non-empty string")
+        if self.robot is not None and (not isinstance(self.robot, str) or not self.robot):
+            raise ConfigError(
+                f"[[agent]] {self.name}: robot must be a robot name, got {self.robot!r}"
+            )
+        if len(self.base) != 6:
+            raise ConfigError(
+                f"[[agent]] {self.name}: base must be [x, y, z, roll, pitch, yaw] (6 numbers), "
+                f"got {len(self.base)}"
+            )
+        if len(self.tool) != 3:
+            raise ConfigError(
+                f"[[agent]] {self.name}: tool must be [x, y, z] (3 numbers), got {len(self.tool)}"
+            )
+        if self.robot is None and (self.q_init is not None or any(self.tool) or any(self.base)):
+            raise ConfigError(
+                f'[[agent]] {self.name}: base, q_init and tool need robot = "..." as well'
+            )
+        if not isinstance(self.joint_topic, str) or not self.joint_topic:
+            raise ConfigError(
+                f"[[agent]] {self.name}: joint_topic must be a topic name such as "
+                f'"/joint_states", got {self.joint_topic!r}'
+            )
+        if self.wrench_topic is not None and (
+            not isinstance(self.wrench_topic, str) or not self.wrench_topic
+        ):
+            raise ConfigError(
+                f"[[agent]] {self.name}: wrench_topic must be a topic name such as "
+                f'"/wrench" (or left out), got {self.wrench_topic!r}'
+            )
+        if self.format not in RECORDING_FORMATS:
+            raise ConfigError(
+                f"[[agent]] {self.name}: format must be one of {list(RECORDING_FORMATS)}, "
+                f"got {self.format!r}"
+            )
+        roles = {k for k, _ in self.datasets}
+        if roles - {"t", "q", "x", "tau_ext", "force"}:
+            raise ConfigError(
+                f"[[agent]] {self.name}: datasets roles are t, q, x, tau_ext, force; got "
+                f"{sorted(roles)}"
+            )
+        bad = set(self.name) & set("/=, \t\n")
+        if bad:
+            raise ConfigError(
+                f"[[agent]] name {self.name!r} may not contain {sorted(bad)}; "
+                "use letters, digits, _ or -"
+            )
+
+
+@dataclass(frozen=True)
+class LinkConfig:
+    """[[link]]: between two agents (first, second); formation: "distance" | "displacement"
+    (None: [cooperation] formation); distance d [position units] of a distance link (None: the
+    distance at the start of the demonstrations); offset = desired x_second - x_first
+    [position units] of a displacement link (None: the demonstrated starts' difference);
+    weight delta_ij [1]."""
+
+    between: tuple[str, str]
+    distance: float | None = None
+    weight: float = 1.0
+    formation: str | None = None
+    offset: tuple[float, ...] | None = None
+
+    def __post_init__(self) -> None:
+        label = f"[[link]] {list(self.between)}:"
+        _positive(label, "distance", self.distance)
+        _positive(label, "weight", self.weight)
+        if self.between[0] == self.between[1]:
+            raise ConfigError(
+                f"[[link]] between must name two different agents, got {list(self.between)}"
+            )
+        if self.formation is not None and self.formation not in FORMATIONS:
+            raise ConfigError(
+                f'[[link]] {list(self.between)}: formation must be "distance" or '
+                f'"displacement", got {self.formation!r}'
+            )
+        if self.offset is not None and (not self.offset or not any(self.offset)):
+            raise ConfigError(
+                f"[[link]] {list(self.between)}: offset must be [x, y, z] (one value per "
+                f"position dimension, not all zero), got {list(self.offset)}"
+            )
+
+    def kind(self, team_default: str) -> str:
+        """This link's formation kind, given the [cooperation] default; ConfigError when the
+        link sets the key of the other kind (distance on a displacement link, or offset on a
+        distance link)."""
+        kind = self.formation or team_default
+        where = f"[[link]] {list(self.between)}"
+        if kind == "displacement" and self.distance is not None:
+            raise ConfigError(
+                f"{where}: distance is for a distance link, this one is a displacement link; "
+                'give offset = [dx, dy, dz] (desired x_second - x_first) or formation = "distance"'
+            )
+        if kind == "distance" and self.offset is not None:
+            raise ConfigError(
+                f"{where}: offset is for a displacement link, this one is a distance link; "
+                'give distance = ... or formation = "displacement"'
+            )
+        return kind
+
+
+@dataclass(frozen=True)
+class Config:
+    """A whole gpdmp configuration. ``text`` is the TOML source (kept as provenance)."""
+
+    agents: tuple[AgentConfig, ...]
+    links: tuple[LinkConfig, ...] = ()
+    dmp: DmpConfig = field(default_factory=DmpConfig)
+    gp: GpConfig = field(default_factory=GpConfig)
+    lwr: LwrConfig = field(default_factory=LwrConfig)
+    cooperation: CooperationConfig = field(default_factory=CooperationConfig)
+    record: RecordConfig = field(default_factory=RecordConfig)
+    replay: ReplayConfig = field(default_factory=ReplayConfig)
+    ik: IkConfig = field(default_factory=IkConfig)
+    path: Path | None = None
+    text: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.agents:
+            raise ConfigError("the config has no [[agent]]; add at least one [[agent]] with a name")
+        if len(self.agents) > 10:
+            raise ConfigError(f"at most 10 agents are supported, the config has {len(self.agents)}")
+        names = [a.name for a in self.agents]
+        dupes = sorted({n for n in names if names.count(n) > 1})
+        if dupes:
+            raise ConfigError(f"[[agent]] names must be unique; repeated: {dupes}")
+        seen = set()
+        for link in self.links:
+            for end in link.between:
+                if end not in names:
+                    raise ConfigError(f"[[link]] names unknown agent {end!r}; agents are {names}")
+            key = frozenset(link.between)
+            if key in seen:
+                raise ConfigError(f"[[link]] between {list(link.between)} is given twice")
+            seen.add(key)
+            link.kind(self.cooperation.formation)
+
+    @property
+    def agent_names(self) -> tuple[str, ...]:
+        return tuple(a.name for a in self.agents)
+
+    def dmp_params(self) -> DmpParams:
+        """The core's DMP gains (eqs. (1)-(2)) from [dmp]."""
+        d = self.dmp
+        return DmpParams(alpha=d.alpha, beta=d.beta, gamma=d.gamma, tau=d.tau, s0=d.s0)
+
+    def train_settings(self) -> TrainSettings:
+        """The core's training settings from [gp] and [lwr]."""
+        gp = self.gp
+        return TrainSettings(
+            regressor=gp.regressor,
+            input_kind=gp.input,
+            hyper={k: getattr(gp, k) for k in HYPER_NAMES},
+            bounds={k: getattr(gp, f"{k}_bounds") for k in HYPER_NAMES},
+            optimize=gp.optimize,
+            restarts=gp.restarts,
+            method=gp.method,
+            exact_max=gp.exact_max,
+            max_basis=gp.max_basis,
+            n_basis=self.lwr.n_basis,
+        )
+
+    @property
+    def kappa_max(self) -> float:
+        """kappa_max as configured, or Table I's 5N."""
+        k = self.cooperation.kappa_max
+        return default_kappa_max(len(self.agents)) if k is None else float(k)
