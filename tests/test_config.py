@@ -244,7 +244,10 @@ RECORD_ERRORS = [
         "[record] hysteresis (2.0 N) must be below force_threshold (2.0 N)",
     ),
     ("hysteresis = 1.5", "[record] hysteresis (1.5 N) must be below force_threshold (1.0 N)"),
-    ('derivative = "spline"', '[record] derivative must be "central" or "savgol", got \'spline\''),
+    (
+        'derivative = "spline"',
+        '[record] derivative must be "auto", "central" or "savgol", got \'spline\'',
+    ),
     ("savgol_order = 1", "[record] savgol_order must be 2..7, got 1"),
     ("savgol_order = 8", "[record] savgol_order must be 2..7, got 8"),
     ("savgol_order = 3.0", "[record] savgol_order must be 2..7, got 3.0"),

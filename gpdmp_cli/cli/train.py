@@ -26,7 +26,14 @@ def train(
     output: Path = typer.Option(
         Path("model.h5"), "--output", "-o", help="Model file to write (HDF5)."
     ),
+    strict: bool = typer.Option(
+        False,
+        "--strict",
+        help="Refuse a degenerate fit: any diagnosis (noise-dominated targets, a hyperparameter "
+        "at a bound, a forcing term beyond its targets, a demonstration that ends moving, "
+        "over-smoothing) is an error, and nothing is written.",
+    ),
 ) -> None:
     """Fit one GP-DMP per agent (hyperparameters fixed or maximum likelihood) into a model file."""
     cfg = load_config(config) if config is not None else None
-    train_files(demos, cfg, output, typer.echo)
+    train_files(demos, cfg, output, typer.echo, strict=strict)

@@ -117,7 +117,10 @@ class GpConfig:
 
     Hyperparameters are in the units of the forcing targets (signal_std, noise_std) and of the
     GP input (lengthscale: log-phase units, or phase units with ``input = "phase"``). None means
-    "derive from the data" (the chosen values are printed by ``gpdmp train``).
+    "derive from the data" (the chosen values are printed by ``gpdmp train``). rest_after_end:
+    the forcing term rests (f = 0) after each demonstration's end, as if the arm had been held
+    at its goal for REST_FRACTION of the demonstration's duration longer (``core.dmp``);
+    false: only the recorded samples are fitted.
     """
 
     regressor: str = "gp"
@@ -133,8 +136,13 @@ class GpConfig:
     method: str = "auto"
     exact_max: int = EXACT_MAX
     max_basis: int = MAX_BASIS
+    rest_after_end: bool = True
 
     def __post_init__(self) -> None:
+        if not isinstance(self.rest_after_end, bool):
+            raise ConfigError(
+                f"[gp] rest_after_end must be true or false, got {self.rest_after_end!r}"
+            )
         if self.method not in GP_METHODS:
             raise ConfigError(
                 f'[gp] method must be "auto", "exact" or "hilbert", got {self.method!r}'
@@ -248,10 +256,11 @@ class RecordConfig:
     it; hysteresis [N] (>= 0, < force_threshold): once on, it stays on until the force drops
     below force_threshold - hysteresis; min_segment [s]: training segments shorter than this
     are dropped (sensor noise must not chop the data into slivers); rate [Hz] (None: keep the
-    recorded rate); smooth_window [s] (0: no smoothing); derivative: "central" (moving average
-    + central differences) or "savgol" (Savitzky-Golay, noise-robust) with savgol_window [s]
-    (None: 0.2 s) and savgol_order; trim_idle: drop the idle start and end (tool speed below
-    idle_speed [unit/s]; None: 2 % of the peak speed).
+    recorded rate); derivative: "auto" (a smoother fitted to the recording's own noise and
+    rate, ``core.smoothing``), "central" (moving average of smooth_window [s], 0: none, +
+    central differences) or "savgol" (Savitzky-Golay) with savgol_window [s] (None: 0.2 s)
+    and savgol_order; trim_idle: drop the idle start and end (tool speed below idle_speed
+    [unit/s]; None: 2 % of the peak speed).
     """
 
     force_threshold: float = 1.0
@@ -259,7 +268,7 @@ class RecordConfig:
     min_segment: float = 0.0
     rate: float | None = None
     smooth_window: float = 0.0
-    derivative: str = "central"
+    derivative: str = "auto"
     savgol_window: float | None = None
     savgol_order: int = 3
     trim_idle: bool = False
@@ -280,7 +289,8 @@ class RecordConfig:
             )
         if self.derivative not in DERIVATIVES:
             raise ConfigError(
-                f'[record] derivative must be "central" or "savgol", got {self.derivative!r}'
+                '[record] derivative must be "auto", "central" or "savgol", got '
+                f"{self.derivative!r}"
             )
         if (
             isinstance(self.savgol_order, bool)

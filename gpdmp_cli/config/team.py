@@ -217,6 +217,7 @@ class Config:
             exact_max=gp.exact_max,
             max_basis=gp.max_basis,
             n_basis=self.lwr.n_basis,
+            rest_after_end=gp.rest_after_end,
         )
 
     @property

@@ -39,6 +39,10 @@ class Demonstration(TimedPositions):
     mask: (T,) bool, True for training samples (the force filter kept them).
     force: (T, k) force [N] as resampled, or None when the recording had no force columns.
     source: where it came from (a file path), for messages and provenance.
+    noise_std: (n,) the recording's fitted noise std [unit] (derivative "auto"), or None.
+    smoothing_residual: (n,) RMS of the smoothed minus the recorded positions [unit], or None.
+    deriv_std: (T, n, 3) posterior std of x, xd, xdd of the "auto" smoother, or None.
+    time_scale: (n,) the smoother's resolution [s] (``core.smoothing``), or None.
     """
 
     t: np.ndarray
@@ -48,6 +52,10 @@ class Demonstration(TimedPositions):
     mask: np.ndarray
     force: np.ndarray | None = None
     source: str = ""
+    noise_std: np.ndarray | None = None
+    smoothing_residual: np.ndarray | None = None
+    deriv_std: np.ndarray | None = None
+    time_scale: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         T = self.t.shape[0]

@@ -12,6 +12,7 @@ scale: tau = 2 replays twice as slowly). The integration itself (with cooperatio
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -55,6 +56,26 @@ def forcing_targets(
     return p.tau**2 * xdd - p.alpha * (p.beta * (goal[None, :] - x) - p.tau * xd)
 
 
+#: The virtual rest after a demonstration's end lasts at least this fraction of its duration
+#: (the data-derived length-scale starts at a tenth of the input range), and at least
+#: REST_LENGTHSCALES fitted length-scales (``core.train`` extends it after the fit if needed):
+#: beyond it the GP reverts to its prior mean 0 without a swing.
+REST_FRACTION = 0.25
+REST_LENGTHSCALES = 4.0
+
+
+def rest_samples(d: Demonstration, p: DmpParams, span: float | None = None) -> np.ndarray:
+    """Log-phases (K,) of the virtual rest of demonstration ``d``: after its last sample, at its
+    median sample spacing, for ``span`` [s] (None: REST_FRACTION of its duration). A
+    demonstration that ends at rest at its goal has x = g and x' = x'' = 0 there, so the
+    forcing target (3) is exactly 0."""
+    dt = float(np.median(np.diff(d.t)))
+    span = REST_FRACTION * d.duration if span is None else max(span, REST_FRACTION * d.duration)
+    K = max(1, math.ceil(span / dt))
+    t_rest = (d.t[-1] - d.t[0]) + dt * np.arange(1, K + 1)
+    return log_phase(t_rest, p)
+
+
 @dataclass(frozen=True, eq=False)
 class TrainingSet:
     """GP training data of one agent, pooled over its demonstrations.
@@ -63,7 +84,10 @@ class TrainingSet:
     start, goal, v0: (n,) mean first position, mean last position and mean first velocity of
     the demonstrations. duration [s]: the longest demonstration. per_demo: for each
     demonstration its log-phase (T_d,), forcing targets (T_d, n) and training mask (T_d,) over
-    all its samples (for the spread between demonstrations, ``core.noise``).
+    all its samples (for the spread between demonstrations, ``core.noise``). virtual: (m,) bool,
+    True for the virtual rest samples (``rest_samples``; all False without them). target_var:
+    (m, n) variance of each target from the smoother's posterior std of x, x', x'' (``
+    target_variance``), or None when the demonstrations carry none.
     """
 
     X: np.ndarray
@@ -73,19 +97,36 @@ class TrainingSet:
     v0: np.ndarray
     duration: float
     per_demo: tuple[tuple[np.ndarray, np.ndarray, np.ndarray], ...] = ()
+    virtual: np.ndarray | None = None
+    target_var: np.ndarray | None = None
 
 
-def training_set(demos: Sequence[Demonstration], p: DmpParams) -> TrainingSet:
+def target_variance(std: np.ndarray, p: DmpParams) -> np.ndarray:
+    """Variance (T, n) of the forcing targets (3) from the std (T, n, 3) of x, x', x'' (their
+    correlations neglected): (alpha beta s_x)^2 + (alpha tau s_v)^2 + (tau^2 s_a)^2."""
+    c = np.array([p.alpha * p.beta, p.alpha * p.tau, p.tau**2])
+    return np.sum((std * c) ** 2, axis=2)
+
+
+def training_set(
+    demos: Sequence[Demonstration],
+    p: DmpParams,
+    rest: bool = False,
+    rest_span: float | None = None,
+) -> TrainingSet:
     """Pool the training samples (mask) of all demonstrations of one agent.
 
     Every demonstration is put on one phase axis by its own time from its start: sample k at
     time t_k gets s~_k = ln s0 - gamma t_k / tau. Its forcing targets use its own goal (its last
     sample), so demonstrations that end in different places still train one forcing term.
+    rest: add each demonstration's virtual rest (``rest_samples``, targets 0, lasting
+    ``rest_span`` [s] or its default) as training data.
     """
     if not demos:
         raise FitError("no demonstrations to train on")
     n = demos[0].n_dims
-    xs, ys, per = [], [], []
+    xs, ys, per, virt, tvar = [], [], [], [], []
+    with_var = all(d.deriv_std is not None for d in demos)
     for d in demos:
         if d.n_dims != n:
             raise FitError(f"{d.source}: {d.n_dims} position dims, the first demonstration has {n}")
@@ -93,10 +134,22 @@ def training_set(demos: Sequence[Demonstration], p: DmpParams) -> TrainingSet:
         u = log_phase(d.t - d.t[0], p)
         xs.append(u[d.mask])
         ys.append(f[d.mask])
+        virt.append(np.zeros(int(d.mask.sum()), dtype=np.bool_))
         per.append((u, f, d.mask))
+        v = target_variance(d.deriv_std, p) if with_var and d.deriv_std is not None else None
+        if v is not None:
+            tvar.append(v[d.mask])
+        if rest:
+            ur = rest_samples(d, p, rest_span)
+            xs.append(ur)
+            ys.append(np.zeros((ur.shape[0], n)))
+            virt.append(np.ones(ur.shape[0], dtype=np.bool_))
+            if v is not None:  # the rest is as uncertain as the end
+                tvar.append(np.repeat(v[-1:], ur.shape[0], axis=0))
     X = np.concatenate(xs)
     Y = np.concatenate(ys, axis=0)
-    if X.shape[0] == 0:
+    virtual = np.concatenate(virt)
+    if not np.any(~virtual):
         raise FitError("the demonstrations have no training samples (the force filter kept none)")
     if not (np.all(np.isfinite(X)) and np.all(np.isfinite(Y))):
         raise FitError("forcing targets contain NaN or inf; check the recording for gaps")
@@ -108,4 +161,6 @@ def training_set(demos: Sequence[Demonstration], p: DmpParams) -> TrainingSet:
         v0=np.mean([d.xd[0] for d in demos], axis=0),
         duration=max(d.duration for d in demos),
         per_demo=tuple(per),
+        virtual=virtual,
+        target_var=np.concatenate(tvar, axis=0) if tvar else None,
     )

@@ -7,11 +7,15 @@ file stores every field. Shapes: n position dims, m training samples, M_d sine f
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from gpdmp_cli.core.gp import HYPER_NAMES, Hyper
 from gpdmp_cli.core.lwr import LwrModel
+
+if TYPE_CHECKING:
+    from gpdmp_cli.core.diagnostics import Diagnostic
 
 #: A hyperparameter within this relative distance of a bound counts as at the bound.
 BOUND_RTOL = 1e-6
@@ -36,6 +40,9 @@ class DimFit:
     (else None).
     search_lml, search_basis_size: the reduced-rank likelihood at the fitted hyperparameters
     when the posterior is exact but the search ran on the reduced-rank likelihood.
+    smoother_floors: the hyperparameters whose lower bound is what the recording resolves
+    (noise_std: the smoother's uncertainty of the targets; lengthscale: its time scale), so
+    that ending there is no degeneracy.
     """
 
     hyper: Hyper
@@ -60,6 +67,7 @@ class DimFit:
     max_basis: int | None = None
     search_lml: float | None = None
     search_basis_size: int | None = None
+    smoother_floors: tuple[str, ...] = ()
 
     @property
     def bound_hits(self) -> tuple[str, ...]:
@@ -88,7 +96,8 @@ class GpForcing:
     (m, n) per-sample noise variances beyond noise_std^2 from the spread of several
     demonstrations (``core.noise``), or None; spread_rho: that smoothing [log-phase] (None: one
     demonstration). table_tol: the predictor table's bound [signal_std]. stored_notes: the notes
-    of a model file written before the fit records existed (else empty)."""
+    of a model file written before the fit records existed (else empty). diagnostics: what
+    ``core.diagnostics`` found."""
 
     input_kind: str
     dims: tuple[DimFit, ...]
@@ -99,6 +108,7 @@ class GpForcing:
     spread_rho: float | None = None
     table_tol: float = 1e-7
     stored_notes: tuple[str, ...] = ()
+    diagnostics: tuple[Diagnostic, ...] = ()
 
     def per_dim(self, name: str) -> np.ndarray:
         """(n,) of a hyperparameter name, or of log_marginal_likelihood / fit_rmse."""
@@ -109,9 +119,10 @@ class GpForcing:
 
 @dataclass(frozen=True, eq=False)
 class LwrForcing:
-    """The LWR baseline: its weights, fit RMSE per dimension (n,), and whether the number of
-    basis functions was derived from the data."""
+    """The LWR baseline: its weights, fit RMSE per dimension (n,), whether the number of
+    basis functions was derived from the data, and what ``core.diagnostics`` found."""
 
     lwr: LwrModel
     fit_rmse: np.ndarray
     n_basis_derived: bool = True
+    diagnostics: tuple[Diagnostic, ...] = ()

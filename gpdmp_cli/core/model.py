@@ -16,6 +16,7 @@ import numpy as np
 
 from gpdmp_cli.core.cooperation import Cooperation
 from gpdmp_cli.core.demo import Demonstration
+from gpdmp_cli.core.diagnostics import Diagnostic
 from gpdmp_cli.core.dmp import DmpParams
 from gpdmp_cli.core.fit_notes import render_notes
 from gpdmp_cli.core.forcing import BOUND_RTOL, DimFit, GpForcing, LwrForcing
@@ -71,7 +72,8 @@ class AgentModel:
     X: (m,) training log-phases; Y: (m, n) forcing targets (eq. (3)), unscaled.
     forcing: the trained forcing term (GP or LWR); table: its real-time predictor.
     demos: the processed demonstrations it was trained on (for metrics and plots).
-    robot: the arm the agent drives, or None.
+    robot: the arm the agent drives, or None. virtual: (m,) bool, True for the virtual rest
+    samples among X, Y (``core.dmp.rest_samples``), or None (none).
     The properties below read the forcing term (NaN for a GP quantity of an LWR agent).
     """
 
@@ -86,6 +88,7 @@ class AgentModel:
     table: PhaseTable
     demos: tuple[Demonstration, ...]
     robot: RobotSpec | None = None
+    virtual: np.ndarray | None = None
 
     @property
     def n_dims(self) -> int:
@@ -157,6 +160,15 @@ class AgentModel:
         if not isinstance(f, GpForcing) or any(d.basis_weights is None for d in f.dims):
             return None
         return tuple(d.basis_weights for d in f.dims if d.basis_weights is not None)
+
+    @property
+    def diagnostics(self) -> tuple[Diagnostic, ...]:
+        return self.forcing.diagnostics
+
+    @property
+    def recorded(self) -> np.ndarray:
+        """(m,) bool: the recorded (not virtual) training samples among X, Y."""
+        return np.ones(self.X.shape[0], bool) if self.virtual is None else ~self.virtual
 
     @property
     def notes(self) -> tuple[str, ...]:

@@ -8,10 +8,12 @@ at the time of its recording an external force is measured". The steps, in this 
 1. shift time to start at 0;
 2. resample onto a uniform grid, t_j = j / rate (:func:`resample_uniform`), if a rate is given
    (or, for the Savitzky-Golay filter, at the mean recorded rate if the stamps are not
-   uniform);
-3. smooth and differentiate for x, x_dot, x_ddot of eq. (3): a centred moving average
-   (:func:`moving_average`) and central differences (:func:`differentiate`), or a
-   Savitzky-Golay filter (:func:`savgol_derivatives`, noise-robust);
+   uniform); by default every recorded sample is kept;
+3. smooth and differentiate for x, x_dot, x_ddot of eq. (3): by default ("auto") a Kalman
+   smoother whose noise level and smoothness are fitted to the recording itself
+   (``core.smoothing``: the same movement at 10 Hz or 1 kHz gives the same derivatives); or a
+   centred moving average (:func:`moving_average`) and central differences
+   (:func:`differentiate`), or a Savitzky-Golay filter (:func:`savgol_derivatives`);
 4. mark as training samples those with an external force above a threshold, with hysteresis
    (:func:`hysteresis_mask`; without hysteresis :func:`force_mask`);
 5. trim the idle start and end, where the tool does not move (:func:`idle_bounds`), if asked;
@@ -27,36 +29,76 @@ arrays out.
 
 from __future__ import annotations
 
-import math
+import warnings
 from dataclasses import dataclass
-from typing import Literal, Protocol
+from typing import Protocol
 
 import numpy as np
 
 from gpdmp_cli.core.demo import Demonstration
-from gpdmp_cli.errors import RecordingError
+from gpdmp_cli.core.filters import (
+    MAX_RESAMPLED,
+    SAVGOL_WINDOW,
+    UNIFORM_RTOL,
+    differentiate,
+    is_uniform,
+    mean_rate,
+    moving_average,
+    resample_uniform,
+    savgol_derivatives,
+    savgol_samples,
+    smoothing_window,
+)
+from gpdmp_cli.core.segments import (
+    IDLE_FRACTION,
+    TRIM_MARGIN,
+    drop_short_segments,
+    force_mask,
+    hysteresis_mask,
+    idle_bounds,
+    mask_segments,
+)
+from gpdmp_cli.core.smoothing import smooth_derivatives
+from gpdmp_cli.errors import GpdmpWarning, RecordingError
 
-MAX_RESAMPLED = 5_000_000
-"""Most samples :func:`resample_uniform` produces (83 min at 1 kHz); more means a wrong unit."""
+__all__ = [  # the steps, re-exported where the module docstring names them
+    "DERIVATIVES",
+    "IDLE_FRACTION",
+    "MAX_RESAMPLED",
+    "SAVGOL_WINDOW",
+    "TRIM_MARGIN",
+    "UNIFORM_RTOL",
+    "ProcessReport",
+    "RecordSettings",
+    "differentiate",
+    "drop_short_segments",
+    "ends_moving",
+    "force_mask",
+    "hysteresis_mask",
+    "idle_bounds",
+    "is_uniform",
+    "mask_segments",
+    "mean_rate",
+    "moving_average",
+    "process_recording",
+    "process_recording_report",
+    "resample_uniform",
+    "savgol_derivatives",
+    "savgol_samples",
+    "smoothing_window",
+]
 
-_GRID_RTOL = 1e-9  # a span of 9.999999999 s at 10 Hz still gets its sample at t = 10 s
-
-SAVGOL_WINDOW = 0.2
-"""Default Savitzky-Golay window [s] (``[record] savgol_window`` unset)."""
-
-UNIFORM_RTOL = 1e-3
-"""Largest relative deviation of a sample interval from the mean for which stamps count as
-uniform (the Savitzky-Golay filter needs a uniform grid; otherwise the data are resampled)."""
-
-IDLE_FRACTION = 0.02
-"""Default idle speed as a fraction of the peak tool speed (``[record] idle_speed`` unset)."""
-
-TRIM_MARGIN = 5
-"""Samples kept before the first and after the last non-idle sample by the idle trim."""
-
-
-DERIVATIVES = ("central", "savgol")
-"""How positions are differentiated: moving average + central differences, or Savitzky-Golay."""
+DERIVATIVES = ("auto", "central", "savgol")
+"""How positions are differentiated: the fitted Kalman smoother (``core.smoothing``), moving
+average + central differences, or Savitzky-Golay."""
+#: A demonstration "ends moving" when its mean speed over the last END_WINDOW_FRACTION of its
+#: duration (at least END_WINDOW_SAMPLES samples) is above END_SPEED_FRACTION of its peak speed.
+END_WINDOW_FRACTION = 0.01
+END_WINDOW_SAMPLES = 3
+END_SPEED_FRACTION = 0.05
+#: A recording whose movement (largest range over dimensions) is below this many noise std is
+#: mostly noise.
+NOISE_ONLY_RANGE = 10.0
 
 
 class RecordSettings(Protocol):
@@ -85,254 +127,6 @@ class RecordSettings(Protocol):
     def trim_idle(self) -> bool: ...
     @property
     def idle_speed(self) -> float | None: ...
-
-
-def mean_rate(t: np.ndarray) -> float:
-    """Mean sampling rate [Hz] of sample times ``t`` (T,) [s]: (T - 1) / (t[-1] - t[0])."""
-    span = float(t[-1] - t[0])
-    return (t.shape[0] - 1) / span if span > 0 else math.inf
-
-
-def resample_uniform(
-    t: np.ndarray, values: np.ndarray, rate: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Linear interpolation onto the uniform grid t0 + j / rate that covers [t0, t_end].
-
-    t: (T,) strictly increasing sample times [s].
-    values: (T, k) (or (T,)) samples at ``t``.
-    rate: target sampling rate [Hz].
-
-    Returns ``(t_new (M,), values_new (M, k))`` with M = floor((t_end - t0) * rate) + 1, so the
-    grid never extends past t_end (but for a rounding tolerance of 1e-9 relative, where the last
-    value is held). Raises RecordingError if M < 2 or M > MAX_RESAMPLED.
-    """
-    t = np.asarray(t, dtype=np.float64)
-    v = np.asarray(values, dtype=np.float64)
-    if not (rate > 0 and math.isfinite(rate)):
-        raise RecordingError(f"the resampling rate must be a finite number > 0 Hz, got {rate!r}")
-    span = float(t[-1] - t[0])
-    steps = span * rate * (1.0 + _GRID_RTOL)
-    if not math.isfinite(steps) or steps + 1 > MAX_RESAMPLED:
-        raise RecordingError(
-            f"resampling a recording of {span:.6g} s at {rate:g} Hz would give more than "
-            f"{MAX_RESAMPLED} samples; is the time column in seconds?"
-        )
-    m = math.floor(steps) + 1
-    if m < 2:
-        raise RecordingError(
-            f"the recording lasts only {span:.6g} s: at rate = {rate:g} Hz that leaves fewer than "
-            "2 samples; raise [record] rate or leave it unset to keep the recorded rate"
-        )
-    t_new = t[0] + np.arange(m) / rate
-    if v.ndim == 1:
-        return t_new, np.interp(t_new, t, v)
-    out = np.empty((m, *v.shape[1:]), dtype=np.float64)
-    flat_in = v.reshape(v.shape[0], -1)
-    flat_out = out.reshape(m, -1)
-    for j in range(flat_in.shape[1]):
-        flat_out[:, j] = np.interp(t_new, t, flat_in[:, j])
-    return t_new, out
-
-
-def moving_average(x: np.ndarray, window: int) -> np.ndarray:
-    """Centred moving average along axis 0, with no phase shift.
-
-    x: (T, k) (or (T,)) samples, uniformly spaced for the average to be one in time.
-    window: odd width [samples]; 1 returns a copy. Half-width h = window // 2.
-
-    Sample i is the mean of x[i - w_i : i + w_i + 1] with w_i = min(h, i, T - 1 - i): the window
-    shrinks symmetrically at the edges, so the first and last samples (start and goal) are kept
-    exactly and a linear ramp passes through unchanged everywhere. O(T) with a cumulative sum.
-    Raises ValueError for an even or non-positive window (a programming error).
-    """
-    if isinstance(window, bool) or int(window) != window or window < 1 or window % 2 == 0:
-        raise ValueError(
-            f"moving_average window must be an odd number of samples >= 1, got {window}"
-        )
-    x = np.asarray(x, dtype=np.float64)
-    T = x.shape[0]
-    h = int(window) // 2
-    if h == 0 or T < 3:
-        return x.copy()
-    i = np.arange(T)
-    w = np.minimum(np.minimum(i, T - 1 - i), h)
-    x0 = x[0]
-    # cumulative sum of x - x0: smaller partial sums, so less round-off in the differences
-    c = np.concatenate([np.zeros((1, *x.shape[1:])), np.cumsum(x - x0, axis=0)])
-    count = (2 * w + 1).reshape((T,) + (1,) * (x.ndim - 1))
-    out = (c[i + w + 1] - c[i - w]) / count + x0
-    out[0] = x[0]
-    out[-1] = x[-1]
-    return out
-
-
-def differentiate(t: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """First and second time derivatives by finite differences.
-
-    t: (T,) strictly increasing sample times [s], uniform or not.
-    x: (T, n) positions [unit].
-
-    Returns ``(xd [unit/s], xdd [unit/s^2])``, both (T, n): ``np.gradient`` (second-order central
-    differences, second-order one-sided at the edges), applied to x and then to xd. It is exact
-    for a quadratic on any grid. With T = 2 the edges fall back to first order (xdd = 0).
-    """
-    t = np.asarray(t, dtype=np.float64)
-    x = np.asarray(x, dtype=np.float64)
-    order: Literal[1, 2] = 2 if t.shape[0] >= 3 else 1
-    xd: np.ndarray = np.gradient(x, t, axis=0, edge_order=order)
-    xdd: np.ndarray = np.gradient(xd, t, axis=0, edge_order=order)
-    return xd, xdd
-
-
-def force_mask(
-    force: np.ndarray | None, threshold: float, n_samples: int | None = None
-) -> np.ndarray:
-    """Training-sample mask: True where the external force norm exceeds ``threshold``.
-
-    force: (T, k) (or (T,)) external force [N], or None when the recording has none.
-    threshold: [N]; the comparison is strict, ||f|| > threshold.
-    n_samples: T, needed only when ``force`` is None (the mask is then all True).
-
-    Returns (T,) bool.
-    """
-    if force is None:
-        if n_samples is None:
-            raise ValueError("force_mask needs n_samples when force is None")
-        return np.ones(int(n_samples), dtype=np.bool_)
-    f = np.asarray(force, dtype=np.float64)
-    f = f.reshape(f.shape[0], -1)
-    return np.asarray(np.linalg.norm(f, axis=1) > threshold, dtype=np.bool_)
-
-
-def hysteresis_mask(force_norm: np.ndarray, threshold: float, hysteresis: float) -> np.ndarray:
-    """Force filter with hysteresis (a Schmitt trigger) on the force norm.
-
-    force_norm: (T,) external force norm [N]. threshold [N]: a sample switches the filter on
-    when ||f|| > threshold. hysteresis [N] (>= 0): once on, it stays on while
-    ||f|| > threshold - hysteresis and switches off at the first sample with
-    ||f|| <= threshold - hysteresis. It starts off. With hysteresis = 0 this is
-    :func:`force_mask`, ||f|| > threshold.
-
-    Returns (T,) bool. O(T): the last switching event before each sample, by a running maximum.
-    """
-    f = np.asarray(force_norm, dtype=np.float64).reshape(-1)
-    on = f > threshold
-    if hysteresis <= 0:
-        return on
-    off = f <= threshold - hysteresis
-    event = on | off  # samples that set the state; in between the state is held
-    idx = np.where(event, np.arange(f.shape[0]), -1)
-    last = np.maximum.accumulate(idx)
-    state = np.zeros(f.shape[0], dtype=np.bool_)
-    seen = last >= 0
-    state[seen] = on[last[seen]]
-    return state
-
-
-def mask_segments(mask: np.ndarray) -> np.ndarray:
-    """Runs of True in mask (T,) -> (S, 2) int array of [first, last] indices (inclusive)."""
-    m = np.asarray(mask, dtype=np.bool_).astype(np.int8)
-    d = np.diff(np.concatenate([[0], m, [0]]))
-    starts = np.flatnonzero(d == 1)
-    ends = np.flatnonzero(d == -1) - 1
-    return np.column_stack([starts, ends]).astype(np.int64).reshape(-1, 2)
-
-
-def drop_short_segments(
-    t: np.ndarray, mask: np.ndarray, min_segment: float
-) -> tuple[np.ndarray, int]:
-    """Remove training segments that last less than ``min_segment``.
-
-    t: (T,) sample times [s]. mask: (T,) bool. min_segment [s]: a segment [i, j] (a run of
-    True) lasts t[j] - t[i], from its first to its last sample; it is kept if that is
-    >= min_segment. Returns ``(mask (T,) bool, number of segments dropped)``.
-    """
-    mask = np.asarray(mask, dtype=np.bool_).copy()
-    if min_segment <= 0:
-        return mask, 0
-    seg = mask_segments(mask)
-    short = (t[seg[:, 1]] - t[seg[:, 0]]) < min_segment
-    for i, j in seg[short]:
-        mask[i : j + 1] = False
-    return mask, int(short.sum())
-
-
-def is_uniform(t: np.ndarray, rtol: float = UNIFORM_RTOL) -> bool:
-    """True if every interval of t (T,) [s] is within rtol of the mean interval."""
-    dt = np.diff(t)
-    mean = (t[-1] - t[0]) / max(t.shape[0] - 1, 1)
-    return bool(np.all(np.abs(dt - mean) <= rtol * mean))
-
-
-def savgol_samples(window: float, rate: float) -> int:
-    """Savitzky-Golay window [samples] for ``window`` [s] at ``rate`` [Hz]: rounded (half up),
-    made odd (even + 1)."""
-    k = max(math.floor(window * rate + 0.5), 1)
-    return k if k % 2 == 1 else k + 1
-
-
-def savgol_derivatives(
-    t: np.ndarray, x: np.ndarray, window: float, order: int, source: str
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-    """Smoothed position, velocity and acceleration by a Savitzky-Golay filter.
-
-    t: (T,) uniformly spaced sample times [s]. x: (T, n) positions [unit]. window [s]: the
-    filter window, :func:`savgol_samples` at the mean rate; order: polynomial order (2..7).
-
-    Returns ``(x_s, xd [unit/s], xdd [unit/s^2], window [samples])``, each array (T, n):
-    ``scipy.signal.savgol_filter`` with deriv = 0, 1, 2 and delta = the sample interval
-    (mode "interp": the edge windows are fitted by one polynomial each). Raises
-    RecordingError if the window is not longer than the order, or longer than the recording.
-    """
-    from scipy.signal import savgol_filter  # lazily: importing scipy.signal takes ~0.5 s
-
-    T = t.shape[0]
-    dt = float(t[-1] - t[0]) / (T - 1)
-    w = savgol_samples(window, 1.0 / dt)
-    if w <= order:
-        need = order + 1 if (order + 1) % 2 == 1 else order + 2
-        raise RecordingError(
-            f"{source}: savgol_window = {window:g} s is {w} sample(s) at {1.0 / dt:.4g} Hz, but "
-            f"a Savitzky-Golay filter of order {order} needs at least {need}: raise [record] "
-            f"savgol_window to {need * dt:.3g} s or more, or lower savgol_order"
-        )
-    if w > T:
-        raise RecordingError(
-            f"{source}: the recording is too short for the Savitzky-Golay filter: {T} samples "
-            f"({(T - 1) * dt:.4g} s), but savgol_window = {window:g} s needs {w}; lower "
-            '[record] savgol_window or use derivative = "central"'
-        )
-    out = [savgol_filter(x, w, order, deriv=d, delta=dt, axis=0, mode="interp") for d in (0, 1, 2)]
-    return out[0], out[1], out[2], w
-
-
-def idle_bounds(
-    speed: np.ndarray, idle_speed: float, margin: int = TRIM_MARGIN
-) -> tuple[int, int] | None:
-    """First and last sample (inclusive) to keep when trimming the idle start and end.
-
-    speed: (T,) tool speed [unit/s]. idle_speed [unit/s]: a sample is idle when its speed is
-    <= idle_speed. margin: idle samples kept on each side of the moving part.
-
-    Returns ``(first, last)``, or None when no sample moves faster than idle_speed (then
-    nothing is trimmed: the trim never removes everything).
-    """
-    moving = np.flatnonzero(speed > idle_speed)
-    if moving.size == 0:
-        return None
-    T = speed.shape[0]
-    return max(int(moving[0]) - margin, 0), min(int(moving[-1]) + margin, T - 1)
-
-
-def smoothing_window(smooth_window: float, rate: float, n_samples: int) -> int:
-    """Moving-average width [samples] for ``smooth_window`` [s] at ``rate`` [Hz]: the duration
-    rounded (half up) to whole samples, made odd; 1 means no smoothing. Capped at 2T + 1, beyond
-    which every sample's window is already the widest the edges allow."""
-    if smooth_window <= 0:
-        return 1
-    w = min(smooth_window * rate, 2.0 * n_samples + 1)
-    k = max(math.floor(w + 0.5), 1)
-    return k if k % 2 == 1 else k + 1
 
 
 def _check_arrays(
@@ -387,6 +181,11 @@ class ProcessReport:
     n_training: int
     n_out: int
     notes: tuple[str, ...] = ()
+    noise_std: tuple[float, ...] | None = None
+    time_scale: tuple[float, ...] | None = None
+    residual_rms: tuple[float, ...] | None = None
+    end_speed: float = 0.0
+    peak_speed: float = 0.0
 
 
 def _resample(
@@ -425,6 +224,103 @@ def _nothing_left(
     )
 
 
+def ends_moving(t: np.ndarray, xd: np.ndarray) -> tuple[bool, float, float]:
+    """(ends moving, mean speed over the end, peak speed) of a demonstration: t (T,) [s],
+    xd (T, n) [unit/s]; the end is its last END_WINDOW_FRACTION of the duration, at least
+    END_WINDOW_SAMPLES samples."""
+    speed = np.linalg.norm(xd, axis=1)
+    span = float(t[-1] - t[0])
+    k = max(END_WINDOW_SAMPLES, int(np.count_nonzero(t >= t[-1] - END_WINDOW_FRACTION * span)))
+    end, peak = float(speed[-k:].mean()), float(speed.max())
+    return end > END_SPEED_FRACTION * peak, end, peak
+
+
+@dataclass(frozen=True)
+class _Derivatives:
+    """What the differentiation step gives: the (possibly resampled) samples t, x_raw (before
+    smoothing), x, xd, xdd, the rate of a resampling (None: none), the filter window [samples]
+    (0 for "auto"), the smoother's noise and time scale (None unless "auto"), and notes."""
+
+    t: np.ndarray
+    x_raw: np.ndarray
+    x: np.ndarray
+    force: np.ndarray | None
+    xd: np.ndarray
+    xdd: np.ndarray
+    rate: float | None
+    window: int
+    noise_std: np.ndarray | None
+    time_scale: np.ndarray | None
+    notes: tuple[str, ...]
+    std: np.ndarray | None = None
+
+
+def _derivatives(
+    t: np.ndarray, x: np.ndarray, force: np.ndarray | None, cfg: RecordSettings, source: str
+) -> _Derivatives:
+    """Steps 2-3 of the module docstring."""
+    notes: list[str] = []
+    rate: float | None = None
+    rate_in = mean_rate(t)
+    if cfg.rate is not None:
+        t, x, force = _resample(t, x, force, cfg.rate, source)
+        rate = float(cfg.rate)
+    elif cfg.derivative == "savgol" and not is_uniform(t):
+        t, x, force = _resample(t, x, force, rate_in, source)
+        rate = rate_in
+        notes.append(
+            f"resampled to the mean rate {rate_in:.6g} Hz: the Savitzky-Golay filter needs "
+            "uniform stamps"
+        )
+    noise = scale = std = None
+    with np.errstate(all="ignore"):  # checked by the caller
+        if cfg.derivative == "auto":
+            if cfg.smooth_window > 0:
+                notes.append("smooth_window is not used with derivative = auto")
+            sm = smooth_derivatives(t, x, source)
+            xs, xd, xdd, window = sm.x, sm.xd, sm.xdd, 0
+            noise, scale, std = sm.noise_std, sm.time_scale, sm.std
+        elif cfg.derivative == "savgol":
+            if cfg.smooth_window > 0:
+                notes.append("smooth_window is not used with derivative = savgol")
+            window_s = SAVGOL_WINDOW if cfg.savgol_window is None else cfg.savgol_window
+            xs, xd, xdd, window = savgol_derivatives(t, x, window_s, cfg.savgol_order, source)
+        else:
+            window = smoothing_window(cfg.smooth_window, rate if rate else rate_in, t.shape[0])
+            xs = moving_average(x, window)
+            xd, xdd = differentiate(t, xs)
+        if noise is None and t.shape[0] >= 8:  # the noise level, for the over-smoothing check
+            noise = smooth_derivatives(t, x, source).noise_std
+    return _Derivatives(t, x, xs, force, xd, xdd, rate, window, noise, scale, tuple(notes), std)
+
+
+def _quality_warnings(
+    source: str, dv: _Derivatives, raw: np.ndarray, end: tuple[bool, float, float]
+) -> None:
+    """GpdmpWarnings for a recording that ends moving or is mostly noise."""
+    moving, end_speed, peak = end
+    if moving:
+        warnings.warn(
+            f"{source}: the demonstration ends moving (mean speed {end_speed:.3g} unit/s over "
+            f"its end, {100 * end_speed / peak:.0f} % of its peak {peak:.3g} unit/s); a DMP "
+            "learns a movement that comes to rest at its goal: record until the arm is at rest, "
+            "or use [record] trim_idle only if the end is idle",
+            GpdmpWarning,
+            stacklevel=4,
+        )
+    if dv.noise_std is not None:
+        motion = float(np.max(np.ptp(raw, axis=0)))
+        noise = float(np.max(dv.noise_std))
+        if motion < NOISE_ONLY_RANGE * noise:
+            warnings.warn(
+                f"{source}: the recording is mostly noise: it moves {motion:.3g} unit, "
+                f"{motion / max(noise, 1e-300):.2g} x its noise std {noise:.3g}; check that the "
+                "arm moved and the position columns",
+                GpdmpWarning,
+                stacklevel=4,
+            )
+
+
 def process_recording_report(
     t: np.ndarray,
     x: np.ndarray,
@@ -437,48 +333,68 @@ def process_recording_report(
 
     t: (T,) strictly increasing sample times [s]. x: (T, n) positions [unit].
     force: (T, k) external force [N] or None (then every sample is a training sample).
-    cfg: ``rate`` [Hz] (None: keep the samples as recorded); ``derivative`` "central" with
-        ``smooth_window`` [s] (0: none; round(smooth_window * rate) samples, made odd, with the
-        mean recorded rate when ``rate`` is None) or "savgol" with ``savgol_window`` [s] (None:
-        0.2 s) and ``savgol_order``; ``force_threshold`` [N], ``hysteresis`` [N],
-        ``min_segment`` [s]; ``trim_idle`` and ``idle_speed`` [unit/s] (None: 2 % of the peak
-        tool speed).
+    cfg: ``rate`` [Hz] (None: keep the samples as recorded); ``derivative`` "auto" (fitted
+        smoother), "central" with ``smooth_window`` [s] (0: none; round(smooth_window * rate)
+        samples, made odd, with the mean recorded rate when ``rate`` is None) or "savgol" with
+        ``savgol_window`` [s] (None: 0.2 s) and ``savgol_order``; ``force_threshold`` [N],
+        ``hysteresis`` [N], ``min_segment`` [s]; ``trim_idle`` and ``idle_speed`` [unit/s]
+        (None: 2 % of the peak tool speed).
     source: the recording's name, for messages and provenance.
 
     The demonstration's time starts at 0 at its first sample (after the idle trim). Raises
-    RecordingError when nothing is left for training, or the data cannot be processed.
+    RecordingError when nothing is left for training, or the data cannot be processed; warns
+    (GpdmpWarning) when it ends moving or is mostly noise.
     """
     t, x, force = _check_arrays(t, x, force, source)
     t = t - t[0]
     n_in, span, rate_in = t.shape[0], float(t[-1]), mean_rate(t)
-    notes: list[str] = []
-    rate: float | None = None
-    if cfg.rate is not None:
-        t, x, force = _resample(t, x, force, cfg.rate, source)
-        rate = float(cfg.rate)
-    elif cfg.derivative == "savgol" and not is_uniform(t):
-        t, x, force = _resample(t, x, force, rate_in, source)
-        rate = rate_in
-        notes.append(
-            f"resampled to the mean rate {rate_in:.6g} Hz: the Savitzky-Golay filter needs "
-            "uniform stamps"
-        )
-    grid_rate = rate if rate is not None else rate_in
-    with np.errstate(all="ignore"):  # checked just below
-        if cfg.derivative == "savgol":
-            if cfg.smooth_window > 0:
-                notes.append("smooth_window is not used with derivative = savgol")
-            window_s = SAVGOL_WINDOW if cfg.savgol_window is None else cfg.savgol_window
-            x, xd, xdd, window = savgol_derivatives(t, x, window_s, cfg.savgol_order, source)
-        else:
-            window = smoothing_window(cfg.smooth_window, grid_rate, t.shape[0])
-            x = moving_average(x, window)
-            xd, xdd = differentiate(t, x)
+    dv = _derivatives(t, x, force, cfg, source)
+    t, xs, force, xd, xdd = dv.t, dv.x, dv.force, dv.xd, dv.xdd
     if not (np.all(np.isfinite(xd)) and np.all(np.isfinite(xdd))):
         raise RecordingError(
             f"{source}: the derivatives overflow; check the time column (seconds, "
             "no nearly equal time stamps) and the position values"
         )
+    residual = np.sqrt(np.mean((xs - dv.x_raw) ** 2, axis=0))
+    notes = list(dv.notes)
+    mask, trimmed, t_offset, sl = _filter_and_trim(t, xs, xd, xdd, force, cfg, source, notes)
+    t, xs, xd, xdd = t[sl] - t[sl][0], xs[sl], xd[sl], xdd[sl]
+    force = None if force is None else force[sl]
+    std = None if dv.std is None else dv.std[sl]
+    n_short = 0
+    if force is not None:  # without force every sample is training data: no segments to drop
+        seg = mask_segments(mask)
+        mask, n_short = drop_short_segments(t, mask, cfg.min_segment)
+        if not mask.any():
+            longest = float(np.max(t[seg[:, 1]] - t[seg[:, 0]]))
+            raise _nothing_left(source, cfg, force, "min_segment", seg.shape[0], longest)
+    end = ends_moving(t, xd)
+    _quality_warnings(source, dv, dv.x_raw, end)
+    seg = mask_segments(mask)
+    report = ProcessReport(
+        n_in=n_in, span=span, rate_in=rate_in, rate=dv.rate, derivative=cfg.derivative,
+        window=dv.window, trimmed=trimmed, t_offset=t_offset,
+        segments=tuple((float(t[i]) + t_offset, float(t[j]) + t_offset) for i, j in seg),
+        n_short=n_short, n_training=int(mask.sum()), n_out=int(t.shape[0]), notes=tuple(notes),
+        noise_std=None if dv.noise_std is None else tuple(map(float, dv.noise_std)),
+        time_scale=None if dv.time_scale is None else tuple(map(float, dv.time_scale)),
+        residual_rms=tuple(map(float, residual)),
+        end_speed=end[1], peak_speed=end[2],
+    )  # fmt: skip
+    demo = Demonstration(
+        t=t, x=xs, xd=xd, xdd=xdd, mask=mask, force=force, source=source,
+        noise_std=dv.noise_std, smoothing_residual=residual, deriv_std=std,
+        time_scale=dv.time_scale,
+    )  # fmt: skip
+    return demo, report
+
+
+def _filter_and_trim(
+    t: np.ndarray, x: np.ndarray, xd: np.ndarray, xdd: np.ndarray, force: np.ndarray | None,
+    cfg: RecordSettings, source: str, notes: list[str],
+) -> tuple[np.ndarray, tuple[float, float] | None, float, slice]:  # fmt: skip
+    """Steps 4-5: the force mask and the idle trim; (mask of the kept samples, trimmed,
+    t_offset, the slice of the samples kept)."""
     if force is None:
         mask = np.ones(t.shape[0], dtype=np.bool_)
     else:
@@ -487,6 +403,7 @@ def process_recording_report(
             raise _nothing_left(source, cfg, force, "threshold", 0, 0.0)
     trimmed: tuple[float, float] | None = None
     t_offset = 0.0
+    sl = slice(0, t.shape[0])
     if cfg.trim_idle:
         speed = np.linalg.norm(xd, axis=1)
         idle = cfg.idle_speed if cfg.idle_speed is not None else IDLE_FRACTION * float(speed.max())
@@ -499,35 +416,9 @@ def process_recording_report(
             trimmed = (float(t[i0]), float(t[-1] - t[i1]))
             t_offset = float(t[i0])
             sl = slice(i0, i1 + 1)
-            t, x, xd, xdd, mask = t[sl] - t[i0], x[sl], xd[sl], xdd[sl], mask[sl]
-            force = None if force is None else force[sl]
-            if force is not None and not mask.any():
-                raise _nothing_left(source, cfg, force, "trim", 0, 0.0)
-    n_short = 0
-    if force is not None:  # without force every sample is training data: no segments to drop
-        seg = mask_segments(mask)
-        mask, n_short = drop_short_segments(t, mask, cfg.min_segment)
-        if not mask.any():
-            longest = float(np.max(t[seg[:, 1]] - t[seg[:, 0]]))
-            raise _nothing_left(source, cfg, force, "min_segment", seg.shape[0], longest)
-    seg = mask_segments(mask)
-    report = ProcessReport(
-        n_in=n_in,
-        span=span,
-        rate_in=rate_in,
-        rate=rate,
-        derivative=cfg.derivative,
-        window=window,
-        trimmed=trimmed,
-        t_offset=t_offset,
-        segments=tuple((float(t[i]) + t_offset, float(t[j]) + t_offset) for i, j in seg),
-        n_short=n_short,
-        n_training=int(mask.sum()),
-        n_out=int(t.shape[0]),
-        notes=tuple(notes),
-    )
-    demo = Demonstration(t=t, x=x, xd=xd, xdd=xdd, mask=mask, force=force, source=source)
-    return demo, report
+            if force is not None and not mask[sl].any():
+                raise _nothing_left(source, cfg, force[sl], "trim", 0, 0.0)
+    return mask[sl], trimmed, t_offset, sl
 
 
 def process_recording(

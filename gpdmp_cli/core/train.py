@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import warnings
 from collections.abc import Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -19,7 +20,19 @@ from typing import Any
 import numpy as np
 
 from gpdmp_cli.core.demo import Demonstration
-from gpdmp_cli.core.dmp import DmpParams, TrainingSet, training_set
+from gpdmp_cli.core.diagnostics import (
+    Diagnostic,
+    diagnose_demos,
+    diagnose_fit,
+    diagnose_overshoot,
+)
+from gpdmp_cli.core.dmp import (
+    REST_FRACTION,
+    REST_LENGTHSCALES,
+    DmpParams,
+    TrainingSet,
+    training_set,
+)
 from gpdmp_cli.core.fit_notes import TABLE_TOL, TABLE_TOL_MAX
 from gpdmp_cli.core.gp import (
     HYPER_NAMES,
@@ -41,8 +54,8 @@ from gpdmp_cli.core.hilbert import (
 from gpdmp_cli.core.lwr import fit_lwr
 from gpdmp_cli.core.model import AgentModel, DimFit, GpForcing, LwrForcing
 from gpdmp_cli.core.noise import spread_noise
-from gpdmp_cli.core.predictor import table_from_function, table_from_gp
-from gpdmp_cli.errors import FitError
+from gpdmp_cli.core.predictor import PhaseTable, table_from_function, table_from_gp
+from gpdmp_cli.errors import FitError, GpdmpWarning
 
 #: The exact GP is O(m^3); beyond this many training samples per dimension it is refused.
 MAX_EXACT_SAMPLES = 8_000
@@ -52,6 +65,9 @@ EXACT_MAX = 2_000
 GP_METHODS = ("auto", "exact", "hilbert")
 REGRESSORS = ("gp", "lwr")
 INPUTS = ("log_phase", "phase")
+#: The lengthscale's lower bound as a fraction of the smoother's time scale (its half-power
+#: period): below it the fit would follow the smoother's own correlated error.
+RESOLUTION = 0.5
 #: The seed of each dimension's deterministic restarts (the same model on every run).
 RESTART_SEED = 0
 
@@ -65,7 +81,8 @@ class TrainSettings:
     per name (low, high) (None: derived); optimize: the names fitted by maximum likelihood;
     restarts: extra random starts; method: "auto" | "exact" | "hilbert"; exact_max: the
     largest m of an exact posterior under "auto"; max_basis: the most sine features of the
-    reduced-rank GP; n_basis: LWR basis functions (None: derived)."""
+    reduced-rank GP; n_basis: LWR basis functions (None: derived); rest_after_end: train on
+    virtual rest samples after each demonstration's end as well (``core.dmp.training_set``)."""
 
     regressor: str = "gp"
     input_kind: str = "log_phase"
@@ -77,6 +94,7 @@ class TrainSettings:
     exact_max: int = EXACT_MAX
     max_basis: int = MAX_BASIS
     n_basis: int | None = None
+    rest_after_end: bool = False
 
     def __post_init__(self) -> None:
         for value, allowed, what in (
@@ -138,10 +156,22 @@ def train_agent(
     likelihood, posterior exact when m <= exact_max, else reduced-rank.
     """
     s = dataclasses.replace(settings or TrainSettings(), **changes)
-    ts = training_set(demos, params)
+    ts = training_set(demos, params, rest=s.rest_after_end)
     if s.regressor == "lwr":
         return _train_lwr(name, ts, demos, params, s)
-    return _train_gp(name, ts, demos, params, s)
+    model = _train_gp(name, ts, demos, params, s, warn=False)
+    if s.rest_after_end:
+        # the rest must reach REST_LENGTHSCALES fitted length-scales past the end; if the fit
+        # chose longer ones, extend it and fit again from the hyperparameters found
+        need = REST_LENGTHSCALES * float(np.max(model.lengthscale)) * params.tau / params.gamma
+        have = REST_FRACTION * max(d.duration for d in demos)
+        if s.input_kind == "log_phase" and need > have * 1.001:
+            found = {k: tuple(getattr(model, k)) for k in HYPER_NAMES}
+            ts = training_set(demos, params, rest=True, rest_span=need)
+            return _train_gp(name, ts, demos, params,
+                             dataclasses.replace(s, hyper=found, restarts=0))  # fmt: skip
+    _diagnose(name, model.diagnostics)
+    return model
 
 
 def _train_lwr(
@@ -161,10 +191,42 @@ def _train_lwr(
         fit_rmse=np.sqrt(np.mean((pred - ts.Y) ** 2, axis=0)),
         n_basis_derived=s.n_basis is None,
     )
+    forcing = dataclasses.replace(forcing, diagnostics=_diagnoses(demos, (), None, ts))
+    _diagnose(name, forcing.diagnostics)
     return AgentModel(
         name=name, params=params, start=ts.start, goal=ts.goal, v0=ts.v0, X=ts.X, Y=ts.Y,
-        forcing=forcing, table=table, demos=tuple(demos),
+        forcing=forcing, table=table, demos=tuple(demos), virtual=ts.virtual,
     )  # fmt: skip
+
+
+def _diagnoses(
+    demos: Sequence[Demonstration], fits: Sequence[DimFit], table: PhaseTable | None,
+    ts: TrainingSet,
+) -> tuple[Diagnostic, ...]:  # fmt: skip
+    """Every diagnosis of ``core.diagnostics`` for one agent."""
+    found = diagnose_demos(demos)
+    for d, fit in enumerate(fits):
+        found += diagnose_fit(d, fit)
+    if table is not None:
+        recorded = ts.Y if ts.virtual is None else ts.Y[~ts.virtual]
+        found += diagnose_overshoot(table, recorded)
+    return tuple(found)
+
+
+def _diagnose(name: str, found: Sequence[Diagnostic]) -> None:
+    """Raise each diagnosis as a GpdmpWarning."""
+    for dg in found:
+        warnings.warn(f"agent {name!r}: {dg.message}; {dg.fix}", GpdmpWarning, stacklevel=4)
+
+
+def _resolution(demos: Sequence[Demonstration], p: DmpParams) -> np.ndarray | None:
+    """(n,) the finest detail the demonstrations resolve, in log-phase units: the smoother's
+    time scale (``core.smoothing``) of the sharpest demonstration, times gamma / tau; None
+    when a demonstration was not differentiated by the smoother."""
+    scales = [d.time_scale for d in demos if d.time_scale is not None]
+    if len(scales) < len(demos):
+        return None
+    return RESOLUTION * p.gamma / p.tau * np.min(np.stack(scales), axis=0)
 
 
 @dataclass(frozen=True, eq=False)
@@ -179,11 +241,13 @@ class _Job:
     post_hilbert: bool
     search_hilbert: bool
     grams: GramCache
+    noise_floor: np.ndarray | None = None
+    lengthscale_floor: np.ndarray | None = None
 
 
 def _train_gp(
     name: str, ts: TrainingSet, demos: Sequence[Demonstration], params: DmpParams,
-    s: TrainSettings,
+    s: TrainSettings, warn: bool = True,
 ) -> AgentModel:  # fmt: skip
     m, n = ts.Y.shape
     post_hilbert = s.method == "hilbert" or (s.method == "auto" and m > s.exact_max)
@@ -201,6 +265,10 @@ def _train_gp(
         given={k: _per_dim(k, s.hyper.get(k), n) for k in HYPER_NAMES}, settings=s,
         post_hilbert=post_hilbert, search_hilbert=s.method != "exact",
         grams=GramCache(Xin),  # shared by the dimensions' searches
+        noise_floor=None if ts.target_var is None
+        else np.sqrt(np.mean(ts.target_var[~ts.virtual] if ts.virtual is not None
+                             else ts.target_var, axis=0)),
+        lengthscale_floor=_resolution(demos, params) if s.input_kind == "log_phase" else None,
     )  # fmt: skip
     # The dimensions are independent: fit them on all cores (numba and LAPACK release the GIL;
     # one BLAS thread each). Results come back in dimension order.
@@ -227,10 +295,13 @@ def _train_gp(
         input_kind=s.input_kind, dims=fits, method="hilbert" if post_hilbert else "exact",
         why=why, searched_reduced_rank=not post_hilbert and job.search_hilbert,
         extra_noise=extra, spread_rho=spread.rho if spread is not None else None, table_tol=tol,
+        diagnostics=_diagnoses(demos, fits, table, ts),
     )  # fmt: skip
+    if warn:
+        _diagnose(name, forcing.diagnostics)
     return AgentModel(
         name=name, params=params, start=ts.start, goal=ts.goal, v0=ts.v0, X=ts.X, Y=ts.Y,
-        forcing=forcing, table=table, demos=tuple(demos),
+        forcing=forcing, table=table, demos=tuple(demos), virtual=ts.virtual,
     )  # fmt: skip
 
 
@@ -239,6 +310,19 @@ def _fit_dim(job: _Job, d: int) -> tuple[GPPosterior | HilbertPosterior, DimFit]
     s = job.settings
     y = job.Y[:, d]
     derived = default_bounds(job.Xin, y)
+    floors = []
+    if job.noise_floor is not None:  # the targets are no more exact than the smoother says
+        lo, hi = derived["noise_std"]
+        floor = min(float(job.noise_floor[d]), 0.5 * hi)
+        if floor > lo:
+            derived = {**derived, "noise_std": (floor, hi)}
+            floors.append("noise_std")
+    if job.lengthscale_floor is not None:  # nor finer than the smoother resolves
+        lo, hi = derived["lengthscale"]
+        floor = min(float(job.lengthscale_floor[d]), 0.5 * hi)
+        if floor > lo:
+            derived = {**derived, "lengthscale": (floor, hi)}
+            floors.append("lengthscale")
     b = {k: (s.bounds.get(k) or derived[k]) for k in HYPER_NAMES}
     start_default = default_start(job.Xin, y, b)
     start = Hyper(**{k: (job.given[k][d] or getattr(start_default, k)) for k in HYPER_NAMES})
@@ -285,6 +369,8 @@ def _fit_dim(job: _Job, d: int) -> tuple[GPPosterior | HilbertPosterior, DimFit]
         given=tuple(k for k in HYPER_NAMES if job.given[k][d] is not None),
         bounds_given=tuple(k for k in HYPER_NAMES if s.bounds.get(k)),
         converged=converged, message=message,
-        jitter=post.jitter if isinstance(post, GPPosterior) else 0.0, **rec,
+        jitter=post.jitter if isinstance(post, GPPosterior) else 0.0,
+        smoother_floors=tuple(k for k in floors if k in s.optimize and not s.bounds.get(k)),
+        **rec,
     )  # fmt: skip
     return post, record

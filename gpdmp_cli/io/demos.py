@@ -23,6 +23,10 @@ Layout (HDF5; T samples, n position dimensions, m force components)::
             xdd     (T, n) float64  acceleration [unit/s^2]
             mask    (T,)   bool     True for training samples (force norm above threshold)
             force   (T, m) float64  external force [N], resampled; absent without force columns
+            noise_std, smoothing_residual, time_scale  (n,) float64  the recording's fitted
+                    noise std [unit], RMS of smoothed minus recorded positions [unit] and the
+                    smoother's time scale [s] (absent when not computed)
+            deriv_std (T, n, 3) float64  posterior std of x, xd, xdd of derivative "auto"
 """
 
 from __future__ import annotations
@@ -133,10 +137,28 @@ def write_demos(
                 h.create_dataset("mask", data=np.asarray(d.mask, dtype=np.bool_))
                 if d.force is not None:
                     h.create_dataset("force", data=np.asarray(d.force, dtype=np.float64))
+                put_quality(h, d)
                 h.attrs["source"] = d.source
                 h.attrs["rate"] = mean_rate(d.t)
                 h.attrs["n_samples"] = int(d.t.shape[0])
                 h.attrs["n_training"] = int(np.count_nonzero(d.mask))
+
+
+#: What a demonstration says of its recording's quality (optional datasets).
+QUALITY = ("noise_std", "smoothing_residual", "time_scale", "deriv_std")
+
+
+def put_quality(h: h5py.Group, d: Demonstration) -> None:
+    """Store the demonstration's QUALITY fields that it has."""
+    for key in QUALITY:
+        value = getattr(d, key)
+        if value is not None:
+            h.create_dataset(key, data=np.asarray(value, dtype=np.float64))
+
+
+def get_quality(g: h5py.Group) -> dict[str, np.ndarray]:
+    """The QUALITY fields stored in ``g`` (absent ones left out)."""
+    return {k: np.asarray(g[k][()], dtype=np.float64) for k in QUALITY if k in g}
 
 
 def _py(value: Any) -> Any:
@@ -173,6 +195,7 @@ def _read_demo(p: Path, g: Any, where: str) -> Demonstration:
             mask=mask.astype(np.bool_) if mask.dtype.kind in "bui" else mask,
             force=None if force is None else force.astype(np.float64),
             source=str(_py(g.attrs.get("source", where))),
+            **get_quality(g),
         )
     except GpdmpError as exc:
         if isinstance(exc, ModelFileError):

@@ -37,6 +37,12 @@ def describe(path: Path) -> list[str]:
                     + ", ".join(f"{k}={v:.4g}" for k, v in am.items() if v is not None)
                 )
 
+        if "agents" in f:
+            for name, ag in f["agents"].items():
+                for k in sorted(ag.get("diagnostics", {}), key=int):
+                    a = ag[f"diagnostics/{k}"].attrs
+                    lines.append(f"  diagnostic {name}: {a['code']}: {a['message']}; {a['fix']}")
+
         def visit(name: str, obj: object) -> None:
             depth = name.count("/")
             if isinstance(obj, h5py.Dataset):

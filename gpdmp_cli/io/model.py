@@ -35,7 +35,11 @@ Layout (schema 1.x; root attrs ``format = "gpdmp-model"``, ``schema_version``, `
     /agents/<name>/predictor  mean, dmean, std, dstd (G, n) (std/dstd absent for LWR);
                               tail_lo_mean, tail_lo_std, tail_hi_mean, tail_hi_std,
                               noise_std, signal_std (n,); attrs lo, h, error_mean, error_std
-    /agents/<name>/demos/demo_<k>   t (T,), x, xd, xdd (T, n), mask (T,) bool; attrs source
+    /agents/<name>/demos/demo_<k>   t (T,), x, xd, xdd (T, n), mask (T,) bool, and the
+                              recording's quality as in demos.h5; attrs source
+    /agents/<name>/gp/virtual (m,) bool: the virtual rest samples among X, Y (absent: none)
+    /agents/<name>/diagnostics/<k>  attrs code, dim, value, limit, fix, message
+                              (``core.diagnostics``; absent: none)
 """
 
 from __future__ import annotations
@@ -51,6 +55,7 @@ import numpy as np
 from gpdmp_cli import __version__
 from gpdmp_cli.core.cooperation import Cooperation, offsets_along
 from gpdmp_cli.core.demo import Demonstration
+from gpdmp_cli.core.diagnostics import Diagnostic
 from gpdmp_cli.core.dmp import DmpParams
 from gpdmp_cli.core.gp import Hyper
 from gpdmp_cli.core.lwr import LwrModel
@@ -66,6 +71,7 @@ from gpdmp_cli.core.model import (
 from gpdmp_cli.core.predictor import PhaseTable
 from gpdmp_cli.errors import GpdmpError, ModelFileError
 from gpdmp_cli.io.atomic import atomic_h5
+from gpdmp_cli.io.demos import get_quality, put_quality
 from gpdmp_cli.io.h5fields import get_fields, put_fields
 from gpdmp_cli.io.h5util import open_gpdmp_h5
 
@@ -88,6 +94,7 @@ TABLE_ATTRS = ("lo", "h", "error_mean", "error_std")
 TABLE_ARRAYS = ("tail_lo_mean", "tail_lo_std", "tail_hi_mean", "tail_hi_std", "noise_std",
                 "signal_std")  # fmt: skip
 DEMO_ARRAYS = ("t", "x", "xd", "xdd", "mask")
+DIAGNOSTIC_ATTRS = tuple(f.name for f in dataclasses.fields(Diagnostic))
 
 
 def _s(value: object) -> str:
@@ -166,7 +173,12 @@ def _write_agent(ag: h5py.Group, a: AgentModel) -> None:
         dg = ag.create_group(f"demos/demo_{idx}")
         for key in DEMO_ARRAYS:
             dg[key] = getattr(d, key)
+        put_quality(dg, d)
         dg.attrs["source"] = d.source
+    if a.virtual is not None and a.virtual.any():
+        gp["virtual"] = a.virtual
+    for n_diag, found in enumerate(a.diagnostics):
+        put_fields(ag.create_group(f"diagnostics/{n_diag}"), found, DIAGNOSTIC_ATTRS)
 
 
 def _write_gp(gp: h5py.Group, forcing: GpForcing) -> None:
@@ -252,7 +264,7 @@ def _read_agent(ag: h5py.Group, name: str, params: DmpParams) -> AgentModel:
         d = ag[f"demos/demo_{k}"]
         arrays = {key: d[key][()] for key in DEMO_ARRAYS}
         arrays["mask"] = arrays["mask"].astype(bool)
-        demos.append(Demonstration(**arrays, source=_s(d.attrs["source"])))
+        demos.append(Demonstration(**arrays, source=_s(d.attrs["source"]), **get_quality(d)))
     robot = None
     if "robot" in ag:
         ra = ag["robot"].attrs
@@ -263,11 +275,18 @@ def _read_agent(ag: h5py.Group, name: str, params: DmpParams) -> AgentModel:
             tool=tuple(float(v) for v in ra["tool"]),
         )
     start = ag["start"][()]
+    forcing = _read_forcing(ag, int(start.shape[0]))
+    if "diagnostics" in ag:
+        found = tuple(
+            Diagnostic(**get_fields(ag[f"diagnostics/{k}"], DIAGNOSTIC_ATTRS))
+            for k in range(len(ag["diagnostics"]))
+        )
+        forcing = dataclasses.replace(forcing, diagnostics=found)
     return AgentModel(
         name=name, params=params, start=start, goal=ag["goal"][()], v0=ag["v0"][()],
         X=X if input_kind == "log_phase" else np.log(X), Y=ag["gp/Y"][()],
-        forcing=_read_forcing(ag, int(start.shape[0])), table=_read_table(ag["predictor"]),
-        demos=tuple(demos), robot=robot,
+        forcing=forcing, table=_read_table(ag["predictor"]), demos=tuple(demos), robot=robot,
+        virtual=ag["gp/virtual"][()].astype(bool) if "virtual" in ag["gp"] else None,
     )  # fmt: skip
 
 

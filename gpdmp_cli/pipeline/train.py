@@ -189,6 +189,7 @@ def agent_summary(a: AgentModel) -> list[str]:
         f"max interpolation error mean {tb.error_mean:.2g}, std {tb.error_std:.2g}"
     )
     lines.extend(f"  {note}" for note in a.notes)
+    lines.extend(f"  diagnostic {dg.code}: {dg.message}; {dg.fix}" for dg in a.diagnostics)
     return lines
 
 
@@ -207,9 +208,11 @@ def train_files(
     config: Config | None,
     output: Path,
     echo: Callable[[str], None] = _quiet,
+    strict: bool = False,
 ) -> TeamModel:
     """Read demos, train, write the model; returns the team. ``config`` None: the stored one.
-    Progress ("training agent ...") goes to stderr, the summary to ``echo``."""
+    Progress ("training agent ...") goes to stderr, the summary to ``echo``. strict: a
+    diagnosis (``core.diagnostics``) is a FitError, and nothing is written."""
     df = read_demos(demos_path)
     cfg = config if config is not None else stored_config(df)
     t0 = time.perf_counter()
@@ -227,6 +230,13 @@ def train_files(
         },
         progress=progress,
     )
+    found = [(a.name, dg) for a in team.agents for dg in a.diagnostics]
+    if strict and found:
+        name, dg = found[0]
+        more = f" (and {len(found) - 1} more)" if len(found) > 1 else ""
+        raise FitError(
+            f"--strict: agent {name!r}: {dg.code}: {dg.message}{more}; {dg.fix} — nothing written"
+        )
     write_model(output, team)
     for a in team.agents:
         for line in agent_summary(a):

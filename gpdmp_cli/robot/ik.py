@@ -138,6 +138,76 @@ def _check_q(robot: RobotModel, q_init: np.ndarray) -> np.ndarray:
     return np.clip(q, robot.lower, robot.upper)
 
 
+def _check_targets(p_world: np.ndarray) -> np.ndarray:
+    """p_world as a C-contiguous finite (T, 3) float array [m], T >= 1."""
+    P = np.ascontiguousarray(p_world, dtype=float)
+    if P.ndim != 2 or P.shape[1] != 3 or P.shape[0] < 1 or not np.all(np.isfinite(P)):
+        raise IKError(f"p_world must be a finite (T, 3) array in metres, got shape {P.shape}")
+    return P
+
+
+def _check_settings(
+    dt: float, tol: float, angle_tol: float, damping: float, max_iter: int,
+    max_iter_first: int | None, on_unreachable: str,
+) -> None:  # fmt: skip
+    """The options of ``solve_trajectory``, each with the range it must be in."""
+    if not (np.isfinite(dt) and dt > 0):
+        raise IKError(f"dt must be a finite sample period > 0 s, got {dt}")
+    for key, v in (("tol", tol), ("angle_tol", angle_tol), ("damping", damping)):
+        if not (np.isfinite(v) and v > 0):
+            raise IKError(f"{key} must be a finite number > 0, got {v}")
+    if max_iter < 0 or (max_iter_first is not None and max_iter_first < 0):
+        raise IKError(f"max_iter and max_iter_first must be >= 0, got {max_iter}, {max_iter_first}")
+    if on_unreachable not in ("report", "raise"):
+        raise ConfigError(f"on_unreachable must be 'report' or 'raise', got {on_unreachable!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class _Track:
+    """What the per-sample loop found: q (T, nq) [rad]; error (2, T): tool position error [m]
+    and angle [rad] (NaN when not held); converged (T,); iterations (T,): DLS steps."""
+
+    q: np.ndarray
+    error: np.ndarray
+    converged: np.ndarray
+    iterations: np.ndarray
+
+
+def _track(
+    robot: RobotModel, P: np.ndarray, q_start: np.ndarray, par: np.ndarray, n_first: int,
+    max_iter: int, min_iter: int, predictor: bool,
+) -> _Track:  # fmt: skip
+    """The DLS iteration of the module docstring at every sample of P (T, 3) [m], warm-started
+    from the previous sample (or the predictor), from q_start (nq,) [rad]. par: the
+    ``_dls_step`` parameters (tol, angle_tol, damping, hold); n_first, max_iter: DLS steps at
+    sample 0 and at the others; min_iter: steps taken even when the start meets tol."""
+    q = q_start.copy()
+    m, d, fid, nq, T = robot.model, robot.data, robot.tool_frame, robot.nq, P.shape[0]
+    lims = np.ascontiguousarray(np.stack([robot.lower, robot.upper]))
+    pin.forwardKinematics(m, d, q)
+    R_des = np.ascontiguousarray(pin.updateFramePlacement(m, d, fid).rotation)
+    Q = np.empty((T, nq))
+    res = np.empty((2, T))
+    conv = np.zeros(T, dtype=bool)
+    its = np.zeros(T, dtype=np.int64)
+    out = np.empty(2)
+    for k in range(T):
+        if predictor and k >= 2 and conv[k - 1] and conv[k - 2]:
+            _predict(q, Q[k - 1], Q[k - 2], lims)
+        target = P[k]
+        n = n_first if k == 0 else max_iter
+        for it in range(n + 1):
+            J = pin.computeFrameJacobian(m, d, q, fid, _LWA)
+            H = pin.updateFramePlacement(m, d, fid).homogeneous  # (the fastest way to oMf)
+            if _dls_step(J, H, target, R_des, q, lims, par, out, it < n, it < min(min_iter, n)):
+                conv[k] = True
+                break
+        Q[k] = q
+        res[:, k] = out
+        its[k] = it
+    return _Track(Q, res, conv, its)
+
+
 def solve_trajectory(
     robot: RobotModel,
     p_world: np.ndarray,
@@ -168,57 +238,25 @@ def solve_trajectory(
     unreachable_report, once the whole trajectory is solved; agent names the arm in that
     message, default robot.name).
     """
-    P = np.ascontiguousarray(p_world, dtype=float)
-    if P.ndim != 2 or P.shape[1] != 3 or P.shape[0] < 1 or not np.all(np.isfinite(P)):
-        raise IKError(f"p_world must be a finite (T, 3) array in metres, got shape {P.shape}")
-    if not (np.isfinite(dt) and dt > 0):
-        raise IKError(f"dt must be a finite sample period > 0 s, got {dt}")
-    for key, v in (("tol", tol), ("angle_tol", angle_tol), ("damping", damping)):
-        if not (np.isfinite(v) and v > 0):
-            raise IKError(f"{key} must be a finite number > 0, got {v}")
-    if max_iter < 0 or (max_iter_first is not None and max_iter_first < 0):
-        raise IKError(f"max_iter and max_iter_first must be >= 0, got {max_iter}, {max_iter_first}")
-    if on_unreachable not in ("report", "raise"):
-        raise ConfigError(f"on_unreachable must be 'report' or 'raise', got {on_unreachable!r}")
+    P = _check_targets(p_world)
+    _check_settings(dt, tol, angle_tol, damping, max_iter, max_iter_first, on_unreachable)
     q_start = _check_q(robot, q_init)
-    q = q_start.copy()
-    m, d, fid, nq, T = robot.model, robot.data, robot.tool_frame, robot.nq, P.shape[0]
-    lims = np.ascontiguousarray(np.stack([robot.lower, robot.upper]))
     par = np.array([tol, angle_tol, damping, 1.0 if hold_orientation else 0.0])
-    pin.forwardKinematics(m, d, q)
-    R_des = np.ascontiguousarray(pin.updateFramePlacement(m, d, fid).rotation)
-    Q = np.empty((T, nq))
-    res = np.empty((2, T))
-    conv = np.zeros(T, dtype=bool)
-    its = np.zeros(T, dtype=np.int64)
-    out = np.empty(2)
     n_first = 4 * max_iter if max_iter_first is None else max_iter_first
-    for k in range(T):
-        if predictor and k >= 2 and conv[k - 1] and conv[k - 2]:
-            _predict(q, Q[k - 1], Q[k - 2], lims)
-        target = P[k]
-        n = n_first if k == 0 else max_iter
-        for it in range(n + 1):
-            J = pin.computeFrameJacobian(m, d, q, fid, _LWA)
-            H = pin.updateFramePlacement(m, d, fid).homogeneous  # (the fastest way to oMf)
-            if _dls_step(J, H, target, R_des, q, lims, par, out, it < n, it < min(min_iter, n)):
-                conv[k] = True
-                break
-        Q[k] = q
-        res[:, k] = out
-        its[k] = it
+    track = _track(robot, P, q_start, par, n_first, max_iter, min_iter, predictor)
+    Q = track.q
     dQ = np.abs(np.diff(Q, axis=0, prepend=q_start[None, :])) / dt
     result = IKResult(
         q=Q,
-        residual=res[0],
-        orientation_error=res[1],
-        converged=conv,
+        residual=track.error[0],
+        orientation_error=track.error[1],
+        converged=track.converged,
         at_limit=np.any((Q <= robot.lower) | (Q >= robot.upper), axis=1),
         velocity_exceeded=np.any(dQ > robot.velocity_limit, axis=1),
-        iterations=its,
+        iterations=track.iterations,
     )
     if on_unreachable == "raise":
-        msg = unreachable_report(result, np.arange(T) * dt, agent or robot.name, tol)
+        msg = unreachable_report(result, np.arange(P.shape[0]) * dt, agent or robot.name, tol)
         if msg is not None:
             raise IKError(msg)
     return result

@@ -5,8 +5,9 @@ fixed SVG/PNG settings).
 
 Page order: summary with the metrics table, forcing term (Fig. 1 of [Fanger2016]), reproduction
 (Figs. 2, 4, 7), cooperation gains of the dynamic replay (Fig. 4, lower), spatial paths (Figs. 5,
-9; 2-D and 3-D positions only), formation error (Fig. 8; teams with links only), kappa of
-eq. (16) (Fig. 3).
+9; 2-D and 3-D positions only), formation error (Fig. 8; teams with links only), tilt of the
+carried object (links with an offset), the paper's model beside gpdmp's (when both were replayed
+with dynamic cooperation), kappa of eq. (16) (Fig. 3). Each page has its builder (``_PAGES``).
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from __future__ import annotations
 import base64
 import html
 import io
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -23,6 +24,7 @@ import numpy as np
 from matplotlib.backends.backend_pdf import PdfPages
 from matplotlib.figure import Figure
 
+from gpdmp_cli.core.demo import Demonstration
 from gpdmp_cli.core.model import TeamModel
 from gpdmp_cli.viz import figures
 from gpdmp_cli.viz.plotdata import (
@@ -102,6 +104,43 @@ def _two_lines(text: str) -> str:
     return text[:k] + "\n" + text[k + 1 :]
 
 
+@dataclass(frozen=True, eq=False)
+class _Replays:
+    """What the page builders read: a team, its replays (typically none, constant, dynamic) and
+    their labels; positions in ``unit``."""
+
+    team: TeamModel
+    runs: Sequence[ReplayData]
+    labels: Sequence[str]
+    unit: str
+
+    @property
+    def demos(self) -> dict[str, Sequence[Demonstration]]:
+        """agent -> its demonstrations."""
+        return {a.name: a.demos for a in self.team.agents}
+
+    @property
+    def time_scale(self) -> float:
+        """tau_replay / tau_train [1]: the factor on the demonstrations' time."""
+        return self.runs[0].tau / self.team.agents[0].params.tau
+
+    @property
+    def t_demo(self) -> float:
+        """The longest demonstration on the replay's time scale [s]."""
+        return max(a.duration for a in self.team.agents) * self.time_scale
+
+    @property
+    def plane(self) -> tuple[int, ...]:
+        """The two dimensions the agents move the most in (2-D and 3-D positions only)."""
+        runs = self.runs
+        motion = np.max([np.ptp(a.position, axis=0) for r in runs for a in r.agents], axis=0)
+        return plane_axes(None, motion)
+
+
+#: A page of the report, or a line for the summary on why it is not drawn, or None (not drawn).
+_PageOrNote = Page | str | None
+
+
 def build_report(
     title: str,
     intro: Sequence[str],
@@ -110,117 +149,137 @@ def build_report(
     labels: Sequence[str],
     unit: str,
 ) -> Report:
-    """All pages for ``team`` and its replays ``runs`` (typically none, constant, dynamic)."""
+    """All pages for ``team`` and its replays ``runs`` (typically none, constant, dynamic), in
+    the order of ``_PAGES``; the summary's text is ``intro`` and a line per page not drawn."""
     header, rows = metrics_rows(labels, [r.metrics for r in runs], unit)
-    demos = {a.name: a.demos for a in team.agents}
-    scale = runs[0].tau / team.agents[0].params.tau
-    t_demo = max(a.duration for a in team.agents) * scale
+    data = _Replays(team, runs, labels, unit)
+    pages: list[Page] = []
     notes = list(intro)
-    pages = [
-        Page(
-            "Forcing term",
-            "Training targets (eq. (3)), the trained mean with ± 2σ (predictive std, noise "
-            "included) over the log-phase and over the phase, and an LWR fit on the same "
-            "targets (cf. Fig. 1 of Fanger et al. 2016).",
-            figures.forcing_figure([forcing_curves(a, lwr=True) for a in team.agents]),
-        ),
-        Page(
-            "Reproduction",
-            "Position over time per dimension: demonstrations (filled: training samples, "
-            "hollow: filtered out) and one line per replay (cf. Figs. 2, 4 and 7).",
-            figures.reproduction_figure(
-                runs, labels, demos, unit, scale, title="Reproduction (cf. Figs. 2, 4, 7)"
-            ),
-        ),
-    ]
-    coop_k = next((k for k, r in enumerate(runs) if r.cooperation == "dynamic"), len(runs) - 1)
-    pages.append(
-        Page(
-            "Cooperation gains",
-            f"κ_i, σ̂_i, η_i and the leader over time in the {labels[coop_k]} replay (cf. the "
-            "lower part of Fig. 4).",
-            figures.cooperation_figure(runs[coop_k], labels[coop_k]),
-        )
-    )
-    motion = np.max([np.ptp(a.position, axis=0) for r in runs for a in r.agents], axis=0)
-    if runs[0].n_dims >= 2:
-        dims = plane_axes(None, motion)
-        plane = "".join(DIM_NAMES[d] for d in dims)
-        pages.append(
-            Page(
-                "Spatial paths",
-                f"Paths in the {plane}-plane (the two dimensions the agents move the most in) "
-                "with the demonstrations and the formation at five instants (cf. Figs. 5, 9).",
-                figures.paths_figure(
-                    runs,
-                    labels,
-                    demos,
-                    unit,
-                    dims,
-                    t_end=t_demo,
-                    title=f"Spatial paths in the {plane}-plane (cf. Figs. 5, 9)",
-                ),
-            )
-        )
-    else:
-        notes.append("Spatial paths: not drawn, the positions are 1-D (see the reproduction).")
-    if runs[0].links.shape[0]:
-        pages.append(
-            Page(
-                "Formation error",
-                "Each link's formation error in its own kind over time (|‖x_i − x_j‖ − d_ij| "
-                "for a distance link, ‖(x_j − x_i) − r_ij‖ for a displacement link), one line "
-                "per replay (cf. Fig. 8).",
-                figures.formation_figure(runs, labels, unit, title="Formation error (cf. Fig. 8)"),
-            )
-        )
-    else:
-        notes.append("Formation error: not drawn, the team has no links.")
-    if runs[0].links.shape[0] and runs[0].n_dims >= 2 and any(r.tilt is not None for r in runs):
-        pages.append(
-            Page(
-                "Tilt of the carried object",
-                "The angle between x_j − x_i and the link's offset (the relative position "
-                "taught at the start) over time: how far an object held between the two agents "
-                "is rotated. A distance formation can keep |x_j − x_i| while the object tilts.",
-                figures.tilt_figure(runs, labels),
-            )
-        )
-    paper_k = next(
-        (k for k, r in enumerate(runs) if r.paper_mode and r.cooperation == "dynamic"), None
-    )
-    own_k = next(
-        (k for k, r in enumerate(runs) if not r.paper_mode and r.cooperation == "dynamic"), None
-    )
-    if paper_k is not None and own_k is not None and runs[0].n_dims >= 2:
-        dims = plane_axes(None, motion)
-        pages.append(
-            Page(
-                "The paper's model and gpdmp's",
-                "The same trained model replayed with dynamic cooperation twice: with the "
-                "paper's model (distance formation, eq. (7); no velocity hand-over; eq. (16) "
-                "without a floor) and with gpdmp's (the config's formation, hand-over and "
-                "certainty floor). Paths, demonstrations and the formation at five instants.",
-                figures.comparison_figure(
-                    [runs[paper_k], runs[own_k]],
-                    [labels[paper_k], labels[own_k]],
-                    demos,
-                    unit,
-                    dims,
-                    t_end=t_demo,
-                    title="The paper's model and gpdmp's (dynamic cooperation)",
-                ),
-            )
-        )
-    sigma, K = kappa_grid(1.0)
-    pages.append(
-        Page(
-            "The dynamic coupling gain",
-            "κ_i of eq. (16) for two agents as a function of σ_i and σ_j, κ_max = 1 (cf. Fig. 3).",
-            figures.kappa_figure(sigma, K, 1.0),
-        )
-    )
+    for build in _PAGES:
+        got = build(data)
+        if isinstance(got, Page):
+            pages.append(got)
+        elif got is not None:
+            notes.append(got)
     return Report(title, tuple(notes), header, rows, tuple(pages))
+
+
+def _forcing_page(d: _Replays) -> _PageOrNote:
+    return Page(
+        "Forcing term",
+        "Training targets (eq. (3)), the trained mean with ± 2σ (predictive std, noise "
+        "included) over the log-phase and over the phase, and an LWR fit on the same "
+        "targets (cf. Fig. 1 of Fanger et al. 2016).",
+        figures.forcing_figure([forcing_curves(a, lwr=True) for a in d.team.agents]),
+    )
+
+
+def _reproduction_page(d: _Replays) -> _PageOrNote:
+    return Page(
+        "Reproduction",
+        "Position over time per dimension: demonstrations (filled: training samples, "
+        "hollow: filtered out) and one line per replay (cf. Figs. 2, 4 and 7).",
+        figures.reproduction_figure(
+            d.runs, d.labels, d.demos, d.unit, d.time_scale,
+            title="Reproduction (cf. Figs. 2, 4, 7)",
+        ),
+    )  # fmt: skip
+
+
+def _cooperation_page(d: _Replays) -> _PageOrNote:
+    """The gains of the dynamic replay, else of the last one."""
+    runs, labels = d.runs, d.labels
+    k = next((k for k, r in enumerate(runs) if r.cooperation == "dynamic"), len(runs) - 1)
+    return Page(
+        "Cooperation gains",
+        f"κ_i, σ̂_i, η_i and the leader over time in the {labels[k]} replay (cf. the "
+        "lower part of Fig. 4).",
+        figures.cooperation_figure(runs[k], labels[k]),
+    )
+
+
+def _paths_page(d: _Replays) -> _PageOrNote:
+    if d.runs[0].n_dims < 2:
+        return "Spatial paths: not drawn, the positions are 1-D (see the reproduction)."
+    dims = d.plane
+    plane = "".join(DIM_NAMES[k] for k in dims)
+    return Page(
+        "Spatial paths",
+        f"Paths in the {plane}-plane (the two dimensions the agents move the most in) "
+        "with the demonstrations and the formation at five instants (cf. Figs. 5, 9).",
+        figures.paths_figure(
+            d.runs, d.labels, d.demos, d.unit, dims, t_end=d.t_demo,
+            title=f"Spatial paths in the {plane}-plane (cf. Figs. 5, 9)",
+        ),
+    )  # fmt: skip
+
+
+def _formation_page(d: _Replays) -> _PageOrNote:
+    if not d.runs[0].links.shape[0]:
+        return "Formation error: not drawn, the team has no links."
+    return Page(
+        "Formation error",
+        "Each link's formation error in its own kind over time (|‖x_i − x_j‖ − d_ij| "
+        "for a distance link, ‖(x_j − x_i) − r_ij‖ for a displacement link), one line "
+        "per replay (cf. Fig. 8).",
+        figures.formation_figure(d.runs, d.labels, d.unit, title="Formation error (cf. Fig. 8)"),
+    )
+
+
+def _tilt_page(d: _Replays) -> _PageOrNote:
+    runs = d.runs
+    if not runs[0].links.shape[0] or runs[0].n_dims < 2 or all(r.tilt is None for r in runs):
+        return None
+    return Page(
+        "Tilt of the carried object",
+        "The angle between x_j − x_i and the link's offset (the relative position "
+        "taught at the start) over time: how far an object held between the two agents "
+        "is rotated. A distance formation can keep |x_j − x_i| while the object tilts.",
+        figures.tilt_figure(runs, d.labels),
+    )
+
+
+def _comparison_page(d: _Replays) -> _PageOrNote:
+    """The dynamic replays with the paper's model and with gpdmp's, when there are both."""
+    runs, labels = d.runs, d.labels
+    dyn = [k for k, r in enumerate(runs) if r.cooperation == "dynamic"]
+    paper_k = next((k for k in dyn if runs[k].paper_mode), None)
+    own_k = next((k for k in dyn if not runs[k].paper_mode), None)
+    if paper_k is None or own_k is None or runs[0].n_dims < 2:
+        return None
+    return Page(
+        "The paper's model and gpdmp's",
+        "The same trained model replayed with dynamic cooperation twice: with the "
+        "paper's model (distance formation, eq. (7); no velocity hand-over; eq. (16) "
+        "without a floor) and with gpdmp's (the config's formation, hand-over and "
+        "certainty floor). Paths, demonstrations and the formation at five instants.",
+        figures.comparison_figure(
+            [runs[paper_k], runs[own_k]], [labels[paper_k], labels[own_k]], d.demos, d.unit,
+            d.plane, t_end=d.t_demo, title="The paper's model and gpdmp's (dynamic cooperation)",
+        ),
+    )  # fmt: skip
+
+
+def _kappa_page(_d: _Replays) -> _PageOrNote:
+    sigma, K = kappa_grid(1.0)
+    return Page(
+        "The dynamic coupling gain",
+        "κ_i of eq. (16) for two agents as a function of σ_i and σ_j, κ_max = 1 (cf. Fig. 3).",
+        figures.kappa_figure(sigma, K, 1.0),
+    )
+
+
+#: The report's pages in order (the summary page comes first in the PDF).
+_PAGES: tuple[Callable[[_Replays], _PageOrNote], ...] = (
+    _forcing_page,
+    _reproduction_page,
+    _cooperation_page,
+    _paths_page,
+    _formation_page,
+    _tilt_page,
+    _comparison_page,
+    _kappa_page,
+)
 
 
 def pdf_bytes(report: Report) -> bytes:

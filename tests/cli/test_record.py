@@ -33,9 +33,12 @@ recording = ["right1.csv", "right2.csv"]
 
 
 def _csv(path: Path, dims: int = 3, T: int = 1001, rate: float = 100.0, force: float = 3.0) -> None:
-    """A 10 s recording at 100 Hz; the human pushes (|f| = ``force`` N) from 2 s to 6 s."""
+    """A 10 s recording at 100 Hz of a movement from rest to rest (minimum jerk); the human
+    pushes (|f| = ``force`` N) from 2 s to 6 s."""
     t = 5.0 + np.arange(T) / rate
-    x = np.column_stack([np.sin(t + k) for k in range(dims)])
+    u = (t - t[0]) / (t[-1] - t[0])
+    s = 10 * u**3 - 15 * u**4 + 6 * u**5
+    x = np.column_stack([0.1 * k + (0.3 + 0.1 * k) * s for k in range(dims)])
     f = np.zeros((T, 3))
     f[(t >= 7.0) & (t < 11.0), 0] = force
     header = ",".join(["t", *"xyz"[:dims], "fx", "fy", "fz"])

@@ -24,6 +24,10 @@ from gpdmp_cli.core.rollout import AgentDynamics, Rollout, rollout
 from gpdmp_cli.core.train import train_agent
 from gpdmp_cli.errors import FitError
 
+#: Synthetic movements that do not come to rest, or random fits: the diagnostics they draw
+#: (tests/core/test_diagnostics.py tests those) are not what these tests are about.
+SYNTHETIC = pytest.mark.filterwarnings("ignore::gpdmp_cli.errors.GpdmpWarning")
+
 TABLE_I = DmpParams(alpha=0.1, beta=0.025, gamma=0.05, tau=1.0)
 
 
@@ -291,6 +295,7 @@ def _demos(draw: st.DrawFn) -> Smooth:
     goal_shift=st.floats(-1.0, 1.0),
     tau=st.floats(0.5, 2.0),
 )
+@SYNTHETIC
 def test_proposition_1_goal_is_reached(
     traj: Smooth, lengthscale: float, signal_std: float, goal_shift: float, tau: float
 ) -> None:

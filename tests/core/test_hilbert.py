@@ -49,6 +49,10 @@ from gpdmp_cli.core.predictor import table_from_gp
 from gpdmp_cli.core.train import train_agent
 from gpdmp_cli.errors import FitError
 
+#: Synthetic movements that do not come to rest, or random fits: the diagnostics they draw
+#: (tests/core/test_diagnostics.py tests those) are not what these tests are about.
+SYNTHETIC = pytest.mark.filterwarnings("ignore::gpdmp_cli.errors.GpdmpWarning")
+
 HYP = Hyper(lengthscale=1.3, signal_std=2.0, noise_std=0.01)
 
 
@@ -250,6 +254,7 @@ def _demo(T: int, phase_shift: float = 0.0) -> Demonstration:
     return Demonstration(t=t, x=x, xd=xd, xdd=xdd, mask=np.ones(T, bool), source="synthetic")
 
 
+@SYNTHETIC
 @pytest.mark.slow
 def test_train_agent_switches_above_exact_max_and_says_so() -> None:
     p = DmpParams(alpha=10.0, beta=2.5, gamma=1.0, tau=20.0)
@@ -285,6 +290,7 @@ def test_train_agent_switches_above_exact_max_and_says_so() -> None:
     assert_allclose(mean, approx.table.evaluate(near)[0][:, 0], rtol=0, atol=tol * sf.min())
 
 
+@SYNTHETIC
 @pytest.mark.slow
 def test_train_agent_several_demonstrations_reduced_rank() -> None:
     p = DmpParams(alpha=10.0, beta=2.5, gamma=1.0, tau=20.0)
@@ -295,6 +301,7 @@ def test_train_agent_several_demonstrations_reduced_rank() -> None:
     assert np.all(np.isfinite(model.log_marginal_likelihood))
 
 
+@SYNTHETIC
 def test_auto_below_exact_max_searches_reduced_rank_and_reports_exact_lml() -> None:
     p = DmpParams(alpha=10.0, beta=2.5, gamma=1.0, tau=20.0)
     model = train_agent("a", [_demo(600)], p, restarts=0)
@@ -368,6 +375,7 @@ def test_heteroscedastic_search_reaches_the_full_search_optimum() -> None:
     assert two_stage.posterior.hyper.noise_std < 0.8 * homo.posterior.hyper.noise_std
 
 
+@SYNTHETIC
 @pytest.mark.slow
 def test_table_tolerance_follows_the_reduced_rank_error_estimate() -> None:
     """Here the reduced-rank posterior's error estimate (2.4e-7 sigma_f in dim 0) exceeds the

@@ -198,6 +198,11 @@ def test_force_mask_one_dimensional_force_uses_its_magnitude() -> None:
 # --- process_recording ----------------------------------------------------------------------
 
 
+#: The synthetic recordings here keep moving at their end; the warning about it is not what
+#: these tests are about.
+MOVING_END = pytest.mark.filterwarnings("ignore:.*ends moving:gpdmp_cli.errors.GpdmpWarning")
+
+
 def _recording(T: int = 501, rate: float = 100.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     t = 7.0 + np.arange(T) / rate  # does not start at 0
     x = np.column_stack([np.sin(t), np.cos(t), 0.1 * t])
@@ -206,9 +211,10 @@ def _recording(T: int = 501, rate: float = 100.0) -> tuple[np.ndarray, np.ndarra
     return t, x, force
 
 
+@MOVING_END
 def test_process_recording_resamples_smooths_differentiates_and_masks() -> None:
     t, x, force = _recording()
-    cfg = RecordConfig(force_threshold=1.0, rate=10.0, smooth_window=0.5)
+    cfg = RecordConfig(force_threshold=1.0, rate=10.0, smooth_window=0.5, derivative="central")
     demo = process_recording(t, x, force, cfg, source="left.csv")
     assert demo.t[0] == 0.0
     assert demo.t.shape == (51,)  # 5 s at 10 Hz
@@ -225,9 +231,10 @@ def test_process_recording_resamples_smooths_differentiates_and_masks() -> None:
     assert demo.source == "left.csv"
 
 
+@MOVING_END
 def test_process_recording_without_rate_keeps_the_samples() -> None:
     t, x, _ = _recording(T=200)
-    demo = process_recording(t, x, None, RecordConfig(), source="a.csv")
+    demo = process_recording(t, x, None, RecordConfig(derivative="central"), source="a.csv")
     assert_allclose(demo.t, t - t[0])
     assert_allclose(demo.x, x)  # smooth_window = 0: no smoothing
     assert demo.mask.all() and demo.force is None
@@ -377,6 +384,7 @@ def test_process_report_trim_with_no_motion_keeps_everything_and_says_so() -> No
     assert any("idle not trimmed" in n for n in rep.notes)
 
 
+@MOVING_END
 def test_process_report_savgol_resamples_jittery_stamps_and_notes_it() -> None:
     rng = np.random.default_rng(5)
     t = np.cumsum(0.01 + 0.002 * rng.uniform(-1, 1, 500))  # 100 Hz with 20 % jitter

@@ -1,0 +1,157 @@
+"""Figures over space, from [Fanger2016] (Fanger, Umlauft, Hirche, IROS 2016): the team's paths
+with the formation at a few instants (Figs. 5, 9), two replays side by side, and the coupling
+gain kappa_i of eq. (16) over sigma_i, sigma_j (Fig. 3).
+
+Each builder takes ``fig``: None for a new figure, or a ``SubFigure`` to draw into; artists
+carry a ``gid`` (e.g. ``run:<k>:<agent>``, ``formation:<k>:<instant>:<link>``). Positions in
+``unit``, times in [s].
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+
+from gpdmp_cli.core.demo import Demonstration
+from gpdmp_cli.viz import style
+from gpdmp_cli.viz.plotdata import DIM_NAMES, thin_indices
+
+if TYPE_CHECKING:  # the figures read these plain-array containers; no file access here
+    from gpdmp_cli.io.replay_file import ReplayData
+
+#: The time label of a formation instant: small, over a white box, above the drawn links.
+_INSTANT_TEXT: dict[str, Any] = {
+    "fontsize": 7, "color": "0.2", "ha": "center", "va": "bottom", "zorder": 5,
+    "bbox": {"fc": "white", "ec": "none", "alpha": 0.8, "pad": 0.6},
+}  # fmt: skip
+
+
+@style.styled
+def paths_figure(
+    runs: Sequence[ReplayData],
+    labels: Sequence[str],
+    demos: Mapping[str, Sequence[Demonstration]] | None,
+    unit: str,
+    dims: tuple[int, ...],
+    n_instants: int = 5,
+    t_end: float | None = None,
+    fig: style.Canvas | None = None,
+    title: str = "Spatial paths",
+    legend: bool = True,
+) -> Figure:
+    """Figs. 5, 9: the team's paths in the plane ``dims`` = (horizontal, vertical) or in 3-D
+    (0, 1, 2), the demonstrations, and the formation (links) at ``n_instants`` times evenly
+    spaced in [0, t_end] (default: the replay's end) for every replay."""
+    three_d = len(dims) == 3
+    names = runs[0].names
+    styles = style.run_styles([r.cooperation for r in runs])
+    canvas, root = style.open_canvas(fig, (8.5, 6.0) if three_d else (8.5, 5.6))
+    ax: Any = canvas.add_subplot(projection="3d") if three_d else canvas.add_subplot()
+    for i, name in enumerate(names):
+        color = f"C{i}"
+        for j, demo in enumerate(demos.get(name, ()) if demos is not None else ()):
+            style.plot_demo(ax, [demo.x[:, d] for d in dims], demo.mask, color, f"{name}:{j}")
+        for k, run in enumerate(runs):
+            p = run.agents[i].position
+            idx = thin_indices(p[:, list(dims)])
+            ax.plot(
+                *[p[idx, d] for d in dims], color=color, ls=styles[k], zorder=3,
+                gid=f"run:{k}:{name}",
+            )  # fmt: skip
+    for k, run in enumerate(runs):
+        end = run.t[-1] if t_end is None else min(t_end, run.t[-1])
+        _formation_instants(ax, run, k, styles[k], dims, np.linspace(0.0, end, n_instants))
+    axis_names = [f"{DIM_NAMES[d]} [{unit}]" for d in dims]
+    ax.set_xlabel(axis_names[0])
+    ax.set_ylabel(axis_names[1])
+    if three_d:
+        ax.set_zlabel(axis_names[2])
+    ax.set_aspect("equal", **({} if three_d else {"adjustable": "datalim"}))
+    if legend:
+        style.add_legend(canvas, _paths_handles(names, labels, styles, demos is not None))
+    canvas.suptitle(title)
+    return root
+
+
+def _formation_instants(
+    ax: Any, run: ReplayData, k: int, ls: str, dims: tuple[int, ...], times: np.ndarray
+) -> None:
+    """The links of replay k (line style ls) at the samples nearest after ``times`` [s]; for
+    the first replay (k = 0) each instant is labelled just above the middle of the first link."""
+    for m_, tm in enumerate(times):
+        s = min(int(np.searchsorted(run.t, tm)), run.t.size - 1)
+        P = np.stack([a.position[s, list(dims)] for a in run.agents])
+        for li, (a, b) in enumerate(run.links):
+            seg = [P[[a, b], c] for c in range(len(dims))]
+            ax.plot(
+                *seg, color="0.25", ls=ls, lw=0.9, marker="o", ms=3,
+                gid=f"formation:{k}:{m_}:{li}",
+            )  # fmt: skip
+        if k == 0:
+            at = P[run.links[0]].mean(axis=0) if run.links.shape[0] else P[0]
+            text = f"t = {run.t[s]:.3g} s"
+            if len(dims) == 3:
+                ax.text(*at, text, **_INSTANT_TEXT)
+            else:
+                ax.annotate(text, at, xytext=(0, 5), textcoords="offset points", **_INSTANT_TEXT)
+
+
+def _paths_handles(
+    names: Sequence[str], labels: Sequence[str], styles: Sequence[str], demos: bool
+) -> list[Any]:
+    formation = Line2D([], [], color="0.25", lw=0.9, marker="o", ms=3, label="formation")
+    return style.replay_handles(names, labels, styles, demos, [formation])
+
+
+@style.styled
+def comparison_figure(
+    runs: Sequence[ReplayData],
+    labels: Sequence[str],
+    demos: Mapping[str, Sequence[Demonstration]] | None,
+    unit: str,
+    dims: tuple[int, ...],
+    t_end: float | None = None,
+    title: str = "Spatial paths, side by side",
+) -> Figure:
+    """``paths_figure`` of each replay in its own panel, side by side (e.g. the paper's model
+    and gpdmp's on the same model), with each panel titled by its label."""
+    root = Figure(figsize=(6.0 * len(runs), 5.4), layout="constrained")
+    subs = np.atleast_1d(root.subfigures(1, len(runs), squeeze=False)).ravel()
+    for sub, run, label in zip(subs, runs, labels, strict=True):
+        tilt = run.metrics.get("tilt_max_deg")
+        paths_figure(
+            [run], [label], demos, unit, dims, t_end=t_end, fig=sub, legend=False,
+            title=label + (f" (tilt max {tilt:.2g}°)" if tilt is not None else ""),
+        )  # fmt: skip
+    handles = _paths_handles(runs[0].names, ["as each panel is titled"], ["-"], demos is not None)
+    style.add_legend(root, handles)
+    root.suptitle(title)
+    return root
+
+
+@style.styled
+def kappa_figure(
+    sigma: np.ndarray, K: np.ndarray, kappa_max: float, fig: style.Canvas | None = None
+) -> Figure:
+    """Fig. 3: kappa_i of eq. (16) for two agents as a heat map with contours over sigma_i
+    (horizontal) and sigma_j (vertical); sigma (n,), K (n, n) from ``plotdata.kappa_grid``."""
+    canvas, root = style.open_canvas(fig, (5.6, 4.6))
+    ax = canvas.add_subplot()
+    ext = (float(sigma[0]), float(sigma[-1]), float(sigma[0]), float(sigma[-1]))
+    im = ax.imshow(
+        K, origin="lower", extent=ext, cmap="viridis", vmin=0.0, vmax=kappa_max,
+        interpolation="nearest", aspect="equal", gid="kappa",
+    )  # fmt: skip
+    levels = kappa_max * np.array([0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9])
+    cs = ax.contour(sigma, sigma, K, levels=levels, colors="white", linewidths=0.8)
+    ax.clabel(cs, fmt="%.2g", fontsize=7)
+    ax.grid(False)
+    ax.set_xlabel(r"$\sigma_i$ (normalised: $\sigma_n = 0$, $\sigma_f = 1$)")
+    ax.set_ylabel(r"$\sigma_j$")
+    canvas.colorbar(im, ax=ax, label=r"$\kappa_i$")
+    canvas.suptitle(rf"$\kappa_i$ of eq. (16), $\kappa_{{\max}} = {kappa_max:g}$")
+    return root
