@@ -278,7 +278,7 @@ def test_raw_configs_point_at_the_recordings(name: str) -> None:
     ]
     r = cfg.record
     assert (r.force_threshold, r.hysteresis, r.min_segment, r.rate) == (4.0, 2.0, 0.5, 10.0)
-    assert r.derivative == "savgol" and r.savgol_window == 2.0 and r.trim_idle is False
+    assert r.derivative == "auto" and r.trim_idle is False  # noise-aware, from the data
     for agent in cfg.agents:
         (rec,) = agent.recording
         if name == "exp1":

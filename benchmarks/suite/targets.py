@@ -23,8 +23,8 @@ def _within_error(name: str, em: float, es: float) -> Target:
                    f"mean {em:.1e}, std {es:.1e} sigma_f")  # fmt: skip
 
 
-def _headline(h: dict) -> list[Target]:
-    name = "60 s / 1 kHz / 3-D fit (m = 60 000 per dim, defaults) <= 10 s"
+def _headline(h: dict, suffix: str = "defaults") -> list[Target]:
+    name = f"60 s / 1 kHz / 3-D fit (m = 60 000 per dim, {suffix}) <= 10 s"
     if h.get("status") != "ok":
         return [_target(name, False, h.get("status", "not measured"))]
     return [_target(name, h["time_s"] <= 10.0,
@@ -133,6 +133,7 @@ def targets(res: dict) -> list[Target]:
     h = res["headline"]["result"]
     return [
         *_headline(h),
+        *_headline(res["headline"].get("rest", {}), "rest_after_end as gpdmp train"),
         *_approximation(res["fit"]["rows"], h),
         *_exact_size(res["exact_size"]),
         *_replay(res["replay"]),

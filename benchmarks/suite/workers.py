@@ -159,7 +159,7 @@ def worker_fit(spec: dict) -> dict:
     from gpdmp_cli.core.train import train_agent
     from gpdmp_cli.errors import GpdmpError
 
-    kw = {k: spec[k] for k in ("method", "restarts") if spec.get(k) is not None}
+    kw = {k: spec[k] for k in ("method", "restarts", "rest_after_end") if spec.get(k) is not None}
     warm = _warm_up_fits(kw)
     demos, params = case_data(spec)
     base = rss_now_mb()

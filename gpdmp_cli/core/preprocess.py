@@ -297,17 +297,7 @@ def _derivatives(
 def _quality_warnings(
     source: str, dv: _Derivatives, raw: np.ndarray, end: tuple[bool, float, float]
 ) -> None:
-    """GpdmpWarnings for a recording that ends moving or is mostly noise."""
-    moving, end_speed, peak = end
-    if moving:
-        warnings.warn(
-            f"{source}: the demonstration ends moving (mean speed {end_speed:.3g} unit/s over "
-            f"its end, {100 * end_speed / peak:.0f} % of its peak {peak:.3g} unit/s); a DMP "
-            "learns a movement that comes to rest at its goal: record until the arm is at rest, "
-            "or use [record] trim_idle only if the end is idle",
-            GpdmpWarning,
-            stacklevel=4,
-        )
+    """GpdmpWarnings for a recording that is mostly noise, or else ends moving."""
     if dv.noise_std is not None:
         motion = float(np.max(np.ptp(raw, axis=0)))
         noise = float(np.max(dv.noise_std))
@@ -319,6 +309,17 @@ def _quality_warnings(
                 GpdmpWarning,
                 stacklevel=4,
             )
+            return  # its end speed is noise too
+    moving, end_speed, peak = end
+    if moving:
+        warnings.warn(
+            f"{source}: the demonstration ends moving (mean speed {end_speed:.3g} unit/s over "
+            f"its end, {100 * end_speed / peak:.0f} % of its peak {peak:.3g} unit/s); a DMP "
+            "learns a movement that comes to rest at its goal: record until the arm is at rest, "
+            "or use [record] trim_idle only if the end is idle",
+            GpdmpWarning,
+            stacklevel=4,
+        )
 
 
 def process_recording_report(

@@ -180,7 +180,11 @@ def _report_rows(rc: RecordConfig, it: Ingested) -> list[tuple[str, str]]:
         rows.append(("resampled", f"no, kept as recorded ({rep.rate_in:.4g} Hz)"))
     else:
         rows.append(("resampled", f"to {rep.rate:.4g} Hz (recorded {rep.rate_in:.4g} Hz)"))
-    if rep.derivative == "savgol":
+    if rep.derivative == "auto":
+        noise = ", ".join(f"{v:.3g}" for v in rep.noise_std or ())
+        scale = ", ".join(f"{v:.3g}" for v in rep.time_scale or ())
+        what = f"fitted smoother (auto): noise std {noise} unit, time scale {scale} s per dimension"
+    elif rep.derivative == "savgol":
         what = f"Savitzky-Golay, window {rep.window} samples, order {rc.savgol_order}"
     else:
         smooth = f"moving average of {rep.window} samples" if rep.window > 1 else "no smoothing"

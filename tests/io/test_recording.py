@@ -174,6 +174,8 @@ def _csv_text(draw: st.DrawFn) -> str:
     return text
 
 
+# fuzzed data may well be mostly noise or end moving: those warnings are the point of others
+@pytest.mark.filterwarnings("ignore:.*(mostly noise|ends moving):gpdmp_cli.errors.GpdmpWarning")
 @pytest.mark.slow
 @settings(
     max_examples=examples(300),

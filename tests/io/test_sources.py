@@ -405,6 +405,8 @@ _MUTATION = st.tuples(
 )
 
 
+# fuzzed data may well be mostly noise or end moving: those warnings are the point of others
+@pytest.mark.filterwarnings("ignore:.*(mostly noise|ends moving):gpdmp_cli.errors.GpdmpWarning")
 @settings(max_examples=examples(60), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     which=st.sampled_from(["arm.csv", "arm_fri.csv"]),

@@ -1,7 +1,8 @@
 """Section [2], the headline: one train_agent call (defaults) on a 60 s, 1 kHz, 3-D recording
 (m = 60 000 per dimension): wall and CPU time [s], method, M, fitted hyperparameters, the fit
 record's error estimate [signal_std], peak RSS [MB]. Its table, pickled in ``tmp`` as
-``table_headline.pkl``, serves the m = 60 000 rows of sections 5 and 7."""
+``table_headline.pkl``, serves the m = 60 000 rows of sections 5 and 7. The same fit with
+rest_after_end (the default of ``gpdmp train``) is measured and reported beside it."""
 
 from __future__ import annotations
 
@@ -71,4 +72,13 @@ def bench_headline(cfg: dict, tmp: Path) -> dict:
         print(f"  {r.get('status')}")
     else:
         _print_result(r)
-    return {"spec": spec, "result": r}
+    # `gpdmp train` rests the forcing term after the demonstration ([gp] rest_after_end = true):
+    # the same recording with its virtual rest samples (longer input, more sine features)
+    rest_spec = {**spec, "rest_after_end": True, "table_path": None}
+    rest = run_worker("fit", rest_spec, cfg["timeout"])
+    print("\n  the same with rest_after_end = true (the default of `gpdmp train`'s [gp]):")
+    if rest.get("status") != "ok":
+        print(f"  {rest.get('status')}")
+    else:
+        _print_result(rest)
+    return {"spec": spec, "result": r, "rest": rest}
