@@ -10,6 +10,7 @@ import numpy as np
 
 from gpdmp_cli.core.forcing import DimFit, GpForcing
 from gpdmp_cli.core.gp import HYPER_NAMES
+from gpdmp_cli.core.optimise import describe_report
 
 if TYPE_CHECKING:  # the model holds the notes' renderer: no import at run time
     from gpdmp_cli.core.model import AgentModel
@@ -102,7 +103,8 @@ def _dim_notes(d: int, fit: DimFit, f: GpForcing) -> list[str]:
         elif k not in fit.given:
             dn.append(f"dim {d}: {k} = {val:.4g} (fixed, derived from the data)")
     if not fit.converged:
-        dn.append(f"dim {d}: optimiser did not report convergence: {fit.message}")
+        dn.append(f"dim {d}: optimiser did not report convergence: "
+                  f"{describe_report(fit.message)}")  # fmt: skip
     if fit.jitter > 0:
         dn.append(f"dim {d}: added jitter {fit.jitter:.3g} to the diagonal")
     return dn

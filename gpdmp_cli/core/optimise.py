@@ -48,6 +48,28 @@ def restart_points(
     return [x0, *rng.uniform(log_lo, log_hi, size=(restarts, log_lo.shape[0]))]
 
 
+#: What L-BFGS-B's reports that say little mean, and what to do. scipy >= 1.15 reports a failed
+#: line search as "ABNORMAL: " with nothing after it (older versions as
+#: "ABNORMAL_TERMINATION_IN_LNSRCH"): no step along the search direction increased the
+#: log-likelihood enough, which happens where it is flat, not smooth, or dominated by rounding.
+LINE_SEARCH_FAILED = (
+    "L-BFGS-B's line search found no step that increases the log-likelihood (it is flat, not "
+    "smooth or lost in rounding errors near the end point); the fitted values are usually at "
+    "or near the optimum: check them, and if the fit looks wrong set starts ([gp] "
+    "lengthscale, signal_std, noise_std), narrower [gp] *_bounds, or more [gp] restarts"
+)
+
+
+def describe_report(message: str) -> str:
+    """L-BFGS-B's ``message`` made complete: an "ABNORMAL" report (scipy's "ABNORMAL: " has
+    nothing after it) gets :data:`LINE_SEARCH_FAILED` after it; an empty report is
+    "(no report)"; the others say what they mean already and are kept."""
+    text = " ".join(message.split()).rstrip(": ")
+    if text.startswith("ABNORMAL"):
+        return f"{text}: {LINE_SEARCH_FAILED}"
+    return text or "(no report)"
+
+
 @dataclass(frozen=True)
 class Optimum:
     """The best L-BFGS-B run of a search.

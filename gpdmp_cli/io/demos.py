@@ -27,6 +27,9 @@ Layout (HDF5; T samples, n position dimensions, m force components)::
                     noise std [unit], RMS of smoothed minus recorded positions [unit] and the
                     smoother's time scale [s] (absent when not computed)
             deriv_std (T, n, 3) float64  posterior std of x, xd, xdd of derivative "auto"
+    digest (root attr)        "sha256:<hex>" of everything else (``io.h5util.content_digest``),
+                              checked on read; absent in files written before it (read with a
+                              warning)
 """
 
 from __future__ import annotations
@@ -47,9 +50,11 @@ from gpdmp_cli.core.demo import Demonstration
 from gpdmp_cli.core.preprocess import mean_rate
 from gpdmp_cli.errors import GpdmpError, ModelFileError
 from gpdmp_cli.io.atomic import atomic_h5
-from gpdmp_cli.io.h5util import open_gpdmp_h5
+from gpdmp_cli.io.h5util import check_digest, open_gpdmp_h5, store_digest
 
 FORMAT = "gpdmp-demos"
+#: How to replace a damaged demos file (the end of its error messages).
+REMEDY = "re-create it with gpdmp record"
 _DEMO = re.compile(r"demo_(\d+)")
 
 
@@ -142,6 +147,7 @@ def write_demos(
                 h.attrs["rate"] = mean_rate(d.t)
                 h.attrs["n_samples"] = int(d.t.shape[0])
                 h.attrs["n_training"] = int(np.count_nonzero(d.mask))
+        store_digest(f)  # last: it covers everything written above
 
 
 #: What a demonstration says of its recording's quality (optional datasets).
@@ -207,7 +213,8 @@ def read_demos(path: str | Path) -> DemoFile:
     """Read a demos.h5 file written by :func:`write_demos`.
 
     Raises ModelFileError if the file is missing, not a gpdmp-demos file, of another major
-    schema version, or lacks a group or dataset of the layout.
+    schema version, lacks a group or dataset of the layout, or its content digest does not
+    match; warns (GpdmpWarning) if it has none (written before gpdmp stored them).
     """
     p = Path(path)
     with open_gpdmp_h5(p, FORMAT) as f:
@@ -242,6 +249,7 @@ def read_demos(path: str | Path) -> DemoFile:
                         f"{p}: /agents/{name} says n_demos = {int(n_demos)} but holds {len(keys)}"
                     )
                 demos[str(name)] = [_read_demo(p, g[k], f"/agents/{name}/{k}") for _, k in keys]
+            check_digest(f, p, REMEDY)
         except ModelFileError:
             raise
         except (KeyError, OSError, TypeError, ValueError) as exc:

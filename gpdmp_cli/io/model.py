@@ -40,6 +40,12 @@ Layout (schema 1.x; root attrs ``format = "gpdmp-model"``, ``schema_version``, `
     /agents/<name>/gp/virtual (m,) bool: the virtual rest samples among X, Y (absent: none)
     /agents/<name>/diagnostics/<k>  attrs code, dim, value, limit, fix, message
                               (``core.diagnostics``; absent: none)
+    digest (root attr)        "sha256:<hex>" of everything else (``io.h5util.content_digest``;
+                              absent in files written before it)
+
+On read every array is checked (finite, of the shape above, hyperparameters > 0, links between
+two agents: ``io.model_check``) and then the digest; a file that fails is "corrupt or was
+edited", one without a digest is read with a warning.
 """
 
 from __future__ import annotations
@@ -73,9 +79,18 @@ from gpdmp_cli.errors import GpdmpError, ModelFileError
 from gpdmp_cli.io.atomic import atomic_h5
 from gpdmp_cli.io.demos import get_quality, put_quality
 from gpdmp_cli.io.h5fields import get_fields, put_fields
-from gpdmp_cli.io.h5util import open_gpdmp_h5
+from gpdmp_cli.io.h5util import check_digest, open_gpdmp_h5, store_digest
+from gpdmp_cli.io.model_check import (
+    ModelDamage,
+    check_array,
+    check_hyper,
+    check_links,
+    check_model,
+)
 
 FORMAT = "gpdmp-model"
+#: How to replace a damaged model file (the end of its error messages).
+REMEDY = "re-create it with gpdmp train"
 #: Attribute lists shared by the writer and the reader.
 DMP_ATTRS = tuple(f.name for f in dataclasses.fields(DmpParams))
 IK_ATTRS = tuple(f.name for f in dataclasses.fields(IkSettings))
@@ -114,6 +129,7 @@ def write_model(path: str | Path, team: TeamModel) -> None:
         _write_team(f.create_group("team"), team)
         for a in team.agents:
             _write_agent(f.create_group(f"agents/{a.name}"), a)
+        store_digest(f)  # last: it covers everything written above
 
 
 def _write_team(tg: h5py.Group, team: TeamModel) -> None:
@@ -237,6 +253,7 @@ def _read_forcing(ag: h5py.Group, n: int) -> GpForcing | LwrForcing:
             fit_rmse=arrays["fit_rmse"],
             n_basis_derived=bool(lw.attrs.get("n_basis_derived", True)),
         )
+    check_hyper(gp.name, arrays, n)  # before Hyper refuses them without saying where
     dims = tuple(
         _read_fit(
             gp, d, Hyper(*(float(arrays[k][d]) for k in ("lengthscale", "signal_std",
@@ -259,6 +276,8 @@ def _read_forcing(ag: h5py.Group, n: int) -> GpForcing | LwrForcing:
 def _read_agent(ag: h5py.Group, name: str, params: DmpParams) -> AgentModel:
     input_kind = _s(ag.attrs["input"])
     X = ag["gp/X"][()]
+    if input_kind != "log_phase":  # the phase s, stored as such: > 0 for its logarithm
+        check_array(f"{ag.name}/gp/X", X, (None,), positive=True)
     demos = []
     for k in range(len(ag["demos"])):
         d = ag[f"demos/demo_{k}"]
@@ -292,14 +311,16 @@ def _read_agent(ag: h5py.Group, name: str, params: DmpParams) -> AgentModel:
 
 def _read_team(tg: h5py.Group, agents: tuple[AgentModel, ...]) -> Cooperation:
     ta = tg.attrs
-    links = tg["links"][()].reshape(-1, 2)
+    links = tg["links"][()]
     distance = tg["distance"][()]
+    stored = tg["offset"][()] if "offset" in tg else None
+    check_links(links, distance, tg["weight"][()], stored, len(agents), agents[0].n_dims)
     # files written before formation kinds (no "formation" attr) hold the paper's model:
     # distance links, no hand-over, no floor; their offsets (for the displacement and tilt
     # metrics) lie along the demonstrated starts
     offset = (
-        tg["offset"][()]
-        if "offset" in tg
+        stored
+        if stored is not None
         else offsets_along(np.stack([a.start for a in agents]), links, distance)
     )
     return Cooperation(
@@ -313,27 +334,47 @@ def _read_team(tg: h5py.Group, agents: tuple[AgentModel, ...]) -> Cooperation:
     )
 
 
+def _read_file(f: h5py.File) -> TeamModel:
+    """The team as stored in ``f`` (the layout of the module docstring); hyperparameters and
+    links are checked on the way (the core's dataclasses would refuse bad ones without saying
+    where), the rest by ``check_model`` after."""
+    names = json.loads(_s(f.attrs["agent_order"]))
+    if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
+        raise ModelDamage(f"the root attribute agent_order = {names!r} names no agents")
+    params = DmpParams(**{k: float(v) for k, v in get_fields(f["dmp"], DMP_ATTRS).items()})
+    agents = tuple(_read_agent(f[f"agents/{name}"], name, params) for name in names)
+    tg = f["team"]
+    duration = float(tg.attrs["duration"])
+    provenance = {
+        k: _s(f.attrs[k]) for k in ("config", "demos_sha256", "demos_file") if k in f.attrs
+    }
+    return TeamModel(
+        agents=agents,
+        cooperation=_read_team(tg, agents),
+        duration=None if np.isnan(duration) else duration,
+        provenance=provenance,
+        ik=IkSettings(**get_fields(f["ik"], IK_ATTRS)),
+        **get_fields(tg, TEAM_ATTRS),
+    )
+
+
 def read_model(path: str | Path) -> TeamModel:
-    """Read a model file; ModelFileError if it is not one or is incomplete."""
+    """Read a model file and check it (``io.model_check``, then its content digest).
+
+    Raises ModelFileError if it is not a model file, is incomplete, or is corrupt or was
+    edited; warns (GpdmpWarning) if it has no digest (written before gpdmp stored them).
+    """
     with open_gpdmp_h5(path, FORMAT) as f:
         try:
-            names = json.loads(_s(f.attrs["agent_order"]))
-            params = DmpParams(**{k: float(v) for k, v in get_fields(f["dmp"], DMP_ATTRS).items()})
-            agents = tuple(_read_agent(f[f"agents/{name}"], name, params) for name in names)
-            tg = f["team"]
-            duration = float(tg.attrs["duration"])
-            provenance = {
-                k: _s(f.attrs[k]) for k in ("config", "demos_sha256", "demos_file") if k in f.attrs
-            }
-            return TeamModel(
-                agents=agents,
-                cooperation=_read_team(tg, agents),
-                duration=None if np.isnan(duration) else duration,
-                provenance=provenance,
-                ik=IkSettings(**get_fields(f["ik"], IK_ATTRS)),
-                **get_fields(tg, TEAM_ATTRS),
-            )
-        except GpdmpError:
+            team = _read_file(f)
+            check_model(team)
+            check_digest(f, path, REMEDY)
+        except ModelFileError:
             raise
-        except (KeyError, ValueError, TypeError, json.JSONDecodeError) as exc:
-            raise ModelFileError(f"{path} is an incomplete or corrupt model file ({exc})") from None
+        except (ModelDamage, GpdmpError) as exc:  # GpdmpError: a value the core refuses
+            raise ModelFileError(f"{path} is corrupt or was edited: {exc}; {REMEDY}") from None
+        except (KeyError, ValueError, TypeError, IndexError, OSError, json.JSONDecodeError) as exc:
+            raise ModelFileError(
+                f"{path} is an incomplete or corrupt model file ({exc}); {REMEDY}"
+            ) from None
+    return team

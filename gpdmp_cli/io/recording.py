@@ -4,7 +4,9 @@ Format (``.csv``, or the same gzip-compressed, ``.csv.gz``, detected by content)
 
 - UTF-8 text (a byte-order mark is allowed), comma-separated, standard CSV quoting;
 - a header row naming the columns (case-insensitive, surrounding spaces ignored);
-- ``t``: time [s], strictly increasing;
+- ``t``: time [s], increasing; a few repeated or out-of-order stamps (up to 5 % of the rows)
+  are repaired as in the joint CSV (:func:`gpdmp_cli.core.streams.repair_stamps`: sorted by
+  time, the first row of each repeated stamp kept) and reported by ``gpdmp record``;
 - positions ``x``, ``x,y`` or ``x,y,z`` [m, or any length unit used consistently];
 - optional external force ``fx``, ``fx,fy`` or ``fx,fy,fz`` [N], or ``f`` for a 1-D force;
 - any other column is ignored (its cells are not read); empty lines are skipped.
@@ -27,6 +29,7 @@ import numpy as np
 
 from gpdmp_cli.core.demo import TimedPositions
 from gpdmp_cli.errors import RecordingError
+from gpdmp_cli.io.raw import StreamInfo, repaired_stream
 
 POSITION_COLUMNS = ("x", "y", "z")
 FORCE_COLUMNS = ("fx", "fy", "fz")
@@ -37,16 +40,17 @@ _EXPECTED = "expected columns t, x[, y[, z]] and optionally fx[, fy[, fz]] or f"
 class CartesianRecording(TimedPositions):
     """One raw recording as read from a file.
 
-    t: (T,) sample times [s], strictly increasing (not shifted to 0).
+    t: (T,) sample times [s], strictly increasing (not shifted to 0), after the stamp repair.
     x: (T, n) positions [m or the recording's unit], n in 1..3 (columns x[, y[, z]]).
     force: (T, k) external force [N] (columns fx[, fy[, fz]] or f), or None.
-    path: the file it came from.
+    path: the file it came from. stream: the rows as read ("samples") and their stamp repair.
     """
 
     t: np.ndarray
     x: np.ndarray
     force: np.ndarray | None
     path: Path
+    stream: StreamInfo
 
     @property
     def n_samples(self) -> int:
@@ -200,16 +204,25 @@ def read_cartesian_csv(path: str | Path) -> CartesianRecording:
             f"{p} line {lines[r]}, column {header[cols[c]].strip()!r}: {data[r, c]} "
             "(NaN and infinite values are not allowed); remove or fill the missing samples"
         )
-    t = data[:, 0]
-    dt = np.diff(t)
-    bad = np.flatnonzero(~(dt > 0))
-    if bad.size:
-        r = int(bad[0]) + 1
-        raise RecordingError(
-            f"{p} line {lines[r]}: time t = {t[r]:.9g} s is not after t = {t[r - 1]:.9g} s on "
-            f"line {lines[r - 1]}; time must be strictly increasing (drop repeated samples)"
-        )
+    keep, stream = _repaired(p, data[:, 0], lines)
+    data = data[keep]
     n = len(i_x)
     x = np.ascontiguousarray(data[:, 1 : 1 + n])
     force = np.ascontiguousarray(data[:, 1 + n :]) if i_f else None
-    return CartesianRecording(t=np.ascontiguousarray(t), x=x, force=force, path=p)
+    return CartesianRecording(
+        t=np.ascontiguousarray(data[:, 0]), x=x, force=force, path=p, stream=stream
+    )
+
+
+def _repaired(p: Path, t: np.ndarray, lines: list[int]) -> tuple[np.ndarray, StreamInfo]:
+    """The stamp repair of the joint CSV (``io.raw.repaired_stream``) on the time column t
+    (T,) [s] of rows read from ``lines`` (1-based); a refusal names the first bad line."""
+    try:
+        return repaired_stream(t, "samples", str(p))
+    except RecordingError as exc:
+        # the first row whose stamp is not after all before it: a repeat or out of order
+        r = int(np.argmax(t[1:] <= np.maximum.accumulate(t)[:-1])) + 1
+        raise RecordingError(
+            f"{exc} — line {lines[r]}: time t = {t[r]:.9g} s is not after t = "
+            f"{t[r - 1]:.9g} s on line {lines[r - 1]}"
+        ) from None

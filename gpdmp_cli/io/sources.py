@@ -28,9 +28,8 @@ import zlib
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from gpdmp_cli.core.preprocess import mean_rate
 from gpdmp_cli.errors import RecordingError
-from gpdmp_cli.io.raw import RawRecording, SourceSettings, StreamInfo
+from gpdmp_cli.io.raw import RawRecording, SourceSettings
 from gpdmp_cli.io.recording import read_cartesian_csv
 
 if TYPE_CHECKING:
@@ -106,18 +105,14 @@ def detect_format(path: str | Path) -> str:
 
 
 def _cartesian(path: Path, detected: bool) -> RawRecording:
-    from gpdmp_cli.core.streams import StampRepair
-
     rec = read_cartesian_csv(path)
-    n = rec.n_samples
-    stream = StreamInfo("samples", n, rec.duration, mean_rate(rec.t), StampRepair(n))
     return RawRecording(
         t=rec.t,
         x=rec.x,
         force=rec.force,
         path=rec.path,
         format="cartesian_csv",
-        streams=(stream,),
+        streams=(rec.stream,),
         detected=detected,
         force_source="force columns" if rec.force is not None else "",
     )

@@ -150,7 +150,10 @@ def _nan(d: Path) -> None:
 
 
 def _time_back(d: Path) -> None:
-    _set_line(d / "left.csv", 8, "5.0,0,0,0,0,0,0")
+    """61 of 1001 stamps (6.1 %) back at 5 s: more than the 5 % a stamp repair mends (one
+    such stamp is repaired: tests/io/test_stamp_repair.py)."""
+    for line in range(8, 69):
+        _set_line(d / "left.csv", line, "5.0,0,0,0,0,0,0")
 
 
 def _weak_force(d: Path) -> None:
@@ -192,7 +195,9 @@ def _too_short(d: Path) -> None:
         (_missing_column, r"agent 'right': .*right2\.csv: cannot tell the recording format from "
                          r"its header \['t', 'u', 'y', 'z'"),
         (_nan, r"left\.csv line 5, column 'x': nan \(NaN and infinite values are not allowed\)"),
-        (_time_back, r"left\.csv line 8: time t = 5 s is not after t = 5.05 s on line 7"),
+        (_time_back, r"left\.csv \(samples\): 61 of 1001 samples \(6\.1%\) have a repeated or "
+                     r"out-of-order time stamp .* line 8: time t = 5 s is not after t = 5\.05 s "
+                     r"on line 7"),
         (_weak_force, r"right1\.csv: nothing is left after filtering: .*force_threshold = 1 N "
                       r"\(the largest after resampling to 10 Hz is 0\.5 N\); lower"),
         (_unknown_key, r"cfg\.toml: unknown key 'smoothing' in \[record\]"),

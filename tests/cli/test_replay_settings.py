@@ -160,8 +160,10 @@ def test_model_written_before_formation_kinds_replays_in_paper_mode(
         for key in ("formation", "handover_rate", "certainty_floor"):
             del f["team"].attrs[key]
         del f["team/offset"]
+        del f.attrs["digest"]  # nor a content digest: files of then had none
     res = run("replay", old, "--dt", "0.01", "-o", d / "old.h5", "--metrics", d / "old.json")
     assert res.exit_code == 0, res.output
+    assert "warning: " in res.stderr and "has no content digest" in res.stderr
     assert json.loads((d / "old.json").read_text()) == new
 
 
