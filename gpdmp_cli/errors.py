@@ -27,6 +27,12 @@ class ModelFileError(GpdmpError):
     """A demos, model or replay file is missing, of the wrong kind, or of an unknown version."""
 
 
+class OutputError(GpdmpError):
+    """An output cannot be written where it was asked for: two outputs (or an output and an
+    input) are one file, it is a folder or a special file, read-only, or its folder is missing
+    or not writable."""
+
+
 class ReplayError(GpdmpError):
     """A replay cannot be run with the options given."""
 

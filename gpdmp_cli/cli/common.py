@@ -1,11 +1,18 @@
-"""What every ``gpdmp`` subcommand shares: ``guarded`` turns a ``GpdmpError`` (and a few OS
-errors) into a one-line message on stderr and exit code 1, and prints every ``GpdmpWarning`` as
-one "warning: ..." line as it is raised. Only the CLI does this; the library raises and warns.
+"""What every ``gpdmp`` subcommand shares: ``guarded`` turns a ``GpdmpError`` or an
+``OSError`` (disk full, permission, not a folder) into a one-line message on stderr and exit
+code 1, SIGINT and SIGTERM into "interrupted" and exit 130 / 143 (the outputs' temp files are
+removed on the way out, ``io.atomic``), and prints every ``GpdmpWarning`` as one
+"warning: ..." line as it is raised. Only the CLI does this; the library raises and warns.
 """
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import os
+import signal
+import sys
+import threading
 import warnings
 from collections.abc import Callable
 from typing import Any
@@ -13,8 +20,21 @@ from typing import Any
 import typer
 
 from gpdmp_cli.errors import GpdmpError, GpdmpWarning
+from gpdmp_cli.io.atomic import os_error_line
 
 EXIT_ERROR = 1
+EXIT_SIGINT = 128 + signal.SIGINT  # 130
+EXIT_SIGTERM = 128 + signal.SIGTERM  # 143
+EXIT_SIGPIPE = 128 + signal.SIGPIPE  # 141
+
+
+class Terminated(BaseException):
+    """Raised in the main thread when the process receives SIGTERM (like KeyboardInterrupt for
+    SIGINT), so that every ``with`` block unwinds and removes its temp files."""
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    raise Terminated
 
 
 def fail(message: str) -> None:
@@ -42,6 +62,8 @@ def guarded(fn: Callable[..., Any]) -> Callable[..., Any]:
 
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
+        main = threading.current_thread() is threading.main_thread()
+        previous = signal.signal(signal.SIGTERM, _on_sigterm) if main else None
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("always", GpdmpWarning)
@@ -51,9 +73,19 @@ def guarded(fn: Callable[..., Any]) -> Callable[..., Any]:
             fail(" ".join(str(exc).split()))
         except KeyboardInterrupt:
             typer.echo("interrupted", err=True)
-            raise typer.Exit(130) from None
-        except (PermissionError, IsADirectoryError, FileNotFoundError) as exc:
-            fail(f"{exc.strerror}: {exc.filename}")
+            raise typer.Exit(EXIT_SIGINT) from None
+        except Terminated:
+            typer.echo("interrupted (SIGTERM)", err=True)
+            raise typer.Exit(EXIT_SIGTERM) from None
+        except BrokenPipeError:  # `gpdmp inspect F | head`: the reader left; say nothing
+            with contextlib.suppress(OSError):
+                os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            raise typer.Exit(EXIT_SIGPIPE) from None
+        except OSError as exc:
+            fail(" ".join(os_error_line(exc).split()))
+        finally:
+            if main:
+                signal.signal(signal.SIGTERM, previous)
         return None
 
     return wrapper

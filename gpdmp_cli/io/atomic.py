@@ -1,82 +1,398 @@
-"""Atomic outputs: every file gpdmp writes is written to a temp file beside its target, synced,
-and moved onto the target only when it is complete, so that an error leaves the target as it
-was. Several files of one result are published together (``AtomicFiles``).
+"""The output discipline of every gpdmp command: outputs never destroy data.
 
-Temp names are ``.<target name>.<random>.tmp`` in the target's folder (same file system, so
-the final ``os.replace`` is atomic); they get the usual file mode (umask applied) on publish.
+A command declares its outputs (and its inputs) in an ``OutputRun`` **before** it computes:
+each path is resolved (a symlink is written through: its target is replaced, the link stays),
+and the run refuses — with one ``OutputError`` line — two outputs that are one file, an output
+that is one of the inputs, an output that exists and is not a regular file (a folder, FIFO,
+device or socket; a folder output must be a ROS 2 bag folder), a read-only output unless
+``force`` (which keeps its mode), and a folder that does not exist or is not writable. Stale temp
+files that a killed gpdmp left beside an output are removed then, if their writer is gone.
+
+Inside ``with run:`` every writer (``AtomicFiles``, ``atomic_h5``, ``write_bytes_atomic``, a
+temp folder) writes to a temp file beside its target, named ``.<target>.<pid>.<random>.tmp``;
+nothing is published until the block ends without an exception: then every temp file is
+synced and renamed onto its target (SIGINT and SIGTERM are held back for those few renames), an
+existing target keeping its file mode. On any exception, SIGINT or SIGTERM every temp file is
+removed and every target is byte-for-byte as it was. Every HDF5 file of a run carries the
+run's id (root attribute ``run_id``); other writers take it from ``OutputRun.run_id``. A
+writer used outside a run publishes at once, with the same checks (``force`` off).
+
+Only SIGKILL (or a power cut) between two renames can leave a set of outputs mixed from two
+runs; the run ids show it (``run_id_of``, ``mixed_set``), and the ``.tmp`` files it leaves are
+removed by the next run on the same output.
 """
 
 from __future__ import annotations
 
 import contextlib
+import contextvars
+import errno
+import glob
+import hashlib
+import json
 import os
+import shutil
+import signal
+import stat
 import tempfile
-from collections.abc import Iterator
+import uuid
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
 import h5py
 
-from gpdmp_cli.errors import ModelFileError
+from gpdmp_cli.errors import OutputError
 
 SCHEMA_MAJOR = 1
 SCHEMA_VERSION = "1.0"
+TEMP_SUFFIX = ".tmp"
+#: The file a ROS 2 bag folder holds; an existing folder output must have it to be replaced.
+BAG_METADATA = "metadata.yaml"
+
+_RUN: contextvars.ContextVar[OutputRun | None] = contextvars.ContextVar("gpdmp_run", default=None)
 
 
-def _temp_beside(target: Path) -> str:
-    folder = target.resolve().parent
+@dataclass(frozen=True)
+class Output:
+    """One output a command writes: ``label`` names it for the user (e.g. "--output"),
+    ``path`` as given; ``folder``: a folder output (a ROS 2 bag)."""
+
+    label: str
+    path: Path
+    folder: bool = False
+
+
+@dataclass(frozen=True)
+class _Target:
+    label: str
+    path: Path  # as given
+    real: Path  # where the bytes go (symlinks followed)
+    folder: bool
+    mode: int | None  # the existing target's permission bits (kept when it is replaced)
+
+
+def new_run_id() -> str:
+    """A fresh run id: 32 hex digits."""
+    return uuid.uuid4().hex
+
+
+def real_path(path: str | Path) -> Path:
+    """Where writing ``path`` puts the bytes: symlinks (of the file and of its folders)
+    followed, relative parts resolved."""
+    return Path(os.path.realpath(Path(path).expanduser()))
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    if a == b:
+        return True
+    with contextlib.suppress(OSError):
+        return os.path.samefile(a, b)  # hard links
+    return False
+
+
+def _kind(mode: int) -> str:
+    for test, name in ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a FIFO"),
+                       (stat.S_ISSOCK, "a socket"), (stat.S_ISCHR, "a device"),
+                       (stat.S_ISBLK, "a device")):  # fmt: skip
+        if test(mode):
+            return name
+    return "not a regular file"
+
+
+def check_folder(path: str | Path) -> Path:
+    """The real folder ``path`` would be written in; OutputError if it does not exist, is not
+    a folder or is not writable."""
+    p = Path(path)
+    folder = real_path(p).parent
+    if not folder.exists():
+        raise OutputError(f"cannot write {p}: folder {p.parent} does not exist")
     if not folder.is_dir():
-        raise ModelFileError(f"cannot write {target}: folder {target.parent} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
+        raise OutputError(f"cannot write {p}: {p.parent} is not a folder")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise OutputError(
+            f"cannot write {p}: no permission to write in folder {folder}; choose another folder"
+        )
+    return folder
+
+
+def _check_target(out: Output, force: bool) -> _Target:
+    """The resolved target of ``out``; OutputError if it cannot be written."""
+    p = Path(out.path)
+    check_folder(p)
+    real = real_path(p)
+    mode = None
+    if os.path.lexists(real):
+        st = os.stat(real)
+        if out.folder:
+            if not (stat.S_ISDIR(st.st_mode) and (real / BAG_METADATA).is_file()):
+                raise OutputError(
+                    f"{out.label} {p} exists and is not a ROS 2 bag folder; choose another name"
+                )
+        elif not stat.S_ISREG(st.st_mode):
+            raise OutputError(f"{out.label} {p} exists and is {_kind(st.st_mode)}; choose "
+                              "another name")  # fmt: skip
+        mode = stat.S_IMODE(st.st_mode)
+        if not mode & stat.S_IWUSR and not force:
+            raise OutputError(
+                f"{out.label} {p} is read-only (mode {mode:04o}); use --force to replace it "
+                "(it keeps its mode)"
+            )
+    return _Target(out.label, p, real, out.folder, mode)
+
+
+def check_outputs(
+    outputs: Sequence[Output], inputs: Mapping[str, str | Path] = {}, force: bool = False
+) -> tuple[_Target, ...]:
+    """Resolve and check every output (see the module text); ``inputs``: {label: path}."""
+    targets: list[_Target] = []
+    for out in outputs:
+        t = _check_target(out, force)
+        for other in targets:
+            if _same_file(t.real, other.real):
+                raise OutputError(
+                    f"{other.label} and {t.label} are the same file ({t.path}); give each its "
+                    "own name"
+                )
+        for label, path in inputs.items():
+            if _same_file(t.real, real_path(path)):
+                raise OutputError(
+                    f"{t.label} {t.path} is the {label}: writing it would destroy it; choose "
+                    "another name"
+                )
+        targets.append(t)
+    for t in targets:
+        remove_stale_temps(t.real)
+    return tuple(targets)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # another user's process
+    return True
+
+
+def _temp_pid(target: Path, temp: Path) -> int | None:
+    """The writer PID in a temp name ``.<target>.<pid>.<random>.tmp``; None if not ours."""
+    rest = temp.name[len(target.name) + 2 : -len(TEMP_SUFFIX)]
+    pid, dot, _ = rest.partition(".")
+    return int(pid) if dot and pid.isdigit() else None
+
+
+def remove_stale_temps(target: str | Path) -> list[Path]:
+    """Remove the temp files (and folders) that gpdmp processes which no longer run left
+    beside ``target``; the ones removed."""
+    target = Path(target)
+    pattern = glob.escape(str(target.parent / f".{target.name}.")) + "*" + TEMP_SUFFIX
+    removed = []
+    for name in glob.glob(pattern):
+        temp = Path(name)
+        pid = _temp_pid(target, temp)
+        if pid is None or pid == os.getpid() or _alive(pid):
+            continue
+        with contextlib.suppress(OSError):
+            if temp.is_dir() and not temp.is_symlink():
+                shutil.rmtree(temp)
+            else:
+                temp.unlink()
+            removed.append(temp)
+    return removed
+
+
+def _new_temp(target: Path, folder: bool = False) -> str:
+    prefix = f".{target.name}.{os.getpid()}."
+    try:
+        if folder:
+            return tempfile.mkdtemp(prefix=prefix, suffix=TEMP_SUFFIX, dir=target.parent)
+        fd, tmp = tempfile.mkstemp(prefix=prefix, suffix=TEMP_SUFFIX, dir=target.parent)
+    except OSError as exc:
+        raise OutputError(
+            f"cannot write {target}: {exc.strerror} in folder {target.parent}"
+        ) from None
     os.close(fd)
     return tmp
 
 
 def _sync(path: str) -> None:
+    if os.path.isdir(path):
+        for root, _dirs, files in os.walk(path):
+            for name in files:
+                _sync(os.path.join(root, name))
+        _sync_folder(path)
+        return
     with open(path, "rb") as fh:
         os.fsync(fh.fileno())
 
 
-def publish(tmp: str | Path, target: str | Path) -> None:
-    """Give a finished temp file the usual mode (mkstemp makes 0600) and move it onto target."""
+def _sync_folder(path: str | Path) -> None:
+    with contextlib.suppress(OSError):
+        fd = os.open(path, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def _remove(path: str) -> None:
+    with contextlib.suppress(OSError):
+        if os.path.isdir(path) and not os.path.islink(path):
+            shutil.rmtree(path)
+        else:
+            os.unlink(path)
+
+
+def _publish_one(tmp: str, t: _Target) -> None:
+    """Give ``tmp`` the target's mode (a new file: the usual mode, umask applied) and move it
+    onto the target."""
     umask = os.umask(0)
     os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)
-    os.replace(tmp, target)
+    os.chmod(tmp, t.mode if t.mode is not None else (0o777 if t.folder else 0o666) & ~umask)
+    if t.folder and os.path.isdir(t.real):
+        old = _new_temp(t.real, folder=True)
+        os.rmdir(old)
+        os.rename(t.real, old)  # a folder cannot be renamed onto a non-empty one
+        os.rename(tmp, t.real)
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        os.replace(tmp, t.real)
+
+
+@contextlib.contextmanager
+def _signals_held() -> Iterator[None]:
+    """SIGINT and SIGTERM wait until the block has run (they are delivered after it)."""
+    held = {signal.SIGINT, signal.SIGTERM}
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+class OutputRun:
+    """The outputs of one command run, checked at construction (before the computation) and
+    published together when ``with run:`` ends normally (see the module text)."""
+
+    def __init__(
+        self,
+        outputs: Sequence[Output],
+        inputs: Mapping[str, str | Path] = {},
+        force: bool = False,
+        run_id: str | None = None,
+    ) -> None:
+        self.run_id = run_id or new_run_id()
+        self.force = force
+        self._inputs = dict(inputs)
+        self._targets = list(check_outputs(outputs, inputs, force))
+        self._pending: list[tuple[str, _Target]] = []
+        self._token: contextvars.Token[OutputRun | None] | None = None
+
+    @property
+    def outputs(self) -> list[Path]:
+        """The declared outputs, as given."""
+        return [t.path for t in self._targets]
+
+    def _target(self, path: str | Path, folder: bool) -> _Target:
+        real = real_path(path)
+        for t in self._targets:
+            if _same_file(t.real, real):
+                return t
+        # an output the command did not declare: checked now, against the others too
+        (t,) = check_outputs([Output(str(path), Path(path), folder)], self._inputs, self.force)
+        for other in self._targets:
+            if _same_file(t.real, other.real):
+                raise OutputError(f"{other.label} and {path} are the same file")
+        self._targets.append(t)
+        return t
+
+    def temp_for(self, path: str | Path, folder: bool = False) -> str:
+        """A new temp file (``folder``: a temp folder) beside ``path``, published onto it at
+        the end of the run; its path."""
+        t = self._target(path, folder)
+        for _tmp, done in self._pending:
+            if done is t:
+                raise OutputError(f"{path} is written twice in one run")
+        tmp = _new_temp(t.real, folder)
+        self._pending.append((tmp, t))
+        return tmp
+
+    def temp_of(self, path: str | Path) -> str | None:
+        """The temp file written for ``path`` in this run so far (None: not written)."""
+        real = real_path(path)
+        return next((tmp for tmp, t in self._pending if _same_file(t.real, real)), None)
+
+    def discard(self) -> None:
+        """Remove every temp file of the run (the targets stay as they were)."""
+        for tmp, _ in self._pending:
+            _remove(tmp)
+        self._pending.clear()
+
+    def publish(self) -> None:
+        """Sync every temp file, then move each onto its target (signals held meanwhile)."""
+        for tmp, _ in self._pending:
+            _sync(tmp)
+        with _signals_held():
+            for tmp, t in self._pending:
+                _publish_one(tmp, t)
+            for folder in {t.real.parent for _, t in self._pending}:
+                _sync_folder(folder)
+        self._pending.clear()
+
+    def __enter__(self) -> OutputRun:
+        self._token = _RUN.set(self)
+        return self
+
+    def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
+        if self._token is not None:
+            _RUN.reset(self._token)
+            self._token = None
+        try:
+            if exc_type is None:
+                self.publish()
+        finally:
+            self.discard()
+
+
+def current_run() -> OutputRun | None:
+    """The run whose ``with`` block is active (None outside any)."""
+    return _RUN.get()
 
 
 class AtomicFiles:
-    """A group of output files published together: ``open(target)`` gives a file object on a
-    temp file beside ``target``; leaving the ``with`` block normally syncs and publishes every
-    one, an exception removes them all and leaves every target as it was."""
+    """A group of output files written together: ``open(target)`` gives a file object on a
+    temp file beside ``target``. Inside an ``OutputRun`` the files join the run (published at
+    its end); outside one, leaving the ``with`` block normally publishes them at once. An
+    exception removes them and leaves every target as it was."""
 
     def __init__(self) -> None:
-        self._pending: list[tuple[str, Path]] = []
+        run = current_run()
+        self._run = run if run is not None else OutputRun([])
+        self._own = run is None
 
     def __enter__(self) -> AtomicFiles:
         return self
 
+    @property
+    def run_id(self) -> str:
+        return self._run.run_id
+
     def temp_for(self, target: str | Path) -> str:
         """A temp file beside ``target`` (registered for publishing); its path."""
-        tmp = _temp_beside(Path(target))
-        self._pending.append((tmp, Path(target)))
-        return tmp
+        return self._run.temp_for(target)
 
     def open(self, target: str | Path, mode: str = "w", encoding: str | None = None) -> IO[Any]:
         """A file object on the temp file of ``target`` (text mode "w" or binary "wb")."""
         return open(self.temp_for(target), mode, encoding=encoding)
 
     def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
-        try:
-            if exc_type is None:
-                for tmp, _ in self._pending:
-                    _sync(tmp)
-                for tmp, target in self._pending:
-                    publish(tmp, target)
-        finally:
-            for tmp, _ in self._pending:
-                with contextlib.suppress(OSError):
-                    os.unlink(tmp)
+        if self._own:
+            self._run.__exit__(exc_type, exc, tb)
+        elif exc_type is not None:
+            self._run.discard()
 
 
 def write_bytes_atomic(path: str | Path, data: bytes) -> None:
@@ -87,11 +403,90 @@ def write_bytes_atomic(path: str | Path, data: bytes) -> None:
 
 @contextlib.contextmanager
 def atomic_h5(path: str | Path, fmt: str) -> Iterator[h5py.File]:
-    """Write an HDF5 file atomically; the root gets the attributes ``format`` (= ``fmt``) and
-    ``schema_version``."""
+    """Write an HDF5 file atomically; the root gets the attributes ``format`` (= ``fmt``),
+    ``schema_version`` and ``run_id``."""
     with AtomicFiles() as out:
         tmp = out.temp_for(path)
         with h5py.File(tmp, "w") as f:
             f.attrs["format"] = fmt
             f.attrs["schema_version"] = SCHEMA_VERSION
+            f.attrs["run_id"] = out.run_id
             yield f
+
+
+@contextlib.contextmanager
+def atomic_folder(path: str | Path) -> Iterator[tuple[Path, str]]:
+    """Write a folder output (a ROS 2 bag) atomically: yields (a temp folder path that does
+    not exist yet — writers such as rosbags create their folder themselves —, the run id); the
+    folder is published onto ``path`` with the run (or at the end of the block outside one)."""
+    with AtomicFiles() as out:
+        tmp = out._run.temp_for(path, folder=True)
+        os.rmdir(tmp)
+        yield Path(tmp), out.run_id
+
+
+def run_id_of(path: str | Path, suffix: str | None = None) -> str | None:
+    """The run id an output carries (HDF5: root attribute, JSON: key "run_id", .rrd: its
+    recording id), its kind from ``suffix`` (default: the path's); None if it has none or
+    cannot be read."""
+    p = Path(path)
+    kind = suffix or p.suffix
+    try:
+        if kind in (".h5", ".hdf5"):
+            with h5py.File(p, "r") as f:
+                v = f.attrs.get("run_id")
+                return v.decode() if isinstance(v, bytes) else (str(v) if v is not None else None)
+        if kind == ".json":
+            v = json.loads(p.read_text(encoding="utf-8")).get("run_id")
+            return str(v) if v is not None else None
+        if kind == ".rrd":
+            from rerun.chunk import RrdReader
+
+            ids = {r.recording_id for r in RrdReader(str(p)).recordings()}
+            return ids.pop() if len(ids) == 1 else None
+    except (OSError, ValueError, AttributeError, RuntimeError, json.JSONDecodeError):
+        return None
+    return None
+
+
+def file_sha256(path: str | Path) -> str:
+    """ "sha256:<hex>" of a file's bytes (for outputs that cannot carry a run id: CSV)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return "sha256:" + h.hexdigest()
+
+
+def mixed_set(manifest: Sequence[Mapping[str, str]], run_id: str, base: Path) -> list[str]:
+    """What is wrong with a run's set of outputs: ``manifest`` lists each co-output as
+    {"path" (relative to ``base``), and "run_id" or "sha256"}; each problem one phrase."""
+    problems = []
+    for entry in manifest:
+        p = base / entry["path"]
+        if not p.exists():
+            problems.append(f"{p} is missing")
+        elif "sha256" in entry:
+            if file_sha256(p) != entry["sha256"]:
+                problems.append(f"{p} is not the file this run wrote")
+        elif run_id_of(p) != run_id:
+            problems.append(f"{p} comes from another run ({run_id_of(p) or 'no run id'})")
+    return problems
+
+
+def os_error_line(exc: OSError) -> str:
+    """One line for an OSError: what, which path, and the fix."""
+    what = exc.strerror or str(exc)
+    path = exc.filename if exc.filename is not None else ""
+    fix = {
+        errno.ENOSPC: "free space on that disk or write elsewhere",
+        errno.EDQUOT: "free space within your quota or write elsewhere",
+        errno.EACCES: "check the permissions or write elsewhere",
+        errno.EPERM: "check the permissions or write elsewhere",
+        errno.EROFS: "the file system is read-only: write elsewhere",
+        errno.ENOTDIR: "a part of the path is a file, not a folder",
+        errno.EISDIR: "give a file name, not a folder",
+        errno.ENOENT: "check the path",
+    }.get(exc.errno or 0)
+    line = f"{what}: {path}" if path else what
+    return f"{line} ({fix})" if fix else line

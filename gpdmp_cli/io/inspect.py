@@ -9,8 +9,9 @@ from pathlib import Path
 import h5py
 
 from gpdmp_cli.io.h5util import open_gpdmp_h5
+from gpdmp_cli.io.replay_file import set_problems
 
-_SKIP_ATTRS = {"config", "metrics"}
+_SKIP_ATTRS = {"config", "metrics", "run_outputs"}
 
 
 def describe(path: Path) -> list[str]:
@@ -26,6 +27,14 @@ def describe(path: Path) -> list[str]:
                 lines.append(f"  @{key}: {len(text.splitlines())} lines")
                 continue
             lines.append(f"  @{key}: {val}")
+        if "run_outputs" in f.attrs:
+            problems = set_problems(path)
+            listed = json.loads(f.attrs["run_outputs"])
+            lines.append(
+                f"  run outputs: MIXED SET: {'; '.join(problems)}"
+                if problems
+                else f"  run outputs: {len(listed)} other file(s), all of this run"
+            )
         if "metrics" in f.attrs:
             m = json.loads(f.attrs["metrics"])
             lines.append(f"  metrics: formation_error_max={m.get('formation_error_max')}")

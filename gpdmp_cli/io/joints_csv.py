@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Protocol, TypeVar
 
 import numpy as np
 
@@ -19,8 +20,17 @@ from gpdmp_cli.robot.arms import ArmReplay
 from gpdmp_cli.robot.limits import check_joint_trajectory, describe
 
 
-def export_paths(path: Path, arms: Sequence[ArmReplay | None]) -> list[tuple[ArmReplay, Path]]:
-    """joints.csv -> joints_<agent>.csv for every arm."""
+class _Named(Protocol):
+    @property
+    def name(self) -> str: ...
+
+
+N = TypeVar("N", bound=_Named)
+
+
+def export_paths(path: Path, arms: Sequence[N | None]) -> list[tuple[N, Path]]:
+    """joints.csv -> joints_<agent>.csv for every arm (anything with a ``name``: an arm, or
+    the agent that will drive one)."""
     return [(a, path.with_name(f"{path.stem}_{a.name}{path.suffix or '.csv'}")) for a in arms if a]
 
 

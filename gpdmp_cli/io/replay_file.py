@@ -3,7 +3,12 @@
 
 Layout (schema 1.x; root attrs ``format = "gpdmp-replay"``, ``schema_version``, ``cooperation``,
 ``dt`` [s], ``duration`` [s], ``tau``, ``model_file``, ``metrics`` (the metrics as JSON),
-``agent_order``, ``gpdmp_version``, ``created``):
+``agent_order``, ``gpdmp_version``, ``created``, ``run_id``, ``run_outputs``: JSON list of the
+run's other files, each {"path" relative to replay.h5's folder, and "run_id" or "sha256"}).
+Time series are chunked and gzip-compressed (level 1, byte shuffle: 64 MB -> 14 MB for the
+150 s Exp 2 replay, +0.3 s to write); t, x and p_tool are float64, the other float series
+float32 (7 significant digits: q to 2e-7 rad, plenty for a plot or a robot) — ``read_replay``
+returns float64 throughout:
 
     /agents/<name>/t        (T,) time from 0 [s]
     /agents/<name>/x        (T, n) reproduced position
@@ -33,22 +38,26 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import math
-from collections.abc import Sequence
+import warnings
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import h5py
 import numpy as np
 
 from gpdmp_cli import __version__
 from gpdmp_cli.core.model import TeamModel
 from gpdmp_cli.core.replay import ReplayResult
 from gpdmp_cli.core.team_metrics import link_errors
-from gpdmp_cli.errors import GpdmpError, ModelFileError
-from gpdmp_cli.io.atomic import atomic_h5, write_bytes_atomic
+from gpdmp_cli.errors import GpdmpError, GpdmpWarning, ModelFileError
+from gpdmp_cli.io.atomic import atomic_h5, mixed_set, write_bytes_atomic
 from gpdmp_cli.io.h5util import open_gpdmp_h5
 
 FORMAT = "gpdmp-replay"
+#: Arrays of at least this many values are compressed (``_put``).
+COMPRESS_MIN = 1024
 
 
 def _s(value: object) -> str:
@@ -74,9 +83,11 @@ def write_replay(
     result: ReplayResult,
     model_file: str = "",
     arms: Sequence[Any] | None = None,
+    outputs: Sequence[Mapping[str, str]] = (),
 ) -> None:
     """Write a replay atomically. arms: per agent None or an object with q (T, nq),
-    residual (T,), p_tool (T, 3), converged, at_limit, velocity_exceeded (T,) (robot replay)."""
+    residual (T,), p_tool (T, 3), converged, at_limit, velocity_exceeded (T,) (robot replay);
+    outputs: the run's other files (``run_outputs``, checked by ``set_problems``)."""
     ro = result.rollout
     st = result.settings
     with atomic_h5(path, FORMAT) as f:
@@ -89,26 +100,27 @@ def write_replay(
         f.attrs["agent_order"] = json.dumps(list(team.names))
         f.attrs["gpdmp_version"] = __version__
         f.attrs["created"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+        f.attrs["run_outputs"] = json.dumps([dict(o) for o in outputs])
         for i, name in enumerate(team.names):
             g = f.create_group(f"agents/{name}")
-            g["t"] = ro.t
-            g["x"] = ro.x[:, i]
-            g["xd"] = ro.xd[:, i]
-            g["phase"] = ro.phase[:, i]
-            g["sigma"] = ro.sigma_hat[:, i]
-            g["kappa"] = ro.kappa[:, i]
-            g["eta"] = ro.eta[:, i]
-            g["c"] = ro.c[:, i]
+            _put(g, "t", ro.t, exact=True)
+            _put(g, "x", ro.x[:, i], exact=True)
+            _put(g, "xd", ro.xd[:, i])
+            _put(g, "phase", ro.phase[:, i])
+            _put(g, "sigma", ro.sigma_hat[:, i])
+            _put(g, "kappa", ro.kappa[:, i])
+            _put(g, "eta", ro.eta[:, i])
+            _put(g, "c", ro.c[:, i])
             g["goal"] = st.goal[i]
             g["start"] = st.start[i]
             arm = arms[i] if arms is not None else None
             if arm is not None:
-                g["q"] = arm.q
-                g["ik_residual"] = arm.residual
-                g["p_tool"] = arm.p_tool
-                g["ik_converged"] = arm.converged
-                g["at_limit"] = arm.at_limit
-                g["velocity_exceeded"] = arm.velocity_exceeded
+                _put(g, "q", arm.q)
+                _put(g, "ik_residual", arm.residual)
+                _put(g, "p_tool", arm.p_tool, exact=True)
+                _put(g, "ik_converged", arm.converged)
+                _put(g, "at_limit", arm.at_limit)
+                _put(g, "velocity_exceeded", arm.velocity_exceeded)
                 g.attrs["robot"] = arm.robot.name
                 g.attrs["joint_names"] = json.dumps(list(arm.robot.joint_names))
         tg = f.create_group("team")
@@ -116,17 +128,67 @@ def write_replay(
         tg.attrs["formation"] = json.dumps(list(coop.kinds))
         tg.attrs["handover_rate"] = coop.handover_rate
         tg.attrs["certainty_floor"] = coop.certainty_floor
-        tg["leader"] = ro.leader
+        _put(tg, "leader", ro.leader)
         tg["links"] = coop.links.astype(np.int64).reshape(-1, 2)
         tg["distance"] = coop.distance
-        tg["formation_error"] = result.formation_error
+        _put(tg, "formation_error", result.formation_error)
         if coop.offset is not None:
             reached = ro.x.copy()
             for i, arm in enumerate(arms or ()):
                 if arm is not None:
                     reached[:, i] = arm.p_tool
             tg["offset"] = coop.offset
-            tg["tilt"] = link_errors(reached, coop).tilt_deg
+            _put(tg, "tilt", link_errors(reached, coop).tilt_deg)
+
+
+def _put(g: h5py.Group, name: str, a: np.ndarray, exact: bool = False) -> None:
+    """A time series into ``g``: chunked and compressed (gzip level 1 with byte shuffle:
+    standard HDF5, readable by every tool); float64 stored as float32 unless ``exact`` (time
+    and the positions the metrics are computed on stay float64)."""
+    a = np.asarray(a)
+    if a.size < COMPRESS_MIN:
+        g[name] = a
+        return
+    if not exact and a.dtype == np.float64:
+        a = a.astype(np.float32)
+    g.create_dataset(name, data=a, chunks=True, compression="gzip", compression_opts=1,
+                     shuffle=True)  # fmt: skip
+
+
+def _get(g: h5py.Group, name: str) -> np.ndarray:
+    """A dataset as written by ``_put``, float32 widened back to float64."""
+    a = g[name][()]
+    return a.astype(np.float64) if a.dtype == np.float32 else a
+
+
+def set_problems(path: str | Path) -> list[str]:
+    """What is wrong with the set of files the run that wrote replay ``path`` published (one
+    phrase each; empty: consistent, or a file written before run ids)."""
+    try:
+        with h5py.File(path, "r") as f:
+            run_id = f.attrs.get("run_id")
+            listed = f.attrs.get("run_outputs")
+            if run_id is None or listed is None:
+                return []
+            manifest = json.loads(_s(listed))
+    except (OSError, ValueError):
+        return []
+    return mixed_set(manifest, _s(run_id), Path(path).resolve().parent)
+
+
+def warn_mixed(path: str | Path) -> None:
+    """A GpdmpWarning if the replay ``path`` (about to be replaced) and its co-outputs come
+    from different runs: a run was killed between its renames."""
+    if not Path(path).is_file():
+        return
+    problems = set_problems(path)
+    if problems:
+        warnings.warn(
+            f"{path} and the files of its run are a mixed set ({'; '.join(problems)}): an "
+            "earlier run was killed while it published them; this run replaces them",
+            GpdmpWarning,
+            stacklevel=2,
+        )
 
 
 def write_text_atomic(path: str | Path, text: str) -> None:
@@ -231,17 +293,17 @@ def read_replay(path: str | Path) -> ReplayData:
             t = None
             for name in names:
                 g = f[f"agents/{name}"]
-                ta = g["t"][()]
+                ta = _get(g, "t")
                 if t is None:
                     t = ta
                 elif ta.shape != t.shape or not np.array_equal(ta, t):
                     raise ModelFileError(f"{p}: agent {name!r} has a different time axis")
-                opt = {k: g[k][()] for k in ("p_tool", "q") if k in g}
+                opt = {k: _get(g, k) for k in ("p_tool", "q") if k in g}
                 agents.append(
                     AgentTrack(
                         name=name,
-                        **{k: g[k][()] for k in ("x", "xd", "phase", "sigma", "kappa", "eta")},
-                        c=g["c"][()],
+                        **{k: _get(g, k) for k in ("x", "xd", "phase", "sigma", "kappa", "eta")},
+                        c=_get(g, "c"),
                         goal=g["goal"][()],
                         start=g["start"][()],
                         p_tool=opt.get("p_tool"),
@@ -265,14 +327,14 @@ def read_replay(path: str | Path) -> ReplayData:
                 leader=tg["leader"][()],
                 links=tg["links"][()].reshape(-1, 2),
                 distance=tg["distance"][()],
-                formation_error=tg["formation_error"][()],
+                formation_error=_get(tg, "formation_error"),
                 formation=tuple(json.loads(_s(tg.attrs["formation"])))
                 if "formation" in tg.attrs
                 else ("distance",) * tg["links"].shape[0],
                 handover_rate=float(tg.attrs.get("handover_rate", 0.0)),
                 certainty_floor=float(tg.attrs.get("certainty_floor", 0.0)),
                 offset=tg["offset"][()] if "offset" in tg else None,
-                tilt=tg["tilt"][()] if "tilt" in tg else None,
+                tilt=_get(tg, "tilt") if "tilt" in tg else None,
             )
         except GpdmpError:
             raise

@@ -4,7 +4,7 @@ demonstrations, legend labels, the position unit, and writing a figure atomicall
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -13,7 +13,7 @@ import numpy as np
 from gpdmp_cli.core.demo import Demonstration
 from gpdmp_cli.core.model import TeamModel
 from gpdmp_cli.errors import ConfigError, GpdmpError, ModelFileError
-from gpdmp_cli.io.atomic import write_bytes_atomic
+from gpdmp_cli.io.atomic import Output, OutputRun, check_outputs, write_bytes_atomic
 from gpdmp_cli.io.model import read_model
 from gpdmp_cli.io.replay_file import ReplayData, read_replay
 
@@ -24,8 +24,14 @@ FIGURE_SUFFIXES = ("png", "pdf", "svg")
 REPORT_SUFFIXES = ("pdf", "html")
 
 
-def output_format(output: Path, allowed: Sequence[str]) -> str:
-    """The format named by the suffix of ``output``; ConfigError when unknown or unwritable."""
+def output_format(
+    output: Path,
+    allowed: Sequence[str],
+    force: bool = False,
+    inputs: Mapping[str, Path] | None = None,
+) -> str:
+    """The format named by the suffix of ``output``; ConfigError when unknown, OutputError
+    when it cannot be written there (``io.atomic.check_outputs``: checked before plotting)."""
     fmt = output.suffix.lower().lstrip(".")
     if fmt not in allowed:
         names = ", ".join(f".{a}" for a in allowed[:-1]) + f" or .{allowed[-1]}"
@@ -35,6 +41,7 @@ def output_format(output: Path, allowed: Sequence[str]) -> str:
         raise ConfigError(f"-o {output} is a folder; give a file name such as {output / 'a.png'}")
     if not output.resolve().parent.is_dir():
         raise ConfigError(f"cannot write {output}: folder {output.parent} does not exist")
+    check_outputs([Output("-o", output)], inputs or {}, force)
     return fmt
 
 
@@ -44,12 +51,20 @@ def check_dpi(dpi: float) -> None:
 
 
 def save_figure(
-    fig: Figure, output: Path, fmt: str, dpi: float, echo: Callable[[str], None]
+    fig: Figure,
+    output: Path,
+    fmt: str,
+    dpi: float,
+    echo: Callable[[str], None],
+    force: bool = False,
 ) -> None:
-    """Render ``fig`` in ``fmt`` at ``dpi`` and write it to ``output`` atomically."""
+    """Render ``fig`` in ``fmt`` at ``dpi`` and write it to ``output`` atomically (force:
+    replace a read-only file, keeping its mode)."""
     from gpdmp_cli.viz.figures import figure_bytes
 
-    write_bytes_atomic(output, figure_bytes(fig, fmt, dpi))
+    data = figure_bytes(fig, fmt, dpi)
+    with OutputRun([Output("-o", output)], force=force):
+        write_bytes_atomic(output, data)
     echo(f"wrote {output}")
 
 

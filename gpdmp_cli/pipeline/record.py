@@ -20,7 +20,8 @@ from typing import TYPE_CHECKING, Any
 from gpdmp_cli.config import AgentConfig, Config, RecordConfig
 from gpdmp_cli.core.demo import Demonstration
 from gpdmp_cli.core.preprocess import ProcessReport, mean_rate, process_recording_report
-from gpdmp_cli.errors import ConfigError, ModelFileError, RecordingError
+from gpdmp_cli.errors import ConfigError, RecordingError
+from gpdmp_cli.io.atomic import Output, OutputRun
 from gpdmp_cli.io.demos import write_demos
 from gpdmp_cli.io.raw import RawRecording
 from gpdmp_cli.io.sources import detect_format, read_recording
@@ -239,20 +240,24 @@ def record_files(
     echo: Callable[[str], None] = _quiet,
     *,
     report: bool = False,
+    force: bool = False,
 ) -> dict[str, list[Demonstration]]:
     """Process every recording of ``cfg``, write ``output`` (demos.h5) atomically, and ``echo``
     the per-demonstration summary (and, with ``report``, :func:`ingest_report`). Returns agent
     name -> demonstrations, in agent order.
 
     Raises RecordingError (bad recording, nothing left after filtering, mismatched dimensions),
-    ConfigError (unknown robot) or ModelFileError (output folder missing) before anything is
-    written.
+    ConfigError (unknown robot) or OutputError (``io.atomic``: the output cannot be written
+    there; checked first) before anything is written. force: replace a read-only output.
     """
-    if not output.parent.is_dir():
-        raise ModelFileError(f"cannot write {output}: folder {output.parent} does not exist")
+    inputs = {f"recording {r}": r for a in cfg.agents for r in a.recording}
+    if cfg.path is not None:
+        inputs["config"] = cfg.path
+    run = OutputRun([Output("--output", output)], inputs, force)
     done = ingest(cfg)
     demos = {name: [it.demo for it in items] for name, items in done.items()}
-    write_demos(output, demos, cfg)
+    with run:
+        write_demos(output, demos, cfg)
     echo(_summary(cfg, done))
     if report:
         echo(ingest_report(cfg, done))

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import os
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -28,8 +29,9 @@ from gpdmp_cli.core.replay import replay as run_replay
 from gpdmp_cli.core.rollout import Push, warm_up
 from gpdmp_cli.core.team_metrics import goal_mismatch, team_metrics
 from gpdmp_cli.errors import ConfigError, ReplayError
+from gpdmp_cli.io.atomic import Output, OutputRun, check_folder, file_sha256, run_id_of
 from gpdmp_cli.io.model import read_model
-from gpdmp_cli.io.replay_file import metrics_json, write_replay, write_text_atomic
+from gpdmp_cli.io.replay_file import metrics_json, warn_mixed, write_replay, write_text_atomic
 from gpdmp_cli.pipeline.replay_settings import CooperationFlags, check_flags, replay_settings
 from gpdmp_cli.pipeline.replay_text import metrics_table
 
@@ -57,7 +59,7 @@ class ReplayOptions:
     [s]; output, metrics, rrd, export: files; no_robots: skip the IK; rerun: mode; url: viewer
     address; display_rate [Hz]; on_unreachable: "stop" | "continue"; config: a file whose
     [cooperation], [replay], [ik], [[link]] tables apply; pushes: (agent, t [s], dx) each;
-    flags: cooperation settings of the command line.
+    flags: cooperation settings of the command line; force: replace read-only outputs.
     """
 
     cooperation: str | None = None
@@ -78,6 +80,7 @@ class ReplayOptions:
     config: Path | None = None
     pushes: tuple[tuple[str, float, tuple[float, ...]], ...] = ()
     flags: CooperationFlags = field(default_factory=lambda: CooperationFlags())
+    force: bool = False
 
     def __post_init__(self) -> None:
         if self.cooperation is not None and self.cooperation not in SCHEMES:
@@ -99,8 +102,8 @@ class ReplayOptions:
                 f"--on-unreachable must be stop or continue, got {self.on_unreachable!r}"
             )
         for target in (self.output, self.metrics, self.export, self.rrd):
-            if target is not None and not target.resolve().parent.is_dir():
-                raise ConfigError(f"cannot write {target}: folder {target.parent} does not exist")
+            if target is not None:
+                check_folder(target)  # the whole check (io.atomic) comes once the model is read
         for name, t, dx in self.pushes:
             if not (np.isfinite(t) and t >= 0 and np.all(np.isfinite(dx))):
                 raise ConfigError(f"--push {name}@{t}: T must be >= 0 s and DX finite numbers")
@@ -195,12 +198,49 @@ def _load(
     return replay_settings(read_model(model_path), settings, opts.flags), model_path
 
 
+def _outputs(
+    team: TeamModel, opts: ReplayOptions, mode: str, robots: bool
+) -> tuple[list[Output], Path | None, list[Path]]:
+    """The files this replay writes (declared before it computes): the outputs, the .rrd (if
+    saved) and the joint CSVs (if exported)."""
+    outs = [Output("--output", opts.output)]
+    if opts.metrics is not None:
+        outs.append(Output("--metrics", opts.metrics))
+    rrd = None
+    if mode == "save":
+        rrd = opts.rrd if opts.rrd is not None else opts.output.with_suffix(".rrd")
+        outs.append(Output("--rrd" if opts.rrd is not None else "the .rrd (--rerun save)", rrd))
+    csvs: list[Path] = []
+    if opts.export is not None and robots:
+        from gpdmp_cli.io.joints_csv import export_paths
+
+        csvs = [p for _, p in export_paths(opts.export, [a for a in team.agents if a.robot])]
+        outs += [Output("--export", p) for p in csvs]
+    return outs, rrd, csvs
+
+
+def _check_finite(team: TeamModel, result: ReplayResult) -> None:
+    """ReplayError naming the agent and the time where the replay's state became non-finite."""
+    ro = result.rollout
+    bad = ~np.isfinite(ro.x).all(axis=2) | ~np.isfinite(ro.xd).all(axis=2)
+    if bad.any():
+        k, i = np.argwhere(bad)[0]
+        raise ReplayError(
+            f"the replay's state became non-finite: agent {team.names[i]!r} at t = "
+            f"{ro.t[k]:.4g} s (step {k}); check the model (gpdmp inspect) and the replay "
+            "options — nothing written"
+        )
+
+
 def replay_files(
     model: Path | None, opts: ReplayOptions, echo: Callable[[str], None] = lambda _l: None
 ) -> ReplayRun:
     """The whole ``gpdmp replay``: read ``model`` (None: the bundled scenario, trained into the
-    cache on first use), apply ``opts``, simulate, solve the arms, write the files, stream to
-    Rerun, and ``echo`` the metrics table."""
+    cache on first use), apply ``opts``, check every output and the Rerun sink, simulate, solve
+    the arms, then publish every file together (``io.atomic.OutputRun``: replay.h5, metrics,
+    .rrd, joint CSVs, one run id), stream to a live Rerun viewer, and ``echo`` the metrics."""
+    from gpdmp_cli.viz.rerun_sinks import check_sink
+
     team, model_path = _load(model, opts, echo)
     robots = team.has_robots and not opts.no_robots
     mode = opts.rerun or team.rerun
@@ -208,6 +248,14 @@ def replay_files(
         mode = "save" if robots else "none"
     if opts.export is not None and not robots:
         raise ConfigError("--export needs a model whose agents have robots (and no --no-robots)")
+    if mode != "none":
+        check_sink(mode, Path("replay.rrd") if mode == "save" else None, opts.url)
+    outs, rrd, csvs = _outputs(team, opts, mode, robots)
+    inputs: dict[str, Path] = {"input model": Path(model_path)}
+    if opts.config is not None:
+        inputs["--config file"] = opts.config
+    run = OutputRun(outs, inputs, opts.force)
+    warn_mixed(opts.output)
     pushes = _pushes(team, opts.pushes)
     compile_s = warm_up()
     if compile_s > 1.0:
@@ -222,6 +270,7 @@ def replay_files(
         goal_tolerance=GOAL_TOLERANCE_M if team.has_robots else 0.0,
     )  # fmt: skip
     timings["simulation"] = time.perf_counter() - t0
+    _check_finite(team, result)
     arms: list[Any] = [None] * len(team.agents)
     if robots:
         t0 = time.perf_counter()
@@ -231,7 +280,6 @@ def replay_files(
             from gpdmp_cli.io.joints_csv import check_export
 
             check_export(arms, result.settings.dt)
-    written = _write(team, result, arms, opts, Path(model_path).resolve())
     echo(metrics_table(result.metrics))
     steps = result.rollout.t.shape[0] - 1
     sim_s = timings["simulation"]
@@ -240,49 +288,82 @@ def replay_files(
         f"({1e6 * sim_s / max(steps * len(team.agents), 1):.2f} us per agent-step)"
         + (f"; IK {timings['ik']:.2f} s" if "ik" in timings else "")
     )
-    if mode != "none":
+    scene = _Scene(team, result, arms, opts, echo)
+    with run:
+        _write(scene, run, Path(model_path).resolve(), rrd, csvs, timings)
+    if rrd is not None:
+        echo(f"Rerun (save) in {timings['rerun']:.2f} s")
+    elif mode != "none":  # a live viewer, once every file is published
         t0 = time.perf_counter()
-        written += _stream(team, result, arms, opts, mode, echo)
+        scene.stream(mode, None, run.run_id)
         timings["rerun"] = time.perf_counter() - t0
         echo(f"Rerun ({mode}) in {timings['rerun']:.2f} s")
-    echo("wrote " + ", ".join(str(p) for p in written))
-    return ReplayRun(team, result, arms, written, timings)
+    echo("wrote " + ", ".join(str(p) for p in run.outputs))
+    return ReplayRun(team, result, arms, run.outputs, timings)
+
+
+@dataclass(frozen=True, eq=False)
+class _Scene:
+    """What the writers of one replay need."""
+
+    team: TeamModel
+    result: ReplayResult
+    arms: list[Any]
+    opts: ReplayOptions
+    echo: Callable[[str], None]
+
+    def stream(self, mode: str, path: Path | None, run_id: str) -> None:
+        """The Rerun scene in ``mode`` (to ``path`` for "save"), with the run id as its
+        recording id."""
+        from gpdmp_cli.viz.replay_scene import stream_to_rerun
+
+        def served(url_: str) -> None:
+            self.echo(f"serving the replay to Rerun viewers at {url_} (Ctrl-C to stop)")
+
+        stream_to_rerun(
+            self.team, self.result, self.arms, mode=mode, path=path, url=self.opts.url,
+            display_rate=self.opts.display_rate or self.team.display_rate, on_serve=served,
+            recording_id=run_id,
+        )  # fmt: skip
 
 
 def _write(
-    team: TeamModel, result: ReplayResult, arms: list[Any], opts: ReplayOptions, model: Path
-) -> list[Path]:
-    """replay.h5, metrics.json and the joint CSVs; the files written."""
-    text = metrics_json(result.metrics)
-    write_replay(opts.output, team, result, model_file=str(model), arms=arms)
-    written = [opts.output]
-    if opts.metrics is not None:
-        write_text_atomic(opts.metrics, text + "\n")
-        written.append(opts.metrics)
+    scene: _Scene,
+    run: OutputRun,
+    model: Path,
+    rrd: Path | None,
+    csvs: Sequence[Path],
+    timings: dict[str, float],
+) -> None:
+    """Every file of the replay into ``run``'s temp files: joint CSVs, metrics.json (with the
+    run id), the .rrd (checked complete), then replay.h5 with the list of its co-outputs."""
+    opts, result = scene.opts, scene.result
+    base = opts.output.resolve().parent
+    manifest: list[dict[str, str]] = []
     if opts.export is not None:
         from gpdmp_cli.io.joints_csv import export_joints
 
-        written += export_joints(opts.export, arms, result.rollout.t, result.settings.dt)
-    return written
+        export_joints(opts.export, scene.arms, result.rollout.t, result.settings.dt)
+        for p in csvs:
+            tmp = run.temp_of(p)
+            assert tmp is not None
+            manifest.append({"path": _relative(p, base), "sha256": file_sha256(tmp)})
+    if opts.metrics is not None:
+        text = metrics_json({**result.metrics, "run_id": run.run_id})
+        write_text_atomic(opts.metrics, text + "\n")
+        manifest.append({"path": _relative(opts.metrics, base), "run_id": run.run_id})
+    if rrd is not None:
+        t0 = time.perf_counter()
+        tmp = run.temp_for(rrd)
+        scene.stream("save", Path(tmp), run.run_id)
+        if run_id_of(tmp, ".rrd") != run.run_id:
+            raise ReplayError(f"the Rerun file {rrd} could not be written completely (disk "
+                              "full?) — nothing written")  # fmt: skip
+        timings["rerun"] = time.perf_counter() - t0
+        manifest.append({"path": _relative(rrd, base), "run_id": run.run_id})
+    write_replay(opts.output, scene.team, result, model_file=str(model), arms=scene.arms,
+                 outputs=manifest)  # fmt: skip
 
 
-def _stream(
-    team: TeamModel,
-    result: ReplayResult,
-    arms: list[Any],
-    opts: ReplayOptions,
-    mode: str,
-    echo: Callable[[str], None],
-) -> list[Path]:
-    """The Rerun scene in ``mode``; the .rrd written (if any)."""
-    from gpdmp_cli.viz.replay_scene import stream_to_rerun
-
-    def served(url_: str) -> None:
-        echo(f"serving the replay to Rerun viewers at {url_} (Ctrl-C to stop)")
-
-    rrd = opts.rrd if opts.rrd is not None else opts.output.with_suffix(".rrd")
-    stream_to_rerun(
-        team, result, arms, mode=mode, path=rrd if mode == "save" else None, url=opts.url,
-        display_rate=opts.display_rate or team.display_rate, on_serve=served,
-    )  # fmt: skip
-    return [rrd] if mode == "save" else []
+def _relative(path: Path, base: Path) -> str:
+    return os.path.relpath(path.resolve(), base)

@@ -14,7 +14,7 @@ import numpy as np
 from gpdmp_cli.config import Config, load_config
 from gpdmp_cli.core.model import TeamModel
 from gpdmp_cli.errors import ConfigError
-from gpdmp_cli.io.atomic import write_bytes_atomic
+from gpdmp_cli.io.atomic import Output, OutputRun, write_bytes_atomic
 from gpdmp_cli.io.model import read_model
 from gpdmp_cli.pipeline.bundled import scenario_key
 from gpdmp_cli.pipeline.plots import REPORT_SUFFIXES, output_format, position_unit, read_runs
@@ -37,12 +37,13 @@ def report_files(
     cache: Path | None = None,
     fresh: bool = False,
     echo: Callable[[str], None] = _quiet,
+    force: bool = False,
 ) -> dict[str, float]:
     """The whole `gpdmp plot report`; returns the time spent [s] per stage: "record+train",
-    "replays", "figures" (and "write")."""
+    "replays", "figures" (and "write"). force: replace a read-only output."""
     from gpdmp_cli.viz.report import build_report, html_text, pdf_bytes
 
-    fmt = output_format(output, REPORT_SUFFIXES)
+    fmt = output_format(output, REPORT_SUFFIXES, force, {"config": config})
     if dt is not None and not (np.isfinite(dt) and dt > 0):
         raise ConfigError(f"--dt must be a number > 0, got {dt}")
     cfg = load_config(config)
@@ -77,7 +78,8 @@ def report_files(
     data = pdf_bytes(report) if fmt == "pdf" else html_text(report).encode("utf-8")
     timings["figures"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    write_bytes_atomic(output, data)
+    with OutputRun([Output("-o", output)], {"config": config}, force):
+        write_bytes_atomic(output, data)
     timings["write"] = time.perf_counter() - t0
     n = len(report.pages) + (1 if fmt == "pdf" else 0)
     echo(f"wrote {output} ({n} {'pages' if fmt == 'pdf' else 'figures'})")

@@ -8,7 +8,6 @@ that scripts and tests train without typer. ``train_files`` adds the files aroun
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -20,8 +19,9 @@ from gpdmp_cli.config import AgentConfig, Config, config_from_text
 from gpdmp_cli.core.cooperation import Cooperation, offsets_along
 from gpdmp_cli.core.demo import Demonstration
 from gpdmp_cli.core.model import AgentModel, IkSettings, RobotSpec, TeamModel
-from gpdmp_cli.core.train import train_agent
+from gpdmp_cli.core.train import TrainSettings, train_agent
 from gpdmp_cli.errors import ConfigError, FitError
+from gpdmp_cli.io.atomic import Output, OutputRun, file_sha256
 from gpdmp_cli.io.demos import DemoFile, read_demos
 from gpdmp_cli.io.model import write_model
 
@@ -98,6 +98,8 @@ def train_team(
         )
     params = config.dmp_params()
     settings = config.train_settings()
+    for ac in config.agents:  # every check that needs no fit, before the first fit
+        _check_agent(ac, demos[ac.name][0].n_dims if demos[ac.name] else 0, settings)
     agents = []
     for name in config.agent_names:
         if progress:
@@ -127,39 +129,43 @@ def train_team(
     )
 
 
-def _with_robot(agent: AgentModel, ac: AgentConfig) -> AgentModel:
-    """Attach the [[agent]] robot settings, checked against the robot model now (not at replay)."""
+def _check_agent(ac: AgentConfig, n_dims: int, settings: TrainSettings) -> None:
+    """What can be checked of an [[agent]] before training it: hyperparameter counts against
+    its dimensions, and its robot (Pinocchio model, q_init) against the robot model."""
+    for key, value in settings.hyper.items():
+        if value is not None and len(value) not in (1, n_dims):
+            raise ConfigError(
+                f"agent {ac.name!r}: [gp] {key} has {len(value)} values but the agent has "
+                f"{n_dims} dimension(s); give one value{'' if n_dims == 1 else f' or {n_dims}'}"
+            )
     if ac.robot is None:
-        return agent
+        return
     from gpdmp_cli.robot import load_robot  # the robot layer (Pinocchio) only when needed
 
     robot = load_robot(ac.robot, ac.base, ac.tool)
-    if agent.n_dims != 3:
+    if n_dims != 3:
         raise ConfigError(
-            f"agent {agent.name!r} drives a robot ({ac.robot}) but its recording has "
-            f"{agent.n_dims} position dimension(s); a robot agent needs x, y, z columns"
+            f"agent {ac.name!r} drives a robot ({ac.robot}) but its recording has "
+            f"{n_dims} position dimension(s); a robot agent needs x, y, z columns"
         )
     if ac.q_init is not None:
         q = np.asarray(ac.q_init)
         if q.shape != (robot.nq,):
             raise ConfigError(
-                f"agent {agent.name!r}: q_init has {q.size} values, "
-                f"{ac.robot} has {robot.nq} joints"
+                f"agent {ac.name!r}: q_init has {q.size} values, {ac.robot} has {robot.nq} joints"
             )
         if np.any(q < robot.lower) or np.any(q > robot.upper):
             raise ConfigError(
-                f"agent {agent.name!r}: q_init is outside the joint limits of {ac.robot}"
+                f"agent {ac.name!r}: q_init is outside the joint limits of {ac.robot}"
             )
+
+
+def _with_robot(agent: AgentModel, ac: AgentConfig) -> AgentModel:
+    """Attach the [[agent]] robot settings (checked by ``_check_agent`` before training)."""
+    if ac.robot is None:
+        return agent
     spec = RobotSpec(robot=ac.robot, base=ac.base, q_init=ac.q_init, tool=ac.tool)
     return dataclasses.replace(agent, robot=spec)
-
-
-def file_sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def _fmt(values: np.ndarray) -> str:
@@ -209,10 +215,16 @@ def train_files(
     output: Path,
     echo: Callable[[str], None] = _quiet,
     strict: bool = False,
+    force: bool = False,
 ) -> TeamModel:
     """Read demos, train, write the model; returns the team. ``config`` None: the stored one.
     Progress ("training agent ...") goes to stderr, the summary to ``echo``. strict: a
-    diagnosis (``core.diagnostics``) is a FitError, and nothing is written."""
+    diagnosis (``core.diagnostics``) is a FitError, and nothing is written. The output is
+    checked before training (``io.atomic.OutputRun``); force: replace a read-only one."""
+    inputs: dict[str, Path] = {"demonstration file": demos_path}
+    if config is not None and config.path is not None:
+        inputs["config"] = config.path
+    run = OutputRun([Output("--output", output)], inputs, force)
     df = read_demos(demos_path)
     cfg = config if config is not None else stored_config(df)
     t0 = time.perf_counter()
@@ -225,7 +237,7 @@ def train_files(
         df.demos,
         provenance={
             "config": cfg.text,
-            "demos_sha256": file_sha256(demos_path),
+            "demos_sha256": file_sha256(demos_path).removeprefix("sha256:"),
             "demos_file": str(demos_path.resolve()),
         },
         progress=progress,
@@ -237,7 +249,8 @@ def train_files(
         raise FitError(
             f"--strict: agent {name!r}: {dg.code}: {dg.message}{more}; {dg.fix} — nothing written"
         )
-    write_model(output, team)
+    with run:
+        write_model(output, team)
     for a in team.agents:
         for line in agent_summary(a):
             echo(line)

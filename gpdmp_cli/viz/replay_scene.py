@@ -25,6 +25,7 @@ def stream_to_rerun(
     url: str | None,
     display_rate: float,
     on_serve: Callable[[str], None] | None = None,
+    recording_id: str | None = None,
 ) -> dict[str, float]:
     """Send the replay to Rerun (see ``gpdmp_cli.viz.rerun_stream`` for the modes); timings [s]."""
     from gpdmp_cli.viz.rerun_stream import SceneAgent, SceneArm, Signals, stream_replay
@@ -53,5 +54,5 @@ def stream_to_rerun(
     )  # fmt: skip
     return stream_replay(
         agents, signals, mode=mode, path=path, url=url, display_rate=display_rate,
-        on_serve=on_serve,
+        on_serve=on_serve, recording_id=recording_id,
     )  # fmt: skip

@@ -26,10 +26,19 @@ WEB_PORT = 9090  # rerun's default web-viewer port
 CONNECT_TIMEOUT_S = 2.0
 
 
-def check_sink(mode: str, path: Path | None) -> None:
-    """Raise ReplayError for an unknown mode, or for "save" without a path in an existing folder."""
+def check_sink(mode: str, path: Path | None, url: str | None = None) -> None:
+    """Raise ReplayError for an unknown mode, "save" without a path in an existing folder, an
+    invalid URL (connect, serve) or no viewer executable (spawn): everything about the sink
+    that can be known before the replay is computed."""
     if mode not in MODES:
         raise ReplayError(f"unknown Rerun mode {mode!r}; use one of {list(MODES)}")
+    if mode in ("connect", "serve"):
+        grpc_address(url or DEFAULT_URL)
+    if mode == "spawn" and viewer_executable() is None:
+        raise ReplayError(
+            "no `rerun` viewer executable found beside Python or on PATH; install rerun-sdk "
+            "in this environment, or save an .rrd file and open it elsewhere"
+        )
     if mode == "save" and path is None:
         raise ReplayError("Rerun mode 'save' needs a path to write the .rrd file to")
     if mode == "save" and path is not None and not Path(path).parent.is_dir():

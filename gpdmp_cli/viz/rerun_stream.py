@@ -74,6 +74,7 @@ def stream_replay(
     display_rate: float = 50.0,
     app_id: str = "gpdmp",
     on_serve: Callable[[str], None] | None = None,
+    recording_id: str | None = None,
 ) -> dict[str, float]:
     """Log the replay of ``agents`` with ``signals`` to Rerun and return timings [s].
 
@@ -81,6 +82,7 @@ def stream_replay(
     "connect" (to the gRPC ``url``, default rerun+http://127.0.0.1:9876/proxy) or "serve" (a
     gRPC server on the port of ``url`` and a web viewer on port 9090; blocks until Ctrl-C, after
     calling ``on_serve(web_viewer_address)`` if given). display_rate: scene rate [Hz].
+    recording_id: the recording's id (gpdmp passes the run id of its outputs; None: random).
     Returns {"total_s", "arms_s", "scene_s", "signals_s"}. Raises ReplayError on bad input or
     when the viewer cannot be reached.
     """
@@ -93,7 +95,7 @@ def stream_replay(
     idx = every(signals.t.shape[0], stride)
     robots = [load_robot(a.name, a.arm) for a in agents if a.arm is not None]  # before any I/O
     timings: dict[str, float] = {}
-    with rr.RecordingStream(app_id) as rec:
+    with rr.RecordingStream(app_id, recording_id=recording_id) as rec:
         address = open_sink(rec, mode, path, url, default_blueprint())
         t_all = signals.t - signals.t[0]
         t_scene = rr.TimeColumn(TIMELINE, duration=t_all[idx])

@@ -48,7 +48,13 @@ def replay_metrics(sim2: dict[str, Path], name: str, *args: str | Path) -> dict:
         "--metrics", d / f"{name}.json", *args,
     )  # fmt: skip
     assert res.exit_code == 0, res.output
-    return json.loads((d / f"{name}.json").read_text())
+    return _without_run_id(json.loads((d / f"{name}.json").read_text()))
+
+
+def _without_run_id(metrics: dict) -> dict:
+    """The metrics without the run id (``io.atomic``: every run has its own)."""
+    assert len(metrics.pop("run_id")) == 32
+    return metrics
 
 
 def test_config_sets_only_the_keys_it_has_and_flags_win(sim2: dict[str, Path]) -> None:
@@ -164,7 +170,7 @@ def test_model_written_before_formation_kinds_replays_in_paper_mode(
     res = run("replay", old, "--dt", "0.01", "-o", d / "old.h5", "--metrics", d / "old.json")
     assert res.exit_code == 0, res.output
     assert "warning: " in res.stderr and "has no content digest" in res.stderr
-    assert json.loads((d / "old.json").read_text()) == new
+    assert _without_run_id(json.loads((d / "old.json").read_text())) == new
 
 
 def test_config_formation_errors() -> None:
