@@ -10,6 +10,7 @@ only once the figure is complete (atomically), so an error leaves nothing behind
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import typer
@@ -38,13 +39,44 @@ plot_app = typer.Typer(
     rich_markup_mode=None,
 )
 
-_OUT_HELP = "File to write; the format comes from the suffix: .png, .pdf or .svg."
-_DPI_HELP = "Resolution of PNG output [dots per inch]."
-_LABEL_HELP = "Legend label of a replay, once per replay in order. Default: its cooperation."
-_MODEL_HELP = (
-    "Model file with the demonstrations. Default: the model the replay names (root attribute "
-    "model_file)."
+# The arguments and options several figures share, declared once; the commands that draw
+# replays with their demonstrations (reproduction, paths) list the same ones by design.
+_REPLAYS = typer.Argument(
+    ..., metavar="REPLAY.h5", help="Replay files of one team (one line each)."
 )
+_MODEL = typer.Option(
+    None,
+    "--model",
+    metavar="MODEL.h5",
+    help="Model file with the demonstrations. Default: the model the replay names (root "
+    "attribute model_file).",
+)
+_NO_DEMOS = typer.Option(False, "--no-demos", help="Do not draw the demonstrations.")
+_LABELS = typer.Option(
+    None,
+    "--label",
+    metavar="LABEL",
+    help="Legend label of a replay, once per replay in order. Default: its cooperation.",
+)
+_DPI = typer.Option(150.0, "--dpi", metavar="DPI", help="Resolution of PNG output [dots per inch].")
+
+
+def _output(default: str) -> Any:
+    """The ``-o`` option of a figure: the file to write, ``default`` when not given."""
+    return typer.Option(
+        Path(default),
+        "--output",
+        "-o",
+        metavar="FILE",
+        help="File to write; the format comes from the suffix: .png, .pdf or .svg.",
+    )
+
+
+def _figure_format(output: Path, dpi: float) -> str:
+    """The format of the figure file ``output`` (its suffix), after checking it and ``dpi``."""
+    fmt = output_format(output, FIGURE_SUFFIXES)
+    check_dpi(dpi)
+    return fmt
 
 
 # ----------------------------------------------------------------------------------- commands
@@ -60,18 +92,15 @@ def forcing(
     agent: list[str] | None = typer.Option(
         None, "--agent", metavar="NAME", help="Only this agent (repeat for several)."
     ),
-    output: Path = typer.Option(
-        Path("forcing.png"), "--output", "-o", metavar="FILE", help=_OUT_HELP
-    ),
-    dpi: float = typer.Option(150.0, "--dpi", metavar="DPI", help=_DPI_HELP),
+    output: Path = _output("forcing.png"),
+    dpi: float = _DPI,
 ) -> None:
     """Forcing targets and the trained mean +- 2 sigma over the log-phase and the phase, per
     agent and dimension (Fig. 1 of the paper)."""
     from gpdmp_cli.viz.figures import forcing_figure
     from gpdmp_cli.viz.plotdata import forcing_curves
 
-    fmt = output_format(output, FIGURE_SUFFIXES)
-    check_dpi(dpi)
+    fmt = _figure_format(output, dpi)
     team = read_model(model)
     agents = list(team.agents)
     if agent:
@@ -86,23 +115,18 @@ def forcing(
 @plot_app.command("reproduction")
 @guarded
 def reproduction(
-    replays: list[Path] = typer.Argument(
-        ..., metavar="REPLAY.h5", help="Replay files of one team (one line each)."
-    ),
-    model: Path | None = typer.Option(None, "--model", metavar="MODEL.h5", help=_MODEL_HELP),
-    no_demos: bool = typer.Option(False, "--no-demos", help="Do not draw the demonstrations."),
-    label: list[str] | None = typer.Option(None, "--label", metavar="LABEL", help=_LABEL_HELP),
-    output: Path = typer.Option(
-        Path("reproduction.png"), "--output", "-o", metavar="FILE", help=_OUT_HELP
-    ),
-    dpi: float = typer.Option(150.0, "--dpi", metavar="DPI", help=_DPI_HELP),
+    replays: list[Path] = _REPLAYS,
+    model: Path | None = _MODEL,
+    no_demos: bool = _NO_DEMOS,
+    label: list[str] | None = _LABELS,
+    output: Path = _output("reproduction.png"),
+    dpi: float = _DPI,
 ) -> None:
     """Position over time per dimension with the demonstrations, one line per replay (Figs. 2,
     4, 7); tool positions for robot replays."""
     from gpdmp_cli.viz.figures import reproduction_figure
 
-    fmt = output_format(output, FIGURE_SUFFIXES)
-    check_dpi(dpi)
+    fmt = _figure_format(output, dpi)
     runs = read_runs(replays)
     labels = run_labels_for(runs, label)
     team, demos, scale = demos_for(runs, model, no_demos)
@@ -117,17 +141,14 @@ def cooperation(
     label: str | None = typer.Option(
         None, "--label", metavar="LABEL", help="Name of the replay in the title."
     ),
-    output: Path = typer.Option(
-        Path("cooperation.png"), "--output", "-o", metavar="FILE", help=_OUT_HELP
-    ),
-    dpi: float = typer.Option(150.0, "--dpi", metavar="DPI", help=_DPI_HELP),
+    output: Path = _output("cooperation.png"),
+    dpi: float = _DPI,
 ) -> None:
     """Coupling gain kappa_i(t), uncertainty sigma_hat_i(t), eta_i(t) and who leads when (Fig.
     4, lower part)."""
     from gpdmp_cli.viz.figures import cooperation_figure
 
-    fmt = output_format(output, FIGURE_SUFFIXES)
-    check_dpi(dpi)
+    fmt = _figure_format(output, dpi)
     run = read_replay(replay)
     save_figure(cooperation_figure(run, label or run.cooperation), output, fmt, dpi, typer.echo)
 
@@ -135,9 +156,7 @@ def cooperation(
 @plot_app.command("paths")
 @guarded
 def paths(
-    replays: list[Path] = typer.Argument(
-        ..., metavar="REPLAY.h5", help="Replay files of one team (one line each)."
-    ),
+    replays: list[Path] = _REPLAYS,
     plane: str | None = typer.Option(
         None,
         "--plane",
@@ -148,21 +167,18 @@ def paths(
     instants: int = typer.Option(
         5, "--instants", metavar="N", help="Draw the formation at N instants (0 to 50)."
     ),
-    model: Path | None = typer.Option(None, "--model", metavar="MODEL.h5", help=_MODEL_HELP),
-    no_demos: bool = typer.Option(False, "--no-demos", help="Do not draw the demonstrations."),
-    label: list[str] | None = typer.Option(None, "--label", metavar="LABEL", help=_LABEL_HELP),
-    output: Path = typer.Option(
-        Path("paths.png"), "--output", "-o", metavar="FILE", help=_OUT_HELP
-    ),
-    dpi: float = typer.Option(150.0, "--dpi", metavar="DPI", help=_DPI_HELP),
+    model: Path | None = _MODEL,
+    no_demos: bool = _NO_DEMOS,
+    label: list[str] | None = _LABELS,
+    output: Path = _output("paths.png"),
+    dpi: float = _DPI,
 ) -> None:
     """Spatial paths of the team with the demonstrations and the formation at a few instants
     (Figs. 5, 9); 2-D and 3-D positions."""
     from gpdmp_cli.viz.figures import paths_figure
     from gpdmp_cli.viz.plotdata import plane_axes
 
-    fmt = output_format(output, FIGURE_SUFFIXES)
-    check_dpi(dpi)
+    fmt = _figure_format(output, dpi)
     if not 0 <= instants <= 50:
         raise ConfigError(f"--instants must be between 0 and 50, got {instants}")
     runs = read_runs(replays)
@@ -180,26 +196,21 @@ def paths(
 @plot_app.command("formation")
 @guarded
 def formation(
-    replays: list[Path] = typer.Argument(
-        ..., metavar="REPLAY.h5", help="Replay files of one team (one line each)."
-    ),
+    replays: list[Path] = _REPLAYS,
     yscale: str = typer.Option(
         "auto",
         "--yscale",
         metavar="SCALE",
         help="linear | log | auto (log when the replays' peaks differ by more than 100x).",
     ),
-    label: list[str] | None = typer.Option(None, "--label", metavar="LABEL", help=_LABEL_HELP),
-    output: Path = typer.Option(
-        Path("formation.png"), "--output", "-o", metavar="FILE", help=_OUT_HELP
-    ),
-    dpi: float = typer.Option(150.0, "--dpi", metavar="DPI", help=_DPI_HELP),
+    label: list[str] | None = _LABELS,
+    output: Path = _output("formation.png"),
+    dpi: float = _DPI,
 ) -> None:
     """Formation error |‖x_i - x_j‖ - d_ij| over time per link, one line per replay (Fig. 8)."""
     from gpdmp_cli.viz.figures import formation_figure
 
-    fmt = output_format(output, FIGURE_SUFFIXES)
-    check_dpi(dpi)
+    fmt = _figure_format(output, dpi)
     runs = read_runs(replays)
     labels = run_labels_for(runs, label)
     fig = formation_figure(runs, labels, position_unit(None, runs), yscale)
@@ -212,17 +223,14 @@ def kappa(
     kappa_max: float = typer.Option(
         1.0, "--kappa-max", metavar="KAPPA", help="kappa_max of eq. (16) (> 0)."
     ),
-    output: Path = typer.Option(
-        Path("kappa.png"), "--output", "-o", metavar="FILE", help=_OUT_HELP
-    ),
-    dpi: float = typer.Option(150.0, "--dpi", metavar="DPI", help=_DPI_HELP),
+    output: Path = _output("kappa.png"),
+    dpi: float = _DPI,
 ) -> None:
     """Heat map of kappa_i (eq. 16) over sigma_i and sigma_j for two agents (Fig. 3)."""
     from gpdmp_cli.viz.figures import kappa_figure
     from gpdmp_cli.viz.plotdata import kappa_grid
 
-    fmt = output_format(output, FIGURE_SUFFIXES)
-    check_dpi(dpi)
+    fmt = _figure_format(output, dpi)
     sigma, K = kappa_grid(kappa_max)
     save_figure(kappa_figure(sigma, K, kappa_max), output, fmt, dpi, typer.echo)
 

@@ -6,25 +6,13 @@ from __future__ import annotations
 
 import math
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
-from gpdmp_cli.config.sections import (
-    HYPER_NAMES,
-    CooperationConfig,
-    DmpConfig,
-    GpConfig,
-    IkConfig,
-    LwrConfig,
-    RecordConfig,
-    ReplayConfig,
-    _bounds,
-    _hyper_tuple,
-    as_float,
-    where,
-)
+from gpdmp_cli.config import sections
+from gpdmp_cli.config.sections import HYPER_NAMES, _bounds, _hyper_tuple, as_float, where
 from gpdmp_cli.config.team import AgentConfig, Config, LinkConfig
 from gpdmp_cli.errors import ConfigError
 
@@ -115,58 +103,88 @@ def _parse_toml(text: str, where: str, top: set[str], ignore: frozenset[str] = f
     return raw
 
 
-def _cooperation(raw: dict[str, Any]) -> CooperationConfig:
+def _tables(
+    raw: dict[str, Any], key: str, where: str, plural: str, needs: str, hint: str
+) -> Iterator[dict[str, Any]]:
+    """The [[key]] tables of raw (none if absent), one at a time, each checked to be a table
+    with the key ``needs`` (a message says "has no <hint>"); ConfigError when [key] is not an
+    array of tables (a message says "<plural> are given as [[key]] tables")."""
+    items = raw.get(key, [])
+    if not isinstance(items, list):
+        raise ConfigError(
+            f"{where}: {plural} are given as [[{key}]] tables (an array), not [{key}]"
+        )
+    for i, item in enumerate(items):
+        if not isinstance(item, dict):
+            raise ConfigError(f"[[{key}]] number {i + 1} must be a table, got {item!r}")
+        if needs not in item:
+            raise ConfigError(f"[[{key}]] number {i + 1} has no {hint}")
+        yield item
+
+
+def _cooperation(raw: dict[str, Any]) -> sections.CooperationConfig:
     return _take(
         "cooperation",
         raw.get("cooperation", {}),
-        CooperationConfig,
+        sections.CooperationConfig,
         _num("cooperation", "kappa_max", "eta", "eta_max", "handover_rate", "certainty_floor"),
     )
 
 
-def _replay(raw: dict[str, Any]) -> ReplayConfig:
+def _replay(raw: dict[str, Any]) -> sections.ReplayConfig:
     return _take(
         "replay",
         raw.get("replay", {}),
-        ReplayConfig,
+        sections.ReplayConfig,
         _num("replay", "dt", "duration", "display_rate"),
     )
 
 
-def _ik(raw: dict[str, Any]) -> IkConfig:
-    return _take("ik", raw.get("ik", {}), IkConfig, _num("ik", "tolerance"))
+def _ik(raw: dict[str, Any]) -> sections.IkConfig:
+    return _take("ik", raw.get("ik", {}), sections.IkConfig, _num("ik", "tolerance"))
+
+
+def _between(v: Any) -> tuple[str, str]:
+    if not (isinstance(v, list) and len(v) == 2 and all(isinstance(s, str) for s in v)):
+        raise ConfigError(f"[[link]] between must be two agent names, got {v!r}")
+    return (v[0], v[1])
+
+
+def _link(table: dict[str, Any]) -> LinkConfig:
+    """One [[link]] table (it has a between) -> LinkConfig."""
+    label = f"[[link]] {table['between']!r}:"
+    convert = {"between": _between, "offset": _numbers(label, "offset")}
+    return _take(label, table, LinkConfig, convert | _num(label, "distance", "weight"))
 
 
 def _links(raw: dict[str, Any], where: str) -> tuple[LinkConfig, ...]:
-    links_raw = raw.get("link", [])
-    if not isinstance(links_raw, list):
-        raise ConfigError(f"{where}: links are given as [[link]] tables (an array), not [link]")
+    return tuple(
+        _link(t) for t in _tables(raw, "link", where, "links", "between", "between = [a, b]")
+    )
 
-    def between(v: Any) -> tuple[str, str]:
-        if not (isinstance(v, list) and len(v) == 2 and all(isinstance(s, str) for s in v)):
-            raise ConfigError(f"[[link]] between must be two agent names, got {v!r}")
-        return (v[0], v[1])
 
-    links = []
-    for i, lk in enumerate(links_raw):
-        if not isinstance(lk, dict):
-            raise ConfigError(f"[[link]] number {i + 1} must be a table, got {lk!r}")
-        if "between" not in lk:
-            raise ConfigError(f"[[link]] number {i + 1} has no between = [a, b]")
-        label = f"[[link]] {lk['between']!r}:"
-        links.append(
-            _take(
-                label,
-                lk,
-                LinkConfig,
-                {
-                    "between": between,
-                    "offset": _numbers(label, "offset"),
-                    **_num(label, "distance", "weight"),
-                },
-            )
-        )
-    return tuple(links)
+def _recordings(base_dir: Path) -> Any:
+    def conv(v: Any) -> tuple[Path, ...]:
+        items = v if isinstance(v, list) else [v]
+        if not items or not all(isinstance(p, str) and p for p in items):
+            raise ConfigError(f"[[agent]] recording must be a path or a list of paths, got {v!r}")
+        return tuple((base_dir / p).resolve() for p in items)
+
+    return conv
+
+
+def _agent(table: dict[str, Any], base_dir: Path) -> AgentConfig:
+    """One [[agent]] table (it has a name) -> AgentConfig; recordings relative to base_dir."""
+    label = f"[[agent]] {table['name']}:"
+    convert = {
+        "recording": _recordings(base_dir),
+        "base": _numbers(label, "base"),
+        "tool": _numbers(label, "tool"),
+        "q_init": _numbers(label, "q_init"),
+        "joints": _strings(label, "joints"),
+        "datasets": _datasets,
+    }
+    return _take(label, table, AgentConfig, convert)
 
 
 def config_from_text(text: str, base_dir: Path, path: Path | None = None) -> Config:
@@ -175,62 +193,36 @@ def config_from_text(text: str, base_dir: Path, path: Path | None = None) -> Con
     top = {"dmp", "gp", "lwr", "cooperation", "record", "replay", "ik", "agent", "link"}
     raw = _parse_toml(text, where, top)
     dmp = _take(
-        "dmp", raw.get("dmp", {}), DmpConfig, _num("dmp", "alpha", "beta", "gamma", "tau", "s0")
+        "dmp",
+        raw.get("dmp", {}),
+        sections.DmpConfig,
+        _num("dmp", "alpha", "beta", "gamma", "tau", "s0"),
     )
     gp = _take(
         "gp",
         raw.get("gp", {}),
-        GpConfig,
+        sections.GpConfig,
         {
             **{k: (lambda v, k=k: _hyper_tuple(k, v)) for k in HYPER_NAMES},
             **{f"{k}_bounds": (lambda v, k=k: _bounds(f"{k}_bounds", v)) for k in HYPER_NAMES},
             "optimize": _optimize,
         },
     )
-    lwr = _take("lwr", raw.get("lwr", {}), LwrConfig)
+    lwr = _take("lwr", raw.get("lwr", {}), sections.LwrConfig)
     record = _take(
         "record",
         raw.get("record", {}),
-        RecordConfig,
+        sections.RecordConfig,
         _num(
             "record", "force_threshold", "hysteresis", "min_segment", "rate", "smooth_window",
             "savgol_window", "idle_speed",
         ),
     )  # fmt: skip
-
-    def paths(v: Any) -> tuple[Path, ...]:
-        items = v if isinstance(v, list) else [v]
-        if not items or not all(isinstance(p, str) and p for p in items):
-            raise ConfigError(f"[[agent]] recording must be a path or a list of paths, got {v!r}")
-        return tuple((base_dir / p).resolve() for p in items)
-
-    agents_raw = raw.get("agent", [])
-    if not isinstance(agents_raw, list):
-        raise ConfigError(f"{where}: agents are given as [[agent]] tables (an array), not [agent]")
-    agents = []
-    for i, a in enumerate(agents_raw):
-        if not isinstance(a, dict):
-            raise ConfigError(f"[[agent]] number {i + 1} must be a table, got {a!r}")
-        if "name" not in a:
-            raise ConfigError(f"[[agent]] number {i + 1} has no name")
-        label = f"[[agent]] {a['name']}:"
-        agents.append(
-            _take(
-                label,
-                a,
-                AgentConfig,
-                {
-                    "recording": paths,
-                    "base": _numbers(label, "base"),
-                    "tool": _numbers(label, "tool"),
-                    "q_init": _numbers(label, "q_init"),
-                    "joints": _strings(label, "joints"),
-                    "datasets": _datasets,
-                },
-            )
-        )
+    agents = tuple(
+        _agent(t, base_dir) for t in _tables(raw, "agent", where, "agents", "name", "name")
+    )
     return Config(
-        agents=tuple(agents),
+        agents=agents,
         links=_links(raw, where),
         dmp=dmp,
         gp=gp,

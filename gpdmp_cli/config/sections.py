@@ -5,21 +5,16 @@ from the core; a message names the section and key and says what is expected."""
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
 from typing import Any
 
-from gpdmp_cli.core.cooperation import (
-    ETA,
-    ETA_SCHEMES,
-    FORMATIONS,
-    NORMALIZES,
-    SCHEMES,
-)
+from gpdmp_cli.core.cooperation import ETA, ETA_SCHEMES, FORMATIONS, NORMALIZES, SCHEMES
 from gpdmp_cli.core.dmp import DmpParams
 from gpdmp_cli.core.gp import HYPER_NAMES
 from gpdmp_cli.core.hilbert import MAX_BASIS
 from gpdmp_cli.core.model import CONTROL_DT, DISPLAY_RATE, IkSettings
-from gpdmp_cli.core.preprocess import DERIVATIVES
+from gpdmp_cli.core.preprocess import DERIVATIVES, RecordSettings
 from gpdmp_cli.core.train import EXACT_MAX, GP_METHODS
 from gpdmp_cli.errors import ConfigError
 
@@ -61,6 +56,24 @@ def _positive(section: str, key: str, value: float | None, *, allow_zero: bool =
     if not (isinstance(value, int | float) and math.isfinite(value) and ok):
         bound = ">= 0" if allow_zero else "> 0"
         raise ConfigError(f"{where(section)} {key} must be a finite number {bound}, got {value!r}")
+
+
+def _whole(value: Any) -> bool:
+    """Whether value is a whole number (an int, not a bool)."""
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _one_of(section: str, key: str, value: Any, allowed: Sequence[str]) -> None:
+    """ConfigError unless value is one of allowed; the message lists them ('"a" or "b"', or
+    'one of [...]' for more than three)."""
+    if value in allowed:
+        return
+    if len(allowed) > 3:
+        names = f"one of {list(allowed)}"
+    else:
+        quoted = [f'"{a}"' for a in allowed]
+        names = ", ".join(quoted[:-1]) + f" or {quoted[-1]}"
+    raise ConfigError(f"{where(section)} {key} must be {names}, got {value!r}")
 
 
 def _hyper_tuple(key: str, value: Any) -> tuple[float, ...] | None:
@@ -143,36 +156,27 @@ class GpConfig:
             raise ConfigError(
                 f"[gp] rest_after_end must be true or false, got {self.rest_after_end!r}"
             )
-        if self.method not in GP_METHODS:
-            raise ConfigError(
-                f'[gp] method must be "auto", "exact" or "hilbert", got {self.method!r}'
-            )
-        if (
-            isinstance(self.exact_max, bool)
-            or not isinstance(self.exact_max, int)
-            or not 1 <= self.exact_max <= 8_000
-        ):
+        _one_of("gp", "method", self.method, GP_METHODS)
+        if not (_whole(self.exact_max) and 1 <= self.exact_max <= 8_000):
             raise ConfigError(
                 f"[gp] exact_max must be a whole number in 1..8000 (the exact GP is O(m^3)), "
                 f"got {self.exact_max!r}"
             )
         mb = self.max_basis
-        if isinstance(mb, bool) or not isinstance(mb, int) or not 16 <= mb <= 8_192:
+        if not (_whole(mb) and 16 <= mb <= 8_192):
             raise ConfigError(
                 f"[gp] max_basis must be a whole number in 16..8192 (the reduced-rank GP costs "
                 f"O(max_basis^3) per likelihood evaluation), got {mb!r}"
             )
-        if self.regressor not in ("gp", "lwr"):
-            raise ConfigError(f'[gp] regressor must be "gp" or "lwr", got {self.regressor!r}')
-        if self.input not in ("log_phase", "phase"):
-            raise ConfigError(f'[gp] input must be "log_phase" or "phase", got {self.input!r}')
+        _one_of("gp", "regressor", self.regressor, ("gp", "lwr"))
+        _one_of("gp", "input", self.input, ("log_phase", "phase"))
         unknown = set(self.optimize) - set(HYPER_NAMES)
         if unknown:
             raise ConfigError(
                 f"[gp] optimize names unknown hyperparameter(s) {sorted(unknown)}; "
                 f"use true, false or a list of {list(HYPER_NAMES)}"
             )
-        if isinstance(self.restarts, bool) or not isinstance(self.restarts, int):
+        if not _whole(self.restarts):
             raise ConfigError(f"[gp] restarts must be a whole number >= 0, got {self.restarts!r}")
         if not 0 <= self.restarts <= 50:
             raise ConfigError(f"[gp] restarts must be between 0 and 50, got {self.restarts}")
@@ -188,9 +192,7 @@ class LwrConfig:
     n_basis: int | None = None
 
     def __post_init__(self) -> None:
-        if self.n_basis is not None and (
-            isinstance(self.n_basis, bool) or not isinstance(self.n_basis, int) or self.n_basis < 2
-        ):
+        if self.n_basis is not None and not (_whole(self.n_basis) and self.n_basis >= 2):
             raise ConfigError(f"[lwr] n_basis must be a whole number >= 2, got {self.n_basis!r}")
 
 
@@ -219,23 +221,10 @@ class CooperationConfig:
     certainty_floor: float = CERTAINTY_FLOOR
 
     def __post_init__(self) -> None:
-        if self.scheme not in SCHEMES:
-            raise ConfigError(
-                f"[cooperation] scheme must be one of {list(SCHEMES)}, got {self.scheme!r}"
-            )
-        if self.normalize not in NORMALIZES:
-            raise ConfigError(
-                f'[cooperation] normalize must be "team" or "neighbours", got {self.normalize!r}'
-            )
-        if self.eta_scheme not in ETA_SCHEMES:
-            raise ConfigError(
-                f'[cooperation] eta_scheme must be "constant" or "dynamic", got {self.eta_scheme!r}'
-            )
-        if self.formation not in FORMATIONS:
-            raise ConfigError(
-                f'[cooperation] formation must be "distance" or "displacement", '
-                f"got {self.formation!r}"
-            )
+        _one_of("cooperation", "scheme", self.scheme, SCHEMES)
+        _one_of("cooperation", "normalize", self.normalize, NORMALIZES)
+        _one_of("cooperation", "eta_scheme", self.eta_scheme, ETA_SCHEMES)
+        _one_of("cooperation", "formation", self.formation, FORMATIONS)
         _positive("cooperation", "kappa_max", self.kappa_max, allow_zero=True)
         _positive("cooperation", "eta", self.eta, allow_zero=True)
         _positive("cooperation", "eta_max", self.eta_max, allow_zero=True)
@@ -249,7 +238,7 @@ class CooperationConfig:
 
 
 @dataclass(frozen=True)
-class RecordConfig:
+class RecordConfig(RecordSettings):
     """[record]: turning recordings into demonstrations.
 
     force_threshold [N]: a sample becomes training data while the external force norm is above
@@ -260,19 +249,9 @@ class RecordConfig:
     rate, ``core.smoothing``), "central" (moving average of smooth_window [s], 0: none, +
     central differences) or "savgol" (Savitzky-Golay) with savgol_window [s] (None: 0.2 s)
     and savgol_order; trim_idle: drop the idle start and end (tool speed below idle_speed
-    [unit/s]; None: 2 % of the peak speed).
+    [unit/s]; None: 2 % of the peak speed). The fields and their defaults are the core's
+    (``core.preprocess.RecordSettings``); this class checks them.
     """
-
-    force_threshold: float = 1.0
-    hysteresis: float = 0.0
-    min_segment: float = 0.0
-    rate: float | None = None
-    smooth_window: float = 0.0
-    derivative: str = "auto"
-    savgol_window: float | None = None
-    savgol_order: int = 3
-    trim_idle: bool = False
-    idle_speed: float | None = None
 
     def __post_init__(self) -> None:
         _positive("record", "force_threshold", self.force_threshold, allow_zero=True)
@@ -287,16 +266,8 @@ class RecordConfig:
                 f"[record] hysteresis ({self.hysteresis} N) must be below force_threshold "
                 f"({self.force_threshold} N)"
             )
-        if self.derivative not in DERIVATIVES:
-            raise ConfigError(
-                '[record] derivative must be "auto", "central" or "savgol", got '
-                f"{self.derivative!r}"
-            )
-        if (
-            isinstance(self.savgol_order, bool)
-            or not isinstance(self.savgol_order, int)
-            or not 2 <= self.savgol_order <= 7
-        ):
+        _one_of("record", "derivative", self.derivative, DERIVATIVES)
+        if not (_whole(self.savgol_order) and 2 <= self.savgol_order <= 7):
             raise ConfigError(f"[record] savgol_order must be 2..7, got {self.savgol_order!r}")
         if not isinstance(self.trim_idle, bool):
             raise ConfigError(f"[record] trim_idle must be true or false, got {self.trim_idle!r}")
@@ -318,10 +289,7 @@ class ReplayConfig:
         _positive("replay", "dt", self.dt)
         _positive("replay", "duration", self.duration)
         _positive("replay", "display_rate", self.display_rate)
-        if self.rerun not in RERUN_MODES:
-            raise ConfigError(
-                f"[replay] rerun must be one of {list(RERUN_MODES)}, got {self.rerun!r}"
-            )
+        _one_of("replay", "rerun", self.rerun, RERUN_MODES)
 
 
 @dataclass(frozen=True)
@@ -340,21 +308,11 @@ class IkConfig:
     on_unreachable: str = _IK.on_unreachable
 
     def __post_init__(self) -> None:
-        if self.orientation not in ("hold", "free"):
-            raise ConfigError(
-                f'[ik] orientation must be "hold" or "free", got {self.orientation!r}'
-            )
+        _one_of("ik", "orientation", self.orientation, ("hold", "free"))
         _positive("ik", "tolerance", self.tolerance)
-        if (
-            isinstance(self.max_iterations, bool)
-            or not isinstance(self.max_iterations, int)
-            or not (1 <= self.max_iterations <= 10_000)
-        ):
+        if not (_whole(self.max_iterations) and 1 <= self.max_iterations <= 10_000):
             raise ConfigError(
                 f"[ik] max_iterations must be a whole number in 1..10000, "
                 f"got {self.max_iterations!r}"
             )
-        if self.on_unreachable not in ("stop", "continue"):
-            raise ConfigError(
-                f'[ik] on_unreachable must be "stop" or "continue", got {self.on_unreachable!r}'
-            )
+        _one_of("ik", "on_unreachable", self.on_unreachable, ("stop", "continue"))

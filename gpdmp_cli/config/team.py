@@ -7,18 +7,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from gpdmp_cli.config.sections import (
-    FORMATIONS,
-    RECORDING_FORMATS,
-    CooperationConfig,
-    DmpConfig,
-    GpConfig,
-    IkConfig,
-    LwrConfig,
-    RecordConfig,
-    ReplayConfig,
-    _positive,
-)
+from gpdmp_cli.config import sections
+from gpdmp_cli.config.sections import FORMATIONS, RECORDING_FORMATS, _one_of, _positive
 from gpdmp_cli.core.cooperation import default_kappa_max
 from gpdmp_cli.core.dmp import DmpParams
 from gpdmp_cli.core.gp import HYPER_NAMES
@@ -87,11 +77,7 @@ class AgentConfig:
                 f"[[agent]] {self.name}: wrench_topic must be a topic name such as "
                 f'"/wrench" (or left out), got {self.wrench_topic!r}'
             )
-        if self.format not in RECORDING_FORMATS:
-            raise ConfigError(
-                f"[[agent]] {self.name}: format must be one of {list(RECORDING_FORMATS)}, "
-                f"got {self.format!r}"
-            )
+        _one_of(f"[[agent]] {self.name}:", "format", self.format, RECORDING_FORMATS)
         roles = {k for k, _ in self.datasets}
         if roles - {"t", "q", "x", "tau_ext", "force"}:
             raise ConfigError(
@@ -128,11 +114,8 @@ class LinkConfig:
             raise ConfigError(
                 f"[[link]] between must name two different agents, got {list(self.between)}"
             )
-        if self.formation is not None and self.formation not in FORMATIONS:
-            raise ConfigError(
-                f'[[link]] {list(self.between)}: formation must be "distance" or '
-                f'"displacement", got {self.formation!r}'
-            )
+        if self.formation is not None:
+            _one_of(label, "formation", self.formation, FORMATIONS)
         if self.offset is not None and (not self.offset or not any(self.offset)):
             raise ConfigError(
                 f"[[link]] {list(self.between)}: offset must be [x, y, z] (one value per "
@@ -164,13 +147,13 @@ class Config:
 
     agents: tuple[AgentConfig, ...]
     links: tuple[LinkConfig, ...] = ()
-    dmp: DmpConfig = field(default_factory=DmpConfig)
-    gp: GpConfig = field(default_factory=GpConfig)
-    lwr: LwrConfig = field(default_factory=LwrConfig)
-    cooperation: CooperationConfig = field(default_factory=CooperationConfig)
-    record: RecordConfig = field(default_factory=RecordConfig)
-    replay: ReplayConfig = field(default_factory=ReplayConfig)
-    ik: IkConfig = field(default_factory=IkConfig)
+    dmp: sections.DmpConfig = field(default_factory=sections.DmpConfig)
+    gp: sections.GpConfig = field(default_factory=sections.GpConfig)
+    lwr: sections.LwrConfig = field(default_factory=sections.LwrConfig)
+    cooperation: sections.CooperationConfig = field(default_factory=sections.CooperationConfig)
+    record: sections.RecordConfig = field(default_factory=sections.RecordConfig)
+    replay: sections.ReplayConfig = field(default_factory=sections.ReplayConfig)
+    ik: sections.IkConfig = field(default_factory=sections.IkConfig)
     path: Path | None = None
     text: str = ""
 

@@ -41,10 +41,12 @@ replay loop, and the tests check that the two agree. Shapes: N agents, n dims, L
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
 
+from gpdmp_cli.core.choices import check_choice
 from gpdmp_cli.errors import ReplayError
 
 SCHEMES = ("none", "constant", "dynamic", "leader")
@@ -64,6 +66,12 @@ ETA = 0.0005
 def default_kappa_max(n_agents: int) -> float:
     """Table I's kappa_max = 5 N for a team of ``n_agents``."""
     return 5.0 * n_agents
+
+
+def is_paper_mode(kinds: Iterable[str], handover_rate: float, certainty_floor: float) -> bool:
+    """True for the paper's model: every link kind "distance" (eq. (7)), no velocity hand-over
+    (rho = 0) and no certainty floor (eps = 0)."""
+    return all(k == "distance" for k in kinds) and handover_rate == 0.0 and certainty_floor == 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -94,13 +102,9 @@ class Cooperation:
     certainty_floor: float = 0.0
 
     def __post_init__(self) -> None:
-        for value, allowed, what in (
-            (self.scheme, SCHEMES, "cooperation scheme"),
-            (self.normalize, NORMALIZES, "normalize"),
-            (self.eta_scheme, ETA_SCHEMES, "eta_scheme"),
-        ):
-            if value not in allowed:
-                raise ReplayError(f"unknown {what} {value!r}; use one of {list(allowed)}")
+        check_choice(self.scheme, SCHEMES, "cooperation scheme", ReplayError)
+        check_choice(self.normalize, NORMALIZES, "normalize", ReplayError)
+        check_choice(self.eta_scheme, ETA_SCHEMES, "eta_scheme", ReplayError)
         L = self.links.shape[0]
         if self.links.shape != (L, 2) or self.distance.shape != (L,) or self.weight.shape != (L,):
             raise ReplayError("links must be (L, 2) with distance and weight (L,)")
@@ -130,12 +134,8 @@ class Cooperation:
 
     @property
     def paper_mode(self) -> bool:
-        """True for the paper's model: distance links, no hand-over, no certainty floor."""
-        return (
-            all(k == "distance" for k in self.kinds)
-            and self.handover_rate == 0.0
-            and self.certainty_floor == 0.0
-        )
+        """True for the paper's model (:func:`is_paper_mode`)."""
+        return is_paper_mode(self.kinds, self.handover_rate, self.certainty_floor)
 
     def neighbours(self) -> np.ndarray:
         """(N, N) bool adjacency (undirected)."""

@@ -64,6 +64,18 @@ class IkSettings:
     on_unreachable: str = "stop"
 
 
+class _GpValue:
+    """A read-only attribute of :class:`AgentModel`: the (n,) per-dimension value ``name`` of
+    its GP forcing term (a ``DimFit`` field, e.g. lengthscale [GP-input units]), NaN for an
+    LWR agent."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+
+    def __get__(self, agent: AgentModel, owner: type | None = None) -> np.ndarray:
+        return agent._gp(self.name)
+
+
 @dataclass(frozen=True, eq=False)
 class AgentModel:
     """A trained agent.
@@ -112,21 +124,10 @@ class AgentModel:
             return self.forcing.per_dim(name)
         return np.full(self.n_dims, np.nan)
 
-    @property
-    def lengthscale(self) -> np.ndarray:
-        return self._gp("lengthscale")
-
-    @property
-    def signal_std(self) -> np.ndarray:
-        return self._gp("signal_std")
-
-    @property
-    def noise_std(self) -> np.ndarray:
-        return self._gp("noise_std")
-
-    @property
-    def log_marginal_likelihood(self) -> np.ndarray:
-        return self._gp("log_marginal_likelihood")
+    lengthscale = _GpValue("lengthscale")
+    signal_std = _GpValue("signal_std")
+    noise_std = _GpValue("noise_std")
+    log_marginal_likelihood = _GpValue("log_marginal_likelihood")
 
     @property
     def fit_rmse(self) -> np.ndarray:

@@ -29,9 +29,7 @@ arrays out.
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
-from typing import Protocol
 
 import numpy as np
 
@@ -49,6 +47,14 @@ from gpdmp_cli.core.filters import (
     savgol_samples,
     smoothing_window,
 )
+from gpdmp_cli.core.quality import (
+    END_SPEED_FRACTION,
+    END_WINDOW_FRACTION,
+    END_WINDOW_SAMPLES,
+    NOISE_ONLY_RANGE,
+    ends_moving,
+    quality_warnings,
+)
 from gpdmp_cli.core.segments import (
     IDLE_FRACTION,
     TRIM_MARGIN,
@@ -59,12 +65,16 @@ from gpdmp_cli.core.segments import (
     mask_segments,
 )
 from gpdmp_cli.core.smoothing import smooth_derivatives
-from gpdmp_cli.errors import GpdmpWarning, RecordingError
+from gpdmp_cli.errors import RecordingError
 
-__all__ = [  # the steps, re-exported where the module docstring names them
+__all__ = [  # the steps, re-exported where the module docstring names them; the quality checks
     "DERIVATIVES",
+    "END_SPEED_FRACTION",
+    "END_WINDOW_FRACTION",
+    "END_WINDOW_SAMPLES",
     "IDLE_FRACTION",
     "MAX_RESAMPLED",
+    "NOISE_ONLY_RANGE",
     "SAVGOL_WINDOW",
     "TRIM_MARGIN",
     "UNIFORM_RTOL",
@@ -91,42 +101,26 @@ __all__ = [  # the steps, re-exported where the module docstring names them
 DERIVATIVES = ("auto", "central", "savgol")
 """How positions are differentiated: the fitted Kalman smoother (``core.smoothing``), moving
 average + central differences, or Savitzky-Golay."""
-#: A demonstration "ends moving" when its mean speed over the last END_WINDOW_FRACTION of its
-#: duration (at least END_WINDOW_SAMPLES samples) is above END_SPEED_FRACTION of its peak speed.
-END_WINDOW_FRACTION = 0.01
-END_WINDOW_SAMPLES = 3
-END_SPEED_FRACTION = 0.05
-#: A recording whose movement (largest range over dimensions) is below this many noise std is
-#: mostly noise.
-NOISE_ONLY_RANGE = 10.0
 
 
-class RecordSettings(Protocol):
-    """What the preprocessing reads (``config.RecordConfig`` is one): rate [Hz] (None: keep
-    the recorded samples); smooth_window [s]; derivative (one of DERIVATIVES); savgol_window
-    [s] (None: SAVGOL_WINDOW) and savgol_order; force_threshold, hysteresis [N]; min_segment
-    [s]; trim_idle and idle_speed [unit/s] (None: IDLE_FRACTION of the peak speed)."""
+@dataclass(frozen=True)
+class RecordSettings:
+    """What the preprocessing reads, with its defaults (``config.RecordConfig`` adds the checks
+    of the [record] table): force_threshold, hysteresis [N]; min_segment [s]; rate [Hz] (None:
+    keep the recorded samples); smooth_window [s]; derivative (one of DERIVATIVES);
+    savgol_window [s] (None: SAVGOL_WINDOW) and savgol_order; trim_idle and idle_speed
+    [unit/s] (None: IDLE_FRACTION of the peak speed)."""
 
-    @property
-    def rate(self) -> float | None: ...
-    @property
-    def smooth_window(self) -> float: ...
-    @property
-    def derivative(self) -> str: ...
-    @property
-    def savgol_window(self) -> float | None: ...
-    @property
-    def savgol_order(self) -> int: ...
-    @property
-    def force_threshold(self) -> float: ...
-    @property
-    def hysteresis(self) -> float: ...
-    @property
-    def min_segment(self) -> float: ...
-    @property
-    def trim_idle(self) -> bool: ...
-    @property
-    def idle_speed(self) -> float | None: ...
+    force_threshold: float = 1.0
+    hysteresis: float = 0.0
+    min_segment: float = 0.0
+    rate: float | None = None
+    smooth_window: float = 0.0
+    derivative: str = "auto"
+    savgol_window: float | None = None
+    savgol_order: int = 3
+    trim_idle: bool = False
+    idle_speed: float | None = None
 
 
 def _check_arrays(
@@ -224,17 +218,6 @@ def _nothing_left(
     )
 
 
-def ends_moving(t: np.ndarray, xd: np.ndarray) -> tuple[bool, float, float]:
-    """(ends moving, mean speed over the end, peak speed) of a demonstration: t (T,) [s],
-    xd (T, n) [unit/s]; the end is its last END_WINDOW_FRACTION of the duration, at least
-    END_WINDOW_SAMPLES samples."""
-    speed = np.linalg.norm(xd, axis=1)
-    span = float(t[-1] - t[0])
-    k = max(END_WINDOW_SAMPLES, int(np.count_nonzero(t >= t[-1] - END_WINDOW_FRACTION * span)))
-    end, peak = float(speed[-k:].mean()), float(speed.max())
-    return end > END_SPEED_FRACTION * peak, end, peak
-
-
 @dataclass(frozen=True)
 class _Derivatives:
     """What the differentiation step gives: the (possibly resampled) samples t, x_raw (before
@@ -294,34 +277,6 @@ def _derivatives(
     return _Derivatives(t, x, xs, force, xd, xdd, rate, window, noise, scale, tuple(notes), std)
 
 
-def _quality_warnings(
-    source: str, dv: _Derivatives, raw: np.ndarray, end: tuple[bool, float, float]
-) -> None:
-    """GpdmpWarnings for a recording that is mostly noise, or else ends moving."""
-    if dv.noise_std is not None:
-        motion = float(np.max(np.ptp(raw, axis=0)))
-        noise = float(np.max(dv.noise_std))
-        if motion < NOISE_ONLY_RANGE * noise:
-            warnings.warn(
-                f"{source}: the recording is mostly noise: it moves {motion:.3g} unit, "
-                f"{motion / max(noise, 1e-300):.2g} x its noise std {noise:.3g}; check that the "
-                "arm moved and the position columns",
-                GpdmpWarning,
-                stacklevel=4,
-            )
-            return  # its end speed is noise too
-    moving, end_speed, peak = end
-    if moving:
-        warnings.warn(
-            f"{source}: the demonstration ends moving (mean speed {end_speed:.3g} unit/s over "
-            f"its end, {100 * end_speed / peak:.0f} % of its peak {peak:.3g} unit/s); a DMP "
-            "learns a movement that comes to rest at its goal: record until the arm is at rest, "
-            "or use [record] trim_idle only if the end is idle",
-            GpdmpWarning,
-            stacklevel=4,
-        )
-
-
 def process_recording_report(
     t: np.ndarray,
     x: np.ndarray,
@@ -344,7 +299,7 @@ def process_recording_report(
 
     The demonstration's time starts at 0 at its first sample (after the idle trim). Raises
     RecordingError when nothing is left for training, or the data cannot be processed; warns
-    (GpdmpWarning) when it ends moving or is mostly noise.
+    (GpdmpWarning, ``core.quality``) when it ends moving or is mostly noise.
     """
     t, x, force = _check_arrays(t, x, force, source)
     t = t - t[0]
@@ -370,7 +325,7 @@ def process_recording_report(
             longest = float(np.max(t[seg[:, 1]] - t[seg[:, 0]]))
             raise _nothing_left(source, cfg, force, "min_segment", seg.shape[0], longest)
     end = ends_moving(t, xd)
-    _quality_warnings(source, dv, dv.x_raw, end)
+    quality_warnings(source, dv.noise_std, dv.x_raw, end)
     seg = mask_segments(mask)
     report = ProcessReport(
         n_in=n_in, span=span, rate_in=rate_in, rate=dv.rate, derivative=cfg.derivative,

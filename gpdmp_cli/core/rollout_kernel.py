@@ -269,7 +269,8 @@ def _rollout(x0, z0, lns0, ag, lk, gn, pushes, need_sigma, dt, steps, out):  # p
                 else:
                     eta[i] = gn.eta_max * kap[i]
                 kap[i] *= gn.kappa_max
-            # velocity hand-over: rho sigma_hat_i sum_j delta_ij (z_j - z_i)
+            # velocity hand-over: rho sigma_hat_i sum_j delta_ij (z_j - z_i); the same link loop
+            # as the formation coupling above, written out again: the compiled step inlines both
             if handing:
                 for i in range(N):
                     for d in range(n):

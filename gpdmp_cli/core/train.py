@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from gpdmp_cli.core.choices import check_choice
 from gpdmp_cli.core.demo import Demonstration
 from gpdmp_cli.core.diagnostics import (
     Diagnostic,
@@ -97,13 +98,9 @@ class TrainSettings:
     rest_after_end: bool = False
 
     def __post_init__(self) -> None:
-        for value, allowed, what in (
-            (self.regressor, REGRESSORS, "regressor"),
-            (self.input_kind, INPUTS, "input"),
-            (self.method, GP_METHODS, "method"),
-        ):
-            if value not in allowed:
-                raise FitError(f"unknown {what} {value!r}; use one of {list(allowed)}")
+        check_choice(self.regressor, REGRESSORS, "regressor", FitError)
+        check_choice(self.input_kind, INPUTS, "input", FitError)
+        check_choice(self.method, GP_METHODS, "method", FitError)
 
 
 def _per_dim(name: str, value: tuple[float, ...] | None, n: int) -> list[float | None]:

@@ -23,15 +23,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from gpdmp_cli.errors import RecordingError
-from gpdmp_cli.io.raw import (
-    RawRecording,
-    SourceSettings,
-    from_joint_angles,
-    repaired_stream,
-    require_robot,
-)
+from gpdmp_cli.io.raw import RawRecording, from_joint_angles, repaired_stream, require_robot
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # annotations only
+    from gpdmp_cli.io.raw import SourceSettings
     from gpdmp_cli.robot.models import RobotModel
 
 

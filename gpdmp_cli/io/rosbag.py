@@ -23,16 +23,11 @@ import numpy as np
 
 from gpdmp_cli.core.streams import merge_onto
 from gpdmp_cli.errors import RecordingError
-from gpdmp_cli.io.raw import (
-    RawRecording,
-    SourceSettings,
-    from_joint_angles,
-    repaired_stream,
-    require_robot,
-)
+from gpdmp_cli.io.raw import RawRecording, from_joint_angles, repaired_stream, require_robot
 from gpdmp_cli.io.ros_decode import JOINT_STATE, WRENCH_STAMPED, decode_uniform, xyz
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # annotations only
+    from gpdmp_cli.io.raw import SourceSettings
     from gpdmp_cli.robot.models import RobotModel
 
 

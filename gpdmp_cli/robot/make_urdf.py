@@ -44,6 +44,7 @@ class ArmTable:
 
 _AXIS_XYZ = {"z": "0 0 1", "+y": "0 1 0", "-y": "0 -1 0"}
 
+# Two columns of the same table: the same fields, one arm each (kept as two records).
 KUKA_LWR4 = ArmTable(
     name="kuka_lwr4",
     title="KUKA LWR 4+",

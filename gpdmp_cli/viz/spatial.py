@@ -109,16 +109,13 @@ def _paths_handles(
 
 @style.styled
 def comparison_figure(
-    runs: Sequence[ReplayData],
-    labels: Sequence[str],
-    demos: Mapping[str, Sequence[Demonstration]] | None,
-    unit: str,
-    dims: tuple[int, ...],
-    t_end: float | None = None,
-    title: str = "Spatial paths, side by side",
-) -> Figure:
+    runs: Sequence[ReplayData], labels: Sequence[str],
+    demos: Mapping[str, Sequence[Demonstration]] | None, unit: str, dims: tuple[int, ...],
+    t_end: float | None = None, title: str = "Spatial paths, side by side",
+) -> Figure:  # fmt: skip
     """``paths_figure`` of each replay in its own panel, side by side (e.g. the paper's model
-    and gpdmp's on the same model), with each panel titled by its label."""
+    and gpdmp's on the same model), with each panel titled by its label; the arguments are
+    ``paths_figure``'s."""
     root = Figure(figsize=(6.0 * len(runs), 5.4), layout="constrained")
     subs = np.atleast_1d(root.subfigures(1, len(runs), squeeze=False)).ravel()
     for sub, run, label in zip(subs, runs, labels, strict=True):

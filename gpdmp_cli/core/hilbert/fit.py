@@ -92,25 +92,18 @@ def _search(
 
 
 def fit_hilbert(
-    X: np.ndarray,
-    y: np.ndarray,
-    start: Hyper,
-    optimize: frozenset[str] | set[str],
-    bounds: Mapping[str, tuple[float, float]],
-    restarts: int = 2,
-    extra: np.ndarray | None = None,
-    *,
-    max_basis: int = MAX_BASIS,
-    grams: GramCache | None = None,
+    X: np.ndarray, y: np.ndarray, start: Hyper, optimize: frozenset[str] | set[str],
+    bounds: Mapping[str, tuple[float, float]], restarts: int = 2, extra: np.ndarray | None = None,
+    *, max_basis: int = MAX_BASIS, grams: GramCache | None = None,
     rng: np.random.Generator | None = None,
-) -> HilbertFitResult:
-    """Maximise the approximate LML over the hyperparameters in optimize; semantics of
-    :func:`~gpdmp_cli.core.gp.fit_gp` (L-BFGS-B in log space, ``core.optimise``; restarts
-    drawn from rng, where None means np.random.default_rng(0), a fresh generator per call,
-    so that fits are reproducible and equal to those made before rng existed). The
-    lengthscale lower bound is raised to the smallest length-scale max_basis functions
-    resolve (reported as lengthscale_floor). grams: a :class:`GramCache` of X shared with the
-    agent's other dimensions.
+) -> HilbertFitResult:  # fmt: skip
+    """Maximise the approximate LML over the hyperparameters in optimize; the arguments and
+    semantics of :func:`~gpdmp_cli.core.gp.fit_gp`, plus max_basis and grams (L-BFGS-B in log
+    space, ``core.optimise``; restarts drawn from rng, where None means
+    np.random.default_rng(0), a fresh generator per call, so that fits are reproducible and
+    equal to those made before rng existed). The lengthscale lower bound is raised to the
+    smallest length-scale max_basis functions resolve (reported as lengthscale_floor). grams:
+    a :class:`GramCache` of X shared with the agent's other dimensions.
 
     With extra noise the start and the restarts are optimised on the homoscedastic
     likelihood (extra = 0; its projections are cached, O(M^3) per evaluation), and the best of
