@@ -28,7 +28,7 @@ app = typer.Typer(
         "Movement Primitives and knowledge-based cooperation (Fanger et al., IROS 2016)."
     ),
     no_args_is_help=True,
-    add_completion=False,
+    add_completion=True,
     pretty_exceptions_enable=False,
     rich_markup_mode=None,  # help texts use [s], [Hz] for units: print them as written
 )
@@ -49,11 +49,15 @@ def _root(
     """gpdmp: record -> train -> replay."""
 
 
-app.command("record")(record.record)
-app.command("train")(train.train)
-app.command("replay")(replay.replay)
-app.command("inspect")(inspect.inspect)
-app.add_typer(plot.plot_app, name="plot")
+# The one-line summaries of `gpdmp --help` (click would cut each docstring at its first ".",
+# e.g. at "(eq.").
+app.command("record", short_help="Recordings -> demonstration file (demos.h5).")(record.record)
+app.command("train", short_help="Demonstrations -> one GP-DMP per agent (model.h5).")(train.train)
+app.command("replay", short_help="Cooperative replay, arms' IK, Rerun scene, metrics.")(
+    replay.replay
+)
+app.command("inspect", short_help="What a gpdmp file holds.")(inspect.inspect)
+app.add_typer(plot.plot_app, name="plot", short_help="Figures and the report (PNG, PDF, SVG).")
 
 
 def _register() -> None:

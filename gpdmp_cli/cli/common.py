@@ -22,6 +22,11 @@ import typer
 from gpdmp_cli.errors import GpdmpError, GpdmpWarning
 from gpdmp_cli.io.atomic import os_error_line
 
+#: The help of every command's --force.
+FORCE_HELP = (
+    "Replace an output file that is read-only (it keeps its mode); without it such a file is "
+    "refused. Folders, devices and the command's own inputs are never replaced."
+)
 EXIT_ERROR = 1
 EXIT_SIGINT = 128 + signal.SIGINT  # 130
 EXIT_SIGTERM = 128 + signal.SIGTERM  # 143

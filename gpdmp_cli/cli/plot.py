@@ -9,13 +9,14 @@ only once the figure is complete (atomically), so an error leaves nothing behind
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import typer
 
-from gpdmp_cli.cli.common import guarded
+from gpdmp_cli.cli.common import FORCE_HELP, guarded
 from gpdmp_cli.errors import ConfigError
 from gpdmp_cli.io.model import read_model
 from gpdmp_cli.io.replay_file import read_replay
@@ -59,6 +60,7 @@ _LABELS = typer.Option(
     help="Legend label of a replay, once per replay in order. Default: its cooperation.",
 )
 _DPI = typer.Option(150.0, "--dpi", metavar="DPI", help="Resolution of PNG output [dots per inch].")
+_FORCE = typer.Option(False, "--force", help=FORCE_HELP)
 
 
 def _output(default: str) -> Any:
@@ -72,9 +74,13 @@ def _output(default: str) -> Any:
     )
 
 
-def _figure_format(output: Path, dpi: float) -> str:
-    """The format of the figure file ``output`` (its suffix), after checking it and ``dpi``."""
-    fmt = output_format(output, FIGURE_SUFFIXES)
+def _figure_format(
+    output: Path, dpi: float, force: bool, inputs: Sequence[Path | None] = ()
+) -> str:
+    """The format of the figure file ``output`` (its suffix), after checking it (against the
+    ``inputs`` too: a figure never replaces its data) and ``dpi``."""
+    named = {f"input {p}": p for p in inputs if p is not None}
+    fmt = output_format(output, FIGURE_SUFFIXES, force, named)
     check_dpi(dpi)
     return fmt
 
@@ -82,7 +88,7 @@ def _figure_format(output: Path, dpi: float) -> str:
 # ----------------------------------------------------------------------------------- commands
 
 
-@plot_app.command("forcing")
+@plot_app.command("forcing", short_help="Forcing targets and the GP mean +- 2 sigma (Fig. 1).")
 @guarded
 def forcing(
     model: Path = typer.Argument(..., metavar="MODEL.h5", help="Model file from `gpdmp train`."),
@@ -94,13 +100,14 @@ def forcing(
     ),
     output: Path = _output("forcing.png"),
     dpi: float = _DPI,
+    force: bool = _FORCE,
 ) -> None:
     """Forcing targets and the trained mean +- 2 sigma over the log-phase and the phase, per
     agent and dimension (Fig. 1 of the paper)."""
     from gpdmp_cli.viz.figures import forcing_figure
     from gpdmp_cli.viz.plotdata import forcing_curves
 
-    fmt = _figure_format(output, dpi)
+    fmt = _figure_format(output, dpi, force, [model])
     team = read_model(model)
     agents = list(team.agents)
     if agent:
@@ -109,10 +116,12 @@ def forcing(
             raise ConfigError(f"--agent {unknown[0]!r}: the model's agents are {list(team.names)}")
         agents = [a for a in agents if a.name in agent]
     fig = forcing_figure([forcing_curves(a, lwr=lwr) for a in agents])
-    save_figure(fig, output, fmt, dpi, typer.echo)
+    save_figure(fig, output, fmt, dpi, typer.echo, force)
 
 
-@plot_app.command("reproduction")
+@plot_app.command(
+    "reproduction", short_help="Positions over time with the demonstrations (Figs. 2, 4, 7)."
+)
 @guarded
 def reproduction(
     replays: list[Path] = _REPLAYS,
@@ -121,20 +130,23 @@ def reproduction(
     label: list[str] | None = _LABELS,
     output: Path = _output("reproduction.png"),
     dpi: float = _DPI,
+    force: bool = _FORCE,
 ) -> None:
     """Position over time per dimension with the demonstrations, one line per replay (Figs. 2,
     4, 7); tool positions for robot replays."""
     from gpdmp_cli.viz.figures import reproduction_figure
 
-    fmt = _figure_format(output, dpi)
+    fmt = _figure_format(output, dpi, force, [*replays, model])
     runs = read_runs(replays)
     labels = run_labels_for(runs, label)
     team, demos, scale = demos_for(runs, model, no_demos)
     fig = reproduction_figure(runs, labels, demos, position_unit(team, runs), scale)
-    save_figure(fig, output, fmt, dpi, typer.echo)
+    save_figure(fig, output, fmt, dpi, typer.echo, force)
 
 
-@plot_app.command("cooperation")
+@plot_app.command(
+    "cooperation", short_help="kappa, sigma_hat, eta and the leader over time (Fig. 4)."
+)
 @guarded
 def cooperation(
     replay: Path = typer.Argument(..., metavar="REPLAY.h5", help="Replay file."),
@@ -143,17 +155,19 @@ def cooperation(
     ),
     output: Path = _output("cooperation.png"),
     dpi: float = _DPI,
+    force: bool = _FORCE,
 ) -> None:
     """Coupling gain kappa_i(t), uncertainty sigma_hat_i(t), eta_i(t) and who leads when (Fig.
     4, lower part)."""
     from gpdmp_cli.viz.figures import cooperation_figure
 
-    fmt = _figure_format(output, dpi)
+    fmt = _figure_format(output, dpi, force, [replay])
     run = read_replay(replay)
-    save_figure(cooperation_figure(run, label or run.cooperation), output, fmt, dpi, typer.echo)
+    fig = cooperation_figure(run, label or run.cooperation)
+    save_figure(fig, output, fmt, dpi, typer.echo, force)
 
 
-@plot_app.command("paths")
+@plot_app.command("paths", short_help="Paths of the team in space with the formation (Figs. 5, 9).")
 @guarded
 def paths(
     replays: list[Path] = _REPLAYS,
@@ -172,13 +186,14 @@ def paths(
     label: list[str] | None = _LABELS,
     output: Path = _output("paths.png"),
     dpi: float = _DPI,
+    force: bool = _FORCE,
 ) -> None:
     """Spatial paths of the team with the demonstrations and the formation at a few instants
     (Figs. 5, 9); 2-D and 3-D positions."""
     from gpdmp_cli.viz.figures import paths_figure
     from gpdmp_cli.viz.plotdata import plane_axes
 
-    fmt = _figure_format(output, dpi)
+    fmt = _figure_format(output, dpi, force, [*replays, model])
     if not 0 <= instants <= 50:
         raise ConfigError(f"--instants must be between 0 and 50, got {instants}")
     runs = read_runs(replays)
@@ -190,10 +205,10 @@ def paths(
     fig = paths_figure(
         runs, labels, demos, position_unit(team, runs), dims, n_instants=instants, t_end=t_end
     )
-    save_figure(fig, output, fmt, dpi, typer.echo)
+    save_figure(fig, output, fmt, dpi, typer.echo, force)
 
 
-@plot_app.command("formation")
+@plot_app.command("formation", short_help="Formation error per link over time (Fig. 8).")
 @guarded
 def formation(
     replays: list[Path] = _REPLAYS,
@@ -206,18 +221,19 @@ def formation(
     label: list[str] | None = _LABELS,
     output: Path = _output("formation.png"),
     dpi: float = _DPI,
+    force: bool = _FORCE,
 ) -> None:
     """Formation error |‖x_i - x_j‖ - d_ij| over time per link, one line per replay (Fig. 8)."""
     from gpdmp_cli.viz.figures import formation_figure
 
-    fmt = _figure_format(output, dpi)
+    fmt = _figure_format(output, dpi, force, replays)
     runs = read_runs(replays)
     labels = run_labels_for(runs, label)
     fig = formation_figure(runs, labels, position_unit(None, runs), yscale)
-    save_figure(fig, output, fmt, dpi, typer.echo)
+    save_figure(fig, output, fmt, dpi, typer.echo, force)
 
 
-@plot_app.command("kappa")
+@plot_app.command("kappa", short_help="Heat map of kappa over two agents' sigma (Fig. 3).")
 @guarded
 def kappa(
     kappa_max: float = typer.Option(
@@ -225,17 +241,20 @@ def kappa(
     ),
     output: Path = _output("kappa.png"),
     dpi: float = _DPI,
+    force: bool = _FORCE,
 ) -> None:
     """Heat map of kappa_i (eq. 16) over sigma_i and sigma_j for two agents (Fig. 3)."""
     from gpdmp_cli.viz.figures import kappa_figure
     from gpdmp_cli.viz.plotdata import kappa_grid
 
-    fmt = _figure_format(output, dpi)
+    fmt = _figure_format(output, dpi, force, ())
     sigma, K = kappa_grid(kappa_max)
-    save_figure(kappa_figure(sigma, K, kappa_max), output, fmt, dpi, typer.echo)
+    save_figure(kappa_figure(sigma, K, kappa_max), output, fmt, dpi, typer.echo, force)
 
 
-@plot_app.command("report")
+@plot_app.command(
+    "report", short_help="Record, train, replay a scenario; every figure in one file."
+)
 @guarded
 def report(
     config: Path = typer.Argument(..., metavar="CONFIG.toml", help="The scenario's config file."),
@@ -256,7 +275,8 @@ def report(
         "beside the output.",
     ),
     fresh: bool = typer.Option(False, "--fresh", help="Recompute even what is in the cache."),
+    force: bool = _FORCE,
 ) -> None:
     """Record, train and replay a scenario with none, constant and dynamic cooperation, and
     write every figure and the metrics table into one PDF or HTML document."""
-    report_files(config, output, dt=dt, cache=cache, fresh=fresh, echo=typer.echo)
+    report_files(config, output, dt=dt, cache=cache, fresh=fresh, echo=typer.echo, force=force)

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from gpdmp_cli.cli.common import guarded
+from gpdmp_cli.cli.common import FORCE_HELP, guarded
 from gpdmp_cli.config import load_config
 from gpdmp_cli.errors import ConfigError
 from gpdmp_cli.pipeline.record import record_files, with_record_overrides
@@ -34,7 +34,10 @@ def record(
             "-o",
             "--output",
             metavar="DEMOS.h5",
-            help="The demonstration file to write (HDF5). An existing file is replaced.",
+            help=(
+                "The demonstration file to write (HDF5). An existing file is replaced once the "
+                "new one is complete."
+            ),
         ),
     ] = Path("demos.h5"),
     rate: Annotated[
@@ -85,6 +88,7 @@ def record(
             ),
         ),
     ] = False,
+    force: Annotated[bool, typer.Option("--force", help=FORCE_HELP)] = False,
 ) -> None:
     """Read, resample, smooth, differentiate and force-filter recordings into DEMOS.h5."""
     cfg = with_record_overrides(load_config(config), rate, force_threshold, smooth_window)
@@ -92,4 +96,4 @@ def record(
         raise ConfigError(
             f"--output {output} is a folder; give a file name such as {output / 'demos.h5'}"
         )
-    record_files(cfg, output, typer.echo, report=report)
+    record_files(cfg, output, typer.echo, report=report, force=force)

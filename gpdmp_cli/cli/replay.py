@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import typer
 
-from gpdmp_cli.cli.common import guarded
+from gpdmp_cli.cli.common import FORCE_HELP, guarded
 from gpdmp_cli.errors import ConfigError
 from gpdmp_cli.pipeline.replay import CooperationFlags, ReplayOptions, replay_files
 
@@ -88,13 +88,25 @@ _HELP = {
     "--rrd": "Where --rerun save writes. Default: the replay file with .rrd.",
     "--url": "Viewer address for --rerun connect (default rerun+http://127.0.0.1:9876/proxy).",
     "--display-rate": (
-        "Rate of the 3-D scene in Rerun [Hz]; signals are logged at the control rate. Default: "
-        "[replay] display_rate (50 Hz)."
+        "Rate of the 3-D scene in Rerun [Hz]. Default: [replay] display_rate (50 Hz)."
+    ),
+    "--signal-rate": (
+        "Rate of the signal plots in Rerun [Hz]: each signal is logged as the min and max of "
+        "every 1/rate bin (spikes kept at their time and height; leader changes, IK flags and "
+        "pushes at their exact step). Default: [replay] signal_rate (100 Hz)."
     ),
     "--export": (
-        "Write each arm's joint trajectory (time [s], q1..qn [rad]) at the control rate to "
-        "joints_<agent>.csv, after checking joint position, velocity and acceleration limits."
+        "Write each arm's joint trajectory at the control rate, after checking joint position, "
+        "velocity and acceleration limits. A name ending in .csv: one CSV per arm, "
+        "<name>_<agent>.csv (time [s], q1..qn [rad]); any other name: a ROS 2 bag folder (MCAP) "
+        "with /<agent>/joint_states (sensor_msgs/JointState, the URDF's joint names, stamps from "
+        "0) for `ros2 bag play`."
     ),
+    "--export-trajectory": (
+        "With a bag --export: also /<agent>/joint_trajectory, one trajectory_msgs/"
+        "JointTrajectory of the whole replay (positions, velocities, time_from_start)."
+    ),
+    "--force": FORCE_HELP,
     "--on-unreachable": (
         "When an arm cannot reach its target: stop (report, exit 1, write nothing) or continue "
         "(report, write the replay with the steps flagged). Default: the config's [ik] "
@@ -148,7 +160,9 @@ def replay(
     rrd: Path | None = _option("--rrd", "FILE.rrd"),
     url: str | None = _option("--url"),
     display_rate: float | None = _option("--display-rate", "HZ"),
-    export: Path | None = _option("--export", "joints.csv"),
+    signal_rate: float | None = _option("--signal-rate", "HZ"),
+    export: Path | None = _option("--export", "joints.csv|BAG"),
+    export_trajectory: bool = _option("--export-trajectory", default=False),
     on_unreachable: str | None = _option("--on-unreachable", "stop|continue"),
     config: Path | None = _option("--config", "FILE.toml"),
     formation: str | None = _option("--formation", "KIND"),
@@ -157,6 +171,7 @@ def replay(
     certainty_floor: float | None = _option("--certainty-floor", "EPS"),
     eta: float | None = _option("--eta", "ETA"),
     push: list[str] | None = _option("--push", "NAME@T=DX[,DY[,DZ]]"),
+    force: bool = _option("--force", default=False),
 ) -> None:
     """Simulate the cooperative reproduction (eqs. (4)-(6)), solve the arms' IK, stream to
     Rerun and print the metrics."""
@@ -164,8 +179,9 @@ def replay(
         cooperation=cooperation, goals=parse_assignments("goal", goal),
         starts=parse_assignments("start", start), tau=tau, duration=duration, dt=dt,
         output=output, metrics=metrics, no_robots=no_robots, rerun=rerun, rrd=rrd, url=url,
-        display_rate=display_rate, export=export, on_unreachable=on_unreachable, config=config,
-        pushes=parse_pushes(push),
+        display_rate=display_rate, signal_rate=signal_rate, export=export,
+        export_trajectory=export_trajectory, on_unreachable=on_unreachable, config=config,
+        pushes=parse_pushes(push), force=force,
         flags=CooperationFlags(formation, kappa_max, eta, handover_rate, certainty_floor),
     )  # fmt: skip
     replay_files(model, opts, typer.echo)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from gpdmp_cli.cli.common import guarded
+from gpdmp_cli.cli.common import FORCE_HELP, guarded
 from gpdmp_cli.config import load_config
 from gpdmp_cli.pipeline.train import train_files
 
@@ -33,7 +33,8 @@ def train(
         "at a bound, a forcing term beyond its targets, a demonstration that ends moving, "
         "over-smoothing) is an error, and nothing is written.",
     ),
+    force: bool = typer.Option(False, "--force", help=FORCE_HELP),
 ) -> None:
     """Fit one GP-DMP per agent (hyperparameters fixed or maximum likelihood) into a model file."""
     cfg = load_config(config) if config is not None else None
-    train_files(demos, cfg, output, typer.echo, strict=strict)
+    train_files(demos, cfg, output, typer.echo, strict=strict, force=force)

@@ -136,7 +136,7 @@ def _replay(raw: dict[str, Any]) -> sections.ReplayConfig:
         "replay",
         raw.get("replay", {}),
         sections.ReplayConfig,
-        _num("replay", "dt", "duration", "display_rate"),
+        _num("replay", "dt", "duration", "display_rate", "signal_rate"),
     )
 
 

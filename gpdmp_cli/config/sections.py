@@ -13,7 +13,7 @@ from gpdmp_cli.core.cooperation import ETA, ETA_SCHEMES, FORMATIONS, NORMALIZES,
 from gpdmp_cli.core.dmp import DmpParams
 from gpdmp_cli.core.gp import HYPER_NAMES
 from gpdmp_cli.core.hilbert import MAX_BASIS
-from gpdmp_cli.core.model import CONTROL_DT, DISPLAY_RATE, IkSettings
+from gpdmp_cli.core.model import CONTROL_DT, DISPLAY_RATE, SIGNAL_RATE, IkSettings
 from gpdmp_cli.core.preprocess import DERIVATIVES, RecordSettings
 from gpdmp_cli.core.train import EXACT_MAX, GP_METHODS
 from gpdmp_cli.errors import ConfigError
@@ -277,18 +277,20 @@ class RecordConfig(RecordSettings):
 class ReplayConfig:
     """[replay]: dt [s] control step; duration [s] (None: 1.5 x the demonstration, scaled by
     tau); rerun: "auto" (save an .rrd when the agents have robots, else none), "none", "save",
-    "spawn", "connect", "serve"; display_rate [Hz] of the 3-D scene in Rerun (the signals are
-    logged at the control rate)."""
+    "spawn", "connect", "serve"; display_rate [Hz] of the 3-D scene in Rerun; signal_rate [Hz]
+    of the signals in Rerun, each logged as per-bin min/max (every spike kept)."""
 
     dt: float = CONTROL_DT
     duration: float | None = None
     rerun: str = "auto"
     display_rate: float = DISPLAY_RATE
+    signal_rate: float = SIGNAL_RATE
 
     def __post_init__(self) -> None:
         _positive("replay", "dt", self.dt)
         _positive("replay", "duration", self.duration)
         _positive("replay", "display_rate", self.display_rate)
+        _positive("replay", "signal_rate", self.signal_rate)
         _one_of("replay", "rerun", self.rerun, RERUN_MODES)
 
 

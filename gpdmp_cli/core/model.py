@@ -27,6 +27,7 @@ __all__ = [
     "BOUND_RTOL",
     "CONTROL_DT",
     "DISPLAY_RATE",
+    "SIGNAL_RATE",
     "AgentModel",
     "DimFit",
     "GpForcing",
@@ -39,6 +40,8 @@ __all__ = [
 #: The control step of the robots [s] (1 kHz) and the rate of the Rerun scene [Hz].
 CONTROL_DT = 1e-3
 DISPLAY_RATE = 50.0
+#: Default rate [Hz] of the signals' min/max bins in Rerun (measured in ``viz.rerun_signals``).
+SIGNAL_RATE = 100.0
 
 
 @dataclass(frozen=True)
@@ -183,7 +186,8 @@ class TeamModel:
 
     cooperation: default settings for replay (scheme can be overridden per replay).
     dt, duration: replay defaults from the config [s] (duration None: 1.5 x demonstration).
-    ik, rerun, display_rate [Hz]: the robot replay's settings ([ik], [replay]).
+    ik, rerun, display_rate [Hz] (3-D scene), signal_rate [Hz] (the signals' min/max bins): the
+    robot replay's settings ([ik], [replay]).
     provenance: strings such as the demos file hash and the config text.
     """
 
@@ -195,6 +199,7 @@ class TeamModel:
     ik: IkSettings = field(default_factory=IkSettings)
     rerun: str = "auto"
     display_rate: float = DISPLAY_RATE
+    signal_rate: float = SIGNAL_RATE
 
     @property
     def has_robots(self) -> bool:

@@ -31,6 +31,7 @@ import glob
 import hashlib
 import json
 import os
+import re
 import shutil
 import signal
 import stat
@@ -48,6 +49,7 @@ from gpdmp_cli.errors import OutputError
 SCHEMA_MAJOR = 1
 SCHEMA_VERSION = "1.0"
 TEMP_SUFFIX = ".tmp"
+OLD_SUFFIX = ".old" + TEMP_SUFFIX  # an old folder output set aside while the new one moves in
 #: The file a ROS 2 bag folder holds; an existing folder output must have it to be replaced.
 BAG_METADATA = "metadata.yaml"
 
@@ -186,7 +188,8 @@ def _temp_pid(target: Path, temp: Path) -> int | None:
 
 def remove_stale_temps(target: str | Path) -> list[Path]:
     """Remove the temp files (and folders) that gpdmp processes which no longer run left
-    beside ``target``; the ones removed."""
+    beside ``target`` (an old folder output they had set aside is moved back if the target is
+    missing); the ones removed or moved back."""
     target = Path(target)
     pattern = glob.escape(str(target.parent / f".{target.name}.")) + "*" + TEMP_SUFFIX
     removed = []
@@ -196,7 +199,9 @@ def remove_stale_temps(target: str | Path) -> list[Path]:
         if pid is None or pid == os.getpid() or _alive(pid):
             continue
         with contextlib.suppress(OSError):
-            if temp.is_dir() and not temp.is_symlink():
+            if temp.name.endswith(OLD_SUFFIX) and not os.path.lexists(target):
+                os.rename(temp, target)  # its writer died between the two renames
+            elif temp.is_dir() and not temp.is_symlink():
                 shutil.rmtree(temp)
             else:
                 temp.unlink()
@@ -253,9 +258,12 @@ def _publish_one(tmp: str, t: _Target) -> None:
     os.umask(umask)
     os.chmod(tmp, t.mode if t.mode is not None else (0o777 if t.folder else 0o666) & ~umask)
     if t.folder and os.path.isdir(t.real):
-        old = _new_temp(t.real, folder=True)
+        # a folder cannot be renamed onto a non-empty one: the old one steps aside first, under
+        # a name that a later run moves back if this one dies before the second rename
+        old = tempfile.mkdtemp(prefix=f".{t.real.name}.{os.getpid()}.", suffix=OLD_SUFFIX,
+                               dir=t.real.parent)  # fmt: skip
         os.rmdir(old)
-        os.rename(t.real, old)  # a folder cannot be renamed onto a non-empty one
+        os.rename(t.real, old)
         os.rename(tmp, t.real)
         shutil.rmtree(old, ignore_errors=True)
     else:
@@ -427,11 +435,15 @@ def atomic_folder(path: str | Path) -> Iterator[tuple[Path, str]]:
 
 def run_id_of(path: str | Path, suffix: str | None = None) -> str | None:
     """The run id an output carries (HDF5: root attribute, JSON: key "run_id", .rrd: its
-    recording id), its kind from ``suffix`` (default: the path's); None if it has none or
-    cannot be read."""
+    recording id, a ROS 2 bag folder: custom data ``gpdmp.run_id`` of its metadata), its kind
+    from ``suffix`` (default: the path's); None if it has none or cannot be read."""
     p = Path(path)
     kind = suffix or p.suffix
     try:
+        if p.is_dir():
+            text = (p / BAG_METADATA).read_text(encoding="utf-8")
+            found = re.search(r"^\s*gpdmp\.run_id:\s*'?([0-9a-f]+)'?\s*$", text, re.MULTILINE)
+            return found.group(1) if found else None
         if kind in (".h5", ".hdf5"):
             with h5py.File(p, "r") as f:
                 v = f.attrs.get("run_id")

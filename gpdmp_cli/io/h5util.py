@@ -26,6 +26,10 @@ def open_gpdmp_h5(path: str | Path, fmt: str | None = None) -> h5py.File:
     fmt: the expected format ("gpdmp-demos", "gpdmp-model", "gpdmp-replay"), or None for any.
     """
     p = Path(path)
+    if p.is_dir():
+        raise ModelFileError(f"{p} is a folder; give a gpdmp .h5 file (demos, model or replay)")
+    if p.exists() and not p.is_file():
+        raise ModelFileError(f"{p} is not a regular file; give a gpdmp .h5 file")
     if not p.is_file():
         raise ModelFileError(f"{p} does not exist")
     try:

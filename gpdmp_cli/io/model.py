@@ -5,7 +5,8 @@ Layout (schema 1.x; root attrs ``format = "gpdmp-model"``, ``schema_version``, `
 
     /dmp                      attrs alpha, beta, gamma, tau, s0
     /team                     attrs scheme, kappa_max, normalize, eta, eta_scheme, eta_max, dt,
-                              duration (NaN: default), rerun, display_rate [Hz], formation
+                              duration (NaN: default), rerun, display_rate [Hz],
+                              signal_rate [Hz] (absent in older files: 100 Hz), formation
                               (JSON list, one kind per link), handover_rate, certainty_floor
                               (absent: the paper's model, "distance" links, 0, 0); datasets
                               links (L, 2) int (agent indices in agent_order), distance (L,),
@@ -96,7 +97,7 @@ DMP_ATTRS = tuple(f.name for f in dataclasses.fields(DmpParams))
 IK_ATTRS = tuple(f.name for f in dataclasses.fields(IkSettings))
 COOP_ATTRS = ("scheme", "kappa_max", "normalize", "eta", "eta_scheme", "eta_max",
               "handover_rate", "certainty_floor")  # fmt: skip
-TEAM_ATTRS = ("dt", "rerun", "display_rate")
+TEAM_ATTRS = ("dt", "rerun", "display_rate", "signal_rate")
 GP_DATASETS = ("lengthscale", "signal_std", "noise_std", "log_marginal_likelihood", "fit_rmse")
 FORCING_ATTRS = ("why", "searched_reduced_rank", "spread_rho", "table_tol")
 #: DimFit fields stored in fits/dim_<d> (the rest: hyper and the GP datasets above).

@@ -200,4 +200,5 @@ def check_model(team: TeamModel) -> None:
     if team.duration is not None:
         check_scalar("/team attribute duration", team.duration, positive=True)
     check_scalar("/team attribute display_rate", team.display_rate, positive=True)
+    check_scalar("/team attribute signal_rate", team.signal_rate, positive=True)
     check_scalar("/ik attribute tolerance", team.ik.tolerance, positive=True)

@@ -273,4 +273,18 @@ def export_bag(
             for k, stamp in enumerate(ns.tolist()):  # in time order, arm by arm
                 for conn, (raw, L) in zip(state_conns, flat, strict=True):
                     writer.write(conn, stamp, raw[k * L : (k + 1) * L])
+        _name_storage_file(tmp, Path(path).name)
     return path
+
+
+def _name_storage_file(folder: Path, name: str) -> None:
+    """rosbags names the storage file after its folder, here the hidden temp name: rename it
+    ``<name>.mcap`` and say so in metadata.yaml (the temp name is unique, so replacing its
+    text there changes nothing else)."""
+    old = folder / f"{folder.name}.mcap"
+    if not old.is_file() or folder.name == name:
+        return
+    old.rename(folder / f"{name}.mcap")
+    meta = folder / "metadata.yaml"
+    text = meta.read_text(encoding="utf-8")
+    meta.write_text(text.replace(f"{folder.name}.mcap", f"{name}.mcap"), encoding="utf-8")

@@ -56,8 +56,10 @@ class ReplayOptions:
     """What ``gpdmp replay`` can be told; None: the model's (or the config's) value.
 
     cooperation: scheme; goals, starts: {agent: (n,)} [position unit]; tau [1]; duration, dt
-    [s]; output, metrics, rrd, export: files; no_robots: skip the IK; rerun: mode; url: viewer
-    address; display_rate [Hz]; on_unreachable: "stop" | "continue"; config: a file whose
+    [s]; output, metrics, rrd: files; export: joint CSVs (a ``.csv`` name) or a ROS 2 bag
+    folder (any other name), export_trajectory: the bag also holds one JointTrajectory per
+    arm; no_robots: skip the IK; rerun: mode; url: viewer address; display_rate,
+    signal_rate [Hz]; on_unreachable: "stop" | "continue"; config: a file whose
     [cooperation], [replay], [ik], [[link]] tables apply; pushes: (agent, t [s], dx) each;
     flags: cooperation settings of the command line; force: replace read-only outputs.
     """
@@ -76,6 +78,8 @@ class ReplayOptions:
     url: str | None = None
     display_rate: float | None = None
     export: Path | None = None
+    export_trajectory: bool = False
+    signal_rate: float | None = None
     on_unreachable: str | None = None
     config: Path | None = None
     pushes: tuple[tuple[str, float, tuple[float, ...]], ...] = ()
@@ -92,6 +96,7 @@ class ReplayOptions:
             ("duration", self.duration),
             ("dt", self.dt),
             ("display-rate", self.display_rate),
+            ("signal-rate", self.signal_rate),
         ):
             if v is not None and not (np.isfinite(v) and v > 0):
                 raise ConfigError(f"--{opt} must be a number > 0, got {v}")
@@ -101,6 +106,11 @@ class ReplayOptions:
             raise ConfigError(
                 f"--on-unreachable must be stop or continue, got {self.on_unreachable!r}"
             )
+        if self.export_trajectory and not self.bag_export:
+            raise ConfigError(
+                "--export-trajectory adds a topic to a ROS 2 bag: give --export a folder name "
+                "such as replay_bag (a .csv name writes CSV files)"
+            )
         for target in (self.output, self.metrics, self.export, self.rrd):
             if target is not None:
                 check_folder(target)  # the whole check (io.atomic) comes once the model is read
@@ -108,6 +118,11 @@ class ReplayOptions:
             if not (np.isfinite(t) and t >= 0 and np.all(np.isfinite(dx))):
                 raise ConfigError(f"--push {name}@{t}: T must be >= 0 s and DX finite numbers")
         check_flags(self.flags)
+
+    @property
+    def bag_export(self) -> bool:
+        """--export names a ROS 2 bag folder (any name that does not end in .csv)."""
+        return self.export is not None and self.export.suffix.lower() != ".csv"
 
 
 def joint_metrics(team: TeamModel, result: ReplayResult, arms: Sequence[Any]) -> ReplayResult:
@@ -211,7 +226,10 @@ def _outputs(
         rrd = opts.rrd if opts.rrd is not None else opts.output.with_suffix(".rrd")
         outs.append(Output("--rrd" if opts.rrd is not None else "the .rrd (--rerun save)", rrd))
     csvs: list[Path] = []
-    if opts.export is not None and robots:
+    if opts.bag_export and robots:
+        assert opts.export is not None
+        outs.append(Output("--export", opts.export, folder=True))
+    elif opts.export is not None and robots:
         from gpdmp_cli.io.joints_csv import export_paths
 
         csvs = [p for _, p in export_paths(opts.export, [a for a in team.agents if a.robot])]
@@ -323,7 +341,7 @@ class _Scene:
         stream_to_rerun(
             self.team, self.result, self.arms, mode=mode, path=path, url=self.opts.url,
             display_rate=self.opts.display_rate or self.team.display_rate, on_serve=served,
-            recording_id=run_id,
+            recording_id=run_id, signal_rate=self.opts.signal_rate or self.team.signal_rate,
         )  # fmt: skip
 
 
@@ -340,7 +358,14 @@ def _write(
     opts, result = scene.opts, scene.result
     base = opts.output.resolve().parent
     manifest: list[dict[str, str]] = []
-    if opts.export is not None:
+    if opts.bag_export:
+        from gpdmp_cli.io.ros2_export import export_bag
+
+        assert opts.export is not None
+        export_bag(opts.export, scene.arms, result.rollout.t, result.settings.dt,
+                   trajectory=opts.export_trajectory)  # fmt: skip
+        manifest.append({"path": _relative(opts.export, base), "run_id": run.run_id})
+    elif opts.export is not None:
         from gpdmp_cli.io.joints_csv import export_joints
 
         export_joints(opts.export, scene.arms, result.rollout.t, result.settings.dt)

@@ -126,6 +126,7 @@ def train_team(
         ik=IkSettings(ik.orientation, ik.tolerance, ik.max_iterations, ik.on_unreachable),
         rerun=config.replay.rerun,
         display_rate=config.replay.display_rate,
+        signal_rate=config.replay.signal_rate,
     )
 
 

@@ -150,6 +150,33 @@ def test_version_and_help() -> None:
         assert opt in res.output
 
 
+def _summaries(text: str) -> dict[str, str]:
+    """The "Commands:" lines of a --help text: command -> its one-line summary."""
+    lines = text.split("Commands:")[1].strip().splitlines()
+    return {ln.split()[0]: " ".join(ln.split()[1:]) for ln in lines if ln.strip()}
+
+
+def test_help_summaries_are_whole_sentences_and_every_writer_has_force() -> None:
+    """Click cuts a docstring at its first "." ("Simulate ... (eqs."); the summaries are
+    given whole, and each command that writes a file can replace a read-only one."""
+    top = _summaries(run("--help").output)
+    plots = _summaries(run("plot", "--help").output)
+    assert set(top) == {"record", "train", "replay", "inspect", "plot"}
+    assert set(plots) == {"forcing", "reproduction", "cooperation", "paths", "formation",
+                          "kappa", "report"}  # fmt: skip
+    for name, summary in {**top, **plots}.items():
+        assert summary.endswith(".") and not summary.endswith("..."), (name, summary)
+        assert summary.count("(") == summary.count(")"), (name, summary)
+    for cmd in (["record"], ["train"], ["replay"], *(["plot", p] for p in plots)):
+        assert "--force" in run(*cmd, "--help").output, cmd
+
+
+def test_shell_completion_is_offered() -> None:
+    assert "--install-completion" in run("--help").output
+    res = run("--show-completion", "bash")
+    assert res.exit_code == 0 and "_gpdmp_completion" in res.output
+
+
 @pytest.mark.parametrize(
     ("args", "match"),
     [

@@ -64,9 +64,12 @@ def test_robot_replay_files(exp1: Path) -> None:
         p_tool = f["agents/left/p_tool"][()]
         q = f["agents/left/q"][()]
         t = f["agents/left/t"][()]
-        # p_tool is the forward kinematics of q (the tool point of the left arm's base pose)
+        # p_tool is the forward kinematics of q (the tool point of the left arm's base pose);
+        # the file keeps q as float32 (half an ulp: <= 6e-8 rad per joint, 7 joints, < 1.2 m
+        # from the tool), p_tool as float64
         robot = load_robot("kuka_lwr4", (-0.75, 0.0, 0.0, 0.0, 0.0, 0.0))
-        np.testing.assert_allclose(tool_positions(robot, q), p_tool, atol=1e-12)
+        assert f["agents/left/q"].dtype == np.float32
+        np.testing.assert_allclose(tool_positions(robot, q), p_tool, rtol=0, atol=7 * 6e-8 * 1.2)
         # the tracking metric is computed on p_tool, and p_tool follows x to the IK tolerance
         assert np.abs(p_tool - f["agents/left/x"][()]).max() <= 1e-4
     # the exported joints replay through forward kinematics onto p_tool (9 decimals in rad)
@@ -152,3 +155,46 @@ def test_export_needs_robots(tmp_path: Path) -> None:
     res = run("replay", d / "m.h5", "--export", d / "j.csv", "-o", d / "r.h5")
     assert "--export needs a model whose agents have robots" in error_line(res)
     assert not (d / "r.h5").exists()
+
+
+def test_replay_exports_a_ros2_bag_of_the_replayed_joints(exp1: Path) -> None:
+    """`--export BAG --export-trajectory`: a bag folder of the run (its run id, listed in the
+    replay's outputs) with one JointState per control step and arm, the URDF's joint names,
+    the positions of replay.h5's q, and one JointTrajectory per arm."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    from gpdmp_cli.io.atomic import run_id_of
+
+    out, bag = exp1 / "rb.h5", exp1 / "replay_bag"
+    res = run("replay", exp1 / "model.h5", "--dt", "0.005", "--duration", "10", "-o", out,
+              "--rerun", "none", "--export", bag, "--export-trajectory")  # fmt: skip
+    assert res.exit_code == 0, res.output
+    assert sorted(p.name for p in bag.iterdir()) == ["metadata.yaml", "replay_bag.mcap"]
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    with h5py.File(out) as f:
+        assert run_id_of(bag) == f.attrs["run_id"]
+        listed = json.loads(f.attrs["run_outputs"])
+        assert {"path": "replay_bag", "run_id": f.attrs["run_id"]} in listed
+        q = {a: f[f"agents/{a}/q"][()] for a in ("left", "right")}
+        t = f["agents/left/t"][()]
+    states: dict[str, list] = {"left": [], "right": []}
+    trajectories = {}
+    with Reader(bag) as reader:
+        for conn, stamp, raw in reader.messages():
+            agent, kind = conn.topic.strip("/").split("/")
+            msg = store.deserialize_cdr(raw, conn.msgtype)
+            if kind == "joint_states":
+                states[agent].append((stamp, msg))
+            else:
+                trajectories[agent] = msg
+    robot = load_robot("kuka_lwr4")
+    for agent in ("left", "right"):
+        assert [s for s, _ in states[agent]] == [round(x * 1e9) for x in t - t[0]]
+        assert all(list(m.name) == list(robot.joint_names) for _, m in states[agent])
+        positions = np.array([m.position for _, m in states[agent]])
+        np.testing.assert_allclose(positions, q[agent], rtol=0, atol=1e-6)  # q: float32 in h5
+        points = trajectories[agent].points
+        assert len(points) == t.shape[0]
+        np.testing.assert_array_equal(np.array([p.positions for p in points]), positions)
+    assert "wrote" in res.output and "replay_bag" in res.output.splitlines()[-1]

@@ -105,7 +105,8 @@ def bag(tmp_path_factory: pytest.TempPathFactory, arms: list, t: np.ndarray) -> 
 def test_bag_is_mcap_version_9_with_one_topic_pair_per_arm(bag: Path) -> None:
     meta = _metadata(bag)
     assert (meta["storage_identifier"], meta["version"]) == ("mcap", 9)
-    assert [p.suffix for p in bag.iterdir() if p.name != "metadata.yaml"] == [".mcap"]
+    assert [p.name for p in bag.iterdir() if p.name != "metadata.yaml"] == [f"{bag.name}.mcap"]
+    assert meta["relative_file_paths"] == [f"{bag.name}.mcap"]
     topics = {e["topic_metadata"]["name"]: e["message_count"]
               for e in meta["topics_with_message_count"]}  # fmt: skip
     assert topics == {"/left/joint_states": T, "/right/joint_states": T,

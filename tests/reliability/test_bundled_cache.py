@@ -111,7 +111,10 @@ from gpdmp_cli.pipeline.bundled import prepare_bundled
 def build(cfg_path, folder, echo):
     with open(sys.argv[2], "a") as log:
         log.write("built\\n")
-    time.sleep(1.5)
+    release = Path(sys.argv[3])
+    deadline = time.monotonic() + 60.0
+    while not release.exists() and time.monotonic() < deadline:  # the test lets it finish
+        time.sleep(0.02)
     shutil.copyfile(sys.argv[1], folder / "model.h5")
 
 print("model:", prepare_bundled(lambda line: print(line, flush=True), build), flush=True)
@@ -121,9 +124,11 @@ print("model:", prepare_bundled(lambda line: print(line, flush=True), build), fl
 def test_two_first_runs_in_processes_build_once(
     cache: Path, small_model: Path, tmp_path: Path
 ) -> None:
-    log = tmp_path / "builds.log"
+    """The first process builds until the second has said that it waits (its first line), then
+    finishes: the second must wait for the lock and use the first one's model."""
+    log, release = tmp_path / "builds.log", tmp_path / "release"
     env = os.environ | {"XDG_CACHE_HOME": str(cache)}
-    args = [sys.executable, "-c", _CHILD, str(small_model), str(log)]
+    args = [sys.executable, "-c", _CHILD, str(small_model), str(log), str(release)]
 
     def start() -> subprocess.Popen[str]:
         return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
@@ -132,11 +137,15 @@ def test_two_first_runs_in_processes_build_once(
     a = start()
     _wait_for(lambda: log.is_file() or a.poll() is not None, "the first build to start")
     b = start()
+    assert b.stdout is not None
+    first_b = b.stdout.readline()  # blocks until b has decided what to do
+    release.touch()
     out_a, err_a = a.communicate(timeout=WAIT_S)
     out_b, err_b = b.communicate(timeout=WAIT_S)
+    out_b = first_b + out_b
     assert a.returncode == 0 and b.returncode == 0, err_a + err_b
     assert log.read_text() == "built\n"  # once
-    assert "recording and training" in out_a and "waiting for it" in out_b, out_b
+    assert "recording and training" in out_a and "waiting for it" in first_b, out_b
     assert "using the cached model" in out_b
     assert out_a.splitlines()[-1] == out_b.splitlines()[-1]  # the same model
     assert (cache / "gpdmp").is_dir()

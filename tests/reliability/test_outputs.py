@@ -89,7 +89,7 @@ def test_special_files_are_never_replaced(sim: Path, tmp_path: Path, kind: str) 
                  ("replay", sim / "model.h5", *REPLAY, "-o", target),
                  ("replay", sim / "model.h5", *REPLAY, "-o", tmp_path / "r.h5",
                   "--metrics", target)):  # fmt: skip
-        one_line_error(run(*args), "exists and is a " + ("FIFO" if kind == "fifo" else "folder"))
+        one_line_error(run(*args), "is a " + ("FIFO" if kind == "fifo" else "folder"))
     mode = os.lstat(target).st_mode
     assert stat.S_ISFIFO(mode) if kind == "fifo" else stat.S_ISDIR(mode)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.h5"]
@@ -121,6 +121,13 @@ def test_read_only_needs_force_and_keeps_its_mode(sim: Path, tmp_path: Path) -> 
         one_line_error(run(*args), "is read-only")
         assert run(*args, "--force").exit_code == 0
         assert stat.S_IMODE(out.stat().st_mode) == 0o444
+    png = tmp_path / "k.png"
+    png.write_bytes(b"old figure")
+    png.chmod(0o444)
+    one_line_error(run("plot", "kappa", "-o", png), "is read-only")
+    assert png.read_bytes() == b"old figure"
+    assert run("plot", "kappa", "-o", png, "--force").exit_code == 0
+    assert png.read_bytes()[:4] == b"\x89PNG" and stat.S_IMODE(png.stat().st_mode) == 0o444
 
 
 def test_everything_is_checked_before_the_computation(sim: Path, tmp_path: Path) -> None:
@@ -186,6 +193,15 @@ def test_stale_temps_of_dead_writers_are_removed(tmp_path: Path) -> None:
     foreign.write_bytes(b"z")
     assert remove_stale_temps(target) == [stale]
     assert live.exists() and foreign.exists() and not stale.exists()
+    # a bag folder set aside by a writer that died before moving the new one in comes back
+    bag = tmp_path / "bag"
+    aside = tmp_path / f".bag.{dead}.abcd1234.old.tmp"
+    aside.mkdir()
+    (aside / "metadata.yaml").write_text("old")
+    half = tmp_path / f".bag.{dead}.efgh5678.tmp"
+    half.mkdir()
+    assert sorted(remove_stale_temps(bag)) == sorted([aside, half])
+    assert (bag / "metadata.yaml").read_text() == "old" and not half.exists()
 
 
 def test_os_errors_are_one_line(sim: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
