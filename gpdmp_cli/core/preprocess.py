@@ -123,6 +123,10 @@ class RecordSettings:
     idle_speed: float | None = None
 
 
+#: Positions beyond this magnitude [any unit of length] are refused (squares overflow later).
+MAX_POSITION = 1e12
+
+
 def _check_arrays(
     t: np.ndarray, x: np.ndarray, force: np.ndarray | None, source: str
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
@@ -143,6 +147,13 @@ def _check_arrays(
     for name, a in (("t", t), ("positions", x), ("force", force)):
         if a is not None and not np.all(np.isfinite(a)):
             raise RecordingError(f"{source}: NaN or infinite values in {name}")
+    big = float(np.max(np.abs(x)))
+    if big > MAX_POSITION:
+        raise RecordingError(
+            f"{source}: a position of {big:.3g} position units is beyond any workspace (the "
+            f"limit is {MAX_POSITION:.0e} in any unit of length; its squares and derivatives "
+            "would overflow); check the position columns and their unit"
+        )
     if not np.all(np.diff(t) > 0):
         raise RecordingError(f"{source}: time must be strictly increasing")
     return t, x, force

@@ -20,7 +20,7 @@ from gpdmp_cli.core.cooperation import Cooperation, offsets_along
 from gpdmp_cli.core.demo import Demonstration
 from gpdmp_cli.core.model import AgentModel, IkSettings, RobotSpec, TeamModel
 from gpdmp_cli.core.train import TrainSettings, train_agent
-from gpdmp_cli.errors import ConfigError, FitError
+from gpdmp_cli.errors import ConfigError, FitError, ModelFileError
 from gpdmp_cli.io.atomic import Output, OutputRun, file_sha256
 from gpdmp_cli.io.demos import DemoFile, read_demos
 from gpdmp_cli.io.model import write_model
@@ -200,9 +200,14 @@ def agent_summary(a: AgentModel) -> list[str]:
     return lines
 
 
-def stored_config(df: DemoFile) -> Config:
-    """The config a demos file was recorded with, parsed again (paths relative to the folder
-    of the config file it came from)."""
+def stored_config(df: DemoFile, path: str | Path = "the demonstration file") -> Config:
+    """The config a demos file (read from ``path``) was recorded with, parsed again (paths
+    relative to the folder of the config file it came from)."""
+    if not df.config_text.strip():
+        raise ModelFileError(
+            f"{path} does not hold the config it was recorded with (attribute 'config'); "
+            "pass the config: gpdmp train DEMOS.h5 --config CONFIG.toml"
+        )
     return config_from_text(df.config_text, Path(df.config_dir or "."))
 
 
@@ -227,7 +232,7 @@ def train_files(
         inputs["config"] = config.path
     run = OutputRun([Output("--output", output)], inputs, force)
     df = read_demos(demos_path)
-    cfg = config if config is not None else stored_config(df)
+    cfg = config if config is not None else stored_config(df, demos_path)
     t0 = time.perf_counter()
 
     def progress(name: str) -> None:

@@ -254,6 +254,19 @@ def test_process_recording_rejects_non_increasing_time() -> None:
         process_recording(t, x, force, RecordConfig(), source="a.csv")
 
 
+@MOVING_END
+@pytest.mark.parametrize("value", [1e300, -2e13])
+def test_process_recording_refuses_positions_no_workspace_has(value: float) -> None:
+    """1e300 used to pass record and fail train with "bounds ... (inf, inf)"; a recording whose
+    largest magnitude is the limit, 1e12 in any unit of length, still records."""
+    t, x, force = _recording()
+    x[7, 0] = value
+    with pytest.raises(RecordingError, match=r"a\.csv: a position of .* beyond any workspace"):
+        process_recording(t, x, force, RecordConfig(), source="a.csv")
+    x[7, 0] = x[6, 0]
+    process_recording(t, x * (1e12 / np.abs(x).max()), force, RecordConfig(), source="a.csv")
+
+
 # --- hysteresis, segments ---------------------------------------------------------------------
 
 

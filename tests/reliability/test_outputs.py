@@ -311,3 +311,20 @@ def test_every_file_kind_to_every_command(sim: Path, tmp_path: Path) -> None:
                 p.unlink()
     assert outcomes[("train", "demos")] == 0 and outcomes[("replay", "model")] == 0
     assert outcomes[("record", "config")] == 0 and outcomes[("inspect", "rrd")] == 1
+
+
+def test_demos_without_their_config_name_the_fix(sim: Path, tmp_path: Path) -> None:
+    """A demos file without its config attribute (and without a digest, as files of other
+    tools or of older versions) used to say "the config has no [[agent]]"."""
+    import shutil
+
+    import h5py
+
+    demos = tmp_path / "bare.h5"
+    shutil.copyfile(sim / "demos.h5", demos)
+    with h5py.File(demos, "a") as f:
+        del f.attrs["config"], f.attrs["digest"]
+    line = one_line_error(run("train", demos, "-o", tmp_path / "m.h5"), "does not hold the config")
+    assert "--config CONFIG.toml" in line and not (tmp_path / "m.h5").exists()
+    res = run("train", demos, "--config", REPO / "configs" / "sim2.toml", "-o", tmp_path / "m.h5")
+    assert res.exit_code == 0, res.output
