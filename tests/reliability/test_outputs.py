@@ -328,3 +328,17 @@ def test_demos_without_their_config_name_the_fix(sim: Path, tmp_path: Path) -> N
     assert "--config CONFIG.toml" in line and not (tmp_path / "m.h5").exists()
     res = run("train", demos, "--config", REPO / "configs" / "sim2.toml", "-o", tmp_path / "m.h5")
     assert res.exit_code == 0, res.output
+
+
+def test_an_incomplete_rrd_publishes_nothing(
+    sim: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Rerun's writer does not report a full disk: the .rrd is read back for its run id, and a
+    file without it (here: as if truncated) stops the run before anything is published."""
+    import gpdmp_cli.pipeline.replay as replay_pipeline
+
+    monkeypatch.setattr(replay_pipeline, "run_id_of", lambda *_a, **_k: None)
+    out = tmp_path / "r.h5"
+    args = ("replay", sim / "model.h5", *REPLAY, "-o", out, "--rerun", "save")
+    one_line_error(run(*args, "--metrics", tmp_path / "m.json"), "could not be written completely")
+    assert list(tmp_path.iterdir()) == []
