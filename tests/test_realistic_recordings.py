@@ -24,6 +24,7 @@ from gpdmp_cli.core.replay import replay
 from gpdmp_cli.errors import GpdmpWarning
 from gpdmp_cli.pipeline.record import ingest
 from gpdmp_cli.pipeline.train import train_team
+from gpdmp_cli.testing.motion import reach_path
 
 pytestmark = pytest.mark.slow  # trains 60 000 samples (about 20 s)
 
@@ -32,9 +33,7 @@ NOISE = 2e-5  # [m]
 
 
 def _path(t: np.ndarray) -> np.ndarray:
-    u = np.clip(t / DURATION, 0.0, 1.0)
-    s = 10 * u**3 - 15 * u**4 + 6 * u**5
-    return np.stack([0.3 * s, 0.1 * np.sin(np.pi * s) ** 2, 0.15 * np.sin(np.pi * s)], axis=1)
+    return reach_path(t, DURATION)
 
 
 def _largest_target() -> np.ndarray:

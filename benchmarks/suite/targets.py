@@ -32,6 +32,20 @@ def _headline(h: dict, suffix: str = "defaults") -> list[Target]:
                     f"{h['peak_rss_fit_mb']:.0f} MB)")]  # fmt: skip
 
 
+def _raw(r: dict) -> list[Target]:
+    name = "raw 60 s / 1 kHz / 3-D recording: gpdmp record + train, defaults, <= 10 s"
+    track = "raw recording: replay tracking RMSE <= 1 mm and goal error <= 1 mm"
+    if r.get("status") != "ok":
+        return [_target(name, False, r.get("status", "not measured"))]
+    return [
+        _target(name, r["total_s"] <= 10.0,
+                f"{r['total_s']:.2f} s (record {r['record_s']:.2f} s, train {r['train_s']:.2f} s,"
+                f" M = {r['M']})"),
+        _target(track, r["tracking_rmse"] <= 1e-3 and r["goal_error"] <= 1e-3,
+                f"{1e3 * r['tracking_rmse']:.4f} mm, {1e3 * r['goal_error']:.3f} mm"),
+    ]  # fmt: skip
+
+
 def _approximation(fit_rows: list[dict], h: dict) -> list[Target]:
     """The reduced-rank error: direct (m <= DIRECT_ERROR_MAX_M), else the fit record's estimate,
     and the headline's estimate on every dim."""
@@ -133,7 +147,7 @@ def targets(res: dict) -> list[Target]:
     h = res["headline"]["result"]
     return [
         *_headline(h),
-        *_headline(res["headline"].get("rest", {}), "rest_after_end as gpdmp train"),
+        *_raw(res["headline"].get("raw", {})),
         *_approximation(res["fit"]["rows"], h),
         *_exact_size(res["exact_size"]),
         *_replay(res["replay"]),

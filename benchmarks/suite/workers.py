@@ -301,7 +301,81 @@ def worker_replay_mem(spec: dict) -> dict:
     }
 
 
-WORKERS = {"fit": worker_fit, "sklearn_fit": worker_sklearn_fit, "replay_mem": worker_replay_mem}
+def _raw_recording(folder: Path, seconds: float, rate: float, noise: float) -> Path:
+    """A Cartesian CSV of ``reach_path`` over ``seconds`` [s] at ``rate`` [Hz] with white
+    position noise of std ``noise`` [m] (seed 11), as a tracker would log it."""
+    from gpdmp_cli.testing.motion import reach_path
+
+    t = np.arange(0.0, seconds + 1e-9, 1.0 / rate)
+    x = reach_path(t, seconds) + noise * np.random.default_rng(11).standard_normal((t.size, 3))
+    path = folder / f"reach_{rate:g}hz.csv"
+    np.savetxt(path, np.column_stack([t, x]), delimiter=",", header="t,x,y,z", comments="",
+               fmt="%.9f")  # fmt: skip
+    return path
+
+
+def worker_raw(spec: dict) -> dict:
+    """`gpdmp record` + `gpdmp train` with every setting at its default (derivative "auto",
+    hyperparameters optimised, rest_after_end) on a raw recording (``_raw_recording``), each
+    timed (median of spec["repeats"]; a 10 Hz run first compiles and is excluded), then a
+    replay at dt = 0.01 s for the tracking and goal errors [m]."""
+    import warnings
+
+    from gpdmp_cli.config import config_from_text
+    from gpdmp_cli.core.replay import replay
+    from gpdmp_cli.errors import GpdmpWarning
+    from gpdmp_cli.pipeline.record import ingest
+    from gpdmp_cli.pipeline.train import train_team
+
+    folder = Path(spec["folder"])
+
+    def config(rate: float):
+        csv = _raw_recording(folder, spec["seconds"], rate, spec["noise"])
+        return config_from_text(f'[[agent]]\nname = "a"\nrecording = "{csv}"\n', folder)
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", GpdmpWarning)
+        t0 = time.perf_counter()
+        small = config(10.0)
+        train_team(small, {k: [i.demo for i in v] for k, v in ingest(small).items()})
+        warm = time.perf_counter() - t0
+        cfg = config(spec["rate"])
+        record_s, train_s = [], []
+        for _ in range(spec["repeats"]):
+            t0 = time.perf_counter()
+            demos = {k: [i.demo for i in v] for k, v in ingest(cfg).items()}
+            t1 = time.perf_counter()
+            team = train_team(cfg, demos)
+            record_s.append(t1 - t0)
+            train_s.append(time.perf_counter() - t1)
+        result = replay(team, dt=0.01)
+    agent = team.agents[0]
+    m = result.metrics["agents"]["a"]
+    forcing = agent.forcing
+    basis = [d.basis[2] for d in getattr(forcing, "dims", ()) if d.basis is not None]
+    return {
+        "status": "ok",
+        "n_samples": int(demos["a"][0].t.shape[0]),
+        "record_s": statistics.median(record_s),
+        "train_s": statistics.median(train_s),
+        "total_s": statistics.median(r + t for r, t in zip(record_s, train_s, strict=True)),
+        "warmup_s": warm,
+        "tracking_rmse": m["tracking_rmse"],
+        "goal_error": m["goal_error"],
+        "method": getattr(forcing, "method", "n/a"),
+        "M": int(max(basis, default=0)),
+        "lengthscale": [float(d.hyper.lengthscale) for d in getattr(forcing, "dims", ())],
+        "diagnostics": [str(d) for d in agent.diagnostics],
+        "warnings": sorted({str(w.message)[:120] for w in caught}),
+    }
+
+
+WORKERS = {
+    "fit": worker_fit,
+    "sklearn_fit": worker_sklearn_fit,
+    "replay_mem": worker_replay_mem,
+    "raw": worker_raw,
+}
 
 
 def run_worker(kind: str, spec: dict, timeout: float) -> dict:

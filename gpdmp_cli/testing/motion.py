@@ -35,6 +35,14 @@ def min_jerk(s: np.ndarray) -> np.ndarray:
     return out
 
 
+def reach_path(t: np.ndarray, duration: float) -> np.ndarray:
+    """(T, 3) [m] a point-to-point reach over ``duration`` [s] at times t (T,) [s]: 0.3 m
+    forward along x, a 0.1 m swing sideways (y) and a 0.15 m lift (z), each along the
+    minimum-jerk profile, at rest at both ends (and constant outside [0, duration])."""
+    s = min_jerk(np.asarray(t, dtype=np.float64) / duration)
+    return np.stack([0.3 * s, 0.1 * np.sin(np.pi * s) ** 2, 0.15 * np.sin(np.pi * s)], axis=1)
+
+
 def joint_sweep(robot: RobotModel, t: np.ndarray, move: tuple[float, float]) -> np.ndarray:
     """q (T, nq) [rad] at times t (T,) [s]: the minimum-jerk sweep of the module docstring,
     moving in move = (t_a, t_b) [s], t_a < t_b."""

@@ -1,8 +1,10 @@
 """Section [2], the headline: one train_agent call (defaults) on a 60 s, 1 kHz, 3-D recording
 (m = 60 000 per dimension): wall and CPU time [s], method, M, fitted hyperparameters, the fit
 record's error estimate [signal_std], peak RSS [MB]. Its table, pickled in ``tmp`` as
-``table_headline.pkl``, serves the m = 60 000 rows of sections 5 and 7. The same fit with
-rest_after_end (the default of ``gpdmp train``) is measured and reported beside it."""
+``table_headline.pkl``, serves the m = 60 000 rows of sections 5 and 7. Beside it, what a user
+runs: `gpdmp record` + `gpdmp train` with every default (noise-aware derivative, optimised
+hyperparameters, the forcing term resting after the demonstration) on a raw 60 s, 1 kHz, 3-D
+recording of a reach with 2e-5 m noise, and the tracking of its replay."""
 
 from __future__ import annotations
 
@@ -17,6 +19,7 @@ from suite.workers import run_worker
 RATE = 1000.0  # [Hz]
 SECONDS = 60.0  # [s]
 N_DIMS = 3
+RAW_NOISE = 2e-5  # [m] encoder-level position noise of the raw recording
 
 
 def _print_result(r: dict) -> None:
@@ -72,13 +75,25 @@ def bench_headline(cfg: dict, tmp: Path) -> dict:
         print(f"  {r.get('status')}")
     else:
         _print_result(r)
-    # `gpdmp train` rests the forcing term after the demonstration ([gp] rest_after_end = true):
-    # the same recording with its virtual rest samples (longer input, more sine features)
-    rest_spec = {**spec, "rest_after_end": True, "table_path": None}
-    rest = run_worker("fit", rest_spec, cfg["timeout"])
-    print("\n  the same with rest_after_end = true (the default of `gpdmp train`'s [gp]):")
-    if rest.get("status") != "ok":
-        print(f"  {rest.get('status')}")
+    raw_spec = {"seconds": SECONDS, "rate": RATE, "noise": RAW_NOISE, "folder": str(tmp),
+                "repeats": cfg["headline_repeats"]}  # fmt: skip
+    raw = run_worker("raw", raw_spec, cfg["timeout"])
+    print(f"\n  what a user runs: gpdmp record + train, every default, on a raw {SECONDS:g} s, "
+          f"{RATE / 1e3:g} kHz, 3-D recording of a minimum-jerk reach "
+          f"({RAW_NOISE:g} m noise)")  # fmt: skip
+    if raw.get("status") != "ok":
+        print(f"  {raw.get('status')}")
     else:
-        _print_result(rest)
-    return {"spec": spec, "result": r, "rest": rest}
+        _print_raw(raw)
+    return {"spec": spec, "result": r, "raw": raw}
+
+
+def _print_raw(r: dict) -> None:
+    print(f"  record {r['record_s']:.2f} s + train {r['train_s']:.2f} s = {r['total_s']:.2f} s "
+          f"(median; {r['n_samples']} samples; compile warm-up {r['warmup_s']:.1f} s excluded)   "
+          f"target <= 10 s: {'met' if r['total_s'] <= 10 else 'NOT met'}")  # fmt: skip
+    ells = ", ".join(f"{v:.3g}" for v in r["lengthscale"])
+    print(f"  posterior {r['method']}, M = {r['M']}, l = {ells} [log-phase]")
+    print(f"  replay: tracking RMSE {1e3 * r['tracking_rmse']:.4f} mm, goal error "
+          f"{1e3 * r['goal_error']:.3f} mm; diagnoses {r['diagnostics'] or 'none'}, warnings "
+          f"{r['warnings'] or 'none'}")  # fmt: skip
