@@ -5,6 +5,12 @@ geometry (rerun's URDF loader, frames "<a>/<link>"), ``/<a>/tf_static`` the URDF
 origins, ``/<a>/base`` the static Transform3D "tf#/" -> "<a>/<root link>" (T_world_base) and
 ``/<a>/joints/<joint>`` one Transform3D column per actuated joint. Joint values are not clamped to
 the URDF limits: the robot shows what was commanded.
+
+The robot is tinted in its agent's colour: every coloured primitive of the URDF (a cylinder,
+sphere, box or capsule whose material is not grey) takes the agent's colour, drawn solid; grey
+parts (joints) keep theirs; meshes get the colour as their albedo factor. ``link_positions``
+is the forward kinematics of the link frames from the URDF's joint origins and axes (the
+scene's bounding box and camera need it; rerun does the drawing itself).
 """
 
 from __future__ import annotations
@@ -14,11 +20,14 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import rerun as rr
+from scipy.spatial.transform import Rotation
 
 from gpdmp_cli.errors import ReplayError
+from gpdmp_cli.viz.rerun_style import TIMELINE
 from gpdmp_cli.viz.scene import SceneArm
 
 
@@ -76,18 +85,147 @@ def load_robot(name: str, arm: SceneArm) -> LoadedRobot:
     return LoadedRobot(part, arm, tree, found, f"{name}/{tree.root_link().name}")
 
 
+#: A joint's transform is logged again once it moved by more than this [rad, or m for a
+#: prismatic joint] since the last logged one: 10 µm at 1 m from the axis, far below a pixel,
+#: and it halves the rows of Exp 2 (the arms rest for the last minute).
+JOINT_DEADBAND = 1e-5
+#: A URDF colour counts as grey (kept when tinting) when its channels differ by less than this.
+GREY_SPREAD = 40
+#: Primitive archetypes of rerun's URDF loader, by the prefix of their colour column.
+PRIMITIVES: dict[str, Any] = {
+    "Cylinders3D": rr.Cylinders3D,
+    "Ellipsoids3D": rr.Ellipsoids3D,
+    "Boxes3D": rr.Boxes3D,
+    "Capsules3D": rr.Capsules3D,
+}
+
+
 def log_robot(
-    rec: rr.RecordingStream, robot: LoadedRobot, t_scene: rr.TimeColumn, idx: np.ndarray
+    rec: rr.RecordingStream,
+    robot: LoadedRobot,
+    t: np.ndarray,
+    idx: np.ndarray,
+    color: np.ndarray | None = None,
 ) -> None:
-    """The robot's geometry, its root attached to the world at T_world_base, its joints."""
+    """The robot's geometry (tinted in ``color`` (3,) uint8 if given), its root attached to the
+    world at T_world_base, its joints at the scene frames idx of the control times t (T,) [s]."""
     with _ros_package_path(robot.arm.urdf_path):
         robot.tree.log_to_recording(rec)
+        if color is not None:
+            _tint(rec, robot.tree, color)
     T = robot.arm.T_world_base
     base = rr.Transform3D(
         translation=T[:3, 3], mat3x3=T[:3, :3], parent_frame="tf#/", child_frame=robot.root_frame
     )
     rec.log(f"{robot.part}/base", base, static=True)
     for j, joint in enumerate(robot.joints):
-        columns = joint.compute_transform_columns(robot.arm.q[idx, j].tolist(), clamp=False)
         entity = f"{robot.part}/joints/{entity_part(joint.name)}"
-        rec.send_columns(entity, indexes=[t_scene], columns=columns)
+        _log_joint(rec, entity, joint, robot.arm.q[idx, j], t[idx])
+
+
+def deadband_rows(q: np.ndarray, tol: float) -> np.ndarray:
+    """Indices of the samples of q (K,) that move by more than ``tol`` from the last kept one,
+    with the first and the last always kept: holding each kept value until the next (what a
+    viewer does with a transform) stays within ``tol`` of q."""
+    if q.shape[0] <= 2:
+        return np.arange(q.shape[0])
+    kept = [0]
+    last = q[0]
+    for k in np.flatnonzero(np.abs(np.diff(q)) > 0) + 1:  # skip the runs that do not move
+        if abs(q[k] - last) > tol:
+            kept.append(int(k))
+            last = q[k]
+    if kept[-1] != q.shape[0] - 1:
+        kept.append(q.shape[0] - 1)
+    return np.asarray(kept)
+
+
+def _log_joint(
+    rec: rr.RecordingStream, entity: str, joint: rr.urdf.UrdfJoint, q: np.ndarray, t: np.ndarray
+) -> None:
+    """One joint's Transform3D at the scene frames t (K,) [s], q (K,) [rad or m], where it
+    moves by more than JOINT_DEADBAND from the last logged value (``deadband_rows``)."""
+    rows = deadband_rows(q, JOINT_DEADBAND)
+    columns = joint.compute_transform_columns(q[rows].tolist(), clamp=False)
+    rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=t[rows])], columns=columns)
+
+
+def _tint(rec: rr.RecordingStream, tree: rr.urdf.UrdfTree, color: np.ndarray) -> None:
+    """Static overrides that draw the tree's coloured primitives solid in ``color`` and give its
+    meshes ``color`` as albedo factor (see the module docstring)."""
+    rgb = np.asarray(color, dtype=np.uint8)
+    for chunk in tree.stream(include_joint_transforms=False):
+        batch = chunk.to_record_batch()
+        names, entity = batch.schema.names, chunk.entity_path
+        for prefix, archetype in PRIMITIVES.items():
+            column = f"{prefix}:colors"
+            if column in names:
+                packed = batch[column].to_pylist()[0] or []
+                colors = [rgb if _is_coloured(c) else _unpack(c) for c in packed]
+                override = archetype.from_fields(colors=colors or rgb, fill_mode="solid")
+                rec.log(entity, override, static=True)
+        if "Asset3D:blob" in names:
+            rec.log(entity, rr.Asset3D.from_fields(albedo_factor=rgb), static=True)
+        if "Mesh3D:vertex_positions" in names:
+            rec.log(entity, rr.Mesh3D.from_fields(albedo_factor=rgb), static=True)
+
+
+def _unpack(rgba: int) -> np.ndarray:
+    """(4,) uint8 of a rerun colour packed as 0xRRGGBBAA."""
+    return np.array([(rgba >> s) & 0xFF for s in (24, 16, 8, 0)], dtype=np.uint8)
+
+
+def _is_coloured(rgba: int) -> bool:
+    r, g, b, _ = _unpack(rgba).astype(int)
+    return max(r, g, b) - min(r, g, b) >= GREY_SPREAD
+
+
+def _rpy_matrix(rpy: tuple[float, float, float]) -> np.ndarray:
+    """URDF roll-pitch-yaw [rad] as a rotation matrix Rz(yaw) Ry(pitch) Rx(roll)."""
+    return np.asarray(Rotation.from_euler("xyz", rpy).as_matrix())
+
+
+def _kinematic_order(robot: LoadedRobot) -> list[rr.urdf.UrdfJoint]:
+    """The URDF's joints from the root link outwards (each after the joint of its parent
+    link); joints of links not connected to the root are left out (not drawn either)."""
+    reached = {robot.tree.root_link().name}
+    pending = list(robot.tree.joints())
+    order: list[rr.urdf.UrdfJoint] = []
+    while pending:
+        ready = [j for j in pending if j.parent_link in reached]
+        if not ready:
+            break
+        for j in ready:
+            order.append(j)
+            reached.add(j.child_link)
+            pending.remove(j)
+    return order
+
+
+def link_names(robot: LoadedRobot) -> tuple[str, ...]:
+    """The links of ``robot`` in the order of ``link_positions``: the root, then outwards."""
+    return (robot.tree.root_link().name, *(j.child_link for j in _kinematic_order(robot)))
+
+
+def link_positions(robot: LoadedRobot, rows: np.ndarray) -> np.ndarray:
+    """(K, n_links, 3) world positions [m] of the link frames ``link_names(robot)`` at the
+    samples ``rows`` (K,) of its joint trajectory: T_world_link = T_world_parent · origin ·
+    motion(q) along each joint, with the URDF's origin (xyz, rpy) and unit axis; joints not in
+    q (fixed, passive) at 0."""
+    q_of = {j.name: robot.arm.q[rows, c] for c, j in enumerate(robot.joints)}
+    K = len(rows)
+    poses = {robot.tree.root_link().name: np.broadcast_to(robot.arm.T_world_base, (K, 4, 4))}
+    for j in _kinematic_order(robot):
+        origin = np.eye(4)
+        origin[:3, :3] = _rpy_matrix(j.origin_rpy)
+        origin[:3, 3] = j.origin_xyz
+        motion = np.broadcast_to(np.eye(4), (K, 4, 4)).copy()
+        q = q_of.get(j.name, np.zeros(K))
+        axis = np.asarray(j.axis, dtype=np.float64)
+        axis = axis / (np.linalg.norm(axis) or 1.0)
+        if j.joint_type in ("revolute", "continuous"):
+            motion[:, :3, :3] = Rotation.from_rotvec(q[:, None] * axis).as_matrix()
+        elif j.joint_type == "prismatic":
+            motion[:, :3, 3] = q[:, None] * axis
+        poses[j.child_link] = poses[j.parent_link] @ origin @ motion
+    return np.stack([poses[name][:, :3, 3] for name in link_names(robot)], axis=1)

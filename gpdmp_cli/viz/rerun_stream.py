@@ -1,28 +1,45 @@
 """Stream a cooperative replay to Rerun: arms, paths, demonstrations, the held object, signals.
 
-One timeline ``time`` (a duration, seconds since ``t[0]``). The 3-D scene is decimated to the
-display rate (every ``stride``-th control sample, stride = round(control rate / display rate),
-plus always the last sample); the signals keep every control sample. Entity paths, with ``<a>``
-an agent name, ``<robot>`` the robot name in its URDF and ``<a>-<b>`` a link:
+One timeline ``time`` (a duration, seconds since ``t[0]``). What is logged at which rate:
 
-    /<a>/<robot>/...                  URDF geometry (rerun's URDF loader), frames "<a>/<link>"
+- the 3-D scene at the display rate (every ``stride``-th control sample, stride = round(control
+  rate / display rate), plus always the last sample): joints, tool markers, the object's bar;
+- the continuous signals at ``signal_rate`` as per-bin min/max (``viz.rerun_signals``: every
+  spike kept at its true time and height), discrete events (leader, IK flags, pushes) at their
+  exact control step;
+- static, once: the URDF geometry, the paths (at the display stride) and the demonstrations.
+
+Entity paths, with ``<a>`` an agent name, ``<robot>`` the robot name in its URDF and ``<a>-<b>``
+a link:
+
+    /                                 ViewCoordinates RIGHT_HAND_Z_UP (static)
+    /<a>/<robot>/...                  URDF geometry (rerun's URDF loader), frames "<a>/<link>",
+                                      tinted in the agent's colour (``viz.rerun_robot``)
     /<a>/tf_static                    the URDF's joint origins (static Transform3D)
     /<a>/base                         static Transform3D "tf#/" -> "<a>/<root link>" = T_world_base
     /<a>/joints/<joint>               Transform3D of each actuated joint (display rate)
     /<a>/path, /<a>/marker            static LineStrips3D of x; Points3D of the current x
+                                      (display rate), labelled with the agent's name when it
+                                      has no arm
+    /<a>/label                        static Points3D at an arm's base, labelled with the name
     /<a>/demos/demo_<k>/{path,train,filtered}
                                       demonstration k: static LineStrips3D; Points3D of the
                                       training samples (mask True) and of the filtered-out ones
     /object/<a>-<b>                   LineStrips3D bar between a and b (display rate), green at
-                                      zero formation error, red at ERROR_RED_FRACTION * max(d)
-    /signals/{sigma,kappa,eta,phase}/<a>, /signals/{formation_error,tilt}/<a>-<b>,
-    /signals/leader                   Scalars (control rate), styled by static SeriesLines; tilt
-                                      [deg] only when the signals have it
+                                      zero error, red at ERROR_RED_FRACTION * max(d) of
+                                      formation error or at TILT_RED_DEG of tilt (the worse)
+    /signals/{sigma,kappa,eta,phase}/<a>, /signals/{formation_error,tilt}/<a>-<b>
+                                      Scalars (min/max per bin at signal_rate), styled by
+                                      static SeriesLines; tilt [deg] only when the signals
+                                      have it
+    /signals/leader, /signals/ik/<a>  StateChange at every change (exact step)
+    /signals/push/<a>                 Scalars ‖dx‖ at each push's step (SeriesPoints)
 
 Positions are in the world frame, in the position unit of the model (metres for arms); radii
-are in UI points, so the drawing does not depend on that unit. Demonstrations are drawn with
-the scene's stride. Joint values are not clamped to the URDF limits: the robot shows what was
-commanded.
+are fractions of the scene's bounding-box diagonal (``viz.rerun_style.RADIUS_FRACTION``).
+Demonstrations are drawn with the scene's stride. Joint values are not clamped to the URDF
+limits: the robot shows what was commanded. The default blueprint (``viz.rerun_blueprint``)
+frames the scene's points and shows the whole replay in every plot.
 """
 
 from __future__ import annotations
@@ -36,32 +53,47 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from gpdmp_cli.errors import ReplayError
-from gpdmp_cli.viz.rerun_robot import entity_part, load_robot, log_robot
+from gpdmp_cli.viz.rerun_blueprint import SceneLayout, fit_camera, scene_box, scene_layout
+from gpdmp_cli.viz.rerun_blueprint import default_blueprint as _blueprint
+from gpdmp_cli.viz.rerun_robot import (
+    LoadedRobot,
+    entity_part,
+    link_positions,
+    load_robot,
+    log_robot,
+)
+from gpdmp_cli.viz.rerun_signals import SIGNAL_RATE, log_events, log_signals
 from gpdmp_cli.viz.rerun_sinks import check_sink, open_sink, serve_until_interrupted
+from gpdmp_cli.viz.rerun_style import (
+    FILTERED_GREY,
+    PALETTE,
+    RADIUS_FRACTION,
+    TIMELINE,
+    agent_color,
+    error_colors,
+    pale,
+)
 from gpdmp_cli.viz.scene import SceneAgent, SceneArm, Signals
+from gpdmp_cli.viz.scene_events import Events
 
-__all__ = ["SceneAgent", "SceneArm", "Signals", "default_blueprint", "stream_replay"]
+__all__ = [
+    "PALETTE",
+    "SIGNAL_RATE",
+    "Events",
+    "SceneAgent",
+    "SceneArm",
+    "Signals",
+    "default_blueprint",
+    "error_colors",
+    "stream_replay",
+]
 
-TIMELINE = "time"
-#: The bar is fully red when the formation error reaches this fraction of the largest d_ij.
+#: The bar is fully red when the formation error reaches this fraction of the largest d_ij ...
 ERROR_RED_FRACTION = 0.05
-SERIES = ("sigma", "kappa", "eta", "phase")
-SERIES_TITLES = {
-    "sigma": "σ̂ normalised uncertainty [1]",
-    "kappa": "κ coupling gain [1]",
-    "eta": "η [1]",
-    "phase": "phase s [1]",
-    "formation_error": "formation error (each link's kind)",
-    "tilt": "object tilt [deg]",
-    "leader": "leader (agent index)",
-}
-PALETTE = np.array(
-    [[31, 119, 180], [255, 127, 14], [44, 160, 44], [214, 39, 40], [148, 103, 189],
-     [140, 86, 75], [227, 119, 194], [127, 127, 127], [188, 189, 34], [23, 190, 207]],
-    dtype=np.uint8,
-)  # fmt: skip
-FILTERED_GREY = np.array([150, 150, 150], dtype=np.uint8)
-UI = rr.components.Radius.ui_points
+#: ... or when the object tilts by this angle [deg], whichever comes first.
+TILT_RED_DEG = 10.0
+#: Arm poses sampled over the replay for the scene's box and camera.
+BOX_SAMPLES = 40
 
 
 def stream_replay(
@@ -75,6 +107,8 @@ def stream_replay(
     app_id: str = "gpdmp",
     on_serve: Callable[[str], None] | None = None,
     recording_id: str | None = None,
+    signal_rate: float | None = None,
+    events: Events | None = None,
 ) -> dict[str, float]:
     """Log the replay of ``agents`` with ``signals`` to Rerun and return timings [s].
 
@@ -83,33 +117,45 @@ def stream_replay(
     gRPC server on the port of ``url`` and a web viewer on port 9090; blocks until Ctrl-C, after
     calling ``on_serve(web_viewer_address)`` if given). display_rate: scene rate [Hz].
     recording_id: the recording's id (gpdmp passes the run id of its outputs; None: random).
+    signal_rate: rate [Hz] of the min/max bins of the signals (None: ``SIGNAL_RATE``; at or
+    above the control rate: every sample). events: pushes and IK flags (None: none).
     Returns {"total_s", "arms_s", "scene_s", "signals_s"}. Raises ReplayError on bad input or
     when the viewer cannot be reached.
     """
     tic = time.perf_counter()
-    check_sink(mode, path)
-    if not (np.isfinite(display_rate) and display_rate > 0):
-        raise ReplayError(f"display_rate must be a positive number of Hz, got {display_rate!r}")
+    check_sink(mode, path, url)
+    rate = SIGNAL_RATE if signal_rate is None else signal_rate
+    for name, value in (("display_rate", display_rate), ("signal_rate", rate)):
+        if not (np.isfinite(value) and value > 0):
+            raise ReplayError(f"{name} must be a positive number of Hz, got {value!r}")
+    events = events or Events()
     _check_team(agents, signals)
+    events.check(signals.t.shape[0], len(agents))
     stride = display_stride(signals.t, display_rate)
     idx = every(signals.t.shape[0], stride)
-    robots = [load_robot(a.name, a.arm) for a in agents if a.arm is not None]  # before any I/O
+    robots = [(i, load_robot(a.name, a.arm)) for i, a in enumerate(agents) if a.arm is not None]
+    points = _scene_points(agents, [r for _, r in robots], idx)
+    lower, upper = scene_box(points)
+    diagonal = float(np.linalg.norm(upper - lower))
+    layout = scene_layout(signals, fit_camera(points), bool(events.pushes))
     timings: dict[str, float] = {}
     with rr.RecordingStream(app_id, recording_id=recording_id) as rec:
-        address = open_sink(rec, mode, path, url, default_blueprint())
+        address = open_sink(rec, mode, path, url, _blueprint(layout))
+        rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         t_all = signals.t - signals.t[0]
         t_scene = rr.TimeColumn(TIMELINE, duration=t_all[idx])
         lap = time.perf_counter()
-        for robot in robots:
-            log_robot(rec, robot, t_scene, idx)
+        for i, robot in robots:
+            log_robot(rec, robot, t_all, idx, agent_color(i))
         timings["arms_s"] = time.perf_counter() - lap
         lap = time.perf_counter()
         for i, agent in enumerate(agents):
-            _log_agent(rec, agent, PALETTE[i % len(PALETTE)], t_scene, idx, stride)
-        _log_object(rec, agents, signals, t_scene, idx)
+            _log_agent(rec, agent, agent_color(i), t_scene, idx, stride, diagonal)
+        _log_object(rec, agents, signals, t_scene, idx, diagonal)
         timings["scene_s"] = time.perf_counter() - lap
         lap = time.perf_counter()
-        _log_signals(rec, agents, signals, rr.TimeColumn(TIMELINE, duration=t_all))
+        log_signals(rec, agents, signals, t_all, display_stride(signals.t, rate))
+        log_events(rec, agents, signals, events, t_all)
         timings["signals_s"] = time.perf_counter() - lap
         if mode in ("spawn", "connect"):
             try:
@@ -125,6 +171,12 @@ def stream_replay(
     return timings
 
 
+def default_blueprint(layout: SceneLayout | None = None) -> rrb.Blueprint:
+    """The default layout (``viz.rerun_blueprint``); without ``layout``, rerun's camera and
+    every plot over all its data."""
+    return _blueprint(layout)
+
+
 def display_stride(t: np.ndarray, display_rate: float) -> int:
     """Samples of t (T,) [s] per scene frame at display_rate [Hz]: round(1 / (rate dt)), >= 1."""
     dt = float(np.median(np.diff(t))) if t.shape[0] > 1 else 1.0
@@ -135,19 +187,6 @@ def every(n: int, stride: int) -> np.ndarray:
     """Indices 0, stride, 2 stride, ... of n samples, plus always the last one n - 1."""
     idx = np.arange(0, n, stride)
     return idx if idx[-1] == n - 1 else np.append(idx, n - 1)
-
-
-def default_blueprint() -> rrb.Blueprint:
-    """The 3-D scene beside a grid of the time series (σ̂, κ, η, phase, formation error, leader)."""
-    plots = [
-        rrb.TimeSeriesView(origin=f"/signals/{key}", name=title)
-        for key, title in SERIES_TITLES.items()
-    ]
-    scene = rrb.Spatial3DView(origin="/", contents=["+ /**", "- /signals/**"], name="scene")
-    return rrb.Blueprint(
-        rrb.Horizontal(scene, rrb.Grid(*plots, grid_columns=2), column_shares=[3, 2]),
-        collapse_panels=False,
-    )
 
 
 def _pad3(x: np.ndarray) -> np.ndarray:
@@ -177,6 +216,18 @@ def _check_team(agents: Sequence[SceneAgent], signals: Signals) -> None:
             )
 
 
+def _scene_points(
+    agents: Sequence[SceneAgent], robots: Sequence[LoadedRobot], idx: np.ndarray
+) -> np.ndarray:
+    """(K, 3) points the camera must see: every link frame of every arm at BOX_SAMPLES poses
+    over the replay, the paths and the demonstrations."""
+    rows = idx[np.unique(np.linspace(0, idx.size - 1, BOX_SAMPLES).round().astype(int))]
+    points = [_pad3(a.x)[idx] for a in agents]
+    points += [_pad3(pos) for a in agents for pos, _ in a.demos]
+    points += [link_positions(r, rows).reshape(-1, 3) for r in robots]
+    return np.concatenate(points)
+
+
 def _log_agent(
     rec: rr.RecordingStream,
     agent: SceneAgent,
@@ -184,33 +235,43 @@ def _log_agent(
     t_scene: rr.TimeColumn,
     idx: np.ndarray,
     stride: int,
+    diagonal: float,
 ) -> None:
-    """Reproduced path (static), moving marker and the demonstrations of one agent."""
+    """Reproduced path (static), moving labelled marker and the demonstrations of one agent;
+    radii are RADIUS_FRACTION of the scene's diagonal [position unit]."""
+    r = {key: f * diagonal for key, f in RADIUS_FRACTION.items()}
     part = entity_part(agent.name)
     x = _pad3(agent.x)
-    rec.log(f"{part}/path", rr.LineStrips3D([x[idx]], colors=color, radii=UI(1.5)), static=True)
-    rec.log(f"{part}/marker", rr.Points3D.from_fields(colors=color, radii=UI(6.0)), static=True)
+    rec.log(f"{part}/path", rr.LineStrips3D([x[idx]], colors=color, radii=r["path"]), static=True)
+    named = agent.arm is None  # an arm's name stands at its base, out of the way of the tool
+    marker = rr.Points3D.from_fields(
+        colors=color, radii=r["marker"], labels=agent.name if named else None, show_labels=named
+    )
+    rec.log(f"{part}/marker", marker, static=True)
+    if agent.arm is not None:
+        base = rr.Points3D(agent.arm.T_world_base[:3, 3], colors=color, radii=r["marker"],
+                           labels=agent.name, show_labels=True)  # fmt: skip
+        rec.log(f"{part}/label", base, static=True)
     rec.send_columns(
         f"{part}/marker", indexes=[t_scene], columns=rr.Points3D.columns(positions=x[idx])
     )
-    pale = (0.5 * color + 0.5 * 255).astype(np.uint8)
+    light = pale(color)
     for k, (pos, mask) in enumerate(agent.demos):
         sel = every(pos.shape[0], stride)
         p, m = _pad3(pos)[sel], mask[sel]
         demo = f"{part}/demos/demo_{k}"
-        rec.log(f"{demo}/path", rr.LineStrips3D([p], colors=pale, radii=UI(0.75)), static=True)
-        rec.log(f"{demo}/train", rr.Points3D(p[m], colors=color, radii=UI(2.5)), static=True)
-        rec.log(
-            f"{demo}/filtered", rr.Points3D(p[~m], colors=FILTERED_GREY, radii=UI(1.5)), static=True
-        )
+        rec.log(f"{demo}/path", rr.LineStrips3D([p], colors=light, radii=r["demo"]), static=True)
+        rec.log(f"{demo}/train", rr.Points3D(p[m], colors=color, radii=r["train"]), static=True)
+        filtered = rr.Points3D(p[~m], colors=FILTERED_GREY, radii=r["filtered"])
+        rec.log(f"{demo}/filtered", filtered, static=True)
 
 
-def error_colors(error: np.ndarray, red_at: float) -> np.ndarray:
-    """(K, 3) uint8 colours of errors (K,): green at 0, red from ``red_at`` on, grey for NaN."""
-    s = np.clip(np.abs(error) / red_at, 0.0, 1.0)
-    rgb = np.stack([255.0 * s, 200.0 * (1.0 - s), np.zeros_like(s)], axis=1)
-    rgb[~np.isfinite(error)] = FILTERED_GREY
-    return rgb.astype(np.uint8)
+def _object_red_at(signals: Signals) -> float:
+    """The formation error at which the bar is fully red [position unit]."""
+    red_at = ERROR_RED_FRACTION * float(np.max(signals.distance, initial=0.0))
+    if red_at <= 0.0:  # all d_ij = 0: fall back on the largest error seen
+        red_at = float(np.nanmax(signals.formation_error, initial=0.0)) or 1.0
+    return red_at
 
 
 def _log_object(
@@ -219,55 +280,21 @@ def _log_object(
     signals: Signals,
     t_scene: rr.TimeColumn,
     idx: np.ndarray,
+    diagonal: float,
 ) -> None:
-    """The held object: one bar per link between the two agents, coloured by its error."""
-    red_at = ERROR_RED_FRACTION * float(np.max(signals.distance, initial=0.0))
-    if red_at <= 0.0:  # all d_ij = 0: fall back on the largest error seen
-        red_at = float(np.nanmax(signals.formation_error, initial=0.0)) or 1.0
+    """The held object: one bar per link between the two agents, coloured by the worse of its
+    formation error (red at ``_object_red_at``) and its tilt (red at TILT_RED_DEG)."""
+    red_at = _object_red_at(signals)
     for link, (a, b) in enumerate(signals.links):
         ea = f"object/{_link_part(agents, a, b)}"
         strips = np.stack([_pad3(agents[a].x)[idx], _pad3(agents[b].x)[idx]], axis=1)
-        colors = error_colors(signals.formation_error[idx, link], red_at)
-        rec.log(ea, rr.LineStrips3D.from_fields(radii=UI(4.0)), static=True)
+        badness = signals.formation_error[idx, link] / red_at
+        if signals.tilt is not None:
+            tilt = signals.tilt[idx, link] / TILT_RED_DEG
+            badness = np.where(np.isnan(tilt), badness, np.fmax(badness, tilt))
+        colors = error_colors(badness, 1.0)
+        radius = RADIUS_FRACTION["object"] * diagonal
+        rec.log(ea, rr.LineStrips3D.from_fields(radii=radius), static=True)
         rec.send_columns(
             ea, indexes=[t_scene], columns=rr.LineStrips3D.columns(strips=strips, colors=colors)
         )
-
-
-def _log_signals(
-    rec: rr.RecordingStream, agents: Sequence[SceneAgent], signals: Signals, t_all: rr.TimeColumn
-) -> None:
-    """Every signal at the control rate, one entity per series."""
-
-    def series(
-        entity: str,
-        values: np.ndarray,
-        name: str,
-        color: np.ndarray,
-        interpolation: rr.components.InterpolationMode | None = None,
-    ) -> None:
-        style = rr.SeriesLines(names=name, colors=color, interpolation_mode=interpolation)
-        rec.log(entity, style, static=True)
-        rec.send_columns(entity, indexes=[t_all], columns=rr.Scalars.columns(scalars=values))
-
-    for key in SERIES:
-        values = np.asarray(getattr(signals, key), dtype=np.float64)
-        for i, agent in enumerate(agents):
-            color = PALETTE[i % len(PALETTE)]
-            series(f"signals/{key}/{entity_part(agent.name)}", values[:, i], agent.name, color)
-    for link, (a, b) in enumerate(signals.links):
-        label = f"{agents[a].name}-{agents[b].name}"
-        entity = f"signals/formation_error/{_link_part(agents, a, b)}"
-        series(entity, signals.formation_error[:, link], label, PALETTE[(link + 3) % len(PALETTE)])
-    if signals.tilt is not None:
-        for link, (a, b) in enumerate(signals.links):
-            label = f"{agents[a].name}-{agents[b].name}"
-            series(f"signals/tilt/{_link_part(agents, a, b)}", signals.tilt[:, link], label,
-                   PALETTE[(link + 3) % len(PALETTE)])  # fmt: skip
-    series(
-        "signals/leader",
-        signals.leader.astype(np.float64),
-        "leader",
-        PALETTE[7],
-        rr.components.InterpolationMode.StepAfter,
-    )

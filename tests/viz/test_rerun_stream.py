@@ -1,7 +1,11 @@
 """Tests of gpdmp_cli.viz.rerun_stream: a replay saved as .rrd and read back, and its errors.
 
 The scene: agent "left" is a UR5 (example-robot-data) driven by a sinusoidal q, agent "right" is
-a planar Cartesian agent (n = 2), one link between them; 2 s at 1 kHz, scene at 50 Hz.
+a planar Cartesian agent (n = 2), one link between them; 2 s at 1 kHz, scene at 50 Hz, signals
+binned at the default 100 Hz (10 control samples per bin). The signals carry what the binning
+must keep: a one-sample spike (κ of "left"), a one-sample dip (the tilt), NaN gaps at the start,
+across three bins and inside one bin (σ̂), a constant (η). Events: the leader changes at 1.001 s,
+the left arm's IK flags rise for three steps and for one, "right" is pushed once.
 """
 
 from __future__ import annotations
@@ -20,13 +24,16 @@ import numpy as np
 import pinocchio as pin
 import pytest
 import rerun as rr
-from numpy.testing import assert_allclose
+from numpy.testing import assert_allclose, assert_array_equal
 from rerun.chunk import RrdReader
 
 import gpdmp_cli.viz.rerun_sinks as sinks
 import gpdmp_cli.viz.rerun_stream as rerun_stream
 from gpdmp_cli.errors import ReplayError
+from gpdmp_cli.viz.rerun_blueprint import CAMERA_FOV_DEG, TITLES
+from gpdmp_cli.viz.rerun_robot import link_positions, load_robot
 from gpdmp_cli.viz.rerun_stream import (
+    SIGNAL_RATE,
     SceneAgent,
     SceneArm,
     Signals,
@@ -35,16 +42,25 @@ from gpdmp_cli.viz.rerun_stream import (
     every,
     stream_replay,
 )
+from gpdmp_cli.viz.scene_events import Events, IKFlags, PushEvent
 
 RATE = 1000.0  # control rate [Hz]
 DISPLAY = 50.0  # scene rate [Hz]
 DURATION = 2.0  # [s]
+K = round(RATE / SIGNAL_RATE)  # control samples per signal bin
 N_DEMOS = 2
 SHARE = Path(
     importlib.metadata.distribution("example-robot-data").locate_file("cmeel.prefix/share")
 )
 UR5 = SHARE / "example-robot-data/robots/ur_description/urdf/ur5_robot.urdf"
 SERIES = ("sigma", "kappa", "eta", "phase")
+SPIKE_STEP, SPIKE = 1237, 25.0  # κ of "left": one sample far above the rest (<= 6.7)
+DIP_STEP, DIP = 777, -5.0  # the tilt: one sample below the rest (>= 0)
+GAPS = ((500, 530), (1503, 1506))  # NaN runs [start, stop) of σ̂ "left": over 3 bins, in 1
+LEAD_GAP = 10  # σ̂ "right" is NaN for its first samples
+PUSH_STEP, PUSH_DX = 777, (0.03, -0.04)  # ‖dx‖ = 0.05
+LIMIT_STEPS = (1001, 1004)  # the left arm at a joint limit for steps [1001, 1004)
+NOT_CONVERGED_STEP = 1500
 
 
 def _ur5_joints() -> tuple[str, ...]:
@@ -70,67 +86,120 @@ def _scene() -> tuple[list[SceneAgent], Signals]:
         SceneAgent("left", x_left, demos(x_left), SceneArm(UR5, T_world_base, joints, q)),
         SceneAgent("right", x_right, demos(x_right)),
     ]
-    sigma = np.clip(np.abs(np.sin(t))[:, None] * [1.0, 0.5], 0.0, 1.0)
-    sigma[:10, 1] = np.nan  # allowed: the series shows a gap
+    wave = np.abs(np.sin(t))[:, None] * [1.0, 0.5]
+    sigma = np.clip(wave, 0.0, 1.0)
+    sigma[:LEAD_GAP, 1] = np.nan  # allowed: the series shows a gap
+    for start, stop in GAPS:
+        sigma[start:stop, 0] = np.nan
+    kappa = 10.0 * wave / 1.5
+    kappa[SPIKE_STEP, 0] = SPIKE
+    tilt = 30.0 * np.abs(np.sin(t))[:, None]
+    tilt[DIP_STEP, 0] = DIP
     signals = Signals(
         t=t,
         sigma=sigma,
-        kappa=10.0 * sigma / 1.5,
+        kappa=kappa,
         eta=np.full((T, 2), 5e-4),
         phase=np.exp(-t)[:, None].repeat(2, axis=1),
         leader=(t > 1.0).astype(np.int64),
         formation_error=0.02 * np.abs(np.sin(t))[:, None],
         links=np.array([[0, 1]]),
         distance=np.array([1.0]),
-        tilt=30.0 * np.abs(np.sin(t))[:, None],
+        tilt=tilt,
     )
     return agents, signals
 
 
-@pytest.fixture(scope="module")
-def saved(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
-    """The replay saved once; chunks grouped by entity path as (static, rows, record batch)."""
-    agents, signals = _scene()
-    path = tmp_path_factory.mktemp("rrd") / "replay.rrd"
-    timings = stream_replay(agents, signals, mode="save", path=path, display_rate=DISPLAY)
-    chunks: dict[str, list[tuple[bool, int, Any]]] = defaultdict(list)
+def _events(n_steps: int) -> Events:
+    at_limit = np.zeros(n_steps, dtype=bool)
+    at_limit[slice(*LIMIT_STEPS)] = True
+    converged = np.ones(n_steps, dtype=bool)
+    converged[NOT_CONVERGED_STEP] = False
+    ik = IKFlags(0, converged, at_limit, np.zeros(n_steps, dtype=bool))
+    return Events(pushes=(PushEvent(1, PUSH_STEP, np.array(PUSH_DX)),), ik=(ik,))
+
+
+Chunks = dict[str, list[tuple[bool, int, Any]]]
+
+
+def _read(path: Path) -> Chunks:
+    """The chunks of an .rrd grouped by entity path as (static, rows, record batch)."""
+    chunks: Chunks = defaultdict(list)
     for chunk in RrdReader(path).stream().to_chunks():
         chunks[chunk.entity_path].append((chunk.is_static, chunk.num_rows, chunk.to_record_batch()))
-    return {"path": path, "agents": agents, "signals": signals, "chunks": chunks, "t": timings}
+    return chunks
 
 
-def _temporal_rows(chunks: dict[str, list[tuple[bool, int, Any]]], entity: str) -> int:
+@pytest.fixture(scope="module")
+def saved(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    """The replay saved once with the default signal rate and the events."""
+    agents, signals = _scene()
+    path = tmp_path_factory.mktemp("rrd") / "replay.rrd"
+    events = _events(signals.t.shape[0])
+    timings = stream_replay(
+        agents, signals, mode="save", path=path, display_rate=DISPLAY, events=events
+    )
+    return {"path": path, "agents": agents, "signals": signals, "chunks": _read(path), "t": timings}
+
+
+def _temporal_rows(chunks: Chunks, entity: str) -> int:
     return sum(rows for static, rows, _ in chunks[entity] if not static)
 
 
-def _seconds(chunks: dict[str, list[tuple[bool, int, Any]]], entity: str) -> np.ndarray:
+def _seconds(chunks: Chunks, entity: str) -> np.ndarray:
     """The ``time`` column of the temporal chunks of ``entity`` [s] (stored as int64 ns)."""
     ns = [rb["time"].to_numpy() for static, _, rb in chunks[entity] if not static]
     return np.concatenate(ns) / np.timedelta64(1, "s")
 
 
-def _column(chunks: dict[str, list[tuple[bool, int, Any]]], entity: str, name: str) -> list:
+def _column(chunks: Chunks, entity: str, name: str) -> list:
     return [
         v for _, _, rb in chunks[entity] if name in rb.schema.names for v in rb[name].to_pylist()
     ]
 
 
+def _series(chunks: Chunks, entity: str) -> tuple[np.ndarray, np.ndarray]:
+    """(steps, values) of a Scalars series, sorted by time; steps are the control steps of the
+    stored times, checked to be exactly on a step (a rerun duration is int64 ns: atol 1 ns)."""
+    seconds = _seconds(chunks, entity)
+    values = np.concatenate(
+        [
+            np.asarray(rb["Scalars:scalars"].to_pylist(), dtype=np.float64).reshape(-1)
+            for static, _, rb in chunks[entity]
+            if not static
+        ]
+    )
+    order = np.argsort(seconds, kind="stable")
+    steps = np.rint(seconds[order] * RATE).astype(np.int64)
+    assert_allclose(seconds[order], steps / RATE, rtol=0, atol=1e-9)
+    return steps, values[order]
+
+
+def _continuous(signals: Signals, agents: list[SceneAgent]) -> dict[str, np.ndarray]:
+    """Every continuous signal of the scene by entity path, (T,) at the control rate."""
+    out = {
+        f"/signals/{key}/{a.name}": getattr(signals, key)[:, i]
+        for key in SERIES
+        for i, a in enumerate(agents)
+    }
+    assert signals.tilt is not None
+    out["/signals/formation_error/left-right"] = signals.formation_error[:, 0]
+    out["/signals/tilt/left-right"] = signals.tilt[:, 0]
+    return out
+
+
 def test_every_entity_of_the_scene_and_the_signals_is_stored(saved: dict[str, Any]) -> None:
     entities = set(saved["chunks"])
     joints = saved["agents"][0].arm.joint_names
-    expected = {"/left/ur5", "/left/tf_static", "/left/base", "/object/left-right"}
-    expected |= {f"/left/joints/{j}" for j in joints}
+    expected = {"/left/ur5", "/left/tf_static", "/left/base", "/left/label"}
+    expected |= {"/object/left-right"} | {f"/left/joints/{j}" for j in joints}
     for name in ("left", "right"):
         expected |= {f"/{name}/path", f"/{name}/marker"}
         for k in range(N_DEMOS):
             expected |= {f"/{name}/demos/demo_{k}/{p}" for p in ("path", "train", "filtered")}
-        expected |= {f"/signals/{key}/{name}" for key in SERIES}
-    expected |= {"/signals/formation_error/left-right", "/signals/tilt/left-right"}
-    expected |= {"/signals/leader"}
+    expected |= set(_continuous(saved["signals"], saved["agents"]))
+    expected |= {"/signals/leader", "/signals/ik/left", "/signals/push/right"}
     assert expected <= entities, sorted(expected - entities)
-    # the tilt at the control rate, as given
-    tilt = _column(saved["chunks"], "/signals/tilt/left-right", "Scalars:scalars")
-    assert_allclose(np.concatenate(tilt), saved["signals"].tilt[:, 0])
     meshes = [
         e
         for e in entities
@@ -139,34 +208,133 @@ def test_every_entity_of_the_scene_and_the_signals_is_stored(saved: dict[str, An
     ]
     assert len(meshes) == 7, "the UR5's package:// meshes (7 .dae files) were not all resolved"
     assert not any(e.startswith("/right/ur5") for e in entities)  # the Cartesian agent has no arm
+    assert "/signals/ik/right" not in entities and "/signals/push/left" not in entities
     assert set(saved["t"]) == {"total_s", "arms_s", "scene_s", "signals_s"}
 
 
-def test_scene_runs_at_the_display_rate_and_signals_at_the_control_rate(
+def test_scene_runs_at_the_display_rate(saved: dict[str, Any]) -> None:
+    chunks, t = saved["chunks"], saved["signals"].t
+    idx = every(t.shape[0], display_stride(t, DISPLAY))
+    assert idx.size == int(DISPLAY * DURATION) + 1  # 0, 20 ms, ..., 2 s: the last is a frame
+    for entity in ["/left/marker", "/right/marker", "/object/left-right"]:
+        # a rerun duration is int64 ns (seconds are truncated to it): atol 1 ns
+        assert_allclose(_seconds(chunks, entity), t[idx] - t[0], rtol=0, atol=1e-9)
+    for j in saved["agents"][0].arm.joint_names:
+        # a joint is logged at the scene frames where it moved (deadband), first and last kept
+        seconds = _seconds(chunks, f"/left/joints/{j}")
+        frames = np.rint(seconds * RATE).astype(int)
+        assert np.isin(frames, idx).all() and frames[0] == 0 and frames[-1] == idx[-1], j
+        assert frames.size > idx.size // 2, j  # the sinusoid moves: most frames are kept
+
+
+def test_signals_keep_every_bin_min_and_max_at_its_true_time_and_height(
     saved: dict[str, Any],
 ) -> None:
-    chunks, t = saved["chunks"], saved["signals"].t
-    n_frames = int(DISPLAY * DURATION) + 1  # 0, 20 ms, ..., 2 s: the last sample is a frame
-    scene = ["/left/marker", "/right/marker", "/object/left-right"]
-    scene += [f"/left/joints/{j}" for j in saved["agents"][0].arm.joint_names]
-    for entity in scene:
-        assert _temporal_rows(chunks, entity) == n_frames, entity
-    for entity in [f"/signals/{key}/{n}" for key in SERIES for n in ("left", "right")]:
-        assert _temporal_rows(chunks, entity) == t.shape[0], entity
-    assert _temporal_rows(chunks, "/signals/leader") == t.shape[0]
-    # a rerun duration is int64 ns (seconds are truncated to it): atol 1 ns
-    assert_allclose(_seconds(chunks, "/right/marker")[-1], t[-1], rtol=0, atol=1e-9)
-    assert_allclose(_seconds(chunks, "/signals/leader"), t - t[0], rtol=0, atol=1e-9)
+    """The per-bin min/max of every continuous signal, read back: each stored point is a
+    control sample (its exact step and value), each bin's extremes are among them, at most
+    two per bin (plus the first and last samples and a NaN that marks a gap)."""
+    chunks = saved["chunks"]
+    n_t = saved["signals"].t.shape[0]
+    n_bins = -(-n_t // K)
+    for entity, values in _continuous(saved["signals"], saved["agents"]).items():
+        steps, stored = _series(chunks, entity)
+        assert np.all(np.diff(steps) > 0), entity
+        assert_array_equal(stored, values[steps], err_msg=entity)  # float64 as is, NaN too
+        assert steps[0] == 0 and steps[-1] == n_t - 1, entity
+        nan_bins = len({s // K for s in np.flatnonzero(np.isnan(values))})
+        assert steps.size <= 2 * n_bins + 2 + nan_bins, entity
+        for b in range(n_bins):
+            window = values[b * K : (b + 1) * K]
+            if np.isnan(window).all():
+                continue
+            kept = stored[(steps >= b * K) & (steps < (b + 1) * K)]
+            kept = kept[np.isfinite(kept)]
+            # a constant run keeps only its ends, which may lie in other bins
+            if kept.size == 0:
+                assert np.nanmin(window) == np.nanmax(window), (entity, b)
+                continue
+            assert kept.max() == np.nanmax(window) and kept.min() == np.nanmin(window), (entity, b)
 
 
-def test_signal_values_and_marker_positions_round_trip(saved: dict[str, Any]) -> None:
+def test_a_one_sample_spike_and_dip_stay_at_their_step_and_height(saved: dict[str, Any]) -> None:
+    chunks = saved["chunks"]
+    steps, kappa = _series(chunks, "/signals/kappa/left")
+    assert kappa[steps == SPIKE_STEP].tolist() == [SPIKE]
+    assert kappa.max() == SPIKE
+    steps, tilt = _series(chunks, "/signals/tilt/left-right")
+    assert tilt[steps == DIP_STEP].tolist() == [DIP]
+    # the binning thinned the series: ~2 points per 10-sample bin, not all 2001 samples
+    assert steps.size < 0.25 * saved["signals"].t.shape[0]
+
+
+def test_a_nan_gap_stays_a_gap(saved: dict[str, Any]) -> None:
+    """Between the last stored sample before a NaN run and the first after it lies a stored
+    NaN, so the viewer breaks the line there instead of bridging the gap."""
+    steps, sigma = _series(saved["chunks"], "/signals/sigma/left")
+    for start, stop in GAPS:
+        before = steps < start
+        after = steps >= stop
+        inside = ~before & ~after
+        assert np.isnan(sigma[inside]).any(), (start, stop)
+        assert np.isfinite(sigma[before][-1]) and np.isfinite(sigma[after][0])
+    nan_steps = steps[np.isnan(sigma)]
+    assert all(any(a <= k < b for a, b in GAPS) for k in nan_steps), nan_steps
+    steps, sigma = _series(saved["chunks"], "/signals/sigma/right")
+    assert steps[0] == 0 and np.isnan(sigma[0])  # the leading gap
+    assert np.isfinite(sigma[steps >= LEAD_GAP]).all()
+
+
+def test_a_constant_signal_keeps_its_two_ends(saved: dict[str, Any]) -> None:
+    steps, eta = _series(saved["chunks"], "/signals/eta/left")
+    assert steps.tolist() == [0, saved["signals"].t.shape[0] - 1]
+    assert eta.tolist() == [5e-4, 5e-4]
+
+
+def test_events_are_at_their_exact_control_step(saved: dict[str, Any]) -> None:
+    chunks = saved["chunks"]
+
+    def lane(entity: str) -> list[tuple[int, str]]:
+        seconds = _seconds(chunks, entity)
+        states = [s[0] for s in _column(chunks, entity, "StateChange:state")]
+        steps = np.rint(seconds * RATE).astype(int)
+        assert_allclose(seconds, steps / RATE, rtol=0, atol=1e-9)
+        return sorted(zip(steps.tolist(), states, strict=True))
+
+    # leader = (t > 1.0): "right" from step 1001, between two signal bins' min/max points
+    assert lane("/signals/leader") == [(0, "left"), (1001, "right")]
+    assert lane("/signals/ik/left") == [
+        (0, "ok"),
+        (LIMIT_STEPS[0], "joint limit"),
+        (LIMIT_STEPS[1], "ok"),
+        (NOT_CONVERGED_STEP, "IK not converged"),
+        (NOT_CONVERGED_STEP + 1, "ok"),
+    ]
+    steps, size = _series(chunks, "/signals/push/right")
+    assert steps.tolist() == [PUSH_STEP]
+    assert_allclose(size, [0.05], rtol=1e-12)  # ‖(0.03, -0.04)‖, float64 as is
+
+
+def test_signal_rate_at_the_control_rate_keeps_every_sample(tmp_path: Path) -> None:
+    agents, signals = _scene()
+    path = tmp_path / "unbinned.rrd"
+    stream_replay(agents, signals, mode="save", path=path, display_rate=DISPLAY, signal_rate=RATE)
+    chunks = _read(path)
+    for entity, values in _continuous(signals, agents).items():
+        steps, stored = _series(chunks, entity)
+        assert_array_equal(steps, np.arange(signals.t.shape[0]), err_msg=entity)
+        assert_array_equal(stored, values, err_msg=entity)
+
+
+def test_bad_rates_raise() -> None:
+    agents, signals = _scene()
+    with pytest.raises(ReplayError, match="signal_rate must be a positive number of Hz"):
+        stream_replay(agents, signals, path=Path("unused.rrd"), signal_rate=0.0)
+    with pytest.raises(ReplayError, match="display_rate must be a positive number of Hz"):
+        stream_replay(agents, signals, path=Path("unused.rrd"), display_rate=float("nan"))
+
+
+def test_marker_positions_round_trip(saved: dict[str, Any]) -> None:
     chunks, signals = saved["chunks"], saved["signals"]
-    kappa = np.concatenate(_column(chunks, "/signals/kappa/right", "Scalars:scalars"))
-    assert_allclose(kappa, signals.kappa[:, 1], rtol=0, atol=0)  # float64 stored as is
-    sigma = np.concatenate(_column(chunks, "/signals/sigma/right", "Scalars:scalars"))
-    assert np.isnan(sigma[:10]).all()
-    leader = np.concatenate(_column(chunks, "/signals/leader", "Scalars:scalars"))
-    assert_allclose(leader, signals.leader)
     marker = np.array(_column(chunks, "/right/marker", "Points3D:positions")).reshape(-1, 3)
     idx = every(signals.t.shape[0], display_stride(signals.t, DISPLAY))
     x = saved["agents"][1].x
@@ -212,19 +380,75 @@ def test_bar_is_coloured_by_its_error(saved: dict[str, Any]) -> None:
     assert len({c[0] for c in colors}) > 1  # the error varies, so does the colour
 
 
-def test_file_has_a_blueprint_and_passes_rrd_verify(saved: dict[str, Any], tmp_path: Path) -> None:
-    reader = RrdReader(saved["path"])
+def _blueprint_views(path: Path) -> dict[str, dict[str, Any]]:
+    """The views of the .rrd's default blueprint by display name: their ViewBlueprint fields
+    and their properties ("<Property>:<field>": value), read back with RrdReader."""
+    reader = RrdReader(path)
     (blueprint,) = reader.blueprints()
-    views = set()
+    fields: dict[str, dict[str, Any]] = defaultdict(dict)
     for chunk in reader.stream(store=blueprint).to_chunks():
         rb = chunk.to_record_batch()
-        if "ViewBlueprint:class_identifier" in rb.schema.names:
-            kind = rb["ViewBlueprint:class_identifier"].to_pylist()[0][0]
-            views.add((kind, rb["ViewBlueprint:space_origin"].to_pylist()[0][0]))
-    plots = {
-        ("TimeSeries", f"/signals/{k}") for k in (*SERIES, "formation_error", "tilt", "leader")
+        parts = chunk.entity_path.strip("/").split("/")
+        if parts[0] != "view":
+            continue
+        for name in rb.schema.names:
+            if ":" in name:
+                fields["/".join(parts[:2])][name] = rb[name].to_pylist()[-1]
+    return {f["ViewBlueprint:display_name"][0]: f for f in fields.values()}
+
+
+def test_blueprint_has_the_scene_and_one_plot_per_signal(saved: dict[str, Any]) -> None:
+    views = _blueprint_views(saved["path"])
+    kinds = {
+        name: (v["ViewBlueprint:class_identifier"][0], v["ViewBlueprint:space_origin"][0])
+        for name, v in views.items()
     }
-    assert views == {("3D", "/")} | plots
+    error_title = TITLES["formation_error"] + " and push ‖dx‖"  # the scene has a push
+    plots = {TITLES[k] for k in ("sigma", "kappa", "eta", "tilt", "phase")} | {error_title}
+    assert kinds == {"scene": ("3D", "/")} | {n: ("TimeSeries", "/signals") for n in plots} | {
+        TITLES["events"]: ("StateTimeline", "/signals")
+    }
+    contents = {name: v["ViewContents:query"] for name, v in views.items()}
+    assert contents["scene"] == ["+ /**", "- /signals/**"]
+    assert contents[TITLES["eta"]] == ["$origin/eta/**"]  # η on its own plot
+    assert contents[error_title] == ["$origin/formation_error/**", "$origin/push/**"]
+    assert contents[TITLES["events"]] == ["$origin/leader", "$origin/ik/**"]
+    whole = {"start": 0, "end": int(DURATION * 1e9)}  # [ns]: the whole replay, not a window
+    for name in (*plots, TITLES["events"]):
+        assert views[name]["TimeAxis:view_range"] == [whole], name
+        assert views[name]["VisibleTimeRanges:ranges"] == [{"timeline": "time", "range": whole}]
+    for name in plots:
+        assert views[name]["PlotLegend:visible"] == [True], name
+    # y ranges fitted to the data: η constant 5e-4 -> ±10 %; the tilt [-5, 30] deg padded 5 %
+    assert_allclose(views[TITLES["eta"]]["ScalarAxis:range"], [[4.5e-4, 5.5e-4]], rtol=1e-12)
+    assert_allclose(views[TITLES["tilt"]]["ScalarAxis:range"], [[-6.75, 31.75]], rtol=1e-6)
+    assert views[TITLES["sigma"]]["ScalarAxis:range"] == [[-0.02, 1.02]]
+
+
+def test_the_camera_sees_the_whole_robot_and_every_path(saved: dict[str, Any]) -> None:
+    """Every link frame of the arm (at each scene frame) and every path and demonstration
+    sample lies inside the view cone (CAMERA_FOV_DEG) of the stored default camera."""
+    eye_controls = _blueprint_views(saved["path"])["scene"]
+    eye = np.array(eye_controls["EyeControls3D:position"][0])
+    target = np.array(eye_controls["EyeControls3D:look_target"][0])
+    assert eye_controls["EyeControls3D:eye_up"] == [[0.0, 0.0, 1.0]]
+    agents, t = saved["agents"], saved["signals"].t
+    idx = every(t.shape[0], display_stride(t, DISPLAY))
+    robot = load_robot("left", agents[0].arm)
+    points = [link_positions(robot, idx).reshape(-1, 3)]
+    for a in agents:
+        pad = np.zeros((a.x.shape[0], 3 - a.x.shape[1]))
+        points += [np.c_[a.x, pad]] + [np.c_[p, pad] for p, _ in a.demos]
+    p = np.concatenate(points) - eye
+    axis = (target - eye) / np.linalg.norm(target - eye)
+    angle = np.degrees(np.arccos(np.clip(p @ axis / np.linalg.norm(p, axis=1), -1.0, 1.0)))
+    # float32 storage of the camera: 1e-4 deg of slack
+    assert angle.max() <= CAMERA_FOV_DEG / 2 + 1e-4
+    # and the camera is not simply far away: the box's margin leaves the scene > 60 % of it
+    assert angle.max() > 0.6 * CAMERA_FOV_DEG / 2
+
+
+def test_file_passes_rrd_verify(saved: dict[str, Any], tmp_path: Path) -> None:
     exe = Path(sys.executable).with_name("rerun")
     cli = str(exe) if exe.is_file() else shutil.which("rerun")
     assert cli is not None, "the rerun CLI of rerun-sdk is not installed"

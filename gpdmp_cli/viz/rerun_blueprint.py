@@ -1,0 +1,224 @@
+"""The default layout of the replay in the Rerun viewer, and its 3-D camera.
+
+Left: the 3-D scene, seen from the front (-y), 25 deg above and 20 deg to the side, at the
+distance that fits the scene (every arm link over the replay, the paths and the
+demonstrations, each with a margin) into a cone of 30 deg around the line of sight
+(``fit_camera``). Right, one column of plots over the whole replay (the x axis and the data
+range of each are [0, duration], not a window around the cursor):
+
+    σ̂ normalised uncertainty [1]
+    κ coupling gain [1]                  | η gain, eq. (6) [1]
+    formation error [m] (and push ‖dx‖)  | object tilt [deg]   (the tilt when there is one)
+    leader and IK flags (state lanes)    | phase s [1]
+
+Each plot has a legend (the agents' or the links' names) and a y range fitted to its data
+(``value_range``: a constant η of 5e-4 gets [4.5e-4, 5.5e-4], not rerun's ±1; σ̂ and s are
+in [0, 1] by definition; κ, the formation error and the tilt include 0). The blueprint and
+selection side panels start collapsed, so that the views get the window's width, and so does
+the time panel (its play controls and time slider stay; the stream tree it would open takes a
+quarter of the window's height).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import rerun.blueprint as rrb
+
+from gpdmp_cli.viz.rerun_style import TIMELINE
+from gpdmp_cli.viz.scene import Signals
+
+#: Camera direction: azimuth from -y towards +x, elevation above the xy plane [deg].
+CAMERA_AZIMUTH_DEG = 20.0
+CAMERA_ELEVATION_DEG = 25.0
+#: The field of view the scene is fitted into [deg]: a cone well inside the viewer's own
+#: (~55 deg vertically, measured on a screenshot), so that a margin remains.
+CAMERA_FOV_DEG = 30.0
+#: Room around the scene's points, as a fraction of their box's diagonal (link radii, markers):
+#: the box is grown by it on each side, and the camera keeps a ball of it around each point.
+BOX_MARGIN = 0.05
+TITLES = {
+    "sigma": "σ̂ normalised uncertainty [1]",
+    "kappa": "κ coupling gain [1]",
+    "eta": "η gain, eq. (6) [1]",
+    "formation_error": "formation error [m]",
+    "tilt": "object tilt [deg]",
+    "events": "leader and IK flags",
+    "phase": "phase s [1]",
+}
+
+
+@dataclass(frozen=True)
+class Camera:
+    """Eye position and look target [position unit] in the world frame, z up."""
+
+    position: tuple[float, float, float]
+    look_target: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class SceneLayout:
+    """What the blueprint depends on: the replay's duration [s], the camera (None: rerun's
+    default), the y range of each plot key of ``TITLES``, and which optional plots exist."""
+
+    duration: float | None = None
+    camera: Camera | None = None
+    y_ranges: dict[str, tuple[float, float]] = field(default_factory=dict)
+    has_tilt: bool = True
+    has_pushes: bool = False
+
+
+def scene_box(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) corners (3,) of the box around the finite points (K, 3), grown by
+    BOX_MARGIN of its diagonal on each side; [-1, 1]³ without any."""
+    p = _finite_points(points)
+    if p.shape[0] == 0:
+        return -np.ones(3), np.ones(3)
+    lo, hi = p.min(axis=0), p.max(axis=0)
+    pad = _margin(lo, hi)
+    return lo - pad, hi + pad
+
+
+def _finite_points(points: np.ndarray) -> np.ndarray:
+    """(K, 3) float64 rows of ``points`` without NaN or inf."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    return p[np.all(np.isfinite(p), axis=1)]
+
+
+def _margin(lo: np.ndarray, hi: np.ndarray) -> float:
+    """BOX_MARGIN of the diagonal of the box [lo, hi] (of 1 mm at least) [position unit]."""
+    return BOX_MARGIN * max(float(np.linalg.norm(hi - lo)), 1e-3)
+
+
+def fit_camera(points: np.ndarray) -> Camera:
+    """The camera (module docstring) looking at the centre c of the box around points (K, 3),
+    at the smallest distance s from c at which every ball of radius m = BOX_MARGIN × the box's
+    diagonal around a point lies in the cone of full angle CAMERA_FOV_DEG around the line of
+    sight. With d the unit direction to the eye, r = p - c, ρ = |r - (r.d) d| its distance
+    from that line and h = fov / 2: s >= r.d + ρ / tan h + m / sin h (the ball's distance to
+    the cone's surface, a sin h - ρ cos h with a = s - r.d, at least m). Fitted to the points,
+    not to the corners of their box, which lie far outside an arm seen from above the side."""
+    p = _finite_points(points)
+    if p.shape[0] == 0:
+        p = np.array(np.meshgrid(*[(-1.0, 1.0)] * 3)).T.reshape(-1, 3)
+    lo, hi = p.min(axis=0), p.max(axis=0)
+    c = 0.5 * (lo + hi)
+    m = _margin(lo, hi)
+    az, el = np.radians(CAMERA_AZIMUTH_DEG), np.radians(CAMERA_ELEVATION_DEG)
+    d = np.array([np.sin(az) * np.cos(el), -np.cos(az) * np.cos(el), np.sin(el)])
+    h = np.radians(CAMERA_FOV_DEG) / 2.0
+    r = p - c
+    along = r @ d
+    across = np.linalg.norm(r - along[:, None] * d, axis=1)
+    s = float(np.max(along + across / np.tan(h))) + m / np.sin(h)
+    eye = c + s * d
+    return Camera(tuple(map(float, eye)), tuple(map(float, c)))  # type: ignore[arg-type]
+
+
+def value_range(values: np.ndarray, *, floor: float | None = None) -> tuple[float, float] | None:
+    """A y range around the finite values (None if there are none): [min, max] padded by 5 %
+    of its span, or by 10 % of |value| (0.5 at 0) when constant; ``floor`` is included."""
+    v = np.asarray(values, dtype=np.float64)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return None
+    lo, hi = float(v.min()), float(v.max())
+    if floor is not None:
+        lo, hi = min(lo, floor), max(hi, floor)
+    span = hi - lo
+    if span <= 1e-9 * max(abs(lo), abs(hi)):
+        pad = 0.1 * abs(hi) or 0.5
+        return lo - pad, hi + pad
+    return lo - 0.05 * span, hi + 0.05 * span
+
+
+def scene_layout(signals: Signals, camera: Camera | None, has_pushes: bool) -> SceneLayout:
+    """The layout of a replay with ``signals``: its duration, the y ranges of its plots."""
+    data = {"kappa": signals.kappa, "formation_error": signals.formation_error}
+    ranges = {key: value_range(v, floor=0.0) for key, v in data.items()}
+    ranges["eta"] = value_range(signals.eta)  # a constant η of 5e-4 is shown around it, not at 0
+    ranges["sigma"] = ranges["phase"] = (-0.02, 1.02)  # both in [0, 1] by definition
+    if signals.tilt is not None:
+        ranges["tilt"] = value_range(signals.tilt, floor=0.0)
+    return SceneLayout(
+        duration=float(signals.t[-1] - signals.t[0]),
+        camera=camera,
+        y_ranges={k: r for k, r in ranges.items() if r is not None},
+        has_tilt=signals.tilt is not None,
+        has_pushes=has_pushes,
+    )
+
+
+def _whole_replay(duration: float | None) -> tuple[rrb.TimeAxis, rrb.VisibleTimeRange]:
+    """The x axis and the data range of a plot: [0, duration] (everything when unknown)."""
+    if duration is None:
+        start, end = rrb.TimeRangeBoundary.infinite(), rrb.TimeRangeBoundary.infinite()
+    else:
+        start = rrb.TimeRangeBoundary.absolute(seconds=0.0)
+        end = rrb.TimeRangeBoundary.absolute(seconds=duration)
+    axis = rrb.TimeAxis(link="Independent", view_range=rrb.TimeRange(start=start, end=end))
+    return axis, rrb.VisibleTimeRange(TIMELINE, start=start, end=end)
+
+
+def _plot(key: str, contents: list[str], layout: SceneLayout, title: str | None = None) -> rrb.View:
+    axis_x, data_range = _whole_replay(layout.duration)
+    y = layout.y_ranges.get(key)
+    return rrb.TimeSeriesView(
+        origin="/signals",
+        contents=contents,
+        name=title or TITLES[key],
+        axis_x=axis_x,
+        axis_y=rrb.ScalarAxis(range=y, zoom_lock=False) if y is not None else None,
+        plot_legend=rrb.PlotLegend(corner="RightTop", visible=True),
+        time_ranges=data_range,
+    )
+
+
+def default_blueprint(layout: SceneLayout | None = None) -> rrb.Blueprint:
+    """The 3-D scene beside the plots of the module docstring."""
+    layout = layout or SceneLayout()
+    eye = None
+    if layout.camera is not None:
+        eye = rrb.EyeControls3D(
+            kind="Orbital",
+            position=layout.camera.position,
+            look_target=layout.camera.look_target,
+            eye_up=(0.0, 0.0, 1.0),
+        )
+    scene = rrb.Spatial3DView(
+        origin="/", contents=["+ /**", "- /signals/**"], name="scene", eye_controls=eye
+    )
+    error_title = TITLES["formation_error"] + (" and push ‖dx‖" if layout.has_pushes else "")
+    error = _plot(
+        "formation_error",
+        ["$origin/formation_error/**", "$origin/push/**"],
+        layout,
+        error_title,
+    )
+    axis_x, data_range = _whole_replay(layout.duration)
+    events = rrb.StateTimelineView(
+        origin="/signals",
+        contents=["$origin/leader", "$origin/ik/**"],
+        name=TITLES["events"],
+        time_view=axis_x,
+        time_ranges=data_range,
+    )
+    rows: list[rrb.Container | rrb.View] = [
+        _plot("sigma", ["$origin/sigma/**"], layout),
+        rrb.Horizontal(
+            _plot("kappa", ["$origin/kappa/**"], layout),
+            _plot("eta", ["$origin/eta/**"], layout),
+            column_shares=[3, 2],
+        ),
+        rrb.Horizontal(error, _plot("tilt", ["$origin/tilt/**"], layout))
+        if layout.has_tilt
+        else error,
+        rrb.Horizontal(events, _plot("phase", ["$origin/phase/**"], layout)),
+    ]
+    return rrb.Blueprint(
+        rrb.Horizontal(scene, rrb.Vertical(*rows), column_shares=[1, 1]),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(state="collapsed", timeline=TIMELINE),
+    )

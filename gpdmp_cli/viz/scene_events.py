@@ -1,0 +1,106 @@
+"""The discrete events of a replay that the Rerun stream logs at their exact control step.
+
+Plain validated containers, numpy only (like ``viz.scene``), so that building them does not
+import rerun. The leader changes come from ``Signals.leader``; what is here is what the
+signals do not hold: the pushes and each arm's IK flags. Shapes: T control samples, n
+position dims.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gpdmp_cli.errors import ReplayError
+
+#: The IK flags of an arm, in the order of ``IKFlags.codes`` bits, with the label each shows.
+IK_FLAG_LABELS = ("IK not converged", "joint limit", "velocity limit")
+
+
+@dataclass(frozen=True, eq=False)
+class PushEvent:
+    """Agent ``agent`` (index) moved by ``dx`` (n,) [position unit] at control step ``step``."""
+
+    agent: int
+    step: int
+    dx: np.ndarray
+
+    def __post_init__(self) -> None:
+        dx = np.asarray(self.dx, dtype=np.float64).reshape(-1)
+        if self.agent < 0 or self.step < 0 or not np.all(np.isfinite(dx)):
+            raise ReplayError(
+                f"a push needs an agent index >= 0, a step >= 0 and finite dx; got agent "
+                f"{self.agent}, step {self.step}, dx {dx.tolist()}"
+            )
+        object.__setattr__(self, "dx", dx)
+
+    @property
+    def size(self) -> float:
+        """‖dx‖ [position unit]."""
+        return float(np.linalg.norm(self.dx))
+
+
+@dataclass(frozen=True, eq=False)
+class IKFlags:
+    """The IK flags of agent ``agent``'s arm at each control step: converged, at_limit (a joint
+    at its position limit) and velocity_exceeded, each (T,) bool."""
+
+    agent: int
+    converged: np.ndarray
+    at_limit: np.ndarray
+    velocity_exceeded: np.ndarray
+
+    def __post_init__(self) -> None:
+        flags = [np.asarray(getattr(self, k)) for k in ("converged", "at_limit")]
+        flags.append(np.asarray(self.velocity_exceeded))
+        if any(f.dtype != np.bool_ or f.ndim != 1 or f.shape != flags[0].shape for f in flags):
+            raise ReplayError(
+                f"the IK flags of agent {self.agent} must be three (T,) bool arrays, got "
+                + ", ".join(f"{f.shape} {f.dtype}" for f in flags)
+            )
+
+    @property
+    def codes(self) -> np.ndarray:
+        """(T,) int: bit k set when flag k of ``IK_FLAG_LABELS`` is raised (0: all fine)."""
+        raised = [~np.asarray(self.converged), self.at_limit, self.velocity_exceeded]
+        codes = np.zeros(np.shape(self.converged), dtype=np.int64)
+        for k, flag in enumerate(raised):
+            codes |= np.asarray(flag, dtype=np.int64) << k
+        return codes
+
+
+@dataclass(frozen=True, eq=False)
+class Events:
+    """The pushes and the IK flags of the arms (one per agent with an arm, any order)."""
+
+    pushes: tuple[PushEvent, ...] = ()
+    ik: tuple[IKFlags, ...] = ()
+
+    def check(self, n_steps: int, n_agents: int) -> None:
+        """Raise ReplayError unless every event fits a replay of n_steps samples, n_agents."""
+        for p in self.pushes:
+            if p.agent >= n_agents or p.step >= n_steps:
+                raise ReplayError(
+                    f"a push of agent {p.agent} at step {p.step} does not fit a replay of "
+                    f"{n_agents} agents and {n_steps} steps"
+                )
+        for f in self.ik:
+            if f.agent >= n_agents or f.converged.shape != (n_steps,):
+                raise ReplayError(
+                    f"the IK flags of agent {f.agent} have {f.converged.shape[0]} steps, the "
+                    f"replay {n_steps} (and {n_agents} agents)"
+                )
+
+
+def change_steps(codes: np.ndarray) -> np.ndarray:
+    """The steps where ``codes`` (T,) takes a new value, with step 0 always first."""
+    codes = np.asarray(codes)
+    if codes.shape[0] == 0:
+        return np.zeros(0, dtype=np.int64)
+    return np.concatenate([[0], np.flatnonzero(codes[1:] != codes[:-1]) + 1]).astype(np.int64)
+
+
+def ik_state_label(code: int) -> str:
+    """The lane label of an IK flag code: the raised flags joined by " + ", "" when none."""
+    return " + ".join(label for k, label in enumerate(IK_FLAG_LABELS) if code >> k & 1)
