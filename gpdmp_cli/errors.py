@@ -6,6 +6,8 @@ A message says what failed, what was expected versus what was found, and how to 
 
 from __future__ import annotations
 
+import errno
+
 
 class GpdmpError(Exception):
     """Base class of every error gpdmp raises on purpose (bad input, failed fit, ...)."""
@@ -43,3 +45,21 @@ class IKError(GpdmpError):
 
 class GpdmpWarning(UserWarning):
     """A warning emitted by gpdmp itself (tests turn these into errors)."""
+
+
+def os_error_line(exc: OSError) -> str:
+    """One line for an OSError: what, which path, and the fix."""
+    what = exc.strerror or str(exc)
+    path = exc.filename if exc.filename is not None else ""
+    fix = {
+        errno.ENOSPC: "free space on that disk or write elsewhere",
+        errno.EDQUOT: "free space within your quota or write elsewhere",
+        errno.EACCES: "check the permissions or write elsewhere",
+        errno.EPERM: "check the permissions or write elsewhere",
+        errno.EROFS: "the file system is read-only: write elsewhere",
+        errno.ENOTDIR: "a part of the path is a file, not a folder",
+        errno.EISDIR: "give a file name, not a folder",
+        errno.ENOENT: "check the path",
+    }.get(exc.errno or 0)
+    line = f"{what}: {path}" if path else what
+    return f"{line} ({fix})" if fix else line

@@ -19,8 +19,7 @@ from typing import Any
 
 import typer
 
-from gpdmp_cli.errors import GpdmpError, GpdmpWarning
-from gpdmp_cli.io.atomic import os_error_line
+from gpdmp_cli.errors import GpdmpError, GpdmpWarning, os_error_line
 
 #: The help of every command's --force.
 FORCE_HELP = (

@@ -86,6 +86,8 @@ def _figure_format(
 
 
 # ----------------------------------------------------------------------------------- commands
+# typer reads each command's options from its signature: the shared ones (replays, model,
+# labels, output, dpi, force) repeat in the parameter lists by design, defined once above.
 
 
 @plot_app.command("forcing", short_help="Forcing targets and the GP mean +- 2 sigma (Fig. 1).")

@@ -10,10 +10,12 @@ not given in the settings is derived from the data; the model's fit record says 
 from __future__ import annotations
 
 import dataclasses
+import functools
+import math
 import os
 import warnings
-from collections.abc import Mapping, Sequence
-from concurrent.futures import ThreadPoolExecutor
+from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -267,16 +269,7 @@ def _train_gp(
                              else ts.target_var, axis=0)),
         lengthscale_floor=_resolution(demos, params) if s.input_kind == "log_phase" else None,
     )  # fmt: skip
-    # The dimensions are independent: fit them on all cores (numba and LAPACK release the GIL;
-    # one BLAS thread each). Results come back in dimension order.
-    workers = min(n, os.cpu_count() or 1)
-    if workers > 1:
-        with ThreadPoolExecutor(max_workers=workers) as pool:
-            results = list(pool.map(lambda d: _fit_dim(job, d), range(n)))
-    else:
-        results = [_fit_dim(job, d) for d in range(n)]
-    posts = [r[0] for r in results]
-    fits = tuple(r[1] for r in results)
+    posts, fits = _fit_dims(job, n)
     # The table need not be more exact than what it tabulates: up to TABLE_TOL_MAX, the
     # reduced-rank posterior's own error estimate (refining below it chases its rounding).
     sf_min = float(np.min([p.hyper.signal_std for p in posts]))
@@ -302,8 +295,44 @@ def _train_gp(
     )  # fmt: skip
 
 
-def _fit_dim(job: _Job, d: int) -> tuple[GPPosterior | HilbertPosterior, DimFit]:
-    """Fit dimension d: its posterior and its fit record."""
+_Check = Callable[[], tuple[float, float]]
+
+
+def _fit_dims(job: _Job, n: int) -> tuple[list[GPPosterior | HilbertPosterior], tuple[DimFit, ...]]:
+    """Every dimension's posterior and fit record, in dimension order. The dimensions are
+    independent: they are fitted on all cores (numba and LAPACK release the GIL; one BLAS
+    thread each), and each error estimate is queued as soon as its fit is done, so that 3
+    dimensions on 2 cores do not leave one core idle for a whole dimension."""
+    workers = min(n, os.cpu_count() or 1)
+    if workers <= 1:
+        done = [_fit_dim(job, d) for d in range(n)]
+        return [p for p, _, _ in done], tuple(_checked(r, c() if c else None) for _, r, c in done)
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        futures = {pool.submit(_fit_dim, job, d): d for d in range(n)}
+        results: dict[int, tuple[GPPosterior | HilbertPosterior, DimFit]] = {}
+        checks: dict[int, Future[tuple[float, float]]] = {}
+        for fut in as_completed(futures):
+            d = futures[fut]
+            post, record, check = fut.result()
+            results[d] = (post, record)
+            if check is not None:
+                checks[d] = pool.submit(check)
+        records = tuple(
+            _checked(results[d][1], checks[d].result() if d in checks else None) for d in range(n)
+        )
+    return [results[d][0] for d in range(n)], records
+
+
+def _checked(record: DimFit, errors: tuple[float, float] | None) -> DimFit:
+    """The record with its error estimate (mean, std) [signal_std] filled in, if it has one."""
+    if errors is None:
+        return record
+    return dataclasses.replace(record, error_mean=errors[0], error_std=errors[1])
+
+
+def _fit_dim(job: _Job, d: int) -> tuple[GPPosterior | HilbertPosterior, DimFit, _Check | None]:
+    """Fit dimension d: its posterior, its fit record and, for a reduced-rank posterior, the
+    error estimate still to run (``_self_consistency``: its fields are NaN until then)."""
     s = job.settings
     y = job.Y[:, d]
     derived = default_bounds(job.Xin, y)
@@ -326,6 +355,7 @@ def _fit_dim(job: _Job, d: int) -> tuple[GPPosterior | HilbertPosterior, DimFit]
     ex = None if job.extra is None else job.extra[:, d]
     rng = np.random.default_rng(RESTART_SEED)
     rec: dict[str, Any] = {}
+    check: _Check | None = None
     if job.search_hilbert and (s.optimize or job.post_hilbert):
         res = fit_hilbert(
             job.Xin, y, start, s.optimize, {k: b[k] for k in s.optimize}, s.restarts, ex,
@@ -337,11 +367,12 @@ def _fit_dim(job: _Job, d: int) -> tuple[GPPosterior | HilbertPosterior, DimFit]
         post: GPPosterior | HilbertPosterior
         if job.post_hilbert:
             post = hp
-            e_mean, e_std = _self_consistency(hp, job.Xin, y, ex, res.cutoff)
+            cutoff = res.cutoff
+            check = functools.partial(_self_consistency, hp, job.Xin, y, ex, cutoff)
             rec |= {
                 "method": "hilbert", "basis": (hp.basis.centre, hp.basis.half_width, hp.M),
-                "basis_weights": hp.weights, "cutoff": res.cutoff, "error_mean": e_mean,
-                "error_std": e_std, "lift": hp.lift,
+                "basis_weights": hp.weights, "cutoff": cutoff, "error_mean": math.nan,
+                "error_std": math.nan, "lift": hp.lift,
                 "log_marginal_likelihood": hp.log_marginal_likelihood,
             }  # fmt: skip
         else:
@@ -370,4 +401,4 @@ def _fit_dim(job: _Job, d: int) -> tuple[GPPosterior | HilbertPosterior, DimFit]
         smoother_floors=tuple(k for k in floors if k in s.optimize and not s.bounds.get(k)),
         **rec,
     )  # fmt: skip
-    return post, record
+    return post, record, check

@@ -18,7 +18,7 @@ run's id (root attribute ``run_id``); other writers take it from ``OutputRun.run
 writer used outside a run publishes at once, with the same checks (``force`` off).
 
 Only SIGKILL (or a power cut) between two renames can leave a set of outputs mixed from two
-runs; the run ids show it (``run_id_of``, ``mixed_set``), and the ``.tmp`` files it leaves are
+runs; the run ids show it (``io.run_ids``), and the ``.tmp`` files it leaves are
 removed by the next run on the same output.
 """
 
@@ -26,12 +26,8 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
-import errno
 import glob
-import hashlib
-import json
 import os
-import re
 import shutil
 import signal
 import stat
@@ -431,74 +427,3 @@ def atomic_folder(path: str | Path) -> Iterator[tuple[Path, str]]:
         tmp = out._run.temp_for(path, folder=True)
         os.rmdir(tmp)
         yield Path(tmp), out.run_id
-
-
-def run_id_of(path: str | Path, suffix: str | None = None) -> str | None:
-    """The run id an output carries (HDF5: root attribute, JSON: key "run_id", .rrd: its
-    recording id, a ROS 2 bag folder: custom data ``gpdmp.run_id`` of its metadata), its kind
-    from ``suffix`` (default: the path's); None if it has none or cannot be read."""
-    p = Path(path)
-    kind = suffix or p.suffix
-    try:
-        if p.is_dir():
-            text = (p / BAG_METADATA).read_text(encoding="utf-8")
-            found = re.search(r"^\s*gpdmp\.run_id:\s*'?([0-9a-f]+)'?\s*$", text, re.MULTILINE)
-            return found.group(1) if found else None
-        if kind in (".h5", ".hdf5"):
-            with h5py.File(p, "r") as f:
-                v = f.attrs.get("run_id")
-                return v.decode() if isinstance(v, bytes) else (str(v) if v is not None else None)
-        if kind == ".json":
-            v = json.loads(p.read_text(encoding="utf-8")).get("run_id")
-            return str(v) if v is not None else None
-        if kind == ".rrd":
-            from rerun.chunk import RrdReader
-
-            ids = {r.recording_id for r in RrdReader(str(p)).recordings()}
-            return ids.pop() if len(ids) == 1 else None
-    except (OSError, ValueError, AttributeError, RuntimeError, json.JSONDecodeError):
-        return None
-    return None
-
-
-def file_sha256(path: str | Path) -> str:
-    """ "sha256:<hex>" of a file's bytes (for outputs that cannot carry a run id: CSV)."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return "sha256:" + h.hexdigest()
-
-
-def mixed_set(manifest: Sequence[Mapping[str, str]], run_id: str, base: Path) -> list[str]:
-    """What is wrong with a run's set of outputs: ``manifest`` lists each co-output as
-    {"path" (relative to ``base``), and "run_id" or "sha256"}; each problem one phrase."""
-    problems = []
-    for entry in manifest:
-        p = base / entry["path"]
-        if not p.exists():
-            problems.append(f"{p} is missing")
-        elif "sha256" in entry:
-            if file_sha256(p) != entry["sha256"]:
-                problems.append(f"{p} is not the file this run wrote")
-        elif run_id_of(p) != run_id:
-            problems.append(f"{p} comes from another run ({run_id_of(p) or 'no run id'})")
-    return problems
-
-
-def os_error_line(exc: OSError) -> str:
-    """One line for an OSError: what, which path, and the fix."""
-    what = exc.strerror or str(exc)
-    path = exc.filename if exc.filename is not None else ""
-    fix = {
-        errno.ENOSPC: "free space on that disk or write elsewhere",
-        errno.EDQUOT: "free space within your quota or write elsewhere",
-        errno.EACCES: "check the permissions or write elsewhere",
-        errno.EPERM: "check the permissions or write elsewhere",
-        errno.EROFS: "the file system is read-only: write elsewhere",
-        errno.ENOTDIR: "a part of the path is a file, not a folder",
-        errno.EISDIR: "give a file name, not a folder",
-        errno.ENOENT: "check the path",
-    }.get(exc.errno or 0)
-    line = f"{what}: {path}" if path else what
-    return f"{line} ({fix})" if fix else line

@@ -52,8 +52,9 @@ from gpdmp_cli.core.model import TeamModel
 from gpdmp_cli.core.replay import ReplayResult
 from gpdmp_cli.core.team_metrics import link_errors
 from gpdmp_cli.errors import GpdmpError, GpdmpWarning, ModelFileError
-from gpdmp_cli.io.atomic import atomic_h5, mixed_set, write_bytes_atomic
+from gpdmp_cli.io.atomic import atomic_h5, write_bytes_atomic
 from gpdmp_cli.io.h5util import open_gpdmp_h5
+from gpdmp_cli.io.run_ids import mixed_set
 
 FORMAT = "gpdmp-replay"
 #: Arrays of at least this many values are compressed (``_put``).

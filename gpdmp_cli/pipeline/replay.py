@@ -29,9 +29,10 @@ from gpdmp_cli.core.replay import replay as run_replay
 from gpdmp_cli.core.rollout import Push, warm_up
 from gpdmp_cli.core.team_metrics import goal_mismatch, team_metrics
 from gpdmp_cli.errors import ConfigError, ReplayError
-from gpdmp_cli.io.atomic import Output, OutputRun, check_folder, file_sha256, run_id_of
+from gpdmp_cli.io.atomic import Output, OutputRun, check_folder
 from gpdmp_cli.io.model import read_model
 from gpdmp_cli.io.replay_file import metrics_json, warn_mixed, write_replay, write_text_atomic
+from gpdmp_cli.io.run_ids import file_sha256, run_id_of
 from gpdmp_cli.pipeline.replay_settings import CooperationFlags, check_flags, replay_settings
 from gpdmp_cli.pipeline.replay_text import metrics_table
 

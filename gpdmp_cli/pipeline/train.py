@@ -21,9 +21,10 @@ from gpdmp_cli.core.demo import Demonstration
 from gpdmp_cli.core.model import AgentModel, IkSettings, RobotSpec, TeamModel
 from gpdmp_cli.core.train import TrainSettings, train_agent
 from gpdmp_cli.errors import ConfigError, FitError, ModelFileError
-from gpdmp_cli.io.atomic import Output, OutputRun, file_sha256
+from gpdmp_cli.io.atomic import Output, OutputRun
 from gpdmp_cli.io.demos import DemoFile, read_demos
 from gpdmp_cli.io.model import write_model
+from gpdmp_cli.io.run_ids import file_sha256
 
 
 def cooperation_from_config(config: Config, agents: Sequence[AgentModel]) -> Cooperation:

@@ -164,7 +164,7 @@ def test_replay_exports_a_ros2_bag_of_the_replayed_joints(exp1: Path) -> None:
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import Stores, get_typestore
 
-    from gpdmp_cli.io.atomic import run_id_of
+    from gpdmp_cli.io.run_ids import run_id_of
 
     out, bag = exp1 / "rb.h5", exp1 / "replay_bag"
     res = run("replay", exp1 / "model.h5", "--dt", "0.005", "--duration", "10", "-o", out,

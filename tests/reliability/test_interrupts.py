@@ -23,9 +23,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gpdmp_cli.io.atomic import run_id_of
 from gpdmp_cli.io.model import read_model
 from gpdmp_cli.io.replay_file import read_replay, set_problems
+from gpdmp_cli.io.run_ids import run_id_of
 
 pytestmark = pytest.mark.slow
 

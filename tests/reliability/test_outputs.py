@@ -17,8 +17,9 @@ import pytest
 from typer.testing import CliRunner, Result
 
 from gpdmp_cli.cli.app import app
-from gpdmp_cli.io.atomic import Output, OutputRun, remove_stale_temps, run_id_of
+from gpdmp_cli.io.atomic import Output, OutputRun, remove_stale_temps
 from gpdmp_cli.io.replay_file import set_problems
+from gpdmp_cli.io.run_ids import run_id_of
 
 pytestmark = pytest.mark.slow
 

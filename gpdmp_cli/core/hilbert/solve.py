@@ -25,6 +25,7 @@ from gpdmp_cli.core.hilbert.sums import features
 from gpdmp_cli.core.kernel import LOG_2PI
 
 _QR_CHUNK = 4_096  # rows per block of the streamed QR
+_TP_BLOCK = 32  # dtpqrt's block size nb (measured at M = 458: 32 1.5 s, 64 2.0 s, 128 2.3 s)
 
 
 @dataclass(frozen=True)
@@ -92,7 +93,7 @@ def solve_qr(basis: Basis, X: np.ndarray, y: np.ndarray, lam: np.ndarray,
     X, y, lam (m,): inputs, targets, noise variances; s (M,). lift is always 0.
     """
     M = basis.n
-    R = np.eye(M)
+    R = np.eye(M, order="F")
     bt = np.zeros(M)
     sq = 1.0 / math.sqrt(basis.half_width)
     g, lam_u = groups_for(X, lam)  # equal inputs: one row of weight count / lam (exact)
@@ -102,13 +103,17 @@ def solve_qr(basis: Basis, X: np.ndarray, y: np.ndarray, lam: np.ndarray,
     for i0 in range(0, xu.shape[0], _QR_CHUNK):
         sl = slice(i0, min(xu.shape[0], i0 + _QR_CHUNK))
         sn, _ = features(basis.angle(xu[sl]), M)
-        Bc = sn * (s * sq)
+        Bc = np.multiply(sn, s * sq, order="F")  # column-major, as dtpqrt takes it
         bt += Bc.T @ ywt[sl]
         Bc *= row_w[sl, None]
-        qr, _, _, info = lapack.dgeqrf(np.vstack([R, Bc]), overwrite_a=1)
+        # QR of [R; Bc] with R upper triangular (LAPACK's triangular-pentagonal QR, which
+        # skips R's zeros): 3x faster than dgeqrf of the stacked block at M ~ 500
+        nb = min(_TP_BLOCK, M)
+        R, _, _, info = lapack.dtpqrt(0, nb, R, Bc, overwrite_a=1,
+                                      overwrite_b=1)  # fmt: skip
         if info != 0:
             return None
-        R = np.triu(qr[:M])
+    R = np.triu(R)
     d = np.diagonal(R)
     if not np.all(np.isfinite(R)) or np.any(d == 0):
         return None
