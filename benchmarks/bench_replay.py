@@ -4,8 +4,10 @@
 
 Records and trains Exp 2 into a temp folder once, then times (medians over N runs, one BLAS
 thread) the simulation (compiled cooperative RK4), the IK of both arms, writing replay.h5 and
-the Rerun .rrd; and the end-to-end `replay_files` call, against the replay's real time. The
-numba compilation (first use; later runs load it from the cache) is measured apart.
+the Rerun .rrd; the end-to-end `replay_files` call; and the whole `gpdmp replay MODEL` command
+in a fresh process (interpreter start, imports, loading the compiled kernels from numba's
+cache), each against the replay's real time (target >= 50x for ``replay_files``). The numba
+compilation (first use; later runs load it from the cache) is measured apart.
 """
 
 from __future__ import annotations
@@ -17,6 +19,8 @@ for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -85,7 +89,21 @@ def main() -> None:
         print(f"{'sum':<12} {total:>11.3f} {1e6 * total / steps:>14.2f}")
         print(
             f"end to end (replay_files, incl. reading the model): {e2e:.2f} s = "
-            f"{real / e2e:.1f}x faster than real time (target >= 10x)"
+            f"{real / e2e:.1f}x faster than real time (target >= 50x)"
+        )
+        gpdmp = Path(sys.executable).with_name("gpdmp")
+        cmd = [str(gpdmp), "replay", str(d / "model.h5"), "-o", str(d / "cmd.h5"), "--force"]
+        walls = []
+        for _ in range(args.repeats):
+            t0 = time.perf_counter()
+            subprocess.run(cmd, check=True, capture_output=True)
+            walls.append(time.perf_counter() - t0)
+        wall = statistics.median(walls)
+        print(
+            f"the whole command (gpdmp replay, a fresh process): {wall:.2f} s = "
+            f"{real / wall:.1f}x faster than real time; of it {wall - e2e:.2f} s interpreter "
+            "start, imports (numpy, scipy, numba, h5py, pinocchio, rerun) and loading the "
+            "compiled kernels from numba's cache"
         )
         print(
             f"replay.h5 {os.path.getsize(d / 'replay.h5') / 1e6:.1f} MB, "

@@ -13,7 +13,8 @@ unreachable target makes the arm stretch towards it instead of oscillating. Join
 at their position limits after every step. Sample k starts from sample k-1 or, when the two
 previous samples converged, from the first-order prediction 2 q_{k-1} - q_{k-2}; the iteration
 stops as soon as the error meets tol (checked before the first step, so a good prediction costs
-no step at all). The linear algebra of a step is one compiled (numba) call.
+no step at all). The linear algebra of a step is one compiled (numba) call; for the serial
+revolute arms gpdmp loads (``robot.chain``) the whole trajectory is one compiled loop.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import pinocchio as pin
 from numba import njit
 
 from gpdmp_cli.errors import ConfigError, IKError
+from gpdmp_cli.robot.chain import chain_fk_jacobian, chain_of
 from gpdmp_cli.robot.models import RobotModel
 
 _LWA = pin.LOCAL_WORLD_ALIGNED
@@ -124,6 +126,32 @@ def _predict(q, q1, q2, lims):  # pragma: no cover (compiled)
         q[k] = min(lims[1, k], max(lims[0, k], 2.0 * q1[k] - q2[k]))
 
 
+@njit(cache=True, nogil=True)
+def _track_chain(placements, axes, tool, P, q, R_des, par, lims, n_first, max_iter, min_iter,
+                 predictor, Q, res, conv, its):  # fmt: skip  # pragma: no cover (compiled)
+    """``_track``'s loop on a ``robot.chain`` (its FK and Jacobian compiled too): fills Q,
+    res, conv, its; q (nq,) is the start and is overwritten."""
+    nq = q.shape[0]
+    H = np.empty((4, 4))
+    J = np.empty((6, nq))
+    out = np.empty(2)
+    for k in range(P.shape[0]):
+        if predictor and k >= 2 and conv[k - 1] and conv[k - 2]:
+            _predict(q, Q[k - 1], Q[k - 2], lims)
+        n = n_first if k == 0 else max_iter
+        it = 0
+        while it <= n:
+            chain_fk_jacobian(placements, axes, tool, q, H, J)
+            if _dls_step(J, H, P[k], R_des, q, lims, par, out, it < n, it < min(min_iter, n)):
+                conv[k] = True
+                break
+            it += 1
+        Q[k] = q
+        res[0, k] = out[0]
+        res[1, k] = out[1]
+        its[k] = min(it, n)
+
+
 def _check_q(robot: RobotModel, q_init: np.ndarray) -> np.ndarray:
     q = np.array(q_init, dtype=float).reshape(-1)
     if q.shape != (robot.nq,) or not np.all(np.isfinite(q)):
@@ -190,6 +218,11 @@ def _track(
     res = np.empty((2, T))
     conv = np.zeros(T, dtype=bool)
     its = np.zeros(T, dtype=np.int64)
+    chain = chain_of(m, fid)
+    if chain is not None:  # the whole loop compiled (robot.chain); the same iteration
+        _track_chain(*chain, P, q, R_des, par, lims, n_first, max_iter, min_iter, predictor,
+                     Q, res, conv, its)  # fmt: skip
+        return _Track(Q, res, conv, its)
     out = np.empty(2)
     for k in range(T):
         if predictor and k >= 2 and conv[k - 1] and conv[k - 2]:

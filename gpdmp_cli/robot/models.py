@@ -23,6 +23,7 @@ import numpy as np
 import pinocchio as pin
 
 from gpdmp_cli.errors import ConfigError
+from gpdmp_cli.robot.chain import chain_of, chain_tool_positions
 
 ROBOT_NAMES = ("kuka_lwr4", "iiwa14", "panda", "ur5", "kinova", "xarm7")
 
@@ -217,6 +218,10 @@ def tool_positions(robot: RobotModel, Q: np.ndarray) -> np.ndarray:
     Q = np.asarray(Q, dtype=float)
     out = np.empty((Q.shape[0], 3))
     m, d, fid = robot.model, robot.data, robot.tool_frame
+    chain = chain_of(m, fid)
+    if chain is not None and Q.ndim == 2 and Q.shape[1] == robot.nq:  # compiled (robot.chain)
+        chain_tool_positions(*chain, np.ascontiguousarray(Q), out)
+        return out
     for k in range(Q.shape[0]):
         pin.forwardKinematics(m, d, Q[k])
         out[k] = pin.updateFramePlacement(m, d, fid).translation

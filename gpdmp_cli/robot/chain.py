@@ -1,0 +1,129 @@
+"""Compiled forward kinematics and tool Jacobian of a serial chain of revolute joints.
+
+Every arm gpdmp loads is one (``models.load_robot`` refuses others): joints 1..n, each the
+child of the one before, each a rotation about a fixed unit axis of its own frame (Pinocchio's
+RX, RY, RZ and RevoluteUnaligned), the tool frame fixed to the last. ``chain_of`` reads that
+structure out of the Pinocchio model once — the placement M_j (4, 4) of joint j in its parent's
+frame (the base pose already baked into joint 1's), its axis a_j (3,), the tool placement
+M_tool (4, 4) in joint n's frame — or returns None for any other model, and the callers keep
+Pinocchio's own functions.
+
+    T_0 = I,  T_j = T_{j-1} M_j Rot(a_j, q_j),   H = T_n M_tool                    (FK)
+    J[:3, j] = w_j x (p - o_j),  J[3:, j] = w_j,  w_j = R(T_j) a_j,  o_j = p(T_j)   (Jacobian)
+
+with p the tool position: the LOCAL_WORLD_ALIGNED frame Jacobian of Pinocchio
+(``computeFrameJacobian``). The functions are numba-compiled and release the GIL, so that a
+whole IK trajectory runs in one compiled loop (``ik``): Pinocchio's calls cost ~2 us each, but
+the Python around them 5-7 us per sample. The tests compare both with Pinocchio's.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+import pinocchio as pin
+from numba import njit
+
+#: Pinocchio joint models that are a rotation about a fixed axis: name -> axis (None: the
+#: joint model's own ``axis``).
+_REVOLUTE = {
+    "JointModelRX": (1.0, 0.0, 0.0),
+    "JointModelRY": (0.0, 1.0, 0.0),
+    "JointModelRZ": (0.0, 0.0, 1.0),
+    "JointModelRevoluteUnaligned": None,
+}
+
+
+class Chain(NamedTuple):
+    """placements (n, 4, 4): joint j's placement in its parent's frame; axes (n, 3): unit
+    rotation axes in the joints' frames; tool (4, 4): the tool frame in joint n's frame."""
+
+    placements: np.ndarray
+    axes: np.ndarray
+    tool: np.ndarray
+
+
+def chain_of(model: pin.Model, tool_frame: int) -> Chain | None:
+    """The chain of ``model`` up to frame ``tool_frame`` (module docstring), or None when the
+    model is not a serial chain of revolute joints with that frame on its last joint."""
+    n = model.njoints - 1
+    if n < 1 or model.nq != n or model.nv != n:
+        return None
+    if model.frames[tool_frame].parentJoint != n:
+        return None
+    placements = np.empty((n, 4, 4))
+    axes = np.empty((n, 3))
+    for j in range(1, n + 1):
+        joint = model.joints[j]
+        kind = joint.shortname()
+        if kind not in _REVOLUTE or model.parents[j] != j - 1 or joint.idx_q != j - 1:
+            return None
+        axis = _REVOLUTE[kind]
+        a = np.asarray(joint.extract().axis if axis is None else axis, dtype=np.float64)
+        axes[j - 1] = a / np.linalg.norm(a)
+        placements[j - 1] = model.jointPlacements[j].homogeneous
+    tool = np.ascontiguousarray(model.frames[tool_frame].placement.homogeneous)
+    return Chain(placements, axes, tool)
+
+
+@njit(cache=True, nogil=True)
+def chain_fk_jacobian(placements, axes, tool, q, H, J):  # pragma: no cover (compiled)
+    """H (4, 4) <- the tool pose at q (n,) [rad]; J (6, n) <- its LOCAL_WORLD_ALIGNED Jacobian
+    (module docstring). Needs 6 x n scratch for the joints' axes and origins: kept in J."""
+    n = q.shape[0]
+    T = np.eye(4)
+    M = np.empty((4, 4))
+    for j in range(n):
+        _mul(T, placements[j], M)
+        c, s = np.cos(q[j]), np.sin(q[j])
+        x, y, z = axes[j, 0], axes[j, 1], axes[j, 2]
+        v = 1.0 - c  # Rodrigues: R = c I + s [a]x + (1 - c) a a^T
+        R = np.empty((3, 3))
+        R[0, 0] = c + x * x * v
+        R[0, 1] = x * y * v - z * s
+        R[0, 2] = x * z * v + y * s
+        R[1, 0] = y * x * v + z * s
+        R[1, 1] = c + y * y * v
+        R[1, 2] = y * z * v - x * s
+        R[2, 0] = z * x * v - y * s
+        R[2, 1] = z * y * v + x * s
+        R[2, 2] = c + z * z * v
+        for r in range(3):
+            J[3 + r, j] = M[r, 0] * x + M[r, 1] * y + M[r, 2] * z  # w_j (R a = a)
+            J[r, j] = M[r, 3]  # o_j, replaced by the linear rows below
+            for k in range(3):
+                T[r, k] = M[r, 0] * R[0, k] + M[r, 1] * R[1, k] + M[r, 2] * R[2, k]
+            T[r, 3] = M[r, 3]
+    _mul(T, tool, H)
+    for j in range(n):
+        d0, d1, d2 = H[0, 3] - J[0, j], H[1, 3] - J[1, j], H[2, 3] - J[2, j]
+        w0, w1, w2 = J[3, j], J[4, j], J[5, j]
+        J[0, j] = w1 * d2 - w2 * d1
+        J[1, j] = w2 * d0 - w0 * d2
+        J[2, j] = w0 * d1 - w1 * d0
+
+
+@njit(cache=True, nogil=True)
+def _mul(A, B, out):  # pragma: no cover (compiled)
+    """out (4, 4) <- A B for homogeneous transforms (last rows [0, 0, 0, 1])."""
+    for r in range(3):
+        for k in range(4):
+            out[r, k] = A[r, 0] * B[0, k] + A[r, 1] * B[1, k] + A[r, 2] * B[2, k]
+        out[r, 3] += A[r, 3]
+    out[3, 0] = 0.0
+    out[3, 1] = 0.0
+    out[3, 2] = 0.0
+    out[3, 3] = 1.0
+
+
+@njit(cache=True, nogil=True)
+def chain_tool_positions(placements, axes, tool, Q, out):  # pragma: no cover (compiled)
+    """out (T, 3) <- the tool positions at every row of Q (T, n) [rad]."""
+    n = Q.shape[1]
+    H = np.empty((4, 4))
+    J = np.empty((6, n))
+    for k in range(Q.shape[0]):
+        chain_fk_jacobian(placements, axes, tool, Q[k], H, J)
+        for r in range(3):
+            out[k, r] = H[r, 3]
