@@ -22,7 +22,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.optimize
 
 #: Seed of the restarts when a fit is given no generator (rng=None): fits are reproducible.
 DEFAULT_SEED = 0
@@ -116,6 +115,8 @@ def maximise(
             # L-BFGS-B rejects the step and ends at the last finite point; no exception.
             return math.inf, np.zeros_like(x)
         return -value, -grad
+
+    import scipy.optimize  # here, not at import: a replay never optimises (0.2 s of start-up)
 
     bounds = list(zip(log_lo, log_hi, strict=True))
     best: scipy.optimize.OptimizeResult | None = None
