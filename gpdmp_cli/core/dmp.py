@@ -62,17 +62,27 @@ def forcing_targets(
 #: beyond it the GP reverts to its prior mean 0 without a swing.
 REST_FRACTION = 0.25
 REST_LENGTHSCALES = 4.0
+#: The virtual rest's samples are no closer in time than this fraction of the duration (a fit
+#: spans at most ~200 length-scales of its data, so >= 40 distinct rest inputs per
+#: length-scale); recordings at up to ~8 000 samples per duration keep their own spacing.
+REST_GRID_FRACTION = 1.0 / 8000.0
 
 
 def rest_samples(d: Demonstration, p: DmpParams, span: float | None = None) -> np.ndarray:
     """Log-phases (K,) of the virtual rest of demonstration ``d``: after its last sample, at its
-    median sample spacing, for ``span`` [s] (None: REST_FRACTION of its duration). A
+    median sample spacing (snapped to the REST_GRID_FRACTION grid, in groups of equal times),
+    for ``span`` [s] (None: REST_FRACTION of its duration). A
     demonstration that ends at rest at its goal has x = g and x' = x'' = 0 there, so the
     forcing target (3) is exactly 0."""
     dt = float(np.median(np.diff(d.t)))
     span = REST_FRACTION * d.duration if span is None else max(span, REST_FRACTION * d.duration)
     K = max(1, math.ceil(span / dt))
-    t_rest = (d.t[-1] - d.t[0]) + dt * np.arange(1, K + 1)
+    # k consecutive samples share one time on a grid of REST_GRID_FRACTION of the duration:
+    # the same count (the same weight of the rest), k times fewer distinct inputs for the
+    # reduced-rank GP (which merges equal inputs), >= 40 per length-scale the data can fit
+    k = max(1, int(REST_GRID_FRACTION * d.duration / dt))
+    j = np.arange(1, K + 1)
+    t_rest = (d.t[-1] - d.t[0]) + dt * (k * -(-j // k))
     return log_phase(t_rest, p)
 
 

@@ -24,7 +24,7 @@ from gpdmp_cli.core.hilbert.projection import groups_for
 from gpdmp_cli.core.hilbert.sums import features
 from gpdmp_cli.core.kernel import LOG_2PI
 
-_QR_CHUNK = 4_096  # rows per block of the streamed QR
+_QR_CHUNK = 4_096  # rows per block of the streamed QR (2 048: 3 % slower, 8 192: 20 %)
 _TP_BLOCK = 32  # dtpqrt's block size nb (measured at M = 458: 32 1.5 s, 64 2.0 s, 128 2.3 s)
 
 
