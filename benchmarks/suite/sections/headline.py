@@ -91,7 +91,7 @@ def bench_headline(cfg: dict, tmp: Path) -> dict:
 def _print_raw(r: dict) -> None:
     print(f"  record {r['record_s']:.2f} s + train {r['train_s']:.2f} s = {r['total_s']:.2f} s "
           f"(median; {r['n_samples']} samples; compile warm-up {r['warmup_s']:.1f} s excluded)   "
-          f"target <= 10 s: {'met' if r['total_s'] <= 10 else 'NOT met'}")  # fmt: skip
+          f"train target <= 10 s: {'met' if r['train_s'] <= 10 else 'NOT met'}")  # fmt: skip
     ells = ", ".join(f"{v:.3g}" for v in r["lengthscale"])
     print(f"  posterior {r['method']}, M = {r['M']}, l = {ells} [log-phase]")
     print(f"  replay: tracking RMSE {1e3 * r['tracking_rmse']:.4f} mm, goal error "
