@@ -33,6 +33,9 @@ from gpdmp_cli.core.hilbert import (
 #: Window of training points for the variance term, in length-scales either side of a query
 #: chunk: the neglected k* entries are < exp(-32) sigma_f^2 ~ 1e-14 sigma_f^2.
 VARIANCE_REACH = 8.0
+#: The mean's kernel row, in length-scales either side of a query chunk: beyond it
+#: exp(-0.5 * 39^2) = exp(-760.5) is 0 in double precision, so the sum is the full one.
+MEAN_REACH = 39.0
 #: The expansion of :class:`ExpandedGP` is used while its basis has at most this many
 #: functions per training sample (beyond, the windowed evaluation is cheaper).
 EXPANSION_MAX_RATIO = 0.5
@@ -45,7 +48,8 @@ class WindowedGP:
     points within VARIANCE_REACH length-scales of the query chunk (the SE kernel is negligible
     beyond), using
     the full inverse's sub-block: O(q w^2) with w the points in the window, instead of O(q m^2).
-    The mean uses every training point (it is cheap, and K^-1 y can oscillate; see PERFORMANCE.md).
+    The mean uses every training point whose kernel value is not exactly 0 in double precision
+    (MEAN_REACH; K^-1 y can oscillate, so no smaller window; see PERFORMANCE.md).
     """
 
     def __init__(self, post: GPPosterior) -> None:
@@ -65,21 +69,24 @@ class WindowedGP:
         var = np.empty(q)
         dvar = np.empty(q)
         reach = VARIANCE_REACH * self.ell
+        zero = MEAN_REACH * self.ell
         for a in range(0, q, chunk):
             b = min(a + chunk, q)
             uc = u[a:b]
-            diff = uc[:, None] - self.X[None, :]
+            j0 = int(np.searchsorted(self.X, uc[0] - zero, side="left"))
+            j1 = int(np.searchsorted(self.X, uc[-1] + zero, side="right"))
+            diff = uc[:, None] - self.X[None, j0:j1]
             ks = self.sf2 * np.exp(-0.5 * (diff / self.ell) ** 2)
             dks = -diff / self.ell**2 * ks
-            mean[a:b] = ks @ self.alpha  # eq. (9)
-            dmean[a:b] = dks @ self.alpha
+            mean[a:b] = ks @ self.alpha[j0:j1]  # eq. (9)
+            dmean[a:b] = dks @ self.alpha[j0:j1]
             i0 = int(np.searchsorted(self.X, uc[0] - reach, side="left"))
             i1 = int(np.searchsorted(self.X, uc[-1] + reach, side="right"))
             if i1 > i0:
-                kw = ks[:, i0:i1]
+                kw = ks[:, i0 - j0 : i1 - j0]
                 kinv_k = kw @ self.Kinv[i0:i1, i0:i1]
                 var[a:b] = self.sf2 - np.einsum("ij,ij->i", kinv_k, kw)  # eq. (10)
-                dvar[a:b] = -2.0 * np.einsum("ij,ij->i", kinv_k, dks[:, i0:i1])
+                dvar[a:b] = -2.0 * np.einsum("ij,ij->i", kinv_k, dks[:, i0 - j0 : i1 - j0])
             else:
                 var[a:b] = self.sf2
                 dvar[a:b] = 0.0
