@@ -90,8 +90,8 @@ def cartesian(tmp_path_factory: pytest.TempPathFactory) -> dict[float, dict]:
 def test_defaults_reproduce_the_movement_at_any_rate(cartesian: dict, rate: float) -> None:
     r = cartesian[rate]
     assert r["n_samples"] == round(DURATION * rate) + 1  # nothing downsampled
-    # measured: tracking 0.016 / 0.002 / 0.0004 mm, goal 0.68 / 0.20 / 0.09 mm,
-    # |f| / max target <= 1.2, outside the box <= 0.04 %
+    # measured: tracking 0.021 / 0.003 / 0.0002 mm, goal 0.27 / 0.24 / 0.19 mm,
+    # |f| / max target <= 1.12, outside the box <= 0.02 %
     assert r["metrics"]["tracking_rmse"] <= 1e-3
     assert r["metrics"]["goal_error"] <= 1e-3
     assert np.all(r["f_ratio"] <= 1.5), r["f_ratio"]
