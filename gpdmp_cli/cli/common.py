@@ -60,6 +60,27 @@ def _show_warning(
 _PYTHON_SHOWWARNING = warnings.showwarning
 
 
+def _interrupt_cause(exc: BaseException) -> type[BaseException] | None:
+    """KeyboardInterrupt or Terminated if one of them is in the chain of causes of ``exc``."""
+    seen: set[int] = set()
+    e: BaseException | None = exc
+    while e is not None and id(e) not in seen:
+        seen.add(id(e))
+        if isinstance(e, (KeyboardInterrupt, Terminated)):
+            return type(e)
+        e = e.__cause__ or e.__context__
+    return None
+
+
+def _interrupted(kind: type[BaseException]) -> None:
+    """Print "interrupted" and exit 130 (SIGINT) or 143 (SIGTERM)."""
+    if issubclass(kind, Terminated):
+        typer.echo("interrupted (SIGTERM)", err=True)
+        raise typer.Exit(EXIT_SIGTERM) from None
+    typer.echo("interrupted", err=True)
+    raise typer.Exit(EXIT_SIGINT) from None
+
+
 def guarded(fn: Callable[..., Any]) -> Callable[..., Any]:
     """Turn GpdmpError (and a few OS errors) into a one-line message and exit code 1; print
     every GpdmpWarning as it is raised."""
@@ -76,11 +97,16 @@ def guarded(fn: Callable[..., Any]) -> Callable[..., Any]:
         except GpdmpError as exc:
             fail(" ".join(str(exc).split()))
         except KeyboardInterrupt:
-            typer.echo("interrupted", err=True)
-            raise typer.Exit(EXIT_SIGINT) from None
+            _interrupted(KeyboardInterrupt)
         except Terminated:
-            typer.echo("interrupted (SIGTERM)", err=True)
-            raise typer.Exit(EXIT_SIGTERM) from None
+            _interrupted(Terminated)
+        except SystemError as exc:
+            # a signal that arrives while numba's dispatcher runs Python code (loading a cached
+            # kernel) comes out wrapped: "returned a result with an exception set"
+            cause = _interrupt_cause(exc)
+            if cause is None:
+                raise
+            _interrupted(cause)
         except BrokenPipeError:  # `gpdmp inspect F | head`: the reader left; say nothing
             with contextlib.suppress(OSError):
                 os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
