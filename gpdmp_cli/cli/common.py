@@ -58,6 +58,27 @@ def _show_warning(
 
 
 _PYTHON_SHOWWARNING = warnings.showwarning
+_PYTHON_UNRAISABLEHOOK = sys.unraisablehook
+#: An interrupt that could not be raised is sent again after this delay [s].
+RESEND_DELAY_S = 0.05
+_RESENDS: list[threading.Timer] = []  # cancelled once the command has ended
+
+
+def _unraisable(info: Any) -> None:
+    """sys.unraisablehook: an interrupt that landed where Python cannot raise it (a weakref
+    callback or __del__ during garbage collection; Python would print "Exception ignored in
+    ..." and go on) is sent again, from another thread once this hook has returned, so that
+    it is raised in the main thread at its next ordinary step; anything else as Python
+    reports it."""
+    exc = info.exc_value
+    if isinstance(exc, (KeyboardInterrupt, Terminated)):
+        sig = signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT
+        resend = threading.Timer(RESEND_DELAY_S, os.kill, args=(os.getpid(), sig))
+        resend.daemon = True  # the delay lets this hook return before the signal arrives
+        _RESENDS.append(resend)
+        resend.start()
+        return
+    _PYTHON_UNRAISABLEHOOK(info)
 
 
 def _interrupt_cause(exc: BaseException) -> type[BaseException] | None:
@@ -89,6 +110,9 @@ def guarded(fn: Callable[..., Any]) -> Callable[..., Any]:
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         main = threading.current_thread() is threading.main_thread()
         previous = signal.signal(signal.SIGTERM, _on_sigterm) if main else None
+        hook = sys.unraisablehook
+        if main:
+            sys.unraisablehook = _unraisable
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("always", GpdmpWarning)
@@ -116,6 +140,10 @@ def guarded(fn: Callable[..., Any]) -> Callable[..., Any]:
         finally:
             if main:
                 signal.signal(signal.SIGTERM, previous)
+                sys.unraisablehook = hook
+                for resend in _RESENDS:  # the command has ended: too late to stop it
+                    resend.cancel()
+                _RESENDS.clear()
         return None
 
     return wrapper

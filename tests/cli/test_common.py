@@ -34,3 +34,37 @@ def test_a_wrapped_interrupt_is_an_interrupt(
 def test_another_system_error_is_not_swallowed() -> None:
     with pytest.raises(SystemError):
         guarded(lambda: _wrapped(ValueError("a real bug")))()
+
+
+def test_an_interrupt_python_cannot_raise_is_delivered_again(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """A SIGINT that lands in a weakref callback during garbage collection is "ignored" by
+    Python (it prints "Exception ignored in ..." and goes on); under ``guarded`` it is sent
+    again and the command stops as interrupted, without that message."""
+    import gc
+    import time
+    import weakref
+
+    class Thing:
+        pass
+
+    def command() -> None:
+        thing = Thing()
+        weakref.finalize(thing, _raise_keyboard_interrupt)
+        del thing
+        gc.collect()  # the finalizer runs here; its KeyboardInterrupt is unraisable
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline:  # the signal sent again arrives in this loop
+            time.sleep(0.01)
+        raise AssertionError("the interrupt was lost")
+
+    with pytest.raises(typer.Exit) as exit_info:
+        guarded(command)()
+    assert exit_info.value.exit_code == EXIT_SIGINT
+    err = capsys.readouterr().err
+    assert err.strip() == "interrupted" and "Exception ignored" not in err
+
+
+def _raise_keyboard_interrupt() -> None:
+    raise KeyboardInterrupt
