@@ -60,10 +60,6 @@ app.command("inspect", short_help="What a gpdmp file holds.")(inspect.inspect)
 app.add_typer(plot.plot_app, name="plot", short_help="Figures and the report (PNG, PDF, SVG).")
 
 
-def _register() -> None:
-    """Kept for callers of before: the commands are registered when this module is imported."""
-
-
 def main() -> None:
     try:
         app()

@@ -295,10 +295,6 @@ def replay_files(
         t0 = time.perf_counter()
         result, arms = _solve_arms(team, result, opts.on_unreachable or team.ik.on_unreachable)
         timings["ik"] = time.perf_counter() - t0
-        if opts.export is not None:
-            from gpdmp_cli.io.joints_csv import check_export
-
-            check_export(arms, result.settings.dt)
     echo(metrics_table(result.metrics))
     steps = result.rollout.t.shape[0] - 1
     sim_s = timings["simulation"]
@@ -354,8 +350,10 @@ def _write(
     csvs: Sequence[Path],
     timings: dict[str, float],
 ) -> None:
-    """Every file of the replay into ``run``'s temp files: joint CSVs, metrics.json (with the
-    run id), the .rrd (checked complete), then replay.h5 with the list of its co-outputs."""
+    """Every file of the replay into ``run``'s temp files: the joint export first (its writer
+    checks the joint limits, so a violation stops the run before anything else is written),
+    metrics.json (with the run id), the .rrd (checked complete), then replay.h5 with the list
+    of its co-outputs."""
     opts, result = scene.opts, scene.result
     base = opts.output.resolve().parent
     manifest: list[dict[str, str]] = []
