@@ -36,6 +36,11 @@ def entity_part(name: str) -> str:
     return str(rr.escape_entity_path_part(name))
 
 
+def link_part(first: str, second: str) -> str:
+    """The entity-path segment "<first>-<second>" of the link between two agents."""
+    return f"{entity_part(first)}-{entity_part(second)}"
+
+
 @contextmanager
 def _ros_package_path(urdf_path: Path) -> Iterator[None]:
     """Let rerun resolve package:// meshes: add the parents of the enclosing ROS packages."""

@@ -29,7 +29,7 @@ import numpy as np
 import rerun as rr
 
 from gpdmp_cli.core.model import SIGNAL_RATE
-from gpdmp_cli.viz.rerun_robot import entity_part
+from gpdmp_cli.viz.rerun_robot import entity_part, link_part
 from gpdmp_cli.viz.rerun_style import PALETTE, TIMELINE, agent_color, link_color
 from gpdmp_cli.viz.scene import SceneAgent, Signals
 from gpdmp_cli.viz.scene_events import Events, change_steps, ik_state_label
@@ -105,7 +105,7 @@ def log_signals(
         if link_values is None:
             continue
         for link, (a, b) in enumerate(signals.links):
-            part = f"{entity_part(agents[a].name)}-{entity_part(agents[b].name)}"
+            part = link_part(agents[a].name, agents[b].name)
             style = rr.SeriesLines(
                 names=f"{agents[a].name}-{agents[b].name}", colors=link_color(link)
             )

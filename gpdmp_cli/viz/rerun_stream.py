@@ -58,6 +58,7 @@ from gpdmp_cli.viz.rerun_blueprint import default_blueprint as _blueprint
 from gpdmp_cli.viz.rerun_robot import (
     LoadedRobot,
     entity_part,
+    link_part,
     link_positions,
     load_robot,
     log_robot,
@@ -196,11 +197,6 @@ def _pad3(x: np.ndarray) -> np.ndarray:
     return out
 
 
-def _link_part(agents: Sequence[SceneAgent], a: int, b: int) -> str:
-    """The entity-path segment "<a>-<b>" of the link between agents a and b."""
-    return f"{entity_part(agents[a].name)}-{entity_part(agents[b].name)}"
-
-
 def _check_team(agents: Sequence[SceneAgent], signals: Signals) -> None:
     n_t, n_agents = signals.sigma.shape
     if len(agents) != n_agents:
@@ -286,7 +282,7 @@ def _log_object(
     formation error (red at ``_object_red_at``) and its tilt (red at TILT_RED_DEG)."""
     red_at = _object_red_at(signals)
     for link, (a, b) in enumerate(signals.links):
-        ea = f"object/{_link_part(agents, a, b)}"
+        ea = f"object/{link_part(agents[a].name, agents[b].name)}"
         strips = np.stack([_pad3(agents[a].x)[idx], _pad3(agents[b].x)[idx]], axis=1)
         badness = signals.formation_error[idx, link] / red_at
         if signals.tilt is not None:
