@@ -10,6 +10,7 @@ import numpy as np
 
 from gpdmp_cli.core.forcing import DimFit, GpForcing
 from gpdmp_cli.core.gp import HYPER_NAMES
+from gpdmp_cli.core.hilbert.solve import NORMAL_EQUATIONS_TOL
 from gpdmp_cli.core.optimise import describe_report
 
 if TYPE_CHECKING:  # the model holds the notes' renderer: no import at run time
@@ -81,6 +82,12 @@ def _dim_notes(d: int, fit: DimFit, f: GpForcing) -> list[str]:
             f"{fit.cutoff:.3g} / lengthscale; error estimate (against a second basis): "
             f"mean {fit.error_mean:.2g}, std {fit.error_std:.2g} signal_std"
         )
+        if fit.solver:
+            dn.append(
+                f"dim {d}: posterior solved by {fit.solver} (normal equations' rounding bound "
+                f"{fit.rounding_bound:.2g} signal_std; they are used up to "
+                f"{NORMAL_EQUATIONS_TOL:g})"
+            )
         if fit.lift > 0:
             dn.append(f"dim {d}: rounding lifted Z's spectrum by {fit.lift:.3g}")
     elif fit.search_lml is not None and fit.optimized:

@@ -24,7 +24,9 @@ Shapes: G grid nodes, n output dimensions, m training points, q queries.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -204,7 +206,12 @@ class _PosteriorColumns:
 
     def __call__(self, s_log: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         u, du = self.grid.to_input(s_log)
-        cols = [w(u) for w in self.evaluators]
+        workers = min(len(self.evaluators), os.cpu_count() or 1)
+        if workers > 1:  # the dimensions on all cores (LAPACK and the sums release the GIL)
+            with ThreadPoolExecutor(max_workers=workers) as pool:
+                cols = list(pool.map(lambda w: w(u), self.evaluators))
+        else:
+            cols = [w(u) for w in self.evaluators]
         mean = np.stack([c[0] for c in cols], axis=1)
         dmean = np.stack([c[1] for c in cols], axis=1) * du[:, None]
         var = np.stack([c[2] for c in cols], axis=1)
@@ -224,6 +231,16 @@ def _data_range(post: GPPosterior | HilbertPosterior) -> tuple[float, float]:
     return float(np.min(post.X)), float(np.max(post.X))
 
 
+def _interleave(a: Any, b: Any) -> Any:
+    """(2G - 1, ...) a[0], b[0], a[1], ... for a (G, ...) and b (G - 1, ...); None if either is."""
+    if a is None or b is None:
+        return None
+    out = np.empty((a.shape[0] + b.shape[0], *a.shape[1:]), dtype=np.result_type(a, b))
+    out[0::2] = a
+    out[1::2] = b
+    return out
+
+
 def _build(
     grid_for: Callable[[float], np.ndarray],
     exact: Callable[
@@ -241,6 +258,7 @@ def _build(
     k times), the tabulated values and the measured midpoint errors.
     """
     h = h0
+    known: tuple[np.ndarray, tuple[Any, ...]] | None = None  # the last round's nodes + mids
     for _ in range(max_refine + 1):
         nodes = grid_for(h)
         if nodes.shape[0] > MAX_NODES:
@@ -249,10 +267,19 @@ def _build(
                 "the length-scale is too small for the span of the data — raise the lengthscale "
                 "lower bound in [gp]"
             )
-        vals = exact(nodes)
+        G = nodes.shape[0]
+        vals: tuple[Any, ...]
+        if known is not None and known[0].shape[0] >= G and np.array_equal(known[0][:G], nodes):
+            vals = tuple(None if v is None else v[:G] for v in known[1])
+        else:
+            vals = exact(nodes)
         lo, step = float(nodes[0]), h
         mids = lo + step * (np.arange(nodes.shape[0] - 1) + 0.5)
         mvals = exact(mids)
+        # the nodes of spacing h / 2 are these nodes and midpoints, interleaved (bit for bit:
+        # lo + (h / 2)(2k + 1) and lo + h (k + 1/2) round the same real number)
+        merged = tuple(_interleave(v, w) for v, w in zip(vals, mvals, strict=True))
+        known = (_interleave(nodes, mids), merged)
         zero = np.zeros(vals[0].shape[1])
         err_mean = float(
             np.max(np.abs(hermite(lo, step, vals[0], vals[1], zero, zero, mids) - mvals[0]))

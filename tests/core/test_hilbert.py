@@ -22,9 +22,11 @@ import math
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
+from scipy.linalg import solve_triangular
 
 from gpdmp_cli.core.demo import Demonstration
 from gpdmp_cli.core.dmp import DmpParams
+from gpdmp_cli.core.fit_notes import TABLE_TOL
 from gpdmp_cli.core.gp import (
     HYPER_NAMES,
     Hyper,
@@ -45,6 +47,16 @@ from gpdmp_cli.core.hilbert import (
     spectral_cutoff,
 )
 from gpdmp_cli.core.hilbert import trig_sums as _trig_sums
+from gpdmp_cli.core.hilbert.basis import posterior_basis
+from gpdmp_cli.core.hilbert.projection import groups_for, project
+from gpdmp_cli.core.hilbert.solve import (
+    NORMAL_EQUATIONS_TOL,
+    SOLVERS,
+    rounding_bound,
+    solve,
+    solve_qr,
+)
+from gpdmp_cli.core.hilbert.sums import sine_series
 from gpdmp_cli.core.predictor import table_from_gp
 from gpdmp_cli.core.train import train_agent
 from gpdmp_cli.errors import FitError
@@ -187,6 +199,46 @@ def test_trig_sums_and_features_match_direct_evaluation() -> None:
     j = np.arange(1, 201)
     assert_allclose(sn, np.sin(np.outer(theta[:50], j)), atol=1e-12)
     assert_allclose(cs, np.cos(np.outer(theta[:50], j)), atol=1e-12)
+    c = rng.standard_normal(200)
+    # 13 queries: one whole lane block of 8 and a partial one
+    assert_allclose(sine_series(theta[:13], c), np.sin(np.outer(theta[:13], j)) @ c, atol=1e-11)
+
+
+@pytest.mark.parametrize("ratio", [16.0, 100.0, 1e3, 1e4, 3e4])
+def test_normal_equations_bound_their_rounding_and_give_way_to_qr(ratio: float) -> None:
+    """The posterior's two solvers on one basis, m = 20 000, sigma_f / sigma_n from 16 to
+    3e4: the normal equations' rounding bound is above their measured difference from the
+    streamed QR (mean and std, relative to sigma_f), and hilbert_posterior takes the normal
+    equations exactly when the bound is within NORMAL_EQUATIONS_TOL."""
+    X = np.linspace(-4.0, 0.0, 20_000)
+    h = Hyper(0.03, 1.0, 1.0 / ratio)
+    rng = np.random.default_rng(int(ratio))
+    y = np.sin(X / h.lengthscale * 0.7) * np.cos(X / h.lengthscale * 0.3)
+    y = y + h.noise_std * rng.standard_normal(X.size)
+    c = spectral_cutoff(X.size, 1.0, h.noise_std)
+    basis = posterior_basis(X, h, c)
+    lam = np.full(X.size, h.noise_std**2)
+    s = basis.sqrt_spectrum(h)
+    qr = solve_qr(basis, X, y, lam, s)
+    g, lam_u = groups_for(X, lam)
+    P = project(basis, g, y, lam, lam_u)
+    ne = solve(P.A, P.b, s, P.yWy, P.sum_log_lam, X.size)
+    assert qr is not None and ne is not None and ne.lift == 0.0
+    bound = rounding_bound(ne, s, P.A)
+    phi, _ = features(basis.angle(np.linspace(-4.3, 0.3, 1_000)), basis.n)
+    phi *= s / math.sqrt(basis.half_width)
+    mean_diff = np.max(np.abs(phi @ (ne.a - qr.a)))  # sigma_f = 1
+    var = [np.sum(solve_triangular(f.L_Z, phi.T, lower=True) ** 2, axis=0) for f in (ne, qr)]
+    std_diff = np.max(np.abs(np.sqrt(var[0] + h.noise_std**2) - np.sqrt(var[1] + h.noise_std**2)))
+    assert max(mean_diff, std_diff) <= bound
+    post = hilbert_posterior(X, y, h, cutoff=c)
+    assert post.rounding_bound == pytest.approx(bound, rel=1e-6)
+    assert post.solver == SOLVERS[0 if bound <= NORMAL_EQUATIONS_TOL else 1]
+    if ratio <= 100.0:  # well conditioned: the cheap way
+        assert post.solver == "normal equations"
+    if ratio >= 1e4:  # bound ~1e-3: the QR
+        assert post.solver == "streamed QR"
+    assert NORMAL_EQUATIONS_TOL <= TABLE_TOL  # the rounding stays within the table's bound
 
 
 def test_basis_choice() -> None:

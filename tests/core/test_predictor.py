@@ -19,7 +19,14 @@ from gpdmp_cli.core import gp
 from gpdmp_cli.core.cooperation import Cooperation, normalised_sigma
 from gpdmp_cli.core.dmp import DmpParams
 from gpdmp_cli.core.gp import GPPosterior, Hyper
-from gpdmp_cli.core.predictor import PhaseTable, hermite, table_from_function, table_from_gp
+from gpdmp_cli.core.predictor import (
+    PhaseTable,
+    _build,
+    _uniform_nodes,
+    hermite,
+    table_from_function,
+    table_from_gp,
+)
 from gpdmp_cli.core.rollout import AgentDynamics, rollout
 
 # The acceptance bound of the brief: the table's error is at most 1e-6 sigma_f. The build aims
@@ -226,6 +233,26 @@ def test_refined_phase_table_meets_its_tolerance() -> None:
     # the build either meets the tolerance it was asked for or raises FitError
     assert table.error_mean <= 1e-9 * h.signal_std
     assert np.max(np.abs(mean - ref)) <= 1e-9 * h.signal_std
+
+
+def test_refinement_reuses_the_last_rounds_points_bit_for_bit() -> None:
+    """Each halving of the spacing makes the last round's nodes and midpoints the new nodes:
+    the build evaluates only the new midpoints, and the tabulated values are those of a
+    direct evaluation at the final nodes, bit for bit."""
+    asked: list[int] = []
+
+    def exact(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, None, None]:
+        asked.append(x.shape[0])
+        return np.sin(3.0 * x)[:, None], 3.0 * np.cos(3.0 * x)[:, None], None, None
+
+    lo, hi = -7.3, 0.4
+    nodes, h, vals, err, _ = _build(lambda step: _uniform_nodes(lo, hi, step), exact, 1.0,
+                                    1.0, 1e-5, 4)  # fmt: skip
+    assert err <= 1e-5 and h == 1.0 / 2**4  # four halvings (Hermite error ~ 81 h^4 / 384)
+    G = [_uniform_nodes(lo, hi, 1.0 / 2**k).shape[0] for k in range(5)]
+    assert asked == [G[0]] + [g - 1 for g in G]  # the nodes once, then midpoints only
+    ref = exact(nodes)
+    assert np.array_equal(vals[0], ref[0]) and np.array_equal(vals[1], ref[1])
 
 
 def test_hermite_is_exact_for_cubics_and_constant_outside() -> None:

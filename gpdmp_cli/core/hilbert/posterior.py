@@ -2,8 +2,9 @@
 
 Notation of ``core.hilbert``. The posterior of the feature weights is N(s * a, diag(s) Z^-1
 diag(s)), so the mean at x is phi(x)^T (s * a) (O(M) per query) and the latent variance
-|L_Z^-1 (s * phi(x))|^2 (O(M^2)); Z is factorised by the streamed QR of
-``core.hilbert.solve`` on the wider posterior basis (data +- PREDICT_REACH length-scales).
+|L_Z^-1 (s * phi(x))|^2 (O(M^2)); Z is factorised on the wider posterior basis (data +-
+PREDICT_REACH length-scales) by the normal equations or, where their rounding would show, the
+streamed QR (``core.hilbert.solve.solve_posterior``).
 No (m,) array is kept: a posterior is M numbers and an (M, M) factor.
 """
 
@@ -24,8 +25,8 @@ from gpdmp_cli.core.hilbert.basis import (
     prior_beyond_tails,
     spectral_cutoff,
 )
-from gpdmp_cli.core.hilbert.solve import solve_qr
-from gpdmp_cli.core.hilbert.sums import features
+from gpdmp_cli.core.hilbert.solve import solve_posterior
+from gpdmp_cli.core.hilbert.sums import features, sine_series
 from gpdmp_cli.core.hyper import Hyper
 from gpdmp_cli.errors import FitError
 
@@ -39,8 +40,10 @@ class HilbertPosterior:
     posterior mean of the feature weights s * a [target units sqrt(GP-input units)];
     x_min, x_max: range of the training inputs; m: number of training samples;
     log_marginal_likelihood: the approximate LML on this basis [nats]; lift: the diagonal
-    added to Z when rounding had made it indefinite (0: the posterior's QR factorisation
-    cannot; kept for the record). Stores no (m,) array.
+    added to Z when rounding had made it indefinite (0: neither solver of a posterior lifts;
+    kept for the record); solver: how Z was factorised (``core.hilbert.solve.SOLVERS``);
+    rounding_bound: the normal equations' bound on their rounding error of the mean
+    [signal_std] (inf where they failed). Stores no (m,) array.
     """
 
     basis: Basis
@@ -53,6 +56,8 @@ class HilbertPosterior:
     m: int
     log_marginal_likelihood: float
     lift: float = 0.0
+    solver: str = "streamed QR"
+    rounding_bound: float = math.inf
 
     @property
     def M(self) -> int:
@@ -100,14 +105,10 @@ class HilbertPosterior:
         mean, _, var, _ = self.predict_with_derivatives(Xs_arr.reshape(-1))
         return mean.reshape(Xs_arr.shape), var.reshape(Xs_arr.shape)
 
-    def _mean(self, xs: np.ndarray, chunk: int = 8192) -> np.ndarray:
+    def _mean(self, xs: np.ndarray) -> np.ndarray:
         """The mean alone, O(M) per query (the prior's 0 where predict_with_derivatives has it)."""
-        out = np.empty(xs.shape[0])
         bs = self.basis
-        w = self.weights / math.sqrt(bs.half_width)
-        for i0 in range(0, xs.shape[0], chunk):
-            sl = slice(i0, min(xs.shape[0], i0 + chunk))
-            out[sl] = features(bs.angle(xs[sl]), bs.n)[0] @ w
+        out = sine_series(bs.angle(xs), self.weights / math.sqrt(bs.half_width))
         out[beyond_tails(xs, self.x_min, self.x_max, self.hyper.lengthscale)] = 0.0
         return out
 
@@ -144,7 +145,7 @@ def hilbert_posterior(
         )
     lam = np.full(X.shape[0], hyper.noise_std**2) if extra is None else hyper.noise_std**2 + extra
     s = basis.sqrt_spectrum(hyper)
-    sol = solve_qr(basis, X, y, lam, s)
+    sol, solver, bound = solve_posterior(basis, X, y, lam, s)
     if sol is None:
         raise FitError(f"reduced-rank GP: non-finite likelihood for {hyper} (m = {X.shape[0]})")
     for arr in (s, sol.L_Z):
@@ -162,4 +163,6 @@ def hilbert_posterior(
         m=int(X.shape[0]),
         log_marginal_likelihood=sol.lml,
         lift=sol.lift,
+        solver=solver,
+        rounding_bound=bound,
     )

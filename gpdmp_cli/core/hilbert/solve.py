@@ -2,8 +2,9 @@
 
 Notation of ``core.hilbert``. Two ways to the same :class:`Solved`: :func:`solve` from the
 projections A, b (O(M^3); the likelihood of a fit, where A is cached), and :func:`solve_qr`
-from the features by a streamed QR factorisation, without forming A (O(m M^2); the posterior,
-where the squared condition number of A would cost accuracy). Both give
+from the features by a streamed QR factorisation, without forming A (O(m M^2)), for a
+posterior whose Z is so ill-conditioned that the normal equations would cost accuracy
+(:func:`solve_posterior` chooses by a bound on that cost). Both give
 
     LML = -1/2 (y^T Lambda^-1 y - bt^T a + sum(log lam) + log|Z| + m log 2 pi)
 
@@ -20,12 +21,19 @@ import numpy as np
 from scipy.linalg import cho_solve, cholesky, lapack
 
 from gpdmp_cli.core.hilbert.basis import Basis
-from gpdmp_cli.core.hilbert.projection import groups_for
+from gpdmp_cli.core.hilbert.projection import groups_for, project
 from gpdmp_cli.core.hilbert.sums import features
 from gpdmp_cli.core.kernel import LOG_2PI
 
 _QR_CHUNK = 4_096  # rows per block of the streamed QR (2 048: 3 % slower, 8 192: 20 %)
 _TP_BLOCK = 32  # dtpqrt's block size nb (measured at M = 458: 32 1.5 s, 64 2.0 s, 128 2.3 s)
+#: The largest bound on the normal equations' rounding error of a posterior mean [signal_std]
+#: that :func:`solve_posterior` accepts; above it, the streamed QR. The predictor table's
+#: tolerance (``core.fit_notes.TABLE_TOL``); the bound is 6-20x the measured error, so the
+#: rounding stays below a sixth of it.
+NORMAL_EQUATIONS_TOL = 1e-7
+_EPS = float(np.finfo(float).eps)
+SOLVERS = ("normal equations", "streamed QR")
 
 
 @dataclass(frozen=True)
@@ -126,3 +134,37 @@ def solve_qr(basis: Basis, X: np.ndarray, y: np.ndarray, lam: np.ndarray,
     if not math.isfinite(lml):
         return None
     return Solved(np.ascontiguousarray(L_Z), a, bt, lml, 0.0)
+
+
+def rounding_bound(sol: Solved, s: np.ndarray, A: np.ndarray) -> float:
+    """A bound on the rounding error of the posterior mean from the normal equations,
+    relative to sigma_f: cond_1(Z) eps |a| (the mean at x is phi(x)^T diag(s) a, and
+    |diag(s) phi(x)| <= sigma_f). Z = I + diag(s) A diag(s); cond_1 from LAPACK's estimate
+    (dpocon) on the factor. Measured at m = 20 000 and 62 000, M = 186..458, sigma_f / sigma_n
+    = 16..3e4: the mean's difference from the streamed QR was 0.05..0.16 of this bound, the
+    std's 0.002..0.03 (``tests/core/test_hilbert.py``)."""
+    Z = s[:, None] * A
+    Z *= s[None, :]
+    Z.flat[:: Z.shape[0] + 1] += 1.0
+    anorm = float(np.max(np.sum(np.abs(Z), axis=0)))
+    rcond, info = lapack.dpocon(sol.L_Z, anorm, uplo="L")
+    if info != 0 or not rcond > 0:
+        return math.inf
+    return _EPS / float(rcond) * float(np.linalg.norm(sol.a))
+
+
+def solve_posterior(basis: Basis, X: np.ndarray, y: np.ndarray, lam: np.ndarray,
+                    s: np.ndarray) -> tuple[Solved | None, str, float]:  # fmt: skip
+    """A posterior's factorisation, by the cheaper of two ways that is accurate enough: the
+    normal equations (A from the compiled sums, O(m M) + O(M^3)) when their
+    :func:`rounding_bound` is at most NORMAL_EQUATIONS_TOL and rounding needed no lift, else
+    :func:`solve_qr` (O(m M^2), ~10x slower at m = 60 000). Arguments of :func:`solve_qr`.
+    Returns (the factorisation or None, the solver used (one of SOLVERS), the normal
+    equations' rounding bound [signal_std], inf where they failed)."""
+    g, lam_u = groups_for(X, lam)
+    P = project(basis, g, y, lam, lam_u)
+    sol = solve(P.A, P.b, s, P.yWy, P.sum_log_lam, X.shape[0])
+    bound = math.inf if sol is None or sol.lift > 0 else rounding_bound(sol, s, P.A)
+    if sol is not None and bound <= NORMAL_EQUATIONS_TOL:
+        return sol, SOLVERS[0], bound
+    return solve_qr(basis, X, y, lam, s), SOLVERS[1], bound

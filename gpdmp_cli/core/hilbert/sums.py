@@ -129,6 +129,53 @@ def _features_compiled(theta: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarra
     return sn, cs
 
 
+@numba.njit(cache=True, nogil=True)
+def _sine_series_compiled(theta: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """sum_j w[j - 1] sin(j theta_q), j = 1..n, for angles theta (q,): (q,). _LANES queries
+    advance their recurrences together (as in trig_sums)."""
+    q = theta.shape[0]
+    n = w.shape[0]
+    out = np.empty(q)
+    K = _LANES
+    c1 = np.empty(K)
+    s1 = np.empty(K)
+    c = np.empty(K)
+    s = np.empty(K)
+    t = np.empty(K)
+    acc = np.empty(K)
+    for i0 in range(0, q, K):
+        g = min(K, q - i0)
+        for k in range(K):
+            t[k] = theta[i0 + k] if k < g else 0.0
+            c1[k] = math.cos(t[k])
+            s1[k] = math.sin(t[k])
+            c[k] = c1[k]
+            s[k] = s1[k]
+            acc[k] = 0.0
+        for j in range(1, n + 1):
+            if j % _RESEED == 0:
+                for k in range(K):
+                    c[k] = math.cos(j * t[k])
+                    s[k] = math.sin(j * t[k])
+            wj = w[j - 1]
+            for k in range(K):
+                acc[k] += wj * s[k]
+                cn = c[k] * c1[k] - s[k] * s1[k]
+                s[k] = s[k] * c1[k] + c[k] * s1[k]
+                c[k] = cn
+        for k in range(g):
+            out[i0 + k] = acc[k]
+    return out
+
+
+def sine_series(theta: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """sum_j w_j sin(j theta_q), j = 1..n, at angles theta (q,) for coefficients w (n,): (q,),
+    in O(q n) without the (q, n) features (the recurrence of :func:`features`)."""
+    return _sine_series_compiled(
+        np.ascontiguousarray(theta, dtype=float), np.ascontiguousarray(w, dtype=float)
+    )
+
+
 def features(theta: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     """sin(j theta_q), cos(j theta_q) for j = 1..n and angles theta (q,): two (q, n) arrays
     (angle-addition recurrence, re-seeded every 32 steps: error ~1e-15)."""
