@@ -64,7 +64,7 @@ from gpdmp_cli.core.segments import (
     idle_bounds,
     mask_segments,
 )
-from gpdmp_cli.core.smoothing import smooth_derivatives
+from gpdmp_cli.core.smoothing import noise_levels, smooth_derivatives
 from gpdmp_cli.errors import RecordingError
 
 __all__ = [  # the steps, re-exported where the module docstring names them; the quality checks
@@ -284,7 +284,7 @@ def _derivatives(
             xs = moving_average(x, window)
             xd, xdd = differentiate(t, xs)
         if noise is None and t.shape[0] >= 8:  # the noise level, for the over-smoothing check
-            noise = smooth_derivatives(t, x, source).noise_std
+            noise = noise_levels(t, x)
     return _Derivatives(t, x, xs, force, xd, xdd, rate, window, noise, scale, tuple(notes), std)
 
 

@@ -70,6 +70,84 @@ class Smoothed:
     residual_rms: np.ndarray
 
 
+@njit(cache=True, nogil=True)
+def _rts(t, mf, mp, Pf, Pp, out, out_var):  # pragma: no cover - compiled
+    """The Rauch-Tung-Striebel backward pass over the filter's means mf, predictions mp (T, 3)
+    and covariances Pf, Pp (T, 6: entries 00 01 02 11 12 22): smoothed means to out (T, 3),
+    variances to out_var (T, 3). Per step, G = Pf_k A^T Pp_{k+1}^-1 from the Cholesky factor
+    of Pp_{k+1} (3 x 3, written out: no allocation per sample),
+    m_k = mf_k + G (m_{k+1} - mp_{k+1}) and P_k = Pf_k + G (P_{k+1} - Pp_{k+1}) G^T."""
+    T = t.shape[0]
+    s0, s1, s2 = mf[T - 1, 0], mf[T - 1, 1], mf[T - 1, 2]
+    c00, c01, c02 = Pf[T - 1, 0], Pf[T - 1, 1], Pf[T - 1, 2]
+    c11, c12, c22 = Pf[T - 1, 3], Pf[T - 1, 4], Pf[T - 1, 5]
+    out[T - 1, 0], out[T - 1, 1], out[T - 1, 2] = s0, s1, s2
+    out_var[T - 1, 0], out_var[T - 1, 1], out_var[T - 1, 2] = c00, c11, c22
+    g = np.empty((3, 3))  # g[i, j] = G^T[i, j] = G[j, i]
+    hm = np.empty((3, 3))  # E G^T
+    for k in range(T - 2, -1, -1):
+        D = t[k + 1] - t[k]
+        h = 0.5 * D * D
+        f00, f01, f02 = Pf[k, 0], Pf[k, 1], Pf[k, 2]
+        f11, f12, f22 = Pf[k, 3], Pf[k, 4], Pf[k, 5]
+        n00, n01, n02 = Pp[k + 1, 0], Pp[k + 1, 1], Pp[k + 1, 2]
+        n11, n12, n22 = Pp[k + 1, 3], Pp[k + 1, 4], Pp[k + 1, 5]
+        # B = A Pf_k (rows of A = [[1, D, h], [0, 1, D], [0, 0, 1]]); G^T = Pn^-1 B
+        b00 = f00 + D * f01 + h * f02
+        b01 = f01 + D * f11 + h * f12
+        b02 = f02 + D * f12 + h * f22
+        b10 = f01 + D * f02
+        b11 = f11 + D * f12
+        b12 = f12 + D * f22
+        b20, b21, b22 = f02, f12, f22
+        # Pn = L L^T
+        l00 = math.sqrt(n00)
+        l10 = n01 / l00
+        l20 = n02 / l00
+        l11 = math.sqrt(n11 - l10 * l10)
+        l21 = (n12 - l20 * l10) / l11
+        l22 = math.sqrt(n22 - l20 * l20 - l21 * l21)
+        # column j of G^T: solve L L^T g = B[:, j]
+        for j in range(3):
+            if j == 0:
+                r0, r1, r2 = b00, b10, b20
+            elif j == 1:
+                r0, r1, r2 = b01, b11, b21
+            else:
+                r0, r1, r2 = b02, b12, b22
+            z0 = r0 / l00
+            z1 = (r1 - l10 * z0) / l11
+            z2 = (r2 - l20 * z0 - l21 * z1) / l22
+            x2 = z2 / l22
+            x1 = (z1 - l21 * x2) / l11
+            x0 = (z0 - l10 * x1 - l20 * x2) / l00
+            g[0, j], g[1, j], g[2, j] = x0, x1, x2
+        d0 = s0 - mp[k + 1, 0]
+        d1 = s1 - mp[k + 1, 1]
+        d2 = s2 - mp[k + 1, 2]
+        # m_k = mf_k + G d, G[i, j] = g[j, i]
+        s0 = mf[k, 0] + g[0, 0] * d0 + g[1, 0] * d1 + g[2, 0] * d2
+        s1 = mf[k, 1] + g[0, 1] * d0 + g[1, 1] * d1 + g[2, 1] * d2
+        s2 = mf[k, 2] + g[0, 2] * d0 + g[1, 2] * d1 + g[2, 2] * d2
+        # E = P_{k+1} - Pn (symmetric); P_k = Pf_k + G E G^T
+        e00, e01, e02 = c00 - n00, c01 - n01, c02 - n02
+        e11, e12, e22 = c11 - n11, c12 - n12, c22 - n22
+        # H = E G^T: H[a, j] = sum_b E[a, b] g[b, j]
+        for j in range(3):
+            hm[0, j] = e00 * g[0, j] + e01 * g[1, j] + e02 * g[2, j]
+            hm[1, j] = e01 * g[0, j] + e11 * g[1, j] + e12 * g[2, j]
+            hm[2, j] = e02 * g[0, j] + e12 * g[1, j] + e22 * g[2, j]
+        # P_k[i, j] = Pf_k[i, j] + sum_a G[i, a] H[a, j] = ... + sum_a g[a, i] H[a, j]
+        c00 = f00 + g[0, 0] * hm[0, 0] + g[1, 0] * hm[1, 0] + g[2, 0] * hm[2, 0]
+        c01 = f01 + g[0, 0] * hm[0, 1] + g[1, 0] * hm[1, 1] + g[2, 0] * hm[2, 1]
+        c02 = f02 + g[0, 0] * hm[0, 2] + g[1, 0] * hm[1, 2] + g[2, 0] * hm[2, 2]
+        c11 = f11 + g[0, 1] * hm[0, 1] + g[1, 1] * hm[1, 1] + g[2, 1] * hm[2, 1]
+        c12 = f12 + g[0, 1] * hm[0, 2] + g[1, 1] * hm[1, 2] + g[2, 1] * hm[2, 2]
+        c22 = f22 + g[0, 2] * hm[0, 2] + g[1, 2] * hm[1, 2] + g[2, 2] * hm[2, 2]
+        out[k, 0], out[k, 1], out[k, 2] = s0, s1, s2
+        out_var[k, 0], out_var[k, 1], out_var[k, 2] = c00, c11, c22
+
+
 @njit(cache=True)
 def _kalman(t, y, lam, want_smooth, out, out_var):  # pragma: no cover - compiled
     """White-jerk Kalman filter (r = 1, q = lam) over normalised t, y (T,); returns
@@ -134,32 +212,7 @@ def _kalman(t, y, lam, want_smooth, out, out_var):  # pragma: no cover - compile
             Pf[k, 0], Pf[k, 1], Pf[k, 2] = p00, p01, p02
             Pf[k, 3], Pf[k, 4], Pf[k, 5] = p11, p12, p22
     if want_smooth:
-        A = np.eye(3)
-        Pk = np.empty((3, 3))
-        Pn = np.empty((3, 3))
-        ms = mf[T - 1].copy()
-        out[T - 1] = ms
-        Ps = np.empty((3, 3))
-        Ps[0, 0], Ps[0, 1], Ps[0, 2] = Pf[T - 1, 0], Pf[T - 1, 1], Pf[T - 1, 2]
-        Ps[1, 0], Ps[1, 1], Ps[1, 2] = Pf[T - 1, 1], Pf[T - 1, 3], Pf[T - 1, 4]
-        Ps[2, 0], Ps[2, 1], Ps[2, 2] = Pf[T - 1, 2], Pf[T - 1, 4], Pf[T - 1, 5]
-        for i in range(3):
-            out_var[T - 1, i] = Ps[i, i]
-        for k in range(T - 2, -1, -1):
-            D = t[k + 1] - t[k]
-            A[0, 1] = D
-            A[0, 2] = 0.5 * D * D
-            A[1, 2] = D
-            for P, src in ((Pk, Pf[k]), (Pn, Pp[k + 1])):
-                P[0, 0], P[0, 1], P[0, 2] = src[0], src[1], src[2]
-                P[1, 0], P[1, 1], P[1, 2] = src[1], src[3], src[4]
-                P[2, 0], P[2, 1], P[2, 2] = src[2], src[4], src[5]
-            G = Pk @ A.T @ np.linalg.inv(Pn)
-            ms = mf[k] + G @ (ms - mp[k + 1])
-            out[k] = ms
-            Ps = Pk + G @ (Ps - Pn) @ G.T
-            for i in range(3):
-                out_var[k, i] = Ps[i, i]
+        _rts(t, mf, mp, Pf, Pp, out, out_var)
     return ssq, slog
 
 
@@ -170,19 +223,17 @@ def _objective(t: np.ndarray, y: np.ndarray, log10_lam: float) -> float:
     return 0.5 * (n * math.log(max(ssq / n, 1e-300)) + slog)
 
 
-def smooth_dimension(
-    t: np.ndarray, y: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, float, float, float]:
-    """Smoothed (T, 3) state (x, x', x'') of one dimension y (T,) at times t (T,) [s], its
-    posterior std (T, 3), the noise std s [unit], log10(lambda) and the resolution time
-    scale [s]."""
+def _normalised(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """t, y (T,) -> (t on [0, 1], y - y[0] over its range, the time span [s], the range)."""
+    span = float(t[-1] - t[0])
+    scale = float(np.ptp(y)) or 1.0
+    return (t - t[0]) / span, (y - float(y[0])) / scale, span, scale
+
+
+def _fit_log10_lambda(tn: np.ndarray, yn: np.ndarray) -> float:
+    """The maximum-likelihood log10(lambda) of normalised tn, yn (T,)."""
     from scipy.optimize import minimize_scalar
 
-    span = float(t[-1] - t[0])
-    y0 = float(y[0])
-    scale = float(np.ptp(y)) or 1.0
-    tn = (t - t[0]) / span
-    yn = (y - y0) / scale
     # coarse grid first (the likelihood is not unimodal everywhere), then Brent around the best
     grid = np.linspace(*LOG10_LAMBDA, 15)  # every 2 decades
     vals = [_objective(tn, yn, g) for g in grid]
@@ -192,7 +243,30 @@ def smooth_dimension(
         lambda g: _objective(tn, yn, g), bounds=(lo, hi), method="bounded",
         options={"xatol": 1e-3},
     )  # fmt: skip
-    log10_lam = float(best.x) if best.fun <= vals[b] else float(grid[b])
+    return float(best.x) if best.fun <= vals[b] else float(grid[b])
+
+
+def noise_levels(t: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """(n,) the fitted noise std s [unit] of each dimension of x (T, n) at times t (T,) [s]:
+    the likelihood search of :func:`smooth_derivatives` without its smoothing pass."""
+    out = np.empty(x.shape[1])
+    scratch = np.empty((1, 3))
+    for d in range(x.shape[1]):
+        tn, yn, _, scale = _normalised(t, x[:, d])
+        ssq, _ = _kalman(tn, yn, 10.0 ** _fit_log10_lambda(tn, yn), False, scratch, scratch)
+        out[d] = scale * math.sqrt(ssq / (t.shape[0] - N_BURN))
+    return out
+
+
+def smooth_dimension(
+    t: np.ndarray, y: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, float, float, float]:
+    """Smoothed (T, 3) state (x, x', x'') of one dimension y (T,) at times t (T,) [s], its
+    posterior std (T, 3), the noise std s [unit], log10(lambda) and the resolution time
+    scale [s]."""
+    tn, yn, span, scale = _normalised(t, y)
+    y0 = float(y[0])
+    log10_lam = _fit_log10_lambda(tn, yn)
     out = np.empty((t.shape[0], 3))
     var = np.empty((t.shape[0], 3))
     ssq, _ = _kalman(tn, yn, 10.0**log10_lam, True, out, var)

@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from gpdmp_cli.robot.chain import chain_of, chain_tool_jacobians
 from gpdmp_cli.robot.models import RobotModel
 
 DAMPING = 1e-4
@@ -34,7 +35,11 @@ def tool_jacobians(robot: RobotModel, Q: np.ndarray) -> np.ndarray:
     Q = np.ascontiguousarray(Q, dtype=float)
     out = np.empty((Q.shape[0], 3, robot.nq))
     m, d, fid, lwa = robot.model, robot.data, robot.tool_frame, pin.LOCAL_WORLD_ALIGNED
-    for k in range(Q.shape[0]):  # ~2 us per sample in Pinocchio
+    chain = chain_of(m, fid)
+    if chain is not None:  # compiled (``robot.chain``): ~0.2 us per sample
+        chain_tool_jacobians(*chain, Q, out)
+        return out
+    for k in range(Q.shape[0]):  # ~2 us per sample in Pinocchio, 5 with the loop
         out[k] = pin.computeFrameJacobian(m, d, Q[k], fid, lwa)[:3]
     return out
 

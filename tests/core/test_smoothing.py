@@ -12,6 +12,7 @@ from gpdmp_cli.core.dmp import DmpParams, forcing_targets, log_phase
 from gpdmp_cli.core.smoothing import (
     DIFFUSE,
     _kalman,
+    noise_levels,
     smooth_derivatives,
     smooth_reference,
 )
@@ -47,6 +48,15 @@ def test_compiled_filter_and_smoother_match_the_numpy_twin() -> None:
         assert_allclose(out, ref, rtol=1e-8, atol=1e-9 * np.abs(ref).max())
         assert ssq == pytest.approx(ssq_ref, rel=1e-9)
         assert slog == pytest.approx(slog_ref, rel=1e-9)
+
+
+def test_noise_levels_are_those_of_the_smoother() -> None:
+    """The noise estimate alone (the savgol route's over-smoothing check) is the full
+    smoother's."""
+    rng = np.random.default_rng(8)
+    t = np.arange(0.0, DURATION + 1e-9, 0.01)
+    x = _path(t) + 3e-5 * rng.standard_normal((t.size, 3))
+    assert_allclose(noise_levels(t, x), smooth_derivatives(t, x).noise_std, rtol=1e-12)
 
 
 def _gp_reference(t: np.ndarray, y: np.ndarray, lam: float) -> tuple[np.ndarray, np.ndarray]:

@@ -28,7 +28,18 @@ def test_tool_jacobians_are_the_position_rows_of_tool_jacobian(robot) -> None:
     Q = _poses(robot, 5)
     J = tool_jacobians(robot, Q)
     for k in range(5):
-        assert_allclose(J[k], tool_jacobian(robot, Q[k])[:3], rtol=0, atol=1e-14)  # same call
+        # the compiled chain (robot.chain) against Pinocchio: the same products, reordered
+        assert_allclose(J[k], tool_jacobian(robot, Q[k])[:3], rtol=0, atol=1e-14)
+
+
+def test_tool_jacobians_without_a_chain_use_pinocchio(robot, monkeypatch) -> None:
+    """A model that is not a serial revolute chain gets Pinocchio's Jacobians, the same."""
+    import gpdmp_cli.robot.force as force
+
+    Q = _poses(robot, 7, seed=3)
+    compiled = tool_jacobians(robot, Q)
+    monkeypatch.setattr(force, "chain_of", lambda *_: None)
+    assert_allclose(tool_jacobians(robot, Q), compiled, rtol=0, atol=1e-14)
 
 
 def test_noise_free_torques_give_back_the_force(robot) -> None:
