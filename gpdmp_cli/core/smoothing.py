@@ -101,27 +101,34 @@ def _rts(t, mf, mp, Pf, Pp, out, out_var):  # pragma: no cover - compiled
         b12 = f12 + D * f22
         b20, b21, b22 = f02, f12, f22
         # Pn = L L^T
-        l00 = math.sqrt(n00)
-        l10 = n01 / l00
-        l20 = n02 / l00
-        l11 = math.sqrt(n11 - l10 * l10)
-        l21 = (n12 - l20 * l10) / l11
-        l22 = math.sqrt(n22 - l20 * l20 - l21 * l21)
-        # column j of G^T: solve L L^T g = B[:, j]
-        for j in range(3):
-            if j == 0:
-                r0, r1, r2 = b00, b10, b20
-            elif j == 1:
-                r0, r1, r2 = b01, b11, b21
-            else:
-                r0, r1, r2 = b02, b12, b22
-            z0 = r0 / l00
-            z1 = (r1 - l10 * z0) / l11
-            z2 = (r2 - l20 * z0 - l21 * z1) / l22
-            x2 = z2 / l22
-            x1 = (z1 - l21 * x2) / l11
-            x0 = (z0 - l10 * x1 - l20 * x2) / l00
-            g[0, j], g[1, j], g[2, j] = x0, x1, x2
+        l00 = math.sqrt(n00) if n00 > 0.0 else 0.0
+        l10 = n01 / l00 if l00 > 0.0 else 0.0
+        l20 = n02 / l00 if l00 > 0.0 else 0.0
+        p11 = n11 - l10 * l10
+        l11 = math.sqrt(p11) if p11 > 0.0 else 0.0
+        l21 = (n12 - l20 * l10) / l11 if l11 > 0.0 else 0.0
+        p22 = n22 - l20 * l20 - l21 * l21
+        l22 = math.sqrt(p22) if p22 > 0.0 else 0.0
+        if l00 > 0.0 and l11 > 0.0 and l22 > 0.0:
+            # column j of G^T: solve L L^T g = B[:, j]
+            for j in range(3):
+                if j == 0:
+                    r0, r1, r2 = b00, b10, b20
+                elif j == 1:
+                    r0, r1, r2 = b01, b11, b21
+                else:
+                    r0, r1, r2 = b02, b12, b22
+                z0 = r0 / l00
+                z1 = (r1 - l10 * z0) / l11
+                z2 = (r2 - l20 * z0 - l21 * z1) / l22
+                x2 = z2 / l22
+                x1 = (z1 - l21 * x2) / l11
+                x0 = (z0 - l10 * x1 - l20 * x2) / l00
+                g[0, j], g[1, j], g[2, j] = x0, x1, x2
+        else:  # rounding left Pn numerically singular: LU with pivoting (allocates; rare)
+            Pn = np.array([[n00, n01, n02], [n01, n11, n12], [n02, n12, n22]])
+            B = np.array([[b00, b01, b02], [b10, b11, b12], [b20, b21, b22]])
+            g[:, :] = np.linalg.solve(Pn, B)
         d0 = s0 - mp[k + 1, 0]
         d1 = s1 - mp[k + 1, 1]
         d2 = s2 - mp[k + 1, 2]

@@ -12,6 +12,7 @@ from gpdmp_cli.core.dmp import DmpParams, forcing_targets, log_phase
 from gpdmp_cli.core.smoothing import (
     DIFFUSE,
     _kalman,
+    _rts,
     noise_levels,
     smooth_derivatives,
     smooth_reference,
@@ -48,6 +49,36 @@ def test_compiled_filter_and_smoother_match_the_numpy_twin() -> None:
         assert_allclose(out, ref, rtol=1e-8, atol=1e-9 * np.abs(ref).max())
         assert ssq == pytest.approx(ssq_ref, rel=1e-9)
         assert slog == pytest.approx(slog_ref, rel=1e-9)
+
+
+def _sym6(P: np.ndarray) -> np.ndarray:
+    return np.array([P[0, 0], P[0, 1], P[0, 2], P[1, 1], P[1, 2], P[2, 2]])
+
+
+@pytest.mark.parametrize("singular_lead", [False, True])
+def test_one_rts_step_is_the_textbook_formula(singular_lead: bool) -> None:
+    """One backward step of the written-out RTS pass against G = Pf A^T Pp^-1 in numpy; with
+    a predicted covariance whose Cholesky breaks down (leading 2 x 2 block singular, which
+    rounding could cause), the pivoted-LU fallback gives the same formula."""
+    rng = np.random.default_rng(9)
+    D = 0.3
+    A = np.array([[1.0, D, D * D / 2], [0.0, 1.0, D], [0.0, 0.0, 1.0]])
+    R = rng.standard_normal((3, 3))
+    Pf0 = R @ R.T + np.eye(3)
+    Pf1 = Pf0 + 0.5 * np.eye(3)
+    Pp1 = (
+        np.array([[1.0, 1.0, 0.0], [1.0, 1.0, 1.0], [0.0, 1.0, 1.0]])
+        if singular_lead
+        else (A @ Pf0 @ A.T + 0.1 * np.eye(3))
+    )
+    mf = rng.standard_normal((2, 3))
+    mp = rng.standard_normal((2, 3))
+    out, var = np.empty((2, 3)), np.empty((2, 3))
+    _rts(np.array([0.0, D]), mf, mp, np.stack([_sym6(Pf0), _sym6(Pf1)]),
+         np.stack([_sym6(Pf0), _sym6(Pp1)]), out, var)  # fmt: skip
+    G = Pf0 @ A.T @ np.linalg.inv(Pp1)
+    assert_allclose(out[0], mf[0] + G @ (mf[1] - mp[1]), rtol=1e-12, atol=1e-12)
+    assert_allclose(var[0], np.diag(Pf0 + G @ (Pf1 - Pp1) @ G.T), rtol=1e-12, atol=1e-12)
 
 
 def test_noise_levels_are_those_of_the_smoother() -> None:
