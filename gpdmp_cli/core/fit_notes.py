@@ -83,10 +83,15 @@ def _dim_notes(d: int, fit: DimFit, f: GpForcing) -> list[str]:
             f"mean {fit.error_mean:.2g}, std {fit.error_std:.2g} signal_std"
         )
         if fit.solver:
+            refined = (
+                ""
+                if fit.refinement is None
+                else (f"; mean refined against the data, last correction {fit.refinement:.2g}")
+            )
             dn.append(
-                f"dim {d}: posterior solved by {fit.solver} (normal equations' rounding bound "
-                f"{fit.rounding_bound:.2g} signal_std; they are used up to "
-                f"{NORMAL_EQUATIONS_TOL:g})"
+                f"dim {d}: posterior solved by {fit.solver} (their rounding bound on the std "
+                f"{fit.rounding_bound:.2g} signal_std; the normal equations are used up to "
+                f"{NORMAL_EQUATIONS_TOL:g}){refined}"
             )
         if fit.lift > 0:
             dn.append(f"dim {d}: rounding lifted Z's spectrum by {fit.lift:.3g}")

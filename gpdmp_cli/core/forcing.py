@@ -37,10 +37,11 @@ class DimFit:
     error_std: the posterior's error estimate against a second basis [signal_std]; lift:
     rounding lift of the spectrum; solver: how the posterior's Z was factorised
     (``core.hilbert.solve.SOLVERS``, "" in files written before the choice) and
-    rounding_bound: the normal equations' bound on their rounding error of the mean
-    [signal_std] (``core.hilbert.solve.rounding_bound``). lengthscale_floor: the smallest
-    length-scale the search could reach within max_basis sine features, where that is above
-    the asked lower bound (else None).
+    rounding_bound: the normal equations' bound on their rounding error of the std
+    [signal_std] (``core.hilbert.solve.rounding_bound``); refinement: the last correction of
+    the mean's iterative refinement [signal_std] (``core.hilbert.solve.refine_mean``).
+    lengthscale_floor: the smallest length-scale the search could reach within max_basis sine
+    features, where that is above the asked lower bound (else None).
     search_lml, search_basis_size: the reduced-rank likelihood at the fitted hyperparameters
     when the posterior is exact but the search ran on the reduced-rank likelihood.
     smoother_floors: the hyperparameters whose lower bound is what the recording resolves
@@ -68,6 +69,7 @@ class DimFit:
     lift: float = 0.0
     solver: str = ""
     rounding_bound: float | None = None
+    refinement: float | None = None
     lengthscale_floor: float | None = None
     max_basis: int | None = None
     search_lml: float | None = None

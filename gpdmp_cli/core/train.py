@@ -373,7 +373,7 @@ def _fit_dim(job: _Job, d: int) -> tuple[GPPosterior | HilbertPosterior, DimFit,
                 "method": "hilbert", "basis": (hp.basis.centre, hp.basis.half_width, hp.M),
                 "basis_weights": hp.weights, "cutoff": cutoff, "error_mean": math.nan,
                 "error_std": math.nan, "lift": hp.lift, "solver": hp.solver,
-                "rounding_bound": hp.rounding_bound,
+                "rounding_bound": hp.rounding_bound, "refinement": hp.refinement,
                 "log_marginal_likelihood": hp.log_marginal_likelihood,
             }  # fmt: skip
         else:

@@ -51,12 +51,14 @@ from gpdmp_cli.core.hilbert.basis import posterior_basis
 from gpdmp_cli.core.hilbert.projection import groups_for, project
 from gpdmp_cli.core.hilbert.solve import (
     NORMAL_EQUATIONS_TOL,
+    REFINE_ABOVE,
     SOLVERS,
-    rounding_bound,
+    condition,
+    rounding_bounds,
     solve,
     solve_qr,
 )
-from gpdmp_cli.core.hilbert.sums import sine_series
+from gpdmp_cli.core.hilbert.sums import residual_sums, sine_series
 from gpdmp_cli.core.predictor import table_from_gp
 from gpdmp_cli.core.train import train_agent
 from gpdmp_cli.errors import FitError
@@ -202,15 +204,40 @@ def test_trig_sums_and_features_match_direct_evaluation() -> None:
     c = rng.standard_normal(200)
     # 13 queries: one whole lane block of 8 and a partial one
     assert_allclose(sine_series(theta[:13], c), np.sin(np.outer(theta[:13], j)) @ c, atol=1e-11)
+    # the residual projected back: sum_i r_i sin(j theta_i), r = (ysum - count f) / lam
+    q = theta[:37]
+    ysum, count, lam = rng.standard_normal(37), rng.integers(1, 4, 37).astype(float), w[0, :37]
+    sines = np.sin(np.outer(q, j))
+    ref = sines.T @ ((ysum - count * (sines @ c)) / lam)
+    assert_allclose(residual_sums(q, c, ysum, count, lam), ref, rtol=0, atol=1e-10)
 
 
-@pytest.mark.parametrize("ratio", [16.0, 100.0, 1e3, 1e4, 3e4])
-def test_normal_equations_bound_their_rounding_and_give_way_to_qr(ratio: float) -> None:
-    """The posterior's two solvers on one basis, m = 20 000, sigma_f / sigma_n from 16 to
-    3e4: the normal equations' rounding bound is above their measured difference from the
-    streamed QR (mean and std, relative to sigma_f), and hilbert_posterior takes the normal
-    equations exactly when the bound is within NORMAL_EQUATIONS_TOL."""
-    X = np.linspace(-4.0, 0.0, 20_000)
+def _cholesky_ld(Z: np.ndarray) -> np.ndarray:
+    """Lower Cholesky factor of Z in long double (numpy's linalg has none)."""
+    L = np.zeros_like(Z)
+    for j in range(Z.shape[0]):
+        L[j, j] = np.sqrt(Z[j, j] - L[j, :j] @ L[j, :j])
+        L[j + 1 :, j] = (Z[j + 1 :, j] - L[j + 1 :, :j] @ L[j, :j]) / L[j, j]
+    return L
+
+
+def _forward_ld(L: np.ndarray, B: np.ndarray) -> np.ndarray:
+    out = np.zeros_like(B)
+    for i in range(L.shape[0]):
+        out[i] = (B[i] - L[i, :i] @ out[:i]) / L[i, i]
+    return out
+
+
+@pytest.mark.slow  # the long-double reference: ~4 s per ratio
+@pytest.mark.parametrize("ratio", [100.0, 1e3, 3e3, 1e4])
+def test_posterior_rounding_against_a_long_double_reference(ratio: float) -> None:
+    """The reduced-rank posterior on one basis (m = 3 000, sigma_f / sigma_n 100..1e4)
+    against the same posterior in long double (64-bit mantissa): the refined mean is at
+    least 10x closer than the factor's own solve (the semi-normal equations of the QR route),
+    the normal equations' std error is within their bound, and hilbert_posterior takes the
+    normal equations exactly when that bound is within NORMAL_EQUATIONS_TOL."""
+    LD = np.longdouble
+    X = np.linspace(-2.0, 0.0, 3_000)
     h = Hyper(0.03, 1.0, 1.0 / ratio)
     rng = np.random.default_rng(int(ratio))
     y = np.sin(X / h.lengthscale * 0.7) * np.cos(X / h.lengthscale * 0.3)
@@ -219,25 +246,43 @@ def test_normal_equations_bound_their_rounding_and_give_way_to_qr(ratio: float) 
     basis = posterior_basis(X, h, c)
     lam = np.full(X.size, h.noise_std**2)
     s = basis.sqrt_spectrum(h)
-    qr = solve_qr(basis, X, y, lam, s)
+    # the reference: Z = I + B^T B, B = Lambda^-1/2 Phi diag(s), all in long double
+    half = LD(basis.half_width)
+    th = (X.astype(LD) - LD(basis.centre) + half) * (LD(np.pi) / (2 * half))
+    B = np.sin(np.outer(th, np.arange(1, basis.n + 1, dtype=LD))) / np.sqrt(half)
+    B *= s.astype(LD) / LD(h.noise_std)
+    L = _cholesky_ld(B.T @ B + np.eye(basis.n, dtype=LD))
+    a_ref = _forward_ld(L.T[::-1, ::-1], _forward_ld(L, B.T @ (y / h.noise_std))[::-1])[::-1]
+    p, _ = features(basis.angle(np.linspace(-2.3, 0.3, 300)), basis.n)
+    p *= s / math.sqrt(basis.half_width)  # diag(s) phi(x): mean = p . a, V = |L^-1 p|^2
+    v_ref = np.sum(_forward_ld(L, p.T.astype(LD)) ** 2, axis=0)
+
+    def mean_err(a: np.ndarray) -> float:
+        return float(np.max(np.abs(p.astype(LD) @ (a.astype(LD) - a_ref))))
+
+    def std_err(L_Z: np.ndarray) -> float:
+        v = np.sum(solve_triangular(L_Z, p.T, lower=True) ** 2, axis=0)
+        sn2 = h.noise_std**2
+        return float(np.max(np.abs(np.sqrt(v + sn2) - np.sqrt(v_ref + LD(sn2)))))
+
     g, lam_u = groups_for(X, lam)
     P = project(basis, g, y, lam, lam_u)
     ne = solve(P.A, P.b, s, P.yWy, P.sum_log_lam, X.size)
-    assert qr is not None and ne is not None and ne.lift == 0.0
-    bound = rounding_bound(ne, s, P.A)
-    phi, _ = features(basis.angle(np.linspace(-4.3, 0.3, 1_000)), basis.n)
-    phi *= s / math.sqrt(basis.half_width)
-    mean_diff = np.max(np.abs(phi @ (ne.a - qr.a)))  # sigma_f = 1
-    var = [np.sum(solve_triangular(f.L_Z, phi.T, lower=True) ** 2, axis=0) for f in (ne, qr)]
-    std_diff = np.max(np.abs(np.sqrt(var[0] + h.noise_std**2) - np.sqrt(var[1] + h.noise_std**2)))
-    assert max(mean_diff, std_diff) <= bound
-    post = hilbert_posterior(X, y, h, cutoff=c)
-    assert post.rounding_bound == pytest.approx(bound, rel=1e-6)
-    assert post.solver == SOLVERS[0 if bound <= NORMAL_EQUATIONS_TOL else 1]
-    if ratio <= 100.0:  # well conditioned: the cheap way
-        assert post.solver == "normal equations"
-    if ratio >= 1e4:  # bound ~1e-3: the QR
-        assert post.solver == "streamed QR"
+    qr = solve_qr(basis, X, y, lam, s)
+    assert ne is not None and qr is not None and ne.lift == 0.0
+    std_bound, mean_bound = rounding_bounds(condition(ne, s, P.A), ne.a)
+    assert std_err(ne.L_Z) <= std_bound
+    assert mean_err(ne.a) <= mean_bound
+    post = hilbert_posterior(X, y, h, basis=basis)
+    assert post.rounding_bound == pytest.approx(std_bound, rel=1e-9)
+    assert post.solver == SOLVERS[0 if std_bound <= NORMAL_EQUATIONS_TOL else 1]
+    assert post.solver == ("normal equations" if ratio <= 1e3 else "streamed QR")
+    own = mean_err(ne.a if post.solver == SOLVERS[0] else qr.a)
+    if mean_bound <= REFINE_ABOVE:  # sigma_f / sigma_n = 100: the factor's solve is enough
+        assert post.refinement is None and own <= 0.1 * REFINE_ABOVE
+    else:
+        assert post.refinement is not None
+        assert mean_err(post.weights / s) <= 0.1 * own
     assert NORMAL_EQUATIONS_TOL <= TABLE_TOL  # the rounding stays within the table's bound
 
 
@@ -430,10 +475,15 @@ def test_heteroscedastic_search_reaches_the_full_search_optimum() -> None:
 @SYNTHETIC
 @pytest.mark.slow
 def test_table_tolerance_follows_the_reduced_rank_error_estimate() -> None:
-    """Here the reduced-rank posterior's error estimate (2.4e-7 sigma_f in dim 0) exceeds the
-    table's 1e-7: the table is built to the estimate, says so, and every interval meets it."""
+    """Here (fixed l = 0.05, sigma_n = 8) the reduced-rank posterior's error estimate (1.9e-7
+    sigma_f in dim 1: 4.7e-7 of the smaller sigma_f) exceeds the table's 1e-7: the table is
+    built to the estimate, says so, and every interval meets it. (The optimised fit of this
+    demonstration, which an earlier version of this test used, now estimates 4e-10: its
+    estimate had been the semi-normal equations' rounding, which the refined mean removed.)"""
     p = DmpParams(alpha=10.0, beta=2.5, gamma=1.0, tau=20.0)
-    model = train_agent("a", [_demo(3_000)], p, restarts=0, exact_max=1_000)
+    hyper = {"lengthscale": (0.05,), "noise_std": (8.0,)}
+    model = train_agent("a", [_demo(3_000)], p, hyper=hyper, optimize=frozenset(),
+                        exact_max=1_000)  # fmt: skip
     assert model.gp_method == "hilbert"
     tol_note = [n for n in model.notes if n.startswith("predictor table to within")]
     assert len(tol_note) == 1

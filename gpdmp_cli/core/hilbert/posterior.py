@@ -3,8 +3,9 @@
 Notation of ``core.hilbert``. The posterior of the feature weights is N(s * a, diag(s) Z^-1
 diag(s)), so the mean at x is phi(x)^T (s * a) (O(M) per query) and the latent variance
 |L_Z^-1 (s * phi(x))|^2 (O(M^2)); Z is factorised on the wider posterior basis (data +-
-PREDICT_REACH length-scales) by the normal equations or, where their rounding would show, the
-streamed QR (``core.hilbert.solve.solve_posterior``).
+PREDICT_REACH length-scales) by the normal equations or, where their rounding would show in
+the std, the streamed QR, and the weights refined against the data
+(``core.hilbert.solve.solve_posterior``).
 No (m,) array is kept: a posterior is M numbers and an (M, M) factor.
 """
 
@@ -42,8 +43,10 @@ class HilbertPosterior:
     log_marginal_likelihood: the approximate LML on this basis [nats]; lift: the diagonal
     added to Z when rounding had made it indefinite (0: neither solver of a posterior lifts;
     kept for the record); solver: how Z was factorised (``core.hilbert.solve.SOLVERS``);
-    rounding_bound: the normal equations' bound on their rounding error of the mean
-    [signal_std] (inf where they failed). Stores no (m,) array.
+    rounding_bound: the normal equations' bound on their rounding error of the std
+    [signal_std] (inf where they failed); refinement: the last correction of the mean's
+    iterative refinement [signal_std] (``core.hilbert.solve.refine_mean``; None: not needed).
+    Stores no (m,) array.
     """
 
     basis: Basis
@@ -58,6 +61,7 @@ class HilbertPosterior:
     lift: float = 0.0
     solver: str = "streamed QR"
     rounding_bound: float = math.inf
+    refinement: float | None = None
 
     @property
     def M(self) -> int:
@@ -145,7 +149,7 @@ def hilbert_posterior(
         )
     lam = np.full(X.shape[0], hyper.noise_std**2) if extra is None else hyper.noise_std**2 + extra
     s = basis.sqrt_spectrum(hyper)
-    sol, solver, bound = solve_posterior(basis, X, y, lam, s)
+    sol, solver, bound, step = solve_posterior(basis, X, y, lam, s)
     if sol is None:
         raise FitError(f"reduced-rank GP: non-finite likelihood for {hyper} (m = {X.shape[0]})")
     for arr in (s, sol.L_Z):
@@ -165,4 +169,5 @@ def hilbert_posterior(
         lift=sol.lift,
         solver=solver,
         rounding_bound=bound,
+        refinement=step,
     )

@@ -3,8 +3,9 @@
 Notation of ``core.hilbert``. Two ways to the same :class:`Solved`: :func:`solve` from the
 projections A, b (O(M^3); the likelihood of a fit, where A is cached), and :func:`solve_qr`
 from the features by a streamed QR factorisation, without forming A (O(m M^2)), for a
-posterior whose Z is so ill-conditioned that the normal equations would cost accuracy
-(:func:`solve_posterior` chooses by a bound on that cost). Both give
+posterior whose Z is so ill-conditioned that the normal equations would cost accuracy in the
+std (:func:`solve_posterior` chooses by a bound on that cost); either factor's mean is then
+refined against the data where its rounding would show (:func:`refine_mean`). Both give
 
     LML = -1/2 (y^T Lambda^-1 y - bt^T a + sum(log lam) + log|Z| + m log 2 pi)
 
@@ -22,16 +23,22 @@ from scipy.linalg import cho_solve, cholesky, lapack
 
 from gpdmp_cli.core.hilbert.basis import Basis
 from gpdmp_cli.core.hilbert.projection import groups_for, project
-from gpdmp_cli.core.hilbert.sums import features
+from gpdmp_cli.core.hilbert.sums import features, residual_sums
 from gpdmp_cli.core.kernel import LOG_2PI
 
 _QR_CHUNK = 4_096  # rows per block of the streamed QR (2 048: 3 % slower, 8 192: 20 %)
 _TP_BLOCK = 32  # dtpqrt's block size nb (measured at M = 458: 32 1.5 s, 64 2.0 s, 128 2.3 s)
-#: The largest bound on the normal equations' rounding error of a posterior mean [signal_std]
-#: that :func:`solve_posterior` accepts; above it, the streamed QR. The predictor table's
-#: tolerance (``core.fit_notes.TABLE_TOL``); the bound is 6-20x the measured error, so the
-#: rounding stays below a sixth of it.
+#: The largest bound on the normal equations' rounding error of a posterior's predictive std
+#: [signal_std] that :func:`solve_posterior` accepts; above it, the streamed QR. The predictor
+#: table's tolerance (``core.fit_notes.TABLE_TOL``); the bound is 11-18x the measured error.
 NORMAL_EQUATIONS_TOL = 1e-7
+#: The mean is refined (:func:`refine_mean`) where the factor's bound on its rounding,
+#: eps cond_1(Z) |a| [signal_std] (25-50x the error), is above this: a tenth of the predictor
+#: table's tolerance.
+REFINE_ABOVE = 1e-8
+#: Most steps of the mean's iterative refinement; 2 reach the rounding floor at
+#: sigma_f / sigma_n <= 1e5.
+REFINE_STEPS = 4
 _EPS = float(np.finfo(float).eps)
 SOLVERS = ("normal equations", "streamed QR")
 
@@ -136,13 +143,9 @@ def solve_qr(basis: Basis, X: np.ndarray, y: np.ndarray, lam: np.ndarray,
     return Solved(np.ascontiguousarray(L_Z), a, bt, lml, 0.0)
 
 
-def rounding_bound(sol: Solved, s: np.ndarray, A: np.ndarray) -> float:
-    """A bound on the rounding error of the posterior mean from the normal equations,
-    relative to sigma_f: cond_1(Z) eps |a| (the mean at x is phi(x)^T diag(s) a, and
-    |diag(s) phi(x)| <= sigma_f). Z = I + diag(s) A diag(s); cond_1 from LAPACK's estimate
-    (dpocon) on the factor. Measured at m = 20 000 and 62 000, M = 186..458, sigma_f / sigma_n
-    = 16..3e4: the mean's difference from the streamed QR was 0.05..0.16 of this bound, the
-    std's 0.002..0.03 (``tests/core/test_hilbert.py``)."""
+def condition(sol: Solved, s: np.ndarray, A: np.ndarray) -> float:
+    """cond_1(Z) of Z = I + diag(s) A diag(s), LAPACK's estimate (dpocon) from the factor of
+    ``sol``; inf where it fails."""
     Z = s[:, None] * A
     Z *= s[None, :]
     Z.flat[:: Z.shape[0] + 1] += 1.0
@@ -150,21 +153,91 @@ def rounding_bound(sol: Solved, s: np.ndarray, A: np.ndarray) -> float:
     rcond, info = lapack.dpocon(sol.L_Z, anorm, uplo="L")
     if info != 0 or not rcond > 0:
         return math.inf
-    return _EPS / float(rcond) * float(np.linalg.norm(sol.a))
+    return 1.0 / float(rcond)
+
+
+def rounding_bounds(cond: float, a: np.ndarray) -> tuple[float, float]:
+    """Bounds on the rounding error of the normal equations, relative to sigma_f, from cond(Z):
+
+    - the predictive std, eps cond(Z) / 2. Rounding perturbs Z by ~eps |Z|; the latent
+      variance V = p^T Z^-1 p (p = diag(s) phi(x)) then moves by at most |dZ| V (Z >= I), so
+      the std sqrt(V + sigma_n^2) by at most eps cond(Z) sqrt(V) / 2 <= eps cond(Z) sigma_f / 2
+      (|Z| ~ cond(Z): Z's smallest eigenvalue is ~1). Against a long-double reference
+      (``tests/core/test_hilbert.py``: m = 3 000, sigma_f / sigma_n = 100..1e4) the error
+      was 0.06-0.09 of it.
+    - the mean phi(x)^T diag(s) a, eps cond(Z) |a| (|diag(s) phi(x)| <= sigma_f); measured at
+      0.02-0.04 of it there. The semi-normal equations of the QR route (its factor, a separate bt)
+      err like this too, which :func:`refine_mean` removes.
+    """
+    return 0.5 * _EPS * cond, _EPS * cond * float(np.linalg.norm(a))
+
+
+def refine_mean(basis: Basis, X: np.ndarray, y: np.ndarray, lam: np.ndarray, s: np.ndarray,
+                sol: Solved) -> tuple[Solved, float]:  # fmt: skip
+    """Iterative refinement of the weights a = Z^-1 bt with the factor of ``sol``:
+    a <- a + Z^-1 (bt - Z a), the residual bt - Z a = diag(s) Phi^T Lambda^-1 (y - Phi diag(s)
+    a) - a made from the data (compiled sums, O(m M) a step), not from a formed Z. Forming Z
+    (the normal equations) or solving with a QR factor and a separate bt (the semi-normal
+    equations) leaves a mean error that grows with cond(Z); the refined mean is as exact as
+    the least-squares problem itself: against a long-double reference (m = 3 000,
+    sigma_f / sigma_n = 1e3..1e4) 8e-11..2e-9 sigma_f, where the factor's own solve erred by
+    1.5e-8 (normal equations) and 2.7e-7..2.6e-6 (streamed QR). Stops after REFINE_STEPS or
+    once a step no longer lowers the residual.
+
+    Returns the refined factorisation (its LML with the refined a) and the norm of the last
+    correction computed (applied or not: the residual no longer fell), an estimate of what is
+    left of the mean's error [signal_std]."""
+    g, lam_u = groups_for(X, lam)
+    theta = basis.angle(g.x)
+    ysum = g.sum(y)
+    sq = math.sqrt(basis.half_width)
+
+    def residual(w: np.ndarray) -> np.ndarray:  # bt - Z w, from the data, in one pass
+        proj = residual_sums(theta, s * w / sq, ysum, g.count, lam_u)
+        out: np.ndarray = s * proj / sq - w
+        return out
+
+    a = sol.a.copy()
+    r = residual(a)
+    rn = float(np.linalg.norm(r))
+    last = math.inf
+    for _ in range(REFINE_STEPS):
+        d = cho_solve((sol.L_Z, True), r, check_finite=False)
+        last = float(np.linalg.norm(d))
+        a_new = a + d
+        r_new = residual(a_new)
+        rn_new = float(np.linalg.norm(r_new))
+        if not rn_new < rn:
+            break  # at the rounding floor (or not contracting): keep the last weights
+        a, r, rn = a_new, r_new, rn_new
+        if last <= 4.0 * _EPS * float(np.linalg.norm(a)):
+            break
+    lml = sol.lml + 0.5 * float(sol.bt @ (a - sol.a))  # the LML's bt^T a term, refined
+    return Solved(sol.L_Z, a, sol.bt, lml, sol.lift), last
 
 
 def solve_posterior(basis: Basis, X: np.ndarray, y: np.ndarray, lam: np.ndarray,
-                    s: np.ndarray) -> tuple[Solved | None, str, float]:  # fmt: skip
-    """A posterior's factorisation, by the cheaper of two ways that is accurate enough: the
-    normal equations (A from the compiled sums, O(m M) + O(M^3)) when their
-    :func:`rounding_bound` is at most NORMAL_EQUATIONS_TOL and rounding needed no lift, else
-    :func:`solve_qr` (O(m M^2), ~10x slower at m = 60 000). Arguments of :func:`solve_qr`.
-    Returns (the factorisation or None, the solver used (one of SOLVERS), the normal
-    equations' rounding bound [signal_std], inf where they failed)."""
+                    s: np.ndarray) -> tuple[Solved | None, str, float, float | None]:  # fmt: skip
+    """A posterior's factorisation, by the cheaper of two ways that is accurate enough, with its
+    mean refined where rounding would show (:func:`refine_mean`, above REFINE_ABOVE): the
+    normal equations (A from the compiled sums, O(m M) + O(M^3)) when their bound on the
+    std's rounding (:func:`rounding_bounds`) is at most NORMAL_EQUATIONS_TOL and rounding
+    needed no lift, else :func:`solve_qr` (O(m M^2), ~10x slower at m = 60 000), whose factor
+    gives the std to ~eps cond(Z)^(1/2). Arguments of :func:`solve_qr`. Returns (the
+    factorisation or None, the solver (one of SOLVERS), the normal equations' std bound
+    [signal_std] (inf where they failed), the mean's last refinement correction [signal_std]
+    or None where the mean was not refined)."""
     g, lam_u = groups_for(X, lam)
     P = project(basis, g, y, lam, lam_u)
     sol = solve(P.A, P.b, s, P.yWy, P.sum_log_lam, X.shape[0])
-    bound = math.inf if sol is None or sol.lift > 0 else rounding_bound(sol, s, P.A)
-    if sol is not None and bound <= NORMAL_EQUATIONS_TOL:
-        return sol, SOLVERS[0], bound
-    return solve_qr(basis, X, y, lam, s), SOLVERS[1], bound
+    cond = math.inf if sol is None or sol.lift > 0 else condition(sol, s, P.A)
+    std_bound, mean_bound = (math.inf, math.inf) if sol is None else rounding_bounds(cond, sol.a)
+    solver = SOLVERS[0]
+    if sol is None or std_bound > NORMAL_EQUATIONS_TOL:
+        sol, solver = solve_qr(basis, X, y, lam, s), SOLVERS[1]
+    if sol is None:
+        return None, solver, std_bound, None
+    if mean_bound <= REFINE_ABOVE:
+        return sol, solver, std_bound, None
+    refined, step = refine_mean(basis, X, y, lam, s, sol)
+    return refined, solver, std_bound, step

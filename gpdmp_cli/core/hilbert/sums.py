@@ -168,6 +168,55 @@ def _sine_series_compiled(theta: np.ndarray, w: np.ndarray) -> np.ndarray:
     return out
 
 
+@numba.njit(cache=True, nogil=True)
+def residual_sums(
+    theta: np.ndarray, w: np.ndarray, ysum: np.ndarray, count: np.ndarray, lam: np.ndarray
+) -> np.ndarray:  # pragma: no cover - compiled
+    """(n,): sum_i r_i sin(j theta_i), j = 1..n, with r_i = (ysum_i - count_i f_i) / lam_i and
+    f_i = sum_j w[j - 1] sin(j theta_i): the data's residual projected back onto the sines,
+    in one pass (each _LANES-sample block's sines made once, kept for both sums). theta,
+    ysum, count, lam (m,); w (n,). The block sums are added with Kahan compensation (as in
+    trig_sums)."""
+    m = theta.shape[0]
+    n = w.shape[0]
+    K = _LANES
+    sk = np.empty((K, n))
+    r = np.empty(K)
+    total = np.zeros((n, 1))
+    comp = np.zeros((n, 1))
+    block = np.zeros((n, 1))
+    for i0 in range(0, m, K):
+        g = min(K, m - i0)
+        for k in range(K):
+            if k >= g:
+                r[k] = 0.0
+                for j in range(n):
+                    sk[k, j] = 0.0
+                continue
+            t = theta[i0 + k]
+            c1 = math.cos(t)
+            s1 = math.sin(t)
+            c = c1
+            sv = s1
+            f = 0.0
+            for j in range(1, n + 1):
+                if j % _RESEED == 0:
+                    c = math.cos(j * t)
+                    sv = math.sin(j * t)
+                sk[k, j - 1] = sv
+                f += w[j - 1] * sv
+                c, sv = c * c1 - sv * s1, sv * c1 + c * s1
+            r[k] = (ysum[i0 + k] - count[i0 + k] * f) / lam[i0 + k]
+        for j in range(n):
+            acc = 0.0
+            for k in range(K):
+                acc += r[k] * sk[k, j]
+            block[j, 0] += acc
+        if (i0 + K) % _BLOCK == 0 or i0 + K >= m:
+            _kahan_flush(total, comp, block)
+    return total[:, 0]
+
+
 def sine_series(theta: np.ndarray, w: np.ndarray) -> np.ndarray:
     """sum_j w_j sin(j theta_q), j = 1..n, at angles theta (q,) for coefficients w (n,): (q,),
     in O(q n) without the (q, n) features (the recurrence of :func:`features`)."""
