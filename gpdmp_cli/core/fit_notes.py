@@ -89,8 +89,8 @@ def _dim_notes(d: int, fit: DimFit, f: GpForcing) -> list[str]:
                 else (f"; mean refined against the data, last correction {fit.refinement:.2g}")
             )
             dn.append(
-                f"dim {d}: posterior solved by {fit.solver} (their rounding bound on the std "
-                f"{fit.rounding_bound:.2g} signal_std; the normal equations are used up to "
+                f"dim {d}: posterior solved by {fit.solver} (the normal equations' rounding "
+                f"bound on the std {fit.rounding_bound:.2g} signal_std; they are used up to "
                 f"{NORMAL_EQUATIONS_TOL:g}){refined}"
             )
         if fit.lift > 0:

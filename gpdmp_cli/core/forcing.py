@@ -38,7 +38,7 @@ class DimFit:
     rounding lift of the spectrum; solver: how the posterior's Z was factorised
     (``core.hilbert.solve.SOLVERS``, "" in files written before the choice) and
     rounding_bound: the normal equations' bound on their rounding error of the std
-    [signal_std] (``core.hilbert.solve.rounding_bound``); refinement: the last correction of
+    [signal_std] (``core.hilbert.solve.rounding_bounds``); refinement: the last correction of
     the mean's iterative refinement [signal_std] (``core.hilbert.solve.refine_mean``).
     lengthscale_floor: the smallest length-scale the search could reach within max_basis sine
     features, where that is above the asked lower bound (else None).

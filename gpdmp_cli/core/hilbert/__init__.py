@@ -56,7 +56,8 @@ One concept per module; this package re-exports the public names: ::
                 the prior beyond the tails
     sums        compiled (numba) cosine/sine sums over the data and the features
     projection  A, b from the sums; inputs of equal value merged; GramCache
-    solve       Z = I + diag(s) A diag(s) factorised, the LML (Cholesky or streamed QR)
+    solve       Z = I + diag(s) A diag(s) factorised (normal equations or streamed QR, chosen by
+                a rounding bound), the LML, the mean refined against the data
     likelihood  the LML and its gradient on the octave bases of a fit; hilbert_lml
     posterior   HilbertPosterior, hilbert_posterior
     fit         fit_hilbert (the search of ``core.optimise``), HilbertFitResult

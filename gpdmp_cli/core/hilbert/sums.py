@@ -6,7 +6,10 @@ C_n = sum_i w_i cos(n theta_i) (:func:`gram`), and Phi^T W y the M sine sums; bo
 one pass over the data in :func:`trig_sums`, by the angle-addition recurrence
 cos((n + 1) t) = cos(n t) cos t - sin(n t) sin t (and its sine twin), re-seeded with exact
 cos/sin every _RESEED steps. :func:`features` evaluates sin(j theta), cos(j theta) at query
-points the same way. The tests compare both with direct numpy evaluation.
+points the same way; :func:`sine_series` a sum sum_j w_j sin(j theta) without them, and
+:func:`residual_sums` the data's residual y - Phi w projected back onto the sines (the
+posterior mean's refinement, ``core.hilbert.solve.refine_mean``), each in one pass. The tests
+compare them all with direct numpy evaluation.
 """
 
 from __future__ import annotations
