@@ -118,25 +118,17 @@ def _mul(A, B, out):  # pragma: no cover (compiled)
 
 
 @njit(cache=True, nogil=True)
-def chain_tool_positions(placements, axes, tool, Q, out):  # pragma: no cover (compiled)
-    """out (T, 3) <- the tool positions at every row of Q (T, n) [rad]."""
+def chain_tool_sweep(placements, axes, tool, Q, pos, jac):  # pragma: no cover (compiled)
+    """Along Q (T, n) [rad]: pos (T, 3) <- the tool positions, jac (T, 3, n) <- the position
+    rows of the tool Jacobian; either may have 0 rows to skip it."""
     n = Q.shape[1]
     H = np.empty((4, 4))
     J = np.empty((6, n))
     for k in range(Q.shape[0]):
         chain_fk_jacobian(placements, axes, tool, Q[k], H, J)
         for r in range(3):
-            out[k, r] = H[r, 3]
-
-
-@njit(cache=True, nogil=True)
-def chain_tool_jacobians(placements, axes, tool, Q, out):  # pragma: no cover (compiled)
-    """out (T, 3, n) <- the position rows of the tool Jacobian at every row of Q (T, n) [rad]."""
-    n = Q.shape[1]
-    H = np.empty((4, 4))
-    J = np.empty((6, n))
-    for k in range(Q.shape[0]):
-        chain_fk_jacobian(placements, axes, tool, Q[k], H, J)
-        for r in range(3):
-            for j in range(n):
-                out[k, r, j] = J[r, j]
+            if pos.shape[0] > 0:
+                pos[k, r] = H[r, 3]
+            if jac.shape[0] > 0:
+                for j in range(n):
+                    jac[k, r, j] = J[r, j]

@@ -10,7 +10,7 @@ import pytest
 
 import gpdmp_cli.robot.ik as ik
 from gpdmp_cli.robot import ROBOT_NAMES, load_robot, solve_trajectory, tool_positions
-from gpdmp_cli.robot.chain import chain_fk_jacobian, chain_of, chain_tool_positions
+from gpdmp_cli.robot.chain import chain_fk_jacobian, chain_of, chain_tool_sweep
 
 
 @pytest.mark.parametrize("name", ROBOT_NAMES)
@@ -31,7 +31,7 @@ def test_pose_and_jacobian_equal_pinocchio(name: str) -> None:
         np.testing.assert_allclose(J, J_ref, rtol=0, atol=1e-14)
     Q = rng.uniform(robot.lower, robot.upper, size=(200, robot.nq))
     out = np.empty((200, 3))
-    chain_tool_positions(*chain, Q, out)
+    chain_tool_sweep(*chain, Q, out, np.empty((0, 3, robot.nq)))
     for k in (0, 77, 199):
         pin.forwardKinematics(robot.model, robot.data, Q[k])
         ref = pin.updateFramePlacement(robot.model, robot.data, robot.tool_frame).translation

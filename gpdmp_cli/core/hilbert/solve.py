@@ -22,7 +22,7 @@ import numpy as np
 from scipy.linalg import cho_solve, cholesky, lapack
 
 from gpdmp_cli.core.hilbert.basis import Basis
-from gpdmp_cli.core.hilbert.projection import groups_for, project
+from gpdmp_cli.core.hilbert.projection import Groups, groups_for, project
 from gpdmp_cli.core.hilbert.sums import features, residual_sums
 from gpdmp_cli.core.kernel import LOG_2PI
 
@@ -172,7 +172,7 @@ def rounding_bounds(cond: float, a: np.ndarray) -> tuple[float, float]:
     return 0.5 * _EPS * cond, _EPS * cond * float(np.linalg.norm(a))
 
 
-def refine_mean(basis: Basis, X: np.ndarray, y: np.ndarray, lam: np.ndarray, s: np.ndarray,
+def refine_mean(basis: Basis, g: Groups, y: np.ndarray, lam_u: np.ndarray, s: np.ndarray,
                 sol: Solved) -> tuple[Solved, float]:  # fmt: skip
     """Iterative refinement of the weights a = Z^-1 bt with the factor of ``sol``:
     a <- a + Z^-1 (bt - Z a), the residual bt - Z a = diag(s) Phi^T Lambda^-1 (y - Phi diag(s)
@@ -184,10 +184,10 @@ def refine_mean(basis: Basis, X: np.ndarray, y: np.ndarray, lam: np.ndarray, s: 
     1.5e-8 (normal equations) and 2.7e-7..2.6e-6 (streamed QR). Stops after REFINE_STEPS or
     once a step no longer lowers the residual.
 
+    g, lam_u: the inputs' groups and each group's noise variance (``groups_for``); y (m,).
     Returns the refined factorisation (its LML with the refined a) and the norm of the last
     correction computed (applied or not: the residual no longer fell), an estimate of what is
     left of the mean's error [signal_std]."""
-    g, lam_u = groups_for(X, lam)
     theta = basis.angle(g.x)
     ysum = g.sum(y)
     sq = math.sqrt(basis.half_width)
@@ -239,5 +239,5 @@ def solve_posterior(basis: Basis, X: np.ndarray, y: np.ndarray, lam: np.ndarray,
         return None, solver, std_bound, None
     if mean_bound <= REFINE_ABOVE:
         return sol, solver, std_bound, None
-    refined, step = refine_mean(basis, X, y, lam, s, sol)
+    refined, step = refine_mean(basis, g, y, lam_u, s, sol)
     return refined, solver, std_bound, step
