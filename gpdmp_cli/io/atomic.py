@@ -4,7 +4,9 @@ A command declares its outputs (and its inputs) in an ``OutputRun`` **before** i
 each path is resolved (a symlink is written through: its target is replaced, the link stays),
 and the run refuses — with one ``OutputError`` line — two outputs that are one file, an output
 that is one of the inputs, an output that exists and is not a regular file (a folder, FIFO,
-device or socket; a folder output must be a ROS 2 bag folder), a read-only output unless
+device or socket; an existing folder output must hold nothing but a ROS 2 bag that gpdmp
+wrote, ``io.bag_folder``, and may neither hold an input nor be or hold the current folder),
+a read-only output unless
 ``force`` (which keeps its mode), and a folder that does not exist or is not writable. Stale temp
 files that a killed gpdmp left beside an output are removed then, if their writer is gone.
 
@@ -41,13 +43,13 @@ from typing import IO, Any
 import h5py
 
 from gpdmp_cli.errors import OutputError
+from gpdmp_cli.io.bag_folder import BAG_METADATA, previous_bag_problem
 
 SCHEMA_MAJOR = 1
 SCHEMA_VERSION = "1.0"
 TEMP_SUFFIX = ".tmp"
 OLD_SUFFIX = ".old" + TEMP_SUFFIX  # an old folder output set aside while the new one moves in
-#: The file a ROS 2 bag folder holds; an existing folder output must have it to be replaced.
-BAG_METADATA = "metadata.yaml"
+__all__ = ["BAG_METADATA"]  # re-exported: the file a ROS 2 bag folder holds (io.bag_folder)
 
 _RUN: contextvars.ContextVar[OutputRun | None] = contextvars.ContextVar("gpdmp_run", default=None)
 
@@ -90,6 +92,11 @@ def _same_file(a: Path, b: Path) -> bool:
     return False
 
 
+def _inside(path: Path, folder: Path) -> bool:
+    """``path`` is ``folder`` or lies somewhere inside it (both real paths)."""
+    return path == folder or folder in path.parents or _same_file(path, folder)
+
+
 def _kind(mode: int) -> str:
     for test, name in ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a FIFO"),
                        (stat.S_ISSOCK, "a socket"), (stat.S_ISCHR, "a device"),
@@ -115,18 +122,40 @@ def check_folder(path: str | Path) -> Path:
     return folder
 
 
-def _check_target(out: Output, force: bool) -> _Target:
+def _check_holds_nothing_used(out: Output, real: Path, inputs: Mapping[str, str | Path]) -> None:
+    """A folder output may hold no input and may not be or hold the current folder (replacing
+    it would destroy them); else OutputError."""
+    for label, path in inputs.items():
+        if _inside(real_path(path), real):
+            raise OutputError(
+                f"{out.label} {out.path} holds the {label} {path}: replacing the folder would "
+                "destroy it; choose another name"
+            )
+    if _inside(real_path(os.getcwd()), real):
+        raise OutputError(
+            f"{out.label} {out.path} is (or holds) the current folder: replacing it would "
+            "destroy what is in it; choose another name"
+        )
+
+
+def _check_target(out: Output, force: bool, inputs: Mapping[str, str | Path] = {}) -> _Target:
     """The resolved target of ``out``; OutputError if it cannot be written."""
     p = Path(out.path)
     check_folder(p)
     real = real_path(p)
     mode = None
+    if out.folder:
+        _check_holds_nothing_used(out, real, inputs)
     if os.path.lexists(real):
         st = os.stat(real)
         if out.folder:
-            if not (stat.S_ISDIR(st.st_mode) and (real / BAG_METADATA).is_file()):
+            problem = (previous_bag_problem(real) if stat.S_ISDIR(st.st_mode)
+                       else f"it is {_kind(st.st_mode)}")  # fmt: skip
+            if problem is not None:
                 raise OutputError(
-                    f"{out.label} {p} exists and is not a ROS 2 bag folder; choose another name"
+                    f"{out.label} {p} exists and is not a ROS 2 bag folder that gpdmp wrote "
+                    f"({problem}); it is replaced only if it holds nothing but such a bag: "
+                    "choose another name"
                 )
         elif not stat.S_ISREG(st.st_mode):
             raise OutputError(f"{out.label} {p} exists and is {_kind(st.st_mode)}; choose "
@@ -146,7 +175,7 @@ def check_outputs(
     """Resolve and check every output (see the module text); ``inputs``: {label: path}."""
     targets: list[_Target] = []
     for out in outputs:
-        t = _check_target(out, force)
+        t = _check_target(out, force, inputs)
         for other in targets:
             if _same_file(t.real, other.real):
                 raise OutputError(
