@@ -90,7 +90,7 @@ def open_sink(
     for p in (grpc_port, WEB_PORT):
         if not _port_free(p):
             raise ReplayError(f"port {p} is already in use; stop what uses it or pick another URL")
-    served = rec.serve_grpc(grpc_port=grpc_port, default_blueprint=blueprint)
+    served = rec.serve_relay(grpc_port=grpc_port, default_blueprint=blueprint)
     try:
         rr.serve_web_viewer(web_port=WEB_PORT, open_browser=False, connect_to=served)
     except RuntimeError as exc:

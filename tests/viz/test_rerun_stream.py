@@ -517,7 +517,7 @@ def test_connect_streams_to_a_listening_grpc_server() -> None:
     """A second recording's gRPC server stands in for a viewer: the flush must succeed."""
     agents, signals = _scene()
     with rr.RecordingStream("viewer-stand-in") as server:
-        url = server.serve_grpc(grpc_port=_free_port())
+        url = server.serve_relay(grpc_port=_free_port())
         timings = stream_replay(agents, signals, mode="connect", url=url)
     assert timings["total_s"] > 0
 
