@@ -18,7 +18,6 @@ import typer
 
 from gpdmp_cli.cli.common import FORCE_HELP, guarded
 from gpdmp_cli.errors import ConfigError
-from gpdmp_cli.io.model import read_model
 from gpdmp_cli.io.replay_file import read_replay
 from gpdmp_cli.pipeline.plots import (
     FIGURE_SUFFIXES,
@@ -30,6 +29,7 @@ from gpdmp_cli.pipeline.plots import (
     run_labels_for,
     save_figure,
 )
+from gpdmp_cli.pipeline.replay import read_checked_model
 from gpdmp_cli.pipeline.report import report_files
 
 plot_app = typer.Typer(
@@ -110,7 +110,7 @@ def forcing(
     from gpdmp_cli.viz.plotdata import forcing_curves
 
     fmt = _figure_format(output, dpi, force, [model])
-    team = read_model(model)
+    team = read_checked_model(model)
     agents = list(team.agents)
     if agent:
         unknown = [n for n in agent if n not in team.names]

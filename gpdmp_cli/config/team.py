@@ -4,6 +4,7 @@ each link's keys agreeing with its formation kind)."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -14,6 +15,39 @@ from gpdmp_cli.core.dmp import DmpParams
 from gpdmp_cli.core.gp import HYPER_NAMES
 from gpdmp_cli.core.train import TrainSettings
 from gpdmp_cli.errors import ConfigError
+
+#: The most agents a team may have.
+MAX_AGENTS = 10
+#: Characters an agent name may not hold: it names files (``<export>_<name>.csv``), ROS
+#: topics, Rerun entity paths and HDF5 groups, and a ``NAME=...`` option.
+NAME_FORBIDDEN = frozenset("/\\=, \t\n\r")
+
+
+def check_agent_name(name: object) -> None:
+    """The rule of an [[agent]] name (also for the names a model file stores): a non-empty
+    string without ``NAME_FORBIDDEN`` characters or control characters, not "." or ".."."""
+    if not isinstance(name, str) or not name:
+        raise ConfigError("[[agent]] name must be a non-empty string")
+    bad = set(name) & NAME_FORBIDDEN | {c for c in name if not c.isprintable()}
+    if bad:
+        raise ConfigError(
+            f"[[agent]] name {name!r} may not contain {sorted(bad)}; use letters, digits, _ or -"
+        )
+    if name in (".", ".."):
+        raise ConfigError(f"[[agent]] name {name!r} is not a name; use letters, digits, _ or -")
+
+
+def check_agent_names(names: Sequence[object]) -> None:
+    """The rules of a team's agent names: 1..MAX_AGENTS names, each valid, all different."""
+    if not names:
+        raise ConfigError("the config has no [[agent]]; add at least one [[agent]] with a name")
+    if len(names) > MAX_AGENTS:
+        raise ConfigError(f"at most {MAX_AGENTS} agents are supported, the config has {len(names)}")
+    for name in names:
+        check_agent_name(name)
+    dupes = sorted({str(n) for n in names if names.count(n) > 1})
+    if dupes:
+        raise ConfigError(f"[[agent]] names must be unique; repeated: {dupes}")
 
 
 @dataclass(frozen=True)
@@ -46,8 +80,7 @@ class AgentConfig:
     datasets: tuple[tuple[str, str], ...] = ()
 
     def __post_init__(self) -> None:
-        if not isinstance(self.name, str) or not self.name:
-            raise ConfigError("[[agent]] name must be a non-empty string")
+        check_agent_name(self.name)
         if self.robot is not None and (not isinstance(self.robot, str) or not self.robot):
             raise ConfigError(
                 f"[[agent]] {self.name}: robot must be a robot name, got {self.robot!r}"
@@ -83,12 +116,6 @@ class AgentConfig:
             raise ConfigError(
                 f"[[agent]] {self.name}: datasets roles are t, q, x, tau_ext, force; got "
                 f"{sorted(roles)}"
-            )
-        bad = set(self.name) & set("/=, \t\n")
-        if bad:
-            raise ConfigError(
-                f"[[agent]] name {self.name!r} may not contain {sorted(bad)}; "
-                "use letters, digits, _ or -"
             )
 
 
@@ -158,14 +185,8 @@ class Config:
     text: str = ""
 
     def __post_init__(self) -> None:
-        if not self.agents:
-            raise ConfigError("the config has no [[agent]]; add at least one [[agent]] with a name")
-        if len(self.agents) > 10:
-            raise ConfigError(f"at most 10 agents are supported, the config has {len(self.agents)}")
         names = [a.name for a in self.agents]
-        dupes = sorted({n for n in names if names.count(n) > 1})
-        if dupes:
-            raise ConfigError(f"[[agent]] names must be unique; repeated: {dupes}")
+        check_agent_names(names)
         seen = set()
         for link in self.links:
             for end in link.between:

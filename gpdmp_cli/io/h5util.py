@@ -18,12 +18,22 @@ import numpy as np
 
 from gpdmp_cli.errors import GpdmpWarning, ModelFileError
 from gpdmp_cli.io.atomic import SCHEMA_MAJOR
+from gpdmp_cli.io.h5guard import check_contained
+
+#: How to replace a gpdmp file of each format (the end of a refusal's message).
+REMEDIES = {
+    "gpdmp-demos": "re-create it with gpdmp record",
+    "gpdmp-model": "re-create it with gpdmp train",
+    "gpdmp-replay": "re-create it with gpdmp replay",
+}
 
 
 def open_gpdmp_h5(path: str | Path, fmt: str | None = None) -> h5py.File:
     """Open a gpdmp HDF5 file for reading and check its ``format`` and major schema version.
 
     fmt: the expected format ("gpdmp-demos", "gpdmp-model", "gpdmp-replay"), or None for any.
+    A file that points outside itself or declares more than gpdmp reads is refused before
+    any data is read (``io.h5guard``).
     """
     p = Path(path)
     if p.is_dir():
@@ -36,6 +46,11 @@ def open_gpdmp_h5(path: str | Path, fmt: str | None = None) -> h5py.File:
         f = h5py.File(p, "r")
     except OSError:
         raise ModelFileError(f"{p} is not an HDF5 file (or it is truncated)") from None
+    try:
+        check_contained(f, p, ModelFileError, REMEDIES.get(fmt or "", "give a file gpdmp wrote"))
+    except BaseException:
+        f.close()
+        raise
     got = f.attrs.get("format")
     got = got.decode() if isinstance(got, bytes) else got
     if not isinstance(got, str) or not got.startswith("gpdmp-"):

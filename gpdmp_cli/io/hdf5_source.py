@@ -104,8 +104,12 @@ def read_hdf5(
     path: str | Path, agent: SourceSettings, robot: RobotModel | None, *, detected: bool = False
 ) -> RawRecording:
     """Read one HDF5 recording (the module docstring) -> :class:`RawRecording`: t (T,) [s],
-    x (T, n) (tool positions [m, world] from q, or the file's x), force (T, k) [N] or None."""
+    x (T, n) (tool positions [m, world] from q, or the file's x), force (T, k) [N] or None.
+    A file that points outside itself (links, external or virtual data) or declares more than
+    a recording holds is refused before any data is read (``io.h5guard``)."""
     import h5py
+
+    from gpdmp_cli.io.h5guard import check_contained
 
     p = Path(path)
     if not p.is_file():
@@ -117,6 +121,7 @@ def read_hdf5(
         raise RecordingError(f"{p}: not an HDF5 file, or damaged: {exc}") from None
     try:
         with f:
+            check_contained(f, p, RecordingError, "give a recording whose data lies in the file")
             pos_role, force_role = _roles(f, p, roles)
             t = _dataset(f, p, "t", roles.get("t", "t")).reshape(-1)
             pos = _dataset(f, p, pos_role, roles.get(pos_role, pos_role))

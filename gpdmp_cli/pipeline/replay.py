@@ -22,15 +22,16 @@ from typing import Any
 import numpy as np
 
 from gpdmp_cli.config import RERUN_MODES, load_replay_settings
+from gpdmp_cli.config.stored import check_stored_settings
 from gpdmp_cli.core.cooperation import SCHEMES
 from gpdmp_cli.core.model import TeamModel
 from gpdmp_cli.core.replay import ReplayResult, tracking_rmse
 from gpdmp_cli.core.replay import replay as run_replay
 from gpdmp_cli.core.rollout import Push, warm_up
 from gpdmp_cli.core.team_metrics import goal_mismatch, team_metrics
-from gpdmp_cli.errors import ConfigError, ReplayError
+from gpdmp_cli.errors import ConfigError, ModelFileError, ReplayError
 from gpdmp_cli.io.atomic import Output, OutputRun, check_folder
-from gpdmp_cli.io.model import read_model
+from gpdmp_cli.io.model import REMEDY, read_model
 from gpdmp_cli.io.replay_file import metrics_json, warn_mixed, write_replay, write_text_atomic
 from gpdmp_cli.io.run_ids import file_sha256, run_id_of
 from gpdmp_cli.pipeline.replay_settings import CooperationFlags, check_flags, replay_settings
@@ -43,6 +44,7 @@ __all__ = [
     "ReplayRun",
     "joint_metrics",
     "metrics_table",
+    "read_checked_model",
     "replay_files",
     "replay_settings",
 ]
@@ -203,6 +205,21 @@ def _solve_arms(team: TeamModel, result: ReplayResult, policy: str) -> tuple[Rep
     return joint_metrics(team, result, arms), arms
 
 
+def read_checked_model(path: str | Path) -> TeamModel:
+    """``io.model.read_model``, then the settings the model stores (agent names, [ik],
+    [replay], [cooperation]) checked by the config's own rules (``config.stored``);
+    ModelFileError if one fails."""
+    team = read_model(path)
+    try:
+        check_stored_settings(team)
+    except ConfigError as exc:
+        raise ModelFileError(
+            f"{path} is corrupt or was edited: it stores a setting that no config may hold: "
+            f"{exc}; {REMEDY}"
+        ) from None
+    return team
+
+
 def _load(
     model: Path | None, opts: ReplayOptions, echo: Callable[[str], None]
 ) -> tuple[TeamModel, Path]:
@@ -211,7 +228,7 @@ def _load(
 
     settings = load_replay_settings(opts.config) if opts.config is not None else None
     model_path = model if model is not None else prepare_bundled(echo)
-    return replay_settings(read_model(model_path), settings, opts.flags), model_path
+    return replay_settings(read_checked_model(model_path), settings, opts.flags), model_path
 
 
 def _outputs(
