@@ -62,8 +62,30 @@ def test_generator_reproduces_the_committed_files(tmp_path: Path) -> None:
             "sim3_agent3.csv",
         ]
     )
+    # Not byte for byte: numpy's tanh, exp and sin take other SIMD paths on other processors
+    # (a few ulp), so a value within that of a rounding boundary of its written format may
+    # round the other way. Each column must agree to one unit of its last written digit, and
+    # nearly every value exactly.
     for name in generated:
-        assert (tmp_path / name).read_bytes() == (DATA / name).read_bytes(), name
+        fresh_text = (tmp_path / name).read_text(encoding="ascii")
+        kept_text = (DATA / name).read_text(encoding="ascii")
+        assert fresh_text.split("\n", 1)[0] == kept_text.split("\n", 1)[0], name  # header
+        fresh, kept = load_text(fresh_text), load_text(kept_text)
+        assert fresh.shape == kept.shape, name
+        unit = 10.0 ** -np.array([_decimals(kept_text, k) for k in range(kept.shape[1])])
+        assert np.all(np.abs(fresh - kept) <= 1.01 * unit), name
+        assert np.mean(fresh != kept) <= 1e-3, name
+
+
+def load_text(text: str) -> np.ndarray:
+    """The numbers of a bundled CSV's text (header skipped) as (rows, columns)."""
+    return np.loadtxt(text.splitlines()[1:], delimiter=",", ndmin=2)
+
+
+def _decimals(text: str, column: int) -> int:
+    """Digits after the point in ``column`` of the first data row (its fixed format)."""
+    field = text.split("\n")[1].split(",")[column]
+    return len(field.split(".")[1]) if "." in field else 0
 
 
 def test_data_is_small() -> None:

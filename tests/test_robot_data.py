@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from numpy.testing import assert_allclose
 
 from gpdmp_cli.config import load_config
 from gpdmp_cli.robot import load_robot, tool_pose, tool_positions
@@ -190,9 +191,21 @@ def test_joint_csv_decodes_to_the_simulation(side: str, exp1: dict) -> None:
 
 
 @pytest.mark.parametrize("side", ["left", "right"])
-def test_joint_csv_bytes_equal_a_fresh_regeneration(side: str, exp1: dict) -> None:
-    fresh = gen.csv_gz_bytes(exp1[side])
-    assert fresh == (DATA / f"exp1_{side}_joints.csv.gz").read_bytes()
+def test_joint_csv_equals_a_fresh_regeneration(side: str, exp1: dict) -> None:
+    """The bundled log is what the generator writes. Not byte for byte: the teaching goes
+    through the IK (an iterative solve) and numpy's SIMD sin/cos, whose last bits differ
+    between processors, so a value within rounding of a half-unit of its written format may
+    round the other way; every value must agree to one unit of its last written digit."""
+    fresh_text = gen.csv_text(exp1[side])
+    kept_text = gzip.decompress((DATA / f"exp1_{side}_joints.csv.gz").read_bytes()).decode()
+    assert fresh_text.split("\n", 1)[0] == kept_text.split("\n", 1)[0]  # the columns
+    fresh = np.loadtxt(io.StringIO(fresh_text), delimiter=",", skiprows=1)
+    kept = np.loadtxt(io.StringIO(kept_text), delimiter=",", skiprows=1)
+    assert fresh.shape == kept.shape
+    d_t, d_q, d_tau = gen.DECIMALS
+    unit = 10.0 ** -np.array([d_t] + [d_q] * 7 + [d_tau] * 7)
+    assert np.all(np.abs(fresh - kept) <= 1.01 * unit)
+    assert np.mean(fresh != kept) <= 1e-3  # nearly every value exactly
 
 
 def _bag_messages(topic: str) -> list[tuple[int, Any]]:
@@ -236,7 +249,11 @@ def test_bag_joint_states_decode_to_the_simulation(exp2: dict) -> None:
     o = tc.order
     expected = gen.T0_NS + np.round(tc.stamp[o] * 1e9).astype(np.int64)
     assert np.array_equal(stamps, expected)
-    assert np.array_equal(q, tc.q[o])  # bit-exact float64
+    # The bag holds float64 as simulated here; the simulation's IK and numpy's SIMD sin/cos may
+    # differ in the last bits on another processor, which moves an encoder reading (rounded
+    # to Q_STEP) by one step where it sat on a boundary: nearly all equal, none by more.
+    assert np.all(np.abs(q - tc.q[o]) <= 1.01 * gen.Q_STEP)
+    assert np.mean(q != tc.q[o]) <= 1e-3
     assert np.all(np.diff(log) > 0)  # received in order; the stamps show the defects
     assert np.sum(np.diff(stamps) == 0) == 5 and np.sum(np.diff(stamps) < 0) == 3
     assert np.all(log - stamps >= gen.LATENCY_JOINTS_NS)
@@ -250,7 +267,9 @@ def test_bag_wrench_decodes_to_the_simulation(exp2: dict) -> None:
     tq = np.array([[m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z] for _, m in msgs])
     stamps = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for _, m in msgs])
     assert {m.header.frame_id for _, m in msgs} == {"world"}
-    assert np.array_equal(f, tc.wrench_force) and not tq.any()
+    # as the joints above: the force model's rounding on another processor, ~1e-12 of |f|
+    assert_allclose(f, tc.wrench_force, rtol=0, atol=1e-9 * np.abs(f).max())
+    assert not tq.any()
     assert np.array_equal(stamps, gen.T0_NS + np.round(tc.wrench_t * 1e9).astype(np.int64))
     err = f - tc.wrench_force_true
     assert np.std(err) == pytest.approx(gen.WRENCH_NOISE, rel=0.02)

@@ -195,9 +195,11 @@ def test_inverse_and_chunked_predict(monkeypatch: pytest.MonkeyPatch) -> None:
     mean, var = post.predict(Xs)
     monkeypatch.setattr(gp, "_PREDICT_CHUNK", 50)  # 2 queries per block
     mean_c, var_c = post.predict(Xs)
-    assert_allclose(mean_c, mean, rtol=1e-14, atol=1e-14)  # same arithmetic per column
+    # The same solves per query; a BLAS kernel may order a product's sums differently for
+    # another block width (processor-dependent): ~cond(K_y) eps (|mean|, sigma_f^2) ~ 3e-13.
+    assert_allclose(mean_c, mean, rtol=0, atol=1e-12)
     assert var_c is not None and var is not None
-    assert_allclose(var_c, var, rtol=1e-14, atol=1e-14)
+    assert_allclose(var_c, var, rtol=0, atol=1e-12)
     m0, v0 = post.predict(3.0)
     assert np.shape(m0) == () and np.shape(v0) == ()
     assert post.predict(Xs, return_var=False)[1] is None
