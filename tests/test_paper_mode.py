@@ -255,9 +255,13 @@ def _perturbed(team: TeamModel, rng: np.random.Generator) -> TeamModel:
 
 def _leaves(tree: object, where: str = "") -> dict[str, object]:
     if isinstance(tree, dict):
-        return {k: v for key, sub in tree.items() for k, v in _leaves(sub, f"{where}/{key}").items()}
+        return {
+            k: v for key, sub in tree.items() for k, v in _leaves(sub, f"{where}/{key}").items()
+        }
     if isinstance(tree, list):
-        return {k: v for i, sub in enumerate(tree) for k, v in _leaves(sub, f"{where}[{i}]").items()}
+        return {
+            k: v for i, sub in enumerate(tree) for k, v in _leaves(sub, f"{where}[{i}]").items()
+        }
     return {where: tree}
 
 
@@ -277,7 +281,9 @@ def test_paper_mode_gives_the_numbers_of_before(name: str) -> None:
         # The leader (eq. (14): the lowest sigma_hat) may differ at a step where the two lowest
         # sigma_hat are within the tolerance of sigma_hat: its index by at most N - 1 there.
         low = np.sort(ro.sigma_hat, axis=1)
-        ties = int(np.sum(low[:, 1] - low[:, 0] <= 2 * tol["sigma_step"])) if low.shape[1] > 1 else 0
+        ties = (
+            int(np.sum(low[:, 1] - low[:, 0] <= 2 * tol["sigma_step"])) if low.shape[1] > 1 else 0
+        )
         tol["leader_sum"] = float(ties * (low.shape[1] - 1))
         # Where the leader feeds back (the leader scheme), such a tie changes the dynamics, and
         # the first-order bounds do not hold: in paper mode (no certainty floor) the two lowest
