@@ -66,9 +66,14 @@ def _s(value: object) -> str:
 
 
 def _clean(value: Any) -> Any:
-    """NaN -> None so that metrics.json is valid JSON."""
+    """NaN and +-inf -> None (in dicts, lists and tuples, numpy scalars too) so that
+    metrics.json is valid JSON."""
     if isinstance(value, dict):
         return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_clean(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
     if isinstance(value, float) and not math.isfinite(value):
         return None
     return value

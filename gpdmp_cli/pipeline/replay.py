@@ -25,6 +25,7 @@ from gpdmp_cli.config import RERUN_MODES, load_replay_settings
 from gpdmp_cli.config.stored import check_stored_settings
 from gpdmp_cli.core.cooperation import SCHEMES
 from gpdmp_cli.core.model import TeamModel
+from gpdmp_cli.core.preprocess import MAX_POSITION
 from gpdmp_cli.core.replay import ReplayResult, tracking_rmse
 from gpdmp_cli.core.replay import replay as run_replay
 from gpdmp_cli.core.rollout import Push, warm_up
@@ -117,6 +118,15 @@ class ReplayOptions:
         for target in (self.output, self.metrics, self.export, self.rrd):
             if target is not None:
                 check_folder(target)  # the whole check (io.atomic) comes once the model is read
+        for opt, table in (("goal", self.goals), ("start", self.starts)):
+            for name, values in table.items():
+                v = np.asarray(values, dtype=float)
+                if not (np.all(np.isfinite(v)) and np.all(np.abs(v) <= MAX_POSITION)):
+                    raise ConfigError(
+                        f"--{opt} {name}={','.join(f'{x:g}' for x in v)}: every value must be a "
+                        f"finite number within +-{MAX_POSITION:.0e} (the position limit of a "
+                        "recording, in its unit); give a position the agent can reach"
+                    )
         for name, t, dx in self.pushes:
             if not (np.isfinite(t) and t >= 0 and np.all(np.isfinite(dx))):
                 raise ConfigError(f"--push {name}@{t}: T must be >= 0 s and DX finite numbers")
