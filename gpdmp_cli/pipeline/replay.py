@@ -120,10 +120,10 @@ class ReplayOptions:
                 check_folder(target)  # the whole check (io.atomic) comes once the model is read
         for opt, table in (("goal", self.goals), ("start", self.starts)):
             for name, values in table.items():
-                v = np.asarray(values, dtype=float)
-                if not (np.all(np.isfinite(v)) and np.all(np.abs(v) <= MAX_POSITION)):
+                pos = np.asarray(values, dtype=float)
+                if not (np.all(np.isfinite(pos)) and np.all(np.abs(pos) <= MAX_POSITION)):
                     raise ConfigError(
-                        f"--{opt} {name}={','.join(f'{x:g}' for x in v)}: every value must be a "
+                        f"--{opt} {name}={','.join(f'{x:g}' for x in pos)}: every value must be a "
                         f"finite number within +-{MAX_POSITION:.0e} (the position limit of a "
                         "recording, in its unit); give a position the agent can reach"
                     )
