@@ -204,6 +204,9 @@ def test_fuzz_malformed_csv_gives_a_recording_or_a_recording_error(
         assert np.all(np.isfinite(demo.x)) and np.all(np.isfinite(demo.xdd))
 
 
+_NO_X = bytes.maketrans(b"xX", b"yY")  # no byte of the text can spell column x
+
+
 @settings(
     max_examples=examples(100),
     deadline=None,
@@ -211,9 +214,12 @@ def test_fuzz_malformed_csv_gives_a_recording_or_a_recording_error(
 )
 @given(data=st.binary(max_size=200), gz=st.booleans())
 def test_fuzz_arbitrary_bytes_give_a_recording_error(tmp_path: Path, data: bytes, gz: bool) -> None:
+    """Bytes that cannot be a recording raise a one-line RecordingError, never anything else
+    and never nothing. Plain bytes have every "x" / "X" (0x78 / 0x58, the only UTF-8 spellings
+    of the required column's name) replaced by "y", so no header can name column x; after the
+    gzip magic, random bytes are no gzip stream (its CRC-32 and length must match)."""
     p = tmp_path / "fuzz.bin"
-    p.write_bytes(b"\x1f\x8b" + data if gz else data)
-    try:
+    p.write_bytes(b"\x1f\x8b" + data if gz else data.translate(_NO_X))
+    with pytest.raises(RecordingError) as info:
         read_cartesian_csv(p)
-    except RecordingError:
-        pass
+    assert str(info.value) and "\n" not in str(info.value)
