@@ -7,19 +7,50 @@ and is registered here; no subcommand module imports another. Only this layer tu
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
+import sys
+
+
+def _signal_exit(signum: int, frame: object) -> None:
+    """SIGINT / SIGTERM outside a command's own handling (``cli.common.guarded``): while
+    Python imports the package (~0.6 s) and after the command has ended. Nothing is written
+    then, so the process ends at once: "interrupted", exit 130 / 143 — or, if the command
+    has published its outputs, "outputs complete; interrupted after publishing", exit 0.
+    Self-contained: it may run before any other module is imported."""
+    # the module may be half-imported (the signal landed inside its import): then nothing is done
+    complete = getattr(sys.modules.get("gpdmp_cli.io.atomic"), "outputs_complete", None)
+    done = complete is not None and complete() is not None
+    name = "SIGTERM" if signum == signal.SIGTERM else "SIGINT"
+    if done:  # the text of cli.common.AFTER_PUBLISHING (not imported yet, perhaps)
+        line = f"outputs complete; interrupted after publishing ({name})"
+    else:
+        line = "interrupted" if signum == signal.SIGINT else "interrupted (SIGTERM)"
+    with contextlib.suppress(OSError, ValueError):  # a closed or broken stdout
+        sys.stdout.flush()
+    os.write(2, (line + "\n").encode())
+    os._exit(0 if done else 128 + signum)
+
+
+# The gpdmp command itself (not a test or a program that imports this module): the exit
+# codes of the README hold from here, before the heavy imports below.
+if os.path.basename(sys.argv[0]) == "gpdmp":
+    if signal.getsignal(signal.SIGINT) != signal.SIG_IGN:  # SIG_IGN: the caller's choice
+        signal.signal(signal.SIGINT, _signal_exit)
+    signal.signal(signal.SIGTERM, _signal_exit)
 
 # One BLAS thread unless the user says otherwise: on a 2-core machine two BLAS threads that
 # compete with any other process made a Cholesky inverse 26x slower (see the README).
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
-import sys
-
 import typer
 
 from gpdmp_cli import __version__
 from gpdmp_cli.cli import inspect, plot, record, replay, train
+from gpdmp_cli.cli.common import AFTER_PUBLISHING
+from gpdmp_cli.io.atomic import outputs_complete
 
 app = typer.Typer(
     name="gpdmp",
@@ -61,8 +92,22 @@ app.add_typer(plot.plot_app, name="plot", short_help="Figures and the report (PN
 
 
 def main() -> None:
+    """The ``gpdmp`` console script. Once the command has ended, SIGINT and SIGTERM are
+    ignored (Python's shutdown restores the default handlers, and the process would die of a
+    signal after its work was done): the exit code is the command's, and a signal that came
+    as it ended is reported as after publishing."""
+    code: int | str | None = 0
+    held = {signal.SIGINT, signal.SIGTERM}
     try:
         app()
-    except SystemExit:
-        raise
-    sys.exit(0)
+    except SystemExit as exc:
+        code = exc.code
+    finally:
+        signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    came = signal.sigpending() & held
+    for sig in held:  # process-wide: a signal sent to another thread is ignored too
+        signal.signal(sig, signal.SIG_IGN)
+    if came and code in (0, None) and outputs_complete() is not None:
+        name = "SIGTERM" if signal.SIGTERM in came else "SIGINT"
+        typer.echo(f"{AFTER_PUBLISHING} ({name})", err=True)
+    sys.exit(code)

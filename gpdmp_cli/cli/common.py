@@ -1,7 +1,8 @@
 """What every ``gpdmp`` subcommand shares: ``guarded`` turns a ``GpdmpError`` or an
 ``OSError`` (disk full, permission, not a folder) into a one-line message on stderr and exit
 code 1, SIGINT and SIGTERM into "interrupted" and exit 130 / 143 (the outputs' temp files are
-removed on the way out, ``io.atomic``), and prints every ``GpdmpWarning`` as one
+removed on the way out, ``io.atomic``) — or, once the outputs are published, into "outputs
+complete; interrupted after publishing" and exit 0 —, and prints every ``GpdmpWarning`` as one
 "warning: ..." line as it is raised. Only the CLI does this; the library raises and warns.
 """
 
@@ -20,6 +21,7 @@ from typing import Any
 import typer
 
 from gpdmp_cli.errors import GpdmpError, GpdmpWarning, os_error_line
+from gpdmp_cli.io.atomic import forget_runs, outputs_complete
 
 #: The help of every command's --force.
 FORCE_HELP = (
@@ -93,8 +95,17 @@ def _interrupt_cause(exc: BaseException) -> type[BaseException] | None:
     return None
 
 
+#: What a signal that arrives once the command's outputs are published prints (exit 0).
+AFTER_PUBLISHING = "outputs complete; interrupted after publishing"
+
+
 def _interrupted(kind: type[BaseException]) -> None:
-    """Print "interrupted" and exit 130 (SIGINT) or 143 (SIGTERM)."""
+    """Print "interrupted" and exit 130 (SIGINT) or 143 (SIGTERM); once the command's outputs
+    are published (``io.atomic.outputs_complete``), say so and exit 0: its work is done."""
+    if outputs_complete() is not None:
+        name = "SIGTERM" if issubclass(kind, Terminated) else "SIGINT"
+        typer.echo(f"{AFTER_PUBLISHING} ({name})", err=True)
+        raise typer.Exit(0) from None
     if issubclass(kind, Terminated):
         typer.echo("interrupted (SIGTERM)", err=True)
         raise typer.Exit(EXIT_SIGTERM) from None
@@ -110,7 +121,11 @@ def guarded(fn: Callable[..., Any]) -> Callable[..., Any]:
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         main = threading.current_thread() is threading.main_thread()
         previous = signal.signal(signal.SIGTERM, _on_sigterm) if main else None
+        previous_int = signal.getsignal(signal.SIGINT) if main else None
+        if main and previous_int != signal.SIG_IGN:  # SIG_IGN: the caller's (nohup, a job)
+            signal.signal(signal.SIGINT, signal.default_int_handler)
         hook = sys.unraisablehook
+        forget_runs()
         if main:
             sys.unraisablehook = _unraisable
         try:
@@ -140,6 +155,8 @@ def guarded(fn: Callable[..., Any]) -> Callable[..., Any]:
         finally:
             if main:
                 signal.signal(signal.SIGTERM, previous)
+                if previous_int is not None:
+                    signal.signal(signal.SIGINT, previous_int)
                 sys.unraisablehook = hook
                 for resend in _RESENDS:  # the command has ended: too late to stop it
                     resend.cancel()

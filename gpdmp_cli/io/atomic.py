@@ -34,6 +34,7 @@ import shutil
 import signal
 import stat
 import tempfile
+import threading
 import uuid
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
@@ -297,13 +298,28 @@ def _publish_one(tmp: str, t: _Target) -> None:
 
 @contextlib.contextmanager
 def _signals_held() -> Iterator[None]:
-    """SIGINT and SIGTERM wait until the block has run (they are delivered after it)."""
-    held = {signal.SIGINT, signal.SIGTERM}
+    """SIGINT and SIGTERM wait until the block has run (they are delivered after it).
+
+    Blocking them (``pthread_sigmask``) holds them for this thread only: a signal that the
+    kernel hands to another thread (Rerun's, numba's) would still run the Python handler in
+    the main thread at its next step, in the middle of the renames. So the main thread's
+    handlers are also swapped for one that only notes the signal, which is raised again,
+    to the real handler, once the block has run."""
+    held = (signal.SIGINT, signal.SIGTERM)
+    came: list[int] = []
+    previous: dict[int, Any] = {}
+    if threading.current_thread() is threading.main_thread():
+        for sig in held:
+            previous[sig] = signal.signal(sig, lambda signum, frame: came.append(signum))
     old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
     try:
         yield
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        for signum, handler in previous.items():
+            signal.signal(signum, signal.SIG_DFL if handler is None else handler)
+        if came:
+            signal.raise_signal(came[0])
 
 
 class OutputRun:
@@ -319,6 +335,8 @@ class OutputRun:
     ) -> None:
         self.run_id = run_id or new_run_id()
         self.force = force
+        self.published = False
+        _LATEST[:] = [self]  # until it publishes, the process's outputs are not complete
         self._inputs = dict(inputs)
         self._targets = list(check_outputs(outputs, inputs, force))
         self._pending: list[tuple[str, _Target]] = []
@@ -373,6 +391,7 @@ class OutputRun:
                 _publish_one(tmp, t)
             for folder in {t.real.parent for _, t in self._pending}:
                 _sync_folder(folder)
+            self.published = True  # before a held signal is delivered
         self._pending.clear()
 
     def __enter__(self) -> OutputRun:
@@ -388,6 +407,21 @@ class OutputRun:
                 self.publish()
         finally:
             self.discard()
+
+
+_LATEST: list[OutputRun] = []  # the run this process started last (at most one)
+
+
+def outputs_complete() -> list[Path] | None:
+    """The outputs of the run this process started last, if it has published them (a
+    signal after that finds the command's work done); None if it has not (or none ran)."""
+    latest = _LATEST[0] if _LATEST else None
+    return latest.outputs if latest is not None and latest.published else None
+
+
+def forget_runs() -> None:
+    """Start afresh for ``outputs_complete`` (a new command in this process)."""
+    _LATEST.clear()
 
 
 def current_run() -> OutputRun | None:
