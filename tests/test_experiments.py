@@ -60,6 +60,18 @@ def experiment(request: pytest.FixtureRequest) -> dict:
     return run_experiment(request.param)
 
 
+#: The dynamic scheme's numbers measured on 2026-12-24 (1 kHz, on p_tool): tracking RMSE [m]
+#: per arm, the tilt's max [deg], the link's distance and own-kind (displacement) error max
+#: [m]. The tests allow 10x of each, where the issue's targets (5 mm, 1 deg, 1 mm) let 10-1000x
+#: regressions pass.
+MEASURED = {
+    "exp1": {"left": 3.56e-4, "right": 1.07e-4, "tilt": 1.15e-3, "distance": 4.24e-7,
+             "formation": 8.04e-6},
+    "exp2": {"left": 4.19e-4, "right": 3.64e-4, "tilt": 1.87e-3, "distance": 1.48e-7,
+             "formation": 1.31e-5},
+}  # fmt: skip
+
+
 def metric(exp: dict, scheme: str, key: str, agent: str | None = None) -> float:
     m = exp[scheme][0].metrics
     return m["agents"][agent][key] if agent else m[key]
@@ -78,7 +90,7 @@ def test_ik_reproduces_the_reproduced_path(experiment: dict) -> None:
 
 
 def test_dynamic_carries_the_object_and_both_arms_reproduce_their_parts(
-    experiment: dict,
+    experiment: dict, request: pytest.FixtureRequest
 ) -> None:
     """Fig. 9's claim, with the issue's numbers (measured: tracking 0.1-0.5 mm, tilt < 0.01 deg,
     distance error ~1e-5 m, one leader switch, goal errors 0.3 mm)."""
@@ -94,6 +106,12 @@ def test_dynamic_carries_the_object_and_both_arms_reproduce_their_parts(
     t = result.rollout.t
     leader = result.rollout.leader[(t >= 45.0) & (t <= 55.0)]
     assert np.count_nonzero(np.diff(leader)) <= 1  # both taught: no chatter
+    measured = MEASURED[request.node.callspec.params["experiment"]]
+    for name in NAMES:
+        assert m["agents"][name]["tracking_rmse"] <= 10 * measured[name], name  # 10x
+    assert m["tilt_max_deg"] <= 10 * measured["tilt"]  # 10x
+    assert link["distance_error_max"] <= 10 * measured["distance"]  # 10x
+    assert m["formation_error_max"] <= 10 * measured["formation"]  # 10x
 
 
 def test_dynamic_tracks_better_than_constant_on_each_arm(experiment: dict) -> None:

@@ -78,6 +78,14 @@ def test_defaults_carry_the_object_and_both_agents_track(team) -> None:  # type:
         assert dyn["agents"][name]["tracking_rmse"] < const["agents"][name]["tracking_rmse"]
         assert dyn["agents"][name]["goal_error"] <= 1e-3
     assert dyn["tilt_max_deg"] <= 0.1
+    # within 10x of what was measured on 2026-12-24 (the targets above allow 15-90x)
+    assert dyn["agents"]["a"]["tracking_rmse"] <= 6.8e-4  # measured 6.75e-5 m; 10x
+    assert dyn["agents"]["b"]["tracking_rmse"] <= 7.6e-4  # measured 7.59e-5 m; 10x
+    for name in ("a", "b"):
+        assert dyn["agents"][name]["goal_error"] <= 1.1e-4  # measured 1.06e-5 m; 10x
+    assert dyn["tilt_max_deg"] <= 0.012  # measured 0.00112 deg; 10x
+    assert dyn["links"][0]["distance_error_max"] <= 7.8e-5  # measured 7.78e-6 m; 10x
+    assert dyn["links"][0]["displacement_error_max"] <= 1.0e-4  # measured 9.96e-6 m; 10x
 
 
 def test_the_papers_model_drops_the_second_agent(team) -> None:  # type: ignore[no-untyped-def]

@@ -90,6 +90,12 @@ def cartesian(tmp_path_factory: pytest.TempPathFactory) -> dict[float, dict]:
     return out
 
 
+#: Per rate [Hz]: (tracking RMSE [m], outside the box [fraction of its diagonal]) measured on
+#: 2026-12-24; the tests allow 10x of each, so that a 10x regression fails where the issue's
+#: targets (1 mm, 5 %) would let a 100x one pass.
+MEASURED = {10.0: (2.09e-5, 1.79e-4), 100.0: (2.81e-6, 7.52e-6), 1000.0: (1.87e-7, 6.31e-8)}
+
+
 @pytest.mark.parametrize("rate", [10.0, 100.0, 1000.0])
 def test_defaults_reproduce_the_movement_at_any_rate(cartesian: dict, rate: float) -> None:
     r = cartesian[rate]
@@ -101,6 +107,9 @@ def test_defaults_reproduce_the_movement_at_any_rate(cartesian: dict, rate: floa
     assert np.all(r["f_ratio"] <= 1.5), r["f_ratio"]
     assert r["outside"] <= 0.05
     assert r["warnings"] == [] and r["diagnostics"] == ()
+    tracking, outside = MEASURED[rate]
+    assert r["metrics"]["tracking_rmse"] <= 10 * tracking  # measured (MEASURED); 10x
+    assert r["outside"] <= 10 * outside  # measured (MEASURED); 10x
 
 
 def _rms(e: np.ndarray) -> float:
@@ -154,3 +163,7 @@ def test_the_joint_space_route_through_forward_kinematics(tmp_path: Path) -> Non
     assert r["metrics"]["goal_error"] <= 1e-3
     assert np.all(r["f_ratio"] <= 1.5), r["f_ratio"]
     assert r["outside"] <= 0.05
+    assert r["metrics"]["tracking_rmse"] <= 1.7e-5  # measured 1.69e-6 m on 2026-12-24; 10x
+    assert r["metrics"]["goal_error"] <= 5.8e-4  # measured 5.81e-5 m on 2026-12-24; 10x
+    # measured 0.0 on 2026-12-24 (never outside): the bound of the 100 Hz Cartesian recording
+    assert r["outside"] <= 10 * MEASURED[100.0][1]

@@ -85,6 +85,10 @@ def test_sim1_log_phase_gp_reproduces_the_demonstration(sim1: Trained) -> None:
     assert m["tracking_rmse"] <= 0.01 * rng
     # and it converges to the goal within the 1.5 x replay (Proposition 1; measured ~3e-5)
     assert m["goal_error"] <= 1e-3 * rng
+    # within 10x of today's values (the claims above allow 300x and 36x): measured on
+    # 2026-12-24 tracking 3.38e-5 and goal error 2.79e-5 of the range (207.9)
+    assert m["tracking_rmse"] <= 3.4e-4 * rng  # 10x
+    assert m["goal_error"] <= 2.8e-4 * rng  # 10x
 
 
 def test_sim1_log_phase_fits_the_targets_better_than_the_raw_phase(sim1: Trained) -> None:
@@ -162,6 +166,7 @@ def test_sim3_dynamic_traces_the_data(sim3: Trained) -> None:
     mean_const = np.mean([_tracking(const, n) for n in taught])
     # the claim: dynamic <= 0.7 x constant (measured ~0.04)
     assert mean_dyn <= 0.7 * mean_const
+    assert mean_dyn <= 0.43 * mean_const  # measured 0.0432 on 2026-12-24; 10x
 
 
 def test_sim3_constant_is_too_slow_to_reach_the_goals(sim3: Trained) -> None:
