@@ -4,11 +4,13 @@ error of train, replay and inspect (one line on stderr, exit code 1, nothing wri
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import h5py
 import numpy as np
 import pytest
+from numpy.testing import assert_allclose
 from typer.testing import CliRunner, Result
 
 from gpdmp_cli.cli import app as app_module
@@ -283,5 +285,134 @@ def test_bundled_replay_without_model(tmp_path: Path, monkeypatch: pytest.Monkey
     assert res.exit_code == 0, res.output
     assert "recording and training" in res.output
     assert (tmp_path / "replay.h5").is_file()
+    check_bundled_outputs(tmp_path, res.stdout, 0.01)
     res = run("replay", "--dt", "0.01")
     assert res.exit_code == 0 and "using the cached model" in res.output
+
+
+#: The bundled Exp 2's dynamic replay, measured on 2026-12-24 on the reached tool points
+#: (p_tool): tracking RMSE [m] per arm (the same at dt = 10 ms and 1 ms to 4 digits) and the
+#: tilt's max [deg]; the checks allow 10x.
+BUNDLED = {"left": 4.19e-4, "right": 3.64e-4, "tilt": 1.87e-3}
+TABLE_HEAD = ("agent  tracking RMSE  RMSE all  goal error  IK residual max  limit hits  "
+              "velocity hits")  # fmt: skip
+
+
+def printed_table(stdout: str) -> dict[str, list[float]]:
+    """The agent rows of the metrics table `gpdmp replay` printed: name -> its six numbers
+    (tracking RMSE, RMSE all, goal error, IK residual max, limit hits, velocity hits)."""
+    lines = stdout.splitlines()
+    k = next(i for i, ln in enumerate(lines) if ln.split()[:3] == ["agent", "tracking", "RMSE"])
+    assert " ".join(lines[k].split()) == " ".join(TABLE_HEAD.split()), lines[k]
+    assert set(lines[k + 1].replace(" ", "")) == {"-"}, lines[k + 1]
+    rows = {}
+    for ln in lines[k + 2 :]:
+        cells = ln.split()
+        if len(cells) != 7:
+            break
+        rows[cells[0]] = [float(c) for c in cells[1:]]
+    return rows
+
+
+def check_bundled_outputs(folder: Path, stdout: str, dt: float) -> None:
+    """What the main job (`gpdmp replay` without a model file, dynamic cooperation over the
+    default 150 s) printed and wrote in ``folder``: the metrics table against the metrics
+    stored in replay.h5 and against the file's own tool points and goals, and the .rrd read
+    back (the arms' joints, the object, the signals over the whole replay)."""
+    from rerun.chunk import RrdReader
+
+    lines = stdout.splitlines()
+    assert f"cooperation: dynamic, duration 150 s, dt {dt:g} s" in lines
+    assert "wrote replay.h5, replay.rrd" in lines
+    rows = printed_table(stdout)
+    assert set(rows) == {"left", "right"}
+    # the table prints 4 significant digits: half a unit of the 4th is <= 5e-4 relative
+    digits = 5e-4
+    with h5py.File(folder / "replay.h5") as f:
+        metrics = json.loads(f.attrs["metrics"])
+        for name, (track, track_all, goal_error, residual, limits, speeds) in rows.items():
+            m = metrics["agents"][name]
+            assert_allclose([track, track_all, goal_error, residual],
+                            [m["tracking_rmse"], m["tracking_rmse_all"], m["goal_error"],
+                             m["ik_residual_max"]], rtol=digits)  # fmt: skip
+            # the goal error is the distance of the last reached tool point to the goal
+            p_tool, goal = f[f"agents/{name}/p_tool"][()], f[f"agents/{name}/goal"][()]
+            assert_allclose(goal_error, np.linalg.norm(p_tool[-1] - goal), rtol=digits)
+            assert residual <= 1e-4  # fk(ik(p)) = p to 0.1 mm, as in tests/test_experiments.py
+            assert limits == 0 and speeds == 0
+            assert track <= 10 * BUNDLED[name]  # measured (BUNDLED); 10x
+        fe = f["team/formation_error"][()]  # float32 in the file
+        kappa = f["agents/left/kappa"][()]
+    found = re.search(r"^formation error \(each link in its own kind\): max (\S+), RMS (\S+)$",
+                      stdout, re.MULTILINE)  # fmt: skip
+    assert found, stdout
+    # the file's float32 rounds to 6e-8 relative, below the 4 printed digits
+    assert_allclose(float(found[1]), float(fe.max()), rtol=digits + 6e-8)
+    assert_allclose(float(found[2]), float(np.sqrt(np.mean(fe.astype(float) ** 2))),
+                    rtol=digits + 6e-8)  # fmt: skip
+    tilt = re.search(r"^link left-right \(displacement\): .*; tilt max (\S+) deg$", stdout,
+                     re.MULTILINE)  # fmt: skip
+    assert tilt and float(tilt[1]) <= 10 * BUNDLED["tilt"]  # measured (BUNDLED); 10x
+    assert f"leader switches: {metrics['leader_switches']}" in lines
+
+    rrd = folder / "replay.rrd"
+    assert rrd.is_file() and rrd.stat().st_size > 0
+    chunks: dict[str, list] = {}
+    for chunk in RrdReader(str(rrd)).stream().to_chunks():
+        chunks.setdefault(chunk.entity_path, []).append(chunk)
+    for name in ("left", "right"):
+        for entity in ("path", "marker", "kuka_lwr4", "demos/demo_0/train"):
+            assert f"/{name}/{entity}" in chunks, (name, entity)
+        joints = [e for e in chunks if e.startswith(f"/{name}/joints/")]
+        assert len(joints) == 7, joints  # the KUKA LWR 4+'s seven joints
+    assert "/object/left-right" in chunks and "/signals/leader" in chunks
+    # a signal spans the whole replay and keeps its extremes (each bin's min and max)
+    batches = [c.to_record_batch() for c in chunks["/signals/kappa/left"] if not c.is_static]
+    seconds = np.concatenate([b["time"].to_numpy() for b in batches]) / np.timedelta64(1, "s")
+    values = np.concatenate([np.asarray(b["Scalars:scalars"].to_pylist(), dtype=float).ravel()
+                             for b in batches])  # fmt: skip
+    assert seconds.min() == 0.0 and seconds.max() == pytest.approx(150.0, abs=1e-9)  # ns ticks
+    # both float32 samples of the same float64 kappa
+    assert_allclose([values.min(), values.max()], [kappa.min(), kappa.max()], rtol=1e-7)
+
+
+@pytest.mark.slow
+def test_bundled_replay_at_the_control_rate_solves_the_arms(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The main job as a user runs it: `gpdmp replay` with no option, the IK of both arms at
+    the config's 1 kHz. The written joint trajectories reach, through forward kinematics, the
+    tool points the file holds and the Cartesian replay they were solved for, within the
+    arms' limits."""
+    from gpdmp_cli.io.model import read_model
+    from gpdmp_cli.pipeline.bundled import cache_dir
+    from gpdmp_cli.robot import load_robot, tool_position, tool_positions
+
+    monkeypatch.chdir(tmp_path)
+    res = run("replay")
+    assert res.exit_code == 0, res.output
+    check_bundled_outputs(tmp_path, res.stdout, 0.001)
+    (model,) = cache_dir().glob("exp2-*/model.h5")
+    team = read_model(model)
+    with h5py.File(tmp_path / "replay.h5") as f:
+        assert f.attrs["dt"] == 0.001
+        for agent in team.agents:
+            assert agent.robot is not None
+            robot = load_robot(agent.robot.robot, agent.robot.base, agent.robot.tool)
+            g = f[f"agents/{agent.name}"]
+            t, q, p_tool, x = g["t"][()], g["q"][()], g["p_tool"][()], g["x"][()]
+            assert t.shape == (150_001,) and q.shape == (150_001, robot.nq)
+            assert_allclose(np.diff(t), 0.001, rtol=0, atol=1e-9)  # t = k dt, to rounding
+            # q is float32 in the file (half an ulp: <= 6e-8 rad per joint, 7 joints, the tool
+            # < 1.2 m from each axis); p_tool float64. Pinocchio's own FK on every 100th step
+            # (the reference), the compiled one on all of them
+            every = np.arange(0, t.size, 100)
+            fk = np.array([tool_position(robot, q[k]) for k in every])
+            assert_allclose(fk, p_tool[every], rtol=0, atol=7 * 6e-8 * 1.2)
+            assert_allclose(tool_positions(robot, q), p_tool, rtol=0, atol=7 * 6e-8 * 1.2)
+            # the arm reached the replayed path to the IK solver's tolerance, 10 um (measured
+            # 5e-13 m on 2026-12-24: Newton's last step lands far inside it)
+            assert np.abs(p_tool - x).max() <= 1e-5
+            assert np.all(q >= robot.lower - 1e-6) and np.all(q <= robot.upper + 1e-6)  # f32
+            speed = np.abs(np.diff(q.astype(float), axis=0)) / 0.001
+            assert np.all(speed <= robot.velocity_limit), speed.max(axis=0)
