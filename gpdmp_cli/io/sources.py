@@ -24,6 +24,8 @@ from __future__ import annotations
 
 import csv
 import gzip
+import os
+import stat
 import zlib
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -78,6 +80,7 @@ def detect_format(path: str | Path) -> str:
         )
     if not p.exists():
         raise RecordingError(f"recording file {p} does not exist")
+    check_regular(p)
     try:
         with p.open("rb") as fh:
             head = fh.read(16)
@@ -96,12 +99,27 @@ def detect_format(path: str | Path) -> str:
         return "joint_csv"
     if "x" in names:
         return "cartesian_csv"
-    shown = [n for n in names if n][:10]
+    # the header is not echoed: the file may be anything (/etc/passwd); its shape is enough
     raise RecordingError(
-        f"{p}: cannot tell the recording format from its header {shown}: a Cartesian CSV has "
-        "columns t, x[, y[, z]], a joint CSV t, q1..qN, an FRI CSV time, mp1..mpN; fix the "
-        f"header or set format = {_FORMATS_HINT} in the [[agent]] table"
+        f"{p}: cannot tell the recording format from its first non-empty line ({len(names)} "
+        "comma-separated field(s), none named x, q1 or mp1): a Cartesian CSV has columns t, "
+        "x[, y[, z]], a joint CSV t, q1..qN, an FRI CSV time, mp1..mpN; fix the header or set "
+        f"format = {_FORMATS_HINT} in the [[agent]] table"
     )
+
+
+def check_regular(p: Path) -> None:
+    """RecordingError unless recording ``p`` is a regular file (a FIFO, device or socket would
+    block the reader or never end); checked with os.stat before it is opened."""
+    try:
+        mode = os.stat(p).st_mode
+    except OSError as exc:
+        raise RecordingError(f"cannot read recording {p}: {exc.strerror}") from None
+    if not stat.S_ISREG(mode):
+        kind = "a FIFO" if stat.S_ISFIFO(mode) else "a device or socket"
+        raise RecordingError(
+            f"recording {p} is {kind}, not a regular file; save the recording to a file first"
+        )
 
 
 def _cartesian(path: Path, detected: bool) -> RawRecording:

@@ -94,8 +94,9 @@ def test_detection_of_cartesian_csv_and_the_storage_file_of_a_ros2_bag(
 @pytest.mark.parametrize(
     ("content", "message"),
     [
-        (b"time,a,b\n1,2,3\n", r"cannot tell the recording format from its header \['time', 'a', "
-         r"'b'\]: .* set format = \"cartesian_csv\", \"joint_csv\""),
+        (b"time,a,b\n1,2,3\n", r"cannot tell the recording format from its first non-empty "
+         r"line \(3 comma-separated field\(s\), none named x, q1 or mp1\): .* set format = "
+         r"\"cartesian_csv\", \"joint_csv\""),
         (b"\x00\xff\xfe garbage", r"not a CSV text file, a ROS bag or an HDF5 file"),
         (b"\n \n", r"is empty"),
     ],
