@@ -769,8 +769,12 @@ def test_defaults() -> None:
     assert (cfg.cooperation, cfg.record) == (CooperationConfig(), RecordConfig())
     assert (cfg.replay, cfg.ik) == (ReplayConfig(), IkConfig())
     assert (cfg.path, cfg.text) == (None, text)
-    # Table I: alpha = 0.1, beta = alpha / 4, gamma = 0.05, tau = 1; kappa_max = 5 N
-    assert (cfg.dmp.alpha, cfg.dmp.beta, cfg.dmp.gamma, cfg.dmp.tau) == (0.1, 0.025, 0.05, 1.0)
+    # alpha, beta, gamma derived from the demonstrations (core.dmp.gains_for_duration); tau = 1
+    assert (cfg.dmp.alpha, cfg.dmp.beta, cfg.dmp.gamma, cfg.dmp.tau) == (None, None, None, 1.0)
+    assert cfg.dmp.derived == ("alpha", "beta", "gamma")
+    p = cfg.dmp_params(4.0)  # 25 / 4, alpha / 4, 5 / 4
+    assert (p.alpha, p.beta, p.gamma, p.tau) == (6.25, 1.5625, 1.25, 1.0)
+    # kappa_max = 5 N
     assert cfg.kappa_max == 5.0 and cfg.cooperation.kappa_max is None
     assert cfg.gp.optimize == frozenset(HYPER_NAMES) and cfg.gp.lengthscale is None
     c = cfg.cooperation

@@ -111,17 +111,25 @@ def _bounds(key: str, value: Any) -> tuple[float, float] | None:
 
 @dataclass(frozen=True)
 class DmpConfig:
-    """[dmp]: gains of eqs. (1)-(2). alpha, beta, gamma [1]; tau [s] (time scaling); s0 [1]."""
+    """[dmp]: gains of eqs. (1)-(2). alpha, beta, gamma [1]; tau [s] (time scaling); s0 [1].
+    alpha, beta, gamma None: derived from the team's longest demonstration at training
+    (``core.dmp.gains_for_duration``; ``gpdmp train`` prints them)."""
 
-    alpha: float = _GAINS.alpha
-    beta: float = _GAINS.beta
-    gamma: float = _GAINS.gamma
+    alpha: float | None = None
+    beta: float | None = None
+    gamma: float | None = None
     tau: float = _GAINS.tau
     s0: float = _GAINS.s0
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            _positive("dmp", f.name, getattr(self, f.name))
+            if getattr(self, f.name) is not None:
+                _positive("dmp", f.name, getattr(self, f.name))
+
+    @property
+    def derived(self) -> tuple[str, ...]:
+        """The gains to derive from the demonstrations (those not given)."""
+        return tuple(k for k in ("alpha", "beta", "gamma") if getattr(self, k) is None)
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ from pathlib import Path
 from gpdmp_cli.config import sections
 from gpdmp_cli.config.sections import FORMATIONS, RECORDING_FORMATS, _one_of, _positive
 from gpdmp_cli.core.cooperation import default_kappa_max
-from gpdmp_cli.core.dmp import DmpParams
+from gpdmp_cli.core.dmp import DmpParams, gains_for_duration
 from gpdmp_cli.core.gp import HYPER_NAMES
 from gpdmp_cli.core.train import TrainSettings
 from gpdmp_cli.errors import ConfigError
@@ -202,10 +202,13 @@ class Config:
     def agent_names(self) -> tuple[str, ...]:
         return tuple(a.name for a in self.agents)
 
-    def dmp_params(self) -> DmpParams:
-        """The core's DMP gains (eqs. (1)-(2)) from [dmp]."""
+    def dmp_params(self, duration: float) -> DmpParams:
+        """The core's DMP gains (eqs. (1)-(2)) from [dmp], those not given derived for the
+        team's longest demonstration of ``duration`` [s] (``core.dmp.gains_for_duration``)."""
         d = self.dmp
-        return DmpParams(alpha=d.alpha, beta=d.beta, gamma=d.gamma, tau=d.tau, s0=d.s0)
+        return gains_for_duration(
+            duration, alpha=d.alpha, beta=d.beta, gamma=d.gamma, tau=d.tau, s0=d.s0
+        )
 
     def train_settings(self) -> TrainSettings:
         """The core's training settings from [gp] and [lwr]."""

@@ -39,6 +39,47 @@ class DmpParams:
                 raise FitError(f"DMP parameter {name} must be finite and > 0, got {v}")
 
 
+#: Data-derived gains (``gains_for_duration``): alpha = ALPHA_TIMES_DURATION tau / D, the
+#: spring-damper gain of the DMP literature (alpha_z = 25 with tau = D, Ijspeert et al.,
+#: Neural Computation 2013), critically damped (beta = alpha / 4) ...
+ALPHA_TIMES_DURATION = 25.0
+#: ... and gamma = LOG_PHASE_SPAN tau / D: the log-phase falls by 5 over the demonstration, as
+#: Table I's gamma = 0.05 does over the paper's 100 s (a GP input range that does not depend on
+#: the duration).
+LOG_PHASE_SPAN = 5.0
+
+
+def gains_for_duration(
+    duration: float,
+    *,
+    alpha: float | None = None,
+    beta: float | None = None,
+    gamma: float | None = None,
+    tau: float = 1.0,
+    s0: float = 1.0,
+) -> DmpParams:
+    """DMP gains for a demonstration of ``duration`` D [s]: each one given is kept, the others
+    derived: alpha = 25 tau / D, beta = alpha / 4, gamma = 5 tau / D.
+
+    Why: errors of the learned forcing term (and an arm that ends a little off its goal or
+    still moving) decay with the spring-damper alone, at the rate omega = alpha / (2 tau) of
+    its critically damped mode. Table I's alpha = 0.1 (tau = 1 s) is 0.05 1/s: an error
+    needs ~100 s to settle, right for the paper's 100 s Sims and far too slow for a 3 s
+    human demonstration (measured on 26 held-out handwriting motions, 2-5 s each: a replay
+    at 1.5 x the duration ends up to 2x the movement's range off its goal with Table I,
+    4.4e-3 of it with these gains, 3e-6 for the motions that end at rest). With alpha = 25
+    tau / D an error falls to e^-6.25 (1 + 6.25) ~ 1.4 % of itself within D / 2.
+    """
+    if not (math.isfinite(duration) and duration > 0):
+        raise FitError(
+            f"the demonstration's duration must be > 0 s to derive DMP gains, got {duration}"
+        )
+    a = ALPHA_TIMES_DURATION * tau / duration if alpha is None else alpha
+    b = a / 4.0 if beta is None else beta
+    g = LOG_PHASE_SPAN * tau / duration if gamma is None else gamma
+    return DmpParams(alpha=a, beta=b, gamma=g, tau=tau, s0=s0)
+
+
 def phase(t: np.ndarray, p: DmpParams) -> np.ndarray:
     """Open-loop phase s(t) = s0 exp(-gamma t / tau), eq. (2). t (T,) [s] -> (T,)."""
     return p.s0 * np.exp(-p.gamma * np.asarray(t, dtype=float) / p.tau)
@@ -76,7 +117,7 @@ def rest_samples(d: Demonstration, p: DmpParams, span: float | None = None) -> n
     forcing target (3) is exactly 0."""
     dt = float(np.median(np.diff(d.t)))
     span = REST_FRACTION * d.duration if span is None else max(span, REST_FRACTION * d.duration)
-    K = max(1, math.ceil(span / dt))
+    K = max(1, math.ceil(span / dt - 1e-9))  # 1e-9: a whole ratio in floats stays whole
     # k consecutive samples share one time on a grid of REST_GRID_FRACTION of the duration:
     # the same count (the same weight of the rest), k times fewer distinct inputs for the
     # reduced-rank GP (which merges equal inputs), >= 40 per length-scale the data can fit

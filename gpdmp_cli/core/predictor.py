@@ -198,11 +198,13 @@ class _PosteriorColumns:
         grid: _Grid,
         noise_std: np.ndarray,
         extra_var: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None,
+        rest_gate: tuple[float, float] | None = None,
     ) -> None:
         self.evaluators = [derivative_evaluator(p) for p in posts]
         self.grid = grid
         self.sn = noise_std
         self.extra_var = extra_var
+        self.rest_gate = rest_gate
 
     def __call__(self, s_log: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         u, du = self.grid.to_input(s_log)
@@ -220,9 +222,33 @@ class _PosteriorColumns:
             v, dv = self.extra_var(s_log)
             var = var + v
             dvar = dvar + dv
+        if self.rest_gate is not None:
+            w, dw = rest_gate(s_log, *self.rest_gate)
+            mean, dmean = w[:, None] * mean, w[:, None] * dmean + dw[:, None] * mean
         std = np.sqrt(var + self.sn**2)
         dstd = dvar / (2.0 * std)
         return mean, dmean, std, dstd
+
+
+def rest_gate(s_log: np.ndarray, zero: float, one: float) -> tuple[np.ndarray, np.ndarray]:
+    """The rest gate w (q,) and dw/ds~ (q,) at log-phases s_log (q,): 0 at and below ``zero``,
+    1 at and above ``one`` (> zero), the quintic smootherstep 6 r^5 - 15 r^4 + 10 r^3 between
+    (r = (s~ - zero) / (one - zero); w, w' and w'' continuous).
+
+    Why: a log-phase GP trained on the virtual rest after the data (f = 0 there,
+    ``core.dmp.rest_samples``) is near 0 on the rest, but not beyond it. An SE-kernel mean is
+    analytic, so one that is nearly 0 on an interval and large on the movement next to it
+    must grow again past the interval's far end: measured on a clean 10 s reach, a bump of 5 %
+    of sigma_f one to two length-scales past the rest (f up to 1.9e-3 m/s^2), which pushed the
+    replay 29 mm off its goal at three times the demonstration's duration. The gate makes
+    f exactly 0 from the middle of the rest on, where the fitted mean is already ~1e-6 sigma_f;
+    Proposition 1 of [Fanger2016] (f -> 0 as s~ -> -inf) then holds from there, not in the
+    limit only.
+    """
+    r = np.clip((s_log - zero) / (one - zero), 0.0, 1.0)
+    w = r**3 * (10.0 - 15.0 * r + 6.0 * r * r)
+    dw = 30.0 * r**2 * (1.0 - r) ** 2 / (one - zero)
+    return w, dw
 
 
 def _data_range(post: GPPosterior | HilbertPosterior) -> tuple[float, float]:
@@ -302,6 +328,7 @@ def table_from_gp(
     tol: float = 1e-7,
     max_refine: int = 4,
     extra_var: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None,
+    rest_gate: tuple[float, float] | None = None,
 ) -> PhaseTable:
     """Tabulate one GP posterior per output dimension over the log-phase.
 
@@ -312,6 +339,9 @@ def table_from_gp(
     extra_var: log-phase (q,) -> (v (q, n), dv/ds~ (q, n)), a phase-dependent noise variance
     added to sigma_n^2 in the predictive std (``core.noise``; it must vanish outside the data,
     as a sum of Gaussian bumps does), or None.
+    rest_gate: (zero, one) [log-phase], zero < one: the mean is multiplied by
+    :func:`rest_gate` (0 below zero, 1 above one), for a log-phase GP trained on the virtual
+    rest after the data; None: no gate.
     """
     if input_kind not in ("log_phase", "phase"):
         raise FitError(f'GP input must be "log_phase" or "phase", got {input_kind!r}')
@@ -321,7 +351,9 @@ def table_from_gp(
     x_lo = min(_data_range(p)[0] for p in posts)
     x_hi = max(_data_range(p)[1] for p in posts)
     grid = _Grid.of(input_kind, x_lo, x_hi, ell)
-    exact = _PosteriorColumns(posts, grid, sn, extra_var)
+    if rest_gate is not None and (grid.raw_phase or not rest_gate[0] < rest_gate[1]):
+        raise FitError(f"the rest gate needs a log-phase GP and zero < one, got {rest_gate}")
+    exact = _PosteriorColumns(posts, grid, sn, extra_var, rest_gate)
     nodes, step, vals, e_mean, e_std = _build(
         grid.nodes, exact, grid.h0, float(np.min(sf)), tol, max_refine
     )

@@ -218,6 +218,22 @@ def _diagnose(name: str, found: Sequence[Diagnostic]) -> None:
         warnings.warn(f"agent {name!r}: {dg.message}; {dg.fix}", GpdmpWarning, stacklevel=4)
 
 
+def rest_gate_span(X: np.ndarray, virtual: np.ndarray | None) -> tuple[float, float] | None:
+    """(zero, one) [log-phase] of the forcing term's rest gate (``core.predictor.rest_gate``)
+    for training log-phases X (m,) of which ``virtual`` (m,) are the virtual rest: over the
+    middle half of the rest beyond the last recorded sample, so f is the fitted mean on the
+    data and the first quarter of the rest and exactly 0 from three quarters of the rest on;
+    None without virtual rest beyond the data."""
+    if virtual is None or not virtual.any() or virtual.all():
+        return None
+    data_end = float(np.min(X[~virtual]))
+    rest_end = float(np.min(X[virtual]))
+    span = data_end - rest_end
+    if not span > 0:
+        return None
+    return rest_end + 0.25 * span, data_end - 0.25 * span
+
+
 def _resolution(demos: Sequence[Demonstration], p: DmpParams) -> np.ndarray | None:
     """(n,) the finest detail the demonstrations resolve, in log-phase units: the smoother's
     time scale (``core.smoothing``) of the sharpest demonstration, times gamma / tau; None
@@ -276,7 +292,11 @@ def _train_gp(
     err = max(max(f.error_mean, f.error_std) * f.hyper.signal_std for f in fits)
     tol = max(TABLE_TOL, min(TABLE_TOL_MAX, err / sf_min))
     table = table_from_gp(
-        posts, s.input_kind, tol=tol, extra_var=spread.evaluate if spread is not None else None
+        posts,
+        s.input_kind,
+        tol=tol,
+        extra_var=spread.evaluate if spread is not None else None,
+        rest_gate=rest_gate_span(ts.X, ts.virtual) if s.input_kind == "log_phase" else None,
     )
     why = {"auto": f"auto: m {'>' if post_hilbert else '<='} exact_max = {s.exact_max}"}.get(
         s.method, f"method = {s.method}"

@@ -84,6 +84,29 @@ def cooperation_from_config(config: Config, agents: Sequence[AgentModel]) -> Coo
     )
 
 
+def team_duration(config: Config, demos: Mapping[str, Sequence[Demonstration]]) -> float:
+    """The longest demonstration of the team [s] (what derived DMP gains are scaled to; one
+    duration for all, so the agents' phases run together); 1 s without any."""
+    lengths = [d.duration for name in config.agent_names for d in demos.get(name, ())]
+    return max(lengths) if lengths else 1.0
+
+
+def gains_line(team: TeamModel, config: Config) -> str | None:
+    """What ``gpdmp train`` says of the DMP gains it derived, or None if all were given."""
+    if not config.dmp.derived or not team.agents:
+        return None
+    p = team.agents[0].params
+    given = [k for k in ("alpha", "beta", "gamma") if k not in config.dmp.derived]
+    kept = f"; {', '.join(given)} as given" if given else ""
+    longest = max(a.duration for a in team.agents)
+    return (
+        f"DMP gains alpha = {p.alpha:.4g}, beta = {p.beta:.4g}, gamma = {p.gamma:.4g} "
+        f"(tau = {p.tau:g} s): derived from the longest demonstration ({longest:.3g} s) as "
+        f"alpha = 25 tau / D, beta = alpha / 4, gamma = 5 tau / D{kept}; set [dmp] alpha, beta, "
+        "gamma to choose them"
+    )
+
+
 def train_team(
     config: Config,
     demos: Mapping[str, Sequence[Demonstration]],
@@ -97,7 +120,7 @@ def train_team(
             f"the demonstrations have no agent(s) {missing} (they have {sorted(demos)}); "
             "record them with this config"
         )
-    params = config.dmp_params()
+    params = config.dmp_params(team_duration(config, demos))
     settings = config.train_settings()
     for ac in config.agents:  # every check that needs no fit, before the first fit
         _check_agent(ac, demos[ac.name][0].n_dims if demos[ac.name] else 0, settings)
@@ -258,6 +281,9 @@ def train_files(
         )
     with run:
         write_model(output, team)
+    gains = gains_line(team, cfg)
+    if gains:
+        echo(gains)
     for a in team.agents:
         for line in agent_summary(a):
             echo(line)

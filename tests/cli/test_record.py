@@ -193,7 +193,7 @@ def _too_short(d: Path) -> None:
     ("damage", "message"),
     [
         (_missing_column, r"agent 'right': .*right2\.csv: cannot tell the recording format from "
-                         r"its header \['t', 'u', 'y', 'z'"),
+                         r"its first non-empty line \(7 comma-separated field\(s\), none named x"),
         (_nan, r"left\.csv line 5, column 'x': nan \(NaN and infinite values are not allowed\)"),
         (_time_back, r"left\.csv \(samples\): 61 of 1001 samples \(6\.1%\) have a repeated or "
                      r"out-of-order time stamp .* line 8: time t = 5 s is not after t = 5\.05 s "
@@ -410,7 +410,7 @@ def _too_many_repeats(d: Path) -> None:
                     r"the tool positions and forces come from the robot model: add robot ="),
         (_unknown_robot, r"agent 'left': unknown robot 'kuka_lwr5'; choose one of: kuka_lwr4"),
         (_unknown_format, r"agent 'left': .*left\.csv: cannot tell the recording format from its "
-                          r"header \['stamp', 'a1', 'a2'\]"),
+                          r"first non-empty line \(\d+ comma-separated field\(s\), none named"),
         (_missing_topic, r"agent 'right': .*right_mcap: no topic '/ft_sensor' in the bag; its "
                          r"WrenchStamped topics are \['/wrench'\]"),
         (_missing_joint, r"agent 'right': .*right_mcap: topic '/joint_states' has no joint "
