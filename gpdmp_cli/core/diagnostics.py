@@ -7,7 +7,9 @@ record, the model file keeps them, ``gpdmp train --strict`` refuses a model that
 Rules (n dims; Y the forcing targets of the recorded samples, virtual rest excluded):
     noise_dominates    sigma_n at the upper bound of its search, or sigma_n >= sigma_f
     at_bound           another optimised hyperparameter at a bound of its search (not at a lower
-                       bound that is what the recording resolves, ``DimFit.smoother_floors``)
+                       bound that is what the recording resolves, ``DimFit.smoother_floors``,
+                       and not sigma_n at its lower bound: a clean recording's targets fitted
+                       as closely as the search allows)
     over_smoothed      the lengthscale at its upper bound, or a demonstration's smoothed
                        positions off the recorded ones by more than OVER_SMOOTHED x its noise std
     lengthscale_floor  the lengthscale at the smallest the reduced-rank basis resolves while
@@ -72,8 +74,10 @@ def diagnose_fit(d: int, fit: DimFit) -> list[Diagnostic]:
         at_hi = v >= hi * (1 - BOUND_RTOL)
         if not at_hi and k in fit.smoother_floors:
             continue  # the floor is what the recording resolves: no degeneracy
-        if k == "noise_std" and at_hi:
-            continue  # noise_dominates, below
+        if k == "noise_std":
+            # at the upper bound: noise_dominates, below; at the lower bound the targets are
+            # fitted as closely as the search allows (a clean recording), which is no fault
+            continue
         if k == "lengthscale" and at_hi:
             out.append(Diagnostic(
                 "over_smoothed", d, v, hi,

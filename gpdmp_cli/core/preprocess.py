@@ -11,7 +11,9 @@ at the time of its recording an external force is measured". The steps, in this 
    uniform); by default every recorded sample is kept;
 3. smooth and differentiate for x, x_dot, x_ddot of eq. (3): by default ("auto") a Kalman
    smoother whose noise level and smoothness are fitted to the recording itself
-   (``core.smoothing``: the same movement at 10 Hz or 1 kHz gives the same derivatives); or a
+   (``core.smoothing``: the same movement at 10 Hz or 1 kHz gives the same derivatives) or
+   central differences on the samples as recorded, whichever gives x'' that agree better
+   between the recording's even and odd samples (``core.route_choice``); or a
    centred moving average (:func:`moving_average`) and central differences
    (:func:`differentiate`), or a Savitzky-Golay filter (:func:`savgol_derivatives`);
 4. mark as training samples those with an external force above a threshold, with hysteresis
@@ -55,6 +57,7 @@ from gpdmp_cli.core.quality import (
     ends_moving,
     quality_warnings,
 )
+from gpdmp_cli.core.route_choice import RouteChoice, choose_route
 from gpdmp_cli.core.segments import (
     IDLE_FRACTION,
     TRIM_MARGIN,
@@ -191,6 +194,8 @@ class ProcessReport:
     residual_rms: tuple[float, ...] | None = None
     end_speed: float = 0.0
     peak_speed: float = 0.0
+    route: str | None = None
+    route_detail: str | None = None
 
 
 def _resample(
@@ -247,6 +252,7 @@ class _Derivatives:
     time_scale: np.ndarray | None
     notes: tuple[str, ...]
     std: np.ndarray | None = None
+    route: RouteChoice | None = None
 
 
 def _derivatives(
@@ -267,13 +273,19 @@ def _derivatives(
             "uniform stamps"
         )
     noise = scale = std = None
+    route: RouteChoice | None = None
     with np.errstate(all="ignore"):  # checked by the caller
         if cfg.derivative == "auto":
             if cfg.smooth_window > 0:
                 notes.append("smooth_window is not used with derivative = auto")
+            route = choose_route(t, x, source)
+        if route is not None and route.route == "smoother":
             sm = smooth_derivatives(t, x, source)
             xs, xd, xdd, window = sm.x, sm.xd, sm.xdd, 0
             noise, scale, std = sm.noise_std, sm.time_scale, sm.std
+        elif route is not None:  # central differences on the samples as recorded
+            xs, window = x, 1
+            xd, xdd = differentiate(t, xs)
         elif cfg.derivative == "savgol":
             if cfg.smooth_window > 0:
                 notes.append("smooth_window is not used with derivative = savgol")
@@ -285,7 +297,9 @@ def _derivatives(
             xd, xdd = differentiate(t, xs)
         if noise is None and t.shape[0] >= 8:  # the noise level, for the over-smoothing check
             noise = noise_levels(t, x)
-    return _Derivatives(t, x, xs, force, xd, xdd, rate, window, noise, scale, tuple(notes), std)
+    return _Derivatives(
+        t, x, xs, force, xd, xdd, rate, window, noise, scale, tuple(notes), std, route
+    )
 
 
 def process_recording_report(
@@ -347,6 +361,8 @@ def process_recording_report(
         time_scale=None if dv.time_scale is None else tuple(map(float, dv.time_scale)),
         residual_rms=tuple(map(float, residual)),
         end_speed=end[1], peak_speed=end[2],
+        route=None if dv.route is None else dv.route.route,
+        route_detail=None if dv.route is None else dv.route.describe(),
     )  # fmt: skip
     demo = Demonstration(
         t=t, x=xs, xd=xd, xdd=xdd, mask=mask, force=force, source=source,

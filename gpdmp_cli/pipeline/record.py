@@ -181,10 +181,12 @@ def _report_rows(rc: RecordConfig, it: Ingested) -> list[tuple[str, str]]:
         rows.append(("resampled", f"no, kept as recorded ({rep.rate_in:.4g} Hz)"))
     else:
         rows.append(("resampled", f"to {rep.rate:.4g} Hz (recorded {rep.rate_in:.4g} Hz)"))
-    if rep.derivative == "auto":
+    if rep.derivative == "auto" and rep.route == "central":
+        what = f"{rep.route_detail}; no smoothing"
+    elif rep.derivative == "auto":
         noise = ", ".join(f"{v:.3g}" for v in rep.noise_std or ())
         scale = ", ".join(f"{v:.3g}" for v in rep.time_scale or ())
-        what = f"fitted smoother (auto): noise std {noise} unit, time scale {scale} s per dimension"
+        what = f"{rep.route_detail}; noise std {noise} unit, time scale {scale} s per dimension"
     elif rep.derivative == "savgol":
         what = f"Savitzky-Golay, window {rep.window} samples, order {rc.savgol_order}"
     else:
