@@ -7,8 +7,8 @@ handwriting) is then fitted with ringing around the step: measured on 26 held-ou
 motions (clean, ~190 Hz), x'' off by up to 1 400 unit/s^2 within the first 20 samples, and the
 replay tracked 0.7-55x (median 2.4x) worse than with central differences. On a noisy
 recording the smoother is what makes x'' usable (central differences, np.gradient twice,
-amplify the noise to sqrt(6) / 4 sigma / dt^2: 12 m/s^2 RMS for 2e-5 m at 1 kHz). x'' is what trains the forcing term
-(eq. (3)), so the test is on x'':
+amplify the noise to sqrt(6) / 4 sigma / dt^2: 12 m/s^2 RMS for 2e-5 m at 1 kHz). x'' is
+what trains the forcing term (eq. (3)), so the test is on x'':
 
 1. the recording is split into its even and its odd samples (two recordings of the same
    movement at half the rate, with independent noise);
