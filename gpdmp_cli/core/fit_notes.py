@@ -12,6 +12,7 @@ from gpdmp_cli.core.forcing import DimFit, GpForcing
 from gpdmp_cli.core.gp import HYPER_NAMES
 from gpdmp_cli.core.hilbert.solve import NORMAL_EQUATIONS_TOL
 from gpdmp_cli.core.optimise import describe_report
+from gpdmp_cli.core.quality import NOISE_ONLY_RANGE
 
 if TYPE_CHECKING:  # the model holds the notes' renderer: no import at run time
     from gpdmp_cli.core.model import AgentModel
@@ -65,6 +66,12 @@ def render_notes(agent: AgentModel) -> tuple[str, ...]:
 
 def _dim_notes(d: int, fit: DimFit, f: GpForcing) -> list[str]:
     """The notes of dimension ``d``."""
+    if fit.still_range is not None:
+        return [
+            f"dim {d}: does not move (range {fit.still_range:.3g} unit, within "
+            f"{NOISE_ONLY_RANGE:g} x its noise std): forcing term 0, no GP fit (its "
+            "uncertainty is another dimension's)"
+        ]
     dn = []
     if fit.lengthscale_floor is not None and "lengthscale" in fit.optimized:
         asked = fit.bounds["lengthscale"][0]

@@ -47,6 +47,9 @@ class DimFit:
     smoother_floors: the hyperparameters whose lower bound is what the recording resolves
     (noise_std: the smoother's uncertainty of the targets; lengthscale: its time scale), so
     that ending there is no degeneracy.
+    still_range: for a dimension that does not move (``core.train.still_dims``), the range of
+    its positions [unit]: it was not fitted, f = 0 (its hyperparameters are another
+    dimension's); None for a fitted dimension.
     """
 
     hyper: Hyper
@@ -75,6 +78,7 @@ class DimFit:
     search_lml: float | None = None
     search_basis_size: int | None = None
     smoother_floors: tuple[str, ...] = ()
+    still_range: float | None = None
 
     @property
     def bound_hits(self) -> tuple[str, ...]:

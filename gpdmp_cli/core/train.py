@@ -58,6 +58,7 @@ from gpdmp_cli.core.lwr import fit_lwr
 from gpdmp_cli.core.model import AgentModel, DimFit, GpForcing, LwrForcing
 from gpdmp_cli.core.noise import spread_noise
 from gpdmp_cli.core.predictor import PhaseTable, table_from_function, table_from_gp
+from gpdmp_cli.core.quality import NOISE_ONLY_RANGE
 from gpdmp_cli.errors import FitError, GpdmpWarning
 
 #: The exact GP is O(m^3); beyond this many training samples per dimension it is refused.
@@ -285,7 +286,8 @@ def _train_gp(
                              else ts.target_var, axis=0)),
         lengthscale_floor=_resolution(demos, params) if s.input_kind == "log_phase" else None,
     )  # fmt: skip
-    posts, fits = _fit_dims(job, n)
+    still, ranges = still_dims(demos)
+    posts, fits = _fit_moving(job, still, ranges)
     # The table need not be more exact than what it tabulates: up to TABLE_TOL_MAX, the
     # reduced-rank posterior's own error estimate (refining below it chases its rounding).
     sf_min = float(np.min([p.hyper.signal_std for p in posts]))
@@ -318,17 +320,19 @@ def _train_gp(
 _Check = Callable[[], tuple[float, float]]
 
 
-def _fit_dims(job: _Job, n: int) -> tuple[list[GPPosterior | HilbertPosterior], tuple[DimFit, ...]]:
-    """Every dimension's posterior and fit record, in dimension order. The dimensions are
-    independent: they are fitted on all cores (numba and LAPACK release the GIL; one BLAS
-    thread each), and each error estimate is queued as soon as its fit is done, so that 3
-    dimensions on 2 cores do not leave one core idle for a whole dimension."""
-    workers = min(n, os.cpu_count() or 1)
+def _fit_dims(
+    job: _Job, dims: Sequence[int]
+) -> tuple[list[GPPosterior | HilbertPosterior], tuple[DimFit, ...]]:
+    """The posterior and fit record of each dimension in ``dims``, in that order. The
+    dimensions are independent: they are fitted on all cores (numba and LAPACK release the
+    GIL; one BLAS thread each), and each error estimate is queued as soon as its fit is done,
+    so that 3 dimensions on 2 cores do not leave one core idle for a whole dimension."""
+    workers = min(len(dims), os.cpu_count() or 1)
     if workers <= 1:
-        done = [_fit_dim(job, d) for d in range(n)]
+        done = [_fit_dim(job, d) for d in dims]
         return [p for p, _, _ in done], tuple(_checked(r, c() if c else None) for _, r, c in done)
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        futures = {pool.submit(_fit_dim, job, d): d for d in range(n)}
+        futures = {pool.submit(_fit_dim, job, d): d for d in dims}
         results: dict[int, tuple[GPPosterior | HilbertPosterior, DimFit]] = {}
         checks: dict[int, Future[tuple[float, float]]] = {}
         for fut in as_completed(futures):
@@ -338,9 +342,78 @@ def _fit_dims(job: _Job, n: int) -> tuple[list[GPPosterior | HilbertPosterior], 
             if check is not None:
                 checks[d] = pool.submit(check)
         records = tuple(
-            _checked(results[d][1], checks[d].result() if d in checks else None) for d in range(n)
+            _checked(results[d][1], checks[d].result() if d in checks else None) for d in dims
         )
-    return [results[d][0] for d in range(n)], records
+    return [results[d][0] for d in dims], records
+
+
+#: A dimension "does not move" when the range of its positions over every demonstration is
+#: within this many of its noise std (the rule of ``core.quality``'s "mostly noise" warning,
+#: per dimension): the white noise of T samples alone spans ~2 sqrt(2 ln T) std (7.4 for
+#: T = 1 000, 9.4 for T = 60 000) ...
+STILL_NOISE_RANGE = NOISE_ONLY_RANGE
+#: ... or within this fraction of the largest range over dimensions (a noise-free recording
+#: whose still axis varies only by rounding).
+STILL_RELATIVE = 1e-9
+
+
+def still_dims(demos: Sequence[Demonstration]) -> tuple[np.ndarray, np.ndarray]:
+    """(still (n,) bool, range (n,) [unit]) of the dimensions of one agent's demonstrations:
+    still where the range of x over all of them is at most STILL_NOISE_RANGE times the
+    largest noise std of that dimension (``Demonstration.noise_std``; unknown: 0), or at most
+    STILL_RELATIVE times the largest range of any dimension."""
+    x = np.concatenate([d.x for d in demos], axis=0)
+    rng = np.ptp(x, axis=0)
+    noises = [d.noise_std for d in demos if d.noise_std is not None]
+    noise = np.max(np.stack(noises), axis=0) if noises else np.zeros(x.shape[1])
+    still = (rng <= STILL_NOISE_RANGE * noise) | (rng <= STILL_RELATIVE * float(np.max(rng)))
+    return still, rng
+
+
+def _still_fit(
+    ref_post: GPPosterior | HilbertPosterior, ref: DimFit, y: np.ndarray, rng: float
+) -> tuple[GPPosterior | HilbertPosterior, DimFit]:
+    """A dimension that does not move: f = 0. Its posterior is the reference dimension's with
+    a zero mean (the same variance, so its sigma_hat in eq. (16) is the reference's: the agent
+    knows where it was taught whatever the axis), with no fit of its own: its targets are
+    noise, and a fit of them (a length-scale of its own) stretches every dimension's predictor
+    table. y (m,): its forcing targets (only their RMS is recorded, as the fit error)."""
+    if isinstance(ref_post, HilbertPosterior):
+        post: GPPosterior | HilbertPosterior = dataclasses.replace(
+            ref_post, weights=np.zeros_like(ref_post.weights)
+        )
+    else:
+        post = dataclasses.replace(
+            ref_post, y=np.zeros_like(ref_post.y), alpha=np.zeros_like(ref_post.alpha)
+        )
+    fit = DimFit(
+        hyper=ref.hyper, log_marginal_likelihood=float("nan"),
+        fit_rmse=float(np.sqrt(np.mean(y**2))), method=ref.method, basis=ref.basis,
+        basis_weights=None if ref.basis_weights is None else np.zeros_like(ref.basis_weights),
+        cutoff=ref.cutoff, still_range=rng,
+    )  # fmt: skip
+    return post, fit
+
+
+def _fit_moving(
+    job: _Job, still: np.ndarray, rng: np.ndarray
+) -> tuple[list[Any], tuple[DimFit, ...]]:
+    """Fit the dimensions that move; give the still ones :func:`_still_fit` of the moving
+    dimension with the median length-scale (so the table's range and spacing stay theirs)."""
+    n = still.shape[0]
+    moving = [d for d in range(n) if not still[d]]
+    if len(moving) in (0, n):
+        return _fit_dims(job, range(n))
+    posts, fits = _fit_dims(job, moving)
+    order = np.argsort([f.hyper.lengthscale for f in fits])
+    k = int(order[len(order) // 2])
+    by_dim: dict[int, tuple[Any, DimFit]] = dict(
+        zip(moving, zip(posts, fits, strict=True), strict=True)
+    )
+    for d in range(n):
+        if still[d]:
+            by_dim[d] = _still_fit(posts[k], fits[k], job.Y[:, d], float(rng[d]))
+    return [by_dim[d][0] for d in range(n)], tuple(by_dim[d][1] for d in range(n))
 
 
 def _checked(record: DimFit, errors: tuple[float, float] | None) -> DimFit:
