@@ -43,6 +43,9 @@ class Demonstration(TimedPositions):
     smoothing_residual: (n,) RMS of the smoothed minus the recorded positions [unit], or None.
     deriv_std: (T, n, 3) posterior std of x, xd, xdd of the "auto" smoother, or None.
     time_scale: (n,) the smoother's resolution [s] (``core.smoothing``), or None.
+    x_recorded: (T, n) the positions as recorded [unit] (after the forward kinematics of a
+        joint-space log and the resampling, before any smoothing; the same samples as x), or
+        None (files written before gpdmp kept them).
     """
 
     t: np.ndarray
@@ -56,6 +59,7 @@ class Demonstration(TimedPositions):
     smoothing_residual: np.ndarray | None = None
     deriv_std: np.ndarray | None = None
     time_scale: np.ndarray | None = None
+    x_recorded: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         T = self.t.shape[0]
@@ -67,11 +71,11 @@ class Demonstration(TimedPositions):
             raise RecordingError(
                 f"{self.source}: positions must be (T, n) with n in 1..3, got {self.x.shape}"
             )
-        for name in ("x", "xd", "xdd"):
-            if getattr(self, name).shape != self.x.shape:
+        for name in ("x", "xd", "xdd", "x_recorded"):
+            value = getattr(self, name)
+            if value is not None and value.shape != self.x.shape:
                 raise RecordingError(
-                    f"{self.source}: {name} has shape {getattr(self, name).shape}, "
-                    f"expected {self.x.shape}"
+                    f"{self.source}: {name} has shape {value.shape}, expected {self.x.shape}"
                 )
         if self.mask.shape != (T,) or self.mask.dtype != np.bool_:
             raise RecordingError(f"{self.source}: mask must be a bool array of shape ({T},)")

@@ -367,7 +367,7 @@ def process_recording_report(
     demo = Demonstration(
         t=t, x=xs, xd=xd, xdd=xdd, mask=mask, force=force, source=source,
         noise_std=dv.noise_std, smoothing_residual=residual, deriv_std=std,
-        time_scale=dv.time_scale,
+        time_scale=dv.time_scale, x_recorded=dv.x_raw[sl],
     )  # fmt: skip
     return demo, report
 

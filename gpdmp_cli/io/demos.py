@@ -19,6 +19,11 @@ Layout (HDF5; T samples, n position dimensions, m force components)::
                                 n_samples (T), n_training (number of True in mask)
             t       (T,)   float64  time [s], from 0, strictly increasing
             x       (T, n) float64  position [m or the recording's unit], resampled, smoothed
+                                    (what trains)
+            x_recorded (T, n) float64  the same samples' positions as recorded [unit]: after
+                                    the forward kinematics of a joint-space log and the
+                                    resampling, before any smoothing (absent in files written
+                                    before gpdmp kept them: read as None)
             xd      (T, n) float64  velocity [unit/s]
             xdd     (T, n) float64  acceleration [unit/s^2]
             mask    (T,)   bool     True for training samples (force norm above threshold)
@@ -150,8 +155,9 @@ def write_demos(
         store_digest(f)  # last: it covers everything written above
 
 
-#: What a demonstration says of its recording's quality (optional datasets).
-QUALITY = ("noise_std", "smoothing_residual", "time_scale", "deriv_std")
+#: What a demonstration says of its recording (optional datasets): its quality, and the
+#: positions as recorded beside the smoothed ones that train.
+QUALITY = ("noise_std", "smoothing_residual", "time_scale", "deriv_std", "x_recorded")
 
 
 def put_quality(h: h5py.Group, d: Demonstration) -> None:

@@ -1,12 +1,15 @@
 """What a gpdmp HDF5 file holds (``gpdmp inspect``): its kind, root attributes (long texts
-counted, not printed), the replay's metrics, and every group and dataset with its shape."""
+counted, not printed), the replay's metrics, how far the smoother moved each demonstration's
+positions, and every group and dataset with its shape."""
 
 from __future__ import annotations
 
 import json
+import tomllib
 from pathlib import Path
 
 import h5py
+import numpy as np
 
 from gpdmp_cli.io.h5util import open_gpdmp_h5
 from gpdmp_cli.io.replay_file import set_problems
@@ -43,7 +46,11 @@ def describe(path: Path) -> list[str]:
                     "    "
                     + name
                     + ": "
-                    + ", ".join(f"{k}={v:.4g}" for k, v in am.items() if v is not None)
+                    + ", ".join(
+                        f"{k}={v:.4g}" if isinstance(v, int | float) else f"{k}={v}"
+                        for k, v in am.items()
+                        if v is not None
+                    )
                 )
 
         if "agents" in f:
@@ -51,6 +58,8 @@ def describe(path: Path) -> list[str]:
                 for k in sorted(ag.get("diagnostics", {}), key=int):
                     a = ag[f"diagnostics/{k}"].attrs
                     lines.append(f"  diagnostic {name}: {a['code']}: {a['message']}; {a['fix']}")
+
+        lines.extend(smoothing_lines(f))
 
         def visit(name: str, obj: object) -> None:
             depth = name.count("/")
@@ -63,3 +72,56 @@ def describe(path: Path) -> list[str]:
 
         f.visititems(visit)
     return lines
+
+
+def _robot_agents(f: h5py.File) -> set[str]:
+    """The agents with a robot (positions in metres): a model's /agents/<name>/robot groups,
+    else the [[agent]] tables of the config text a demos file carries."""
+    agents = f.get("agents")
+    names = (
+        {n for n, g in agents.items() if "robot" in g} if isinstance(agents, h5py.Group) else set()
+    )
+    text = f.attrs.get("config", "")
+    try:
+        cfg = tomllib.loads(text.decode() if isinstance(text, bytes) else str(text))
+    except tomllib.TOMLDecodeError:
+        return names  # the unit is a label: an unreadable config is no reason to fail
+    tables = cfg.get("agent", [])
+    return names | {str(a["name"]) for a in tables if isinstance(a, dict) and a.get("robot")}
+
+
+def smoothing_lines(f: h5py.File) -> list[str]:
+    """How far the smoother moved the positions that train from those recorded, per agent and
+    demonstration: RMS and max over samples of |x - x_recorded| (the Euclidean norm over the
+    n dimensions) [m for robot agents, else the recording's unit]. Demonstrations are
+    /agents/<name>/demo_<k> (demos.h5) or /agents/<name>/demos/demo_<k> (model.h5); [] for
+    other files."""
+    agents = f.get("agents")
+    if not isinstance(agents, h5py.Group):
+        return []
+    robots = _robot_agents(f)
+    rows: list[str] = []
+    missing = 0
+    for name, ag in agents.items():
+        holder = ag.get("demos", ag)
+        if not isinstance(holder, h5py.Group):
+            continue
+        keys = sorted((k for k in holder if k.startswith("demo_")), key=lambda k: int(k[5:]))
+        unit = "m" if name in robots else "unit"
+        for k in keys:
+            g = holder[k]
+            if "x" not in g or "x_recorded" not in g:
+                missing += 1
+                continue
+            dist = np.linalg.norm(np.asarray(g["x"][()]) - np.asarray(g["x_recorded"][()]), axis=1)
+            rms, worst = float(np.sqrt(np.mean(dist**2))), float(np.max(dist))
+            rows.append(f"    {name} {k}: RMS {rms:.3g} {unit}, max {worst:.3g} {unit}")
+    out = (
+        ["  smoothing |x - x_recorded| (trained minus recorded positions):", *rows] if rows else []
+    )
+    if missing:
+        out.append(
+            f"  smoothing: {missing} demonstration(s) without x_recorded (written before gpdmp "
+            "kept the recorded positions; re-create the file with gpdmp record to see it)"
+        )
+    return out

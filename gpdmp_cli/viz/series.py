@@ -119,7 +119,9 @@ def reproduction_figure(
             color = f"C{i}"
             for j, demo in enumerate(demos.get(name, ()) if demos is not None else ()):
                 x = demo.x[:, d]
-                style.plot_demo(ax, [demo.t * time_scale, x], demo.mask, color, f"{name}:{j}:{d}")
+                t = demo.t * time_scale
+                rec = None if demo.x_recorded is None else [t, demo.x_recorded[:, d]]
+                style.plot_demo(ax, [t, x], demo.mask, color, f"{name}:{j}:{d}", rec)
                 vals.append(x)
             for k, run in enumerate(runs):
                 y = run.agents[i].position[:, d]
@@ -136,7 +138,10 @@ def reproduction_figure(
     for ax, (lo, hi) in zip(axs, ranges, strict=True):
         _min_span(ax, lo, hi, 0.05 * biggest if biggest > 0 else 1.0)
     axs[-1].set_xlabel("time [s]")
-    style.add_legend(canvas, style.replay_handles(names, labels, styles, demos is not None))
+    handles = style.replay_handles(
+        names, labels, styles, demos is not None, recorded=style.has_recorded(demos)
+    )
+    style.add_legend(canvas, handles)
     canvas.suptitle(title)
     return root
 

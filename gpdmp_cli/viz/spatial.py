@@ -54,7 +54,9 @@ def paths_figure(
     for i, name in enumerate(names):
         color = f"C{i}"
         for j, demo in enumerate(demos.get(name, ()) if demos is not None else ()):
-            style.plot_demo(ax, [demo.x[:, d] for d in dims], demo.mask, color, f"{name}:{j}")
+            rec = None if demo.x_recorded is None else [demo.x_recorded[:, d] for d in dims]
+            cols = [demo.x[:, d] for d in dims]
+            style.plot_demo(ax, cols, demo.mask, color, f"{name}:{j}", rec)
         for k, run in enumerate(runs):
             p = run.agents[i].position
             idx = thin_indices(p[:, list(dims)])
@@ -72,7 +74,7 @@ def paths_figure(
         ax.set_zlabel(axis_names[2])
     ax.set_aspect("equal", **({} if three_d else {"adjustable": "datalim"}))
     if legend:
-        style.add_legend(canvas, _paths_handles(names, labels, styles, demos is not None))
+        style.add_legend(canvas, _paths_handles(names, labels, styles, demos))
     canvas.suptitle(title)
     return root
 
@@ -101,10 +103,15 @@ def _formation_instants(
 
 
 def _paths_handles(
-    names: Sequence[str], labels: Sequence[str], styles: Sequence[str], demos: bool
+    names: Sequence[str],
+    labels: Sequence[str],
+    styles: Sequence[str],
+    demos: Mapping[str, Sequence[Demonstration]] | None,
 ) -> list[Any]:
     formation = Line2D([], [], color="0.25", lw=0.9, marker="o", ms=3, label="formation")
-    return style.replay_handles(names, labels, styles, demos, [formation])
+    return style.replay_handles(
+        names, labels, styles, demos is not None, [formation], style.has_recorded(demos)
+    )
 
 
 @style.styled
@@ -124,7 +131,7 @@ def comparison_figure(
             [run], [label], demos, unit, dims, t_end=t_end, fig=sub, legend=False,
             title=label + (f" (tilt max {tilt:.2g}°)" if tilt is not None else ""),
         )  # fmt: skip
-    handles = _paths_handles(runs[0].names, ["as each panel is titled"], ["-"], demos is not None)
+    handles = _paths_handles(runs[0].names, ["as each panel is titled"], ["-"], demos)
     style.add_legend(root, handles)
     root.suptitle(title)
     return root

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import functools
 import io
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, TypeVar, cast
 
 import matplotlib as mpl
@@ -19,6 +19,7 @@ import numpy as np
 from matplotlib.figure import Figure, SubFigure
 from matplotlib.lines import Line2D
 
+from gpdmp_cli.core.demo import Demonstration
 from gpdmp_cli.errors import ConfigError
 
 STYLE: dict[Any, Any] = {
@@ -56,6 +57,9 @@ TRAIN_KW: dict[str, Any] = {"s": 6, "linewidths": 0, "alpha": 0.5, "zorder": 2}
 FILTERED_KW: dict[str, Any] = {
     "s": 6, "facecolors": "none", "edgecolors": "0.6", "linewidths": 0.6, "zorder": 1.5,
 }  # fmt: skip
+#: The positions as recorded (before smoothing): a thin dark line under the demonstration's
+#: samples, so that where the smoother moved them shows as a gap between the two.
+RECORDED_KW: dict[str, Any] = {"color": "0.15", "lw": 0.5, "alpha": 0.7, "zorder": 1.2}
 
 F = TypeVar("F", bound=Callable[..., Figure])
 Canvas = Figure | SubFigure
@@ -109,8 +113,10 @@ def agent_handles(names: Sequence[str]) -> list[Any]:
     return [Line2D([], [], color=f"C{i}", lw=2.5, label=n) for i, n in enumerate(names)]
 
 
-def demo_handles() -> list[Any]:
-    """Legend entries of the demonstrations drawn by ``plot_demo``."""
+def demo_handles(recorded: bool = False) -> list[Any]:
+    """Legend entries of the demonstrations drawn by ``plot_demo`` (``recorded``: with their
+    positions as recorded)."""
+    extra = [Line2D([], [], label="recorded (before smoothing)", **RECORDED_KW)]
     return [
         Line2D([], [], color="0.5", alpha=0.4, lw=1, label="demonstration"),
         Line2D(
@@ -125,7 +131,7 @@ def demo_handles() -> list[Any]:
             label="training sample",
         ),
         Line2D([], [], ls="", marker="o", ms=3.5, mfc="none", mec="0.55", label="filtered out"),
-    ]
+    ] + (extra if recorded else [])
 
 
 def run_handles(labels: Sequence[str], styles: Sequence[str]) -> list[Any]:
@@ -142,18 +148,35 @@ def replay_handles(
     styles: Sequence[str],
     demos: bool,
     extra: Sequence[Any] = (),
+    recorded: bool = False,
 ) -> list[Any]:
     """The legend of a figure of replays: the agents' colours, the replays' line styles, the
-    ``extra`` entries and, when ``demos`` are drawn, the demonstration markers."""
+    ``extra`` entries and, when ``demos`` are drawn, the demonstration markers (``recorded``:
+    and the recorded positions' line)."""
     handles = agent_handles(names) + run_handles(labels, styles) + list(extra)
-    return handles + (demo_handles() if demos else [])
+    return handles + (demo_handles(recorded) if demos else [])
 
 
-def plot_demo(ax: Any, cols: Sequence[np.ndarray], mask: np.ndarray, color: str, key: str) -> None:
+def has_recorded(demos: Mapping[str, Sequence[Demonstration]] | None) -> bool:
+    """Whether any demonstration of ``demos`` carries its positions as recorded."""
+    return demos is not None and any(d.x_recorded is not None for ds in demos.values() for d in ds)
+
+
+def plot_demo(
+    ax: Any,
+    cols: Sequence[np.ndarray],
+    mask: np.ndarray,
+    color: str,
+    key: str,
+    recorded: Sequence[np.ndarray] | None = None,
+) -> None:
     """One demonstration: its line and its samples, filled where they were trained on (mask
-    (T,) True) and hollow where they were filtered out. cols: the coordinates to plot, each
-    (T,) (e.g. t and x, or x, y and z); artists get the gids ``demo:``, ``train:`` and
-    ``filtered:`` + key."""
+    (T,) True) and hollow where they were filtered out; under them, when given, the positions
+    as recorded (``recorded``: the same coordinates before smoothing, a thin dark line).
+    cols: the coordinates to plot, each (T,) (e.g. t and x, or x, y and z); artists get the
+    gids ``demo:``, ``train:``, ``filtered:`` and ``recorded:`` + key."""
+    if recorded is not None:
+        ax.plot(*recorded, gid=f"recorded:{key}", **RECORDED_KW)
     ax.plot(*cols, color=color, alpha=0.35, lw=1.0, gid=f"demo:{key}")
     ax.scatter(*[c[mask] for c in cols], color=color, gid=f"train:{key}", **TRAIN_KW)
     ax.scatter(*[c[~mask] for c in cols], gid=f"filtered:{key}", **FILTERED_KW)

@@ -1,0 +1,89 @@
+"""The figures of demonstrations draw the positions as recorded (``x_recorded``, before
+smoothing) under the ones that trained, with a legend entry; demonstrations without them (files
+written before gpdmp kept them) are drawn as before. Sim 2 (two 1-D agents, record -> train ->
+replay at dt = 0.01 s) and Sim 3 (three 2-D agents): the model carries x_recorded from
+demos.h5."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from numpy.testing import assert_array_equal
+
+from gpdmp_cli.io.model import read_model
+from gpdmp_cli.io.replay_file import read_replay
+from gpdmp_cli.viz import figures
+
+LEGEND = "recorded (before smoothing)"
+
+
+@pytest.fixture(scope="module")
+def sim2(
+    tmp_path_factory: pytest.TempPathFactory, plot_scenario: Callable[..., dict[str, Path]]
+) -> dict[str, Any]:
+    files = plot_scenario(tmp_path_factory.getbasetemp(), "sim2", ("constant", "dynamic"))
+    team = read_model(files["model"])
+    return {
+        "demos": {a.name: a.demos for a in team.agents},
+        "runs": [read_replay(files["dynamic"])],
+    }
+
+
+@pytest.fixture(scope="module")
+def sim3(
+    tmp_path_factory: pytest.TempPathFactory, plot_scenario: Callable[..., dict[str, Path]]
+) -> dict[str, Any]:
+    files = plot_scenario(tmp_path_factory.getbasetemp(), "sim3", ("constant", "dynamic"))
+    team = read_model(files["model"])
+    return {
+        "demos": {a.name: a.demos for a in team.agents},
+        "runs": [read_replay(files["dynamic"])],
+    }
+
+
+def _lines(fig: Any) -> dict[str, Any]:
+    return {ln.get_gid(): ln for ax in fig.axes for ln in ax.get_lines() if ln.get_gid()}
+
+
+def _legend(fig: Any) -> list[str]:
+    return [t.get_text() for t in fig.legends[0].get_texts()]
+
+
+def _without_recorded(demos: dict[str, Any]) -> dict[str, Any]:
+    return {n: [dataclasses.replace(d, x_recorded=None) for d in ds] for n, ds in demos.items()}
+
+
+def test_reproduction_draws_the_recorded_positions_under_the_trained_ones(
+    sim2: dict[str, Any],
+) -> None:
+    demos, runs = sim2["demos"], sim2["runs"]
+    fig = figures.reproduction_figure(runs, ["dynamic"], demos, "units")
+    ln = _lines(fig)
+    for name, ds in demos.items():
+        d = ds[0]
+        assert d.x_recorded is not None  # record -> demos.h5 -> model.h5 keeps them
+        rec, trained = ln[f"recorded:{name}:0:0"], ln[f"demo:{name}:0:0"]
+        assert_array_equal(rec.get_xdata(), d.t)
+        assert_array_equal(rec.get_ydata(), d.x_recorded[:, 0])
+        assert rec.get_zorder() < trained.get_zorder() and rec.get_linewidth() < 1.0
+    assert _legend(fig).count(LEGEND) == 1
+    old = figures.reproduction_figure(runs, ["dynamic"], _without_recorded(demos), "units")
+    assert not any(g.startswith("recorded:") for g in _lines(old)) and LEGEND not in _legend(old)
+
+
+def test_paths_draw_the_recorded_positions(sim3: dict[str, Any]) -> None:
+    demos, runs = sim3["demos"], sim3["runs"]
+    fig = figures.paths_figure(runs, ["dynamic"], demos, "units", (0, 1), n_instants=2)
+    ln = _lines(fig)
+    for name, ds in demos.items():
+        d = ds[0]
+        xy = np.column_stack(
+            [ln[f"recorded:{name}:0"].get_xdata(), ln[f"recorded:{name}:0"].get_ydata()]
+        )
+        assert_array_equal(xy, d.x_recorded[:, :2])
+    assert LEGEND in _legend(fig)
