@@ -1,6 +1,7 @@
 """Shared test set-up: one BLAS thread (as the CLI uses; see the README) and a temp HOME."""
 
 import os
+import warnings
 
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
@@ -38,6 +39,7 @@ def _plot_scenario(base: Path, name: str, schemes: tuple[str, ...]) -> dict[str,
     """record -> train -> replay (each scheme at DT_PLOT) of a bundled config, once per
     session: the folder under ``base`` is shared by every test module that asks."""
     from gpdmp_cli.config import load_config
+    from gpdmp_cli.errors import GpdmpWarning
     from gpdmp_cli.pipeline.record import record_files
     from gpdmp_cli.pipeline.replay import ReplayOptions, replay_files
     from gpdmp_cli.pipeline.train import train_files
@@ -51,9 +53,14 @@ def _plot_scenario(base: Path, name: str, schemes: tuple[str, ...]) -> dict[str,
     record_files(cfg, d / "demos.h5", echo=_quiet)
     train_files(d / "demos.h5", cfg, out["model"], echo=_quiet)
     for s in schemes:
-        replay_files(
-            out["model"], ReplayOptions(cooperation=s, dt=DT_PLOT, output=out[s], rerun="none")
-        )
+        with warnings.catch_warnings():
+            # the paper's Sims miss goals on purpose (Sim 2's "none": an agent untaught at its
+            # end; Table I's gains settle in ~185 s): replays warn of that, the plots need not
+            warnings.filterwarnings("ignore", "agent .* ends .* from its goal", GpdmpWarning)
+            replay_files(
+                out["model"],
+                ReplayOptions(cooperation=s, dt=DT_PLOT, output=out[s], rerun="none"),
+            )
     (d / "done").write_text("ok")
     return out
 

@@ -107,6 +107,11 @@ _HELP = {
         "JointTrajectory of the whole replay (positions, velocities, time_from_start)."
     ),
     "--force": FORCE_HELP,
+    "--strict": (
+        "Exit 1 (and write nothing) when an agent ends farther from its goal than 1 mm (an "
+        "arm) or 1 % of its demonstrations' range (a Cartesian agent); without it that is a "
+        "warning naming the cause and the duration the gains need."
+    ),
     "--on-unreachable": (
         "When an arm cannot reach its target: stop (report, exit 1, write nothing) or continue "
         "(report, write the replay with the steps flagged). Default: the config's [ik] "
@@ -172,6 +177,7 @@ def replay(
     eta: float | None = _option("--eta", "ETA"),
     push: list[str] | None = _option("--push", "NAME@T=DX[,DY[,DZ]]"),
     force: bool = _option("--force", default=False),
+    strict: bool = _option("--strict", default=False),
 ) -> None:
     """Simulate the cooperative reproduction (eqs. (4)-(6)), solve the arms' IK, stream to
     Rerun and print the metrics."""
@@ -181,7 +187,7 @@ def replay(
         output=output, metrics=metrics, no_robots=no_robots, rerun=rerun, rrd=rrd, url=url,
         display_rate=display_rate, signal_rate=signal_rate, export=export,
         export_trajectory=export_trajectory, on_unreachable=on_unreachable, config=config,
-        pushes=parse_pushes(push), force=force,
+        pushes=parse_pushes(push), force=force, strict=strict,
         flags=CooperationFlags(formation, kappa_max, eta, handover_rate, certainty_floor),
     )  # fmt: skip
     replay_files(model, opts, typer.echo)

@@ -194,3 +194,94 @@ def replay(
     }
     settings = ReplaySettings(coop, tau_new, tau_train, float(ro.t[-1]), dt, goal, start, applied)
     return ReplayResult(settings=settings, rollout=ro, formation_error=own, metrics=metrics)
+
+
+#: The critically damped spring's error (1 + w t) e^(-w t) falls to 1e-3 of itself at w t = this.
+SETTLE_WT = 9.233
+#: A Cartesian agent's goal counts as missed beyond this fraction of its demonstrations' range.
+GOAL_RANGE_FRACTION = 0.01
+
+
+@dataclass(frozen=True)
+class GoalMiss:
+    """An agent that ended farther from its goal than ``limit``.
+
+    agent: its name; error, limit [position unit]; cause: "duration" (the replay ended before
+    the DMP's spring could settle: ``needed`` [s] is the duration it needs), "reach" (its
+    DMP reached the goal, its arm's tool did not: the goal is out of the arm's reach) or
+    "held" (a displacement link whose goals disagree with its offset holds it off its goal,
+    or it is at rest off its goal anyway: the coupling holds it there).
+    """
+
+    agent: str
+    error: float
+    limit: float
+    cause: str
+    needed: float | None = None
+
+    def describe(self) -> str:
+        """One line for the user."""
+        head = (
+            f"agent {self.agent!r} ends {self.error:.3g} from its goal (more than {self.limit:.3g})"
+        )
+        if self.cause == "duration":
+            return (
+                f"{head}: the replay is shorter than the DMP gains need to settle; it needs "
+                f"about {self.needed:.4g} s (--duration), or stiffer [dmp] alpha"
+            )
+        if self.cause == "reach":
+            return f"{head}: its DMP reaches the goal but the arm's tool does not: out of reach"
+        return (
+            f"{head}: the formation holds it off its goal (a displacement link's offset and "
+            "the goals disagree, or the coupling): move a goal (--goal), set the link's "
+            "offset, or use formation distance"
+        )
+
+
+def goal_limit(agent: AgentModel, arm_limit: float) -> float:
+    """The goal error [position unit] beyond which ``agent`` missed its goal: ``arm_limit``
+    [m] for an arm, else GOAL_RANGE_FRACTION of its demonstrations' largest range."""
+    if agent.robot is not None:
+        return arm_limit
+    x = np.concatenate([d.x for d in agent.demos], axis=0)
+    return GOAL_RANGE_FRACTION * float(np.max(np.ptp(x, axis=0)))
+
+
+def goal_misses(
+    team: TeamModel, result: ReplayResult, reached: np.ndarray | None, arm_limit: float
+) -> list[GoalMiss]:
+    """The agents of ``result`` that ended beyond :func:`goal_limit` of their goal, each with
+    its cause (:class:`GoalMiss`). reached: (N, n) the positions the arms' tools reached at
+    the end (the DMP's for a Cartesian agent), or None (the DMP's for all)."""
+    ro, st = result.rollout, result.settings
+    end = ro.x[-1] if reached is None else reached
+    scale = st.tau / st.tau_train
+    coop = st.cooperation
+    mismatch = goal_mismatch(st.goal, coop)
+    out = []
+    for i, a in enumerate(team.agents):
+        limit = goal_limit(a, arm_limit)
+        err = float(np.linalg.norm(end[i] - st.goal[i]))
+        if not err > limit:
+            continue
+        dmp_err = float(np.linalg.norm(ro.x[-1, i] - st.goal[i]))
+        tau = a.params.tau * scale
+        w = a.params.alpha / (2.0 * tau)  # the critically damped spring's rate (beta = a / 4)
+        needed = a.duration * scale + SETTLE_WT / w
+        moving = float(np.linalg.norm(ro.xd[-1, i])) * (1.0 / w) > limit
+        held = (
+            any(
+                coop.kinds[e] == "displacement" and i in coop.links[e] and mismatch[e] > limit
+                for e in range(coop.links.shape[0])
+            )
+            and coop.scheme != "none"
+        )
+        if dmp_err <= limit:
+            out.append(GoalMiss(a.name, err, limit, "reach"))
+        elif held:
+            out.append(GoalMiss(a.name, err, limit, "held"))
+        elif moving or st.duration < needed:
+            out.append(GoalMiss(a.name, err, limit, "duration", needed))
+        else:
+            out.append(GoalMiss(a.name, err, limit, "held"))
+    return out

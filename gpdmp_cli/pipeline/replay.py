@@ -14,6 +14,7 @@ import dataclasses
 import os
 import sys
 import time
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,12 +27,12 @@ from gpdmp_cli.config.stored import check_stored_settings
 from gpdmp_cli.core.cooperation import SCHEMES
 from gpdmp_cli.core.model import TeamModel
 from gpdmp_cli.core.preprocess import MAX_POSITION
-from gpdmp_cli.core.replay import ReplayResult, tracking_rmse
+from gpdmp_cli.core.replay import ReplayResult, goal_misses, tracking_rmse
 from gpdmp_cli.core.replay import replay as run_replay
 from gpdmp_cli.core.rollout import Push, warm_up
 from gpdmp_cli.core.team_metrics import goal_mismatch, team_metrics
-from gpdmp_cli.errors import ConfigError, ModelFileError, ReplayError
-from gpdmp_cli.io.atomic import Output, OutputRun, check_folder
+from gpdmp_cli.errors import ConfigError, GpdmpWarning, ModelFileError, ReplayError
+from gpdmp_cli.io.atomic import Output, OutputRun, check_folder, write_error
 from gpdmp_cli.io.model import REMEDY, read_model
 from gpdmp_cli.io.replay_file import metrics_json, warn_mixed, write_replay, write_text_atomic
 from gpdmp_cli.io.run_ids import file_sha256, run_id_of
@@ -65,7 +66,8 @@ class ReplayOptions:
     arm; no_robots: skip the IK; rerun: mode; url: viewer address; display_rate,
     signal_rate [Hz]; on_unreachable: "stop" | "continue"; config: a file whose
     [cooperation], [replay], [ik], [[link]] tables apply; pushes: (agent, t [s], dx) each;
-    flags: cooperation settings of the command line; force: replace read-only outputs.
+    flags: cooperation settings of the command line; force: replace read-only outputs;
+    strict: a goal missed (``core.replay.goal_misses``) is an error, nothing written.
     """
 
     cooperation: str | None = None
@@ -89,6 +91,7 @@ class ReplayOptions:
     pushes: tuple[tuple[str, float, tuple[float, ...]], ...] = ()
     flags: CooperationFlags = field(default_factory=lambda: CooperationFlags())
     force: bool = False
+    strict: bool = False
 
     def __post_init__(self) -> None:
         if self.cooperation is not None and self.cooperation not in SCHEMES:
@@ -188,6 +191,30 @@ def _pushes(team: TeamModel, items: Sequence[tuple[str, float, tuple[float, ...]
             raise ConfigError(f"--push names unknown agent {name!r}; agents are {list(team.names)}")
         out.append(Push(team.index(name), float(t), tuple(float(v) for v in dx)))
     return out
+
+
+def _check_goals(
+    team: TeamModel, result: ReplayResult, arms: Sequence[Any], strict: bool
+) -> ReplayResult:
+    """Each agent that ends beyond 1 mm (an arm: GOAL_TOLERANCE_M) or 1 % of its range of its
+    goal (``core.replay.goal_misses``): a GpdmpWarning naming the cause, the miss in the
+    metrics (agents/<name>/goal_missed: limit, cause, needed_duration), or with ``strict``
+    a ReplayError before anything is written."""
+    reached = result.rollout.x[-1].copy()
+    for i, arm in enumerate(arms):
+        if arm is not None:
+            reached[i] = arm.p_tool[-1]
+    misses = goal_misses(team, result, reached, GOAL_TOLERANCE_M)
+    if strict and misses:
+        more = f" (and {len(misses) - 1} more)" if len(misses) > 1 else ""
+        raise ReplayError(f"--strict: {misses[0].describe()}{more} — nothing written")
+    m = copy.deepcopy(result.metrics)
+    for miss in misses:
+        warnings.warn(miss.describe(), GpdmpWarning, stacklevel=2)
+        m["agents"][miss.agent]["goal_missed"] = {
+            "limit": miss.limit, "cause": miss.cause, "needed_duration": miss.needed,
+        }  # fmt: skip
+    return dataclasses.replace(result, metrics=m)
 
 
 def _solve_arms(team: TeamModel, result: ReplayResult, policy: str) -> tuple[ReplayResult, list]:
@@ -322,6 +349,7 @@ def replay_files(
         t0 = time.perf_counter()
         result, arms = _solve_arms(team, result, opts.on_unreachable or team.ik.on_unreachable)
         timings["ik"] = time.perf_counter() - t0
+    result = _check_goals(team, result, arms, opts.strict)
     echo(metrics_table(result.metrics))
     steps = result.rollout.t.shape[0] - 1
     sim_s = timings["simulation"]

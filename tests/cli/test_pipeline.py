@@ -85,7 +85,13 @@ def test_replay_writes_contract_and_metrics(sim2: dict[str, Path]) -> None:
         m["cooperation"] == "constant" and m["dt"] == 0.01 and m["duration"] == pytest.approx(20.0)
     )
     assert set(m["agents"]) == {"agent1", "agent2"}
-    assert set(m["agents"]["agent1"]) == {"tracking_rmse", "tracking_rmse_all", "goal_error"}
+    a1 = m["agents"]["agent1"]
+    assert set(a1) == {"tracking_rmse", "tracking_rmse_all", "goal_error", "goal_missed"}
+    # 20 s of a 100 s demonstration: the goal is missed, for want of time (Table I's gains
+    # settle in 9.233 / (alpha / 2) = 184.7 s after the demonstration's 100 s)
+    assert a1["goal_missed"]["cause"] == "duration"
+    assert a1["goal_missed"]["needed_duration"] == pytest.approx(100.0 + 9.233 / 0.05, rel=1e-3)
+    assert "warning: agent 'agent1' ends" in res.output and "needs about 284.7 s" in res.output
     with h5py.File(d / "r.h5") as f:
         T = f["agents/agent1/t"].shape[0]
         assert T == 2001 and f["agents/agent1/t"][0] == 0.0
@@ -101,6 +107,17 @@ def test_replay_writes_contract_and_metrics(sim2: dict[str, Path]) -> None:
         assert m["formation_error_max"] == pytest.approx(float(fe.max()))
     res = run("inspect", d / "r.h5")
     assert res.exit_code == 0 and "gpdmp-replay" in res.output and "formation_error" in res.output
+
+
+def test_strict_replay_that_misses_its_goal_exits_1_and_writes_nothing(
+    sim2: dict[str, Path],
+) -> None:
+    d = sim2["dir"]
+    out = d / "strict.h5"
+    res = run("replay", sim2["model"], "--duration", "20", "--dt", "0.01", "-o", out, "--strict")
+    assert res.exit_code == 1 and not out.exists()
+    err = res.stderr.strip().splitlines()[-1]
+    assert err.startswith("error: --strict: agent 'agent1' ends ") and "nothing written" in err
 
 
 def test_replay_goal_and_tau(sim2: dict[str, Path]) -> None:

@@ -149,8 +149,11 @@ def test_inconsistent_goals_warn(sim2: dict[str, Path]) -> None:
               "displacement", "--goal", "agent2=370")  # fmt: skip
     assert res.exit_code == 0, res.output
     warning = [line for line in res.stderr.splitlines() if line.startswith("warning: ")]
-    assert len(warning) == 1 and "link [agent1, agent2]" in warning[0], res.stderr
+    assert len(warning) == 3 and "link [agent1, agent2]" in warning[0], res.stderr
     assert "differ from the link's offset by 30" in warning[0]
+    # and each agent's missed goal, with that cause (not the gains' settling time)
+    for name, line in zip(("agent1", "agent2"), warning[1:], strict=True):
+        assert line.startswith(f"warning: agent {name!r} ends ") and "formation holds it" in line
 
 
 def test_model_written_before_formation_kinds_replays_in_paper_mode(
