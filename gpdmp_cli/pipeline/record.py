@@ -2,11 +2,13 @@
 
 For each ``[[agent]]`` of the config and each of its recordings: read it in its format
 (:func:`gpdmp_cli.io.sources.read_recording`: Cartesian CSV, joint CSV, FRI CSV, ROS bags,
-HDF5; joint-space logs through the agent's robot model), resample, smooth, differentiate,
-force-filter and trim it (:func:`gpdmp_cli.core.preprocess.process_recording_report`), then
-write every demonstration at once (:func:`gpdmp_cli.io.demos.write_demos`, atomic: on any error
-the output is not touched). Settings come from ``[record]``; command-line options override
-them. ``--report`` prints what the ingest did to each recording (:func:`ingest_report`).
+HDF5; joint-space logs through the agent's robot model; an agent's robot name is checked for
+every format, and tool positions beyond its reach are refused: :func:`check_in_reach`),
+resample, smooth, differentiate, force-filter and trim it
+(:func:`gpdmp_cli.core.preprocess.process_recording_report`), then write every demonstration at
+once (:func:`gpdmp_cli.io.demos.write_demos`, atomic: on any error the output is not touched).
+Settings come from ``[record]``; command-line options override them. ``--report`` prints what
+the ingest did to each recording (:func:`ingest_report`).
 """
 
 from __future__ import annotations
@@ -17,6 +19,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from gpdmp_cli.config import AgentConfig, Config, RecordConfig
 from gpdmp_cli.core.demo import Demonstration
 from gpdmp_cli.core.preprocess import ProcessReport, mean_rate, process_recording_report
@@ -24,7 +28,7 @@ from gpdmp_cli.errors import ConfigError, RecordingError
 from gpdmp_cli.io.atomic import Output, OutputRun
 from gpdmp_cli.io.demos import write_demos
 from gpdmp_cli.io.raw import RawRecording
-from gpdmp_cli.io.sources import detect_format, read_recording
+from gpdmp_cli.io.sources import read_recording
 
 if TYPE_CHECKING:
     from gpdmp_cli.robot.models import RobotModel
@@ -72,6 +76,46 @@ def _robot(agent: AgentConfig) -> RobotModel | None:
         raise ConfigError(f"agent {agent.name!r}: {exc}") from None
 
 
+#: Tool positions are refused farther than REACH_MARGIN x R from the arm's base (R: its reach
+#: bound, ``robot.reach``; no tool point is farther than R) or with an extent (the largest
+#: range of a coordinate) above REACH_MARGIN x R (no two tool points are 2 R apart). Exp 1, 2:
+#: farthest 0.80 / 0.85 m, extent 0.40 m against 2.36 m for the kuka_lwr4; a recording in
+#: millimetres is ~1000x too large.
+REACH_MARGIN = 2.0
+
+
+def check_in_reach(x: np.ndarray, robot: RobotModel, source: str) -> None:
+    """Refuse tool positions x (T, n) [m, world] that no configuration of ``robot`` reaches
+    (see REACH_MARGIN). Raises RecordingError that names ``source``: "look like millimetres"
+    when the extent is too large and would fit divided by 1000, else what to check."""
+    from gpdmp_cli.robot.reach import tool_reach
+
+    rows = x[np.all(np.isfinite(x), axis=1)]
+    if rows.shape[0] == 0:
+        return  # nothing to measure; the processing refuses non-finite positions
+    reach = tool_reach(robot)
+    limit = REACH_MARGIN * reach
+    base = robot.T_world_base.translation[: rows.shape[1]]
+    far = float(np.max(np.linalg.norm(rows - base, axis=1)))
+    extent = float(np.max(np.ptp(rows, axis=0)))
+    why = f"{REACH_MARGIN:g} x the {robot.name}'s reach of {reach:.4g} m"
+    if extent > limit:
+        if extent / 1000.0 <= limit and far / 1000.0 <= limit:
+            head, fix = "positions look like millimetres", "convert them to metres"
+        else:
+            head, fix = "positions are far beyond the arm's reach", "check their unit (metres)"
+        raise RecordingError(
+            f"{source}: {head} (extent {extent:.4g} > {limit:.4g} m, {why}); {fix}"
+        )
+    if far > limit:
+        where = ", ".join(f"{v:g}" for v in base)
+        raise RecordingError(
+            f"{source}: positions are beyond the arm's reach (farthest {far:.4g} m from its base "
+            f"at [{where}] > {limit:.4g} m, {why}); check the agent's base and that the "
+            "positions are world coordinates in metres"
+        )
+
+
 def ingest(cfg: Config) -> dict[str, list[Ingested]]:
     """Read and process every recording of ``cfg`` (agent name -> one Ingested per recording,
     in order); check the position dimensions agree. Raises RecordingError or ConfigError."""
@@ -82,14 +126,14 @@ def ingest(cfg: Config) -> dict[str, list[Ingested]]:
                 f'agent {agent.name!r} has no recording; add recording = "file.csv" (or a list '
                 f"of files) to its [[agent]] table in {cfg.path}"
             )
-        robot: RobotModel | None = None
+        # every format, Cartesian CSV too: the name is checked and the reach is the model's
+        robot = _robot(agent)
         items: list[Ingested] = []
         for path in agent.recording:
             try:
-                fmt = agent.format if agent.format != "auto" else detect_format(path)
-                if robot is None and fmt != "cartesian_csv":  # Cartesian CSV needs no model
-                    robot = _robot(agent)
                 raw = read_recording(path, agent, robot)
+                if robot is not None:
+                    check_in_reach(raw.x, robot, str(path))
                 demo, rep = process_recording_report(
                     raw.t, raw.x, raw.force, cfg.record, source=str(path)
                 )
@@ -248,7 +292,8 @@ def record_files(
     the per-demonstration summary (and, with ``report``, :func:`ingest_report`). Returns agent
     name -> demonstrations, in agent order.
 
-    Raises RecordingError (bad recording, nothing left after filtering, mismatched dimensions),
+    Raises RecordingError (bad recording, tool positions out of the arm's reach, e.g. in
+    millimetres, nothing left after filtering, mismatched dimensions),
     ConfigError (unknown robot) or OutputError (``io.atomic``: the output cannot be written
     there; checked first) before anything is written. force: replace a read-only output.
     """
