@@ -36,14 +36,15 @@ def _path(t: np.ndarray) -> np.ndarray:
     return reach_path(t, DURATION)
 
 
-def _largest_target() -> np.ndarray:
-    """(3,) max |f| of the noise-free movement at Table I's gains."""
+def _largest_target(params: DmpParams) -> np.ndarray:
+    """(3,) max |f| of the noise-free movement at the model's gains ``params`` (derived from
+    the recording's duration by default)."""
     t = np.linspace(0.0, DURATION, 60_001)
     h = 1e-3
     x = _path(t)
     v = (_path(t + h) - _path(t - h)) / (2 * h)
     a = (_path(t + h) - 2 * x + _path(t - h)) / h**2
-    return np.abs(forcing_targets(x, v, a, x[-1], DmpParams())).max(axis=0)
+    return np.abs(forcing_targets(x, v, a, x[-1], params)).max(axis=0)
 
 
 def _run(tmp_path: Path, recording: Path, agent_extra: str = "") -> dict:
@@ -67,7 +68,7 @@ def _run(tmp_path: Path, recording: Path, agent_extra: str = "") -> dict:
         "demo": demo,
         "at_samples": at_samples,
         "metrics": result.metrics["agents"]["a"],
-        "f_ratio": f.max(axis=0) / _largest_target(),
+        "f_ratio": f.max(axis=0) / _largest_target(agent.params),
         "outside": float(outside.max() / np.linalg.norm(hi - lo)),
         "warnings": [str(w.message) for w in caught if w.category is GpdmpWarning],
         "diagnostics": agent.diagnostics,
@@ -100,8 +101,9 @@ MEASURED = {10.0: (2.09e-5, 1.79e-4), 100.0: (2.81e-6, 7.52e-6), 1000.0: (1.87e-
 def test_defaults_reproduce_the_movement_at_any_rate(cartesian: dict, rate: float) -> None:
     r = cartesian[rate]
     assert r["n_samples"] == round(DURATION * rate) + 1  # nothing downsampled
-    # measured: tracking 0.021 / 0.003 / 0.0002 mm, goal 0.27 / 0.24 / 0.19 mm,
-    # |f| / max target <= 1.12, outside the box <= 0.02 %
+    # measured (2026-12-24, gains derived from the duration): tracking 0.017 / 0.003 /
+    # 0.00004 mm, goal 0.0024 / 0.0021 / 0.0017 mm (0.27 / 0.24 / 0.19 mm with Table I's
+    # gains), |f| / max target <= 1.01, outside the box <= 0.02 %
     assert r["metrics"]["tracking_rmse"] <= 1e-3
     assert r["metrics"]["goal_error"] <= 1e-3
     assert np.all(r["f_ratio"] <= 1.5), r["f_ratio"]
