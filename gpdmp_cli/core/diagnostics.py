@@ -112,21 +112,34 @@ def diagnose_fit(d: int, fit: DimFit) -> list[Diagnostic]:
     return out
 
 
-def diagnose_overshoot(table: PhaseTable, Y: np.ndarray) -> list[Diagnostic]:
-    """|f| over the whole replay range against OVERSHOOT x max |Y| per dimension; Y (m, n)."""
+def diagnose_overshoot(table: PhaseTable, Y: np.ndarray, rest: bool = False) -> list[Diagnostic]:
+    """|f| over the whole replay range against OVERSHOOT x max |Y| per dimension; Y (m, n);
+    rest: the model was trained with the virtual rest (its fix does not suggest it again)."""
     out = []
+    fix = (
+        "record until the arm rests at its goal, or fix the lengthscale"
+        if rest
+        else "record until the arm rests at its goal, set [gp] rest_after_end = true, or fix "
+        "the lengthscale"
+    )
     peak = np.maximum(np.max(np.abs(Y), axis=0), QUIET_DIM * float(np.max(np.abs(Y))))
     f = np.max(np.abs(np.vstack([table.mean, table.tail_lo_mean, table.tail_hi_mean])), axis=0)
     for d in range(Y.shape[1]):
         if f[d] > OVERSHOOT * peak[d]:
             out.append(Diagnostic(
-                "forcing_overshoot", d, float(f[d]), float(OVERSHOOT * peak[d]),
-                "record until the arm rests at its goal, keep [gp] rest_after_end = true, or "
-                "fix the lengthscale",
+                "forcing_overshoot", d, float(f[d]), float(OVERSHOOT * peak[d]), fix,
                 f"dim {d}: the forcing term reaches {f[d]:.3g}, {f[d] / max(peak[d], 1e-300):.2g} "
                 f"x its largest target {peak[d]:.3g}",
             ))  # fmt: skip
     return out
+
+
+def _smooth_less(demo: Demonstration) -> str:
+    """The fix of an over-smoothed demonstration, for the route that smoothed it (never the
+    setting in use): the fitted smoother (it left its time scale) or a filter window."""
+    if demo.time_scale is not None:
+        return 'smooth less: use [record] derivative = "central" (the fitted smoother was used)'
+    return 'smooth less: lower [record] smooth_window or savgol_window, or use derivative = "auto"'
 
 
 def diagnose_demos(demos: Sequence[Demonstration]) -> list[Diagnostic]:
@@ -147,8 +160,7 @@ def diagnose_demos(demos: Sequence[Demonstration]) -> list[Diagnostic]:
                 if res > OVER_SMOOTHED * sd:
                     out.append(Diagnostic(
                         "over_smoothed", d, float(res), float(OVER_SMOOTHED * sd),
-                        'smooth less: lower [record] smooth_window or savgol_window, or use '
-                        'derivative = "auto"',
+                        _smooth_less(demo),
                         f"demonstration {k + 1} ({demo.source}), dim {d}: the smoothed "
                         f"positions are {res:.3g} from the recorded ones (RMS), "
                         f"{res / max(sd, 1e-300):.2g} x the noise std {sd:.3g}",

@@ -209,7 +209,8 @@ def _diagnoses(
         found += diagnose_fit(d, fit)
     if table is not None:
         recorded = ts.Y if ts.virtual is None else ts.Y[~ts.virtual]
-        found += diagnose_overshoot(table, recorded)
+        rest = ts.virtual is not None and bool(ts.virtual.any())
+        found += diagnose_overshoot(table, recorded, rest)
     return tuple(found)
 
 

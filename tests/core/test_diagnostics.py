@@ -117,7 +117,29 @@ def test_a_forcing_term_beyond_its_targets_is_named() -> None:
                     noise_std=one, signal_std=one)  # fmt: skip
     (d,) = diagnose_overshoot(tb, np.array([[2.0], [-2.0]]))  # 4 > 1.5 x 2
     assert d.code == "forcing_overshoot" and d.value == 4.0 and d.limit == 3.0
+    assert "rest_after_end = true" in d.fix  # trained without the rest: suggest it
+    (d,) = diagnose_overshoot(tb, np.array([[2.0], [-2.0]]), rest=True)
+    assert "rest_after_end" not in d.fix  # never the setting in use
     assert diagnose_overshoot(tb, np.array([[3.0]])) == []
+
+
+def test_a_fix_never_names_the_setting_in_use() -> None:
+    """An over-smoothed demonstration: the fitted smoother's fix is central differences, a
+    filter window's is a smaller window or the fitted route."""
+    from gpdmp_cli.core.demo import Demonstration
+    from gpdmp_cli.core.diagnostics import diagnose_demos
+
+    t = np.linspace(0.0, 1.0, 50)
+    x = (t**2)[:, None]
+    z = np.zeros_like(x)
+    common = dict(t=t, x=x, xd=2 * t[:, None], xdd=z + 2, mask=np.ones(50, bool),
+                  noise_std=np.array([1e-3]), smoothing_residual=np.array([1e-2]))  # fmt: skip
+    smoothed = Demonstration(**common, time_scale=np.array([0.01]))  # the fitted smoother
+    (d,) = [g for g in diagnose_demos([smoothed]) if g.code == "over_smoothed"]
+    assert 'derivative = "central"' in d.fix and '"auto"' not in d.fix
+    filtered = Demonstration(**common)  # a moving average or Savitzky-Golay window
+    (d,) = [g for g in diagnose_demos([filtered]) if g.code == "over_smoothed"]
+    assert "smooth_window" in d.fix and 'derivative = "auto"' in d.fix
 
 
 def test_diagnoses_are_stored_shown_and_refused_by_strict(tmp_path: Path) -> None:
