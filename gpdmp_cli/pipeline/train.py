@@ -20,7 +20,7 @@ from gpdmp_cli.core.cooperation import Cooperation, offsets_along
 from gpdmp_cli.core.demo import Demonstration
 from gpdmp_cli.core.model import AgentModel, IkSettings, RobotSpec, TeamModel
 from gpdmp_cli.core.train import TrainSettings, train_agent
-from gpdmp_cli.errors import ConfigError, FitError, ModelFileError
+from gpdmp_cli.errors import ConfigError, FitError, GpdmpError, ModelFileError
 from gpdmp_cli.io.atomic import Output, OutputRun
 from gpdmp_cli.io.demos import DemoFile, read_demos
 from gpdmp_cli.io.model import write_model
@@ -167,7 +167,10 @@ def _check_agent(ac: AgentConfig, n_dims: int, settings: TrainSettings) -> None:
         return
     from gpdmp_cli.robot import load_robot  # the robot layer (Pinocchio) only when needed
 
-    robot = load_robot(ac.robot, ac.base, ac.tool)
+    try:
+        robot = load_robot(ac.robot, ac.base, ac.tool)
+    except GpdmpError as exc:  # an unknown robot name: say whose it is
+        raise type(exc)(f"agent {ac.name!r}: {exc}") from None
     if n_dims != 3:
         raise ConfigError(
             f"agent {ac.name!r} drives a robot ({ac.robot}) but its recording has "

@@ -133,3 +133,18 @@ def test_the_reach_check_at_its_bounds() -> None:
     with pytest.raises(RecordingError, match=r"far beyond the arm's reach \(extent 2\.357e\+06 >"):
         check_in_reach(base + 1e6 * limit * side, robot, "huge.csv")
     check_in_reach(np.full((3, 3), np.nan), robot, "nan.csv")  # refused later, by the processing
+
+
+def test_train_names_the_agent_of_an_unknown_robot() -> None:
+    """train's own check (a config given at train time may name another robot than record's)."""
+    from gpdmp_cli.config import config_from_text
+    from gpdmp_cli.core.preprocess import process_recording
+    from gpdmp_cli.errors import ConfigError
+    from gpdmp_cli.pipeline.train import train_team
+
+    cfg = config_from_text('[[agent]]\nname = "right"\nrobot = "kuka_lwr5"\n', Path("."))
+    t = np.linspace(0.0, 2.0, 101)
+    x = np.stack([0.1 * np.sin(np.pi * t / 4) ** 2, 0 * t, 0.5 + 0 * t], axis=1)  # at rest
+    demo = process_recording(t, x, None, cfg.record, "r")
+    with pytest.raises(ConfigError, match=r"^agent 'right': unknown robot 'kuka_lwr5'; choose"):
+        train_team(cfg, {"right": [demo]})
