@@ -197,7 +197,8 @@ def _with_robot(agent: AgentModel, ac: AgentConfig) -> AgentModel:
 
 
 def _fmt(values: np.ndarray) -> str:
-    return ", ".join(f"{v:.4g}" for v in values)
+    """The values, 4 digits each; "-" for NaN (a dimension that does not move has no fit)."""
+    return ", ".join("-" if np.isnan(v) else f"{v:.4g}" for v in values)
 
 
 def agent_summary(a: AgentModel) -> list[str]:
