@@ -19,6 +19,14 @@ removed and every target is byte-for-byte as it was. Every HDF5 file of a run ca
 run's id (root attribute ``run_id``); other writers take it from ``OutputRun.run_id``. A
 writer used outside a run publishes at once, with the same checks (``force`` off).
 
+Every OS error while the outputs are written or published (a full disk, a quota, an I/O
+error) is one ``OutputError`` naming the file (``write_error``). HDF5 never sees such an
+error: ``atomic_h5`` hands h5py a file object (``_H5Sink``) that notes the first failed write
+and skips the rest, and the error is raised once the h5py file is closed — an error inside
+HDF5's own writes would be printed from h5py's deallocators ("Exception ignored") and leaves
+the library in a state in which closing the file crashes the process (HDF5 2.0, measured:
+exit 139 on a full 16 MiB file system).
+
 Only SIGKILL (or a power cut) between two renames can leave a set of outputs mixed from two
 runs; the run ids show it (``io.run_ids``), and the ``.tmp`` files it leaves are
 removed by the next run on the same output.
@@ -28,7 +36,9 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
+import errno
 import glob
+import io
 import os
 import shutil
 import signal
@@ -43,7 +53,7 @@ from typing import IO, Any
 
 import h5py
 
-from gpdmp_cli.errors import OutputError
+from gpdmp_cli.errors import OutputError, os_error_line
 from gpdmp_cli.io.bag_folder import BAG_METADATA, previous_bag_problem
 
 SCHEMA_MAJOR = 1
@@ -277,6 +287,13 @@ def _remove(path: str) -> None:
             os.unlink(path)
 
 
+def write_error(path: str | Path, exc: OSError) -> OutputError:
+    """The one-line error for an OS error while ``path`` was written: "cannot write PATH:
+    No space left on device (free space on that disk or write elsewhere)"."""
+    reason = os_error_line(OSError(exc.errno, exc.strerror or str(exc)))
+    return OutputError(f"cannot write {path}: {reason}")
+
+
 def _publish_one(tmp: str, t: _Target) -> None:
     """Give ``tmp`` the target's mode (a new file: the usual mode, umask applied) and move it
     onto the target."""
@@ -384,8 +401,11 @@ class OutputRun:
 
     def publish(self) -> None:
         """Sync every temp file, then move each onto its target (signals held meanwhile)."""
-        for tmp, _ in self._pending:
-            _sync(tmp)
+        for tmp, t in self._pending:
+            try:
+                _sync(tmp)
+            except OSError as exc:
+                raise write_error(t.path, exc) from None
         with _signals_held():
             for tmp, t in self._pending:
                 _publish_one(tmp, t)
@@ -464,21 +484,99 @@ class AtomicFiles:
 
 def write_bytes_atomic(path: str | Path, data: bytes) -> None:
     """Write ``data`` to ``path`` atomically (on any exception ``path`` is left as it was)."""
-    with AtomicFiles() as out, out.open(path, "wb") as fh:
-        fh.write(data)
+    with AtomicFiles() as out:
+        tmp = out.temp_for(path)
+        try:
+            with open(tmp, "wb") as fh:
+                fh.write(data)
+        except OSError as exc:
+            raise write_error(path, exc) from None
+
+
+class _H5Sink(io.RawIOBase):
+    """The file object h5py writes a temp file through (its "fileobj" driver): the first OS
+    error of a write is kept in ``error`` and reported as success, and later writes only
+    move the position — so HDF5 never meets a failed write (see the module text). The file
+    is incomplete then; ``atomic_h5`` raises ``error`` once h5py has closed it."""
+
+    def __init__(self, path: str) -> None:
+        super().__init__()
+        self._f = open(path, "r+b", buffering=0)  # closed by close()
+        self.error: OSError | None = None
+
+    def readable(self) -> bool:
+        return True
+
+    def writable(self) -> bool:
+        return True
+
+    def seekable(self) -> bool:
+        return True
+
+    def seek(self, pos: int, whence: int = os.SEEK_SET) -> int:
+        return self._f.seek(pos, whence)
+
+    def tell(self) -> int:
+        return self._f.tell()
+
+    def readinto(self, buffer: Any) -> int:
+        return self._f.readinto(buffer) or 0
+
+    def write(self, data: Any) -> int:
+        size = memoryview(data).nbytes
+        if self.error is None:
+            try:
+                written = self._f.write(data)
+                if written == size:
+                    return size
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))  # a short write
+            except OSError as exc:
+                self.error = exc
+        self._f.seek(size, os.SEEK_CUR)
+        return size
+
+    def truncate(self, size: int | None = None) -> int:
+        if self.error is None:
+            try:
+                return self._f.truncate(size)
+            except OSError as exc:
+                self.error = exc
+        return self.tell() if size is None else size
+
+    def flush(self) -> None:
+        pass
+
+    def close(self) -> None:
+        self._f.close()
+        super().close()
 
 
 @contextlib.contextmanager
 def atomic_h5(path: str | Path, fmt: str) -> Iterator[h5py.File]:
     """Write an HDF5 file atomically; the root gets the attributes ``format`` (= ``fmt``),
-    ``schema_version`` and ``run_id``."""
+    ``schema_version`` and ``run_id``. An OS error while it is written is one OutputError
+    (``write_error``), raised once the file is closed; the h5py file is closed (and with it
+    every h5py object of it) before its temp file is removed, also on an error."""
     with AtomicFiles() as out:
         tmp = out.temp_for(path)
-        with h5py.File(tmp, "w") as f:
-            f.attrs["format"] = fmt
-            f.attrs["schema_version"] = SCHEMA_VERSION
-            f.attrs["run_id"] = out.run_id
-            yield f
+        sink = _H5Sink(tmp)
+        try:
+            f = h5py.File(sink, "w")
+            try:
+                f.attrs["format"] = fmt
+                f.attrs["schema_version"] = SCHEMA_VERSION
+                f.attrs["run_id"] = out.run_id
+                yield f
+            finally:
+                f.close()  # closes every object of the file: none outlives it
+        except Exception:
+            if sink.error is not None:  # HDF5 stumbled over the holes the failed writes left
+                raise write_error(path, sink.error) from None
+            raise
+        finally:
+            sink.close()
+        if sink.error is not None:
+            raise write_error(path, sink.error)
 
 
 @contextlib.contextmanager

@@ -434,7 +434,10 @@ def _write(
     if rrd is not None:
         t0 = time.perf_counter()
         tmp = run.temp_for(rrd)
-        scene.stream("save", Path(tmp), run.run_id)
+        try:
+            scene.stream("save", Path(tmp), run.run_id)
+        except OSError as exc:  # the .rrd's bytes could not be written (viz.rerun_sinks)
+            raise write_error(rrd, exc) from None
         if run_id_of(tmp, ".rrd") != run.run_id:
             raise ReplayError(f"the Rerun file {rrd} could not be written completely (disk "
                               "full?) — nothing written")  # fmt: skip

@@ -3,6 +3,14 @@
 Each failure that rerun would only log (or report seconds later) is checked up front and raised
 as a one-line ReplayError: a missing viewer executable, nothing listening at the connect URL, a
 port already taken for serving.
+
+An .rrd file is written by gpdmp, not by rerun's file sink: the stream goes to rerun's
+in-memory ``binary_stream`` and ``RrdFile.write`` writes its bytes at the end, so that a full
+disk is one OSError naming the file. (Rerun's own writer thread reports a failed write only as
+log lines on stderr and "File-writer thread shut down prematurely" at the flush — or its
+flush waits for ever when the thread dies during it: measured on a full 16 MiB tmpfs.) The
+bytes are held in memory until then: about the size of the file (3 MB for 150 s of one arm
+at 1 kHz).
 """
 
 from __future__ import annotations
@@ -45,22 +53,37 @@ def check_sink(mode: str, path: Path | None, url: str | None = None) -> None:
         raise ReplayError(f"cannot write {path}: the folder {Path(path).parent} does not exist")
 
 
+class RrdFile:
+    """The .rrd of a save-mode stream: ``rec``'s data collects in memory until ``write``."""
+
+    def __init__(self, rec: rr.RecordingStream, path: Path, blueprint: rrb.Blueprint) -> None:
+        self.path = Path(path)
+        self._stream = rr.binary_stream(recording=rec)
+        rr.send_blueprint(blueprint, make_active=False, make_default=True, recording=rec)
+
+    def write(self) -> None:
+        """Flush the stream and write its bytes to ``path`` (read once: bytes read in several
+        parts do not form one valid .rrd); OSError (with ``path``) if they cannot be."""
+        data = self._stream.read(flush=True) or b""
+        try:
+            with open(self.path, "wb") as fh:
+                fh.write(data)
+        except OSError as exc:
+            raise OSError(exc.errno, exc.strerror, str(self.path)) from None
+
+
 def open_sink(
     rec: rr.RecordingStream,
     mode: str,
     path: Path | None,
     url: str | None,
     blueprint: rrb.Blueprint,
-) -> str:
-    """Attach ``rec`` to its sink with ``blueprint`` as the default layout; return its address."""
+) -> str | RrdFile:
+    """Attach ``rec`` to its sink with ``blueprint`` as the default layout; return its address
+    (save mode: the ``RrdFile`` to ``write`` at the end)."""
     check_sink(mode, path)
     if mode == "save" and path is not None:
-        path = Path(path)
-        try:
-            rec.save(path, default_blueprint=blueprint)
-        except (RuntimeError, OSError) as exc:
-            raise ReplayError(f"cannot write the Rerun file {path}: {exc}") from None
-        return str(path)
+        return RrdFile(rec, Path(path), blueprint)
     if mode == "spawn":
         exe = viewer_executable()
         if exe is None:

@@ -64,7 +64,7 @@ from gpdmp_cli.viz.rerun_robot import (
     log_robot,
 )
 from gpdmp_cli.viz.rerun_signals import SIGNAL_RATE, log_events, log_signals
-from gpdmp_cli.viz.rerun_sinks import check_sink, open_sink, serve_until_interrupted
+from gpdmp_cli.viz.rerun_sinks import RrdFile, check_sink, open_sink, serve_until_interrupted
 from gpdmp_cli.viz.rerun_style import (
     FILTERED_GREY,
     PALETTE,
@@ -158,6 +158,8 @@ def stream_replay(
         log_signals(rec, agents, signals, t_all, display_stride(signals.t, rate))
         log_events(rec, agents, signals, events, t_all)
         timings["signals_s"] = time.perf_counter() - lap
+        if isinstance(address, RrdFile):
+            address.write()  # a full disk: OSError naming the file
         if mode in ("spawn", "connect"):
             try:
                 rec.flush(timeout_sec=10.0)
@@ -166,7 +168,7 @@ def stream_replay(
         if mode == "serve":
             timings["total_s"] = time.perf_counter() - tic
             if on_serve is not None:
-                on_serve(address)
+                on_serve(str(address))
             serve_until_interrupted()
     timings.setdefault("total_s", time.perf_counter() - tic)
     return timings
