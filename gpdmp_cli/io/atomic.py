@@ -19,6 +19,16 @@ removed and every target is byte-for-byte as it was. Every HDF5 file of a run ca
 run's id (root attribute ``run_id``); other writers take it from ``OutputRun.run_id``. A
 writer used outside a run publishes at once, with the same checks (``force`` off).
 
+A run holds an exclusive ``fcntl.flock`` on a lock file beside each of its outputs,
+``.<target>.gpdmp-lock``, from the start of its ``with`` block (before anything is staged)
+until its set is published or discarded: a second run onto any of the same outputs waits for
+it (a ``GpdmpWarning`` says so once; at most ``LOCK_WAIT_S``, then one ``OutputError`` line
+naming the lock and its holder's PID), so two runs can never publish a mixed set. The locks
+are taken in the order of the outputs' real paths (no deadlock between two runs that share
+several outputs); the holder removes its lock files when it is done (a waiter that then holds
+a removed file opens the new one again), and a lock file of a SIGKILLed run is an empty file
+that the next run locks and removes (the kernel released the lock with the process).
+
 Every OS error while the outputs are written or published (a full disk, a quota, an I/O
 error) is one ``OutputError`` naming the file (``write_error``). HDF5 never sees such an
 error: ``atomic_h5`` hands h5py a file object (``_H5Sink``) that notes the first failed write
@@ -37,6 +47,7 @@ from __future__ import annotations
 import contextlib
 import contextvars
 import errno
+import fcntl
 import glob
 import io
 import os
@@ -45,7 +56,9 @@ import signal
 import stat
 import tempfile
 import threading
+import time
 import uuid
+import warnings
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -53,13 +66,19 @@ from typing import IO, Any
 
 import h5py
 
-from gpdmp_cli.errors import OutputError, os_error_line
+from gpdmp_cli.errors import GpdmpWarning, OutputError, os_error_line
 from gpdmp_cli.io.bag_folder import BAG_METADATA, previous_bag_problem
 
 SCHEMA_MAJOR = 1
 SCHEMA_VERSION = "1.0"
 TEMP_SUFFIX = ".tmp"
 OLD_SUFFIX = ".old" + TEMP_SUFFIX  # an old folder output set aside while the new one moves in
+LOCK_SUFFIX = ".gpdmp-lock"
+#: How long a run waits for another run that writes the same outputs [s]: that run holds its
+#: locks only while it writes and publishes (seconds; the bundled Exp 2 replay: ~3 s).
+LOCK_WAIT_S = 60.0
+#: Poll interval while waiting for a lock [s].
+LOCK_POLL_S = 0.02
 __all__ = ["BAG_METADATA"]  # re-exported: the file a ROS 2 bag folder holds (io.bag_folder)
 
 _RUN: contextvars.ContextVar[OutputRun | None] = contextvars.ContextVar("gpdmp_run", default=None)
@@ -294,6 +313,72 @@ def write_error(path: str | Path, exc: OSError) -> OutputError:
     return OutputError(f"cannot write {path}: {reason}")
 
 
+def lock_path(target: str | Path) -> Path:
+    """The lock file of an output: ``.<name>.gpdmp-lock`` in the output's (real) folder."""
+    real = real_path(target)
+    return real.parent / f".{real.name}{LOCK_SUFFIX}"
+
+
+def _holder(fd: int) -> str:
+    with contextlib.suppress(OSError, ValueError):
+        pid = os.pread(fd, 32, 0).decode("ascii").strip()
+        if pid.isdigit():
+            return f" (PID {pid})"
+    return ""
+
+
+def _lock(target: Path, deadline: float) -> int:
+    """An open descriptor of ``target``'s lock file, exclusively locked (``flock``); waits
+    until ``deadline`` (``time.monotonic``), then OutputError."""
+    path = lock_path(target)
+    warned = False
+    while True:
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+        except OSError as exc:
+            raise OutputError(f"cannot lock {target}: cannot create {path}: "
+                              f"{os_error_line(exc)}") from None  # fmt: skip
+        try:
+            while True:
+                try:
+                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                    break
+                except BlockingIOError:
+                    if time.monotonic() >= deadline:
+                        raise OutputError(
+                            f"another gpdmp run{_holder(fd)} is still writing {target} after "
+                            f"{LOCK_WAIT_S:g} s (it holds the lock {path}); wait for it to "
+                            "end or choose other outputs"
+                        ) from None
+                    if not warned:
+                        warnings.warn(
+                            f"another gpdmp run{_holder(fd)} is writing {target} (lock "
+                            f"{path}); waiting up to {LOCK_WAIT_S:g} s for it to finish",
+                            GpdmpWarning,
+                            stacklevel=4,
+                        )
+                        warned = True
+                    time.sleep(LOCK_POLL_S)
+            with contextlib.suppress(OSError):
+                if os.fstat(fd).st_ino == os.stat(path).st_ino:  # not removed by its holder
+                    with contextlib.suppress(OSError):  # a full disk: no PID, still a lock
+                        os.ftruncate(fd, 0)
+                        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+                    return fd
+        except BaseException:
+            os.close(fd)
+            raise
+        os.close(fd)  # its holder removed it when done: lock the new one
+
+
+def _unlock(target: Path, fd: int) -> None:
+    """Remove ``target``'s lock file (while it is held: a waiter sees the removal and opens a
+    new one) and release the lock."""
+    with contextlib.suppress(OSError):
+        os.unlink(lock_path(target))
+    os.close(fd)
+
+
 def _publish_one(tmp: str, t: _Target) -> None:
     """Give ``tmp`` the target's mode (a new file: the usual mode, umask applied) and move it
     onto the target."""
@@ -357,6 +442,7 @@ class OutputRun:
         self._inputs = dict(inputs)
         self._targets = list(check_outputs(outputs, inputs, force))
         self._pending: list[tuple[str, _Target]] = []
+        self._locks: list[tuple[Path, int]] = []  # (real target, locked descriptor)
         self._token: contextvars.Token[OutputRun | None] | None = None
 
     @property
@@ -375,6 +461,8 @@ class OutputRun:
             if _same_file(t.real, other.real):
                 raise OutputError(f"{other.label} and {path} are the same file")
         self._targets.append(t)
+        if self._token is not None:  # the run's block is active: its outputs are locked
+            self._take_locks([t])
         return t
 
     def temp_for(self, path: str | Path, folder: bool = False) -> str:
@@ -414,7 +502,28 @@ class OutputRun:
             self.published = True  # before a held signal is delivered
         self._pending.clear()
 
+    def _take_locks(self, targets: Sequence[_Target]) -> None:
+        deadline = time.monotonic() + LOCK_WAIT_S
+        for t in sorted(targets, key=lambda t: str(t.real)):
+            if all(not _same_file(t.real, held) for held, _fd in self._locks):
+                self._locks.append((t.real, _lock(t.real, deadline)))
+
+    def _release_locks(self) -> None:
+        while self._locks:
+            _unlock(*self._locks.pop())
+
+    @contextlib.contextmanager
+    def locked(self) -> Iterator[None]:
+        """Hold the locks of the run's outputs for the block (e.g. to read the set they form
+        without another run publishing meanwhile); waits as ``with run:`` does."""
+        self._take_locks(self._targets)
+        try:
+            yield
+        finally:
+            self._release_locks()
+
     def __enter__(self) -> OutputRun:
+        self._take_locks(self._targets)
         self._token = _RUN.set(self)
         return self
 
@@ -426,7 +535,10 @@ class OutputRun:
             if exc_type is None:
                 self.publish()
         finally:
-            self.discard()
+            try:
+                self.discard()
+            finally:
+                self._release_locks()
 
 
 _LATEST: list[OutputRun] = []  # the run this process started last (at most one)

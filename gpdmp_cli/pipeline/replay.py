@@ -328,7 +328,8 @@ def replay_files(
     if opts.config is not None:
         inputs["--config file"] = opts.config
     run = OutputRun(outs, inputs, opts.force)
-    warn_mixed(opts.output)
+    with run.locked():  # not while another run publishes onto the same set (io.atomic)
+        warn_mixed(opts.output)
     pushes = _pushes(team, opts.pushes)
     compile_s = warm_up()
     if compile_s > 1.0:
