@@ -26,8 +26,8 @@ import time
 from pathlib import Path
 
 from gpdmp_cli.config import load_config
-from gpdmp_cli.core.replay import replay
-from gpdmp_cli.core.rollout import warm_up
+from gpdmp_cli.core.team.replay import replay
+from gpdmp_cli.core.team.rollout import warm_up
 from gpdmp_cli.io.model import read_model
 from gpdmp_cli.io.replay_file import write_replay
 from gpdmp_cli.pipeline.bundled import bundled_config

@@ -25,7 +25,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from gpdmp_cli.core.rollout import warm_up
+from gpdmp_cli.core.team.rollout import warm_up
 from gpdmp_cli.pipeline.report import report_files
 
 REPO = Path(__file__).resolve().parents[1]

@@ -45,7 +45,7 @@ Sections
    extrapolated from m = 1 000, fits in the timeout. Synthetic forcing targets over a fixed
    log-phase span (100 s at Table I gains: s~ in [-5, 0]) holding 50 length-scales.
    Approximation error, relative to sigma_f, max over the data range and 3 length-scales
-   beyond: for m <= 5 000 measured directly against the exact GP (``core.gp.posterior``) at
+   beyond: for m <= 5 000 measured directly against the exact GP (``core.gp.gp.posterior``) at
    the SAME hyperparameters, on a model fitted with method "hilbert" (the timed model itself
    when it is reduced-rank, else a refit) so that the reduced-rank posterior is what is
    measured -- both the posterior (rebuilt on the model's basis) and the predictor table the
@@ -59,7 +59,7 @@ Sections
    the number of demonstrations (K recordings of the headline's movement: m = K x 60 000).
 4. Exact-size fits (m = 1 000): gpdmp "auto" (reduced-rank search, exact posterior), gpdmp
    "exact" and scikit-learn, each with its time and the EXACT log marginal likelihood at its
-   optimum (``core.gp.log_marginal_likelihood``, also at scikit-learn's hyperparameters), per
+   optimum (``core.gp.gp.log_marginal_likelihood``, also at scikit-learn's hyperparameters), per
    output dim. Two cases: the synthetic data of 1 (a GP sample, sigma_f / sigma_n = 100), and
    (full run) the 2-D curve of 6, a smooth, nearly noise-free movement whose optimum sits at
    the noise lower bound (sigma_f / sigma_n ~ 1e6), where the search is hardest.

@@ -32,7 +32,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from gpdmp_cli.config import load_config
-from gpdmp_cli.core.model import TeamModel
+from gpdmp_cli.core.team.model import TeamModel
 from gpdmp_cli.io.model import read_model
 from gpdmp_cli.io.replay_file import ReplayData, read_replay
 from gpdmp_cli.pipeline.record import record_files

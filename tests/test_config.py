@@ -769,7 +769,7 @@ def test_defaults() -> None:
     assert (cfg.cooperation, cfg.record) == (CooperationConfig(), RecordConfig())
     assert (cfg.replay, cfg.ik) == (ReplayConfig(), IkConfig())
     assert (cfg.path, cfg.text) == (None, text)
-    # alpha, beta, gamma derived from the demonstrations (core.dmp.gains_for_duration); tau = 1
+    # alpha, beta, gamma derived from the demonstrations (core.dmp.dmp.gains_for_duration); tau = 1
     assert (cfg.dmp.alpha, cfg.dmp.beta, cfg.dmp.gamma, cfg.dmp.tau) == (None, None, None, 1.0)
     assert cfg.dmp.derived == ("alpha", "beta", "gamma")
     p = cfg.dmp_params(4.0)  # 25 / 4, alpha / 4, 5 / 4

@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 from gpdmp_cli.config import load_config
-from gpdmp_cli.core.replay import replay
+from gpdmp_cli.core.team.replay import replay
 from gpdmp_cli.pipeline.record import ingest
 from gpdmp_cli.pipeline.replay import joint_metrics
 from gpdmp_cli.pipeline.train import train_team

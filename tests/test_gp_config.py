@@ -10,6 +10,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from gpdmp_cli.config import config_from_text
+from gpdmp_cli.core.dmp.fit_notes import render_notes
 from gpdmp_cli.errors import ConfigError
 from gpdmp_cli.io.model import read_model
 from gpdmp_cli.pipeline.record import record_files
@@ -56,7 +57,7 @@ def test_reduced_rank_model_round_trip(tmp_path: Path) -> None:
         for wa, wb in zip(a.basis_weights, b.basis_weights, strict=True):
             assert_allclose(wa, wb, rtol=0, atol=0)
         assert_allclose(a.table.mean, b.table.mean, rtol=0, atol=0)
-        assert any("reduced-rank GP" in n for n in b.notes)
+        assert any("reduced-rank GP" in n for n in render_notes(b))
     # Same fixed hyperparameters (Table I) as the bundled exact Sim 2: same forcing term
     exact = train_files(tmp_path / "demos.h5", config_from_text(SIM2, REPO / "configs"),
                         tmp_path / "exact.h5", echo=lambda _: None)  # fmt: skip

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from gpdmp_cli.config import config_from_text
-from gpdmp_cli.core.demo import Demonstration
-from gpdmp_cli.core.replay import replay
+from gpdmp_cli.core.demos.demo import Demonstration
+from gpdmp_cli.core.team.replay import replay
 from gpdmp_cli.pipeline.train import train_team
 
 pytestmark = pytest.mark.slow  # a two-agent team trained and replayed (about 12 s)

@@ -28,11 +28,11 @@ import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 from test_scenarios import _load
 
-from gpdmp_cli.core.cooperation import CERTAIN_SUM, Cooperation, normalised_sigma
-from gpdmp_cli.core.model import TeamModel
-from gpdmp_cli.core.replay import replay
-from gpdmp_cli.core.rollout import AgentDynamics, fastest_rate, rollout
-from gpdmp_cli.core.rollout_kernel import RK4_STEP_LIMIT
+from gpdmp_cli.core.team.cooperation import CERTAIN_SUM, Cooperation, normalised_sigma
+from gpdmp_cli.core.team.model import TeamModel
+from gpdmp_cli.core.team.replay import replay
+from gpdmp_cli.core.team.rollout import AgentDynamics, fastest_rate, rollout
+from gpdmp_cli.core.team.rollout_kernel import RK4_STEP_LIMIT
 from gpdmp_cli.pipeline.train import train_team
 
 pytestmark = pytest.mark.slow  # the bundled Sims, trained and replayed at 1 kHz
@@ -43,7 +43,7 @@ SIMS = ("sim1", "sim2", "sim3")
 SCHEMES = ("none", "constant", "dynamic", "leader")
 EPS = float(np.finfo(float).eps)
 #: The predictor table is refined until its interpolation error is below this times sigma_f
-#: (``core.predictor.table_from_gp``'s default tol); whether a grid is halved once more can
+#: (``core.gp.predictor.table_from_gp``'s default tol); whether a grid is halved once more can
 #: flip with the last bits of the GP, so two platforms may differ by up to this.
 TABLE_TOL = 1e-7
 #: Margin over the first-order bounds below (constants of the RK4 and of the interpolation).

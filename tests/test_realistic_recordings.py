@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 
 from gpdmp_cli.config import config_from_text
-from gpdmp_cli.core.dmp import DmpParams, forcing_targets
-from gpdmp_cli.core.replay import replay
+from gpdmp_cli.core.dmp.dmp import DmpParams, forcing_targets
+from gpdmp_cli.core.team.replay import replay
 from gpdmp_cli.errors import GpdmpWarning
 from gpdmp_cli.pipeline.record import ingest
 from gpdmp_cli.pipeline.train import train_team

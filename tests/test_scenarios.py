@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 
 from gpdmp_cli.config import Config, load_config
-from gpdmp_cli.core.demo import Demonstration
-from gpdmp_cli.core.model import TeamModel
-from gpdmp_cli.core.preprocess import process_recording
-from gpdmp_cli.core.replay import ReplayResult, replay
+from gpdmp_cli.core.demos.demo import Demonstration
+from gpdmp_cli.core.demos.preprocess import process_recording
+from gpdmp_cli.core.team.model import TeamModel
+from gpdmp_cli.core.team.replay import ReplayResult, replay
 from gpdmp_cli.io.recording import read_cartesian_csv
 from gpdmp_cli.pipeline.train import train_team
 

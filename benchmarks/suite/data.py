@@ -19,7 +19,7 @@ N_SCALES = 50  # generating length-scales over the span (sections 1, 2, 4)
 
 def span_of(duration: float) -> float:
     """Log-phase span of a demonstration of this duration [s] at the default DmpParams."""
-    from gpdmp_cli.core.dmp import DmpParams
+    from gpdmp_cli.core.dmp.dmp import DmpParams
 
     p = DmpParams()
     return p.gamma * duration / p.tau
@@ -56,8 +56,8 @@ def synthetic_demo(
     forcing_targets(x, xd, xdd, x[-1]) = f(s~) + noise exactly (the demo is not a physical
     trajectory; only its training targets matter for the fit).
     """
-    from gpdmp_cli.core.demo import Demonstration
-    from gpdmp_cli.core.dmp import DmpParams, log_phase
+    from gpdmp_cli.core.demos.demo import Demonstration
+    from gpdmp_cli.core.dmp.dmp import DmpParams, log_phase
 
     p = DmpParams()
     t = np.linspace(0.0, duration, m)
@@ -79,7 +79,7 @@ def synthetic_demo(
 def curve_demo(T: int = 1000, dt: float = 1e-3):
     """A unit-scale 2-D curve of T samples dt [s] apart: minimum-jerk (0, 0) -> (1, 0.5) plus a
     Gaussian bump in y."""
-    from gpdmp_cli.core.demo import Demonstration
+    from gpdmp_cli.core.demos.demo import Demonstration
 
     t = dt * np.arange(T)
     D = t[-1]
@@ -102,7 +102,7 @@ def peer_params(duration: float):
     """movement_primitives' DMP gains (alpha_y = 25, beta_y = 6.25 = alpha/4, critically damped;
     tau = execution time [s]; its phase reaches 0.01 at the end: alpha_z = ln 100) as
     DmpParams."""
-    from gpdmp_cli.core.dmp import DmpParams
+    from gpdmp_cli.core.dmp.dmp import DmpParams
 
     return DmpParams(alpha=25.0, beta=6.25, gamma=math.log(100.0), tau=duration)
 
@@ -111,7 +111,7 @@ def case_data(spec: dict):
     """(demonstrations, DmpParams) of a worker spec: data "synthetic" (default; m, n_scales,
     n_dims, duration, n_demos: that many demonstrations of one movement, differing in their
     noise) or "curve" (the 2-D curve of section 6 at movement_primitives' gains)."""
-    from gpdmp_cli.core.dmp import DmpParams
+    from gpdmp_cli.core.dmp.dmp import DmpParams
 
     if spec.get("data", "synthetic") == "curve":
         demo = curve_demo()

@@ -1,6 +1,6 @@
 """What a fit worker reads from a trained model's fit record: ``model.forcing``, a
-``core.forcing.GpForcing`` with one ``DimFit`` per output dimension. The fields are read, not
-the notes ``core.fit_notes`` renders from them; each reader takes the dimensions whose notes
+``core.dmp.forcing.GpForcing`` with one ``DimFit`` per output dimension. The fields are read, not
+the notes ``core.dmp.fit_notes`` renders from them; each reader takes the dimensions whose notes
 carry that quantity (``_dim_notes``), so the JSON lists keep their meaning and length."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from typing import Any
 
 def gp_dims(model) -> tuple:
     """The DimFit records of an AgentModel (one per output dim; none for an LWR model)."""
-    from gpdmp_cli.core.forcing import GpForcing
+    from gpdmp_cli.core.dmp.forcing import GpForcing
 
     f = model.forcing
     return f.dims if isinstance(f, GpForcing) else ()

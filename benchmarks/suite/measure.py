@@ -74,7 +74,7 @@ def code_version() -> str:
 
 def train_defaults() -> dict[str, Any]:
     """The defaults of train_agent: the fields of a default TrainSettings."""
-    from gpdmp_cli.core.train import TrainSettings
+    from gpdmp_cli.core.dmp.train import TrainSettings
 
     return {k: sorted(v) if isinstance(v, frozenset) else v
             for k, v in asdict(TrainSettings()).items()}  # fmt: skip
@@ -82,16 +82,16 @@ def train_defaults() -> dict[str, Any]:
 
 def exact_lml(X: np.ndarray, y: np.ndarray, l: float, sf: float, sn: float) -> float:
     """The exact GP log marginal likelihood [nats] at these hyperparameters (O(m^3)); X, y (m,)."""
-    from gpdmp_cli.core.gp import log_marginal_likelihood
+    from gpdmp_cli.core.gp.gp import log_marginal_likelihood
 
     return float(log_marginal_likelihood(X, y, np.log([l, sf, sn]), np.zeros(3, bool))[0])
 
 
 def exact_lml_rounding(X: np.ndarray, y: np.ndarray, l: float, sf: float, sn: float) -> float:
-    """|exact_lml - the same LML by core.gp.posterior| [nats]: two float64 computations of one
+    """|exact_lml - the same LML by core.gp.gp.posterior| [nats]: two float64 computations of one
     number, so a lower bound of its rounding error. At sigma_f / sigma_n ~ 1e6 (K_y's condition
     ~ 1e15) it reaches 0.01-0.1 nats: optima closer than that cannot be ranked."""
-    from gpdmp_cli.core.gp import Hyper, posterior
+    from gpdmp_cli.core.gp.gp import Hyper, posterior
 
     alt = posterior(X, y, Hyper(l, sf, sn)).log_marginal_likelihood
     return abs(exact_lml(X, y, l, sf, sn) - float(alt))

@@ -36,7 +36,7 @@ def ring(N: int, d: float | np.ndarray, model: str = "paper"):
     """Dynamic cooperation of N agents on a ring (one link for N = 2), link distances d [unit]
     (one or one a link), kappa_max = 5 N; model: one of MODELS."""
     from gpdmp_cli.config import CERTAINTY_FLOOR, HANDOVER_RATE
-    from gpdmp_cli.core.cooperation import Cooperation
+    from gpdmp_cli.core.team.cooperation import Cooperation
 
     links = np.array([(i, (i + 1) % N) for i in range(N)] if N > 2 else [(0, 1)])
     dist = np.broadcast_to(np.asarray(d, dtype=float), (len(links),)).copy()

@@ -118,7 +118,7 @@ def main(description: str = "gpdmp benchmark suite") -> None:
     if args.worker:
         serve(args.worker)
         return
-    from gpdmp_cli.core.rollout import warm_up
+    from gpdmp_cli.core.team.rollout import warm_up
 
     cfg = QUICK if args.quick else FULL
     env = _environment(args.quick, cfg)

@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from gpdmp_cli.core.dmp.fit_notes import render_notes
 from suite.data import case_data, synthetic_demo
 from suite.fit_record import error_estimates, search_likelihoods
 from suite.measure import exact_lml, exact_lml_rounding, peak_rss_mb, reset_peak, rss_now_mb
@@ -50,8 +51,8 @@ def direct_error(model) -> dict:
     (b) the model's predictor table. Also the gap between the rebuilt and the model's stored
     weights (a check that (a) is the model's posterior).
     """
-    from gpdmp_cli.core.gp import Hyper, posterior
-    from gpdmp_cli.core.hilbert import Basis, hilbert_posterior
+    from gpdmp_cli.core.gp.gp import Hyper, posterior
+    from gpdmp_cli.core.gp.hilbert import Basis, hilbert_posterior
 
     X = model.X
     out: dict[str, list] = {k: [] for k in ("post_mean", "post_std", "table_mean", "table_std",
@@ -87,8 +88,8 @@ def direct_error(model) -> dict:
 
 def _warm_up_fits(kw: dict) -> float:
     """numba cache load / compile of the kernels of both posteriors: small fits [s]."""
-    from gpdmp_cli.core.dmp import DmpParams
-    from gpdmp_cli.core.train import train_agent
+    from gpdmp_cli.core.dmp.dmp import DmpParams
+    from gpdmp_cli.core.dmp.train import train_agent
     from gpdmp_cli.errors import GpdmpError
 
     t0 = time.perf_counter()
@@ -119,7 +120,7 @@ def _fit_summary(model) -> dict[str, Any]:
         "table_error_rel": max(model.table.error_mean, model.table.error_std)
         / float(np.min(model.signal_std)),
         "notes_error": error_estimates(model),
-        "notes": list(model.notes),
+        "notes": list(render_notes(model)),
     }
 
 
@@ -136,7 +137,7 @@ def _exact_lmls(model) -> dict[str, list[float]]:
 def _error_check(model, demos, params, kw: dict) -> dict[str, Any]:
     """direct_error of the timed model if reduced-rank, else of a method "hilbert" refit (and
     of the timed model's table)."""
-    from gpdmp_cli.core.train import train_agent
+    from gpdmp_cli.core.dmp.train import train_agent
     from gpdmp_cli.errors import GpdmpError
 
     em = model
@@ -156,7 +157,7 @@ def _error_check(model, demos, params, kw: dict) -> dict[str, Any]:
 
 def worker_fit(spec: dict) -> dict:
     """train_agent on a synthetic demo (default arguments unless the spec names them)."""
-    from gpdmp_cli.core.train import train_agent
+    from gpdmp_cli.core.dmp.train import train_agent
     from gpdmp_cli.errors import GpdmpError
 
     kw = {k: spec[k] for k in ("method", "restarts", "rest_after_end") if spec.get(k) is not None}
@@ -209,7 +210,7 @@ def _sklearn_dim(X: np.ndarray, y: np.ndarray, restarts: int) -> tuple[float, An
     """(fit time [s], fitted GaussianProcessRegressor) of one output dim y (m,) at X (m,)."""
     from sklearn.gaussian_process import GaussianProcessRegressor
 
-    from gpdmp_cli.core.gp import default_bounds, default_start
+    from gpdmp_cli.core.gp.gp import default_bounds, default_start
 
     b = default_bounds(X, y)
     kernel = sk_kernel(default_start(X, y, b), b)
@@ -225,7 +226,7 @@ def _sklearn_dim(X: np.ndarray, y: np.ndarray, restarts: int) -> tuple[float, An
 def worker_sklearn_fit(spec: dict) -> dict:
     """scikit-learn's GaussianProcessRegressor on each output dim of the case (one GP per dim,
     as train_agent does); time_s is the median over repeats of the summed fit times."""
-    from gpdmp_cli.core.dmp import training_set
+    from gpdmp_cli.core.dmp.dmp import training_set
 
     demos, params = case_data(spec)
     ts = training_set(demos, params)
@@ -270,8 +271,8 @@ def worker_sklearn_fit(spec: dict) -> dict:
 
 def worker_replay_mem(spec: dict) -> dict:
     """Peak memory of a replay with a pickled table: VmHWM during the replay, and tracemalloc."""
-    from gpdmp_cli.core.dmp import DmpParams
-    from gpdmp_cli.core.rollout import AgentDynamics, rollout, warm_up
+    from gpdmp_cli.core.dmp.dmp import DmpParams
+    from gpdmp_cli.core.team.rollout import AgentDynamics, rollout, warm_up
 
     warm_up()
     table = load_table(spec["table_path"])
@@ -322,7 +323,7 @@ def worker_raw(spec: dict) -> dict:
     import warnings
 
     from gpdmp_cli.config import config_from_text
-    from gpdmp_cli.core.replay import replay
+    from gpdmp_cli.core.team.replay import replay
     from gpdmp_cli.errors import GpdmpWarning
     from gpdmp_cli.pipeline.record import ingest
     from gpdmp_cli.pipeline.train import train_team

@@ -9,13 +9,13 @@ from collections.abc import Sequence
 from dataclasses import dataclass, fields
 from typing import Any
 
-from gpdmp_cli.core.cooperation import ETA, ETA_SCHEMES, FORMATIONS, NORMALIZES, SCHEMES
-from gpdmp_cli.core.dmp import DmpParams
-from gpdmp_cli.core.gp import HYPER_NAMES
-from gpdmp_cli.core.hilbert import MAX_BASIS
-from gpdmp_cli.core.model import CONTROL_DT, DISPLAY_RATE, SIGNAL_RATE, IkSettings
-from gpdmp_cli.core.preprocess import DERIVATIVES, RecordSettings
-from gpdmp_cli.core.train import EXACT_MAX, GP_METHODS
+from gpdmp_cli.core.demos.preprocess import DERIVATIVES, RecordSettings
+from gpdmp_cli.core.dmp.dmp import DmpParams
+from gpdmp_cli.core.dmp.train import EXACT_MAX, GP_METHODS
+from gpdmp_cli.core.gp.gp import HYPER_NAMES
+from gpdmp_cli.core.gp.hilbert import MAX_BASIS
+from gpdmp_cli.core.team.cooperation import ETA, ETA_SCHEMES, FORMATIONS, NORMALIZES, SCHEMES
+from gpdmp_cli.core.team.model import CONTROL_DT, DISPLAY_RATE, SIGNAL_RATE, IkSettings
 from gpdmp_cli.errors import ConfigError
 
 # The core's vocabulary (every name and default the core defines is taken from it)
@@ -24,7 +24,7 @@ _IK = IkSettings()
 #: Default of [cooperation] handover_rate [1/s at tau = 1 s], chosen by measurement (README,
 #: "Carrying an object"): the follower's tracking error falls roughly as 1/rho and levels off
 #: from about 20 (Exp 2, right arm: 59 / 3.0 / 1.05 / 0.37 / 0.34 mm at rho = 0 / 2 / 5 / 20
-#: / 50), while the RK4 step limit (``core.rollout``) tightens as rho grows.
+#: / 50), while the RK4 step limit (``core.team.rollout``) tightens as rho grows.
 HANDOVER_RATE = 20.0
 #: Default of [cooperation] certainty_floor [1] (sigma_hat units), chosen by measurement
 #: (README, "Carrying an object"): 0.01 removes the leader chatter where both agents are
@@ -113,7 +113,7 @@ def _bounds(key: str, value: Any) -> tuple[float, float] | None:
 class DmpConfig:
     """[dmp]: gains of eqs. (1)-(2). alpha, beta, gamma [1]; tau [s] (time scaling); s0 [1].
     alpha, beta, gamma None: derived from the team's longest demonstration at training
-    (``core.dmp.gains_for_duration``; ``gpdmp train`` prints them)."""
+    (``core.dmp.dmp.gains_for_duration``; ``gpdmp train`` prints them)."""
 
     alpha: float | None = None
     beta: float | None = None
@@ -140,7 +140,7 @@ class GpConfig:
     GP input (lengthscale: log-phase units, or phase units with ``input = "phase"``). None means
     "derive from the data" (the chosen values are printed by ``gpdmp train``). rest_after_end:
     the forcing term rests (f = 0) after each demonstration's end, as if the arm had been held
-    at its goal for REST_FRACTION of the demonstration's duration longer (``core.dmp``);
+    at its goal for REST_FRACTION of the demonstration's duration longer (``core.dmp.dmp``);
     false: only the recorded samples are fitted.
     """
 
@@ -194,7 +194,7 @@ class GpConfig:
 class LwrConfig:
     """[lwr]: the locally weighted regression baseline (normalised Gaussian basis functions).
 
-    n_basis: number of basis functions; None derives it from the data (see ``core.lwr``).
+    n_basis: number of basis functions; None derives it from the data (see ``core.gp.lwr``).
     """
 
     n_basis: int | None = None
@@ -215,7 +215,7 @@ class CooperationConfig:
     handover_rate [1/s at tau = 1 s]: the velocity hand-over rho (0: the paper's model);
     certainty_floor [1]: eps added to every sigma_hat in eq. (16) and the margin by which a new
     leader must be more certain (0: the paper's model). Paper mode: formation = "distance",
-    handover_rate = 0, certainty_floor = 0 (see ``core.cooperation``).
+    handover_rate = 0, certainty_floor = 0 (see ``core.team.cooperation``).
     """
 
     scheme: str = "dynamic"
@@ -254,11 +254,11 @@ class RecordConfig(RecordSettings):
     below force_threshold - hysteresis; min_segment [s]: training segments shorter than this
     are dropped (sensor noise must not chop the data into slivers); rate [Hz] (None: keep the
     recorded rate); derivative: "auto" (a smoother fitted to the recording's own noise and
-    rate, ``core.smoothing``), "central" (moving average of smooth_window [s], 0: none, +
+    rate, ``core.demos.smoothing``), "central" (moving average of smooth_window [s], 0: none, +
     central differences) or "savgol" (Savitzky-Golay) with savgol_window [s] (None: 0.2 s)
     and savgol_order; trim_idle: drop the idle start and end (tool speed below idle_speed
     [unit/s]; None: 2 % of the peak speed). The fields and their defaults are the core's
-    (``core.preprocess.RecordSettings``); this class checks them.
+    (``core.demos.preprocess.RecordSettings``); this class checks them.
     """
 
     def __post_init__(self) -> None:

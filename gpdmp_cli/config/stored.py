@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from gpdmp_cli.config.sections import CooperationConfig, IkConfig, ReplayConfig
 from gpdmp_cli.config.team import check_agent_names
-from gpdmp_cli.core.model import TeamModel
+from gpdmp_cli.core.team.model import TeamModel
 
 
 def check_stored_settings(team: TeamModel) -> None:

@@ -10,10 +10,10 @@ from pathlib import Path
 
 from gpdmp_cli.config import sections
 from gpdmp_cli.config.sections import FORMATIONS, RECORDING_FORMATS, _one_of, _positive
-from gpdmp_cli.core.cooperation import default_kappa_max
-from gpdmp_cli.core.dmp import DmpParams, gains_for_duration
-from gpdmp_cli.core.gp import HYPER_NAMES
-from gpdmp_cli.core.train import TrainSettings
+from gpdmp_cli.core.dmp.dmp import DmpParams, gains_for_duration
+from gpdmp_cli.core.dmp.train import TrainSettings
+from gpdmp_cli.core.gp.gp import HYPER_NAMES
+from gpdmp_cli.core.team.cooperation import default_kappa_max
 from gpdmp_cli.errors import ConfigError
 
 #: The most agents a team may have.
@@ -204,7 +204,7 @@ class Config:
 
     def dmp_params(self, duration: float) -> DmpParams:
         """The core's DMP gains (eqs. (1)-(2)) from [dmp], those not given derived for the
-        team's longest demonstration of ``duration`` [s] (``core.dmp.gains_for_duration``)."""
+        team's longest demonstration of ``duration`` [s] (``core.dmp.dmp.gains_for_duration``)."""
         d = self.dmp
         return gains_for_duration(
             duration, alpha=d.alpha, beta=d.beta, gamma=d.gamma, tau=d.tau, s0=d.s0

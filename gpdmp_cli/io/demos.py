@@ -51,8 +51,8 @@ import h5py
 import numpy as np
 
 from gpdmp_cli import __version__
-from gpdmp_cli.core.demo import Demonstration
-from gpdmp_cli.core.preprocess import mean_rate
+from gpdmp_cli.core.demos.demo import Demonstration
+from gpdmp_cli.core.demos.preprocess import mean_rate
 from gpdmp_cli.errors import GpdmpError, ModelFileError
 from gpdmp_cli.io.atomic import atomic_h5
 from gpdmp_cli.io.h5util import check_digest, open_gpdmp_h5, store_digest

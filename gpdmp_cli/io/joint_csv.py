@@ -12,7 +12,7 @@ columns are ignored (their cells are not read), empty lines skipped.
   measured joint positions [rad]; optionally ``et1..etN`` external torques [N m]; ``index``,
   ``mt1..mtN`` (measured torque), ``dt`` and the rest are ignored.
 
-Repeated and out-of-order stamps are repaired (:func:`gpdmp_cli.core.streams.repair_stamps`).
+Repeated and out-of-order stamps are repaired (:func:`gpdmp_cli.core.demos.streams.repair_stamps`).
 A file is parsed by numpy's C reader; if that fails, by the csv module, row by row, to name
 the line and column of the problem: ``arm.csv line 7, column 'q3': 'abc' is not a number``.
 """

@@ -27,9 +27,10 @@ Layout (schema 1.x; root attrs ``format = "gpdmp-model"``, ``schema_version``, `
                               searched_reduced_rank, spread_rho, table_tol; for "hilbert" basis
                               (n, 3) [centre, half-width, M] and basis_weights (n, M) (rows
                               NaN-padded to the largest M_d) — no m x m or m x M matrices
-    /agents/<name>/gp/fits/dim_<d>  attrs: the fit record of dimension d (``core.model.DimFit``:
-                              start, bounds, optimized, given, converged, message, jitter,
-                              cutoff, error estimates, lengthscale_floor, ...; collections as
+    /agents/<name>/gp/fits/dim_<d>  attrs: the fit record of dimension d
+                              (``core.dmp.forcing.DimFit``: start, bounds, optimized, given,
+                              converged, message, jitter, cutoff, error estimates,
+                              lengthscale_floor, ...; collections as
                               ``<name>.json``); absent in files written before fit records
     /agents/<name>/lwr        centres (B,), widths (B,), weights (B, n) — LWR only; attr
                               n_basis_derived
@@ -40,7 +41,7 @@ Layout (schema 1.x; root attrs ``format = "gpdmp-model"``, ``schema_version``, `
                               recording's quality as in demos.h5; attrs source
     /agents/<name>/gp/virtual (m,) bool: the virtual rest samples among X, Y (absent: none)
     /agents/<name>/diagnostics/<k>  attrs code, dim, value, limit, fix, message
-                              (``core.diagnostics``; absent: none)
+                              (``core.dmp.diagnostics``; absent: none)
     digest (root attr)        "sha256:<hex>" of everything else (``io.h5util.content_digest``;
                               absent in files written before it)
 
@@ -60,22 +61,16 @@ import h5py
 import numpy as np
 
 from gpdmp_cli import __version__
-from gpdmp_cli.core.cooperation import Cooperation, offsets_along
-from gpdmp_cli.core.demo import Demonstration
-from gpdmp_cli.core.diagnostics import Diagnostic
-from gpdmp_cli.core.dmp import DmpParams
-from gpdmp_cli.core.gp import Hyper
-from gpdmp_cli.core.lwr import LwrModel
-from gpdmp_cli.core.model import (
-    AgentModel,
-    DimFit,
-    GpForcing,
-    IkSettings,
-    LwrForcing,
-    RobotSpec,
-    TeamModel,
-)
-from gpdmp_cli.core.predictor import PhaseTable
+from gpdmp_cli.core.demos.demo import Demonstration
+from gpdmp_cli.core.dmp.dmp import DmpParams
+from gpdmp_cli.core.dmp.fit_notes import render_notes
+from gpdmp_cli.core.dmp.forcing import Diagnostic, DimFit, GpForcing, LwrForcing
+from gpdmp_cli.core.dmp.model import AgentModel, RobotSpec
+from gpdmp_cli.core.gp.gp import Hyper
+from gpdmp_cli.core.gp.lwr import LwrModel
+from gpdmp_cli.core.gp.predictor import PhaseTable
+from gpdmp_cli.core.team.cooperation import Cooperation, offsets_along
+from gpdmp_cli.core.team.model import IkSettings, TeamModel
 from gpdmp_cli.errors import GpdmpError, ModelFileError
 from gpdmp_cli.io.atomic import atomic_h5
 from gpdmp_cli.io.demos import get_quality, put_quality
@@ -150,7 +145,7 @@ def _write_agent(ag: h5py.Group, a: AgentModel) -> None:
     ag.attrs["regressor"] = a.regressor
     ag.attrs["input"] = a.input_kind
     ag.attrs["n_dims"] = a.n_dims
-    ag.attrs["notes"] = json.dumps(list(a.notes))
+    ag.attrs["notes"] = json.dumps(list(render_notes(a)))
     for k in ("start", "goal", "v0"):
         ag[k] = getattr(a, k)
     if a.robot is not None:

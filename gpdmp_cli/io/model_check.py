@@ -17,7 +17,9 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from gpdmp_cli.core.model import AgentModel, GpForcing, TeamModel
+from gpdmp_cli.core.dmp.forcing import GpForcing
+from gpdmp_cli.core.dmp.model import AgentModel
+from gpdmp_cli.core.team.model import TeamModel
 
 #: The GP hyperparameters stored per dimension in /agents/<name>/gp, each finite and > 0.
 HYPER_DATASETS = ("lengthscale", "signal_std", "noise_std")

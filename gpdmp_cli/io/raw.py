@@ -18,9 +18,9 @@ from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
-from gpdmp_cli.core.demo import TimedPositions
-from gpdmp_cli.core.preprocess import mean_rate
-from gpdmp_cli.core.streams import StampRepair, repair_stamps
+from gpdmp_cli.core.demos.demo import TimedPositions
+from gpdmp_cli.core.demos.preprocess import mean_rate
+from gpdmp_cli.core.demos.streams import StampRepair, repair_stamps
 from gpdmp_cli.errors import RecordingError
 
 if TYPE_CHECKING:
@@ -64,7 +64,7 @@ class StreamInfo:
 
 @dataclass(frozen=True, eq=False)
 class RawRecording(TimedPositions):
-    """One recording as read, before :func:`gpdmp_cli.core.preprocess.process_recording`.
+    """One recording as read, before :func:`gpdmp_cli.core.demos.preprocess.process_recording`.
 
     t: (T,) strictly increasing times [s] (as in the file for CSV; from the first joint stamp
     for bags). x: (T, n) tool-point positions in the world [m] (joint-space sources) or the
@@ -96,7 +96,7 @@ class RawRecording(TimedPositions):
 
 
 def repaired_stream(t: np.ndarray, name: str, source: str) -> tuple[np.ndarray, StreamInfo]:
-    """Stamp repair (:func:`gpdmp_cli.core.streams.repair_stamps`) of one stream.
+    """Stamp repair (:func:`gpdmp_cli.core.demos.streams.repair_stamps`) of one stream.
 
     t: (T,) times [s] in file order. Returns ``(keep (T',) indices into t, StreamInfo)``."""
     keep, repair = repair_stamps(t, f"{source} ({name})")

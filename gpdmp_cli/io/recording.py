@@ -5,7 +5,7 @@ Format (``.csv``, or the same gzip-compressed, ``.csv.gz``, detected by content)
 - UTF-8 text (a byte-order mark is allowed), comma-separated, standard CSV quoting;
 - a header row naming the columns (case-insensitive, surrounding spaces ignored);
 - ``t``: time [s], increasing; a few repeated or out-of-order stamps (up to 5 % of the rows)
-  are repaired as in the joint CSV (:func:`gpdmp_cli.core.streams.repair_stamps`: sorted by
+  are repaired as in the joint CSV (:func:`gpdmp_cli.core.demos.streams.repair_stamps`: sorted by
   time, the first row of each repeated stamp kept) and reported by ``gpdmp record``;
 - positions ``x``, ``x,y`` or ``x,y,z`` [m, or any length unit used consistently];
 - optional external force ``fx``, ``fx,fy`` or ``fx,fy,fz`` [N], or ``f`` for a 1-D force;
@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gpdmp_cli.core.demo import TimedPositions
+from gpdmp_cli.core.demos.demo import TimedPositions
 from gpdmp_cli.errors import RecordingError
 from gpdmp_cli.io.raw import StreamInfo, repaired_stream
 

@@ -48,9 +48,9 @@ import h5py
 import numpy as np
 
 from gpdmp_cli import __version__
-from gpdmp_cli.core.model import TeamModel
-from gpdmp_cli.core.replay import ReplayResult
-from gpdmp_cli.core.team_metrics import link_errors
+from gpdmp_cli.core.team.model import TeamModel
+from gpdmp_cli.core.team.replay import ReplayResult
+from gpdmp_cli.core.team.team_metrics import link_errors
 from gpdmp_cli.errors import GpdmpError, GpdmpWarning, ModelFileError
 from gpdmp_cli.io.atomic import atomic_h5, write_bytes_atomic
 from gpdmp_cli.io.h5util import open_gpdmp_h5

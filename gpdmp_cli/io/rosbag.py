@@ -5,7 +5,7 @@
   and orders them (default: all, in message order; they must number the robot's nq);
 - ``wrench_topic`` (optional, geometry_msgs/WrenchStamped): the external force at the tool
   [N], taken as world-frame, interpolated onto the joint stamps
-  (:func:`gpdmp_cli.core.streams.merge_onto`); without it the recording has no force.
+  (:func:`gpdmp_cli.core.demos.streams.merge_onto`); without it the recording has no force.
 
 Time is the messages' header stamps, relative to the first joint stamp [s] (the bag's
 receive times if every header stamp is zero). Repeated and out-of-order stamps are repaired
@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from gpdmp_cli.core.streams import merge_onto
+from gpdmp_cli.core.demos.streams import merge_onto
 from gpdmp_cli.errors import RecordingError
 from gpdmp_cli.io.raw import RawRecording, from_joint_angles, repaired_stream, require_robot
 from gpdmp_cli.io.ros_decode import JOINT_STATE, WRENCH_STAMPED, decode_uniform, xyz

@@ -10,8 +10,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from gpdmp_cli.core.demo import Demonstration
-from gpdmp_cli.core.model import TeamModel
+from gpdmp_cli.core.demos.demo import Demonstration
+from gpdmp_cli.core.team.model import TeamModel
 from gpdmp_cli.errors import ConfigError, GpdmpError, ModelFileError
 from gpdmp_cli.io.atomic import Output, OutputRun, check_outputs, write_bytes_atomic
 from gpdmp_cli.io.model import read_model

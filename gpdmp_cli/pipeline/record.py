@@ -5,10 +5,10 @@ For each ``[[agent]]`` of the config and each of its recordings: read it in its 
 HDF5; joint-space logs through the agent's robot model; an agent's robot name is checked for
 every format, and tool positions beyond its reach are refused: :func:`check_in_reach`),
 resample, smooth, differentiate, force-filter and trim it
-(:func:`gpdmp_cli.core.preprocess.process_recording_report`), then write every demonstration at
-once (:func:`gpdmp_cli.io.demos.write_demos`, atomic: on any error the output is not touched).
-Settings come from ``[record]``; command-line options override them. ``--report`` prints what
-the ingest did to each recording (:func:`ingest_report`).
+(:func:`gpdmp_cli.core.demos.preprocess.process_recording_report`), then write every
+demonstration at once (:func:`gpdmp_cli.io.demos.write_demos`, atomic: on any error the output
+is not touched). Settings come from ``[record]``; command-line options override them.
+``--report`` prints what the ingest did to each recording (:func:`ingest_report`).
 """
 
 from __future__ import annotations
@@ -22,8 +22,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from gpdmp_cli.config import AgentConfig, Config, RecordConfig
-from gpdmp_cli.core.demo import Demonstration
-from gpdmp_cli.core.preprocess import ProcessReport, mean_rate, process_recording_report
+from gpdmp_cli.core.demos.demo import Demonstration
+from gpdmp_cli.core.demos.preprocess import ProcessReport, mean_rate, process_recording_report
 from gpdmp_cli.errors import ConfigError, RecordingError
 from gpdmp_cli.io.atomic import Output, OutputRun
 from gpdmp_cli.io.demos import write_demos

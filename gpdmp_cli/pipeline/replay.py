@@ -24,15 +24,15 @@ import numpy as np
 
 from gpdmp_cli.config import RERUN_MODES, load_replay_settings
 from gpdmp_cli.config.stored import check_stored_settings
-from gpdmp_cli.core.cooperation import SCHEMES
-from gpdmp_cli.core.model import TeamModel
-from gpdmp_cli.core.preprocess import MAX_POSITION
-from gpdmp_cli.core.replay import ReplayResult, goal_misses, tracking_rmse
-from gpdmp_cli.core.replay import replay as run_replay
-from gpdmp_cli.core.rollout import Push, warm_up
-from gpdmp_cli.core.team_metrics import goal_mismatch, team_metrics
+from gpdmp_cli.core.demos.preprocess import MAX_POSITION
+from gpdmp_cli.core.team.cooperation import SCHEMES
+from gpdmp_cli.core.team.model import TeamModel
+from gpdmp_cli.core.team.replay import ReplayResult, goal_misses, tracking_rmse
+from gpdmp_cli.core.team.replay import replay as run_replay
+from gpdmp_cli.core.team.rollout import Push, warm_up
+from gpdmp_cli.core.team.team_metrics import goal_mismatch, team_metrics
 from gpdmp_cli.errors import ConfigError, GpdmpWarning, ModelFileError, ReplayError
-from gpdmp_cli.io.atomic import Output, OutputRun, check_folder, write_error
+from gpdmp_cli.io.atomic import Output, OutputRun, check_folder
 from gpdmp_cli.io.model import REMEDY, read_model
 from gpdmp_cli.io.replay_file import metrics_json, warn_mixed, write_replay, write_text_atomic
 from gpdmp_cli.io.run_ids import file_sha256, run_id_of
@@ -67,7 +67,7 @@ class ReplayOptions:
     signal_rate [Hz]; on_unreachable: "stop" | "continue"; config: a file whose
     [cooperation], [replay], [ik], [[link]] tables apply; pushes: (agent, t [s], dx) each;
     flags: cooperation settings of the command line; force: replace read-only outputs;
-    strict: a goal missed (``core.replay.goal_misses``) is an error, nothing written.
+    strict: a goal missed (``core.team.replay.goal_misses``) is an error, nothing written.
     """
 
     cooperation: str | None = None
@@ -197,7 +197,7 @@ def _check_goals(
     team: TeamModel, result: ReplayResult, arms: Sequence[Any], strict: bool
 ) -> ReplayResult:
     """Each agent that ends beyond 1 mm (an arm: GOAL_TOLERANCE_M) or 1 % of its range of its
-    goal (``core.replay.goal_misses``): a GpdmpWarning naming the cause, the miss in the
+    goal (``core.team.replay.goal_misses``): a GpdmpWarning naming the cause, the miss in the
     metrics (agents/<name>/goal_missed: limit, cause, needed_duration), or with ``strict``
     a ReplayError before anything is written."""
     reached = result.rollout.x[-1].copy()

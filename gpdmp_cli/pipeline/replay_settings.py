@@ -10,8 +10,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from gpdmp_cli.config import FORMATIONS, LinkConfig, ReplaySettingsFile
-from gpdmp_cli.core.cooperation import Cooperation, default_kappa_max
-from gpdmp_cli.core.model import TeamModel
+from gpdmp_cli.core.team.cooperation import Cooperation, default_kappa_max
+from gpdmp_cli.core.team.model import TeamModel
 from gpdmp_cli.errors import ConfigError
 
 

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from gpdmp_cli.config import Config, load_config
-from gpdmp_cli.core.model import TeamModel
+from gpdmp_cli.core.team.model import TeamModel
 from gpdmp_cli.errors import ConfigError
 from gpdmp_cli.io.atomic import Output, OutputRun, write_bytes_atomic
 from gpdmp_cli.io.model import read_model

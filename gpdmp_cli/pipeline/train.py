@@ -16,10 +16,12 @@ from pathlib import Path
 import numpy as np
 
 from gpdmp_cli.config import AgentConfig, Config, config_from_text
-from gpdmp_cli.core.cooperation import Cooperation, offsets_along
-from gpdmp_cli.core.demo import Demonstration
-from gpdmp_cli.core.model import AgentModel, IkSettings, RobotSpec, TeamModel
-from gpdmp_cli.core.train import TrainSettings, train_agent
+from gpdmp_cli.core.demos.demo import Demonstration
+from gpdmp_cli.core.dmp.fit_notes import render_notes
+from gpdmp_cli.core.dmp.model import AgentModel, RobotSpec
+from gpdmp_cli.core.dmp.train import TrainSettings, train_agent
+from gpdmp_cli.core.team.cooperation import Cooperation, offsets_along
+from gpdmp_cli.core.team.model import IkSettings, TeamModel
 from gpdmp_cli.errors import ConfigError, FitError, GpdmpError, ModelFileError
 from gpdmp_cli.io.atomic import Output, OutputRun
 from gpdmp_cli.io.demos import DemoFile, read_demos
@@ -223,7 +225,7 @@ def agent_summary(a: AgentModel) -> list[str]:
         f"  predictor: {tb.n_nodes} log-phase nodes in [{tb.lo:.3f}, {tb.hi:.3f}], "
         f"max interpolation error mean {tb.error_mean:.2g}, std {tb.error_std:.2g}"
     )
-    lines.extend(f"  {note}" for note in a.notes)
+    lines.extend(f"  {note}" for note in render_notes(a))
     lines.extend(f"  diagnostic {dg.code}: {dg.message}; {dg.fix}" for dg in a.diagnostics)
     return lines
 
@@ -253,7 +255,7 @@ def train_files(
 ) -> TeamModel:
     """Read demos, train, write the model; returns the team. ``config`` None: the stored one.
     Progress ("training agent ...") goes to stderr, the summary to ``echo``. strict: a
-    diagnosis (``core.diagnostics``) is a FitError, and nothing is written. The output is
+    diagnosis (``core.dmp.diagnostics``) is a FitError, and nothing is written. The output is
     checked before training (``io.atomic.OutputRun``); force: replace a read-only one."""
     inputs: dict[str, Path] = {"demonstration file": demos_path}
     if config is not None and config.path is not None:

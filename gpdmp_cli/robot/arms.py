@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gpdmp_cli.core.model import TeamModel
-from gpdmp_cli.core.replay import ReplayResult
+from gpdmp_cli.core.team.model import TeamModel
+from gpdmp_cli.core.team.replay import ReplayResult
 from gpdmp_cli.robot.ik import solve_point, solve_trajectory, unreachable_report
 from gpdmp_cli.robot.models import RobotModel, load_robot, tool_positions
 

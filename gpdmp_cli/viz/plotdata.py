@@ -15,9 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from gpdmp_cli.core.cooperation import Cooperation, gains, normalised_sigma
-from gpdmp_cli.core.lwr import fit_lwr
-from gpdmp_cli.core.model import AgentModel
+from gpdmp_cli.core.dmp.model import AgentModel
+from gpdmp_cli.core.gp.lwr import fit_lwr
+from gpdmp_cli.core.team.cooperation import Cooperation, gains, normalised_sigma
 from gpdmp_cli.errors import ConfigError
 
 DIM_NAMES = "xyz"
@@ -72,7 +72,7 @@ def forcing_curves(agent: AgentModel, lwr: bool = False, n_points: int = 2000) -
     The grid reaches a quarter of the data span below the data (where f returns to the zero
     prior, Proposition 1) and 5 % above ln s0 (replays start at s0 and s only decays). The curve
     is the predictor table the replay evaluates (``PhaseTable.evaluate``); with ``lwr`` an LWR
-    baseline is fitted (``core.lwr.fit_lwr``) on the model's X, Y.
+    baseline is fitted (``core.gp.lwr.fit_lwr``) on the model's X, Y.
     """
     X = agent.X
     top = max(float(X.max()), math.log(agent.params.s0))
@@ -87,7 +87,7 @@ def kappa_grid(kappa_max: float = 1.0, n: int = 201) -> tuple[np.ndarray, np.nda
     """kappa_i of eq. (16) for two agents over sigma_i, sigma_j in [0, 1].
 
     The stds are normalised with sigma_n = 0 and sigma_f = 1 (so sigma_hat = sigma), then the
-    gains come from ``core.cooperation.gains`` with the dynamic scheme (equal shares where both
+    gains come from ``core.team.cooperation.gains`` with the dynamic scheme (equal shares where both
     are ~0). Returns sigma (n,) and K (n, n) with K[j, i] = kappa_i(sigma_i = sigma[i],
     sigma_j = sigma[j]) (rows: sigma_j, as an image with sigma_i on the horizontal axis).
     """

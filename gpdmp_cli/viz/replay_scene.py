@@ -9,9 +9,9 @@ from pathlib import Path
 
 import numpy as np
 
-from gpdmp_cli.core.model import TeamModel
-from gpdmp_cli.core.replay import ReplayResult
-from gpdmp_cli.core.team_metrics import link_errors
+from gpdmp_cli.core.team.model import TeamModel
+from gpdmp_cli.core.team.replay import ReplayResult
+from gpdmp_cli.core.team.team_metrics import link_errors
 from gpdmp_cli.robot.arms import ArmReplay
 from gpdmp_cli.viz.scene_events import Events, IKFlags, PushEvent
 

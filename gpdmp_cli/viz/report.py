@@ -24,8 +24,8 @@ import numpy as np
 from matplotlib.backends.backend_pdf import PdfPages
 from matplotlib.figure import Figure
 
-from gpdmp_cli.core.demo import Demonstration
-from gpdmp_cli.core.model import TeamModel
+from gpdmp_cli.core.demos.demo import Demonstration
+from gpdmp_cli.core.team.model import TeamModel
 from gpdmp_cli.viz import figures
 from gpdmp_cli.viz.plotdata import (
     DIM_NAMES,

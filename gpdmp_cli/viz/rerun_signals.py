@@ -28,7 +28,7 @@ from collections.abc import Sequence
 import numpy as np
 import rerun as rr
 
-from gpdmp_cli.core.model import SIGNAL_RATE
+from gpdmp_cli.core.team.model import SIGNAL_RATE
 from gpdmp_cli.viz.rerun_robot import entity_part, link_part
 from gpdmp_cli.viz.rerun_style import PALETTE, TIMELINE, agent_color, link_color
 from gpdmp_cli.viz.scene import SceneAgent, Signals

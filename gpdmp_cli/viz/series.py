@@ -16,7 +16,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
-from gpdmp_cli.core.demo import Demonstration
+from gpdmp_cli.core.demos.demo import Demonstration
 from gpdmp_cli.errors import ConfigError
 from gpdmp_cli.viz import style
 from gpdmp_cli.viz.plotdata import DIM_NAMES, ForcingCurves, thin_indices

@@ -16,7 +16,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from gpdmp_cli.core.demo import Demonstration
+from gpdmp_cli.core.demos.demo import Demonstration
 from gpdmp_cli.viz import style
 from gpdmp_cli.viz.plotdata import DIM_NAMES, thin_indices
 

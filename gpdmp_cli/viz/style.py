@@ -19,7 +19,7 @@ import numpy as np
 from matplotlib.figure import Figure, SubFigure
 from matplotlib.lines import Line2D
 
-from gpdmp_cli.core.demo import Demonstration
+from gpdmp_cli.core.demos.demo import Demonstration
 from gpdmp_cli.errors import ConfigError
 
 STYLE: dict[Any, Any] = {

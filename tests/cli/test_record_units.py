@@ -138,7 +138,7 @@ def test_the_reach_check_at_its_bounds() -> None:
 def test_train_names_the_agent_of_an_unknown_robot() -> None:
     """train's own check (a config given at train time may name another robot than record's)."""
     from gpdmp_cli.config import config_from_text
-    from gpdmp_cli.core.preprocess import process_recording
+    from gpdmp_cli.core.demos.preprocess import process_recording
     from gpdmp_cli.errors import ConfigError
     from gpdmp_cli.pipeline.train import train_team
 

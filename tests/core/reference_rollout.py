@@ -1,5 +1,5 @@
-"""A plain-numpy twin of the compiled rollout (``gpdmp_cli.core.rollout._rollout``), written
-from the equations in ``gpdmp_cli.core.cooperation`` with its numpy functions, for tests only.
+"""A plain-numpy twin of the compiled rollout (``gpdmp_cli.core.team.rollout._rollout``), written
+from the equations in ``gpdmp_cli.core.team.cooperation`` with its numpy functions, for tests only.
 
 Slow (Python per stage), so only for short runs. Returns the same fields as a Rollout.
 """
@@ -11,7 +11,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from gpdmp_cli.core.cooperation import (
+from gpdmp_cli.core.team.cooperation import (
     Cooperation,
     coupling,
     gains,
@@ -19,7 +19,7 @@ from gpdmp_cli.core.cooperation import (
     next_leader,
     normalised_sigma,
 )
-from gpdmp_cli.core.rollout import AgentDynamics, Push
+from gpdmp_cli.core.team.rollout import AgentDynamics, Push
 
 
 def _sigma_hat(agents: Sequence[AgentDynamics], lns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -1,4 +1,4 @@
-"""Tests of gpdmp_cli.core.cooperation (coupling eq. (7), kappa/eta schemes eqs. (12)-(16)) and
+"""Tests of gpdmp_cli.core.team.cooperation (coupling eq. (7), kappa/eta schemes eqs. (12)-(16)) and
 of its compiled twin inside the rollout."""
 
 from __future__ import annotations
@@ -13,18 +13,18 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
-from gpdmp_cli.core import gp
-from gpdmp_cli.core.cooperation import (
+from gpdmp_cli.core.dmp.dmp import DmpParams
+from gpdmp_cli.core.gp import gp
+from gpdmp_cli.core.gp.gp import Hyper
+from gpdmp_cli.core.gp.predictor import PhaseTable, table_from_gp
+from gpdmp_cli.core.team.cooperation import (
     CERTAIN_SUM,
     Cooperation,
     coupling,
     gains,
     normalised_sigma,
 )
-from gpdmp_cli.core.dmp import DmpParams
-from gpdmp_cli.core.gp import Hyper
-from gpdmp_cli.core.predictor import PhaseTable, table_from_gp
-from gpdmp_cli.core.rollout import AgentDynamics, rollout
+from gpdmp_cli.core.team.rollout import AgentDynamics, rollout
 from gpdmp_cli.errors import ReplayError
 
 SCHEMES = ["none", "constant", "dynamic", "leader"]

@@ -1,4 +1,4 @@
-"""Diagnoses of recordings and fits (gpdmp_cli.core.diagnostics): each kind is raised as a
+"""Diagnoses of recordings and fits (gpdmp_cli.core.dmp.diagnostics): each kind is raised as a
 GpdmpWarning with its fix, kept in the model file, shown by inspect, and refused by
 train --strict; recordings that end at rest and move well above their noise raise none."""
 
@@ -13,11 +13,11 @@ from typer.testing import CliRunner
 
 from gpdmp_cli.cli.app import app
 from gpdmp_cli.config import RecordConfig, config_from_text
-from gpdmp_cli.core.diagnostics import CODES, diagnose_fit, diagnose_overshoot
-from gpdmp_cli.core.forcing import DimFit
-from gpdmp_cli.core.gp import Hyper
-from gpdmp_cli.core.predictor import PhaseTable
-from gpdmp_cli.core.preprocess import process_recording
+from gpdmp_cli.core.demos.preprocess import process_recording
+from gpdmp_cli.core.dmp.diagnostics import CODES, diagnose_fit, diagnose_overshoot
+from gpdmp_cli.core.dmp.forcing import DimFit
+from gpdmp_cli.core.gp.gp import Hyper
+from gpdmp_cli.core.gp.predictor import PhaseTable
 from gpdmp_cli.errors import GpdmpWarning
 from gpdmp_cli.pipeline.record import ingest
 from gpdmp_cli.pipeline.train import train_team
@@ -126,8 +126,8 @@ def test_a_forcing_term_beyond_its_targets_is_named() -> None:
 def test_a_fix_never_names_the_setting_in_use() -> None:
     """An over-smoothed demonstration: the fitted smoother's fix is central differences, a
     filter window's is a smaller window or the fitted route."""
-    from gpdmp_cli.core.demo import Demonstration
-    from gpdmp_cli.core.diagnostics import diagnose_demos
+    from gpdmp_cli.core.demos.demo import Demonstration
+    from gpdmp_cli.core.dmp.diagnostics import diagnose_demos
 
     t = np.linspace(0.0, 1.0, 50)
     x = (t**2)[:, None]

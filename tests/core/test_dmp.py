@@ -1,6 +1,6 @@
-"""Tests of gpdmp_cli.core.dmp (phase, forcing targets eq. (3), training set) and of the DMP as a
-whole: trained on its own exact forcing targets it reproduces the demonstration, reaches a moved
-goal, replays slower with tau, and converges to its goal (Proposition 1)."""
+"""Tests of gpdmp_cli.core.dmp.dmp (phase, forcing targets eq. (3), training set) and of the DMP
+as a whole: trained on its own exact forcing targets it reproduces the demonstration, reaches a
+moved goal, replays slower with tau, and converges to its goal (Proposition 1)."""
 
 from __future__ import annotations
 
@@ -13,15 +13,16 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
-from gpdmp_cli.core import gp
-from gpdmp_cli.core.cooperation import Cooperation
-from gpdmp_cli.core.demo import Demonstration
-from gpdmp_cli.core.dmp import DmpParams, forcing_targets, log_phase, phase, training_set
-from gpdmp_cli.core.gp import Hyper
-from gpdmp_cli.core.model import AgentModel, TeamModel
-from gpdmp_cli.core.replay import replay
-from gpdmp_cli.core.rollout import AgentDynamics, Rollout, rollout
-from gpdmp_cli.core.train import train_agent
+from gpdmp_cli.core.demos.demo import Demonstration
+from gpdmp_cli.core.dmp.dmp import DmpParams, forcing_targets, log_phase, phase, training_set
+from gpdmp_cli.core.dmp.model import AgentModel
+from gpdmp_cli.core.dmp.train import train_agent
+from gpdmp_cli.core.gp import gp
+from gpdmp_cli.core.gp.gp import Hyper
+from gpdmp_cli.core.team.cooperation import Cooperation
+from gpdmp_cli.core.team.model import TeamModel
+from gpdmp_cli.core.team.replay import replay
+from gpdmp_cli.core.team.rollout import AgentDynamics, Rollout, rollout
 from gpdmp_cli.errors import FitError
 
 #: Synthetic movements that do not come to rest, or random fits: the diagnostics they draw

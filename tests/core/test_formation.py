@@ -15,8 +15,11 @@ from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 from reference_rollout import reference_rollout
 
-from gpdmp_cli.core import gp
-from gpdmp_cli.core.cooperation import (
+from gpdmp_cli.core.dmp.dmp import DmpParams
+from gpdmp_cli.core.gp import gp
+from gpdmp_cli.core.gp.gp import Hyper
+from gpdmp_cli.core.gp.predictor import PhaseTable, table_from_gp
+from gpdmp_cli.core.team.cooperation import (
     Cooperation,
     coupling,
     gains,
@@ -25,11 +28,8 @@ from gpdmp_cli.core.cooperation import (
     next_leader,
     offsets_along,
 )
-from gpdmp_cli.core.dmp import DmpParams
-from gpdmp_cli.core.gp import Hyper
-from gpdmp_cli.core.predictor import PhaseTable, table_from_gp
-from gpdmp_cli.core.rollout import AgentDynamics, Push, rollout
-from gpdmp_cli.core.team_metrics import link_errors, push_recovery
+from gpdmp_cli.core.team.rollout import AgentDynamics, Push, rollout
+from gpdmp_cli.core.team.team_metrics import link_errors, push_recovery
 from gpdmp_cli.errors import ReplayError
 
 

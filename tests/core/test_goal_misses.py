@@ -1,4 +1,4 @@
-"""A replay that ends off its goal says so and why (``core.replay.goal_misses``)."""
+"""A replay that ends off its goal says so and why (``core.team.replay.goal_misses``)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 from test_goal_reached import _reach_team
 
-from gpdmp_cli.core.replay import GOAL_RANGE_FRACTION, SETTLE_WT, goal_limit, goal_misses, replay
+from gpdmp_cli.core.team.replay import (
+    GOAL_RANGE_FRACTION,
+    SETTLE_WT,
+    goal_limit,
+    goal_misses,
+    replay,
+)
 
 
 def test_settle_constant_is_where_the_critically_damped_error_is_a_thousandth() -> None:

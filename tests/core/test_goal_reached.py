@@ -1,6 +1,6 @@
 """The replay reaches its goal and stays there: the data-derived DMP gains
-(``core.dmp.gains_for_duration``) and the forcing term's rest gate
-(``core.predictor.rest_gate``), against closed forms and on trained movements."""
+(``core.dmp.dmp.gains_for_duration``) and the forcing term's rest gate
+(``core.gp.predictor.rest_gate``), against closed forms and on trained movements."""
 
 from __future__ import annotations
 
@@ -16,13 +16,13 @@ from numpy.testing import assert_allclose
 from test_rollout import _zero_table
 
 from gpdmp_cli.config import config_from_text
-from gpdmp_cli.core.cooperation import Cooperation
-from gpdmp_cli.core.dmp import gains_for_duration
-from gpdmp_cli.core.predictor import rest_gate
-from gpdmp_cli.core.preprocess import process_recording
-from gpdmp_cli.core.replay import replay
-from gpdmp_cli.core.rollout import AgentDynamics, rollout
-from gpdmp_cli.core.train import rest_gate_span
+from gpdmp_cli.core.demos.preprocess import process_recording
+from gpdmp_cli.core.dmp.dmp import gains_for_duration
+from gpdmp_cli.core.dmp.train import rest_gate_span
+from gpdmp_cli.core.gp.predictor import rest_gate
+from gpdmp_cli.core.team.cooperation import Cooperation
+from gpdmp_cli.core.team.replay import replay
+from gpdmp_cli.core.team.rollout import AgentDynamics, rollout
 from gpdmp_cli.errors import FitError
 from gpdmp_cli.pipeline.train import gains_line, train_team
 from gpdmp_cli.testing.motion import reach_path

@@ -1,4 +1,5 @@
-"""Tests of gpdmp_cli.core.gp: references (scikit-learn), finite differences, properties, errors."""
+"""Tests of gpdmp_cli.core.gp.gp: references (scikit-learn), finite differences, properties,
+errors."""
 
 from __future__ import annotations
 
@@ -12,8 +13,8 @@ from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, WhiteKernel
 from sklearn.gaussian_process.kernels import ConstantKernel as C
 
-from gpdmp_cli.core import gp
-from gpdmp_cli.core.gp import HYPER_NAMES, Hyper
+from gpdmp_cli.core.gp import gp
+from gpdmp_cli.core.gp.gp import HYPER_NAMES, Hyper
 from gpdmp_cli.errors import FitError
 
 FREE_MASKS = [

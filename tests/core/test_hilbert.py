@@ -1,4 +1,4 @@
-"""Reduced-rank GP (core.hilbert) against the exact GP (core.gp), finite differences and
+"""Reduced-rank GP (core.gp.hilbert) against the exact GP (core.gp.gp), finite differences and
 direct sums; and through train_agent and the model file.
 
 Gradient of the approximate LML (the formulas in ``_Evaluator``). With Z = I + S A S,
@@ -24,10 +24,11 @@ import pytest
 from numpy.testing import assert_allclose
 from scipy.linalg import solve_triangular
 
-from gpdmp_cli.core.demo import Demonstration
-from gpdmp_cli.core.dmp import DmpParams
-from gpdmp_cli.core.fit_notes import TABLE_TOL
-from gpdmp_cli.core.gp import (
+from gpdmp_cli.core.demos.demo import Demonstration
+from gpdmp_cli.core.dmp.dmp import DmpParams
+from gpdmp_cli.core.dmp.fit_notes import TABLE_TOL, render_notes
+from gpdmp_cli.core.dmp.train import train_agent
+from gpdmp_cli.core.gp.gp import (
     HYPER_NAMES,
     Hyper,
     default_bounds,
@@ -36,7 +37,7 @@ from gpdmp_cli.core.gp import (
     log_marginal_likelihood,
     posterior,
 )
-from gpdmp_cli.core.hilbert import (
+from gpdmp_cli.core.gp.hilbert import (
     Basis,
     GramCache,
     features,
@@ -46,10 +47,10 @@ from gpdmp_cli.core.hilbert import (
     make_basis,
     spectral_cutoff,
 )
-from gpdmp_cli.core.hilbert import trig_sums as _trig_sums
-from gpdmp_cli.core.hilbert.basis import posterior_basis
-from gpdmp_cli.core.hilbert.projection import groups_for, project
-from gpdmp_cli.core.hilbert.solve import (
+from gpdmp_cli.core.gp.hilbert import trig_sums as _trig_sums
+from gpdmp_cli.core.gp.hilbert.basis import posterior_basis
+from gpdmp_cli.core.gp.hilbert.projection import groups_for, project
+from gpdmp_cli.core.gp.hilbert.solve import (
     NORMAL_EQUATIONS_TOL,
     REFINE_ABOVE,
     SOLVERS,
@@ -58,9 +59,8 @@ from gpdmp_cli.core.hilbert.solve import (
     solve,
     solve_qr,
 )
-from gpdmp_cli.core.hilbert.sums import residual_sums, sine_series
-from gpdmp_cli.core.predictor import table_from_gp
-from gpdmp_cli.core.train import train_agent
+from gpdmp_cli.core.gp.hilbert.sums import residual_sums, sine_series
+from gpdmp_cli.core.gp.predictor import table_from_gp
 from gpdmp_cli.errors import FitError
 
 #: Synthetic movements that do not come to rest, or random fits: the diagnostics they draw
@@ -361,8 +361,8 @@ def test_train_agent_switches_above_exact_max_and_says_so() -> None:
     exact = train_agent("a", demos, p, hyper=hyper, optimize=frozenset(), method="exact")
     assert approx.gp_method == "hilbert" and exact.gp_method == "exact"
     assert approx.basis is not None and approx.basis_weights is not None
-    assert any("reduced-rank GP" in n and "error estimate" in n for n in approx.notes)
-    assert any("auto: m > exact_max = 1000" in n for n in approx.notes)
+    assert any("reduced-rank GP" in n and "error estimate" in n for n in render_notes(approx))
+    assert any("auto: m > exact_max = 1000" in n for n in render_notes(approx))
     u = np.linspace(float(approx.X.min()) - 3.0, float(approx.X.max()) + 3.0, 2_000)
     ma, sa = approx.table.evaluate(u)
     me, se = exact.table.evaluate(u)
@@ -381,7 +381,7 @@ def test_train_agent_switches_above_exact_max_and_says_so() -> None:
     mean = sn @ approx.basis_weights[0] / math.sqrt(half)
     # the table's interpolation error bound: 1e-7 min sigma_f, or the posterior's error
     # estimate where larger (here, sigma_f / sigma_n = 2e4: "predictor table to within ...")
-    tol = next((float(n.split()[4]) for n in approx.notes
+    tol = next((float(n.split()[4]) for n in render_notes(approx)
                 if n.startswith("predictor table to within")), 1e-7)  # fmt: skip
     assert tol == 1e-6  # the estimate (7e-4 of min sigma_f) is above the cap
     assert_allclose(mean, approx.table.evaluate(near)[0][:, 0], rtol=0, atol=tol * sf.min())
@@ -403,7 +403,7 @@ def test_auto_below_exact_max_searches_reduced_rank_and_reports_exact_lml() -> N
     p = DmpParams(alpha=10.0, beta=2.5, gamma=1.0, tau=20.0)
     model = train_agent("a", [_demo(600)], p, restarts=0)
     assert model.gp_method == "exact"
-    lines = [n for n in model.notes if "log marginal likelihood at the fitted" in n]
+    lines = [n for n in render_notes(model) if "log marginal likelihood at the fitted" in n]
     assert len(lines) == 2  # one per dimension
 
 
@@ -485,10 +485,10 @@ def test_table_tolerance_follows_the_reduced_rank_error_estimate() -> None:
     model = train_agent("a", [_demo(3_000)], p, hyper=hyper, optimize=frozenset(),
                         exact_max=1_000)  # fmt: skip
     assert model.gp_method == "hilbert"
-    tol_note = [n for n in model.notes if n.startswith("predictor table to within")]
+    tol_note = [n for n in render_notes(model) if n.startswith("predictor table to within")]
     assert len(tol_note) == 1
     tol = float(tol_note[0].split()[4])
     assert 1e-7 < tol < 1e-6
     worst = max(model.table.error_mean, model.table.error_std) / float(np.min(model.signal_std))
     assert worst <= tol * 1.0001
-    assert not any("predictor table's interpolation error" in n for n in model.notes)
+    assert not any("predictor table's interpolation error" in n for n in render_notes(model))

@@ -1,4 +1,4 @@
-"""Tests of gpdmp_cli.core.lwr: the LWR baseline of Sim 1 (fit, derivative, f -> 0) and its
+"""Tests of gpdmp_cli.core.gp.lwr: the LWR baseline of Sim 1 (fit, derivative, f -> 0) and its
 place in training and replay (no variance: no knowledge-based cooperation)."""
 
 from __future__ import annotations
@@ -10,13 +10,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
-from gpdmp_cli.core.cooperation import Cooperation
-from gpdmp_cli.core.demo import Demonstration
-from gpdmp_cli.core.dmp import DmpParams
-from gpdmp_cli.core.lwr import LwrModel, default_n_basis, fit_lwr
-from gpdmp_cli.core.model import TeamModel
-from gpdmp_cli.core.replay import replay
-from gpdmp_cli.core.train import train_agent
+from gpdmp_cli.core.demos.demo import Demonstration
+from gpdmp_cli.core.dmp.dmp import DmpParams
+from gpdmp_cli.core.dmp.train import train_agent
+from gpdmp_cli.core.gp.lwr import LwrModel, default_n_basis, fit_lwr
+from gpdmp_cli.core.team.cooperation import Cooperation
+from gpdmp_cli.core.team.model import TeamModel
+from gpdmp_cli.core.team.replay import replay
 from gpdmp_cli.errors import FitError, ReplayError
 
 

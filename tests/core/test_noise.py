@@ -1,4 +1,4 @@
-"""Several demonstrations per agent: heteroscedastic GP noise from their spread (core.noise)."""
+"""Several demonstrations per agent: heteroscedastic GP noise from their spread (core.gp.noise)."""
 
 from __future__ import annotations
 
@@ -7,12 +7,12 @@ import pytest
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, ConstantKernel
 
-from gpdmp_cli.core.cooperation import normalised_sigma
-from gpdmp_cli.core.demo import Demonstration
-from gpdmp_cli.core.dmp import DmpParams, log_phase
-from gpdmp_cli.core.gp import Hyper, log_marginal_likelihood, posterior
-from gpdmp_cli.core.noise import spread_noise
-from gpdmp_cli.core.train import train_agent
+from gpdmp_cli.core.demos.demo import Demonstration
+from gpdmp_cli.core.dmp.dmp import DmpParams, log_phase
+from gpdmp_cli.core.dmp.train import train_agent
+from gpdmp_cli.core.gp.gp import Hyper, log_marginal_likelihood, posterior
+from gpdmp_cli.core.gp.noise import spread_noise
+from gpdmp_cli.core.team.cooperation import normalised_sigma
 
 RNG = np.random.default_rng(7)
 X = np.sort(RNG.uniform(-3.0, 0.0, 80))
@@ -99,7 +99,7 @@ def test_spread_vanishes_where_fewer_than_two_demonstrations_have_data() -> None
 def test_windowed_evaluation_equals_the_full_sum() -> None:
     """SpreadNoise.evaluate sums only the bumps within 9 rho: the same as all of them to
     ~1e-17 of the peak (exp(-40.5)), and 0 at s~ = -inf."""
-    from gpdmp_cli.core.noise import SpreadNoise
+    from gpdmp_cli.core.gp.noise import SpreadNoise
 
     rng = np.random.default_rng(7)
     centres = -3.0 + 0.01 * np.arange(400)

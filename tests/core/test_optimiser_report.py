@@ -1,17 +1,17 @@
 """Issue 12, item 8: "optimiser did not report convergence: ABNORMAL: " with nothing after it.
 
 scipy >= 1.15 reports a failed L-BFGS-B line search as "ABNORMAL: " (the reason is empty);
-``core.optimise.describe_report`` says what it means and what to do, and the train notes use it.
+``core.gp.optimise.describe_report`` says what it means and what to do, and the train notes use it.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from gpdmp_cli.core.fit_notes import _dim_notes
-from gpdmp_cli.core.forcing import DimFit, GpForcing
-from gpdmp_cli.core.gp import Hyper
-from gpdmp_cli.core.optimise import LINE_SEARCH_FAILED, describe_report, maximise
+from gpdmp_cli.core.dmp.fit_notes import _dim_notes
+from gpdmp_cli.core.dmp.forcing import DimFit, GpForcing
+from gpdmp_cli.core.gp.gp import Hyper
+from gpdmp_cli.core.gp.optimise import LINE_SEARCH_FAILED, describe_report, maximise
 
 
 def test_a_failed_line_search_is_reported_in_full() -> None:

@@ -1,4 +1,4 @@
-"""Tests of gpdmp_cli.core.predictor: the Hermite table against the exact GP posterior.
+"""Tests of gpdmp_cli.core.gp.predictor: the Hermite table against the exact GP posterior.
 
 The table replaces the exact posterior in the replay loop, so it must agree with
 GPPosterior.predict (mean, and predictive std sqrt(V + sigma_n^2)) over everything a replay
@@ -15,11 +15,10 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from gpdmp_cli.core import gp
-from gpdmp_cli.core.cooperation import Cooperation, normalised_sigma
-from gpdmp_cli.core.dmp import DmpParams
-from gpdmp_cli.core.gp import GPPosterior, Hyper
-from gpdmp_cli.core.predictor import (
+from gpdmp_cli.core.dmp.dmp import DmpParams
+from gpdmp_cli.core.gp import gp
+from gpdmp_cli.core.gp.gp import GPPosterior, Hyper
+from gpdmp_cli.core.gp.predictor import (
     PhaseTable,
     _build,
     _uniform_nodes,
@@ -27,7 +26,8 @@ from gpdmp_cli.core.predictor import (
     table_from_function,
     table_from_gp,
 )
-from gpdmp_cli.core.rollout import AgentDynamics, rollout
+from gpdmp_cli.core.team.cooperation import Cooperation, normalised_sigma
+from gpdmp_cli.core.team.rollout import AgentDynamics, rollout
 
 # The acceptance bound of the brief: the table's error is at most 1e-6 sigma_f. The build aims
 # at 1e-7 (its tol) measured at interval midpoints; 1e-6 leaves a factor 10 for the true maximum

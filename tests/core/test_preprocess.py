@@ -1,4 +1,5 @@
-"""Tests of gpdmp_cli.core.preprocess: resampling, smoothing, differentiation, force filter."""
+"""Tests of gpdmp_cli.core.demos.preprocess: resampling, smoothing, differentiation, force
+filter."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from hypothesis import strategies as st
 from numpy.testing import assert_allclose, assert_array_equal
 
 from gpdmp_cli.config import RecordConfig
-from gpdmp_cli.core.preprocess import (
+from gpdmp_cli.core.demos.preprocess import (
     TRIM_MARGIN,
     differentiate,
     drop_short_segments,
@@ -431,7 +432,7 @@ def test_process_report_says_when_the_trim_removed_all_training_data() -> None:
 
 def test_core_preprocess_imports_no_io_or_cli_library() -> None:
     code = (
-        "import sys, gpdmp_cli.core.preprocess\n"
+        "import sys, gpdmp_cli.core.demos.preprocess\n"
         "bad = {'h5py', 'typer', 'rerun', 'pinocchio', 'matplotlib'} & set(sys.modules)\n"
         "assert not bad, bad\n"
     )

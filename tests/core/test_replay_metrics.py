@@ -1,7 +1,7 @@
 """The metrics a replay is judged by, each on a case small enough to work out by hand:
-tracking_rmse over the training mask and over all samples, goal_error (gpdmp_cli.core.replay),
+tracking_rmse over the training mask and over all samples, goal_error (gpdmp_cli.core.team.replay),
 and the per-link distance / displacement / tilt errors, the formation error, the goal mismatch,
-the leader switches and the recovery from a push (gpdmp_cli.core.team_metrics)."""
+the leader switches and the recovery from a push (gpdmp_cli.core.team.team_metrics)."""
 
 from __future__ import annotations
 
@@ -12,13 +12,14 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from gpdmp_cli.core.cooperation import Cooperation
-from gpdmp_cli.core.demo import Demonstration
-from gpdmp_cli.core.dmp import DmpParams
-from gpdmp_cli.core.model import AgentModel, TeamModel
-from gpdmp_cli.core.replay import replay, tracking_rmse
-from gpdmp_cli.core.rollout import Push
-from gpdmp_cli.core.team_metrics import goal_mismatch, leader_switches, team_metrics
+from gpdmp_cli.core.demos.demo import Demonstration
+from gpdmp_cli.core.dmp.dmp import DmpParams
+from gpdmp_cli.core.dmp.model import AgentModel
+from gpdmp_cli.core.team.cooperation import Cooperation
+from gpdmp_cli.core.team.model import TeamModel
+from gpdmp_cli.core.team.replay import replay, tracking_rmse
+from gpdmp_cli.core.team.rollout import Push
+from gpdmp_cli.core.team.team_metrics import goal_mismatch, leader_switches, team_metrics
 
 #: Movements made for their arithmetic, not to come to rest under a fitted forcing term: the
 #: diagnostics they draw are tested in tests/core/test_diagnostics.py.
@@ -35,7 +36,7 @@ def _demo(t: list[float] | np.ndarray, x: list | np.ndarray, mask: list[bool]) -
 def _agent(name: str, demos: list[Demonstration], params: DmpParams = DmpParams()) -> AgentModel:
     """An agent trained on ``demos`` with fixed hyperparameters (the metrics only read its
     demonstrations and what the rollout made of them)."""
-    from gpdmp_cli.core.train import train_agent
+    from gpdmp_cli.core.dmp.train import train_agent
 
     hyper = {"lengthscale": (0.5,), "signal_std": (1.0,), "noise_std": (1e-3,)}
     return train_agent(name, demos, params, hyper=hyper, optimize=frozenset())

@@ -1,5 +1,5 @@
-"""The virtual rest after each demonstration's end (gpdmp_cli.core.dmp.rest_samples,
-training_set; core.train.train_agent): its span, count and grid, its place in the training set,
+"""The virtual rest after each demonstration's end (gpdmp_cli.core.dmp.dmp.rest_samples,
+training_set; core.dmp.train.train_agent): its span, count and grid, its place in the training set,
 the extension to REST_LENGTHSCALES fitted length-scales, and ``rest_after_end = false``.
 
 The numbers are worked out from the rules of ``rest_samples``: at the median spacing dt, for
@@ -15,9 +15,9 @@ import pytest
 from numpy.testing import assert_allclose
 
 from gpdmp_cli.config import config_from_text
-from gpdmp_cli.core.demo import Demonstration
-from gpdmp_cli.core.dmp import DmpParams, forcing_targets, rest_samples, training_set
-from gpdmp_cli.core.train import TrainSettings, train_agent
+from gpdmp_cli.core.demos.demo import Demonstration
+from gpdmp_cli.core.dmp.dmp import DmpParams, forcing_targets, rest_samples, training_set
+from gpdmp_cli.core.dmp.train import TrainSettings, train_agent
 
 TABLE_I = DmpParams()  # alpha 0.1, beta 0.025, gamma 0.05, tau 1, s0 1: ln s = -0.05 t
 #: Fixed hyperparameters on the targets' scale (~1e-3 here): the rest is what is tested, not

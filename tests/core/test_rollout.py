@@ -1,4 +1,4 @@
-"""Tests of gpdmp_cli.core.rollout: the compiled cooperative RK4 rollout of eqs. (4)-(6)."""
+"""Tests of gpdmp_cli.core.team.rollout: the compiled cooperative RK4 rollout of eqs. (4)-(6)."""
 
 from __future__ import annotations
 
@@ -9,14 +9,14 @@ import pytest
 from numpy.testing import assert_allclose
 
 from gpdmp_cli.config import config_from_text
-from gpdmp_cli.core import gp
-from gpdmp_cli.core.cooperation import Cooperation, leader_sequence
-from gpdmp_cli.core.demo import Demonstration
-from gpdmp_cli.core.dmp import DmpParams
-from gpdmp_cli.core.gp import Hyper
-from gpdmp_cli.core.predictor import PhaseTable, table_from_gp
-from gpdmp_cli.core.replay import replay
-from gpdmp_cli.core.rollout import AgentDynamics, Rollout, rollout
+from gpdmp_cli.core.demos.demo import Demonstration
+from gpdmp_cli.core.dmp.dmp import DmpParams
+from gpdmp_cli.core.gp import gp
+from gpdmp_cli.core.gp.gp import Hyper
+from gpdmp_cli.core.gp.predictor import PhaseTable, table_from_gp
+from gpdmp_cli.core.team.cooperation import Cooperation, leader_sequence
+from gpdmp_cli.core.team.replay import replay
+from gpdmp_cli.core.team.rollout import AgentDynamics, Rollout, rollout
 from gpdmp_cli.errors import GpdmpError, ReplayError
 from gpdmp_cli.pipeline.train import train_team
 

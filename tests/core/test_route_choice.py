@@ -1,5 +1,5 @@
 """``derivative = "auto"`` takes the route whose x'' agree better between the even and the odd
-samples (``core.route_choice``): central differences on clean recordings, the fitted smoother
+samples (``core.demos.route_choice``): central differences on clean recordings, the fitted smoother
 on noisy ones; and the processed demonstration is what that route gives."""
 
 from __future__ import annotations
@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from gpdmp_cli.core.filters import differentiate
-from gpdmp_cli.core.preprocess import RecordSettings, process_recording_report
-from gpdmp_cli.core.route_choice import MIN_SAMPLES, choose_route
+from gpdmp_cli.core.demos.filters import differentiate
+from gpdmp_cli.core.demos.preprocess import RecordSettings, process_recording_report
+from gpdmp_cli.core.demos.route_choice import MIN_SAMPLES, choose_route
 from gpdmp_cli.testing.motion import reach_path
 
 

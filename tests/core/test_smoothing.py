@@ -1,4 +1,4 @@
-"""Tests of gpdmp_cli.core.smoothing: the compiled smoother against its numpy twin and against
+"""Tests of gpdmp_cli.core.demos.smoothing: the compiled smoother against its numpy twin and against
 an exact GP regression with the same (white-jerk, diffuse-start) prior; the fitted noise level;
 derivatives of a known movement at three rates; irregular stamps."""
 
@@ -8,8 +8,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from gpdmp_cli.core.dmp import DmpParams, forcing_targets, log_phase
-from gpdmp_cli.core.smoothing import (
+from gpdmp_cli.core.demos.smoothing import (
     DIFFUSE,
     _kalman,
     _rts,
@@ -17,6 +16,7 @@ from gpdmp_cli.core.smoothing import (
     smooth_derivatives,
     smooth_reference,
 )
+from gpdmp_cli.core.dmp.dmp import DmpParams, forcing_targets, log_phase
 from gpdmp_cli.errors import RecordingError
 
 DURATION = 60.0  # [s]

@@ -1,4 +1,4 @@
-"""A dimension that does not move trains as f = 0 without a GP fit (``core.train.still_dims``):
+"""A dimension that does not move trains as f = 0 without a GP fit (``core.dmp.train.still_dims``):
 its range is within a few noise std; its table column is 0; the other dimensions' fits and
 the table's range are what they would be without it."""
 
@@ -11,9 +11,10 @@ import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
 from gpdmp_cli.config import config_from_text
-from gpdmp_cli.core.demo import Demonstration
-from gpdmp_cli.core.preprocess import process_recording
-from gpdmp_cli.core.train import STILL_NOISE_RANGE, still_dims
+from gpdmp_cli.core.demos.demo import Demonstration
+from gpdmp_cli.core.demos.preprocess import process_recording
+from gpdmp_cli.core.dmp.fit_notes import render_notes
+from gpdmp_cli.core.dmp.train import STILL_NOISE_RANGE, still_dims
 from gpdmp_cli.io.model import read_model, write_model
 from gpdmp_cli.pipeline.train import train_team
 from gpdmp_cli.testing.motion import reach_path
@@ -65,7 +66,7 @@ def test_a_reach_in_the_yz_plane_fits_no_gp_for_x(tmp_path: Path) -> None:
     assert fits[0].still_range <= 10 * 2e-5  # the smoothed positions of a noise-only axis
     assert np.all(a.table.mean[:, 0] == 0.0) and np.all(a.table.dmean[:, 0] == 0.0)
     assert np.any(a.table.mean[:, 1] != 0.0)
-    assert any("dim 0: does not move" in n for n in a.notes)
+    assert any("dim 0: does not move" in n for n in render_notes(a))
     # the same table range and spacing as the two moving axes alone give
     yz = _team(x[:, 1:], t).agents[0]
     assert (a.table.lo, a.table.h, a.table.n_nodes) == (yz.table.lo, yz.table.h, yz.table.n_nodes)

@@ -1,4 +1,4 @@
-"""Stamp repair and stream merging (gpdmp_cli.core.streams)."""
+"""Stamp repair and stream merging (gpdmp_cli.core.demos.streams)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose, assert_array_equal
 
-from gpdmp_cli.core.streams import StampRepair, largest_gap, merge_onto, repair_stamps
+from gpdmp_cli.core.demos.streams import StampRepair, largest_gap, merge_onto, repair_stamps
 from gpdmp_cli.errors import RecordingError
 
 

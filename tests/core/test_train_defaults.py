@@ -1,9 +1,9 @@
-"""What training derives from the recording when the config gives nothing (core.train): the
-noise floor from the smoother's target variance (core.dmp.target_variance) and the length-scale
+"""What training derives from the recording when the config gives nothing (core.dmp.train): the
+noise floor from the smoother's target variance (core.dmp.dmp.target_variance) and the length-scale
 floor from the smoother's time scale; and the ``lengthscale_floor`` diagnostic of a fit at the
-smallest length-scale the reduced-rank basis resolves (core.diagnostics).
+smallest length-scale the reduced-rank basis resolves (core.dmp.diagnostics).
 
-Rules (core.train ``_train_gp`` / ``_fit_dim``): the noise_std search starts at
+Rules (core.dmp.train ``_train_gp`` / ``_fit_dim``): the noise_std search starts at
 sqrt(mean of the target variance over the recorded samples) per dimension (the virtual rest
 excluded), the lengthscale search at RESOLUTION = 0.5 x gamma / tau x the sharpest demo's
 time scale, each only when above the data-derived lower bound and held at half the upper one;
@@ -17,12 +17,12 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from gpdmp_cli.core.demo import Demonstration
-from gpdmp_cli.core.diagnostics import SHARP_RATIO, diagnose_fit
-from gpdmp_cli.core.dmp import DmpParams, forcing_targets, target_variance
-from gpdmp_cli.core.forcing import DimFit
-from gpdmp_cli.core.gp import Hyper
-from gpdmp_cli.core.train import train_agent
+from gpdmp_cli.core.demos.demo import Demonstration
+from gpdmp_cli.core.dmp.diagnostics import SHARP_RATIO, diagnose_fit
+from gpdmp_cli.core.dmp.dmp import DmpParams, forcing_targets, target_variance
+from gpdmp_cli.core.dmp.forcing import DimFit
+from gpdmp_cli.core.dmp.train import train_agent
+from gpdmp_cli.core.gp.gp import Hyper
 
 TABLE_I = DmpParams()  # alpha 0.1, beta 0.025, gamma 0.05, tau 1
 #: The fits here are one-parameter searches on a synthetic reach; their diagnoses are not what

@@ -13,7 +13,7 @@ from numpy.testing import assert_array_equal
 
 from gpdmp_cli import __version__
 from gpdmp_cli.config import config_from_text
-from gpdmp_cli.core.demo import Demonstration
+from gpdmp_cli.core.demos.demo import Demonstration
 from gpdmp_cli.errors import ModelFileError
 from gpdmp_cli.io.atomic import atomic_h5
 from gpdmp_cli.io.demos import read_demos, write_demos

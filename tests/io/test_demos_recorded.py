@@ -19,8 +19,8 @@ from typer.testing import CliRunner
 
 from gpdmp_cli.cli import app as app_module
 from gpdmp_cli.config import RecordConfig, config_from_text
-from gpdmp_cli.core.demo import Demonstration
-from gpdmp_cli.core.preprocess import process_recording_report
+from gpdmp_cli.core.demos.demo import Demonstration
+from gpdmp_cli.core.demos.preprocess import process_recording_report
 from gpdmp_cli.errors import RecordingError
 from gpdmp_cli.io.demos import read_demos, write_demos
 from gpdmp_cli.pipeline.record import record_files

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from numpy.testing import assert_allclose, assert_array_equal
 
 from gpdmp_cli.config import RecordConfig
-from gpdmp_cli.core.preprocess import process_recording
+from gpdmp_cli.core.demos.preprocess import process_recording
 from gpdmp_cli.errors import RecordingError
 from gpdmp_cli.io.recording import read_cartesian_csv
 

@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 from numpy.testing import assert_allclose, assert_array_equal
 
 from gpdmp_cli.config import AgentConfig, RecordConfig, config_from_text
-from gpdmp_cli.core.preprocess import mask_segments, process_recording_report
+from gpdmp_cli.core.demos.preprocess import mask_segments, process_recording_report
 from gpdmp_cli.errors import ConfigError, RecordingError
 from gpdmp_cli.io.recording import read_cartesian_csv
 from gpdmp_cli.io.sources import detect_format, read_recording

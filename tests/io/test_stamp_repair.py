@@ -1,7 +1,7 @@
 """Issue 12, item 10: the Cartesian CSV and the joint CSV treat bad time stamps alike.
 
 One repeated stamp (the first row kept) and one swapped pair (sorted into place) are repaired
-and reported by both readers (``core.streams.repair_stamps``); more than 5 % of bad stamps is
+and reported by both readers (``core.demos.streams.repair_stamps``); more than 5 % of bad stamps is
 refused with one line that names the file and the share; ``gpdmp record`` prints the repair
 as a note.
 """
@@ -16,7 +16,7 @@ from numpy.testing import assert_array_equal
 from typer.testing import CliRunner
 
 from gpdmp_cli.cli.app import app
-from gpdmp_cli.core.streams import MAX_BAD_FRACTION, StampRepair
+from gpdmp_cli.core.demos.streams import MAX_BAD_FRACTION, StampRepair
 from gpdmp_cli.errors import RecordingError
 from gpdmp_cli.io.joint_csv import read_joint_csv
 from gpdmp_cli.io.recording import read_cartesian_csv

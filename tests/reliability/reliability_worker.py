@@ -18,7 +18,7 @@ import sys
 
 def _warm() -> None:
     from gpdmp_cli.cli import app as _app  # noqa: F401  (imports every command)
-    from gpdmp_cli.core.rollout import warm_up
+    from gpdmp_cli.core.team.rollout import warm_up
 
     warm_up()
 

@@ -16,8 +16,8 @@ import pytest
 from matplotlib.image import imread
 from numpy.testing import assert_allclose, assert_array_equal
 
-from gpdmp_cli.core.lwr import fit_lwr
-from gpdmp_cli.core.model import TeamModel
+from gpdmp_cli.core.gp.lwr import fit_lwr
+from gpdmp_cli.core.team.model import TeamModel
 from gpdmp_cli.errors import ConfigError
 from gpdmp_cli.io.model import read_model
 from gpdmp_cli.io.replay_file import ReplayData, read_replay

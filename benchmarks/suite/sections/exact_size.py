@@ -81,9 +81,9 @@ def bench_exact_size(cfg: dict, fit: dict) -> dict:
     print(
         f"\n[4] exact-size fits, {cfg['restarts']} restarts, the same bounds and start; time = all "
         "dims (train_agent: the whole call; sklearn: the sum of its per-dim fits); LML = exact "
-        "log marginal likelihood (core.gp) at each optimum, per dim; - best: vs the best of the "
+        "log marginal likelihood (core.gp.gp) at each optimum, per dim; - best: vs the best of the "
         f"three per dim; equal optimum = within max({LML_TOL_ABS:g}, {LML_TOL_REL:g} |LML|, "
-        "rounding) nats, rounding = |exact LML - the same by core.gp.posterior| (the larger "
+        "rounding) nats, rounding = |exact LML - the same by core.gp.gp.posterior| (the larger "
         "of the two compared)"
     )
     for data, title in cases:

@@ -28,9 +28,9 @@ def rmse_to_demo(t: np.ndarray, x: np.ndarray, demo) -> float:
 
 def _gp_row(demo, p, optimize: frozenset[str], reps: int, hyper=None) -> tuple[dict, Any]:
     """(row, model) of gpdmp: median train and replay times [s] and the replay's RMSE."""
-    from gpdmp_cli.core.cooperation import Cooperation
-    from gpdmp_cli.core.rollout import AgentDynamics, rollout
-    from gpdmp_cli.core.train import train_agent
+    from gpdmp_cli.core.dmp.train import train_agent
+    from gpdmp_cli.core.team.cooperation import Cooperation
+    from gpdmp_cli.core.team.rollout import AgentDynamics, rollout
 
     coop = Cooperation(n_agents=1, links=np.zeros((0, 2), dtype=np.int64),
                        distance=np.zeros(0), weight=np.zeros(0), scheme="none")  # fmt: skip
@@ -61,7 +61,7 @@ def _gp_row(demo, p, optimize: frozenset[str], reps: int, hyper=None) -> tuple[d
 
 
 def _gpdmp_rows(cfg: dict, demo, p) -> dict[str, dict]:
-    from gpdmp_cli.core.train import train_agent
+    from gpdmp_cli.core.dmp.train import train_agent
 
     reps = cfg["peer_repeats"]
     train_agent("warm", [demo], p)  # numba cache load of the reduced-rank search, excluded

@@ -22,8 +22,8 @@ def _sklearn_predict(cfg: dict) -> list[dict]:
     from sklearn.gaussian_process import GaussianProcessRegressor
     from sklearn.gaussian_process.kernels import RBF, ConstantKernel
 
-    from gpdmp_cli.core.dmp import DmpParams, training_set
-    from gpdmp_cli.core.gp import Hyper
+    from gpdmp_cli.core.dmp.dmp import DmpParams, training_set
+    from gpdmp_cli.core.gp.gp import Hyper
 
     sk_rows = []
     hyper = Hyper(lengthscale=span_of(DURATION) / N_SCALES, signal_std=SIGNAL_STD,
@@ -54,8 +54,8 @@ def _table_for(tmp: Path, m: int, headline_m: int) -> tuple[Path, str] | None:
 
 def _gpdmp_steps(cfg: dict, tmp: Path, headline_m: int) -> list[dict]:
     """Rows {m, N, model, gpdmp_us, ...}: median per agent-step time [us] of rollout_packed."""
-    from gpdmp_cli.core.dmp import DmpParams
-    from gpdmp_cli.core.rollout import AgentDynamics, pack_team, rollout_packed
+    from gpdmp_cli.core.dmp.dmp import DmpParams
+    from gpdmp_cli.core.team.rollout import AgentDynamics, pack_team, rollout_packed
 
     rng = np.random.default_rng(0)
     rows = []

@@ -18,7 +18,7 @@ DT = 1e-3  # [s]
 
 def _metrics(ro, x0: np.ndarray, goal: np.ndarray, coop) -> dict[str, float]:
     """Formation error (initial, max, RMS, final) and goal error (initial, final) of a replay."""
-    from gpdmp_cli.core.replay import formation_error
+    from gpdmp_cli.core.team.replay import formation_error
 
     fe = formation_error(ro.x, coop)
     fe0 = formation_error(x0[None], coop)
@@ -57,8 +57,8 @@ def _print_result(cfg: dict, out: dict) -> None:
 
 def bench_team(cfg: dict, tmp: Path) -> dict:
     """Section [8]: wall time, per agent-step time [us] and the errors of the ring replay."""
-    from gpdmp_cli.core.dmp import DmpParams
-    from gpdmp_cli.core.rollout import AgentDynamics, rollout
+    from gpdmp_cli.core.dmp.dmp import DmpParams
+    from gpdmp_cli.core.team.rollout import AgentDynamics, rollout
 
     path = tmp / "table_1000.pkl"
     if not path.exists():

@@ -1,0 +1,288 @@
+"""Replay of a trained team and the metrics a user judges it by.
+
+Metrics (all in the position unit of the recordings):
+- tracking_rmse: RMS Euclidean distance between the reproduced position, linearly interpolated
+  to the demonstration's sample times (scaled by tau_replay / tau_train), and the processed
+  demonstration over that agent's training samples; tracking_rmse_all: over all its samples.
+- goal_error: ||x(end) - g||.
+- per link (``core.team.team_metrics``): distance error |‖x_j - x_i‖ - d_ij|, displacement error
+  ‖(x_j - x_i) - offset‖ and tilt, the angle between x_j - x_i and the offset; the formation
+  error is each link's error in its own kind; leader switches; the recovery from pushes.
+
+Shapes: T samples, N agents, n dims, L links.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from gpdmp_cli.core.dmp.model import AgentModel
+from gpdmp_cli.core.team.cooperation import Cooperation
+from gpdmp_cli.core.team.model import TeamModel
+from gpdmp_cli.core.team.rollout import AgentDynamics, Push, Rollout, rollout
+from gpdmp_cli.core.team.team_metrics import goal_mismatch, leader_switches, team_metrics
+from gpdmp_cli.errors import GpdmpWarning, ReplayError
+
+
+@dataclass(frozen=True, eq=False)
+class ReplaySettings:
+    """What a replay ran with. tau [s/s]; duration, dt [s]; goal, start: (N, n); pushes as
+    applied (agent index, time of the step [s], dx)."""
+
+    cooperation: Cooperation
+    tau: float
+    tau_train: float
+    duration: float
+    dt: float
+    goal: np.ndarray
+    start: np.ndarray
+    pushes: tuple[Push, ...] = ()
+
+
+@dataclass(frozen=True, eq=False)
+class ReplayResult:
+    settings: ReplaySettings
+    rollout: Rollout
+    formation_error: np.ndarray  # (T, L), each link in its own kind
+    metrics: dict[str, Any]
+
+
+def _override(
+    name: str, what: str, values: Mapping[str, np.ndarray], agents: tuple[AgentModel, ...]
+) -> np.ndarray:
+    out = np.stack([getattr(a, what) for a in agents]).astype(float)
+    names = [a.name for a in agents]
+    for key, v in values.items():
+        if key not in names:
+            raise ReplayError(f"--{name} names unknown agent {key!r}; agents are {names}")
+        i = names.index(key)
+        v = np.asarray(v, dtype=float).ravel()
+        if v.shape != (agents[i].n_dims,):
+            raise ReplayError(
+                f"--{name} {key}={','.join(f'{c:g}' for c in v)} has {v.size} components, "
+                f"agent {key!r} has {agents[i].n_dims} dimensions"
+            )
+        if not np.all(np.isfinite(v)):
+            raise ReplayError(f"--{name} {key}= must be finite numbers")
+        out[i] = v
+    return out
+
+
+def formation_error(x: np.ndarray, coop: Cooperation) -> np.ndarray:
+    """Each link's formation error in its own kind (T, L) for positions x (T, N, n):
+    |‖x_i - x_j‖ - d_ij| (distance) or ‖(x_j - x_i) - offset‖ (displacement)."""
+    from gpdmp_cli.core.team.team_metrics import link_errors
+
+    return link_errors(x, coop).own
+
+
+def tracking_rmse(
+    t: np.ndarray, x: np.ndarray, agent: AgentModel, time_scale: float
+) -> tuple[float, float]:
+    """(over training samples, over all samples) for one agent; t (T,), x (T, n)."""
+    sq_train, sq_all = [], []
+    for d in agent.demos:
+        td = (d.t - d.t[0]) * time_scale
+        xr = np.stack([np.interp(td, t, x[:, k]) for k in range(x.shape[1])], axis=1)
+        e2 = np.sum((xr - d.x) ** 2, axis=1)
+        sq_all.append(e2)
+        sq_train.append(e2[d.mask])
+    tr = np.concatenate(sq_train)
+    al = np.concatenate(sq_all)
+    return float(np.sqrt(tr.mean())) if tr.size else float("nan"), float(np.sqrt(al.mean()))
+
+
+def _warn_inconsistent_goals(
+    mismatch: np.ndarray, coop: Cooperation, names: Sequence[str], tolerance: float
+) -> None:
+    """A GpdmpWarning for every displacement link whose goals differ from its offset by more
+    than max(tolerance, 1 % of ‖offset‖)."""
+    for e, miss in enumerate(mismatch):
+        if coop.kinds[e] != "displacement" or coop.offset is None:
+            continue
+        limit = max(tolerance, 0.01 * float(np.linalg.norm(coop.offset[e])))
+        if miss > limit:
+            first, second = (names[int(k)] for k in coop.links[e])
+            warnings.warn(
+                f"link [{first}, {second}]: the goals differ from the link's offset by "
+                f"{miss:.3g} (more than {limit:.3g}); a displacement formation keeps the "
+                "offset, so each agent stops about half of that short of its goal. Move a "
+                "goal (--goal), set the link's offset, or use formation distance",
+                GpdmpWarning,
+                stacklevel=3,
+            )
+
+
+def replay(
+    team: TeamModel,
+    *,
+    scheme: str | None = None,
+    cooperation: Cooperation | None = None,
+    goals: Mapping[str, np.ndarray] | None = None,
+    starts: Mapping[str, np.ndarray] | None = None,
+    tau: float | None = None,
+    duration: float | None = None,
+    dt: float | None = None,
+    pushes: Sequence[Push] = (),
+    goal_tolerance: float = 0.0,
+) -> ReplayResult:
+    """Simulate the cooperative reproduction of ``team`` and compute its metrics.
+
+    cooperation: settings replacing the model's (default: the model's); scheme: replaces the
+    scheme of those; goals/starts: {agent: (n,)} overrides; tau: replay time scale (default:
+    the trained tau); duration [s] (default: the model's, else 1.5 x the longest demonstration
+    x tau / tau_train); dt [s] control step (default: the model's); pushes: moves of an
+    agent's x during the replay. goal_tolerance [position unit]: a displacement link whose
+    goals disagree with its offset by more than max(goal_tolerance, 1 % of ‖offset‖) gets a
+    GpdmpWarning (the rigid formation then cannot reach both goals; the metrics' per-link
+    ``goal_mismatch`` holds the number either way).
+    """
+    agents = team.agents
+    tau_train = agents[0].params.tau
+    tau_new = tau_train if tau is None else float(tau)
+    if not (np.isfinite(tau_new) and tau_new > 0):
+        raise ReplayError(f"--tau must be > 0, got {tau}")
+    scale = tau_new / tau_train
+    coop = team.cooperation if cooperation is None else cooperation
+    if scheme is not None:
+        coop = replace(coop, scheme=scheme)
+    goal = _override("goal", "goal", goals or {}, agents)
+    start = _override("start", "start", starts or {}, agents)
+    if duration is None:
+        duration = (
+            team.duration * scale
+            if team.duration
+            else 1.5 * max(a.duration for a in agents) * scale
+        )
+    dt = team.dt if dt is None else float(dt)
+    dyn = [AgentDynamics(replace(a.params, tau=a.params.tau * scale), a.table) for a in agents]
+    # z = tau x' is invariant under a change of tau; the trained z0 = tau_train v0.
+    z0 = np.stack([a.params.tau * a.v0 for a in agents])
+    ro = rollout(dyn, coop, start, z0, goal, float(duration), dt, pushes)
+    mismatch = goal_mismatch(goal, coop)
+    _warn_inconsistent_goals(mismatch, coop, team.names, goal_tolerance)
+    applied = tuple(
+        sorted(
+            (replace(p, t=float(ro.t[int(np.ceil(p.t / dt - 1e-9))])) for p in pushes),
+            key=lambda p: p.t,
+        )
+    )
+    per_agent = {}
+    for i, a in enumerate(agents):
+        tr, tr_all = tracking_rmse(ro.t, ro.x[:, i], a, scale)
+        per_agent[a.name] = {
+            "tracking_rmse": tr,
+            "tracking_rmse_all": tr_all,
+            "goal_error": float(np.linalg.norm(ro.x[-1, i] - goal[i])),
+        }
+    team_m, own = team_metrics(ro.t, ro.x, coop, applied, team.names, mismatch)
+    metrics: dict[str, Any] = {
+        "cooperation": coop.scheme,
+        "formation": sorted(set(coop.kinds)),
+        "handover_rate": coop.handover_rate,
+        "certainty_floor": coop.certainty_floor,
+        "kappa_max": coop.kappa_max,
+        "dt": dt,
+        "duration": float(ro.t[-1]),
+        **team_m,
+        "leader_switches": leader_switches(ro.leader),
+        "agents": per_agent,
+    }
+    settings = ReplaySettings(coop, tau_new, tau_train, float(ro.t[-1]), dt, goal, start, applied)
+    return ReplayResult(settings=settings, rollout=ro, formation_error=own, metrics=metrics)
+
+
+#: The critically damped spring's error (1 + w t) e^(-w t) falls to 1e-3 of itself at w t = this.
+SETTLE_WT = 9.233
+#: A Cartesian agent's goal counts as missed beyond this fraction of its demonstrations' range.
+GOAL_RANGE_FRACTION = 0.01
+
+
+@dataclass(frozen=True)
+class GoalMiss:
+    """An agent that ended farther from its goal than ``limit``.
+
+    agent: its name; error, limit [position unit]; cause: "duration" (the replay ended before
+    the DMP's spring could settle: ``needed`` [s] is the duration it needs), "reach" (its
+    DMP reached the goal, its arm's tool did not: the goal is out of the arm's reach) or
+    "held" (a displacement link whose goals disagree with its offset holds it off its goal,
+    or it is at rest off its goal anyway: the coupling holds it there).
+    """
+
+    agent: str
+    error: float
+    limit: float
+    cause: str
+    needed: float | None = None
+
+    def describe(self) -> str:
+        """One line for the user."""
+        head = (
+            f"agent {self.agent!r} ends {self.error:.3g} from its goal (more than {self.limit:.3g})"
+        )
+        if self.cause == "duration":
+            return (
+                f"{head}: the replay is shorter than the DMP gains need to settle; it needs "
+                f"about {self.needed:.4g} s (--duration), or stiffer [dmp] alpha"
+            )
+        if self.cause == "reach":
+            return f"{head}: its DMP reaches the goal but the arm's tool does not: out of reach"
+        return (
+            f"{head}: the formation holds it off its goal (a displacement link's offset and "
+            "the goals disagree, or the coupling): move a goal (--goal), set the link's "
+            "offset, or use formation distance"
+        )
+
+
+def goal_limit(agent: AgentModel, arm_limit: float) -> float:
+    """The goal error [position unit] beyond which ``agent`` missed its goal: ``arm_limit``
+    [m] for an arm, else GOAL_RANGE_FRACTION of its demonstrations' largest range."""
+    if agent.robot is not None:
+        return arm_limit
+    x = np.concatenate([d.x for d in agent.demos], axis=0)
+    return GOAL_RANGE_FRACTION * float(np.max(np.ptp(x, axis=0)))
+
+
+def goal_misses(
+    team: TeamModel, result: ReplayResult, reached: np.ndarray | None, arm_limit: float
+) -> list[GoalMiss]:
+    """The agents of ``result`` that ended beyond :func:`goal_limit` of their goal, each with
+    its cause (:class:`GoalMiss`). reached: (N, n) the positions the arms' tools reached at
+    the end (the DMP's for a Cartesian agent), or None (the DMP's for all)."""
+    ro, st = result.rollout, result.settings
+    end = ro.x[-1] if reached is None else reached
+    scale = st.tau / st.tau_train
+    coop = st.cooperation
+    mismatch = goal_mismatch(st.goal, coop)
+    out = []
+    for i, a in enumerate(team.agents):
+        limit = goal_limit(a, arm_limit)
+        err = float(np.linalg.norm(end[i] - st.goal[i]))
+        if not err > limit:
+            continue
+        dmp_err = float(np.linalg.norm(ro.x[-1, i] - st.goal[i]))
+        tau = a.params.tau * scale
+        w = a.params.alpha / (2.0 * tau)  # the critically damped spring's rate (beta = a / 4)
+        needed = a.duration * scale + SETTLE_WT / w
+        moving = float(np.linalg.norm(ro.xd[-1, i])) * (1.0 / w) > limit
+        held = (
+            any(
+                coop.kinds[e] == "displacement" and i in coop.links[e] and mismatch[e] > limit
+                for e in range(coop.links.shape[0])
+            )
+            and coop.scheme != "none"
+        )
+        if dmp_err <= limit:
+            out.append(GoalMiss(a.name, err, limit, "reach"))
+        elif held:
+            out.append(GoalMiss(a.name, err, limit, "held"))
+        elif moving or st.duration < needed:
+            out.append(GoalMiss(a.name, err, limit, "duration", needed))
+        else:
+            out.append(GoalMiss(a.name, err, limit, "held"))
+    return out

@@ -1,0 +1,338 @@
+"""The compiled step of the cooperative rollout (``core.team.rollout``): RK4 over (x, z, ln s) of
+the whole team in one numba function, so that nothing is called per stage. Its arguments are
+grouped in NamedTuples of arrays (built by ``core.team.rollout.pack_team``); every term it evaluates
+has a numpy reference in ``core.team.cooperation``, and the tests compare the two.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from gpdmp_cli.core.team.cooperation import (
+    CERTAIN_SUM,
+    ETA_CODES,
+    FORMATION_CODES,
+    NORMALIZE_CODES,
+    SCHEME_CODES,
+)
+
+# The compiled loop compares against these codes; they are the cooperation module's.
+_NONE, _CONSTANT, _DYNAMIC, _LEADER = (SCHEME_CODES[s] for s in SCHEME_CODES)
+_TEAM = NORMALIZE_CODES["team"]
+_ETA_CONSTANT = ETA_CODES["constant"]
+_DISPLACEMENT = FORMATION_CODES["displacement"]
+#: RK4 is stable for a decaying mode of rate r when r dt <= 2.785; the replay refuses steps
+#: beyond this (with margin) instead of integrating garbage.
+RK4_STEP_LIMIT = 2.5
+
+
+class AgentTables(NamedTuple):
+    """Per-agent arrays of the compiled loop. gains (N, 6): alpha, beta, gamma, tau, table lo,
+    table h; n_nodes (N,); mean, dmean, std, dstd (N, G, n); tails (N, 4, n): low mean, low
+    std, high mean, high std; noise_std, signal_std (N, n); has_var (N,); goal (N, n)."""
+
+    gains: np.ndarray
+    n_nodes: np.ndarray
+    mean: np.ndarray
+    dmean: np.ndarray
+    std: np.ndarray
+    dstd: np.ndarray
+    tails: np.ndarray
+    noise_std: np.ndarray
+    signal_std: np.ndarray
+    has_var: np.ndarray
+    goal: np.ndarray
+
+
+class LinkTables(NamedTuple):
+    """Per-link arrays: first, second (L,) agent indices; kind (L,) formation code; distance
+    (L,); offset (L, n); weight (L,); neighbours (N, N) bool."""
+
+    first: np.ndarray
+    second: np.ndarray
+    kind: np.ndarray
+    distance: np.ndarray
+    offset: np.ndarray
+    weight: np.ndarray
+    neighbours: np.ndarray
+
+
+class Gains(NamedTuple):
+    """Scheme codes and gains (``core.team.cooperation``)."""
+
+    scheme: int
+    normalize: int
+    eta_scheme: int
+    kappa_max: float
+    eta: float
+    eta_max: float
+    handover_rate: float
+    certainty_floor: float
+
+
+class PushTable(NamedTuple):
+    """step (P,) control step of each push (sorted); agent (P,); dx (P, n)."""
+
+    step: np.ndarray
+    agent: np.ndarray
+    dx: np.ndarray
+
+
+class Outputs(NamedTuple):
+    """x, xd, c (T, N, n); lns, sigma, kappa, eta (T, N); leader (T,): filled by the loop."""
+
+    x: np.ndarray
+    xd: np.ndarray
+    c: np.ndarray
+    lns: np.ndarray
+    sigma: np.ndarray
+    kappa: np.ndarray
+    eta: np.ndarray
+    leader: np.ndarray
+
+
+@njit(cache=True)
+def _rollout(x0, z0, lns0, ag, lk, gn, pushes, need_sigma, dt, steps, out):  # pragma: no cover
+    """RK4 over (x, z, ln s) of the team; one function so nothing is called per stage."""
+    N, n = x0.shape
+    L = lk.first.shape[0]
+    x = x0.copy()
+    z = z0.copy()
+    lns = lns0.copy()
+    xs = x0.copy()
+    zs = z0.copy()
+    ls = lns0.copy()
+    f = np.empty((N, n))
+    sig = np.empty(N)
+    kap = np.empty(N)
+    eta = np.empty(N)
+    c = np.empty((N, n))
+    hz = np.zeros((N, n))
+    kx = np.empty((4, N, n))
+    kz = np.empty((4, N, n))
+    kl = np.empty((4, N))
+    stage_w = (0.0, 0.5, 0.5, 1.0)
+    floor = gn.certainty_floor
+    handing = gn.handover_rate > 0.0 and gn.scheme != _NONE
+    leader = -1
+    next_push = 0
+    for k in range(steps + 1):
+        while next_push < pushes.step.shape[0] and pushes.step[next_push] <= k:
+            a = pushes.agent[next_push]
+            for d in range(n):
+                x[a, d] += pushes.dx[next_push, d]
+            next_push += 1
+        for stage in range(4):
+            if stage > 0:
+                w = stage_w[stage] * dt
+                for i in range(N):
+                    for d in range(n):
+                        xs[i, d] = x[i, d] + w * kx[stage - 1, i, d]
+                        zs[i, d] = z[i, d] + w * kz[stage - 1, i, d]
+                    ls[i] = lns[i] + w * kl[stage - 1, i]
+            else:
+                for i in range(N):
+                    for d in range(n):
+                        xs[i, d] = x[i, d]
+                        zs[i, d] = z[i, d]
+                    ls[i] = lns[i]
+            want_sigma = need_sigma or stage == 0
+            # forcing term and predictive std: cubic Hermite on the agent's log-phase table
+            for i in range(N):
+                lo = ag.gains[i, 4]
+                hh = ag.gains[i, 5]
+                G = ag.n_nodes[i]
+                pos = (ls[i] - lo) / hh
+                inside = pos >= 0.0 and pos <= G - 1
+                if inside:
+                    j = int(pos)
+                    if j > G - 2:
+                        j = G - 2
+                    t = pos - j
+                    t2 = t * t
+                    t3 = t2 * t
+                    h00 = 2.0 * t3 - 3.0 * t2 + 1.0
+                    h10 = (t3 - 2.0 * t2 + t) * hh
+                    h01 = -2.0 * t3 + 3.0 * t2
+                    h11 = (t3 - t2) * hh
+                    for d in range(n):
+                        f[i, d] = (
+                            h00 * ag.mean[i, j, d]
+                            + h10 * ag.dmean[i, j, d]
+                            + h01 * ag.mean[i, j + 1, d]
+                            + h11 * ag.dmean[i, j + 1, d]
+                        )
+                else:
+                    tail = 0 if pos < 0.0 else 2
+                    for d in range(n):
+                        f[i, d] = ag.tails[i, tail, d]
+                if ag.has_var[i] and want_sigma:
+                    acc = 0.0
+                    for d in range(n):
+                        if inside:
+                            sd = (
+                                h00 * ag.std[i, j, d]
+                                + h10 * ag.dstd[i, j, d]
+                                + h01 * ag.std[i, j + 1, d]
+                                + h11 * ag.dstd[i, j + 1, d]
+                            )
+                        else:
+                            sd = ag.tails[i, 1 if pos < 0.0 else 3, d]
+                        span = ag.signal_std[i, d] - ag.noise_std[i, d]
+                        if span < 1e-300:
+                            span = 1e-300
+                        v = (sd - ag.noise_std[i, d]) / span
+                        if v < 0.0:
+                            v = 0.0
+                        elif v > 1.0:
+                            v = 1.0
+                        acc += v
+                    sig[i] = acc / n
+                else:
+                    sig[i] = np.nan
+            # the leader: lowest sigma_hat (lowest index on ties), with the floor's hysteresis
+            if stage == 0:
+                best = -1
+                for i in range(N):
+                    if ag.has_var[i] and (best < 0 or sig[i] < sig[best]):
+                        best = i
+                if best < 0 or floor == 0.0 or leader < 0 or sig[best] + floor < sig[leader]:
+                    leader = best
+                out.leader[k] = leader
+            # formation coupling, per link kind (eq. (7) or the displacement form)
+            for i in range(N):
+                for d in range(n):
+                    c[i, d] = 0.0
+            for e in range(L):
+                a = lk.first[e]
+                b = lk.second[e]
+                if lk.kind[e] == _DISPLACEMENT:
+                    for d in range(n):
+                        term = lk.weight[e] * (xs[a, d] - xs[b, d] + lk.offset[e, d])
+                        c[a, d] -= term
+                        c[b, d] += term
+                    continue
+                dist2 = 0.0
+                for d in range(n):
+                    dd = xs[a, d] - xs[b, d]
+                    dist2 += dd * dd
+                dist = np.sqrt(dist2)
+                mag = lk.weight[e] * (dist - lk.distance[e])
+                if dist < 1e-12 * (1.0 + lk.distance[e]):
+                    c[a, 0] -= mag
+                    c[b, 0] += mag
+                else:
+                    for d in range(n):
+                        term = mag * (xs[a, d] - xs[b, d]) / dist
+                        c[a, d] -= term
+                        c[b, d] += term
+            # kappa shares, eqs. (14)-(16), with the certainty floor
+            if gn.scheme == _NONE:
+                for i in range(N):
+                    kap[i] = 0.0
+            elif gn.scheme == _CONSTANT:
+                for i in range(N):
+                    kap[i] = 1.0 / N
+            elif gn.scheme == _LEADER:
+                best = 0
+                for i in range(1, N):
+                    if sig[i] < sig[best]:
+                        best = i
+                if floor > 0.0:
+                    best = leader  # decided once per step, at stage 0 (below)
+                for i in range(N):
+                    kap[i] = 1.0
+                kap[best] = 0.0
+            elif gn.normalize == _TEAM:
+                total = 0.0
+                for i in range(N):
+                    total += sig[i] + floor
+                for i in range(N):
+                    kap[i] = 1.0 / N if total < CERTAIN_SUM else (sig[i] + floor) / total
+            else:
+                for i in range(N):
+                    total = sig[i] + floor
+                    count = 1
+                    for jj in range(N):
+                        if lk.neighbours[i, jj]:
+                            total += sig[jj] + floor
+                            count += 1
+                    kap[i] = 1.0 / count if total < CERTAIN_SUM else (sig[i] + floor) / total
+            for i in range(N):
+                if gn.scheme == _NONE:
+                    eta[i] = 0.0
+                elif gn.eta_scheme == _ETA_CONSTANT:
+                    eta[i] = gn.eta
+                else:
+                    eta[i] = gn.eta_max * kap[i]
+                kap[i] *= gn.kappa_max
+            # velocity hand-over: rho sigma_hat_i sum_j delta_ij (z_j - z_i); the same link loop
+            # as the formation coupling above, written out again: the compiled step inlines both
+            if handing:
+                for i in range(N):
+                    for d in range(n):
+                        hz[i, d] = 0.0
+                for e in range(L):
+                    a = lk.first[e]
+                    b = lk.second[e]
+                    if lk.kind[e] == _DISPLACEMENT:
+                        for d in range(n):
+                            dz = lk.weight[e] * (zs[b, d] - zs[a, d])
+                            hz[a, d] += dz
+                            hz[b, d] -= dz
+                        continue
+                    # a distance link hands over the velocity along the link only
+                    dist2 = 0.0
+                    along = 0.0
+                    for d in range(n):
+                        dd = xs[a, d] - xs[b, d]
+                        dist2 += dd * dd
+                        along += dd * (zs[b, d] - zs[a, d])
+                    if dist2 < 1e-24 * (1.0 + lk.distance[e]) ** 2:
+                        continue
+                    for d in range(n):
+                        dz = lk.weight[e] * along * (xs[a, d] - xs[b, d]) / dist2
+                        hz[a, d] += dz
+                        hz[b, d] -= dz
+                for i in range(N):
+                    r = gn.handover_rate * sig[i]
+                    for d in range(n):
+                        hz[i, d] *= r
+            # eqs. (4)-(6)
+            for i in range(N):
+                alpha = ag.gains[i, 0]
+                beta = ag.gains[i, 1]
+                gamma = ag.gains[i, 2]
+                tau = ag.gains[i, 3]
+                ec2 = 0.0
+                for d in range(n):
+                    kz[stage, i, d] = (
+                        alpha * (beta * (ag.goal[i, d] - xs[i, d]) - zs[i, d]) + f[i, d] + hz[i, d]
+                    ) / tau
+                    kx[stage, i, d] = (zs[i, d] + kap[i] * c[i, d]) / tau
+                    ec = eta[i] * c[i, d]
+                    ec2 += ec * ec
+                kl[stage, i] = -gamma / (tau * (1.0 + ec2))
+            if stage == 0:
+                for i in range(N):
+                    for d in range(n):
+                        out.x[k, i, d] = x[i, d]
+                        out.xd[k, i, d] = kx[0, i, d]
+                        out.c[k, i, d] = c[i, d]
+                    out.lns[k, i] = lns[i]
+                    out.sigma[k, i] = sig[i]
+                    out.kappa[k, i] = kap[i]
+                    out.eta[k, i] = eta[i]
+                if k == steps:
+                    break
+        if k == steps:
+            break
+        w6 = dt / 6.0
+        for i in range(N):
+            for d in range(n):
+                x[i, d] += w6 * (kx[0, i, d] + 2.0 * kx[1, i, d] + 2.0 * kx[2, i, d] + kx[3, i, d])
+                z[i, d] += w6 * (kz[0, i, d] + 2.0 * kz[1, i, d] + 2.0 * kz[2, i, d] + kz[3, i, d])
+            lns[i] += w6 * (kl[0, i] + 2.0 * kl[1, i] + 2.0 * kl[2, i] + kl[3, i])
