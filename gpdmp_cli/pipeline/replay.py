@@ -32,7 +32,7 @@ from gpdmp_cli.core.team.replay import replay as run_replay
 from gpdmp_cli.core.team.rollout import Push, warm_up
 from gpdmp_cli.core.team.team_metrics import goal_mismatch, team_metrics
 from gpdmp_cli.errors import ConfigError, GpdmpWarning, ModelFileError, ReplayError
-from gpdmp_cli.io.atomic import Output, OutputRun, check_folder
+from gpdmp_cli.io.atomic import Output, OutputRun, check_folder, write_error
 from gpdmp_cli.io.model import REMEDY, read_model
 from gpdmp_cli.io.replay_file import metrics_json, warn_mixed, write_replay, write_text_atomic
 from gpdmp_cli.io.run_ids import file_sha256, run_id_of
