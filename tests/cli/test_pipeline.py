@@ -190,9 +190,15 @@ def test_help_summaries_are_whole_sentences_and_every_writer_has_force() -> None
         assert "--force" in run(*cmd, "--help").output, cmd
 
 
-def test_shell_completion_is_offered() -> None:
+def test_shell_completion_is_offered(monkeypatch: pytest.MonkeyPatch) -> None:
     assert "--install-completion" in run("--help").output
-    res = run("--show-completion", "bash")
+    # --show-completion is a flag: typer detects the shell from the processes above, and a
+    # test run whose parent shell has exited has none (exit 1, "Shell  not supported");
+    # what is tested here is gpdmp's script, so the detection is given bash
+    import typer.completion
+
+    monkeypatch.setattr(typer.completion, "_get_shell_name", lambda: "bash")
+    res = run("--show-completion")
     assert res.exit_code == 0 and "_gpdmp_completion" in res.output
 
 
