@@ -14,7 +14,8 @@ columns are ignored (their cells are not read), empty lines skipped.
 
 Repeated and out-of-order stamps are repaired (:func:`gpdmp_cli.core.demos.streams.repair_stamps`).
 A file is parsed by numpy's C reader; if that fails, by the csv module, row by row, to name
-the line and column of the problem: ``arm.csv line 7, column 'q3': 'abc' is not a number``.
+the line and column of the problem, never the file's text: ``arm.csv line 7, column 'q3'
+(field 4): 3 character(s), not a number``
 """
 
 from __future__ import annotations
@@ -103,14 +104,16 @@ def _slow_numbers(
             try:
                 data[r, c] = float(cell)
             except ValueError:
-                what = "an empty cell" if not cell.strip() else f"{cell[:40]!r}"
-                raise RecordingError(
-                    f"{p} line {lines[r]}, column {names[col]!r}: {what} is not a number"
+                what = "an empty cell is" if not cell.strip() else f"{len(cell)} character(s),"
+                raise RecordingError(  # the cell's length, never its text (issue 24)
+                    f"{p} line {lines[r]}, column {names[col]!r} (field {col + 1}): {what} not "
+                    "a number"
                 ) from None
             if not np.isfinite(data[r, c]):
                 raise RecordingError(
-                    f"{p} line {lines[r]}, column {names[col]!r}: {cell.strip()} (NaN and "
-                    "infinite values are not allowed); remove or fill the missing samples"
+                    f"{p} line {lines[r]}, column {names[col]!r} (field {col + 1}): "
+                    f"{data[r, c]} (NaN and infinite values are not allowed); remove or fill "
+                    "the missing samples"
                 )
     return data
 
@@ -167,8 +170,8 @@ def read_joint_csv(
     if time_col not in names or not qc:
         missing = time_col if time_col not in names else f"{q_prefix}1"
         raise RecordingError(
-            f"{p}: no column {missing!r} in the header {[n for n in names if n][:12]}; a "
-            f"{fmt} recording has columns {expected}"
+            f"{p} line {header_line}: no column {missing!r} among the header's {len(names)} "
+            f"field(s); a {fmt} recording has columns {expected}"
         )
     rob = require_robot(robot, p, fmt)
     if len(qc) != rob.nq:

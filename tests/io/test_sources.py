@@ -257,15 +257,16 @@ T7 = ",".join(f"tau_ext{j}" for j in range(1, 8))
         ({"header": f"t,{Q7.replace(',q7', ',x7')},{T7}"},
          r"6 joint column\(s\) q1\.\.q6, but robot kuka_lwr4 has 7 joints"),
         ({"line": 6, "text": "0.01,1,2,3,4,5,abc,7" + ",0" * 7},
-         r"bad\.csv line 6, column 'q6': 'abc' is not a number"),
+         r"bad\.csv line 6, column 'q6' \(field 7\): 3 character\(s\), not a number$"),
         ({"line": 6, "text": "0.01,1,2,3,4,5,nan,7" + ",0" * 7},
-         r"bad\.csv line 6, column 'q6': nan \(NaN and infinite values are not allowed\)"),
+         r"bad\.csv line 6, column 'q6' \(field 7\): nan \(NaN and infinite values are not "
+         r"allowed\)"),
         ({"line": 9, "text": "0.016,1,2"},
          r"bad\.csv line 9: 3 field\(s\), but the header has 15"),
         ({"line": 4, "text": "0.006,1.5,-0.5,0.1,90,0.1,-1.0,0.1" + ",0" * 7},
          r"q4 reaches 90 rad, outside joint kuka_lwr4_a4's limits \[-2\.094, 2\.094\] rad of "
          r"robot kuka_lwr4: are the angles in degrees"),
-        ({"header": f"time,{Q7},{T7}"}, r"no column 't' in the header"),
+        ({"header": f"time,{Q7},{T7}"}, r"line 1: no column 't' among the header's 15 field"),
     ],
 )  # fmt: skip
 def test_joint_csv_errors_name_file_line_and_fix(
