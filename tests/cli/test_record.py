@@ -194,7 +194,8 @@ def _too_short(d: Path) -> None:
     [
         (_missing_column, r"agent 'right': .*right2\.csv: cannot tell the recording format from "
                          r"its first non-empty line \(7 comma-separated field\(s\), none named x"),
-        (_nan, r"left\.csv line 5, column 'x': nan \(NaN and infinite values are not allowed\)"),
+        (_nan, r"left\.csv line 5, column 'x' \(field 2\): nan \(NaN and infinite values are "
+               r"not allowed\)"),
         (_time_back, r"left\.csv \(samples\): 61 of 1001 samples \(6\.1%\) have a repeated or "
                      r"out-of-order time stamp .* line 8: time t = 5 s is not after t = 5\.05 s "
                      r"on line 7"),

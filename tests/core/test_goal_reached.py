@@ -129,12 +129,14 @@ def test_any_reach_that_ends_at_rest_converges_to_its_goal(
     rate: float, duration: float, factor: float, seed: int
 ) -> None:
     """Random reaches (rate 10 Hz - 1 kHz, 2-20 s, 1 s at rest at each end, noise 2e-5 m):
-    every default, the replay at 1.5-5x the recording ends within 1 mm of the goal (the
-    issue's target for arms) and at least as close as at 1.5x (it does not drift away)."""
+    every default, the replay at 1.5-5x the recording ends within 1 mm of the true goal (the
+    issue's target for arms), and no farther from the model's goal (the recording's last
+    position, within the noise of the true one) than at 1.5x: it does not drift away."""
     team, goal, T = _reach_team(rate, duration, 2e-5, rest=1.0, seed=seed)
-    errs = []
+    errs, to_model = [], []
     for k in (1.5, factor):
         r = replay(team, duration=k * T)
         errs.append(float(np.linalg.norm(r.rollout.x[-1, 0] - goal)))
+        to_model.append(float(np.linalg.norm(r.rollout.x[-1, 0] - team.agents[0].goal)))
     assert max(errs) <= 1e-3, errs
-    assert errs[1] <= errs[0] + 1e-6, errs
+    assert to_model[1] <= to_model[0] + 1e-9, to_model

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import multiprocessing
+import contextlib
 import os
 import signal
 import sys
@@ -122,7 +123,10 @@ def test_killed_at_random_moments(ctx, scene: Path, command: str) -> None:  # ty
             p = _start(ctx, scene, args)
             time.sleep(float(rng.uniform(0.0, 1.1 * full)))
             if p.exitcode is None:
-                os.kill(p.pid, sig)
+                # the child may end (and its forkserver reap it) between the check and the
+                # signal: then this trial is a run that finished
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(p.pid, sig)
             code = _finish(p)
             started = (scene / "child.log").is_file()
             log = (scene / "child.log").read_text(errors="replace") if started else ""
