@@ -11,9 +11,9 @@ remains after the next run. The children fork from a forkserver that imported gp
 
 from __future__ import annotations
 
+import contextlib
 import json
 import multiprocessing
-import contextlib
 import os
 import signal
 import sys
