@@ -135,7 +135,7 @@ def ingest(cfg: Config) -> dict[str, list[Ingested]]:
                 if robot is not None:
                     check_in_reach(raw.x, robot, str(path))
                 demo, rep = process_recording_report(
-                    raw.t, raw.x, raw.force, cfg.record, source=str(path)
+                    raw.t, raw.x, raw.force, cfg.record, source=str(path), quat=raw.quat
                 )
             except RecordingError as exc:
                 raise RecordingError(f"agent {agent.name!r}: {exc}") from None
@@ -200,7 +200,8 @@ def _span(a: float, b: float) -> str:
     return f"[{a:.3f}, {b:.3f}] s"
 
 
-def _report_rows(rc: RecordConfig, it: Ingested) -> list[tuple[str, str]]:
+def _report_rows(rc: RecordConfig, it: Ingested, unit: str = "units") -> list[tuple[str, str]]:
+    """The report's rows of one recording; ``unit``: its positions' unit ("m" for an arm)."""
     raw, rep, demo = it.raw, it.report, it.demo
     t0 = float(raw.t[0])
     rows = [
@@ -225,12 +226,13 @@ def _report_rows(rc: RecordConfig, it: Ingested) -> list[tuple[str, str]]:
         rows.append(("resampled", f"no, kept as recorded ({rep.rate_in:.4g} Hz)"))
     else:
         rows.append(("resampled", f"to {rep.rate:.4g} Hz (recorded {rep.rate_in:.4g} Hz)"))
+    detail = (rep.route_detail or "").replace(" unit/s^2", f" {unit}/s^2")
     if rep.derivative == "auto" and rep.route == "central":
-        what = f"{rep.route_detail}; no smoothing"
+        what = f"{detail}; no smoothing"
     elif rep.derivative == "auto":
         noise = ", ".join(f"{v:.3g}" for v in rep.noise_std or ())
         scale = ", ".join(f"{v:.3g}" for v in rep.time_scale or ())
-        what = f"{rep.route_detail}; noise std {noise} unit, time scale {scale} s per dimension"
+        what = f"{detail}; noise std {noise} {unit}, time scale {scale} s per dimension"
     elif rep.derivative == "savgol":
         what = f"Savitzky-Golay, window {rep.window} samples, order {rc.savgol_order}"
     else:
@@ -270,7 +272,8 @@ def ingest_report(cfg: Config, done: dict[str, list[Ingested]]) -> str:
         for k, it in enumerate(items):
             out.append("")
             out.append(f"agent {name}, demonstration {k + 1} of {len(items)}: {it.raw.path}")
-            rows = _report_rows(cfg.record, it)
+            agent = next(a for a in cfg.agents if a.name == name)
+            rows = _report_rows(cfg.record, it, "m" if agent.robot is not None else "units")
             width = max(len(key) for key, _ in rows)
             out.extend(f"  {key.ljust(width)}  {text}" for key, text in rows)
     return "\n".join(out)

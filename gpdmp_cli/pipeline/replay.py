@@ -351,7 +351,7 @@ def replay_files(
         result, arms = _solve_arms(team, result, opts.on_unreachable or team.ik.on_unreachable)
         timings["ik"] = time.perf_counter() - t0
     result = _check_goals(team, result, arms, opts.strict)
-    echo(metrics_table(result.metrics))
+    echo(metrics_table(result.metrics, metres=team.has_robots))
     steps = result.rollout.t.shape[0] - 1
     sim_s = timings["simulation"]
     echo(

@@ -11,18 +11,30 @@ def _num(v: Any, fmt: str = "{:.4g}") -> str:
     return "-" if v is None or (isinstance(v, float) and not np.isfinite(v)) else fmt.format(v)
 
 
-def metrics_table(metrics: dict[str, Any]) -> str:
-    """The metrics as a fixed-width text table (joint-space columns when arms were solved)."""
+def metrics_table(metrics: dict[str, Any], metres: bool = False) -> str:
+    """The metrics as a fixed-width text table (joint-space columns when arms were solved),
+    every length with its unit: mm when the positions are in metres (``metres``: a team with
+    robots), else the recordings' own unit ("units")."""
     robots = any("ik_residual_max" in m for m in metrics["agents"].values())
-    head = ["agent", "tracking RMSE", "RMSE all", "goal error"]
+    scale, unit = (1e3, "mm") if metres else (1.0, "units")
+
+    def length(v: Any) -> str:
+        return _num(None if v is None else scale * v)
+
+    head = [
+        "agent", f"tracking RMSE [{unit}]", f"RMSE all [{unit}]", f"goal error [{unit}]"
+    ]  # fmt: skip
     if robots:
-        head += ["IK residual max", "limit hits", "velocity hits"]
+        head += [f"IK residual max [{unit}]", "limit hits", "velocity hits"]
     rows = [tuple(head)]
     for name, m in metrics["agents"].items():
-        row = [name, _num(m["tracking_rmse"]), _num(m["tracking_rmse_all"]), _num(m["goal_error"])]
+        row = [
+            name, length(m["tracking_rmse"]), length(m["tracking_rmse_all"]),
+            length(m["goal_error"]),
+        ]  # fmt: skip
         if robots:
             row += [
-                _num(m.get("ik_residual_max")),
+                length(m.get("ik_residual_max")),
                 _num(m.get("joint_limit_violations"), "{}"),
                 _num(m.get("joint_velocity_violations"), "{}"),
             ]
@@ -43,16 +55,18 @@ def metrics_table(metrics: dict[str, Any]) -> str:
             lines.append("  ".join("-" * w for w in widths))
     if metrics["formation_error_max"] is not None:
         lines.append(
-            f"formation error (each link in its own kind): max "
-            f"{_num(metrics['formation_error_max'])}, RMS {_num(metrics['formation_error_rms'])}"
+            f"formation error (each link in its own kind) [{unit}]: max "
+            f"{length(metrics['formation_error_max'])}, RMS "
+            f"{length(metrics['formation_error_rms'])}"
         )
     for link in metrics.get("links", []):
         tilt = link["tilt_max_deg"]
         lines.append(
-            f"link {link['between'][0]}-{link['between'][1]} ({link['formation']}): distance "
-            f"error max {_num(link['distance_error_max'])} RMS {_num(link['distance_error_rms'])}"
-            f"; displacement error max {_num(link['displacement_error_max'])} RMS "
-            f"{_num(link['displacement_error_rms'])}"
+            f"link {link['between'][0]}-{link['between'][1]} ({link['formation']}) [{unit}]: "
+            f"distance error max {length(link['distance_error_max'])} RMS "
+            f"{length(link['distance_error_rms'])}; displacement error max "
+            f"{length(link['displacement_error_max'])} RMS "
+            f"{length(link['displacement_error_rms'])}"
             + (f"; tilt max {tilt:.3g} deg" if tilt is not None else "")
         )
     if "leader_switches" in metrics:
@@ -60,8 +74,8 @@ def metrics_table(metrics: dict[str, Any]) -> str:
     for push in metrics.get("pushes", []):
         rec = push["recovery_time"]
         lines.append(
-            f"push {push['agent']} at {push['t']:.4g} s by {push['dx']}: formation error peak "
-            f"{_num(push['error_peak'])}, "
-            + ("not recovered" if rec is None else f"recovered after {rec:.3g} s")
+            f"push {push['agent']} at {push['t']:.4g} s by {push['dx']} "
+            f"{'m' if metres else 'units'}: formation error peak {length(push['error_peak'])} "
+            f"{unit}, " + ("not recovered" if rec is None else f"recovered after {rec:.3g} s")
         )
     return "\n".join(lines)

@@ -317,13 +317,14 @@ def test_bundled_replay_without_model(tmp_path: Path, monkeypatch: pytest.Monkey
 #: (p_tool): tracking RMSE [m] per arm (the same at dt = 10 ms and 1 ms to 4 digits) and the
 #: tilt's max [deg]; the checks allow 10x.
 BUNDLED = {"left": 4.19e-4, "right": 3.64e-4, "tilt": 1.87e-3}
-TABLE_HEAD = ("agent  tracking RMSE  RMSE all  goal error  IK residual max  limit hits  "
-              "velocity hits")  # fmt: skip
+TABLE_HEAD = ("agent  tracking RMSE [mm]  RMSE all [mm]  goal error [mm]  IK residual max [mm]  "
+              "limit hits  velocity hits")  # fmt: skip
 
 
 def printed_table(stdout: str) -> dict[str, list[float]]:
     """The agent rows of the metrics table `gpdmp replay` printed: name -> its six numbers
-    (tracking RMSE, RMSE all, goal error, IK residual max, limit hits, velocity hits)."""
+    (tracking RMSE, RMSE all, goal error, IK residual max [m: the table's mm / 1000], limit
+    hits, velocity hits)."""
     lines = stdout.splitlines()
     k = next(i for i, ln in enumerate(lines) if ln.split()[:3] == ["agent", "tracking", "RMSE"])
     assert " ".join(lines[k].split()) == " ".join(TABLE_HEAD.split()), lines[k]
@@ -333,7 +334,8 @@ def printed_table(stdout: str) -> dict[str, list[float]]:
         cells = ln.split()
         if len(cells) != 7:
             break
-        rows[cells[0]] = [float(c) for c in cells[1:]]
+        values = [float(c) for c in cells[1:]]
+        rows[cells[0]] = [v / 1e3 for v in values[:4]] + values[4:]  # mm -> m
     return rows
 
 
@@ -366,15 +368,17 @@ def check_bundled_outputs(folder: Path, stdout: str, dt: float) -> None:
             assert track <= 10 * BUNDLED[name]  # measured (BUNDLED); 10x
         fe = f["team/formation_error"][()]  # float32 in the file
         kappa = f["agents/left/kappa"][()]
-    found = re.search(r"^formation error \(each link in its own kind\): max (\S+), RMS (\S+)$",
-                      stdout, re.MULTILINE)  # fmt: skip
+    found = re.search(
+        r"^formation error \(each link in its own kind\) \[mm\]: max (\S+), RMS (\S+)$",
+        stdout, re.MULTILINE,
+    )  # fmt: skip
     assert found, stdout
-    # the file's float32 rounds to 6e-8 relative, below the 4 printed digits
-    assert_allclose(float(found[1]), float(fe.max()), rtol=digits + 6e-8)
-    assert_allclose(float(found[2]), float(np.sqrt(np.mean(fe.astype(float) ** 2))),
+    # the file's float32 rounds to 6e-8 relative, below the 4 printed digits; printed in mm
+    assert_allclose(float(found[1]) / 1e3, float(fe.max()), rtol=digits + 6e-8)
+    assert_allclose(float(found[2]) / 1e3, float(np.sqrt(np.mean(fe.astype(float) ** 2))),
                     rtol=digits + 6e-8)  # fmt: skip
-    tilt = re.search(r"^link left-right \(displacement\): .*; tilt max (\S+) deg$", stdout,
-                     re.MULTILINE)  # fmt: skip
+    tilt = re.search(r"^link left-right \(displacement\) \[mm\]: .*; tilt max (\S+) deg$",
+                     stdout, re.MULTILINE)  # fmt: skip
     assert tilt and float(tilt[1]) <= 10 * BUNDLED["tilt"]  # measured (BUNDLED); 10x
     assert f"leader switches: {metrics['leader_switches']}" in lines
 
