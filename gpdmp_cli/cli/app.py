@@ -48,7 +48,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 import typer
 
 from gpdmp_cli import __version__
-from gpdmp_cli.cli import inspect, plot, record, replay, train
+from gpdmp_cli.cli import inspect, plot, record, replay, train, view
 from gpdmp_cli.cli.common import AFTER_PUBLISHING
 from gpdmp_cli.io.atomic import outputs_complete
 
@@ -88,6 +88,7 @@ app.command("replay", short_help="Cooperative replay, arms' IK, Rerun scene, met
     replay.replay
 )
 app.command("inspect", short_help="What a gpdmp file holds.")(inspect.inspect)
+app.command("view", short_help="Open a .rrd in Rerun's viewer (needs a display).")(view.view)
 app.add_typer(plot.plot_app, name="plot", short_help="Figures and the report (PNG, PDF, SVG).")
 
 
