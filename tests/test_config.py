@@ -336,7 +336,7 @@ AGENT_ERRORS = [
     ),
     (
         'datasets = { time = "/t", q = "/q" }',
-        "[[agent]] a: datasets roles are t, q, x, tau_ext, force; got ['q', 'time']",
+        "[[agent]] a: datasets roles are t, q, x, tau_ext, force, quat; got ['q', 'time']",
     ),
     ('datasets = "/t"', "[[agent]] datasets must be a table of dataset paths, got '/t'"),
     ('datasets = { t = "" }', "[[agent]] datasets must be a table of dataset paths, got {'t': ''}"),

@@ -64,7 +64,7 @@ class AgentConfig:
     sensor_msgs/JointState and optional geometry_msgs/WrenchStamped topics of a bag; joints:
     the joint names to take from it, in the robot's order (None: all, in message order).
     datasets: for "hdf5", dataset paths by role ({t = "...", q = "..." or x = "...",
-    tau_ext = "..." or force = "..."}).
+    tau_ext = "..." or force = "...", quat = "..."}).
     """
 
     name: str
@@ -112,9 +112,9 @@ class AgentConfig:
             )
         _one_of(f"[[agent]] {self.name}:", "format", self.format, RECORDING_FORMATS)
         roles = {k for k, _ in self.datasets}
-        if roles - {"t", "q", "x", "tau_ext", "force"}:
+        if roles - {"t", "q", "x", "tau_ext", "force", "quat"}:
             raise ConfigError(
-                f"[[agent]] {self.name}: datasets roles are t, q, x, tau_ext, force; got "
+                f"[[agent]] {self.name}: datasets roles are t, q, x, tau_ext, force, quat; got "
                 f"{sorted(roles)}"
             )
 

@@ -32,6 +32,13 @@ Layout (HDF5; T samples, n position dimensions, m force components)::
                     noise std [unit], RMS of smoothed minus recorded positions [unit] and the
                     smoother's time scale [s] (absent when not computed)
             deriv_std (T, n, 3) float64  posterior std of x, xd, xdd of derivative "auto"
+            quat    (T, 4) float64  the tool's orientation that trains: unit quaternions
+                                    (w, x, y, z) of the tool frame in the world frame,
+                                    sign-continuous, resampled with x (for now unsmoothed);
+                                    absent for a recording without orientation (read: None)
+            quat_recorded (T, 4) float64  the orientation as recorded (forward kinematics of a
+                                    joint-space log, or the file's normalised quaternions),
+                                    sign-continuous and resampled, before any smoothing
     digest (root attr)        "sha256:<hex>" of everything else (``io.h5util.content_digest``),
                               checked on read; absent in files written before it (read with a
                               warning)
@@ -158,19 +165,23 @@ def write_demos(
 #: What a demonstration says of its recording (optional datasets): its quality, and the
 #: positions as recorded beside the smoothed ones that train.
 QUALITY = ("noise_std", "smoothing_residual", "time_scale", "deriv_std", "x_recorded")
+#: The tool's orientation (optional datasets): what trains and what was recorded.
+ORIENTATION = ("quat", "quat_recorded")
+#: Every optional dataset of a demonstration (model.h5 stores them too).
+OPTIONAL = (*QUALITY, *ORIENTATION)
 
 
 def put_quality(h: h5py.Group, d: Demonstration) -> None:
-    """Store the demonstration's QUALITY fields that it has."""
-    for key in QUALITY:
+    """Store the demonstration's OPTIONAL fields (quality, orientation) that it has."""
+    for key in OPTIONAL:
         value = getattr(d, key)
         if value is not None:
             h.create_dataset(key, data=np.asarray(value, dtype=np.float64))
 
 
 def get_quality(g: h5py.Group) -> dict[str, np.ndarray]:
-    """The QUALITY fields stored in ``g`` (absent ones left out)."""
-    return {k: np.asarray(g[k][()], dtype=np.float64) for k in QUALITY if k in g}
+    """The OPTIONAL fields stored in ``g`` (absent ones left out)."""
+    return {k: np.asarray(g[k][()], dtype=np.float64) for k in OPTIONAL if k in g}
 
 
 def _py(value: Any) -> Any:

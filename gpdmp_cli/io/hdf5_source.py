@@ -8,10 +8,14 @@ The agent's ``datasets`` table maps roles to dataset paths in the file::
 - ``q`` (T, nq) joint angles [rad] in the robot's joint order (needs ``robot``), or ``x``
   (T, n) Cartesian tool positions [m], n in 1..3 (or (T,) for n = 1);
 - optionally ``tau_ext`` (T, nq) external joint torques [N m] (with ``q``), or ``force``
-  (T, k) external tool force [N], k in 1..3, world frame.
+  (T, k) external tool force [N], k in 1..3, world frame;
+- optionally ``quat`` (T, 4) (with ``x``): the tool's orientation in the world frame, unit
+  quaternions with the columns (w, x, y, z), any sign (normalised on reading, made
+  sign-continuous: ``core.demos.quaternion``). With ``q`` the orientation comes from the
+  forward kinematics (a ``quat`` role beside ``q`` is refused, a root ``/quat`` ignored).
 
 A role left out of ``datasets`` is looked up as the dataset of the same name at the file's
-root (``/t``, ``/q`` or ``/x``, ``/tau_ext`` or ``/force``), so a file written with those
+root (``/t``, ``/q`` or ``/x``, ``/tau_ext`` or ``/force``, ``/quat``), so a file written with those
 names needs no table. Repeated and out-of-order stamps are repaired.
 """
 
@@ -22,8 +26,15 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from gpdmp_cli.core.demos.quaternion import MIN_NORM, normalised, sign_continuous
 from gpdmp_cli.errors import RecordingError
-from gpdmp_cli.io.raw import RawRecording, from_joint_angles, repaired_stream, require_robot
+from gpdmp_cli.io.raw import (
+    RawRecording,
+    from_joint_angles,
+    repaired_stream,
+    require_robot,
+    tool_quaternions,
+)
 
 if TYPE_CHECKING:  # annotations only
     from gpdmp_cli.io.raw import SourceSettings
@@ -100,6 +111,35 @@ def _roles(f: Any, p: Path, roles: dict[str, str]) -> tuple[str, str]:
     return pos, frc
 
 
+def _quat_dataset(f: Any, p: Path, roles: dict[str, str], pos_role: str) -> np.ndarray | None:
+    """The quat dataset (T, 4) as stored, or None: none configured nor at the root, or
+    joint angles (whose forward kinematics give the orientation)."""
+    import h5py
+
+    if pos_role == "q":
+        if "quat" in roles:
+            raise RecordingError(
+                f"{p}: datasets gives quat beside joint angles q; the orientation comes from the "
+                "forward kinematics of q: remove quat from datasets (or give x instead of q)"
+            )
+        return None
+    if "quat" not in roles and not isinstance(f.get("quat"), h5py.Dataset):
+        return None
+    return _dataset(f, p, "quat", roles.get("quat", "quat"))
+
+
+def _unit_quaternions(quat: np.ndarray, p: Path, where: str) -> np.ndarray:
+    """(T, 4) finite quaternions as stored -> unit; a zero one names its row."""
+    norm = np.linalg.norm(quat, axis=1)
+    if np.any(norm < MIN_NORM):
+        k = int(np.flatnonzero(norm < MIN_NORM)[0])
+        raise RecordingError(
+            f"{p}: dataset {where!r} (quat), row {k} (0-based): a zero quaternion (norm "
+            f"{norm[k]:.3g} < {MIN_NORM:g}); give a unit quaternion (w, x, y, z) in every row"
+        )
+    return normalised(quat, f"{p}: dataset {where!r}")
+
+
 def read_hdf5(
     path: str | Path, agent: SourceSettings, robot: RobotModel | None, *, detected: bool = False
 ) -> RawRecording:
@@ -128,6 +168,7 @@ def read_hdf5(
             extra = None
             if force_role:
                 extra = _dataset(f, p, force_role, roles.get(force_role, force_role))
+            quat = _quat_dataset(f, p, roles, pos_role)
     except RecordingError:
         raise
     except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
@@ -141,6 +182,9 @@ def read_hdf5(
     force: np.ndarray | None = None
     source = ""
     q = None
+    if quat is not None:
+        where = roles.get("quat", "quat")
+        quat = sign_continuous(_unit_quaternions(_matrix(quat, p, "quat", T, 4), p, where)[keep])
     if joints:
         rob = require_robot(robot, p, "hdf5")
         q = _matrix(pos, p, "q", T, rob.nq)[keep]
@@ -149,6 +193,7 @@ def read_hdf5(
             tau = _matrix(extra, p, "tau_ext", T, rob.nq)[keep]
             source = f"external joint torques tau_ext through the Jacobian of {rob.name}"
         x, force = from_joint_angles(rob, q, p, [f"q[:, {j}]" for j in range(rob.nq)], tau)
+        quat = tool_quaternions(rob, q)
     else:
         x = _matrix(pos, p, "x", T, range(1, 4))[keep]
     if force_role == "force" and extra is not None:
@@ -164,4 +209,5 @@ def read_hdf5(
         detected=detected,
         force_source=source,
         q=q,
+        quat=quat,
     )

@@ -1,6 +1,6 @@
 """What a gpdmp HDF5 file holds (``gpdmp inspect``): its kind, root attributes (long texts
 counted, not printed), the replay's metrics, how far the smoother moved each demonstration's
-positions, and every group and dataset with its shape."""
+positions, which agents carry an orientation, and every group and dataset with its shape."""
 
 from __future__ import annotations
 
@@ -60,6 +60,7 @@ def describe(path: Path) -> list[str]:
                     lines.append(f"  diagnostic {name}: {a['code']}: {a['message']}; {a['fix']}")
 
         lines.extend(smoothing_lines(f))
+        lines.extend(orientation_lines(f))
 
         def visit(name: str, obj: object) -> None:
             depth = name.count("/")
@@ -125,3 +126,31 @@ def smoothing_lines(f: h5py.File) -> list[str]:
             "kept the recorded positions; re-create the file with gpdmp record to see it)"
         )
     return out
+
+
+def orientation_lines(f: h5py.File) -> list[str]:
+    """One line: which agents' demonstrations carry the tool's orientation (a ``quat``
+    dataset in every demonstration), which are position-only; [] for files without
+    demonstrations. Demonstrations are found as in :func:`smoothing_lines`."""
+    agents = f.get("agents")
+    if not isinstance(agents, h5py.Group):
+        return []
+    counts: dict[str, tuple[int, int]] = {}
+    for name, ag in agents.items():
+        holder = ag.get("demos", ag)
+        if not isinstance(holder, h5py.Group):
+            continue
+        keys = [k for k in holder if k.startswith("demo_")]
+        if keys:
+            counts[name] = (sum("quat" in holder[k] for k in keys), len(keys))
+    if not counts:
+        return []
+    parts = []
+    for name, (with_quat, n) in counts.items():
+        if with_quat == n:
+            parts.append(f"{name} yes")
+        elif with_quat == 0:
+            parts.append(f"{name} no (position only)")
+        else:
+            parts.append(f"{name} in {with_quat} of {n} demonstrations")
+    return [f"  orientation (quat, w x y z): {', '.join(parts)}"]

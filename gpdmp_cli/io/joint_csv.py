@@ -12,7 +12,9 @@ columns are ignored (their cells are not read), empty lines skipped.
   measured joint positions [rad]; optionally ``et1..etN`` external torques [N m]; ``index``,
   ``mt1..mtN`` (measured torque), ``dt`` and the rest are ignored.
 
-Repeated and out-of-order stamps are repaired (:func:`gpdmp_cli.core.demos.streams.repair_stamps`).
+The tool frame's orientation (unit quaternions) comes from the forward kinematics, like the
+positions (``io.raw.tool_quaternions``). Repeated and out-of-order stamps are repaired
+(:func:`gpdmp_cli.core.demos.streams.repair_stamps`).
 A file is parsed by numpy's C reader; if that fails, by the csv module, row by row, to name
 the line and column of the problem, never the file's text: ``arm.csv line 7, column 'q3'
 (field 4): 3 character(s), not a number``
@@ -30,7 +32,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from gpdmp_cli.errors import RecordingError
-from gpdmp_cli.io.raw import RawRecording, from_joint_angles, repaired_stream, require_robot
+from gpdmp_cli.io.raw import (
+    RawRecording,
+    from_joint_angles,
+    repaired_stream,
+    require_robot,
+    tool_quaternions,
+)
 from gpdmp_cli.io.recording import read_text
 
 if TYPE_CHECKING:
@@ -155,7 +163,8 @@ def read_joint_csv(
 
     robot: the agent's robot model (forward kinematics, Jacobians); None raises a
     RecordingError saying to add one. Returns a :class:`RawRecording` with t (T,) [s], tool
-    positions x (T, 3) [m, world], force (T, 3) [N] or None, and q (T, nq) [rad].
+    positions x (T, 3) [m, world], force (T, 3) [N] or None, q (T, nq) [rad] and the tool
+    frame's orientation quat (T, 4) (w, x, y, z; ``io.raw.tool_quaternions``).
     """
     p = Path(path)
     fmt = "fri_csv" if fri else "joint_csv"
@@ -221,4 +230,5 @@ def read_joint_csv(
         force_source=source,
         notes=tuple(notes),
         q=q,
+        quat=tool_quaternions(rob, q),
     )

@@ -7,7 +7,12 @@ what was done on the way for ``gpdmp record --report`` (streams, stamp repairs, 
 Joint-space sources (joint CSV, FRI CSV, ROS bags, HDF5 with joint angles) hand their joint
 angles to :func:`from_joint_angles`, which checks them against the robot model, computes the
 tool positions by forward kinematics and, from external joint torques, the tool force
-(:func:`gpdmp_cli.robot.force.forces_from_joint_torques`).
+(:func:`gpdmp_cli.robot.force.forces_from_joint_torques`); :func:`tool_quaternions` gives the
+tool frame's orientation by the same forward kinematics.
+
+Orientation: ``quat`` (T, 4) holds unit quaternions (w, x, y, z) of the tool frame in the world
+frame (``core.demos.quaternion``), sign-continuous; None for a recording without orientation
+(a Cartesian CSV without qw, qx, qy, qz columns, an HDF5 file without a quat dataset).
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ import numpy as np
 
 from gpdmp_cli.core.demos.demo import TimedPositions
 from gpdmp_cli.core.demos.preprocess import mean_rate
+from gpdmp_cli.core.demos.quaternion import quat_from_matrix, sign_continuous
 from gpdmp_cli.core.demos.streams import StampRepair, repair_stamps
 from gpdmp_cli.errors import RecordingError
 
@@ -75,6 +81,8 @@ class RawRecording(TimedPositions):
     primary samples dropped because no force was recorded around them (outside the span of a
     force stream of its own clock). notes: anything else the report should say.
     q: (T, nq) joint angles [rad] of joint-space sources, else None.
+    quat: (T, 4) unit quaternions (w, x, y, z) of the tool frame in the world, sign-continuous
+    (from the forward kinematics of q, or the file's columns qw, qx, qy, qz), or None.
     """
 
     t: np.ndarray
@@ -88,6 +96,7 @@ class RawRecording(TimedPositions):
     n_outside: int = 0
     notes: tuple[str, ...] = ()
     q: np.ndarray | None = None
+    quat: np.ndarray | None = None
 
     @property
     def n_samples(self) -> int:
@@ -173,3 +182,12 @@ def from_joint_angles(
             "a non-finite tool force; check the torque columns (N m, one per joint)"
         )
     return x, force
+
+
+def tool_quaternions(robot: RobotModel, q: np.ndarray) -> np.ndarray:
+    """The tool frame's orientation in the world along q (T, nq) [rad] (checked by
+    :func:`from_joint_angles`): unit quaternions (T, 4) (w, x, y, z), sign-continuous, of the
+    forward kinematics' rotation (``robot.models.tool_rotations``: base pose and tool applied)."""
+    from gpdmp_cli.robot.models import tool_rotations
+
+    return sign_continuous(quat_from_matrix(tool_rotations(robot, q)))

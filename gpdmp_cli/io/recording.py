@@ -9,6 +9,10 @@ Format (``.csv``, or the same gzip-compressed, ``.csv.gz``, detected by content)
   time, the first row of each repeated stamp kept) and reported by ``gpdmp record``;
 - positions ``x``, ``x,y`` or ``x,y,z`` [m, or any length unit used consistently];
 - optional external force ``fx``, ``fx,fy`` or ``fx,fy,fz`` [N], or ``f`` for a 1-D force;
+- optional orientation ``qw,qx,qy,qz``: all four or none, a quaternion of the tool in the world
+  frame (w the scalar part), any sign and norm (normalised on reading; the series is made
+  sign-continuous, ``core.demos.quaternion``); a zero one (norm below ``MIN_NORM``) is an
+  error, as is a NaN or non-numeric cell;
 - any other column is ignored (its cells are not read); empty lines are skipped.
 
 Every problem raises one :class:`RecordingError` that names the file and the 1-based line of
@@ -39,11 +43,13 @@ from typing import IO, cast
 import numpy as np
 
 from gpdmp_cli.core.demos.demo import TimedPositions
+from gpdmp_cli.core.demos.quaternion import MIN_NORM, normalised, sign_continuous
 from gpdmp_cli.errors import RecordingError
 from gpdmp_cli.io.raw import StreamInfo, repaired_stream
 
 POSITION_COLUMNS = ("x", "y", "z")
 FORCE_COLUMNS = ("fx", "fy", "fz")
+QUAT_COLUMNS = ("qw", "qx", "qy", "qz")
 _EXPECTED = "expected columns t, x[, y[, z]] and optionally fx[, fy[, fz]] or f"
 #: Lines parsed at a time (~2-4 MB of text; the block is the reader's only temporary).
 BLOCK_LINES = 65536
@@ -59,7 +65,9 @@ class CartesianRecording(TimedPositions):
     t: (T,) sample times [s], strictly increasing (not shifted to 0), after the stamp repair.
     x: (T, n) positions [m or the recording's unit], n in 1..3 (columns x[, y[, z]]).
     force: (T, k) external force [N] (columns fx[, fy[, fz]] or f), or None.
-    path: the file it came from. stream: the rows as read ("samples") and their stamp repair.
+    quat: (T, 4) unit quaternions (w, x, y, z) of the tool in the world, sign-continuous
+    (columns qw, qx, qy, qz), or None. path: the file it came from. stream: the rows as read
+    ("samples") and their stamp repair.
     """
 
     t: np.ndarray
@@ -67,6 +75,7 @@ class CartesianRecording(TimedPositions):
     force: np.ndarray | None
     path: Path
     stream: StreamInfo
+    quat: np.ndarray | None = None
 
     @property
     def n_samples(self) -> int:
@@ -107,8 +116,9 @@ def _is_number(cell: str) -> bool:
     return True
 
 
-def _columns(p: Path, header: list[str], line: int) -> tuple[int, list[int], list[int]]:
-    """Header -> (index of t, indices of the position columns, indices of the force columns)."""
+def _columns(p: Path, header: list[str], line: int) -> tuple[int, list[int], list[int], list[int]]:
+    """Header -> (index of t, indices of the position columns, of the force columns, of the
+    quaternion columns qw, qx, qy, qz: all four or [])."""
     names = [h.strip().lower() for h in header]
     if all(n == "" or _is_number(n) for n in names):
         raise RecordingError(
@@ -117,7 +127,7 @@ def _columns(p: Path, header: list[str], line: int) -> tuple[int, list[int], lis
         )
     index: dict[str, int] = {}
     for i, n in enumerate(names):
-        if n in ("t", "f", *POSITION_COLUMNS, *FORCE_COLUMNS):
+        if n in ("t", "f", *POSITION_COLUMNS, *FORCE_COLUMNS, *QUAT_COLUMNS):
             if n in index:
                 raise RecordingError(f"{p} line {line}: column {n!r} appears twice in the header")
             index[n] = i
@@ -147,7 +157,15 @@ def _columns(p: Path, header: list[str], line: int) -> tuple[int, list[int], lis
                 "fx[, fy[, fz]], not both"
             )
         frc = [index["f"]]
-    return index["t"], pos, frc
+    quat = [index[c] for c in QUAT_COLUMNS if c in index]
+    if quat and len(quat) != len(QUAT_COLUMNS):
+        missing = [c for c in QUAT_COLUMNS if c not in index]
+        raise RecordingError(
+            f"{p} line {line}: orientation column(s) {', '.join(missing)} missing (the header "
+            f"has {4 - len(missing)} of qw, qx, qy, qz); give all four (a unit quaternion of the "
+            "tool in the world frame) or none"
+        )
+    return index["t"], pos, frc, quat
 
 
 def _name(header: list[str], c: int) -> str:
@@ -173,16 +191,17 @@ def _first_bad_cell(
 
 class _Columns:
     """The arrays a recording is read into: t (cap,), x (cap, n), force (cap, k) or None,
-    ``size`` rows filled; grown by half when a block does not fit."""
+    quat (cap, 4) or None, ``size`` rows filled; grown by half when a block does not fit."""
 
-    def __init__(self, cap: int, n: int, k: int) -> None:
+    def __init__(self, cap: int, n: int, k: int, quat: bool = False) -> None:
         self.size = 0
         self.t = np.empty(cap)
         self.x = np.empty((cap, n))
         self.force = np.empty((cap, k)) if k else None
+        self.quat = np.empty((cap, 4)) if quat else None
 
     def append(self, block: np.ndarray) -> None:
-        """Rows (B, 1 + n + k): t, the positions, the force."""
+        """Rows (B, 1 + n + k [+ 4]): t, the positions, the force, the quaternion."""
         end = self.size + block.shape[0]
         if end > self.t.shape[0]:
             cap = max(end, self.t.shape[0] + self.t.shape[0] // 2)
@@ -190,21 +209,33 @@ class _Columns:
             self.x = np.resize(self.x, (cap, self.x.shape[1]))
             if self.force is not None:
                 self.force = np.resize(self.force, (cap, self.force.shape[1]))
+            if self.quat is not None:
+                self.quat = np.resize(self.quat, (cap, 4))
         n = self.x.shape[1]
+        k = 0 if self.force is None else self.force.shape[1]
         self.t[self.size : end] = block[:, 0]
         self.x[self.size : end] = block[:, 1 : 1 + n]
         if self.force is not None:
-            self.force[self.size : end] = block[:, 1 + n :]
+            self.force[self.size : end] = block[:, 1 + n : 1 + n + k]
+        if self.quat is not None:
+            self.quat[self.size : end] = block[:, 1 + n + k :]
         self.size = end
 
-    def trimmed(self) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-        """(t, x, force) of the rows filled (copies only if more than 10 % is spare)."""
+    def trimmed(
+        self,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """(t, x, force, quat) of the rows filled (copies only if more than 10 % is spare)."""
         n, spare = self.size, self.t.shape[0] > 1.1 * self.size
 
         def cut(a: np.ndarray) -> np.ndarray:
             return a[:n].copy() if spare else a[:n]
 
-        return cut(self.t), cut(self.x), None if self.force is None else cut(self.force)
+        return (
+            cut(self.t),
+            cut(self.x),
+            None if self.force is None else cut(self.force),
+            None if self.quat is None else cut(self.quat),
+        )
 
 
 def _open(p: Path) -> IO[bytes]:
@@ -361,40 +392,67 @@ def read_cartesian_csv(path: str | Path) -> CartesianRecording:
                 break
         if header is None or rest is None:
             raise RecordingError(f"recording {p} is empty; expected a header row and data rows")
-        i_t, i_x, i_f = _columns(p, header, header_line)
-        cols = [i_t, *i_x, *i_f]
+        i_t, i_x, i_f, i_q = _columns(p, header, header_line)
+        cols = [i_t, *i_x, *i_f, *i_q]
         if whole is not None:
             rest = (0, [])
             data = _parse_rows(p, whole[1:], numbers[1:], header, cols) if len(whole) > 1 else None
         size = os.fstat(fh.fileno()).st_size if not isinstance(fh, gzip.GzipFile) else 0
         per_row = max(sum(map(len, rest[1][:1000])) / max(len(rest[1][:1000]), 1), 1.0)
         cap = int(size / per_row * 1.02) + 16 if size else FIRST_ROWS
-        out = _Columns(cap, len(i_x), len(i_f))
+        out = _Columns(cap, len(i_x), len(i_f), bool(i_q))
+
+        def add(block: np.ndarray) -> None:
+            if i_q:
+                _check_quaternions(p, block[:, -4:], out.size, header, i_q, header_line)
+            out.append(block)
+
         if whole is not None and data is not None:
-            out.append(data)
+            add(data)
         for first, lines in itertools.chain([rest], blocks):
             if not lines:
                 continue
             text = "".join(lines)
             if '"' in text:  # quoted cells may span lines (and blocks): the csv module, at once
                 tail = text + "".join("".join(more) for _f, more in blocks)
-                out.append(_parse(p, tail, first, header, cols))
+                add(_parse(p, tail, first, header, cols))
                 break
             kept = [ln for ln in lines if ln.strip()]
             data = _fast(kept, len(header), cols) if kept else None
             if data is None:
                 data = _parse(p, text, first, header, cols)
-            out.append(data)
+            add(data)
     if out.size < 2:
         raise RecordingError(
             f"{p}: {out.size} data row(s); a recording needs at least 2 rows below the header"
         )
-    t, x, force = out.trimmed()
+    t, x, force, quat = out.trimmed()
     keep, stream = _repaired(p, t, header_line)
     if keep.shape[0] != t.shape[0] or not np.all(keep[1:] > keep[:-1]):  # else: all, in order
         t, x = t[keep], x[keep]
         force = force[keep] if force is not None else None
-    return CartesianRecording(t=t, x=x, force=force, path=p, stream=stream)
+        quat = quat[keep] if quat is not None else None
+    if quat is not None:  # every norm checked >= MIN_NORM: normalised cannot fail
+        quat = sign_continuous(normalised(quat, str(p)))
+    return CartesianRecording(t=t, x=x, force=force, path=p, stream=stream, quat=quat)
+
+
+def _check_quaternions(
+    p: Path, q: np.ndarray, before: int, header: list[str], cols: list[int], header_line: int
+) -> None:
+    """RecordingError naming the line of the first zero quaternion among the rows q (B, 4)
+    (finite, as parsed) of one block, ``before`` data rows after the header."""
+    norm = np.sqrt(np.einsum("ij,ij->i", q, q))
+    bad = np.flatnonzero(norm < MIN_NORM)
+    if bad.size:
+        r = int(bad[0])
+        names = ", ".join(repr(header[c].strip().lower()) for c in cols)
+        fields = ", ".join(str(c + 1) for c in cols)
+        raise RecordingError(
+            f"{p} line {_row_line(p, before + r, header_line)}, columns {names} (fields "
+            f"{fields}): a zero quaternion (norm {norm[r]:.3g} < {MIN_NORM:g}) has no "
+            "orientation; give a unit quaternion (qw, qx, qy, qz) of the tool in every row"
+        )
 
 
 def _repaired(p: Path, t: np.ndarray, header_line: int) -> tuple[np.ndarray, StreamInfo]:

@@ -23,7 +23,13 @@ import numpy as np
 
 from gpdmp_cli.core.demos.streams import merge_onto
 from gpdmp_cli.errors import RecordingError
-from gpdmp_cli.io.raw import RawRecording, from_joint_angles, repaired_stream, require_robot
+from gpdmp_cli.io.raw import (
+    RawRecording,
+    from_joint_angles,
+    repaired_stream,
+    require_robot,
+    tool_quaternions,
+)
 from gpdmp_cli.io.ros_decode import JOINT_STATE, WRENCH_STAMPED, decode_uniform, xyz
 
 if TYPE_CHECKING:  # annotations only
@@ -179,7 +185,8 @@ def read_rosbag(
     path: str | Path, agent: SourceSettings, robot: RobotModel | None, *, detected: bool = False
 ) -> RawRecording:
     """Read one ROS 1 or ROS 2 bag (the module docstring) -> :class:`RawRecording` with t (T,)
-    [s], tool positions x (T, 3) [m, world], force (T, 3) [N] or None, q (T, nq) [rad]."""
+    [s], tool positions x (T, 3) [m, world], force (T, 3) [N] or None, q (T, nq) [rad],
+    quat (T, 4) the tool frame's orientation by forward kinematics (w, x, y, z)."""
     bag = bag_path(Path(path))
     if not bag.exists():
         raise RecordingError(f"recording {bag} does not exist")
@@ -233,4 +240,5 @@ def read_rosbag(
         n_outside=n_outside,
         notes=tuple(notes),
         q=q,
+        quat=tool_quaternions(rob, q),
     )

@@ -3,11 +3,11 @@
 Formats (``[[agent]] format``; see ``configs/example.toml``):
 
 ================  ==========================================================================
-cartesian_csv     t, x[, y[, z]], optional fx[, fy[, fz]] or f (:mod:`.recording`)
+cartesian_csv     t, x[, y[, z]], optional fx[, fy[, fz]] or f, qw, qx, qy, qz (:mod:`.recording`)
 joint_csv         t, q1..qN [rad], optional tau_ext1..N [N m] or fx, fy, fz [N] (:mod:`.joint_csv`)
 fri_csv           pyfri's time, mp1..mpN [rad], optional et1..etN [N m] (:mod:`.joint_csv`)
 rosbag            ROS 1 .bag or ROS 2 bag folder (sqlite3 or MCAP) (:mod:`.rosbag`)
-hdf5              datasets by role: t, q or x, tau_ext or force (:mod:`.hdf5_source`)
+hdf5              datasets by role: t, q or x, tau_ext or force, quat (:mod:`.hdf5_source`)
 ================  ==========================================================================
 
 ``format = "auto"`` (the default) decides by :func:`detect_format`, in this order:
@@ -133,6 +133,7 @@ def _cartesian(path: Path, detected: bool) -> RawRecording:
         streams=(rec.stream,),
         detected=detected,
         force_source="force columns" if rec.force is not None else "",
+        quat=rec.quat,
     )
 
 

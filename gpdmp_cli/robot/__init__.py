@@ -28,6 +28,7 @@ from gpdmp_cli.robot.models import (
     tool_pose,
     tool_position,
     tool_positions,
+    tool_rotations,
 )
 
 __all__ = [
@@ -44,5 +45,6 @@ __all__ = [
     "tool_pose",
     "tool_position",
     "tool_positions",
+    "tool_rotations",
     "unreachable_report",
 ]

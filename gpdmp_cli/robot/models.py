@@ -23,7 +23,7 @@ import numpy as np
 import pinocchio as pin
 
 from gpdmp_cli.errors import ConfigError
-from gpdmp_cli.robot.chain import chain_of, chain_tool_sweep
+from gpdmp_cli.robot.chain import chain_of, chain_tool_rotations, chain_tool_sweep
 
 ROBOT_NAMES = ("kuka_lwr4", "iiwa14", "panda", "ur5", "kinova", "xarm7")
 
@@ -225,6 +225,23 @@ def tool_positions(robot: RobotModel, Q: np.ndarray) -> np.ndarray:
     for k in range(Q.shape[0]):
         pin.forwardKinematics(m, d, Q[k])
         out[k] = pin.updateFramePlacement(m, d, fid).translation
+    return out
+
+
+def tool_rotations(robot: RobotModel, Q: np.ndarray) -> np.ndarray:
+    """World rotations (T, 3, 3) of the tool frame along Q (T, nq) [rad]: R maps tool-frame
+    vectors into the world (base pose baked in; the tool offset moves the point, not the
+    frame's orientation, which is the flange's). Pinocchio's ``oMf[tool].rotation``."""
+    Q = np.asarray(Q, dtype=float)
+    out = np.empty((Q.shape[0], 3, 3))
+    m, d, fid = robot.model, robot.data, robot.tool_frame
+    chain = chain_of(m, fid)
+    if chain is not None and Q.ndim == 2 and Q.shape[1] == robot.nq:  # compiled (robot.chain)
+        chain_tool_rotations(*chain, np.ascontiguousarray(Q), out)
+        return out
+    for k in range(Q.shape[0]):
+        pin.forwardKinematics(m, d, Q[k])
+        out[k] = pin.updateFramePlacement(m, d, fid).rotation
     return out
 
 

@@ -46,6 +46,12 @@ class Demonstration(TimedPositions):
     x_recorded: (T, n) the positions as recorded [unit] (after the forward kinematics of a
         joint-space log and the resampling, before any smoothing; the same samples as x), or
         None (files written before gpdmp kept them).
+    quat: (T, 4) the tool's orientation that trains: unit quaternions (w, x, y, z) of the tool
+        frame in the world (``core.demos.quaternion``), sign-continuous, resampled with the
+        positions (for now the recorded ones, unsmoothed), or None: a position-only agent.
+    quat_recorded: (T, 4) the orientation as recorded (the forward kinematics of a joint-space
+        log or the file's quaternions, normalised, sign-continuous and resampled, before any
+        smoothing; the same samples as quat), or None.
     """
 
     t: np.ndarray
@@ -60,6 +66,8 @@ class Demonstration(TimedPositions):
     deriv_std: np.ndarray | None = None
     time_scale: np.ndarray | None = None
     x_recorded: np.ndarray | None = None
+    quat: np.ndarray | None = None
+    quat_recorded: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         T = self.t.shape[0]
@@ -76,6 +84,13 @@ class Demonstration(TimedPositions):
             if value is not None and value.shape != self.x.shape:
                 raise RecordingError(
                     f"{self.source}: {name} has shape {value.shape}, expected {self.x.shape}"
+                )
+        for name in ("quat", "quat_recorded"):
+            value = getattr(self, name)
+            if value is not None and value.shape != (T, 4):
+                raise RecordingError(
+                    f"{self.source}: {name} has shape {value.shape}, expected ({T}, 4) "
+                    "(unit quaternions w, x, y, z)"
                 )
         if self.mask.shape != (T,) or self.mask.dtype != np.bool_:
             raise RecordingError(f"{self.source}: mask must be a bool array of shape ({T},)")

@@ -21,6 +21,12 @@ at the time of its recording an external force is measured". The steps, in this 
 5. trim the idle start and end, where the tool does not move (:func:`idle_bounds`), if asked;
 6. drop training segments shorter than ``min_segment`` (:func:`drop_short_segments`).
 
+An orientation (unit quaternions, ``core.demos.quaternion``), when the recording has one, is
+made sign-continuous, resampled with the positions in step 2 (normalised linear interpolation
+between the same two neighbours with the same weights as the positions: the sign continuity
+keeps the neighbours within 180° of each other in 4-D, so the chord never passes near 0) and
+sliced with them in step 5; it is not smoothed (it does not train yet).
+
 Samples outside the mask stay in the demonstration (the trajectory and its goal are still
 needed); only the mask says which ones the regressor learns from.
 :func:`process_recording_report` also returns what each step did (:class:`ProcessReport`).
@@ -57,6 +63,7 @@ from gpdmp_cli.core.demos.quality import (
     ends_moving,
     quality_warnings,
 )
+from gpdmp_cli.core.demos.quaternion import normalised, sign_continuous
 from gpdmp_cli.core.demos.route_choice import RouteChoice, choose_route
 from gpdmp_cli.core.demos.segments import (
     IDLE_FRACTION,
@@ -162,6 +169,18 @@ def _check_arrays(
     return t, x, force
 
 
+def _check_quat(quat: np.ndarray | None, T: int, source: str) -> np.ndarray | None:
+    """quat (T, 4) (w, x, y, z), any sign and norm -> unit and sign-continuous (None: none)."""
+    if quat is None:
+        return None
+    quat = np.asarray(quat, dtype=np.float64)
+    if quat.shape != (T, 4):
+        raise RecordingError(
+            f"{source}: orientation must be ({T}, 4) quaternions (w, x, y, z), got {quat.shape}"
+        )
+    return sign_continuous(normalised(quat, source))
+
+
 @dataclass(frozen=True)
 class ProcessReport:
     """What :func:`process_recording_report` did to one recording.
@@ -210,6 +229,14 @@ def _resample(
     return t_new, x, force
 
 
+def _resample_quat(t: np.ndarray, quat: np.ndarray | None, rate: float) -> np.ndarray | None:
+    """Sign-continuous unit quaternions (T, 4) at t -> on the grid of ``_resample`` (same
+    rate): normalised linear interpolation (module docstring); None stays None."""
+    if quat is None:
+        return None
+    return normalised(resample_uniform(t, quat, rate)[1])
+
+
 def _nothing_left(
     source: str, cfg: RecordSettings, force: np.ndarray, why: str, n_segments: int, longest: float
 ) -> RecordingError:
@@ -253,19 +280,27 @@ class _Derivatives:
     notes: tuple[str, ...]
     std: np.ndarray | None = None
     route: RouteChoice | None = None
+    quat: np.ndarray | None = None
 
 
 def _derivatives(
-    t: np.ndarray, x: np.ndarray, force: np.ndarray | None, cfg: RecordSettings, source: str
+    t: np.ndarray,
+    x: np.ndarray,
+    force: np.ndarray | None,
+    cfg: RecordSettings,
+    source: str,
+    quat: np.ndarray | None = None,
 ) -> _Derivatives:
-    """Steps 2-3 of the module docstring."""
+    """Steps 2-3 of the module docstring (quat (T, 4) or None: resampled, not smoothed)."""
     notes: list[str] = []
     rate: float | None = None
     rate_in = mean_rate(t)
     if cfg.rate is not None:
+        quat = _resample_quat(t, quat, cfg.rate)
         t, x, force = _resample(t, x, force, cfg.rate, source)
         rate = float(cfg.rate)
     elif cfg.derivative == "savgol" and not is_uniform(t):
+        quat = _resample_quat(t, quat, rate_in)
         t, x, force = _resample(t, x, force, rate_in, source)
         rate = rate_in
         notes.append(
@@ -298,7 +333,7 @@ def _derivatives(
         if noise is None and t.shape[0] >= 8:  # the noise level, for the over-smoothing check
             noise = noise_levels(t, x)
     return _Derivatives(
-        t, x, xs, force, xd, xdd, rate, window, noise, scale, tuple(notes), std, route
+        t, x, xs, force, xd, xdd, rate, window, noise, scale, tuple(notes), std, route, quat
     )
 
 
@@ -308,6 +343,7 @@ def process_recording_report(
     force: np.ndarray | None,
     cfg: RecordSettings,
     source: str,
+    quat: np.ndarray | None = None,
 ) -> tuple[Demonstration, ProcessReport]:
     """Raw recording -> (:class:`Demonstration`, :class:`ProcessReport`), the pipeline of the
     module docstring.
@@ -321,15 +357,18 @@ def process_recording_report(
         ``hysteresis`` [N], ``min_segment`` [s]; ``trim_idle`` and ``idle_speed`` [unit/s]
         (None: 2 % of the peak tool speed).
     source: the recording's name, for messages and provenance.
+    quat: (T, 4) the tool's orientation, quaternions (w, x, y, z) of any sign and norm, or
+        None (a position-only recording: the demonstration's quat is None).
 
     The demonstration's time starts at 0 at its first sample (after the idle trim). Raises
     RecordingError when nothing is left for training, or the data cannot be processed; warns
     (GpdmpWarning, ``core.demos.quality``) when it ends moving or is mostly noise.
     """
     t, x, force = _check_arrays(t, x, force, source)
+    quat = _check_quat(quat, t.shape[0], source)
     t = t - t[0]
     n_in, span, rate_in = t.shape[0], float(t[-1]), mean_rate(t)
-    dv = _derivatives(t, x, force, cfg, source)
+    dv = _derivatives(t, x, force, cfg, source, quat)
     t, xs, force, xd, xdd = dv.t, dv.x, dv.force, dv.xd, dv.xdd
     if not (np.all(np.isfinite(xd)) and np.all(np.isfinite(xdd))):
         raise RecordingError(
@@ -342,6 +381,7 @@ def process_recording_report(
     t, xs, xd, xdd = t[sl] - t[sl][0], xs[sl], xd[sl], xdd[sl]
     force = None if force is None else force[sl]
     std = None if dv.std is None else dv.std[sl]
+    quat = None if dv.quat is None else dv.quat[sl]
     n_short = 0
     if force is not None:  # without force every sample is training data: no segments to drop
         seg = mask_segments(mask)
@@ -367,7 +407,7 @@ def process_recording_report(
     demo = Demonstration(
         t=t, x=xs, xd=xd, xdd=xdd, mask=mask, force=force, source=source,
         noise_std=dv.noise_std, smoothing_residual=residual, deriv_std=std,
-        time_scale=dv.time_scale, x_recorded=dv.x_raw[sl],
+        time_scale=dv.time_scale, x_recorded=dv.x_raw[sl], quat=quat, quat_recorded=quat,
     )  # fmt: skip
     return demo, report
 
@@ -410,7 +450,8 @@ def process_recording(
     force: np.ndarray | None,
     cfg: RecordSettings,
     source: str,
+    quat: np.ndarray | None = None,
 ) -> Demonstration:
     """Raw recording -> :class:`Demonstration`: :func:`process_recording_report` without the
     report (same arguments, same errors)."""
-    return process_recording_report(t, x, force, cfg, source)[0]
+    return process_recording_report(t, x, force, cfg, source, quat)[0]
