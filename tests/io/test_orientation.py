@@ -389,3 +389,54 @@ recording = "a.csv"
     again = dataclasses.replace(team)
     write_model(tmp_path / "again.h5", again)
     assert_array_equal(read_model(tmp_path / "again.h5").agents[0].demos[0].quat, demo.quat)
+
+
+@pytest.mark.parametrize(
+    ("header", "row", "match"),
+    [
+        ("t,x,y,z,qw,qx,qy,qz", "0.17,0.17,0,0,0,0,0,0", "bad.csv line 19, columns 'qw', 'qx'"),
+        ("t,x,y,z,qw,qx,qy,qz", "0.17,0.17,0,0,1,x,0,0", "bad.csv line 19, column 'qx' (field 6)"),
+        ("t,x,y,z,qw,qx,qy", "0.17,0.17,0,0,1,0,0", "line 1: orientation column(s) qz missing"),
+    ],
+)
+def test_gpdmp_record_says_a_bad_orientation_in_one_line(
+    tmp_path: Path, header: str, row: str, match: str
+) -> None:
+    from typer.testing import CliRunner
+
+    from gpdmp_cli.cli.app import app
+
+    n = header.count(",") + 1
+    rows = [",".join([f"{0.01 * k:.2f}", f"{0.01 * k:.2f}", "0", "0", "1", "0", "0", "0"][:n])
+            for k in range(30)]  # fmt: skip
+    rows[17] = row
+    (tmp_path / "bad.csv").write_text(header + "\n" + "\n".join(rows) + "\n")
+    (tmp_path / "cfg.toml").write_text('[[agent]]\nname = "a"\nrecording = "bad.csv"\n')
+    res = CliRunner().invoke(
+        app, ["record", str(tmp_path / "cfg.toml"), "-o", str(tmp_path / "d.h5")]
+    )
+    assert res.exit_code == 1, res.output
+    assert "Traceback" not in res.output
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: agent 'a': "), lines
+    assert match in lines[0], lines[0]
+    assert not (tmp_path / "d.h5").exists()
+
+
+def test_a_demonstration_refuses_quaternions_that_are_not_unit(tmp_path: Path) -> None:
+    from gpdmp_cli.core.demos.demo import Demonstration
+
+    t = np.linspace(0, 1, 5)
+    x = np.zeros((5, 2))
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (5, 1))
+    kw = {"t": t, "x": x, "xd": x, "xdd": x, "mask": np.ones(5, dtype=bool), "source": "s"}
+    Demonstration(**kw, quat=q, quat_recorded=q)  # type: ignore[arg-type]
+    bad = q.copy()
+    bad[2] = [1.0, 1.0, 0.0, 0.0]
+    with pytest.raises(RecordingError, match=r"^s: quat_recorded holds quaternions that are not"):
+        Demonstration(**kw, quat=q, quat_recorded=bad)  # type: ignore[arg-type]
+    bad[2] = np.nan
+    with pytest.raises(RecordingError, match=r"^s: quat holds quaternions that are not of unit"):
+        Demonstration(**kw, quat=bad)  # type: ignore[arg-type]
+    with pytest.raises(RecordingError, match=r"^s: quat has shape \(4, 4\), expected \(5, 4\)"):
+        Demonstration(**kw, quat=q[:4])  # type: ignore[arg-type]

@@ -11,6 +11,10 @@ import numpy as np
 
 from gpdmp_cli.errors import RecordingError
 
+#: |norm - 1| of a stored unit quaternion: normalised in float64 it is ~1e-16; 1e-9 refuses
+#: anything edited or damaged, never rounding.
+UNIT = 1e-9
+
 
 class TimedPositions:
     """What every container of sampled positions has: times t (T,) [s] and positions x (T, n);
@@ -91,6 +95,11 @@ class Demonstration(TimedPositions):
                 raise RecordingError(
                     f"{self.source}: {name} has shape {value.shape}, expected ({T}, 4) "
                     "(unit quaternions w, x, y, z)"
+                )
+            if value is not None and not np.all(np.abs(np.linalg.norm(value, axis=1) - 1) < UNIT):
+                raise RecordingError(
+                    f"{self.source}: {name} holds quaternions that are not of unit norm (or NaN); "
+                    "re-create the demonstrations with gpdmp record"
                 )
         if self.mask.shape != (T,) or self.mask.dtype != np.bool_:
             raise RecordingError(f"{self.source}: mask must be a bool array of shape ({T},)")
