@@ -55,7 +55,7 @@ def test_view_runs_the_viewer_on_the_file(tmp_path: Path, monkeypatch: pytest.Mo
     f = _rrd(tmp_path / "r.rrd")
     seen = tmp_path / "args.txt"
     fake = tmp_path / "rerun"
-    fake.write_text(f"#!/bin/sh\necho \"$@\" > {seen}\n")
+    fake.write_text(f'#!/bin/sh\necho "$@" > {seen}\n')
     fake.chmod(0o755)
     import gpdmp_cli.viz.rerun_sinks as sinks
 

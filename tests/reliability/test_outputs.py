@@ -311,7 +311,8 @@ def test_every_file_kind_to_every_command(sim: Path, tmp_path: Path) -> None:
                     assert not p.name.startswith("."), where  # no temp file left
                 p.unlink()
     assert outcomes[("train", "demos")] == 0 and outcomes[("replay", "model")] == 0
-    assert outcomes[("record", "config")] == 0 and outcomes[("inspect", "rrd")] == 1
+    assert outcomes[("record", "config")] == 0
+    assert outcomes[("inspect", "rrd")] == 0  # gpdmp inspect describes a .rrd (viz.rrd_info)
 
 
 def test_demos_without_their_config_name_the_fix(sim: Path, tmp_path: Path) -> None:
