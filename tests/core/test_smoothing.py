@@ -12,6 +12,7 @@ from gpdmp_cli.core.demos.smoothing import (
     DIFFUSE,
     _kalman,
     _rts,
+    _solve3,
     noise_levels,
     smooth_derivatives,
     smooth_reference,
@@ -79,6 +80,24 @@ def test_one_rts_step_is_the_textbook_formula(singular_lead: bool) -> None:
     G = Pf0 @ A.T @ np.linalg.inv(Pp1)
     assert_allclose(out[0], mf[0] + G @ (mf[1] - mp[1]), rtol=1e-12, atol=1e-12)
     assert_allclose(var[0], np.diag(Pf0 + G @ (Pf1 - Pp1) @ G.T), rtol=1e-12, atol=1e-12)
+
+
+def test_the_written_out_3x3_solve_is_numpys() -> None:
+    """The RTS fallback's pivoted LU against LAPACK (np.linalg.solve) on random matrices, one
+    that needs a row swap (zero leading entry) and the singular-lead case above; a singular
+    matrix raises instead of returning inf."""
+    rng = np.random.default_rng(4)
+    cases = [rng.standard_normal((3, 3)) for _ in range(20)]
+    cases += [np.array([[0.0, 1.0, 2.0], [1.0, 0.0, 3.0], [4.0, 5.0, 0.0]])]
+    cases += [np.array([[1.0, 1.0, 0.0], [1.0, 1.0, 1.0], [0.0, 1.0, 1.0]])]
+    for a in cases:
+        b = rng.standard_normal((3, 3))
+        x = b.copy()
+        _solve3(a.copy(), x)
+        # both are pivoted LU; they differ only in rounding order: ~cond(a) * eps
+        assert_allclose(x, np.linalg.solve(a, b), rtol=1e-10, atol=1e-10 * np.abs(x).max())
+    with pytest.raises(ZeroDivisionError):
+        _solve3(np.ones((3, 3)), np.eye(3))
 
 
 def test_noise_levels_are_those_of_the_smoother() -> None:

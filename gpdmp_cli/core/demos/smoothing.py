@@ -71,11 +71,42 @@ class Smoothed:
 
 
 @njit(cache=True, nogil=True)
+def _solve3(a, b):  # pragma: no cover - compiled
+    """b (3, 3) <- a^-1 b for a (3, 3), by Gaussian elimination with partial pivoting (the LU
+    of LAPACK's dgesv, written out; a is overwritten with its U). Written out rather than
+    ``np.linalg.solve`` because that call alone took ~9 s of numba compiling on a cold start,
+    for a branch that rounding rarely takes. A zero pivot (a singular) raises
+    ZeroDivisionError."""
+    for c in range(3):
+        p = c
+        for r in range(c + 1, 3):
+            if abs(a[r, c]) > abs(a[p, c]):
+                p = r
+        if p != c:
+            for j in range(3):
+                a[c, j], a[p, j] = a[p, j], a[c, j]
+                b[c, j], b[p, j] = b[p, j], b[c, j]
+        for r in range(c + 1, 3):
+            f = a[r, c] / a[c, c]
+            for j in range(c + 1, 3):
+                a[r, j] -= f * a[c, j]
+            for j in range(3):
+                b[r, j] -= f * b[c, j]
+    for r in range(2, -1, -1):  # back substitution: U x = b
+        for j in range(3):
+            s = b[r, j]
+            for k in range(r + 1, 3):
+                s -= a[r, k] * b[k, j]
+            b[r, j] = s / a[r, r]
+
+
+@njit(cache=True, nogil=True)
 def _rts(t, mf, mp, Pf, Pp, out, out_var):  # pragma: no cover - compiled
     """The Rauch-Tung-Striebel backward pass over the filter's means mf, predictions mp (T, 3)
     and covariances Pf, Pp (T, 6: entries 00 01 02 11 12 22): smoothed means to out (T, 3),
     variances to out_var (T, 3). Per step, G = Pf_k A^T Pp_{k+1}^-1 from the Cholesky factor
-    of Pp_{k+1} (3 x 3, written out: no allocation per sample),
+    of Pp_{k+1} (3 x 3, written out: no allocation per sample; a pivoted LU, ``_solve3``, when
+    rounding breaks the Cholesky down),
     m_k = mf_k + G (m_{k+1} - mp_{k+1}) and P_k = Pf_k + G (P_{k+1} - Pp_{k+1}) G^T."""
     T = t.shape[0]
     s0, s1, s2 = mf[T - 1, 0], mf[T - 1, 1], mf[T - 1, 2]
@@ -85,6 +116,7 @@ def _rts(t, mf, mp, Pf, Pp, out, out_var):  # pragma: no cover - compiled
     out_var[T - 1, 0], out_var[T - 1, 1], out_var[T - 1, 2] = c00, c11, c22
     g = np.empty((3, 3))  # g[i, j] = G^T[i, j] = G[j, i]
     hm = np.empty((3, 3))  # E G^T
+    lu = np.empty((3, 3))  # the fallback's LU factors
     for k in range(T - 2, -1, -1):
         D = t[k + 1] - t[k]
         h = 0.5 * D * D
@@ -125,10 +157,14 @@ def _rts(t, mf, mp, Pf, Pp, out, out_var):  # pragma: no cover - compiled
                 x1 = (z1 - l21 * x2) / l11
                 x0 = (z0 - l10 * x1 - l20 * x2) / l00
                 g[0, j], g[1, j], g[2, j] = x0, x1, x2
-        else:  # rounding left Pn numerically singular: LU with pivoting (allocates; rare)
-            Pn = np.array([[n00, n01, n02], [n01, n11, n12], [n02, n12, n22]])
-            B = np.array([[b00, b01, b02], [b10, b11, b12], [b20, b21, b22]])
-            g[:, :] = np.linalg.solve(Pn, B)
+        else:  # rounding left Pn numerically singular: LU with pivoting (rare)
+            lu[0, 0], lu[0, 1], lu[0, 2] = n00, n01, n02
+            lu[1, 0], lu[1, 1], lu[1, 2] = n01, n11, n12
+            lu[2, 0], lu[2, 1], lu[2, 2] = n02, n12, n22
+            g[0, 0], g[0, 1], g[0, 2] = b00, b01, b02
+            g[1, 0], g[1, 1], g[1, 2] = b10, b11, b12
+            g[2, 0], g[2, 1], g[2, 2] = b20, b21, b22
+            _solve3(lu, g)
         d0 = s0 - mp[k + 1, 0]
         d1 = s1 - mp[k + 1, 1]
         d2 = s2 - mp[k + 1, 2]
