@@ -7,7 +7,6 @@ from pathlib import Path
 import typer
 
 from gpdmp_cli.cli.common import guarded
-from gpdmp_cli.io.inspect import describe
 
 
 @guarded
@@ -26,6 +25,8 @@ def inspect(
         run = run_id_of(file, ".rrd")
         lines.insert(1, f"  run id: {run}" if run else "  run id: none (not written by gpdmp?)")
     else:
+        from gpdmp_cli.io.inspect import describe  # h5py: not for `gpdmp --help`
+
         lines = describe(file)
     for line in lines:
         typer.echo(line)

@@ -18,19 +18,6 @@ import typer
 
 from gpdmp_cli.cli.common import FORCE_HELP, guarded
 from gpdmp_cli.errors import ConfigError
-from gpdmp_cli.io.replay_file import read_replay
-from gpdmp_cli.pipeline.plots import (
-    FIGURE_SUFFIXES,
-    check_dpi,
-    demos_for,
-    output_format,
-    position_unit,
-    read_runs,
-    run_labels_for,
-    save_figure,
-)
-from gpdmp_cli.pipeline.replay import read_checked_model
-from gpdmp_cli.pipeline.report import report_files
 
 plot_app = typer.Typer(
     name="plot",
@@ -79,6 +66,8 @@ def _figure_format(
 ) -> str:
     """The format of the figure file ``output`` (its suffix), after checking it (against the
     ``inputs`` too: a figure never replaces its data) and ``dpi``."""
+    from gpdmp_cli.pipeline.plots import FIGURE_SUFFIXES, check_dpi, output_format
+
     named = {f"input {p}": p for p in inputs if p is not None}
     fmt = output_format(output, FIGURE_SUFFIXES, force, named)
     check_dpi(dpi)
@@ -88,6 +77,8 @@ def _figure_format(
 # ----------------------------------------------------------------------------------- commands
 # typer reads each command's options from its signature: the shared ones (replays, model,
 # labels, output, dpi, force) repeat in the parameter lists by design, defined once above.
+# Each command imports the pipeline it calls: `gpdmp --help` and the other commands need
+# none of it (scipy, numba, h5py, matplotlib).
 
 
 @plot_app.command("forcing", short_help="Forcing targets and the GP mean +- 2 sigma (Fig. 1).")
@@ -106,6 +97,8 @@ def forcing(
 ) -> None:
     """Forcing targets and the trained mean +- 2 sigma over the log-phase and the phase, per
     agent and dimension (Fig. 1 of the paper)."""
+    from gpdmp_cli.pipeline.plots import save_figure
+    from gpdmp_cli.pipeline.replay import read_checked_model
     from gpdmp_cli.viz.figures import forcing_figure
     from gpdmp_cli.viz.plotdata import forcing_curves
 
@@ -136,6 +129,13 @@ def reproduction(
 ) -> None:
     """Position over time per dimension with the demonstrations, one line per replay (Figs. 2,
     4, 7); tool positions for robot replays."""
+    from gpdmp_cli.pipeline.plots import (
+        demos_for,
+        position_unit,
+        read_runs,
+        run_labels_for,
+        save_figure,
+    )
     from gpdmp_cli.viz.figures import reproduction_figure
 
     fmt = _figure_format(output, dpi, force, [*replays, model])
@@ -161,6 +161,8 @@ def cooperation(
 ) -> None:
     """Coupling gain kappa_i(t), uncertainty sigma_hat_i(t), eta_i(t) and who leads when (Fig.
     4, lower part)."""
+    from gpdmp_cli.io.replay_file import read_replay
+    from gpdmp_cli.pipeline.plots import save_figure
     from gpdmp_cli.viz.figures import cooperation_figure
 
     fmt = _figure_format(output, dpi, force, [replay])
@@ -192,6 +194,13 @@ def paths(
 ) -> None:
     """Spatial paths of the team with the demonstrations and the formation at a few instants
     (Figs. 5, 9); 2-D and 3-D positions."""
+    from gpdmp_cli.pipeline.plots import (
+        demos_for,
+        position_unit,
+        read_runs,
+        run_labels_for,
+        save_figure,
+    )
     from gpdmp_cli.viz.figures import paths_figure
     from gpdmp_cli.viz.plotdata import plane_axes
 
@@ -226,6 +235,7 @@ def formation(
     force: bool = _FORCE,
 ) -> None:
     """Formation error |‖x_i - x_j‖ - d_ij| over time per link, one line per replay (Fig. 8)."""
+    from gpdmp_cli.pipeline.plots import position_unit, read_runs, run_labels_for, save_figure
     from gpdmp_cli.viz.figures import formation_figure
 
     fmt = _figure_format(output, dpi, force, replays)
@@ -246,6 +256,7 @@ def kappa(
     force: bool = _FORCE,
 ) -> None:
     """Heat map of kappa_i (eq. 16) over sigma_i and sigma_j for two agents (Fig. 3)."""
+    from gpdmp_cli.pipeline.plots import save_figure
     from gpdmp_cli.viz.figures import kappa_figure
     from gpdmp_cli.viz.plotdata import kappa_grid
 
@@ -281,4 +292,6 @@ def report(
 ) -> None:
     """Record, train and replay a scenario with none, constant and dynamic cooperation, and
     write every figure and the metrics table into one PDF or HTML document."""
+    from gpdmp_cli.pipeline.report import report_files
+
     report_files(config, output, dt=dt, cache=cache, fresh=fresh, echo=typer.echo, force=force)

@@ -8,9 +8,7 @@ from typing import Annotated
 import typer
 
 from gpdmp_cli.cli.common import FORCE_HELP, guarded
-from gpdmp_cli.config import load_config
 from gpdmp_cli.errors import ConfigError
-from gpdmp_cli.pipeline.record import record_files, with_record_overrides
 
 _CONFIG = typer.Argument(
     metavar="CONFIG.toml",
@@ -80,6 +78,10 @@ def record(
     force: Annotated[bool, typer.Option("--force", help=FORCE_HELP)] = False,
 ) -> None:
     """Read, resample, smooth, differentiate and force-filter recordings into DEMOS.h5."""
+    # imported here, not at the top: `gpdmp --help` and the other commands need none of it
+    from gpdmp_cli.config import load_config
+    from gpdmp_cli.pipeline.record import record_files, with_record_overrides
+
     cfg = with_record_overrides(load_config(config), rate, force_threshold, smooth_window)
     if output.is_dir():
         raise ConfigError(

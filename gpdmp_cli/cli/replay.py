@@ -14,7 +14,6 @@ import typer
 
 from gpdmp_cli.cli.common import FORCE_HELP, guarded
 from gpdmp_cli.errors import ConfigError
-from gpdmp_cli.pipeline.replay import CooperationFlags, ReplayOptions, replay_files
 
 
 def parse_assignments(option: str, items: list[str] | None) -> dict[str, tuple[float, ...]]:
@@ -181,6 +180,9 @@ def replay(
 ) -> None:
     """Simulate the cooperative reproduction (eqs. (4)-(6)), solve the arms' IK, stream to
     Rerun and print the metrics."""
+    # imported here, not at the top: `gpdmp --help` and the other commands need none of it
+    from gpdmp_cli.pipeline.replay import CooperationFlags, ReplayOptions, replay_files
+
     opts = ReplayOptions(
         cooperation=cooperation, goals=parse_assignments("goal", goal),
         starts=parse_assignments("start", start), tau=tau, duration=duration, dt=dt,

@@ -7,8 +7,6 @@ from pathlib import Path
 import typer
 
 from gpdmp_cli.cli.common import FORCE_HELP, guarded
-from gpdmp_cli.config import load_config
-from gpdmp_cli.pipeline.train import train_files
 
 
 @guarded
@@ -36,5 +34,9 @@ def train(
     force: bool = typer.Option(False, "--force", help=FORCE_HELP),
 ) -> None:
     """Fit one GP-DMP per agent (hyperparameters fixed or maximum likelihood) into a model file."""
+    # imported here, not at the top: `gpdmp --help` and the other commands need none of it
+    from gpdmp_cli.config import load_config
+    from gpdmp_cli.pipeline.train import train_files
+
     cfg = load_config(config) if config is not None else None
     train_files(demos, cfg, output, typer.echo, strict=strict, force=force)

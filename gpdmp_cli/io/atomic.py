@@ -62,12 +62,13 @@ import warnings
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any
-
-import h5py
+from typing import IO, TYPE_CHECKING, Any
 
 from gpdmp_cli.errors import GpdmpWarning, OutputError, os_error_line
 from gpdmp_cli.io.bag_folder import BAG_METADATA, previous_bag_problem
+
+if TYPE_CHECKING:  # h5py is imported by atomic_h5 itself: the CLI imports this module first
+    import h5py
 
 SCHEMA_MAJOR = 1
 SCHEMA_VERSION = "1.0"
@@ -669,6 +670,8 @@ def atomic_h5(path: str | Path, fmt: str) -> Iterator[h5py.File]:
     ``schema_version`` and ``run_id``. An OS error while it is written is one OutputError
     (``write_error``), raised once the file is closed; the h5py file is closed (and with it
     every h5py object of it) before its temp file is removed, also on an error."""
+    import h5py  # here: `gpdmp --help` imports this module (cli.common) and needs no HDF5
+
     with AtomicFiles() as out:
         tmp = out.temp_for(path)
         sink = _H5Sink(tmp)

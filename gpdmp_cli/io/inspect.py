@@ -12,7 +12,7 @@ import h5py
 import numpy as np
 
 from gpdmp_cli.io.h5util import open_gpdmp_h5
-from gpdmp_cli.io.replay_file import set_problems
+from gpdmp_cli.io.run_ids import set_problems
 
 _SKIP_ATTRS = {"config", "metrics", "run_outputs"}
 

@@ -54,7 +54,7 @@ from gpdmp_cli.core.team.team_metrics import link_errors
 from gpdmp_cli.errors import GpdmpError, GpdmpWarning, ModelFileError
 from gpdmp_cli.io.atomic import atomic_h5, write_bytes_atomic
 from gpdmp_cli.io.h5util import open_gpdmp_h5
-from gpdmp_cli.io.run_ids import mixed_set
+from gpdmp_cli.io.run_ids import set_problems
 
 FORMAT = "gpdmp-replay"
 #: Arrays of at least this many values are compressed (``_put``).
@@ -165,21 +165,6 @@ def _get(g: h5py.Group, name: str) -> np.ndarray:
     """A dataset as written by ``_put``, float32 widened back to float64."""
     a = g[name][()]
     return a.astype(np.float64) if a.dtype == np.float32 else a
-
-
-def set_problems(path: str | Path) -> list[str]:
-    """What is wrong with the set of files the run that wrote replay ``path`` published (one
-    phrase each; empty: consistent, or a file written before run ids)."""
-    try:
-        with h5py.File(path, "r") as f:
-            run_id = f.attrs.get("run_id")
-            listed = f.attrs.get("run_outputs")
-            if run_id is None or listed is None:
-                return []
-            manifest = json.loads(_s(listed))
-    except (OSError, ValueError):
-        return []
-    return mixed_set(manifest, _s(run_id), Path(path).resolve().parent)
 
 
 def warn_mixed(path: str | Path) -> None:

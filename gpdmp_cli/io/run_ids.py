@@ -72,3 +72,24 @@ def mixed_set(manifest: Sequence[Mapping[str, str]], run_id: str, base: Path) ->
         elif run_id_of(p) != run_id:
             problems.append(f"{p} comes from another run ({run_id_of(p) or 'no run id'})")
     return problems
+
+
+def _text(value: object) -> str:
+    return value.decode() if isinstance(value, bytes) else str(value)
+
+
+def set_problems(path: str | Path) -> list[str]:
+    """What is wrong with the set of files the run that wrote replay ``path`` published (one
+    phrase each; empty: consistent, or a file written before run ids). Here beside
+    ``mixed_set`` rather than in ``io.replay_file`` so that ``gpdmp inspect`` reads it without
+    importing the model and replay code (numba, scipy)."""
+    try:
+        with h5py.File(path, "r") as f:
+            run_id = f.attrs.get("run_id")
+            listed = f.attrs.get("run_outputs")
+            if run_id is None or listed is None:
+                return []
+            manifest = json.loads(_text(listed))
+    except (OSError, ValueError):
+        return []
+    return mixed_set(manifest, _text(run_id), Path(path).resolve().parent)

@@ -312,8 +312,6 @@ def replay_files(
     cache on first use), apply ``opts``, check every output and the Rerun sink, simulate, solve
     the arms, then publish every file together (``io.atomic.OutputRun``: replay.h5, metrics,
     .rrd, joint CSVs, one run id), stream to a live Rerun viewer, and ``echo`` the metrics."""
-    from gpdmp_cli.viz.rerun_sinks import check_sink
-
     team, model_path = _load(model, opts, echo)
     robots = team.has_robots and not opts.no_robots
     mode = opts.rerun or team.rerun
@@ -322,6 +320,8 @@ def replay_files(
     if opts.export is not None and not robots:
         raise ConfigError("--export needs a model whose agents have robots (and no --no-robots)")
     if mode != "none":
+        from gpdmp_cli.viz.rerun_sinks import check_sink  # rerun: not for --rerun none
+
         check_sink(mode, Path("replay.rrd") if mode == "save" else None, opts.url)
     outs, rrd, csvs = _outputs(team, opts, mode, robots)
     inputs: dict[str, Path] = {"input model": Path(model_path)}
