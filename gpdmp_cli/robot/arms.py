@@ -8,11 +8,14 @@ computed on (``pipeline.replay``). Shapes: T samples, nq joints.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 
+from gpdmp_cli.core.dmp.model import RobotSpec
 from gpdmp_cli.core.team.model import TeamModel
 from gpdmp_cli.core.team.replay import ReplayResult
 from gpdmp_cli.robot.ik import solve_point, solve_trajectory, unreachable_report
@@ -36,42 +39,69 @@ class ArmReplay:
 
 
 def solve_arms(
-    team: TeamModel, result: ReplayResult, progress: Callable[[str], None] | None = None
+    team: TeamModel,
+    result: ReplayResult,
+    progress: Callable[[str], None] | None = None,
+    *,
+    parallel: bool = True,
 ) -> list[ArmReplay | None]:
-    """IK for every agent that has a robot (None for Cartesian agents), in agent order."""
+    """IK for every agent that has a robot (None for Cartesian agents), in agent order.
+
+    With ``parallel`` (and more than one arm and core) the arms are solved in threads, one per
+    arm up to one per core: each arm has its own pinocchio model and data (``load_robot``), and
+    its tracking loop and FK sweep are compiled with ``nogil=True`` (``robot.ik``,
+    ``robot.chain``), so two arms take about the time of one (Exp 2: IK 0.80 s one after the
+    other). Each arm does the same arithmetic in the same order either way, so the results are
+    the sequential ones bit for bit; an arm's error is raised in agent order."""
+    jobs = [(i, a.robot) for i, a in enumerate(team.agents) if a.robot is not None]
+    say = progress or (lambda _name: None)
+    arms: list[ArmReplay | None] = [None] * len(team.agents)
+    workers = min(len(jobs), _cores()) if parallel else 1
+    if workers <= 1:
+        for i, spec in jobs:
+            say(team.agents[i].name)
+            arms[i] = _solve_arm(team, result, i, spec)
+        return arms
+    with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="gpdmp-ik") as pool:
+        futures = []
+        for i, spec in jobs:  # every arm starts now
+            say(team.agents[i].name)
+            futures.append((i, pool.submit(_solve_arm, team, result, i, spec)))
+        for i, future in futures:
+            arms[i] = future.result()
+    return arms
+
+
+def _cores() -> int:
+    """The processors this process may run on."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
+def _solve_arm(team: TeamModel, result: ReplayResult, i: int, spec: RobotSpec) -> ArmReplay:
+    """The IK of agent i, whose robot is ``spec``, along its reproduced path: the start
+    configuration from q_init to the first target (orientation of q_init held), then the
+    trajectory holding the orientation of that start."""
     ik = team.ik
     hold = ik.orientation == "hold"
-    t = result.rollout.t
-    dt = result.settings.dt
-    arms: list[ArmReplay | None] = []
-    for i, agent in enumerate(team.agents):
-        spec = agent.robot
-        if spec is None:
-            arms.append(None)
-            continue
-        if progress:
-            progress(agent.name)
-        robot = load_robot(spec.robot, spec.base, spec.tool)
-        x = result.rollout.x[:, i]
-        q_init = robot.q_neutral if spec.q_init is None else np.asarray(spec.q_init, dtype=float)
-        # the start configuration: from q_init to the replay's first target (orientation of
-        # q_init held), then the trajectory holds the orientation of that start
-        q0, _, _ = solve_point(robot, x[0], q_init, hold_orientation=hold, tol=ik.tolerance)
-        res = solve_trajectory(
-            robot, x, q0, dt=dt, hold_orientation=hold, tol=ik.tolerance,
-            max_iter=ik.max_iterations,
-        )  # fmt: skip
-        arms.append(
-            ArmReplay(
-                name=agent.name,
-                robot=robot,
-                q=res.q,
-                residual=res.residual,
-                converged=res.converged,
-                at_limit=res.at_limit,
-                velocity_exceeded=res.velocity_exceeded,
-                p_tool=tool_positions(robot, res.q),
-                report=unreachable_report(res, t, agent.name, ik.tolerance),
-            )
-        )
-    return arms
+    agent = team.agents[i]
+    robot = load_robot(spec.robot, spec.base, spec.tool)
+    x = result.rollout.x[:, i]
+    q_init = robot.q_neutral if spec.q_init is None else np.asarray(spec.q_init, dtype=float)
+    q0, _, _ = solve_point(robot, x[0], q_init, hold_orientation=hold, tol=ik.tolerance)
+    res = solve_trajectory(
+        robot, x, q0, dt=result.settings.dt, hold_orientation=hold, tol=ik.tolerance,
+        max_iter=ik.max_iterations,
+    )  # fmt: skip
+    return ArmReplay(
+        name=agent.name,
+        robot=robot,
+        q=res.q,
+        residual=res.residual,
+        converged=res.converged,
+        at_limit=res.at_limit,
+        velocity_exceeded=res.velocity_exceeded,
+        p_tool=tool_positions(robot, res.q),
+        report=unreachable_report(res, result.rollout.t, agent.name, ik.tolerance),
+    )
