@@ -15,7 +15,8 @@ import sys
 
 def _signal_exit(signum: int, frame: object) -> None:
     """SIGINT / SIGTERM outside a command's own handling (``cli.common.guarded``): while
-    Python imports the package (~0.6 s) and after the command has ended. Nothing is written
+    Python imports the CLI (~0.1 s: each command imports its pipeline itself, inside
+    ``cli.common.guarded``) and after the command has ended. Nothing is written
     then, so the process ends at once: "interrupted", exit 130 / 143 — or, if the command
     has published its outputs, "outputs complete; interrupted after publishing", exit 0.
     Self-contained: it may run before any other module is imported."""
