@@ -241,11 +241,13 @@ class GoalMiss:
 
 def goal_limit(agent: AgentModel, arm_limit: float) -> float:
     """The goal error [position unit] beyond which ``agent`` missed its goal: ``arm_limit``
-    [m] for an arm, else GOAL_RANGE_FRACTION of its demonstrations' largest range."""
+    [m] for an arm, else GOAL_RANGE_FRACTION of its demonstrations' largest range (at least
+    1e-9 of the goal's size: an agent that does not move is not "off" by a rounding)."""
     if agent.robot is not None:
         return arm_limit
     x = np.concatenate([d.x for d in agent.demos], axis=0)
-    return GOAL_RANGE_FRACTION * float(np.max(np.ptp(x, axis=0)))
+    rounding = 1e-9 * (1.0 + float(np.max(np.abs(agent.goal))))
+    return max(GOAL_RANGE_FRACTION * float(np.max(np.ptp(x, axis=0))), rounding)
 
 
 def goal_misses(
