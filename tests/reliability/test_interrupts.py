@@ -121,7 +121,7 @@ def test_killed_at_random_moments(ctx, scene: Path, command: str) -> None:  # ty
         for sig in SIGNALS:
             old = _snapshot(scene, names)
             p = _start(ctx, scene, args)
-            time.sleep(float(rng.uniform(0.0, 1.1 * full)))
+            time.sleep(float(rng.uniform(0.0, 2.0 * full)))  # half land after the run: "new" sets
             if p.exitcode is None:
                 # the child may end (and its forkserver reap it) between the check and the
                 # signal: then this trial is a run that finished
