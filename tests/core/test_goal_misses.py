@@ -9,6 +9,7 @@ from test_goal_reached import _reach_team
 from gpdmp_cli.core.team.replay import (
     GOAL_RANGE_FRACTION,
     SETTLE_WT,
+    GoalMiss,
     goal_limit,
     goal_misses,
     replay,
@@ -42,3 +43,10 @@ def test_a_dmp_at_its_goal_with_a_tool_that_is_not_is_out_of_reach() -> None:
     tool[0] += 0.01  # the arm's tool 1 cm short of where its DMP is: cannot reach
     (miss,) = goal_misses(team, r, tool, 1e-3)
     assert miss.cause == "reach" and "out of reach" in miss.describe()
+
+
+def test_an_arms_miss_is_said_in_mm() -> None:
+    arm = GoalMiss("left", 0.00657, 1e-3, "duration", 284.7, metres=True)
+    assert arm.describe().startswith("agent 'left' ends 6.57 mm from its goal (more than 1 mm)")
+    plain = GoalMiss("a", 0.5, 0.2, "held")
+    assert plain.describe().startswith("agent 'a' ends 0.5 from its goal (more than 0.2)")

@@ -205,7 +205,8 @@ GOAL_RANGE_FRACTION = 0.01
 
 @dataclass(frozen=True)
 class GoalMiss:
-    """An agent that ended farther from its goal than ``limit``.
+    """An agent that ended farther from its goal than ``limit``; metres: its positions are
+    in metres (an arm: ``describe`` says mm).
 
     agent: its name; error, limit [position unit]; cause: "duration" (the replay ended before
     the DMP's spring could settle: ``needed`` [s] is the duration it needs), "reach" (its
@@ -219,12 +220,15 @@ class GoalMiss:
     limit: float
     cause: str
     needed: float | None = None
+    metres: bool = False
 
     def describe(self) -> str:
-        """One line for the user."""
-        head = (
-            f"agent {self.agent!r} ends {self.error:.3g} from its goal (more than {self.limit:.3g})"
-        )
+        """One line for the user (lengths in mm for an arm, whose positions are in metres)."""
+        if self.metres:
+            dist = f"{1e3 * self.error:.3g} mm from its goal (more than {1e3 * self.limit:.3g} mm)"
+        else:
+            dist = f"{self.error:.3g} from its goal (more than {self.limit:.3g})"
+        head = f"agent {self.agent!r} ends {dist}"
         if self.cause == "duration":
             return (
                 f"{head}: the replay is shorter than the DMP gains need to settle; it needs "
@@ -279,12 +283,13 @@ def goal_misses(
             )
             and coop.scheme != "none"
         )
+        arm = a.robot is not None
         if dmp_err <= limit:
-            out.append(GoalMiss(a.name, err, limit, "reach"))
+            out.append(GoalMiss(a.name, err, limit, "reach", metres=arm))
         elif held:
-            out.append(GoalMiss(a.name, err, limit, "held"))
+            out.append(GoalMiss(a.name, err, limit, "held", metres=arm))
         elif moving or st.duration < needed:
-            out.append(GoalMiss(a.name, err, limit, "duration", needed))
+            out.append(GoalMiss(a.name, err, limit, "duration", needed, metres=arm))
         else:
-            out.append(GoalMiss(a.name, err, limit, "held"))
+            out.append(GoalMiss(a.name, err, limit, "held", metres=arm))
     return out
