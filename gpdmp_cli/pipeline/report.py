@@ -120,8 +120,8 @@ def _intro(
     step: float, duration: float,
 ) -> list[str]:  # fmt: skip
     """The report's first lines: the config's leading comment, the team and the replays."""
-    comment = [ln.lstrip("# ").rstrip() for ln in _leading_comment(cfg.text)]
-    intro = [*comment[:6], ""] if comment else []
+    comment = _whole_sentences([ln.lstrip("# ").rstrip() for ln in _leading_comment(cfg.text)])
+    intro = [*comment, ""] if comment else []
     intro.append(f"config: {config.name} (scenario key {key}); position unit: {unit}")
     for a in team.agents:
         intro += agent_summary(a)[:2]
@@ -142,6 +142,28 @@ def _intro(
 def team_has_variance(team: TeamModel) -> bool:
     """Dynamic cooperation needs every agent's predictive variance (a GP, not LWR)."""
     return all(a.table.has_variance for a in team.agents)
+
+
+#: The most lines of the config's leading comment the report's introduction quotes.
+INTRO_LINES = 8
+
+
+def _whole_sentences(lines: list[str]) -> list[str]:
+    """The first INTRO_LINES of ``lines``, ended at the last whole sentence within them (the
+    first paragraph only), so that the introduction is never cut mid-sentence."""
+    para = []
+    for ln in lines:
+        if not ln.strip():
+            break
+        para.append(ln)
+    if len(para) <= INTRO_LINES:
+        return para
+    kept = para[:INTRO_LINES]
+    for k in range(len(kept) - 1, -1, -1):
+        end = max(kept[k].rfind(". "), kept[k].rfind(".") if kept[k].endswith(".") else -1)
+        if end >= 0:
+            return [*kept[:k], kept[k][: end + 1]]
+    return kept
 
 
 def _leading_comment(text: str) -> list[str]:

@@ -168,8 +168,16 @@ def metrics_rows(
     """The metrics of several replays as a table: header and one row per replay and agent.
 
     The formation error (each link in its own kind), and with links that have an offset the
-    largest distance error and tilt (team quantities), are on the first row of each replay."""
+    largest distance error and tilt (team quantities), are on the first row of each replay.
+    Lengths in metres (``unit`` "m", a team of arms) are shown in mm."""
     robots = any("ik_residual_max" in a for m in metrics for a in m["agents"].values())
+    scale = 1.0
+    if unit == "m":
+        unit, scale = "mm", 1e3
+
+    def length(v: Any) -> str:
+        return _num(None if v is None else scale * v)
+
     header = [
         "replay",
         "agent",
@@ -178,7 +186,7 @@ def metrics_rows(
         f"goal error [{unit}]",
     ]
     if robots:
-        header += ["IK residual max [m]", "limit hits", "velocity hits"]
+        header += [f"IK residual max [{unit}]", "limit hits", "velocity hits"]
     header += [f"formation max [{unit}]", f"formation RMS [{unit}]"]
     tilted = any(m.get("tilt_max_deg") is not None for m in metrics)
     if tilted:
@@ -187,21 +195,21 @@ def metrics_rows(
     for label, m in zip(labels, metrics, strict=True):
         for k, (name, a) in enumerate(m["agents"].items()):
             row = [label if k == 0 else "", name]
-            row += [_num(a.get(key)) for key in ("tracking_rmse", "tracking_rmse_all")]
-            row.append(_num(a.get("goal_error")))
+            row += [length(a.get(key)) for key in ("tracking_rmse", "tracking_rmse_all")]
+            row.append(length(a.get("goal_error")))
             if robots:
-                row.append(_num(a.get("ik_residual_max")))
+                row.append(length(a.get("ik_residual_max")))
                 row += [
                     _num(a.get(key), "{}")
                     for key in ("joint_limit_violations", "joint_velocity_violations")
                 ]
             if k == 0:
-                row += [_num(m.get("formation_error_max")), _num(m.get("formation_error_rms"))]
+                row += [length(m.get("formation_error_max")), length(m.get("formation_error_rms"))]
             else:
                 row += ["", ""]
             if tilted and k == 0:
                 dist = [lk["distance_error_max"] for lk in m.get("links", [])]
-                row += [_num(max(dist) if dist else None), _num(m.get("tilt_max_deg"), "{:.3g}")]
+                row += [length(max(dist) if dist else None), _num(m.get("tilt_max_deg"), "{:.3g}")]
             elif tilted:
                 row += ["", ""]
             rows.append(row)

@@ -87,3 +87,25 @@ def test_paths_draw_the_recorded_positions(sim3: dict[str, Any]) -> None:
         )
         assert_array_equal(xy, d.x_recorded[:, :2])
     assert LEGEND in _legend(fig)
+
+
+def test_the_metrics_table_of_arms_is_in_mm() -> None:
+    from gpdmp_cli.viz.plotdata import metrics_rows
+
+    m = {"agents": {"left": {"tracking_rmse": 4.189e-4, "tracking_rmse_all": 3.846e-4,
+                             "goal_error": 2.628e-4, "ik_residual_max": 3.5e-13,
+                             "joint_limit_violations": 0, "joint_velocity_violations": 0}},
+         "formation_error_max": 1.308e-5, "formation_error_rms": 4.0e-6}  # fmt: skip
+    header, rows = metrics_rows(["dynamic"], [m], "m")
+    assert header[2:5] == ["tracking RMSE [mm]", "RMSE all [mm]", "goal error [mm]"]
+    assert "IK residual max [mm]" in header and "formation max [mm]" in header
+    assert rows[0][2:5] == ["0.4189", "0.3846", "0.2628"]
+
+
+def test_the_reports_introduction_ends_at_a_whole_sentence() -> None:
+    from gpdmp_cli.pipeline.report import INTRO_LINES, _whole_sentences
+
+    long = [f"Line {k} says something. And goes on" for k in range(INTRO_LINES + 3)]
+    got = _whole_sentences(long)
+    assert len(got) == INTRO_LINES and got[-1] == f"Line {INTRO_LINES - 1} says something."
+    assert _whole_sentences(["One.", "Two", "", "Next paragraph."]) == ["One.", "Two"]
