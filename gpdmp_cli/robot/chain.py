@@ -118,9 +118,10 @@ def _mul(A, B, out):  # pragma: no cover (compiled)
 
 
 @njit(cache=True, nogil=True)
-def chain_tool_sweep(placements, axes, tool, Q, pos, jac):  # pragma: no cover (compiled)
+def chain_tool_sweep(placements, axes, tool, Q, pos, jac, rot):  # pragma: no cover (compiled)
     """Along Q (T, n) [rad]: pos (T, 3) <- the tool positions, jac (T, 3, n) <- the position
-    rows of the tool Jacobian; either may have 0 rows to skip it."""
+    rows of the tool Jacobian, rot (T, 3, 3) <- the tool frame's rotation in the world (the
+    rotation block of H in (FK)); any of them may have 0 rows to skip it."""
     n = Q.shape[1]
     H = np.empty((4, 4))
     J = np.empty((6, n))
@@ -132,17 +133,6 @@ def chain_tool_sweep(placements, axes, tool, Q, pos, jac):  # pragma: no cover (
             if jac.shape[0] > 0:
                 for j in range(n):
                     jac[k, r, j] = J[r, j]
-
-
-@njit(cache=True, nogil=True)
-def chain_tool_rotations(placements, axes, tool, Q, rot):  # pragma: no cover (compiled)
-    """Along Q (T, n) [rad]: rot (T, 3, 3) <- the tool frame's rotation in the world (the
-    rotation block of H in (FK))."""
-    n = Q.shape[1]
-    H = np.empty((4, 4))
-    J = np.empty((6, n))
-    for k in range(Q.shape[0]):
-        chain_fk_jacobian(placements, axes, tool, Q[k], H, J)
-        for r in range(3):
-            for c in range(3):
-                rot[k, r, c] = H[r, c]
+            if rot.shape[0] > 0:
+                for c in range(3):
+                    rot[k, r, c] = H[r, c]

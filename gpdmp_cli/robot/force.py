@@ -37,7 +37,7 @@ def tool_jacobians(robot: RobotModel, Q: np.ndarray) -> np.ndarray:
     m, d, fid, lwa = robot.model, robot.data, robot.tool_frame, pin.LOCAL_WORLD_ALIGNED
     chain = chain_of(m, fid)
     if chain is not None:  # compiled (``robot.chain``): ~0.2 us per sample
-        chain_tool_sweep(*chain, Q, np.empty((0, 3)), out)
+        chain_tool_sweep(*chain, Q, np.empty((0, 3)), out, np.empty((0, 3, 3)))
         return out
     for k in range(Q.shape[0]):  # ~2 us per sample in Pinocchio, 5 with the loop
         out[k] = pin.computeFrameJacobian(m, d, Q[k], fid, lwa)[:3]

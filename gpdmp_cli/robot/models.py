@@ -23,7 +23,7 @@ import numpy as np
 import pinocchio as pin
 
 from gpdmp_cli.errors import ConfigError
-from gpdmp_cli.robot.chain import chain_of, chain_tool_rotations, chain_tool_sweep
+from gpdmp_cli.robot.chain import chain_of, chain_tool_sweep
 
 ROBOT_NAMES = ("kuka_lwr4", "iiwa14", "panda", "ur5", "kinova", "xarm7")
 
@@ -220,7 +220,9 @@ def tool_positions(robot: RobotModel, Q: np.ndarray) -> np.ndarray:
     m, d, fid = robot.model, robot.data, robot.tool_frame
     chain = chain_of(m, fid)
     if chain is not None and Q.ndim == 2 and Q.shape[1] == robot.nq:  # compiled (robot.chain)
-        chain_tool_sweep(*chain, np.ascontiguousarray(Q), out, np.empty((0, 3, robot.nq)))
+        chain_tool_sweep(
+            *chain, np.ascontiguousarray(Q), out, np.empty((0, 3, robot.nq)), np.empty((0, 3, 3))
+        )
         return out
     for k in range(Q.shape[0]):
         pin.forwardKinematics(m, d, Q[k])
@@ -237,7 +239,9 @@ def tool_rotations(robot: RobotModel, Q: np.ndarray) -> np.ndarray:
     m, d, fid = robot.model, robot.data, robot.tool_frame
     chain = chain_of(m, fid)
     if chain is not None and Q.ndim == 2 and Q.shape[1] == robot.nq:  # compiled (robot.chain)
-        chain_tool_rotations(*chain, np.ascontiguousarray(Q), out)
+        chain_tool_sweep(
+            *chain, np.ascontiguousarray(Q), np.empty((0, 3)), np.empty((0, 3, robot.nq)), out
+        )
         return out
     for k in range(Q.shape[0]):
         pin.forwardKinematics(m, d, Q[k])

@@ -31,7 +31,7 @@ def test_pose_and_jacobian_equal_pinocchio(name: str) -> None:
         np.testing.assert_allclose(J, J_ref, rtol=0, atol=1e-14)
     Q = rng.uniform(robot.lower, robot.upper, size=(200, robot.nq))
     out = np.empty((200, 3))
-    chain_tool_sweep(*chain, Q, out, np.empty((0, 3, robot.nq)))
+    chain_tool_sweep(*chain, Q, out, np.empty((0, 3, robot.nq)), np.empty((0, 3, 3)))
     for k in (0, 77, 199):
         pin.forwardKinematics(robot.model, robot.data, Q[k])
         ref = pin.updateFramePlacement(robot.model, robot.data, robot.tool_frame).translation
