@@ -1,10 +1,16 @@
 """Inverse kinematics along a Cartesian tool-point trajectory: damped least squares (DLS).
 
 Per iteration, with J the tool-frame Jacobian in LOCAL_WORLD_ALIGNED (rows: d p_world/dq, then
-the world angular velocity) and the error e = [p* - p; log3(R* R^T)] (orientation rows only when
-the orientation is held; R* is the tool orientation at q_init):
+the world angular velocity) and the error e = [p* - p; l log3(R* R^T)] (orientation rows only
+when an orientation is tracked: R* is the tool orientation at q_init ("hold") or the sample's
+own target rotation ("taught")):
 
-    dq = J^T (J J^T + lambda I)^-1 e,   lambda = damping + ||e||^2 / 2,   q <- clip(q + dq)
+    dq = J_l^T (J_l J_l^T + lambda I)^-1 e,   lambda = damping + ||e||^2 / 2,   q <- clip(q + dq)
+
+J_l is J with its three angular rows times l [m/rad], the rotation weight: a radian of tool
+rotation counts as l metres of tool motion. For a taught orientation l = tol / angle_tol (both
+errors measured in their own tolerances, 0.1 m/rad with the defaults 1e-5 m and 1e-4 rad), so
+neither the position nor the rotation is met at the other's expense; "hold" keeps l = 1 m/rad.
 
 lambda is the Levenberg-Marquardt damping of [Sugihara2011] (T. Sugihara, "Solvability-unconcerned
 inverse kinematics by the Levenberg-Marquardt method", IEEE T-RO 27(5), 2011): ~damping on a
@@ -37,7 +43,7 @@ class IKResult:
     """IK solution of a trajectory of T samples.
 
     q (T, nq) [rad]; residual (T,) [m]: tool position error at q; orientation_error (T,) [rad]:
-    angle from the held orientation (NaN when not held); converged (T,): residual <= tol (and
+    angle from the held or taught orientation (NaN when free); converged (T,): residual <= tol (and
     angle <= angle_tol when held); at_limit (T,): a joint sits at a position limit;
     velocity_exceeded (T,): some |q_k - q_{k-1}| / dt above the velocity limit (sample 0 is
     compared with q_init); iterations (T,): DLS steps taken.
@@ -56,8 +62,10 @@ class IKResult:
 def _dls_step(J, H, target, R_des, q, lims, par, out, do_step, force):  # pragma: no cover
     """Error at q (from J (6, nq) and tool pose H (4, 4)); out = [|e_p|, angle]. True if it
     meets tol (and not force); else, if do_step, one clamped DLS step on q in place (then
-    False). par: tol, angle_tol, damping, hold (0/1); lims (2, nq)."""
+    False). par: tol, angle_tol, damping, hold (0/1: track R_des (3, 3)), rotation weight
+    [m/rad]; lims (2, nq). J's angular rows are scaled in place."""
     hold = par[3] > 0.5
+    wr = par[4]
     nr = 6 if hold else 3
     nv = q.shape[0]
     e = np.empty(nr)
@@ -78,9 +86,11 @@ def _dls_step(J, H, target, R_des, q, lims, par, out, do_step, force):  # pragma
         th = np.arctan2(s, 0.5 * (r[0, 0] + r[1, 1] + r[2, 2] - 1.0))
         f = 1.0 if s < 1e-12 else th / s  # near angle = pi the axis is lost: any axis does
         for i in range(3, 6):
-            e[i] *= f
+            e[i] *= f * wr
+            for k in range(nv):
+                J[i, k] *= wr
         out[1] = th
-        n2 += th * th
+        n2 += wr * wr * th * th
     converged = out[0] <= par[0] and (not hold or out[1] <= par[1])
     if converged and not force:
         return True
@@ -130,7 +140,8 @@ def _predict(q, q1, q2, lims):  # pragma: no cover (compiled)
 def _track_chain(placements, axes, tool, P, q, R_des, par, lims, n_first, max_iter, min_iter,
                  predictor, Q, res, conv, its):  # fmt: skip  # pragma: no cover (compiled)
     """``_track``'s loop on a ``robot.chain`` (its FK and Jacobian compiled too): fills Q,
-    res, conv, its; q (nq,) is the start and is overwritten."""
+    res, conv, its; q (nq,) is the start and is overwritten. R_des (T or 1, 3, 3): the target
+    rotation of each sample (one for all when it has one)."""
     nq = q.shape[0]
     H = np.empty((4, 4))
     J = np.empty((6, nq))
@@ -142,7 +153,8 @@ def _track_chain(placements, axes, tool, P, q, R_des, par, lims, n_first, max_it
         it = 0
         while it <= n:
             chain_fk_jacobian(placements, axes, tool, q, H, J)
-            if _dls_step(J, H, P[k], R_des, q, lims, par, out, it < n, it < min(min_iter, n)):
+            R = R_des[k if R_des.shape[0] > 1 else 0]
+            if _dls_step(J, H, P[k], R, q, lims, par, out, it < n, it < min(min_iter, n)):
                 conv[k] = True
                 break
             it += 1
@@ -174,6 +186,17 @@ def _check_targets(p_world: np.ndarray) -> np.ndarray:
     return P
 
 
+def _check_rotations(R_world: np.ndarray, T: int) -> np.ndarray:
+    """R_world as a C-contiguous finite (T, 3, 3) array of rotation matrices."""
+    R = np.ascontiguousarray(R_world, dtype=float)
+    if R.shape != (T, 3, 3) or not np.all(np.isfinite(R)):
+        raise IKError(f"R_world must be a finite ({T}, 3, 3) array of rotations, got {R.shape}")
+    err = np.abs(np.einsum("kij,kil->kjl", R, R) - np.eye(3)).max()
+    if err > 1e-6:
+        raise IKError(f"R_world holds matrices that are not rotations (|R^T R - I| = {err:.3g})")
+    return R
+
+
 def _check_settings(
     dt: float, tol: float, angle_tol: float, damping: float, max_iter: int,
     max_iter_first: int | None, on_unreachable: str,
@@ -203,17 +226,21 @@ class _Track:
 
 def _track(
     robot: RobotModel, P: np.ndarray, q_start: np.ndarray, par: np.ndarray, n_first: int,
-    max_iter: int, min_iter: int, predictor: bool,
+    max_iter: int, min_iter: int, predictor: bool, R_world: np.ndarray | None = None,
 ) -> _Track:  # fmt: skip
     """The DLS iteration of the module docstring at every sample of P (T, 3) [m], warm-started
     from the previous sample (or the predictor), from q_start (nq,) [rad]. par: the
-    ``_dls_step`` parameters (tol, angle_tol, damping, hold); n_first, max_iter: DLS steps at
-    sample 0 and at the others; min_iter: steps taken even when the start meets tol."""
+    ``_dls_step`` parameters (tol, angle_tol, damping, hold, rotation weight); n_first,
+    max_iter: DLS steps at sample 0 and at the others; min_iter: steps taken even when the
+    start meets tol. R_world (T, 3, 3): target rotations, or None (the tool's at q_start)."""
     q = q_start.copy()
     m, d, fid, nq, T = robot.model, robot.data, robot.tool_frame, robot.nq, P.shape[0]
     lims = np.ascontiguousarray(np.stack([robot.lower, robot.upper]))
-    pin.forwardKinematics(m, d, q)
-    R_des = np.ascontiguousarray(pin.updateFramePlacement(m, d, fid).rotation)
+    if R_world is None:
+        pin.forwardKinematics(m, d, q)
+        R_des = np.ascontiguousarray(pin.updateFramePlacement(m, d, fid).rotation)[None]
+    else:
+        R_des = np.ascontiguousarray(R_world, dtype=float)
     Q = np.empty((T, nq))
     res = np.empty((2, T))
     conv = np.zeros(T, dtype=bool)
@@ -227,12 +254,12 @@ def _track(
     for k in range(T):
         if predictor and k >= 2 and conv[k - 1] and conv[k - 2]:
             _predict(q, Q[k - 1], Q[k - 2], lims)
-        target = P[k]
+        target, R = P[k], R_des[k if R_des.shape[0] > 1 else 0]
         n = n_first if k == 0 else max_iter
         for it in range(n + 1):
             J = pin.computeFrameJacobian(m, d, q, fid, _LWA)
             H = pin.updateFramePlacement(m, d, fid).homogeneous  # (the fastest way to oMf)
-            if _dls_step(J, H, target, R_des, q, lims, par, out, it < n, it < min(min_iter, n)):
+            if _dls_step(J, H, target, R, q, lims, par, out, it < n, it < min(min_iter, n)):
                 conv[k] = True
                 break
         Q[k] = q
@@ -257,11 +284,15 @@ def solve_trajectory(
     min_iter: int = 1,
     on_unreachable: str = "report",
     agent: str | None = None,
+    R_world: np.ndarray | None = None,
+    rotation_weight: float | None = None,
 ) -> IKResult:
     """Joint trajectory whose tool point follows p_world (T, 3) [m, world], from q_init (nq,).
 
     dt [s]: sample period (for the velocity flags). hold_orientation: also keep the tool
-    orientation of FK(q_init). tol [m], angle_tol [rad]: convergence. max_iter: DLS steps per
+    orientation of FK(q_init). R_world (T, 3, 3): instead, track these tool rotations (world
+    frame; the taught orientation), sample by sample. rotation_weight [m/rad]: the weight l of
+    the module docstring (default tol / angle_tol with R_world, 1 when held). tol [m], angle_tol [rad]: convergence. max_iter: DLS steps per
     sample; max_iter_first (default 4 max_iter) for sample 0, which may start far from q_init.
     damping [m²]: lambda floor. predictor: warm-start from 2 q_{k-1} - q_{k-2}. min_iter: DLS
     steps taken at every sample even when the warm start already meets tol (1, the default,
@@ -274,9 +305,15 @@ def solve_trajectory(
     P = _check_targets(p_world)
     _check_settings(dt, tol, angle_tol, damping, max_iter, max_iter_first, on_unreachable)
     q_start = _check_q(robot, q_init)
-    par = np.array([tol, angle_tol, damping, 1.0 if hold_orientation else 0.0])
+    R_des = None if R_world is None else _check_rotations(R_world, P.shape[0])
+    if rotation_weight is None:
+        rotation_weight = 1.0 if R_des is None else tol / angle_tol
+    if not (np.isfinite(rotation_weight) and rotation_weight > 0):
+        raise IKError(f"rotation_weight must be a finite number > 0 m/rad, got {rotation_weight}")
+    hold = hold_orientation or R_des is not None
+    par = np.array([tol, angle_tol, damping, 1.0 if hold else 0.0, float(rotation_weight)])
     n_first = 4 * max_iter if max_iter_first is None else max_iter_first
-    track = _track(robot, P, q_start, par, n_first, max_iter, min_iter, predictor)
+    track = _track(robot, P, q_start, par, n_first, max_iter, min_iter, predictor, R_des)
     Q = track.q
     dQ = np.abs(np.diff(Q, axis=0, prepend=q_start[None, :])) / dt
     result = IKResult(
@@ -304,9 +341,12 @@ def solve_point(
     tol: float = 1e-5,
     max_iter: int = 200,
     damping: float = 1e-6,
+    R_world: np.ndarray | None = None,
 ) -> tuple[np.ndarray, float, bool]:
-    """One target p_world (3,) [m] from q_init (nq,) [rad] -> (q (nq,), residual [m], converged)."""
+    """One target p_world (3,) [m] from q_init (nq,) [rad] -> (q (nq,), residual [m], converged).
+    R_world (3, 3): also reach this tool rotation (else hold_orientation keeps q_init's)."""
     p = np.asarray(p_world, dtype=float).reshape(1, -1)
+    R = None if R_world is None else np.asarray(R_world, dtype=float).reshape(1, 3, 3)
     r = solve_trajectory(
         robot,
         p,
@@ -318,6 +358,7 @@ def solve_point(
         max_iter_first=max_iter,
         damping=damping,
         min_iter=0,
+        R_world=R,
     )
     return r.q[0], float(r.residual[0]), bool(r.converged[0])
 

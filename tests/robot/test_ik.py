@@ -140,3 +140,55 @@ def test_bad_inputs(p, q, match):
     r = load_robot("kuka_lwr4")
     with pytest.raises(IKError, match=match):
         solve_trajectory(r, p, r.q_neutral if q is None else q, dt=DT)
+
+
+def turning(M0: pin.SE3, T: int) -> np.ndarray:
+    """(T, 3, 3): M0's rotation turned by up to 40 deg about a slanted axis (world frame)."""
+    s = np.linspace(0.0, 1.0, T)
+    axis = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+    return np.stack([pin.exp3(np.radians(40) * (3 * v**2 - 2 * v**3) * axis) @ M0.rotation
+                     for v in s])  # fmt: skip
+
+
+def test_taught_orientation_is_tracked_sample_by_sample(robot):
+    """With R_world, FK(q) meets both the position and each sample's rotation within their
+    tolerances (checked by Pinocchio's FK, not by the solver's own error)."""
+    M0 = tool_pose(robot, robot.q_neutral)
+    P = curve(M0.translation)
+    R = turning(M0, P.shape[0])
+    r = solve_trajectory(robot, P, robot.q_neutral, dt=DT, R_world=R)
+    assert r.converged.all()
+    poses = [tool_pose(robot, q) for q in r.q]
+    err = np.linalg.norm([m.translation for m in poses] - P, axis=1)
+    angles = np.array([np.linalg.norm(pin.log3(Rk.T @ m.rotation)) for Rk, m in zip(R, poses)])
+    assert err.max() <= 1e-5 and angles.max() <= 1e-4
+    assert_allclose(r.orientation_error, angles, atol=1e-9)
+    # control: holding the start orientation misses the turn by about its 40 degrees
+    held = solve_trajectory(robot, P, robot.q_neutral, dt=DT)
+    end = np.linalg.norm(pin.log3(R[-1].T @ tool_pose(robot, held.q[-1]).rotation))
+    assert np.degrees(end) > 35
+
+
+def test_start_pose_with_a_rotation_is_solved_from_far():
+    r = load_robot("kuka_lwr4")
+    M = tool_pose(r, r.q_neutral + 0.4)
+    q, residual, ok = solve_point(r, M.translation, r.q_neutral, R_world=M.rotation)
+    got = tool_pose(r, q)
+    assert ok and residual <= 1e-5
+    assert np.linalg.norm(pin.log3(M.rotation.T @ got.rotation)) <= 1e-4
+
+
+@pytest.mark.parametrize("bad", ["shape", "not_rotation", "weight"])
+def test_bad_rotation_targets_are_refused(bad):
+    r = load_robot("kuka_lwr4")
+    P = curve(tool_position(r, r.q_neutral))[:5]
+    R = np.repeat(np.eye(3)[None], 5, axis=0)
+    kw = {"R_world": R}
+    if bad == "shape":
+        kw["R_world"] = R[:4]
+    elif bad == "not_rotation":
+        kw["R_world"] = 2 * R
+    else:
+        kw["rotation_weight"] = -1.0
+    with pytest.raises(IKError):
+        solve_trajectory(r, P, r.q_neutral, dt=DT, **kw)
