@@ -292,7 +292,8 @@ def solve_trajectory(
     dt [s]: sample period (for the velocity flags). hold_orientation: also keep the tool
     orientation of FK(q_init). R_world (T, 3, 3): instead, track these tool rotations (world
     frame; the taught orientation), sample by sample. rotation_weight [m/rad]: the weight l of
-    the module docstring (default tol / angle_tol with R_world, 1 when held). tol [m], angle_tol [rad]: convergence. max_iter: DLS steps per
+    the module docstring (default tol / angle_tol with R_world, 1 when held).
+    tol [m], angle_tol [rad]: convergence. max_iter: DLS steps per
     sample; max_iter_first (default 4 max_iter) for sample 0, which may start far from q_init.
     damping [m²]: lambda floor. predictor: warm-start from 2 q_{k-1} - q_{k-2}. min_iter: DLS
     steps taken at every sample even when the warm start already meets tol (1, the default,

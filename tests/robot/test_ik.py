@@ -160,7 +160,9 @@ def test_taught_orientation_is_tracked_sample_by_sample(robot):
     assert r.converged.all()
     poses = [tool_pose(robot, q) for q in r.q]
     err = np.linalg.norm([m.translation for m in poses] - P, axis=1)
-    angles = np.array([np.linalg.norm(pin.log3(Rk.T @ m.rotation)) for Rk, m in zip(R, poses)])
+    angles = np.array(
+        [np.linalg.norm(pin.log3(Rk.T @ m.rotation)) for Rk, m in zip(R, poses, strict=True)]
+    )
     assert err.max() <= 1e-5 and angles.max() <= 1e-4
     assert_allclose(r.orientation_error, angles, atol=1e-9)
     # control: holding the start orientation misses the turn by about its 40 degrees
