@@ -18,6 +18,7 @@ from gpdmp_cli.core.team.cooperation import (
     handover,
     next_leader,
     normalised_sigma,
+    rotation_rate,
 )
 from gpdmp_cli.core.team.rollout import AgentDynamics, Push
 
@@ -44,8 +45,11 @@ def reference_rollout(
     duration: float,
     dt: float,
     pushes: Sequence[Push] = (),
+    goal_rot: np.ndarray | None = None,
 ) -> dict[str, np.ndarray]:
-    """RK4 of eqs. (4)-(6) with the coupling, the hand-over and the certainty floor."""
+    """RK4 of eqs. (4)-(6) with the coupling, the hand-over and the certainty floor; with
+    goal_rot (N, 3, 3) the states end with 3 rotation coordinates (pose links)."""
+    n_pos = x0.shape[1] - (3 if goal_rot is not None else 0)
     alpha = np.array([a.params.alpha for a in agents])[:, None]
     beta = np.array([a.params.beta for a in agents])[:, None]
     gamma = np.array([a.params.gamma for a in agents])
@@ -62,10 +66,10 @@ def reference_rollout(
         if coop.scheme == "leader" and coop.certainty_floor > 0 and stage0:
             leader = next_leader(sig, leader, coop.certainty_floor)
         kappa, eta = gains(sig, coop, leader)
-        c = coupling(x, coop)
-        h = handover(x, z, sig, coop)
+        c = coupling(x, coop, goal_rot, n_pos)
+        h = handover(x, z, sig, coop, goal_rot, n_pos)
         dz = (alpha * (beta * (goal - x) - z) + f + h) / tau[:, None]
-        dx = (z + kappa[:, None] * c) / tau[:, None]
+        dx = (z + kappa[:, None] * rotation_rate(x, c, n_pos)) / tau[:, None]
         dl = -gamma / (tau * (1.0 + np.sum((eta[:, None] * c) ** 2, axis=1)))
         return dx, dz, dl, (sig, kappa, eta, c)
 
@@ -74,7 +78,7 @@ def reference_rollout(
     out = {k: [] for k in ("x", "xd", "lns", "sigma", "kappa", "eta", "c")}
     for k in range(steps + 1):
         for p in push_at.get(k, []):
-            x[p.agent] += np.asarray(p.dx)
+            x[p.agent, :n_pos] += np.asarray(p.dx)
         k1 = rhs(x, z, lns, True)
         sig, kappa, eta, c = k1[3]
         for key, v in (("x", x), ("xd", k1[0]), ("lns", lns), ("sigma", sig), ("kappa", kappa),

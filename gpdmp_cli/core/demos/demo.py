@@ -79,7 +79,8 @@ class Demonstration(TimedPositions):
             raise RecordingError(
                 f"{self.source}: a demonstration needs at least 2 samples, got {T}"
             )
-        if self.x.ndim != 2 or not 1 <= self.x.shape[1] <= 3:
+        # 1..3 positions; up to 6 in training, with the rotation coordinates (core.dmp.orientation)
+        if self.x.ndim != 2 or not 1 <= self.x.shape[1] <= 6:
             raise RecordingError(
                 f"{self.source}: positions must be (T, n) with n in 1..3, got {self.x.shape}"
             )

@@ -127,3 +127,42 @@ def rotation_angle(qa: np.ndarray, qb: np.ndarray) -> np.ndarray:
     w = np.sum(qa * qb, axis=-1)  # scalar part of conj(qa) * qb
     v = qa[..., :1] * qb[..., 1:] - qb[..., :1] * qa[..., 1:] - np.cross(qa[..., 1:], qb[..., 1:])
     return 2.0 * np.arctan2(np.linalg.norm(v, axis=-1), np.abs(w))
+
+
+def multiply(qa: np.ndarray, qb: np.ndarray) -> np.ndarray:
+    """The Hamilton product qa * qb (..., 4) (w, x, y, z): the rotation R_a R_b."""
+    qa = np.asarray(qa, dtype=np.float64)
+    qb = np.asarray(qb, dtype=np.float64)
+    wa, va = qa[..., :1], qa[..., 1:]
+    wb, vb = qb[..., :1], qb[..., 1:]
+    w = wa * wb - np.sum(va * vb, axis=-1, keepdims=True)
+    v = wa * vb + wb * va + np.cross(va, vb)
+    return np.concatenate([w, v], axis=-1)
+
+
+def conjugate(q: np.ndarray) -> np.ndarray:
+    """q* (..., 4): the inverse rotation of a unit quaternion."""
+    q = np.asarray(q, dtype=np.float64)
+    return np.concatenate([q[..., :1], -q[..., 1:]], axis=-1)
+
+
+def log_map(q: np.ndarray) -> np.ndarray:
+    """Unit quaternions (..., 4) -> rotation vectors (..., 3): axis times angle [rad], the
+    angle in [0, π] (of the representative with w >= 0); 2 atan2(|v|, w) v / |v|, exact near 0
+    (the series 2 v (1 + |v|²/6) there)."""
+    q = np.asarray(q, dtype=np.float64)
+    q = np.where(q[..., :1] < 0.0, -q, q)
+    v = q[..., 1:]
+    s = np.linalg.norm(v, axis=-1, keepdims=True)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        f = np.where(s < 1e-8, 2.0 * (1.0 + s * s / 6.0), 2.0 * np.arctan2(s, q[..., :1]) / s)
+    return f * v
+
+
+def exp_map(e: np.ndarray) -> np.ndarray:
+    """Rotation vectors (..., 3) [rad] -> unit quaternions (..., 4), w = cos(|e| / 2)."""
+    e = np.asarray(e, dtype=np.float64)
+    th = np.linalg.norm(e, axis=-1, keepdims=True)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        f = np.where(th < 1e-8, 0.5 - th * th / 48.0, np.sin(0.5 * th) / th)
+    return np.concatenate([np.cos(0.5 * th), f * e], axis=-1)

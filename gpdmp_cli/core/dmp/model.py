@@ -19,6 +19,7 @@ import numpy as np
 from gpdmp_cli.core.demos.demo import Demonstration
 from gpdmp_cli.core.dmp.dmp import DmpParams
 from gpdmp_cli.core.dmp.forcing import Diagnostic, GpForcing, LwrForcing
+from gpdmp_cli.core.dmp.orientation import N_ROT, Orientation
 from gpdmp_cli.core.gp.lwr import LwrModel
 from gpdmp_cli.core.gp.predictor import PhaseTable
 
@@ -57,6 +58,9 @@ class AgentModel:
     demos: the processed demonstrations it was trained on (for metrics and plots).
     robot: the arm the agent drives, or None. virtual: (m,) bool, True for the virtual rest
     samples among X, Y (``core.dmp.dmp.rest_samples``), or None (none).
+    orientation: the taught orientation's goal, start and initial rate (``core.dmp.orientation``)
+    or None (a position-only agent). With it, the forcing term, X, Y and the table have
+    n_state = n + 3 dimensions: the n positions, then the 3 rotation coordinates.
     The properties below read the forcing term (NaN for a GP quantity of an LWR agent).
     """
 
@@ -72,10 +76,17 @@ class AgentModel:
     demos: tuple[Demonstration, ...]
     robot: RobotSpec | None = None
     virtual: np.ndarray | None = None
+    orientation: Orientation | None = None
 
     @property
     def n_dims(self) -> int:
+        """Position dimensions n."""
         return int(self.start.shape[0])
+
+    @property
+    def n_state(self) -> int:
+        """Dimensions of the DMP's state: n, plus 3 rotation coordinates with an orientation."""
+        return self.n_dims + (N_ROT if self.orientation is not None else 0)
 
     @property
     def duration(self) -> float:
@@ -93,7 +104,7 @@ class AgentModel:
     def _gp(self, name: str) -> np.ndarray:
         if isinstance(self.forcing, GpForcing):
             return self.forcing.per_dim(name)
-        return np.full(self.n_dims, np.nan)
+        return np.full(self.n_state, np.nan)
 
     lengthscale = _GpValue("lengthscale")
     signal_std = _GpValue("signal_std")

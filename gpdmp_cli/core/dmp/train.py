@@ -35,6 +35,13 @@ from gpdmp_cli.core.dmp.dmp import (
 from gpdmp_cli.core.dmp.fit_notes import TABLE_TOL, TABLE_TOL_MAX
 from gpdmp_cli.core.dmp.forcing import Diagnostic, DimFit, GpForcing, LwrForcing
 from gpdmp_cli.core.dmp.model import AgentModel
+from gpdmp_cli.core.dmp.orientation import (
+    N_ROT,
+    Orientation,
+    mean_quaternion,
+    rotation_demo,
+    with_rotation,
+)
 from gpdmp_cli.core.gp.gp import (
     HYPER_NAMES,
     GPPosterior,
@@ -168,6 +175,46 @@ def train_agent(
                              dataclasses.replace(s, hyper=found, restarts=0))  # fmt: skip
     _diagnose(name, model.diagnostics)
     return model
+
+
+def train_agent_with_orientation(
+    name: str,
+    demos: Sequence[Demonstration],
+    params: DmpParams,
+    settings: TrainSettings | None = None,
+) -> AgentModel:
+    """``train_agent`` on positions and rotation coordinates (``core.dmp.orientation``) when
+    every demonstration carries an orientation; else ``train_agent`` on positions alone.
+
+    The n + 3 dimensions share the agent's phase and are fitted one by one as any position
+    dimension. Hyperparameters given per position dimension ([gp] signal_std, noise_std, in
+    the position unit) do not apply to the rotation coordinates [rad], which derive theirs from
+    their own data; a single given lengthscale (in log-phase, unitless) applies to all."""
+    if not demos or any(d.quat is None for d in demos):
+        return train_agent(name, demos, params, settings)
+    s = settings or TrainSettings()
+    n = demos[0].n_dims
+    rot = [rotation_demo(d) for d in demos]
+    both = [with_rotation(d, r) for d, r in zip(demos, rot, strict=True)]
+    hyper: dict[str, tuple[float, ...] | None] = {}
+    for key, value in s.hyper.items():
+        if value is None:
+            hyper[key] = None
+            continue
+        pos = _per_dim(key, value, n)
+        same = key == "lengthscale" and len(value) == 1
+        hyper[key] = tuple(pos + (pos[:1] * N_ROT if same else [None] * N_ROT))  # type: ignore[arg-type]
+    model = train_agent(name, both, params, dataclasses.replace(s, hyper=hyper))
+    q = [d.quat_recorded if d.quat_recorded is not None else d.quat for d in demos]
+    orientation = Orientation(
+        goal=mean_quaternion([qk[-1] for qk in q if qk is not None]),
+        start=mean_quaternion([qk[0] for qk in q if qk is not None]),
+        rate0=np.mean([r.xd[0] for r in rot], axis=0),
+    )
+    return dataclasses.replace(
+        model, demos=tuple(demos), start=model.start[:n], goal=model.goal[:n],
+        v0=model.v0[:n], orientation=orientation,
+    )  # fmt: skip
 
 
 def _train_lwr(

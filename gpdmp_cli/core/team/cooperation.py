@@ -8,6 +8,17 @@ Formation coupling c_i, one kind per link (i, j) with weight delta_ij:
                   the whole relative position r_ij is kept (displacement-based formation
                   control, Oh, Park and Ahn, Automatica 2015); a link's ``offset`` is
                   r = x_second - x_first, so r_ij = -offset for i the first agent
+    pose          the relative pose of the two tool frames, T_a^T T_b = (R_ab, r_ab) in the
+                  first agent's tool frame, is kept (agents with an orientation,
+                  ``core.dmp.orientation``; R_i = exp(e_i) G_i). Position part: the
+                  displacement form with the offset turned with the object,
+                      r_world = (R_a r_ab + R_b R_ab^T r_ab) / 2   (both grasps' view of it),
+                  c_a -= delta (x_a - x_b + r_world), c_b += the same; rotation part, in world
+                  angular-velocity units: delta_rot = log(R_a R_ab R_b^T) (the turn that takes
+                  R_b to where a's grasp wants it), c_b += delta delta_rot, c_a -= the same.
+                  An agent's rotation coordinates move by J_l(e)^-1 c (J_l the left Jacobian
+                  of SO(3): omega = J_l(e) e'), so the coupling turns the tool frames exactly
+                  as c says (``rotation_rate``)
 sigma_hat_i = mean over dims of clip((sigma_i - sigma_n,i) / (sigma_f,i - sigma_n,i), 0, 1)
 
 Schemes for kappa_i (eq. (5)); kappa_max is the value of the config; eps = certainty_floor:
@@ -41,6 +52,7 @@ replay loop, and the tests check that the two agree. Shapes: N agents, n dims, L
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 
@@ -52,7 +64,7 @@ from gpdmp_cli.errors import ReplayError
 SCHEMES = ("none", "constant", "dynamic", "leader")
 NORMALIZES = ("team", "neighbours")
 ETA_SCHEMES = ("constant", "dynamic")
-FORMATIONS = ("distance", "displacement")
+FORMATIONS = ("distance", "displacement", "pose")
 SCHEME_CODES = {name: code for code, name in enumerate(SCHEMES)}
 NORMALIZE_CODES = {name: code for code, name in enumerate(NORMALIZES)}
 ETA_CODES = {name: code for code, name in enumerate(ETA_SCHEMES)}
@@ -82,7 +94,10 @@ class Cooperation:
     weight: (L,) delta_ij [1]; formation: (L,) "distance" | "displacement" per link (None:
     every link "distance", the paper's eq. (7)); offset: (L, n) desired x_second - x_first
     [position unit], needed by displacement links and used by every link's displacement and
-    tilt metrics (None: no such metrics for distance links). kappa_max, eta, eta_max,
+    tilt metrics (None: no such metrics for distance links). relative_position (L, 3) [m]
+    and relative_rotation (L, 3, 3): a pose link's T_first^T T_second, the second tool's
+    position and rotation in the first tool's frame (needed by pose links; rows of other links
+    unused). kappa_max, eta, eta_max,
     handover_rate (rho), certainty_floor (eps) [1]. The defaults are the paper's model.
     """
 
@@ -100,6 +115,8 @@ class Cooperation:
     offset: np.ndarray | None = None
     handover_rate: float = 0.0
     certainty_floor: float = 0.0
+    relative_position: np.ndarray | None = None
+    relative_rotation: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         check_choice(self.scheme, SCHEMES, "cooperation scheme", ReplayError)
@@ -121,6 +138,21 @@ class Cooperation:
             object.__setattr__(self, "offset", off)
         elif "displacement" in kinds:
             raise ReplayError("a displacement link needs its offset (desired x_second - x_first)")
+        if "pose" in kinds:
+            rp, rr = self.relative_position, self.relative_rotation
+            if rp is None or rr is None:
+                raise ReplayError("a pose link needs its relative position and rotation")
+            rp = np.asarray(rp, dtype=float)
+            rr = np.asarray(rr, dtype=float)
+            if rp.shape != (L, 3) or rr.shape != (L, 3, 3) or not np.all(np.isfinite(rr)):
+                raise ReplayError(
+                    f"a pose link's relative pose must be (L, 3) and (L, 3, 3), L = {L}"
+                )
+            orth = np.abs(np.einsum("lij,lik->ljk", rr, rr) - np.eye(3)).max()
+            if orth > 1e-6 or not np.all(np.isfinite(rp)):
+                raise ReplayError("a pose link's relative rotation is not a rotation matrix")
+            object.__setattr__(self, "relative_position", rp)
+            object.__setattr__(self, "relative_rotation", rr)
         for name in ("kappa_max", "eta", "eta_max", "handover_rate", "certainty_floor"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
@@ -174,16 +206,101 @@ def normalised_sigma(
     return np.clip((sigma - noise_std) / span, 0.0, 1.0).mean(axis=-1)
 
 
-def coupling(x: np.ndarray, coop: Cooperation) -> np.ndarray:
-    """Coupling term c (N, n) at team positions x (N, n), each link in its formation kind.
+def so3_exp(e: np.ndarray) -> np.ndarray:
+    """Rotation vector e (3,) [rad] -> rotation matrix (3, 3) (Rodrigues)."""
+    th = float(np.linalg.norm(e))
+    K = _hat(e)
+    if th < 1e-8:
+        return np.eye(3) + K + 0.5 * K @ K
+    return np.eye(3) + math.sin(th) / th * K + (1.0 - math.cos(th)) / th**2 * K @ K
+
+
+def so3_log(R: np.ndarray) -> np.ndarray:
+    """Rotation matrix (3, 3) -> rotation vector (3,) [rad], angle in [0, π]."""
+    v = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    s = float(np.linalg.norm(v))
+    c = 0.5 * (float(np.trace(R)) - 1.0)
+    th = math.atan2(s, c)
+    if s > 1e-6 or c > 0.0:
+        return v * (th / s if s > 1e-12 else 1.0)
+    # near π: the axis from the largest diagonal of (R + I) / 2 = u u^T (sign from v)
+    B = 0.5 * (R + np.eye(3))
+    k = int(np.argmax(np.diag(B)))
+    u = B[:, k] / math.sqrt(max(B[k, k], 1e-300))
+    if float(u @ v) < 0.0:
+        u = -u
+    return th * u
+
+
+def _hat(e: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -e[2], e[1]], [e[2], 0.0, -e[0]], [-e[1], e[0], 0.0]])
+
+
+def left_jacobian(e: np.ndarray) -> np.ndarray:
+    """J_l(e) (3, 3) of SO(3): the world angular velocity of exp(e) G is J_l(e) e'."""
+    th = float(np.linalg.norm(e))
+    K = _hat(e)
+    if th < 1e-6:
+        return np.eye(3) + 0.5 * K + K @ K / 6.0
+    return np.eye(3) + (1.0 - math.cos(th)) / th**2 * K + (th - math.sin(th)) / th**3 * K @ K
+
+
+def left_jacobian_inv(e: np.ndarray) -> np.ndarray:
+    """J_l(e)^-1 (3, 3); finite up to |e| = π - 1e-6 (the coefficient is capped beyond)."""
+    th = min(float(np.linalg.norm(e)), math.pi - 1e-6)
+    K = _hat(e)
+    if th < 1e-6:
+        return np.eye(3) - 0.5 * K + K @ K / 12.0
+    a = 1.0 / th**2 - (1.0 + math.cos(th)) / (2.0 * th * math.sin(th))
+    return np.eye(3) - 0.5 * K + a * K @ K
+
+
+def frames(x: np.ndarray, goal_rot: np.ndarray | None, n_pos: int) -> np.ndarray | None:
+    """The agents' tool rotations R_i = exp(e_i) G_i (N, 3, 3) from their rotation coordinates
+    x[:, n_pos:] and goal rotations goal_rot (N, 3, 3), or None without orientation."""
+    if goal_rot is None or x.shape[1] == n_pos:
+        return None
+    return np.stack([so3_exp(x[i, n_pos:]) @ goal_rot[i] for i in range(x.shape[0])])
+
+
+def rotation_rate(x: np.ndarray, c: np.ndarray, n_pos: int) -> np.ndarray:
+    """c (N, n_state) with each agent's rotation rows mapped by J_l(e_i)^-1: how the coupling
+    moves the rotation coordinates (positions as they are)."""
+    out = c.copy()
+    if x.shape[1] > n_pos:
+        for i in range(x.shape[0]):
+            out[i, n_pos:] = left_jacobian_inv(x[i, n_pos:]) @ c[i, n_pos:]
+    return out
+
+
+def coupling(
+    x: np.ndarray, coop: Cooperation, goal_rot: np.ndarray | None = None, n_pos: int | None = None
+) -> np.ndarray:
+    """Coupling term c (N, n) at team states x (N, n), each link in its formation kind. With
+    orientations, x holds n_pos positions then 3 rotation coordinates per agent (goal_rot
+    (N, 3, 3) the agents' goal rotations); distance and displacement links act on the
+    positions only.
 
     Guard of a distance link: when two agents coincide (distance < 1e-12 (1 + d_ij)) the
     direction is undefined; the first axis is used (agent i pushed towards +e_1, j towards
     -e_1) so that they separate.
     """
+    n_pos = x.shape[1] if n_pos is None else n_pos
     c = np.zeros_like(x)
+    R = frames(x, goal_rot, n_pos)
     for e, ((i, j), d, w) in enumerate(zip(coop.links, coop.distance, coop.weight, strict=True)):
-        diff = x[i] - x[j]
+        diff = x[i, :n_pos] - x[j, :n_pos]
+        if coop.kinds[e] == "pose":
+            assert R is not None and coop.relative_rotation is not None
+            assert coop.relative_position is not None
+            Rab, rab = coop.relative_rotation[e], coop.relative_position[e]
+            term = w * (diff + 0.5 * (R[i] + R[j] @ Rab.T) @ rab)
+            turn = w * so3_log(R[i] @ Rab @ R[j].T)
+            c[i, :n_pos] -= term
+            c[j, :n_pos] += term
+            c[i, n_pos:] -= turn
+            c[j, n_pos:] += turn
+            continue
         if coop.kinds[e] == "displacement":
             assert coop.offset is not None  # checked by Cooperation
             term = w * (diff + coop.offset[e])  # (x_i - x_j) - r_ij with r_ij = -offset
@@ -195,30 +312,45 @@ def coupling(x: np.ndarray, coop: Cooperation) -> np.ndarray:
             else:
                 unit = diff / dist
             term = w * unit * (dist - d)
-        c[i] -= term
-        c[j] += term
+        c[i, :n_pos] -= term
+        c[j, :n_pos] += term
     return c
 
 
-def handover(x: np.ndarray, z: np.ndarray, sigma_hat: np.ndarray, coop: Cooperation) -> np.ndarray:
+def handover(
+    x: np.ndarray, z: np.ndarray, sigma_hat: np.ndarray, coop: Cooperation,
+    goal_rot: np.ndarray | None = None, n_pos: int | None = None,
+) -> np.ndarray:  # fmt: skip
     """Velocity hand-over h (N, n) at positions x and velocity states z (N, n) with sigma_hat
-    (N,): rho sigma_hat_i sum_j delta_ij P_ij (z_j - z_i), P_ij = I for a displacement link and
-    the projection on the link direction u u^T for a distance link (coincident agents: 0);
-    zero for scheme "none"."""
+        (N,): rho sigma_hat_i sum_j delta_ij P_ij (z_j - z_i), P_ij = I for a displacement link and
+        the projection on the link direction u u^T for a distance link (coincident agents: 0);
+    for a pose link the neighbour's velocity as a rigid body carries it to one's own grasp:
+    linear z_b + w_b x (x_a - x_b) (w = J_l(e) z_rot = tau omega), rotation J_l(e_a)^-1 w_b;
+        zero for scheme "none"."""
+    n_pos = x.shape[1] if n_pos is None else n_pos
     h = np.zeros_like(z)
     if coop.scheme == "none" or coop.handover_rate == 0.0:
         return h
     for e, ((i, j), d, w) in enumerate(zip(coop.links, coop.distance, coop.weight, strict=True)):
-        dz = z[j] - z[i]
+        if coop.kinds[e] == "pose":
+            wi = left_jacobian(x[i, n_pos:]) @ z[i, n_pos:]
+            wj = left_jacobian(x[j, n_pos:]) @ z[j, n_pos:]
+            r = x[i, :n_pos] - x[j, :n_pos]
+            h[i, :n_pos] += w * (z[j, :n_pos] + np.cross(wj, r) - z[i, :n_pos])
+            h[j, :n_pos] += w * (z[i, :n_pos] - np.cross(wi, r) - z[j, :n_pos])
+            h[i, n_pos:] += w * (left_jacobian_inv(x[i, n_pos:]) @ wj - z[i, n_pos:])
+            h[j, n_pos:] += w * (left_jacobian_inv(x[j, n_pos:]) @ wi - z[j, n_pos:])
+            continue
+        dz = z[j, :n_pos] - z[i, :n_pos]
         if coop.kinds[e] == "distance":
-            diff = x[i] - x[j]
+            diff = x[i, :n_pos] - x[j, :n_pos]
             dist = float(np.linalg.norm(diff))
             if dist < 1e-12 * (1.0 + d):
                 continue
             u = diff / dist
             dz = u * float(u @ dz)
-        h[i] += w * dz
-        h[j] -= w * dz
+        h[i, :n_pos] += w * dz
+        h[j, :n_pos] -= w * dz
     return coop.handover_rate * sigma_hat[:, None] * h
 
 

@@ -76,6 +76,11 @@ class Rollout:
     ``core.team.cooperation.leader_sequence``; -1: no agent has a variance).
 
     sigma_hat is NaN for an agent without variance (LWR).
+
+    With orientations (``core.team.replay`` splits the state): x, xd, c hold the positions
+    only, rot (T, N, 3) the rotation coordinates e [rad], rot_rate their e' [rad/s], c_rot the
+    rotation coupling (world angular-velocity units), quat (T, N, 4) the tool orientations
+    exp(e) G (w, x, y, z); all None for a position-only team.
     """
 
     t: np.ndarray
@@ -87,6 +92,10 @@ class Rollout:
     eta: np.ndarray
     c: np.ndarray
     leader: np.ndarray
+    rot: np.ndarray | None = None
+    rot_rate: np.ndarray | None = None
+    c_rot: np.ndarray | None = None
+    quat: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -101,6 +110,7 @@ class PackedTeam:
     n_agents: int
     n_dims: int
     fastest_rate: float
+    n_pos: int = 0
 
 
 def fastest_rate(agents: Sequence[AgentDynamics], coop: Cooperation) -> float:
@@ -117,10 +127,13 @@ def fastest_rate(agents: Sequence[AgentDynamics], coop: Cooperation) -> float:
     return spring + max(coop.kappa_max, coop.handover_rate) * float(lam) / tau
 
 
-def _agent_tables(agents: Sequence[AgentDynamics], goal: np.ndarray) -> AgentTables:
+def _agent_tables(
+    agents: Sequence[AgentDynamics], goal: np.ndarray, goal_rot: np.ndarray | None
+) -> AgentTables:
     N = len(agents)
     n = agents[0].table.n_dims
     G = max(a.table.n_nodes for a in agents)
+    rot = np.repeat(np.eye(3)[None], N, axis=0) if goal_rot is None else goal_rot
     t = AgentTables(
         gains=np.zeros((N, 6)),
         n_nodes=np.zeros(N, dtype=np.int64),
@@ -133,6 +146,8 @@ def _agent_tables(agents: Sequence[AgentDynamics], goal: np.ndarray) -> AgentTab
         signal_std=np.ones((N, n)),
         has_var=np.zeros(N, dtype=np.bool_),
         goal=np.ascontiguousarray(goal, dtype=float),
+        goal_rot=np.ascontiguousarray(rot, dtype=float),
+        has_rot=np.full(N, goal_rot is not None),
     )
     for i, a in enumerate(agents):
         tb, p = a.table, a.params
@@ -154,12 +169,24 @@ def _agent_tables(agents: Sequence[AgentDynamics], goal: np.ndarray) -> AgentTab
     return t
 
 
-def _link_tables(coop: Cooperation, n: int) -> LinkTables:
+def _link_tables(coop: Cooperation, n: int, oriented: bool) -> LinkTables:
     links = coop.links.astype(np.int64).reshape(-1, 2)
     L = links.shape[0]
     offset = np.zeros((L, n)) if coop.offset is None else coop.offset
     if offset.shape != (L, n):
         raise ReplayError(f"link offsets have {offset.shape[1]} components, the team has {n} dims")
+    pose = "pose" in coop.kinds
+    if pose and not (oriented and n == 3):
+        raise ReplayError(
+            "a pose link needs agents with an orientation and x, y, z positions; train on "
+            'demonstrations with orientation, or use formation "displacement"'
+        )
+    rp = np.zeros((L, 3)) if coop.relative_position is None else coop.relative_position
+    rr = (
+        np.repeat(np.eye(3)[None], L, axis=0)
+        if coop.relative_rotation is None
+        else coop.relative_rotation
+    )
     return LinkTables(
         first=np.ascontiguousarray(links[:, 0]),
         second=np.ascontiguousarray(links[:, 1]),
@@ -168,11 +195,23 @@ def _link_tables(coop: Cooperation, n: int) -> LinkTables:
         offset=np.ascontiguousarray(offset, dtype=float),
         weight=coop.weight.astype(float),
         neighbours=coop.neighbours(),
+        rel_pos=np.ascontiguousarray(rp, dtype=float),
+        rel_back=np.ascontiguousarray(np.einsum("lji,lj->li", rr, rp), dtype=float),
+        rel_rot=np.ascontiguousarray(rr, dtype=float),
+        n_pos=n,
+        any_pose=pose,
     )
 
 
-def pack_team(agents: Sequence[AgentDynamics], coop: Cooperation, goal: np.ndarray) -> PackedTeam:
-    """Pack agents (N) and cooperation settings; goal (N, n)."""
+def pack_team(
+    agents: Sequence[AgentDynamics],
+    coop: Cooperation,
+    goal: np.ndarray,
+    goal_rot: np.ndarray | None = None,
+) -> PackedTeam:
+    """Pack agents (N) and cooperation settings; goal (N, n_state). goal_rot (N, 3, 3): the
+    goal rotations of a team with orientation (every agent's state then ends with 3 rotation
+    coordinates, ``core.dmp.orientation``), or None."""
     N = len(agents)
     if N == 0:
         raise ReplayError("a team needs at least one agent")
@@ -181,7 +220,10 @@ def pack_team(agents: Sequence[AgentDynamics], coop: Cooperation, goal: np.ndarr
         raise ReplayError("all agents of a team must have the same number of position dimensions")
     if coop.n_agents != N:
         raise ReplayError(f"cooperation settings are for {coop.n_agents} agents, the team has {N}")
-    tables = _agent_tables(agents, goal)
+    if goal_rot is not None and (n <= 3 or np.shape(goal_rot) != (N, 3, 3)):
+        raise ReplayError(f"goal rotations must be ({N}, 3, 3) for agents with 3 rotation dims")
+    n_pos = n - 3 if goal_rot is not None else n
+    tables = _agent_tables(agents, goal, goal_rot)
     by_scheme = coop.scheme in ("dynamic", "leader") or (
         coop.scheme != "none" and coop.eta_scheme == "dynamic"
     )
@@ -205,17 +247,22 @@ def pack_team(agents: Sequence[AgentDynamics], coop: Cooperation, goal: np.ndarr
     )
     return PackedTeam(
         agents=tables,
-        links=_link_tables(coop, n),
+        links=_link_tables(coop, n_pos, goal_rot is not None),
         gains=gains,
         need_sigma=bool(by_scheme or by_handover),
         n_agents=N,
         n_dims=n,
         fastest_rate=fastest_rate(agents, coop),
+        n_pos=n_pos,
     )
 
 
-def _push_table(pushes: Sequence[Push], N: int, n: int, dt: float, steps: int) -> PushTable:
-    """Pushes -> control steps (the first step at or after t), sorted by step."""
+def _push_table(
+    pushes: Sequence[Push], N: int, n: int, dt: float, steps: int, n_state: int | None = None
+) -> PushTable:
+    """Pushes -> control steps (the first step at or after t), sorted by step; dx (n,) of the
+    positions, padded with zeros to n_state (rotation coordinates are not pushed)."""
+    n_state = n if n_state is None else n_state
     rows = []
     for p in pushes:
         if not 0 <= p.agent < N:
@@ -230,12 +277,12 @@ def _push_table(pushes: Sequence[Push], N: int, n: int, dt: float, steps: int) -
             raise ReplayError(
                 f"a push at t = {p.t} s is after the end of the replay ({steps * dt:.6g} s)"
             )
-        rows.append((step, p.agent, dx))
+        rows.append((step, p.agent, np.concatenate([dx, np.zeros(n_state - n)])))
     rows.sort(key=lambda r: r[0])
     return PushTable(
         step=np.array([r[0] for r in rows], dtype=np.int64),
         agent=np.array([r[1] for r in rows], dtype=np.int64),
-        dx=np.array([r[2] for r in rows], dtype=float).reshape(len(rows), n),
+        dx=np.array([r[2] for r in rows], dtype=float).reshape(len(rows), n_state),
     )
 
 
@@ -286,7 +333,7 @@ def rollout_packed(
         packed.agents,
         packed.links,
         packed.gains,
-        _push_table(pushes, N, n, float(dt), steps),
+        _push_table(pushes, N, packed.n_pos or n, float(dt), steps, n),
         packed.need_sigma,
         float(dt),
         steps,
@@ -314,12 +361,14 @@ def rollout(
     duration: float,
     dt: float = 1e-3,
     pushes: Sequence[Push] = (),
+    goal_rot: np.ndarray | None = None,
 ) -> Rollout:
-    """Cooperative rollout of eqs. (4)-(6). x0, z0, goal: (N, n); duration, dt [s].
+    """Cooperative rollout of eqs. (4)-(6). x0, z0, goal: (N, n); duration, dt [s]; goal_rot
+    (N, 3, 3): the goal rotations when the state ends with rotation coordinates (``pack_team``).
 
     Each agent's phase starts at its own s0 (ln s0 from its DmpParams).
     """
-    packed = pack_team(agents, coop, goal)
+    packed = pack_team(agents, coop, goal, goal_rot)
     lns0 = np.array([np.log(a.params.s0) for a in agents])
     return rollout_packed(packed, x0, z0, lns0, duration, dt, pushes)
 

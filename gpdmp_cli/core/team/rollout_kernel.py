@@ -24,6 +24,7 @@ _NONE, _CONSTANT, _DYNAMIC, _LEADER = (SCHEME_CODES[s] for s in SCHEME_CODES)
 _TEAM = NORMALIZE_CODES["team"]
 _ETA_CONSTANT = ETA_CODES["constant"]
 _DISPLACEMENT = FORMATION_CODES["displacement"]
+_POSE = FORMATION_CODES["pose"]
 #: RK4 is stable for a decaying mode of rate r when r dt <= 2.785; the replay refuses steps
 #: beyond this (with margin) instead of integrating garbage.
 RK4_STEP_LIMIT = 2.5
@@ -45,11 +46,15 @@ class AgentTables(NamedTuple):
     signal_std: np.ndarray
     has_var: np.ndarray
     goal: np.ndarray
+    goal_rot: np.ndarray
+    has_rot: np.ndarray
 
 
 class LinkTables(NamedTuple):
     """Per-link arrays: first, second (L,) agent indices; kind (L,) formation code; distance
-    (L,); offset (L, n); weight (L,); neighbours (N, N) bool."""
+    (L,); offset (L, n_pos); weight (L,); neighbours (N, N) bool; a pose link's rel_pos
+    r_ab (L, 3), rel_back R_ab^T r_ab (L, 3) and rel_rot R_ab (L, 3, 3); n_pos: the position
+    dims of the state (the rest are rotation coordinates); any_pose: a pose link exists."""
 
     first: np.ndarray
     second: np.ndarray
@@ -58,6 +63,11 @@ class LinkTables(NamedTuple):
     offset: np.ndarray
     weight: np.ndarray
     neighbours: np.ndarray
+    rel_pos: np.ndarray
+    rel_back: np.ndarray
+    rel_rot: np.ndarray
+    n_pos: int
+    any_pose: bool
 
 
 class Gains(NamedTuple):
@@ -95,6 +105,74 @@ class Outputs(NamedTuple):
 
 
 @njit(cache=True)
+def _frame(x, p, G, R, Jl, Ji):  # pragma: no cover (compiled)
+    """From the rotation coordinates e = x[p:p + 3]: R = exp(e) G, the left Jacobian Jl and
+    its inverse Ji (``core.team.cooperation``'s so3_exp, left_jacobian, left_jacobian_inv)."""
+    e0, e1, e2 = x[p], x[p + 1], x[p + 2]
+    th = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+    K = np.empty((3, 3))
+    K[0, 0], K[0, 1], K[0, 2] = 0.0, -e2, e1
+    K[1, 0], K[1, 1], K[1, 2] = e2, 0.0, -e0
+    K[2, 0], K[2, 1], K[2, 2] = -e1, e0, 0.0
+    if th < 1e-6:
+        a, b = 1.0, 0.5  # exp: I + a K + b K^2
+        ja, jb = 0.5, 1.0 / 6.0  # Jl: I + ja K + jb K^2
+        ia = 1.0 / 12.0  # Ji: I - K / 2 + ia K^2
+    else:
+        s, c = np.sin(th), np.cos(th)
+        a, b = s / th, (1.0 - c) / (th * th)
+        ja, jb = b, (th - s) / (th * th * th)
+        tc = min(th, np.pi - 1e-6)
+        ia = 1.0 / (tc * tc) - (1.0 + np.cos(tc)) / (2.0 * tc * np.sin(tc))
+    E = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            k2 = K[i, 0] * K[0, j] + K[i, 1] * K[1, j] + K[i, 2] * K[2, j]
+            one = 1.0 if i == j else 0.0
+            E[i, j] = one + a * K[i, j] + b * k2
+            Jl[i, j] = one + ja * K[i, j] + jb * k2
+            Ji[i, j] = one - 0.5 * K[i, j] + ia * k2
+    for i in range(3):
+        for j in range(3):
+            R[i, j] = E[i, 0] * G[0, j] + E[i, 1] * G[1, j] + E[i, 2] * G[2, j]
+
+
+@njit(cache=True)
+def _turn(Ra, Rab, Rb, out):  # pragma: no cover (compiled)
+    """out = log(Ra Rab Rb^T) (3,), the rotation vector (``core.team.cooperation.so3_log``)."""
+    A = np.empty((3, 3))
+    M = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            A[i, j] = Ra[i, 0] * Rab[0, j] + Ra[i, 1] * Rab[1, j] + Ra[i, 2] * Rab[2, j]
+    for i in range(3):
+        for j in range(3):
+            M[i, j] = A[i, 0] * Rb[j, 0] + A[i, 1] * Rb[j, 1] + A[i, 2] * Rb[j, 2]
+    v0 = 0.5 * (M[2, 1] - M[1, 2])
+    v1 = 0.5 * (M[0, 2] - M[2, 0])
+    v2 = 0.5 * (M[1, 0] - M[0, 1])
+    s = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+    c = 0.5 * (M[0, 0] + M[1, 1] + M[2, 2] - 1.0)
+    th = np.arctan2(s, c)
+    if s > 1e-6 or c > 0.0:
+        f = th / s if s > 1e-12 else 1.0
+        out[0], out[1], out[2] = f * v0, f * v1, f * v2
+        return
+    k = 0  # near pi: the axis from the largest diagonal of (M + I) / 2
+    for i in range(1, 3):
+        if M[i, i] > M[k, k]:
+            k = i
+    bkk = max(0.5 * (M[k, k] + 1.0), 1e-300)
+    u = np.empty(3)
+    for i in range(3):
+        u[i] = 0.5 * (M[i, k] + (1.0 if i == k else 0.0)) / np.sqrt(bkk)
+    if u[0] * v0 + u[1] * v1 + u[2] * v2 < 0.0:
+        th = -th
+    for i in range(3):
+        out[i] = th * u[i]
+
+
+@njit(cache=True)
 def _rollout(x0, z0, lns0, ag, lk, gn, pushes, need_sigma, dt, steps, out):  # pragma: no cover
     """RK4 over (x, z, ln s) of the team; one function so nothing is called per stage."""
     N, n = x0.shape
@@ -114,6 +192,13 @@ def _rollout(x0, z0, lns0, ag, lk, gn, pushes, need_sigma, dt, steps, out):  # p
     kx = np.empty((4, N, n))
     kz = np.empty((4, N, n))
     kl = np.empty((4, N))
+    np_ = lk.n_pos
+    Rf = np.empty((N, 3, 3))
+    Jl = np.empty((N, 3, 3))
+    Ji = np.empty((N, 3, 3))
+    turn = np.empty(3)
+    wa = np.empty(3)
+    wb = np.empty(3)
     stage_w = (0.0, 0.5, 0.5, 1.0)
     floor = gn.certainty_floor
     handing = gn.handover_rate > 0.0 and gn.scheme != _NONE
@@ -202,21 +287,40 @@ def _rollout(x0, z0, lns0, ag, lk, gn, pushes, need_sigma, dt, steps, out):  # p
                 if best < 0 or floor == 0.0 or leader < 0 or sig[best] + floor < sig[leader]:
                     leader = best
                 out.leader[k] = leader
-            # formation coupling, per link kind (eq. (7) or the displacement form)
+            # formation coupling, per link kind (eq. (7), the displacement or the pose form)
             for i in range(N):
                 for d in range(n):
                     c[i, d] = 0.0
+            if lk.any_pose:  # the tool frames R_i = exp(e_i) G_i and the Jacobians of e
+                for i in range(N):
+                    if ag.has_rot[i]:
+                        _frame(xs[i], np_, ag.goal_rot[i], Rf[i], Jl[i], Ji[i])
             for e in range(L):
                 a = lk.first[e]
                 b = lk.second[e]
+                if lk.kind[e] == _POSE:
+                    for d in range(3):
+                        off = 0.0
+                        for k2 in range(3):
+                            off += (
+                                Rf[a, d, k2] * lk.rel_pos[e, k2] + Rf[b, d, k2] * lk.rel_back[e, k2]
+                            )
+                        term = lk.weight[e] * (xs[a, d] - xs[b, d] + 0.5 * off)
+                        c[a, d] -= term
+                        c[b, d] += term
+                    _turn(Rf[a], lk.rel_rot[e], Rf[b], turn)
+                    for d in range(3):
+                        c[a, np_ + d] -= lk.weight[e] * turn[d]
+                        c[b, np_ + d] += lk.weight[e] * turn[d]
+                    continue
                 if lk.kind[e] == _DISPLACEMENT:
-                    for d in range(n):
+                    for d in range(np_):
                         term = lk.weight[e] * (xs[a, d] - xs[b, d] + lk.offset[e, d])
                         c[a, d] -= term
                         c[b, d] += term
                     continue
                 dist2 = 0.0
-                for d in range(n):
+                for d in range(np_):
                     dd = xs[a, d] - xs[b, d]
                     dist2 += dd * dd
                 dist = np.sqrt(dist2)
@@ -225,7 +329,7 @@ def _rollout(x0, z0, lns0, ag, lk, gn, pushes, need_sigma, dt, steps, out):  # p
                     c[a, 0] -= mag
                     c[b, 0] += mag
                 else:
-                    for d in range(n):
+                    for d in range(np_):
                         term = mag * (xs[a, d] - xs[b, d]) / dist
                         c[a, d] -= term
                         c[b, d] += term
@@ -278,8 +382,40 @@ def _rollout(x0, z0, lns0, ag, lk, gn, pushes, need_sigma, dt, steps, out):  # p
                 for e in range(L):
                     a = lk.first[e]
                     b = lk.second[e]
+                    if lk.kind[e] == _POSE:  # the neighbour's velocity as a rigid body's
+                        w = lk.weight[e]
+                        for d in range(3):
+                            wa[d] = 0.0
+                            wb[d] = 0.0
+                            for k2 in range(3):
+                                wa[d] += Jl[a, d, k2] * zs[a, np_ + k2]
+                                wb[d] += Jl[b, d, k2] * zs[b, np_ + k2]
+                        r0 = xs[a, 0] - xs[b, 0]
+                        r1 = xs[a, 1] - xs[b, 1]
+                        r2 = xs[a, 2] - xs[b, 2]
+                        ca = (
+                            wb[1] * r2 - wb[2] * r1,
+                            wb[2] * r0 - wb[0] * r2,
+                            wb[0] * r1 - wb[1] * r0,
+                        )
+                        cb = (
+                            wa[1] * r2 - wa[2] * r1,
+                            wa[2] * r0 - wa[0] * r2,
+                            wa[0] * r1 - wa[1] * r0,
+                        )
+                        for d in range(3):
+                            hz[a, d] += w * (zs[b, d] + ca[d] - zs[a, d])
+                            hz[b, d] += w * (zs[a, d] - cb[d] - zs[b, d])
+                            ia = 0.0
+                            ib = 0.0
+                            for k2 in range(3):
+                                ia += Ji[a, d, k2] * wb[k2]
+                                ib += Ji[b, d, k2] * wa[k2]
+                            hz[a, np_ + d] += w * (ia - zs[a, np_ + d])
+                            hz[b, np_ + d] += w * (ib - zs[b, np_ + d])
+                        continue
                     if lk.kind[e] == _DISPLACEMENT:
-                        for d in range(n):
+                        for d in range(np_):
                             dz = lk.weight[e] * (zs[b, d] - zs[a, d])
                             hz[a, d] += dz
                             hz[b, d] -= dz
@@ -287,13 +423,13 @@ def _rollout(x0, z0, lns0, ag, lk, gn, pushes, need_sigma, dt, steps, out):  # p
                     # a distance link hands over the velocity along the link only
                     dist2 = 0.0
                     along = 0.0
-                    for d in range(n):
+                    for d in range(np_):
                         dd = xs[a, d] - xs[b, d]
                         dist2 += dd * dd
                         along += dd * (zs[b, d] - zs[a, d])
                     if dist2 < 1e-24 * (1.0 + lk.distance[e]) ** 2:
                         continue
-                    for d in range(n):
+                    for d in range(np_):
                         dz = lk.weight[e] * along * (xs[a, d] - xs[b, d]) / dist2
                         hz[a, d] += dz
                         hz[b, d] -= dz
@@ -312,7 +448,12 @@ def _rollout(x0, z0, lns0, ag, lk, gn, pushes, need_sigma, dt, steps, out):  # p
                     kz[stage, i, d] = (
                         alpha * (beta * (ag.goal[i, d] - xs[i, d]) - zs[i, d]) + f[i, d] + hz[i, d]
                     ) / tau
-                    kx[stage, i, d] = (zs[i, d] + kap[i] * c[i, d]) / tau
+                    cd = c[i, d]
+                    if lk.any_pose and d >= np_ and ag.has_rot[i]:  # e' = J_l(e)^-1 omega
+                        cd = 0.0
+                        for k2 in range(3):
+                            cd += Ji[i, d - np_, k2] * c[i, np_ + k2]
+                    kx[stage, i, d] = (zs[i, d] + kap[i] * cd) / tau
                     ec = eta[i] * c[i, d]
                     ec2 += ec * ec
                 kl[stage, i] = -gamma / (tau * (1.0 + ec2))
