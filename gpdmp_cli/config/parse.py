@@ -153,7 +153,11 @@ def _between(v: Any) -> tuple[str, str]:
 def _link(table: dict[str, Any]) -> LinkConfig:
     """One [[link]] table (it has a between) -> LinkConfig."""
     label = f"[[link]] {table['between']!r}:"
-    convert = {"between": _between, "offset": _numbers(label, "offset")}
+    convert = {
+        "between": _between,
+        "offset": _numbers(label, "offset"),
+        "rotation": _numbers(label, "rotation"),
+    }
     return _take(label, table, LinkConfig, convert | _num(label, "distance", "weight"))
 
 

@@ -109,22 +109,32 @@ def _bounds(key: str, value: Any) -> tuple[float, float] | None:
     return (float(value[0]), float(value[1]))
 
 
+#: [ik] orientation choices.
+IK_ORIENTATIONS = ("taught", "hold", "free")
+#: [dmp] orientation choices.
+DMP_ORIENTATIONS = ("auto", "off")
+
+
 @dataclass(frozen=True)
 class DmpConfig:
     """[dmp]: gains of eqs. (1)-(2). alpha, beta, gamma [1]; tau [s] (time scaling); s0 [1].
     alpha, beta, gamma None: derived from the team's longest demonstration at training
-    (``core.dmp.dmp.gains_for_duration``; ``gpdmp train`` prints them)."""
+    (``core.dmp.dmp.gains_for_duration``; ``gpdmp train`` prints them). orientation: "auto"
+    (learn the tool's orientation when every agent's demonstrations carry one,
+    ``core.dmp.orientation``) or "off" (positions only, as the paper)."""
 
     alpha: float | None = None
     beta: float | None = None
     gamma: float | None = None
     tau: float = _GAINS.tau
     s0: float = _GAINS.s0
+    orientation: str = "auto"
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            if getattr(self, f.name) is not None:
+            if f.name != "orientation" and getattr(self, f.name) is not None:
                 _positive("dmp", f.name, getattr(self, f.name))
+        _one_of("dmp", "orientation", self.orientation, DMP_ORIENTATIONS)
 
     @property
     def derived(self) -> tuple[str, ...]:
@@ -211,7 +221,9 @@ class CooperationConfig:
     kappa_max [1]: team total for "constant" and "dynamic", each follower's gain for "leader";
     None means Table I's 5N. eta [1]: the constant phase-slowing gain of eq. (6); eta_max [1]: its
     bound for ``eta_scheme = "dynamic"`` (None: eta). formation: every link's kind unless the
-    link sets its own ("distance": eq. (7); "displacement": the whole relative position).
+    link sets its own ("distance": eq. (7); "displacement": the whole relative position;
+    "pose": the relative pose of two tool frames; None: "pose" between agents whose
+    demonstrations carry an orientation, else "displacement").
     handover_rate [1/s at tau = 1 s]: the velocity hand-over rho (0: the paper's model);
     certainty_floor [1]: eps added to every sigma_hat in eq. (16) and the margin by which a new
     leader must be more certain (0: the paper's model). Paper mode: formation = "distance",
@@ -224,7 +236,7 @@ class CooperationConfig:
     eta: float = ETA
     eta_scheme: str = "constant"
     eta_max: float | None = None
-    formation: str = "displacement"
+    formation: str | None = None
     handover_rate: float = HANDOVER_RATE
     certainty_floor: float = CERTAINTY_FLOOR
 
@@ -232,7 +244,8 @@ class CooperationConfig:
         _one_of("cooperation", "scheme", self.scheme, SCHEMES)
         _one_of("cooperation", "normalize", self.normalize, NORMALIZES)
         _one_of("cooperation", "eta_scheme", self.eta_scheme, ETA_SCHEMES)
-        _one_of("cooperation", "formation", self.formation, FORMATIONS)
+        if self.formation is not None:
+            _one_of("cooperation", "formation", self.formation, FORMATIONS)
         _positive("cooperation", "kappa_max", self.kappa_max, allow_zero=True)
         _positive("cooperation", "eta", self.eta, allow_zero=True)
         _positive("cooperation", "eta_max", self.eta_max, allow_zero=True)
@@ -306,19 +319,22 @@ class ReplayConfig:
 class IkConfig:
     """[ik]: inverse kinematics of the robot replay.
 
-    orientation: "hold" (keep the tool orientation of the start, as the paper locked rotations)
-    or "free" (position only); tolerance [m] on the tool position; max_iterations per control
+    orientation: "taught" (track the reproduced orientation, a 6-D IK), "hold" (keep the tool
+    orientation of the start, as the paper locked rotations) or "free" (position only); None:
+    "taught" for a model that learnt orientations, else "hold"; tolerance [m] on the tool
+    position; max_iterations per control
     step; on_unreachable: "stop" (report and exit non-zero, nothing written) or "continue"
     (report, write the replay with the flagged steps).
     """
 
-    orientation: str = _IK.orientation
+    orientation: str | None = None
     tolerance: float = _IK.tolerance
     max_iterations: int = _IK.max_iterations
     on_unreachable: str = _IK.on_unreachable
 
     def __post_init__(self) -> None:
-        _one_of("ik", "orientation", self.orientation, ("hold", "free"))
+        if self.orientation is not None:
+            _one_of("ik", "orientation", self.orientation, IK_ORIENTATIONS)
         _positive("ik", "tolerance", self.tolerance)
         if not (_whole(self.max_iterations) and 1 <= self.max_iterations <= 10_000):
             raise ConfigError(

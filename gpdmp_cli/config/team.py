@@ -124,17 +124,27 @@ class LinkConfig:
     """[[link]]: between two agents (first, second); formation: "distance" | "displacement"
     (None: [cooperation] formation); distance d [position units] of a distance link (None: the
     distance at the start of the demonstrations); offset = desired x_second - x_first
-    [position units] of a displacement link (None: the demonstrated starts' difference);
-    weight delta_ij [1]."""
+    [position units] of a displacement link (None: the demonstrated starts' difference); for a
+    pose link offset is the second tool's position in the first tool's frame [position units]
+    and rotation (qw, qx, qy, qz) the second tool's rotation in the first's (None: both from
+    the demonstrations' first samples); weight delta_ij [1]."""
 
     between: tuple[str, str]
     distance: float | None = None
     weight: float = 1.0
     formation: str | None = None
     offset: tuple[float, ...] | None = None
+    rotation: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         label = f"[[link]] {list(self.between)}:"
+        if self.rotation is not None and (
+            len(self.rotation) != 4 or not sum(v * v for v in self.rotation) > 1e-12
+        ):
+            raise ConfigError(
+                f"{label} rotation must be a quaternion [qw, qx, qy, qz] (not all zero), got "
+                f"{list(self.rotation)}"
+            )
         _positive(label, "distance", self.distance)
         _positive(label, "weight", self.weight)
         if self.between[0] == self.between[1]:
@@ -149,12 +159,24 @@ class LinkConfig:
                 f"position dimension, not all zero), got {list(self.offset)}"
             )
 
-    def kind(self, team_default: str) -> str:
-        """This link's formation kind, given the [cooperation] default; ConfigError when the
-        link sets the key of the other kind (distance on a displacement link, or offset on a
-        distance link)."""
-        kind = self.formation or team_default
+    def kind(self, team_default: str | None, oriented: bool = False) -> str:
+        """This link's formation kind, given the [cooperation] default (None: "pose" when
+        ``oriented``, both agents learnt an orientation, else "displacement"); ConfigError when
+        the link sets the key of another kind (distance on a displacement or pose link, offset
+        on a distance link, rotation on a link that is not a pose link)."""
+        kind = self.formation or team_default or ("pose" if oriented else "displacement")
         where = f"[[link]] {list(self.between)}"
+        if self.rotation is not None and kind != "pose" and (self.formation or team_default):
+            raise ConfigError(
+                f"{where}: rotation is for a pose link, this one is a {kind} link; give "
+                'formation = "pose"'
+            )
+        if kind == "pose" and self.distance is not None:
+            raise ConfigError(
+                f"{where}: distance is for a distance link, this one is a pose link; give "
+                "offset = [dx, dy, dz] (the second tool in the first tool's frame) or "
+                'formation = "distance"'
+            )
         if kind == "displacement" and self.distance is not None:
             raise ConfigError(
                 f"{where}: distance is for a distance link, this one is a displacement link; "

@@ -14,6 +14,12 @@ Layout (schema 1.x; root attrs ``format = "gpdmp-model"``, ``schema_version``, `
                               along the starts, at the link's distance)
     /agents/<name>            attrs regressor, input, n_dims, notes (JSON list of strings, as
                               printed by train); datasets start, goal, v0 (n,)
+    /agents/<name>/orientation  goal, start (4,) unit quaternions (w, x, y, z), rate0 (3,)
+                              [rad/s] (``core.dmp.orientation``); absent: a position-only agent.
+                              With it the gp, lwr and predictor arrays have n + 3 columns
+                              (the positions, then the rotation coordinates)
+    /team/relative_position (L, 3), relative_rotation (L, 3, 3): the tools' relative pose of
+                              each link of a team with orientation (absent: none)
     /ik                       attrs orientation, tolerance [m], max_iterations, on_unreachable
     /agents/<name>/robot      attrs robot, base (6,) [m, rad], tool (3,) [m], q_init (nq,)
                               [rad] (absent: the robot's default) — only for robot agents
@@ -66,6 +72,7 @@ from gpdmp_cli.core.dmp.dmp import DmpParams
 from gpdmp_cli.core.dmp.fit_notes import render_notes
 from gpdmp_cli.core.dmp.forcing import Diagnostic, DimFit, GpForcing, LwrForcing
 from gpdmp_cli.core.dmp.model import AgentModel, RobotSpec
+from gpdmp_cli.core.dmp.orientation import N_ROT, Orientation
 from gpdmp_cli.core.gp.gp import Hyper
 from gpdmp_cli.core.gp.lwr import LwrModel
 from gpdmp_cli.core.gp.predictor import PhaseTable
@@ -139,6 +146,9 @@ def _write_team(tg: h5py.Group, team: TeamModel) -> None:
     tg["weight"] = c.weight
     if c.offset is not None:
         tg["offset"] = c.offset
+    if c.relative_position is not None and c.relative_rotation is not None:
+        tg["relative_position"] = c.relative_position
+        tg["relative_rotation"] = c.relative_rotation
 
 
 def _write_agent(ag: h5py.Group, a: AgentModel) -> None:
@@ -148,6 +158,10 @@ def _write_agent(ag: h5py.Group, a: AgentModel) -> None:
     ag.attrs["notes"] = json.dumps(list(render_notes(a)))
     for k in ("start", "goal", "v0"):
         ag[k] = getattr(a, k)
+    if a.orientation is not None:
+        og = ag.create_group("orientation")
+        for k in ("goal", "start", "rate0"):
+            og[k] = getattr(a.orientation, k)
     if a.robot is not None:
         rg = ag.create_group("robot")
         rg.attrs["robot"] = a.robot.robot
@@ -290,7 +304,18 @@ def _read_agent(ag: h5py.Group, name: str, params: DmpParams) -> AgentModel:
             tool=tuple(float(v) for v in ra["tool"]),
         )
     start = ag["start"][()]
-    forcing = _read_forcing(ag, int(start.shape[0]))
+    orientation = None
+    if "orientation" in ag:
+        og = ag["orientation"]
+        for k, shape in (("goal", (4,)), ("start", (4,)), ("rate0", (3,))):
+            check_array(f"{og.name}/{k}", og[k][()], shape)
+        for k in ("goal", "start"):
+            if abs(float(np.linalg.norm(og[k][()])) - 1.0) > 1e-9:
+                raise ModelDamage(f"{og.name}/{k} is not a unit quaternion")
+        orientation = Orientation(goal=og["goal"][()], start=og["start"][()],
+                                  rate0=og["rate0"][()])  # fmt: skip
+    n_state = int(start.shape[0]) + (N_ROT if orientation is not None else 0)
+    forcing = _read_forcing(ag, n_state)
     if "diagnostics" in ag:
         found = tuple(
             Diagnostic(**get_fields(ag[f"diagnostics/{k}"], DIAGNOSTIC_ATTRS))
@@ -302,6 +327,7 @@ def _read_agent(ag: h5py.Group, name: str, params: DmpParams) -> AgentModel:
         X=X if input_kind == "log_phase" else np.log(X), Y=ag["gp/Y"][()],
         forcing=forcing, table=_read_table(ag["predictor"]), demos=tuple(demos), robot=robot,
         virtual=ag["gp/virtual"][()].astype(bool) if "virtual" in ag["gp"] else None,
+        orientation=orientation,
     )  # fmt: skip
 
 
@@ -319,7 +345,15 @@ def _read_team(tg: h5py.Group, agents: tuple[AgentModel, ...]) -> Cooperation:
         if stored is not None
         else offsets_along(np.stack([a.start for a in agents]), links, distance)
     )
+    rel = {}
+    if "relative_position" in tg:
+        L = links.shape[0]
+        rel["relative_position"] = tg["relative_position"][()]
+        rel["relative_rotation"] = tg["relative_rotation"][()]
+        check_array("/team/relative_position", rel["relative_position"], (L, 3))
+        check_array("/team/relative_rotation", rel["relative_rotation"], (L, 3, 3))
     return Cooperation(
+        **rel,
         n_agents=len(agents),
         links=links,
         distance=distance,

@@ -122,7 +122,7 @@ def check_links(
 def _check_table(where: str, a: AgentModel) -> None:
     """The predictor table: mean, dmean (and std, dstd for a GP) of one shape (G, n), G >= 2,
     finite; lo, h finite (h > 0); for a GP its tails and sigma_n, sigma_f finite, the stds > 0."""
-    tb, n = a.table, a.n_dims
+    tb, n = a.table, a.n_state
     check_array(f"{where}/mean", tb.mean, (None, n))
     G = tb.mean.shape[0]
     if G < 2:
@@ -145,7 +145,7 @@ def _check_table(where: str, a: AgentModel) -> None:
 def _check_forcing(where: str, a: AgentModel) -> None:
     """The training data X (m,), Y (m, n), virtual (m,), extra_noise (m, n) >= 0, and the
     LWR baseline's centres, widths (B,) (widths > 0) and weights (B, n)."""
-    n, m = a.n_dims, a.X.shape[0]
+    n, m = a.n_state, a.X.shape[0]
     check_array(f"{where}/gp/X", a.X, (None,))  # X as the log-phase: a raw phase must be > 0
     check_array(f"{where}/gp/Y", a.Y, (m, n), like=f"{where}/gp/X and start")
     if a.virtual is not None and a.virtual.shape != (m,):

@@ -24,6 +24,10 @@ returns float64 throughout:
     /agents/<name>/ik_residual  (T,) tool-position error of the IK [m]
     /agents/<name>/p_tool   (T, 3) tool position from forward kinematics of q [m]
     /agents/<name>/ik_converged, at_limit, velocity_exceeded  (T,) bool flags per step
+    /agents/<name>/quat     (T, 4) reproduced tool orientation, unit quaternions (w, x, y, z)
+                            (agents with orientation); goal_quat, start_quat (4,)
+    /agents/<name>/quat_tool  (T, 4) tool orientation from forward kinematics of q (robot
+                            agents with orientation); ik_orientation_error (T,) [rad]
     /team/leader            (T,) index (in agent_order) of the agent with the lowest sigma_hat
     /team/links             (L, 2) agent indices; /team/distance (L,) d_ij; attrs formation
                             (JSON list, one kind per link), handover_rate, certainty_floor
@@ -119,6 +123,10 @@ def write_replay(
             _put(g, "c", ro.c[:, i])
             g["goal"] = st.goal[i]
             g["start"] = st.start[i]
+            if ro.quat is not None and st.goal_quat is not None and st.start_quat is not None:
+                _put(g, "quat", ro.quat[:, i], exact=True)
+                g["goal_quat"] = st.goal_quat[i]
+                g["start_quat"] = st.start_quat[i]
             arm = arms[i] if arms is not None else None
             if arm is not None:
                 _put(g, "q", arm.q)
@@ -127,6 +135,10 @@ def write_replay(
                 _put(g, "ik_converged", arm.converged)
                 _put(g, "at_limit", arm.at_limit)
                 _put(g, "velocity_exceeded", arm.velocity_exceeded)
+                if ro.quat is not None and arm.quat_tool is not None:
+                    _put(g, "quat_tool", arm.quat_tool, exact=True)
+                    if arm.orientation_error is not None:
+                        _put(g, "ik_orientation_error", arm.orientation_error)
                 g.attrs["robot"] = arm.robot.name
                 g.attrs["joint_names"] = json.dumps(list(arm.robot.joint_names))
         tg = f.create_group("team")
@@ -145,6 +157,9 @@ def write_replay(
                     reached[:, i] = arm.p_tool
             tg["offset"] = coop.offset
             _put(tg, "tilt", link_errors(reached, coop).tilt_deg)
+        if coop.relative_position is not None and coop.relative_rotation is not None:
+            tg["relative_position"] = coop.relative_position
+            tg["relative_rotation"] = coop.relative_rotation
 
 
 def _put(g: h5py.Group, name: str, a: np.ndarray, exact: bool = False) -> None:
@@ -197,6 +212,8 @@ class AgentTrack:
     goal, start: (n,) [unit].
     p_tool: (T, 3) tool position from the forward kinematics of q [m], or None (Cartesian).
     q: (T, nq) joint trajectory [rad] or None; robot: the robot's name or None.
+    quat: (T, 4) reproduced orientation (w, x, y, z), quat_tool (T, 4) FK's, goal_quat (4,):
+        for agents with orientation, else None.
     """
 
     name: str
@@ -212,6 +229,9 @@ class AgentTrack:
     p_tool: np.ndarray | None = None
     q: np.ndarray | None = None
     robot: str | None = None
+    quat: np.ndarray | None = None
+    quat_tool: np.ndarray | None = None
+    goal_quat: np.ndarray | None = None
 
     @property
     def position(self) -> np.ndarray:
@@ -289,7 +309,7 @@ def read_replay(path: str | Path) -> ReplayData:
                     t = ta
                 elif ta.shape != t.shape or not np.array_equal(ta, t):
                     raise ModelFileError(f"{p}: agent {name!r} has a different time axis")
-                opt = {k: _get(g, k) for k in ("p_tool", "q") if k in g}
+                opt = {k: _get(g, k) for k in ("p_tool", "q", "quat", "quat_tool") if k in g}
                 agents.append(
                     AgentTrack(
                         name=name,
@@ -300,6 +320,9 @@ def read_replay(path: str | Path) -> ReplayData:
                         p_tool=opt.get("p_tool"),
                         q=opt.get("q"),
                         robot=_s(g.attrs["robot"]) if "robot" in g.attrs else None,
+                        quat=opt.get("quat"),
+                        quat_tool=opt.get("quat_tool"),
+                        goal_quat=g["goal_quat"][()] if "goal_quat" in g else None,
                     )
                 )
             if t is None:

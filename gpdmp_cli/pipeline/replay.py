@@ -25,9 +25,15 @@ import numpy as np
 from gpdmp_cli.config import RERUN_MODES, load_replay_settings
 from gpdmp_cli.config.stored import check_stored_settings
 from gpdmp_cli.core.demos.preprocess import MAX_POSITION
+from gpdmp_cli.core.demos.quaternion import rotation_angle
 from gpdmp_cli.core.team.cooperation import SCHEMES
 from gpdmp_cli.core.team.model import TeamModel
-from gpdmp_cli.core.team.replay import ReplayResult, goal_misses, tracking_rmse
+from gpdmp_cli.core.team.replay import (
+    ReplayResult,
+    goal_misses,
+    orientation_tracking_rmse,
+    tracking_rmse,
+)
 from gpdmp_cli.core.team.replay import replay as run_replay
 from gpdmp_cli.core.team.rollout import Push, warm_up
 from gpdmp_cli.core.team.team_metrics import goal_mismatch, team_metrics
@@ -147,9 +153,12 @@ def joint_metrics(team: TeamModel, result: ReplayResult, arms: Sequence[Any]) ->
     formation error taken from the reached positions."""
     ro = result.rollout
     reached = ro.x.copy()
+    reached_q = None if ro.quat is None else ro.quat.copy()
     for i, arm in enumerate(arms):
         if arm is not None:
             reached[:, i] = arm.p_tool
+            if reached_q is not None and arm.quat_tool is not None:
+                reached_q[:, i] = arm.quat_tool
     scale = result.settings.tau / result.settings.tau_train
     m = copy.deepcopy(result.metrics)
     for i, (agent, arm) in enumerate(zip(team.agents, arms, strict=True)):
@@ -165,9 +174,21 @@ def joint_metrics(team: TeamModel, result: ReplayResult, arms: Sequence[Any]) ->
             joint_limit_violations=int(np.count_nonzero(arm.at_limit)),
             joint_velocity_violations=int(np.count_nonzero(arm.velocity_exceeded)),
         )
+        if reached_q is not None and result.settings.goal_quat is not None:
+            otr, otr_all = orientation_tracking_rmse(ro.t, reached_q[:, i], agent, scale)
+            m["agents"][agent.name].update(
+                orientation_tracking_rmse_deg=otr,
+                orientation_tracking_rmse_all_deg=otr_all,
+                orientation_goal_error_deg=float(np.degrees(rotation_angle(
+                    reached_q[-1, i], result.settings.goal_quat[i]))),
+                ik_orientation_error_max_deg=float(np.degrees(np.nanmax(arm.orientation_error)))
+                if arm.orientation_error is not None and np.isfinite(arm.orientation_error).any()
+                else None,
+            )  # fmt: skip
     st = result.settings
     mismatch = goal_mismatch(st.goal, st.cooperation)
-    team_m, fe = team_metrics(ro.t, reached, st.cooperation, st.pushes, team.names, mismatch)
+    team_m, fe = team_metrics(ro.t, reached, st.cooperation, st.pushes, team.names, mismatch,
+                              reached_q)  # fmt: skip
     m.update(team_m)
     return dataclasses.replace(result, formation_error=fe, metrics=m)
 

@@ -24,6 +24,9 @@ def metrics_table(metrics: dict[str, Any], metres: bool = False) -> str:
     head = [
         "agent", f"tracking RMSE [{unit}]", f"RMSE all [{unit}]", f"goal error [{unit}]"
     ]  # fmt: skip
+    oriented = any("orientation_tracking_rmse_deg" in m for m in metrics["agents"].values())
+    if oriented:
+        head += ["orientation RMSE [deg]", "orientation goal error [deg]"]
     if robots:
         head += [f"IK residual max [{unit}]", "limit hits", "velocity hits"]
     rows = [tuple(head)]
@@ -32,6 +35,11 @@ def metrics_table(metrics: dict[str, Any], metres: bool = False) -> str:
             name, length(m["tracking_rmse"]), length(m["tracking_rmse_all"]),
             length(m["goal_error"]),
         ]  # fmt: skip
+        if oriented:
+            row += [
+                _num(m.get("orientation_tracking_rmse_deg")),
+                _num(m.get("orientation_goal_error_deg")),
+            ]
         if robots:
             row += [
                 length(m.get("ik_residual_max")),
@@ -61,6 +69,14 @@ def metrics_table(metrics: dict[str, Any], metres: bool = False) -> str:
         )
     for link in metrics.get("links", []):
         tilt = link["tilt_max_deg"]
+        if link["formation"] == "pose" and "relative_position_error_max" in link:
+            lines.append(
+                f"link {link['between'][0]}-{link['between'][1]} (pose): relative position "
+                f"error max {length(link['relative_position_error_max'])} {unit}, RMS "
+                f"{length(link['relative_position_error_rms'])} {unit}; relative rotation "
+                f"error max {link['relative_rotation_error_max_deg']:.3g} deg"
+            )
+            continue
         lines.append(
             f"link {link['between'][0]}-{link['between'][1]} ({link['formation']}) [{unit}]: "
             f"distance error max {length(link['distance_error_max'])} RMS "

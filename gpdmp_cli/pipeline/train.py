@@ -10,19 +10,22 @@ from __future__ import annotations
 import dataclasses
 import sys
 import time
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 
 from gpdmp_cli.config import AgentConfig, Config, config_from_text
+from gpdmp_cli.config.team import LinkConfig
 from gpdmp_cli.core.demos.demo import Demonstration
+from gpdmp_cli.core.demos.quaternion import matrix_from_quat, normalised
 from gpdmp_cli.core.dmp.fit_notes import render_notes
 from gpdmp_cli.core.dmp.model import AgentModel, RobotSpec
-from gpdmp_cli.core.dmp.train import TrainSettings, train_agent
+from gpdmp_cli.core.dmp.train import TrainSettings, train_agent, train_agent_with_orientation
 from gpdmp_cli.core.team.cooperation import Cooperation, offsets_along
 from gpdmp_cli.core.team.model import IkSettings, TeamModel
-from gpdmp_cli.errors import ConfigError, FitError, GpdmpError, ModelFileError
+from gpdmp_cli.errors import ConfigError, FitError, GpdmpError, GpdmpWarning, ModelFileError
 from gpdmp_cli.io.atomic import Output, OutputRun
 from gpdmp_cli.io.demos import DemoFile, read_demos
 from gpdmp_cli.io.model import write_model
@@ -35,14 +38,32 @@ def cooperation_from_config(config: Config, agents: Sequence[AgentModel]) -> Coo
     link without offset their difference; every link keeps both (a distance link's offset is
     its distance along the starts' direction), for the other kind's metrics."""
     names = [a.name for a in agents]
-    links, dist, weight, kinds, offsets = [], [], [], [], []
+    links, dist, weight, kinds, offsets, rel_pos, rel_rot = [], [], [], [], [], [], []
+    oriented = all(a.orientation is not None for a in agents)
     for lk in config.links:
         i, j = names.index(lk.between[0]), names.index(lk.between[1])
         if agents[i].n_dims != agents[j].n_dims:
             raise FitError(f"link {list(lk.between)} joins agents of different dimensions")
-        kind = lk.kind(config.cooperation.formation)
+        kind = lk.kind(config.cooperation.formation, oriented)
+        if kind == "pose" and not oriented:
+            raise ConfigError(
+                f"[[link]] {list(lk.between)}: a pose link needs both agents' orientations, "
+                "but their demonstrations have none (or [dmp] orientation is off); record "
+                'the tool orientation, or use formation = "displacement"'
+            )
         rel = agents[j].start - agents[i].start
         start_d = float(np.linalg.norm(rel))
+        if oriented:
+            rp, rr = _grasp(agents[i], agents[j], lk if kind == "pose" else None)
+            rel_pos.append(rp)
+            rel_rot.append(rr)
+        if kind == "pose":
+            links.append((i, j))
+            dist.append(start_d)
+            weight.append(lk.weight)
+            kinds.append(kind)
+            offsets.append(rel)
+            continue
         if lk.offset is not None:
             off = np.asarray(lk.offset, dtype=float)
             if off.shape != rel.shape:
@@ -83,7 +104,26 @@ def cooperation_from_config(config: Config, agents: Sequence[AgentModel]) -> Coo
         offset=np.array(offsets, dtype=float).reshape(len(links), n),
         handover_rate=c.handover_rate,
         certainty_floor=c.certainty_floor,
+        relative_position=np.array(rel_pos, dtype=float).reshape(-1, 3) if oriented else None,
+        relative_rotation=np.array(rel_rot, dtype=float).reshape(-1, 3, 3) if oriented else None,
     )
+
+
+def _grasp(a: AgentModel, b: AgentModel, lk: LinkConfig | None) -> tuple[np.ndarray, np.ndarray]:
+    """The relative pose T_a^T T_b of two agents with orientation: b's position in a's tool
+    frame (3,) and b's rotation in a's (3, 3), from their mean first samples, or from the
+    link's offset and rotation when it gives them (``lk``, a pose link)."""
+    assert a.orientation is not None and b.orientation is not None
+    Ra = matrix_from_quat(a.orientation.start)
+    rp = Ra.T @ (b.start - a.start)
+    rr = Ra.T @ matrix_from_quat(b.orientation.start)
+    if lk is not None and lk.offset is not None:
+        rp = np.asarray(lk.offset, dtype=float)
+        if rp.shape != (3,):
+            raise ConfigError(f"[[link]] {list(lk.between)}: offset must be [dx, dy, dz]")
+    if lk is not None and lk.rotation is not None:
+        rr = matrix_from_quat(normalised(np.asarray(lk.rotation, dtype=float)))
+    return rp, rr
 
 
 def team_duration(config: Config, demos: Mapping[str, Sequence[Demonstration]]) -> float:
@@ -126,12 +166,14 @@ def train_team(
     settings = config.train_settings()
     for ac in config.agents:  # every check that needs no fit, before the first fit
         _check_agent(ac, demos[ac.name][0].n_dims if demos[ac.name] else 0, settings)
+    learn_orientation = _learn_orientation(config, demos)
+    train = train_agent_with_orientation if learn_orientation else train_agent
     agents = []
     for name in config.agent_names:
         if progress:
             progress(name)
         try:
-            agents.append(train_agent(name, demos[name], params, settings))
+            agents.append(train(name, demos[name], params, settings))
         except FitError as exc:
             raise FitError(f"agent {name!r}: {exc}") from None
     dims = {a.name: a.n_dims for a in agents}
@@ -149,11 +191,42 @@ def train_team(
         dt=config.replay.dt,
         duration=config.replay.duration,
         provenance=dict(provenance or {}),
-        ik=IkSettings(ik.orientation, ik.tolerance, ik.max_iterations, ik.on_unreachable),
+        ik=IkSettings(
+            ik.orientation or ("taught" if learn_orientation else "hold"),
+            ik.tolerance,
+            ik.max_iterations,
+            ik.on_unreachable,
+        ),
         rerun=config.replay.rerun,
         display_rate=config.replay.display_rate,
         signal_rate=config.replay.signal_rate,
     )
+
+
+def _learn_orientation(config: Config, demos: Mapping[str, Sequence[Demonstration]]) -> bool:
+    """True when the team learns orientations: [dmp] orientation "auto" and every agent's
+    demonstrations carry one (with x, y, z positions). A team where only some do learns
+    positions only, with a GpdmpWarning that says which agents lack it."""
+    if config.dmp.orientation == "off":
+        return False
+    has = {
+        n: bool(demos[n]) and all(d.quat is not None for d in demos[n]) for n in config.agent_names
+    }
+    if not any(has.values()):
+        return False
+    without = [n for n, v in has.items() if not v]
+    flat = [n for n in config.agent_names if demos[n] and demos[n][0].n_dims != 3]
+    if without or flat:
+        warnings.warn(
+            f"agents {without or flat} have no tool orientation (or not x, y, z positions), "
+            "so the team learns positions only; record every agent's orientation (quaternion "
+            'columns qw, qx, qy, qz or a joint-space log), or set [dmp] orientation = "off" '
+            "to silence this",
+            GpdmpWarning,
+            stacklevel=2,
+        )
+        return False
+    return True
 
 
 def _check_agent(ac: AgentConfig, n_dims: int, settings: TrainSettings) -> None:

@@ -15,17 +15,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gpdmp_cli.core.demos.quaternion import matrix_from_quat, quat_from_matrix
 from gpdmp_cli.core.dmp.model import RobotSpec
 from gpdmp_cli.core.team.model import TeamModel
 from gpdmp_cli.core.team.replay import ReplayResult
 from gpdmp_cli.robot.ik import solve_point, solve_trajectory, unreachable_report
-from gpdmp_cli.robot.models import RobotModel, load_robot, tool_positions
+from gpdmp_cli.robot.models import RobotModel, load_robot, tool_positions, tool_rotations
 
 
 @dataclass(frozen=True, eq=False)
 class ArmReplay:
     """One arm's joint-space replay. q (T, nq) [rad]; residual (T,) [m]; converged, at_limit,
-    velocity_exceeded (T,) bool; p_tool (T, 3) [m] = FK(q); report: the unreachable report."""
+    velocity_exceeded (T,) bool; p_tool (T, 3) [m] = FK(q); report: the unreachable report;
+    quat_tool (T, 4): the tool orientation of FK(q) (w, x, y, z); orientation_error (T,)
+    [rad]: its angle from the tracked (taught or held) orientation, NaN when free."""
 
     name: str
     robot: RobotModel
@@ -36,6 +39,8 @@ class ArmReplay:
     velocity_exceeded: np.ndarray
     p_tool: np.ndarray
     report: str | None
+    quat_tool: np.ndarray | None = None
+    orientation_error: np.ndarray | None = None
 
 
 def solve_arms(
@@ -81,18 +86,24 @@ def _cores() -> int:
 
 def _solve_arm(team: TeamModel, result: ReplayResult, i: int, spec: RobotSpec) -> ArmReplay:
     """The IK of agent i, whose robot is ``spec``, along its reproduced path: the start
-    configuration from q_init to the first target (orientation of q_init held), then the
-    trajectory holding the orientation of that start."""
+    configuration from q_init to the first target, then the trajectory. [ik] orientation
+    "taught" (a model with orientation): the start and every sample reach the reproduced
+    orientation too (6-D, ``robot.ik``); "hold": the orientation of q_init is kept; "free"."""
     ik = team.ik
     hold = ik.orientation == "hold"
     agent = team.agents[i]
     robot = load_robot(spec.robot, spec.base, spec.tool)
     x = result.rollout.x[:, i]
+    quat = result.rollout.quat
+    R = None
+    if ik.orientation == "taught" and quat is not None:
+        R = matrix_from_quat(quat[:, i])
     q_init = robot.q_neutral if spec.q_init is None else np.asarray(spec.q_init, dtype=float)
-    q0, _, _ = solve_point(robot, x[0], q_init, hold_orientation=hold, tol=ik.tolerance)
+    q0, _, _ = solve_point(robot, x[0], q_init, hold_orientation=hold, tol=ik.tolerance,
+                           R_world=None if R is None else R[0])  # fmt: skip
     res = solve_trajectory(
         robot, x, q0, dt=result.settings.dt, hold_orientation=hold, tol=ik.tolerance,
-        max_iter=ik.max_iterations,
+        max_iter=ik.max_iterations, R_world=R,
     )  # fmt: skip
     return ArmReplay(
         name=agent.name,
@@ -104,4 +115,6 @@ def _solve_arm(team: TeamModel, result: ReplayResult, i: int, spec: RobotSpec) -
         velocity_exceeded=res.velocity_exceeded,
         p_tool=tool_positions(robot, res.q),
         report=unreachable_report(res, result.rollout.t, agent.name, ik.tolerance),
+        quat_tool=quat_from_matrix(tool_rotations(robot, res.q)),
+        orientation_error=res.orientation_error,
     )

@@ -39,6 +39,7 @@ from gpdmp_cli.core.dmp.orientation import (
     N_ROT,
     Orientation,
     mean_quaternion,
+    quaternions,
     rotation_demo,
     with_rotation,
 )
@@ -211,8 +212,14 @@ def train_agent_with_orientation(
         start=mean_quaternion([qk[0] for qk in q if qk is not None]),
         rate0=np.mean([r.xd[0] for r in rot], axis=0),
     )
+    # the demonstrations keep the orientation that trained: the smoothed coordinates' rotations
+    kept = tuple(
+        dataclasses.replace(d, quat=quaternions(r.x, qk[-1]))
+        for d, r, qk in zip(demos, rot, q, strict=True)
+        if qk is not None
+    )
     return dataclasses.replace(
-        model, demos=tuple(demos), start=model.start[:n], goal=model.goal[:n],
+        model, demos=kept, start=model.start[:n], goal=model.goal[:n],
         v0=model.v0[:n], orientation=orientation,
     )  # fmt: skip
 

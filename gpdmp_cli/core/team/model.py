@@ -18,7 +18,8 @@ SIGNAL_RATE = 100.0
 
 @dataclass(frozen=True)
 class IkSettings:
-    """orientation "hold" | "free"; tolerance [m]; max_iterations; on_unreachable "stop" |
+    """orientation "taught" (track the reproduced orientation) | "hold" | "free"; tolerance
+    [m]; max_iterations; on_unreachable "stop" |
     "continue"."""
 
     orientation: str = "hold"

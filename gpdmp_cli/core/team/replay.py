@@ -21,7 +21,9 @@ from typing import Any
 
 import numpy as np
 
+from gpdmp_cli.core.demos.quaternion import matrix_from_quat, rotation_angle
 from gpdmp_cli.core.dmp.model import AgentModel
+from gpdmp_cli.core.dmp.orientation import coordinates, quaternions
 from gpdmp_cli.core.team.cooperation import Cooperation
 from gpdmp_cli.core.team.model import TeamModel
 from gpdmp_cli.core.team.rollout import AgentDynamics, Push, Rollout, rollout
@@ -32,7 +34,8 @@ from gpdmp_cli.errors import GpdmpWarning, ReplayError
 @dataclass(frozen=True, eq=False)
 class ReplaySettings:
     """What a replay ran with. tau [s/s]; duration, dt [s]; goal, start: (N, n); pushes as
-    applied (agent index, time of the step [s], dx)."""
+    applied (agent index, time of the step [s], dx); goal_quat, start_quat (N, 4): the
+    orientations (w, x, y, z) of a team with orientation, else None."""
 
     cooperation: Cooperation
     tau: float
@@ -42,6 +45,8 @@ class ReplaySettings:
     goal: np.ndarray
     start: np.ndarray
     pushes: tuple[Push, ...] = ()
+    goal_quat: np.ndarray | None = None
+    start_quat: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -54,23 +59,40 @@ class ReplayResult:
 
 def _override(
     name: str, what: str, values: Mapping[str, np.ndarray], agents: tuple[AgentModel, ...]
-) -> np.ndarray:
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """The agents' ``what`` ("start" | "goal") positions (N, n) and, for a team with
+    orientation, orientations (N, 4), with the --start/--goal overrides {agent: n values, or
+    n + 4 with a quaternion qw, qx, qy, qz of any sign and norm}."""
     out = np.stack([getattr(a, what) for a in agents]).astype(float)
+    oriented = all(a.orientation is not None for a in agents)
+    quats = (
+        np.stack([getattr(a.orientation, what) for a in agents if a.orientation is not None])
+        if oriented
+        else None
+    )
     names = [a.name for a in agents]
     for key, v in values.items():
         if key not in names:
             raise ReplayError(f"--{name} names unknown agent {key!r}; agents are {names}")
         i = names.index(key)
         v = np.asarray(v, dtype=float).ravel()
-        if v.shape != (agents[i].n_dims,):
+        n = agents[i].n_dims
+        sizes = (n, n + 4) if quats is not None else (n,)
+        if v.size not in sizes:
+            also = f" (or {n + 4} with a quaternion qw,qx,qy,qz)" if quats is not None else ""
             raise ReplayError(
                 f"--{name} {key}={','.join(f'{c:g}' for c in v)} has {v.size} components, "
-                f"agent {key!r} has {agents[i].n_dims} dimensions"
+                f"agent {key!r} has {n} dimensions{also}"
             )
         if not np.all(np.isfinite(v)):
             raise ReplayError(f"--{name} {key}= must be finite numbers")
-        out[i] = v
-    return out
+        out[i] = v[:n]
+        if v.size == n + 4 and quats is not None:
+            norm = float(np.linalg.norm(v[n:]))
+            if not norm > 1e-6:
+                raise ReplayError(f"--{name} {key}=: the quaternion qw,qx,qy,qz is zero")
+            quats[i] = v[n:] / norm
+    return out, quats
 
 
 def formation_error(x: np.ndarray, coop: Cooperation) -> np.ndarray:
@@ -79,6 +101,27 @@ def formation_error(x: np.ndarray, coop: Cooperation) -> np.ndarray:
     from gpdmp_cli.core.team.team_metrics import link_errors
 
     return link_errors(x, coop).own
+
+
+def orientation_tracking_rmse(
+    t: np.ndarray, quat: np.ndarray, agent: AgentModel, time_scale: float
+) -> tuple[float, float]:
+    """(over training samples, over all samples) RMS angle [deg] between the reproduced
+    orientation quat (T, 4), taken at the sample nearest each demonstration sample's time
+    (scaled as ``tracking_rmse``), and the demonstration's orientation that trained."""
+    sq_train, sq_all = [], []
+    for d in agent.demos:
+        if d.quat is None:
+            continue
+        td = (d.t - d.t[0]) * time_scale
+        k = np.clip(np.searchsorted(t, td - 0.5 * (t[1] - t[0])), 0, t.shape[0] - 1)
+        a2 = np.degrees(rotation_angle(quat[k], d.quat)) ** 2
+        sq_all.append(a2)
+        sq_train.append(a2[d.mask])
+    if not sq_all:
+        return float("nan"), float("nan")
+    tr, al = np.concatenate(sq_train), np.concatenate(sq_all)
+    return float(np.sqrt(tr.mean())) if tr.size else float("nan"), float(np.sqrt(al.mean()))
 
 
 def tracking_rmse(
@@ -151,8 +194,8 @@ def replay(
     coop = team.cooperation if cooperation is None else cooperation
     if scheme is not None:
         coop = replace(coop, scheme=scheme)
-    goal = _override("goal", "goal", goals or {}, agents)
-    start = _override("start", "start", starts or {}, agents)
+    goal, goal_q = _override("goal", "goal", goals or {}, agents)
+    start, start_q = _override("start", "start", starts or {}, agents)
     if duration is None:
         duration = (
             team.duration * scale
@@ -163,7 +206,11 @@ def replay(
     dyn = [AgentDynamics(replace(a.params, tau=a.params.tau * scale), a.table) for a in agents]
     # z = tau x' is invariant under a change of tau; the trained z0 = tau_train v0.
     z0 = np.stack([a.params.tau * a.v0 for a in agents])
-    ro = rollout(dyn, coop, start, z0, goal, float(duration), dt, pushes)
+    if goal_q is not None and start_q is not None:  # 3 rotation coordinates per agent
+        ro = _rollout_with_orientation(agents, dyn, coop, start, z0, goal, start_q, goal_q,
+                                       float(duration), dt, pushes)  # fmt: skip
+    else:
+        ro = rollout(dyn, coop, start, z0, goal, float(duration), dt, pushes)
     mismatch = goal_mismatch(goal, coop)
     _warn_inconsistent_goals(mismatch, coop, team.names, goal_tolerance)
     applied = tuple(
@@ -180,7 +227,16 @@ def replay(
             "tracking_rmse_all": tr_all,
             "goal_error": float(np.linalg.norm(ro.x[-1, i] - goal[i])),
         }
-    team_m, own = team_metrics(ro.t, ro.x, coop, applied, team.names, mismatch)
+        if ro.quat is not None and goal_q is not None:
+            otr, otr_all = orientation_tracking_rmse(ro.t, ro.quat[:, i], a, scale)
+            per_agent[a.name].update(
+                orientation_tracking_rmse_deg=otr,
+                orientation_tracking_rmse_all_deg=otr_all,
+                orientation_goal_error_deg=float(
+                    np.degrees(rotation_angle(ro.quat[-1, i], goal_q[i]))
+                ),
+            )
+    team_m, own = team_metrics(ro.t, ro.x, coop, applied, team.names, mismatch, ro.quat)
     metrics: dict[str, Any] = {
         "cooperation": coop.scheme,
         "formation": sorted(set(coop.kinds)),
@@ -193,8 +249,33 @@ def replay(
         "leader_switches": leader_switches(ro.leader),
         "agents": per_agent,
     }
-    settings = ReplaySettings(coop, tau_new, tau_train, float(ro.t[-1]), dt, goal, start, applied)
+    settings = ReplaySettings(coop, tau_new, tau_train, float(ro.t[-1]), dt, goal, start, applied,
+                              goal_q, start_q)  # fmt: skip
     return ReplayResult(settings=settings, rollout=ro, formation_error=own, metrics=metrics)
+
+
+def _rollout_with_orientation(
+    agents: Sequence[AgentModel], dyn: Sequence[AgentDynamics], coop: Cooperation,
+    start: np.ndarray, z0: np.ndarray, goal: np.ndarray, start_q: np.ndarray,
+    goal_q: np.ndarray, duration: float, dt: float, pushes: Sequence[Push],
+) -> Rollout:  # fmt: skip
+    """The rollout of a team whose agents all have an orientation: the state of each is its
+    positions and its rotation coordinates e = log(R G^T) about its goal G (goal 0, start
+    log(R_0 G^T), z0 = tau e'_0, ``core.dmp.orientation``); the result split back into
+    positions and rotations (``Rollout``)."""
+    n = start.shape[1]
+    e0 = np.stack([coordinates(start_q[i][None], goal_q[i])[0] for i in range(len(agents))])
+    w0 = np.stack([a.params.tau * a.orientation.rate0 for a in agents if a.orientation])
+    ro = rollout(
+        dyn, coop, np.concatenate([start, e0], axis=1), np.concatenate([z0, w0], axis=1),
+        np.concatenate([goal, np.zeros_like(e0)], axis=1), duration, dt, pushes,
+        goal_rot=matrix_from_quat(goal_q),
+    )  # fmt: skip
+    quat = np.stack([quaternions(ro.x[:, i, n:], goal_q[i]) for i in range(len(agents))], axis=1)
+    return replace(
+        ro, x=ro.x[:, :, :n], xd=ro.xd[:, :, :n], c=ro.c[:, :, :n], rot=ro.x[:, :, n:],
+        rot_rate=ro.xd[:, :, n:], c_rot=ro.c[:, :, n:], quat=quat,
+    )  # fmt: skip
 
 
 #: The critically damped spring's error (1 + w t) e^(-w t) falls to 1e-3 of itself at w t = this.

@@ -51,8 +51,32 @@ def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
-def link_errors(x: np.ndarray, coop: Cooperation) -> LinkErrors:
-    """The errors of every link for team positions x (T, N, n)."""
+def pose_errors(
+    x: np.ndarray, quat: np.ndarray, coop: Cooperation
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per pose link (T, L) the relative position error ‖R_a^T (x_b - x_a) - r_ab‖ [position
+    unit] and the relative rotation error [deg], the angle of R_ab^T R_a^T R_b, for positions
+    x (T, N, 3) and orientations quat (T, N, 4) (NaN for the other links)."""
+    from gpdmp_cli.core.demos.quaternion import matrix_from_quat, quat_from_matrix, rotation_angle
+
+    T, L = x.shape[0], coop.links.shape[0]
+    pos = np.full((T, L), np.nan)
+    rot = np.full((T, L), np.nan)
+    for e, (i, j) in enumerate(coop.links):
+        if coop.kinds[e] != "pose":
+            continue
+        assert coop.relative_position is not None and coop.relative_rotation is not None
+        Ra = matrix_from_quat(quat[:, i])
+        rel = np.einsum("tji,tj->ti", Ra, x[:, j] - x[:, i])
+        pos[:, e] = np.linalg.norm(rel - coop.relative_position[e][None], axis=1)
+        want = quat_from_matrix(Ra @ coop.relative_rotation[e])
+        rot[:, e] = np.degrees(rotation_angle(want, quat[:, j]))
+    return pos, rot
+
+
+def link_errors(x: np.ndarray, coop: Cooperation, quat: np.ndarray | None = None) -> LinkErrors:
+    """The errors of every link for team positions x (T, N, n) (and orientations quat
+    (T, N, 4), which a pose link's own error needs)."""
     T, _, n = x.shape
     L = coop.links.shape[0]
     dist = np.zeros((T, L))
@@ -68,6 +92,11 @@ def link_errors(x: np.ndarray, coop: Cooperation) -> LinkErrors:
             if n >= 2:
                 tilt[:, e] = _angle_deg(rel, r)
         own[:, e] = disp[:, e] if coop.kinds[e] == "displacement" else dist[:, e]
+    if quat is not None and "pose" in coop.kinds:
+        pose_pos, _ = pose_errors(x, quat, coop)
+        for e in range(L):
+            if coop.kinds[e] == "pose":
+                own[:, e] = pose_pos[:, e]
     return LinkErrors(dist, disp, tilt, own)
 
 
@@ -114,15 +143,29 @@ def team_metrics(
     pushes: Sequence[Push],
     names: Sequence[str],
     mismatch: np.ndarray,
+    quat: np.ndarray | None = None,
 ) -> tuple[dict[str, Any], np.ndarray]:
-    """Link and push metrics of positions x (T, N, n) at times t (T,): the metrics dict
-    (formation_error_max/_rms, links, tilt_max_deg, pushes) and the own-kind error (T, L)."""
-    le = link_errors(x, coop)
+    """Link and push metrics of positions x (T, N, n) (and orientations quat (T, N, 4)) at
+    times t (T,): the metrics dict (formation_error_max/_rms, links, tilt_max_deg, pushes; per
+    pose link relative_position_error_max [unit] and relative_rotation_error_max_deg) and the
+    own-kind error (T, L)."""
+    le = link_errors(x, coop, quat)
     fe = le.own
+    pose_pos, pose_rot = (
+        pose_errors(x, quat, coop) if quat is not None and "pose" in coop.kinds else (None, None)
+    )
     links = []
     for e, (i, j) in enumerate(coop.links):
+        extra: dict[str, Any] = {}
+        if pose_pos is not None and pose_rot is not None and coop.kinds[e] == "pose":
+            extra = {
+                "relative_position_error_max": float(np.max(pose_pos[:, e])),
+                "relative_position_error_rms": float(np.sqrt(np.mean(pose_pos[:, e] ** 2))),
+                "relative_rotation_error_max_deg": float(np.max(pose_rot[:, e])),
+            }
         links.append(
             {
+                **extra,
                 "between": [names[int(i)], names[int(j)]],
                 "formation": coop.kinds[e],
                 "distance": float(coop.distance[e]),
