@@ -79,7 +79,8 @@ DMP_ERRORS = [
     ("alpha = [0.1]", "[dmp] alpha must be a number, got [0.1]"),
     (
         "alpah = 0.1",
-        "unknown key 'alpah' in [dmp]; known keys: ['alpha', 'beta', 'gamma', 's0', 'tau']",
+        "unknown key 'alpah' in [dmp]; known keys: ['alpha', 'beta', 'gamma', 'orientation', 's0', "
+        "'tau']",
     ),
     pytest.param(
         f"alpha = {HUGE}",
@@ -203,7 +204,7 @@ COOPERATION_ERRORS = [
     ),
     (
         'formation = "rigid"',
-        '[cooperation] formation must be "distance" or "displacement", got \'rigid\'',
+        '[cooperation] formation must be "distance", "displacement" or "pose", got \'rigid\'',
     ),
     ("kappa_max = -1", "[cooperation] kappa_max must be a finite number >= 0, got -1.0"),
     ("eta = -0.0005", "[cooperation] eta must be a finite number >= 0, got -0.0005"),
@@ -292,7 +293,7 @@ def test_replay_errors(body: str, message: str) -> None:
 # [ik]: inverse kinematics of the robot replay
 
 IK_ERRORS = [
-    ('orientation = "lock"', '[ik] orientation must be "hold" or "free", got \'lock\''),
+    ('orientation = "lock"', '[ik] orientation must be "taught", "hold" or "free", got \'lock\''),
     ("tolerance = 0", "[ik] tolerance must be a finite number > 0, got 0.0"),
     ("tolerance = true", "[ik] tolerance must be a number, got True"),
     ("max_iterations = 0", "[ik] max_iterations must be a whole number in 1..10000, got 0"),
@@ -433,7 +434,8 @@ LINK_ERRORS = [
     ),
     (
         'between = ["a", "b"]\nformation = "rigid"',
-        "[[link]] ['a', 'b']: formation must be \"distance\" or \"displacement\", got 'rigid'",
+        '[[link]] [\'a\', \'b\']: formation must be "distance", "displacement" or "pose", got '
+        "'rigid'",
     ),
     (
         'between = ["a", "b"]\noffset = []',
@@ -460,7 +462,7 @@ LINK_ERRORS = [
     (
         'between = ["a", "b"]\nstiffness = 1',
         "unknown key 'stiffness' in [[link]] ['a', 'b']; known keys: ['between', 'distance', "
-        "'formation', 'offset', 'weight']",
+        "'formation', 'offset', 'rotation', 'weight']",
     ),
     pytest.param(
         'between = ["a", "b"]\nweight = -1',
@@ -779,7 +781,7 @@ def test_defaults() -> None:
     assert cfg.gp.optimize == frozenset(HYPER_NAMES) and cfg.gp.lengthscale is None
     c = cfg.cooperation
     assert (c.formation, c.handover_rate, c.certainty_floor) == (
-        "displacement",
+        None,  # "pose" between agents with orientation, else "displacement"
         HANDOVER_RATE,
         CERTAINTY_FLOOR,
     )

@@ -68,7 +68,7 @@ def _run(tmp_path: Path, recording: Path, agent_extra: str = "") -> dict:
         "demo": demo,
         "at_samples": at_samples,
         "metrics": result.metrics["agents"]["a"],
-        "f_ratio": f.max(axis=0) / _largest_target(agent.params),
+        "f_ratio": f.max(axis=0)[: agent.n_dims] / _largest_target(agent.params),
         "outside": float(outside.max() / np.linalg.norm(hi - lo)),
         "warnings": [str(w.message) for w in caught if w.category is GpdmpWarning],
         "diagnostics": agent.diagnostics,

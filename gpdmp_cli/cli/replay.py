@@ -72,8 +72,15 @@ _HELP = {
     "--cooperation": (
         "none | constant | dynamic | leader. Default: the model's [cooperation] scheme."
     ),
-    "--goal": "New goal of one agent, NAME=v1[,v2[,v3]] in the position unit; repeat per agent.",
-    "--start": "New start of one agent, NAME=v1[,v2[,v3]] in the position unit; repeat per agent.",
+    "--goal": (
+        "New goal of one agent, NAME=v1[,v2[,v3]] in the position unit, and for an agent with "
+        "orientation optionally its goal orientation after them, NAME=x,y,z,qw,qx,qy,qz (a "
+        "quaternion of any sign and norm); repeat per agent."
+    ),
+    "--start": (
+        "New start of one agent, NAME=v1[,v2[,v3]] in the position unit (and optionally "
+        ",qw,qx,qy,qz as --goal); repeat per agent."
+    ),
     "--tau": "Time scale tau (>0; 2 = twice as slow). Default: the trained tau.",
     "--duration": "Simulated time [s]. Default: 1.5 x the demonstration, scaled by the tau change.",
     "--dt": "Control step [s]. Default: the config's [replay] dt (0.001 s = 1 kHz).",

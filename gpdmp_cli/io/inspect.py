@@ -147,7 +147,9 @@ def orientation_lines(f: h5py.File) -> list[str]:
         return []
     parts = []
     for name, (with_quat, n) in counts.items():
-        if with_quat == n:
+        if "orientation" in agents[name]:  # a model that learnt it
+            parts.append(f"{name} learnt (3 rotation coordinates)")
+        elif with_quat == n:
             parts.append(f"{name} yes")
         elif with_quat == 0:
             parts.append(f"{name} no (position only)")

@@ -1,5 +1,7 @@
 """Export of the arms' joint trajectories as CSV files: ``joints.csv`` -> one
-``joints_<agent>.csv`` per arm with columns time [s], q1..qn [rad] at the control rate.
+``joints_<agent>.csv`` per arm with columns time [s], q1..qn [rad] at the control rate, and
+for a team with orientation one ``joints_<agent>_pose.csv`` per agent (time, x, y, z, qw, qx,
+qy, qz).
 
 Nothing is written unless every arm's trajectory is within its joint position, velocity and
 acceleration limits (``robot.limits``), and then every file is published together
@@ -57,17 +59,35 @@ def check_export(arms: Sequence[ArmReplay | None], dt: float) -> None:
             )
 
 
+def pose_paths(path: Path, names: Sequence[str]) -> list[Path]:
+    """joints.csv -> joints_<agent>_pose.csv for every agent named (those with orientation)."""
+    return [path.with_name(f"{path.stem}_{name}_pose{path.suffix or '.csv'}") for name in names]
+
+
 def export_joints(
-    path: Path, arms: Sequence[ArmReplay | None], t: np.ndarray, dt: float
+    path: Path,
+    arms: Sequence[ArmReplay | None],
+    t: np.ndarray,
+    dt: float,
+    poses: Sequence[tuple[str, np.ndarray, np.ndarray]] = (),
 ) -> list[Path]:
     """Check the limits (``check_export``), then write ``<stem>_<agent>.csv`` (columns time
-    [s], q1..qn [rad]) for each arm. Nothing is written if any arm violates a limit."""
-    check_export(arms, dt)
+    [s], q1..qn [rad]) for each arm, and ``<stem>_<agent>_pose.csv`` (time [s], x, y, z
+    [position unit], qw, qx, qy, qz) for each of ``poses`` (name, positions (T, 3),
+    orientations (T, 4)): the tool pose an arm reaches, or a Cartesian agent's reproduced one.
+    Nothing is written if any arm violates a limit."""
+    if any(arm is not None for arm in arms) or not poses:
+        check_export(arms, dt)
     targets = export_paths(path, arms)
+    pose_targets = pose_paths(path, [name for name, _, _ in poses])
     with AtomicFiles() as out:
         for arm, target in targets:
             header = ",".join(["time", *(f"q{k + 1}" for k in range(arm.q.shape[1]))])
             with out.open(target, "w", encoding="ascii") as fh:
                 np.savetxt(fh, np.column_stack([t, arm.q]), delimiter=",", header=header,
                            comments="", fmt="%.9f")  # fmt: skip
-    return [target for _, target in targets]
+        for (_, x, quat), target in zip(poses, pose_targets, strict=True):
+            with out.open(target, "w", encoding="ascii") as fh:
+                np.savetxt(fh, np.column_stack([t, x, quat]), delimiter=",",
+                           header="time,x,y,z,qw,qx,qy,qz", comments="", fmt="%.9f")  # fmt: skip
+    return [target for _, target in targets] + pose_targets

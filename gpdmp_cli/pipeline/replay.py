@@ -305,12 +305,38 @@ def _outputs(
     if opts.bag_export and robots:
         assert opts.export is not None
         outs.append(Output("--export", opts.export, folder=True))
-    elif opts.export is not None and robots:
-        from gpdmp_cli.io.joints_csv import export_paths
+    elif opts.export is not None and (robots or _oriented(team)):
+        from gpdmp_cli.io.joints_csv import export_paths, pose_paths
 
-        csvs = [p for _, p in export_paths(opts.export, [a for a in team.agents if a.robot])]
+        arms = [a for a in team.agents if a.robot] if robots else []
+        csvs = [p for _, p in export_paths(opts.export, arms)]
+        if _oriented(team):
+            csvs += pose_paths(opts.export, list(team.names))
         outs += [Output("--export", p) for p in csvs]
     return outs, rrd, csvs
+
+
+def _oriented(team: TeamModel) -> bool:
+    """Every agent of ``team`` learnt an orientation (its replay has quaternions)."""
+    return all(a.orientation is not None for a in team.agents)
+
+
+def _poses(
+    team: TeamModel, result: ReplayResult, arms: Sequence[Any]
+) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """(agent, positions (T, 3), orientations (T, 4)) of every agent of a team with
+    orientation: what its arm's tool reached (FK of q), or its reproduced pose (Cartesian)."""
+    ro = result.rollout
+    if ro.quat is None:
+        return []
+    out = []
+    for i, name in enumerate(team.names):
+        arm = arms[i] if i < len(arms) else None
+        if arm is not None and arm.quat_tool is not None:
+            out.append((name, arm.p_tool, arm.quat_tool))
+        else:
+            out.append((name, ro.x[:, i], ro.quat[:, i]))
+    return out
 
 
 def _check_finite(team: TeamModel, result: ReplayResult) -> None:
@@ -338,8 +364,11 @@ def replay_files(
     mode = opts.rerun or team.rerun
     if mode == "auto":
         mode = "save" if robots else "none"
-    if opts.export is not None and not robots:
-        raise ConfigError("--export needs a model whose agents have robots (and no --no-robots)")
+    if opts.export is not None and not robots and (opts.bag_export or not _oriented(team)):
+        raise ConfigError(
+            "--export needs a model whose agents have robots (and no --no-robots), or a .csv "
+            "name for the tool poses of a team with orientation"
+        )
     if mode != "none":
         from gpdmp_cli.viz.rerun_sinks import check_sink  # rerun: not for --rerun none
 
@@ -444,7 +473,8 @@ def _write(
     elif opts.export is not None:
         from gpdmp_cli.io.joints_csv import export_joints
 
-        export_joints(opts.export, scene.arms, result.rollout.t, result.settings.dt)
+        export_joints(opts.export, scene.arms, result.rollout.t, result.settings.dt,
+                      _poses(scene.team, result, scene.arms))  # fmt: skip
         for p in csvs:
             tmp = run.temp_of(p)
             assert tmp is not None

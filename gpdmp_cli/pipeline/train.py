@@ -215,13 +215,11 @@ def _learn_orientation(config: Config, demos: Mapping[str, Sequence[Demonstratio
     if not any(has.values()):
         return False
     without = [n for n, v in has.items() if not v]
-    flat = [n for n in config.agent_names if demos[n] and demos[n][0].n_dims != 3]
-    if without or flat:
+    if without:
         warnings.warn(
-            f"agents {without or flat} have no tool orientation (or not x, y, z positions), "
-            "so the team learns positions only; record every agent's orientation (quaternion "
-            'columns qw, qx, qy, qz or a joint-space log), or set [dmp] orientation = "off" '
-            "to silence this",
+            f"agents {without} have no tool orientation, so the team learns positions only; "
+            "record every agent's orientation (quaternion columns qw, qx, qy, qz or a "
+            'joint-space log), or set [dmp] orientation = "off" to silence this',
             GpdmpWarning,
             stacklevel=2,
         )
@@ -280,8 +278,9 @@ def agent_summary(a: AgentModel) -> list[str]:
     """Printable per-agent summary lines."""
     m = a.X.shape[0]
     lines = [
-        f"agent {a.name}: {a.regressor.upper()}, {a.n_dims}-D, m = {m} training samples "
-        f"from {len(a.demos)} demonstration(s)"
+        f"agent {a.name}: {a.regressor.upper()}, {a.n_dims}-D"
+        + (" + orientation (3 rotation coordinates)" if a.orientation is not None else "")
+        + f", m = {m} training samples from {len(a.demos)} demonstration(s)"
     ]
     if a.regressor == "gp":
         lines.append(

@@ -100,7 +100,10 @@ def test_push_is_applied_and_recovered(sim2: dict[str, Path]) -> None:
 @pytest.mark.parametrize(
     ("args", "match"),
     [
-        (["--formation", "rigid"], "--formation must be one of ['distance', 'displacement']"),
+        (
+            ["--formation", "rigid"],
+            "--formation must be one of ['distance', 'displacement', 'pose']",
+        ),
         (["--kappa-max", "-1"], "--kappa-max must be a number >= 0"),
         (["--handover-rate", "nan"], "--handover-rate must be a number >= 0"),
         (["--certainty-floor", "2"], "--certainty-floor must be in [0, 1]"),
@@ -196,4 +199,7 @@ def test_config_formation_errors() -> None:
     cfg = config_from_text(head + '[[link]]\nbetween = ["a", "b"]\nformation = "distance"\n'
                            "distance = 2.0\n", Path("."))  # fmt: skip
     assert cfg.links[0].kind(cfg.cooperation.formation) == "distance"
-    assert cfg.cooperation.formation == "displacement"  # the team default
+    # unset: "pose" between agents with orientation, else "displacement"
+    assert cfg.cooperation.formation is None
+    unset = config_from_text(head + '[[link]]\nbetween = ["a", "b"]\n', Path(".")).links[0]
+    assert unset.kind(None) == "displacement" and unset.kind(None, oriented=True) == "pose"

@@ -384,8 +384,11 @@ recording = "a.csv"
     train_files(tmp_path / "demos.h5", None, tmp_path / "model.h5")
     team = read_model(tmp_path / "model.h5")
     demo = team.agents[0].demos[0]
-    assert demo.quat is not None
-    assert_allclose(demo.quat, q, rtol=0, atol=1e-15)
+    assert demo.quat is not None and demo.quat_recorded is not None
+    assert_allclose(demo.quat_recorded, q, rtol=0, atol=1e-15)  # as recorded
+    # what trained: the smoothed rotation coordinates' rotations, a hair off the noise-free q
+    assert np.degrees(rotation_angle(demo.quat, q)).max() < 0.01
+    assert team.agents[0].orientation is not None
     again = dataclasses.replace(team)
     write_model(tmp_path / "again.h5", again)
     assert_array_equal(read_model(tmp_path / "again.h5").agents[0].demos[0].quat, demo.quat)

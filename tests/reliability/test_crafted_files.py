@@ -204,7 +204,7 @@ SETTINGS = {
     "duplicate names": (lambda f: f.attrs.__setitem__("agent_order", json.dumps(["arm", "arm"])),
                         "[[agent]] names must be unique; repeated: ['arm']"),
     "[ik] orientation": (lambda f: f["ik"].attrs.__setitem__("orientation", "sideways"),
-                         '[ik] orientation must be "hold" or "free", got \'sideways\''),
+                         '[ik] orientation must be "taught", "hold" or "free", got \'sideways\''),
     "[ik] max_iterations": (lambda f: f["ik"].attrs.__setitem__("max_iterations", 1e12),
                             "[ik] max_iterations must be a whole number in 1..10000"),
 }  # fmt: skip

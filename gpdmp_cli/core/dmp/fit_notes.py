@@ -29,6 +29,12 @@ def render_notes(agent: AgentModel) -> tuple[str, ...]:
     if f.stored_notes:
         return f.stored_notes
     notes: list[str] = []
+    if agent.orientation is not None:
+        n = agent.n_dims
+        notes.append(
+            f"dims {n}-{n + 2}: the tool's orientation as rotation coordinates e = log(R G^T) "
+            "[rad] about x, y, z (world frame, G the goal orientation), learnt as positions are"
+        )
     if f.spread_rho is not None and f.extra_noise is not None:
         notes.append(
             f"{len(agent.demos)} demonstrations: phase-dependent noise from their spread "

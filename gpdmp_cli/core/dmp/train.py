@@ -172,10 +172,25 @@ def train_agent(
         if s.input_kind == "log_phase" and need > have * 1.001:
             found = {k: tuple(getattr(model, k)) for k in HYPER_NAMES}
             ts = training_set(demos, params, rest=True, rest_span=need)
-            return _train_gp(name, ts, demos, params,
-                             dataclasses.replace(s, hyper=found, restarts=0))  # fmt: skip
+            refit = _train_gp(name, ts, demos, params,
+                              dataclasses.replace(s, hyper=found, restarts=0))  # fmt: skip
+            return _first_provenance(refit, model)
     _diagnose(name, model.diagnostics)
     return model
+
+
+def _first_provenance(refit: AgentModel, first: AgentModel) -> AgentModel:
+    """The refit of a longer rest starts from the first fit's hyperparameters; its fit records
+    keep the first fit's starts and what the user gave (the refit's "given" are not the
+    config's)."""
+    f, g = refit.forcing, first.forcing
+    if not isinstance(f, GpForcing) or not isinstance(g, GpForcing):
+        return refit
+    dims = tuple(
+        dataclasses.replace(a, given=b.given, start=b.start)
+        for a, b in zip(f.dims, g.dims, strict=True)
+    )
+    return dataclasses.replace(refit, forcing=dataclasses.replace(f, dims=dims))
 
 
 def train_agent_with_orientation(
