@@ -1,6 +1,6 @@
 """How a simulated arm moves: joint trajectories q (T, nq) [rad] of a guided arm.
 
-Two movements, each a pure function of its arguments:
+Three movements, each a pure function of its arguments:
 
 - :func:`joint_sweep`: every joint moves from ``q_neutral`` by a fixed offset along the
   minimum-jerk profile [Flash1985] (T. Flash, N. Hogan, "The coordination of arm movements: an
@@ -13,7 +13,9 @@ Two movements, each a pure function of its arguments:
   movement of every joint, idle before t_a and after t_b; any robot, no IK);
 - :func:`follow_tool_path`: the tool point follows a given path p (T, 3) [m, world] by
   damped-least-squares IK (``gpdmp_cli.robot.solve_trajectory``), holding the orientation of
-  the start configuration, which is solved from ``q_neutral`` (tool pointing as there).
+  the start configuration, which is solved from ``q_neutral`` (tool pointing as there);
+- :func:`follow_tool_pose`: the tool frame follows given poses (p (T, 3) [m], R (T, 3, 3)),
+  position and rotation per sample, by the same IK (``R_world``), from a given start.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from gpdmp_cli.errors import IKError
-from gpdmp_cli.robot import RobotModel, solve_point, solve_trajectory
+from gpdmp_cli.robot import IKResult, RobotModel, solve_point, solve_trajectory
 
 SWEEP = 0.4  # [rad] amplitude of the joint offsets dq_j = SWEEP cos(1.3 j)
 BUMP = 0.15  # [rad] amplitude of the bump b_j = BUMP sin(0.7 j + 0.5)
@@ -71,10 +73,41 @@ def follow_tool_path(robot: RobotModel, p_world: np.ndarray, dt: float, what: st
             f"{robot.name} (residual {residual:.3g} m); move the path or the robot's base"
         )
     ik = solve_trajectory(robot, p_world, q0, dt=dt)
-    if not ik.converged.all():
-        k = int(np.argmax(ik.residual))
-        raise IKError(
-            f"{what}: the IK misses {int((~ik.converged).sum())} of {ik.converged.size} "
-            f"samples (worst {ik.residual[k]:.3g} m at sample {k}); move the path or the base"
-        )
+    _require_converged(ik, what)
     return ik.q
+
+
+def follow_tool_pose(
+    robot: RobotModel,
+    p_world: np.ndarray,
+    R_world: np.ndarray,
+    q_start: np.ndarray,
+    dt: float,
+    what: str,
+) -> np.ndarray:
+    """q (T, nq) [rad] whose tool frame follows the poses (p_world (T, 3) [m], R_world (T, 3, 3)
+    [world]) sampled every dt [s], from q_start (nq,) [rad] (a configuration at or near the
+    first pose). IK tolerances 1e-5 m and 1e-4 rad (``solve_trajectory``'s defaults), with
+    two Gauss-Newton steps at every sample (min_iter = 2): the second squares the first's
+    error, so the tool meets its poses to ~1e-14 m and ~1e-13 rad, a ground truth that holds
+    rigid relations (two tools on one object) to rounding. what: the path's name for the error
+    message. Raises IKError when a sample is not reached."""
+    ik = solve_trajectory(robot, p_world, q_start, dt=dt, R_world=R_world, min_iter=2)
+    _require_converged(ik, what, rotations=True)
+    return ik.q
+
+
+def _require_converged(ik: IKResult, what: str, rotations: bool = False) -> None:
+    """IKError naming the path, the missed samples and the worst one (with ``rotations`` also
+    the worst angle from the target rotation), unless every sample converged."""
+    if ik.converged.all():
+        return
+    k = int(np.argmax(ik.residual))
+    worst = f"worst {ik.residual[k]:.3g} m at sample {k}"
+    if rotations:
+        j = int(np.argmax(np.nan_to_num(ik.orientation_error)))
+        worst += f", {ik.orientation_error[j]:.3g} rad at sample {j}"
+    raise IKError(
+        f"{what}: the IK misses {int((~ik.converged).sum())} of {ik.converged.size} "
+        f"samples ({worst}); move the path or the base"
+    )
