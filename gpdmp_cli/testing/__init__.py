@@ -1,20 +1,25 @@
 """Simulated kinesthetic teaching: the one simulator of robot logs in gpdmp.
 
 A human guides an arm by its tool; the arm's sensors record the movement and the push. The
-test fixtures (:mod:`~gpdmp_cli.testing.sim_logs`) and the bundled raw recordings of Exps 1-2
-(``data/generate_robot.py``) are two scenarios composed of the same pieces:
+test fixtures (:mod:`~gpdmp_cli.testing.sim_logs`), the bundled raw recordings of Exps 1-2
+(``data/generate_robot.py``) and the pose scenes of issue 20 (Exp 3, ``data/generate_exp3.py``;
+the held-out tasks, ``benchmarks/pose_task_data.py``) are scenarios composed of the same
+pieces:
 
-=========  ==========================================================================
-module     what it simulates or writes
-=========  ==========================================================================
-motion     joint trajectories: a minimum-jerk joint sweep, IK along a tool path
-guiding    the hand's force at the tool: raised-cosine envelope, push along the motion
-sensors    joint torques tau_ext = J_p^T F + b + n; noisy, quantised sensor readings
-timing     stamp jitter, header stamps and log times [ns], dropped/repeated/swapped samples
-files      CSV text, deterministic gzip, writing by replacement
-bags       JointState and WrenchStamped streams as ROS 1 and ROS 2 (sqlite3, MCAP) bags
-sim_logs   the test fixtures' scenario: one log in every format gpdmp reads
-=========  ==========================================================================
+===========  ==========================================================================
+module       what it simulates or writes
+===========  ==========================================================================
+motion       joint trajectories: a minimum-jerk joint sweep, IK along a tool path or poses
+guiding      the hand's force at the tool: raised-cosine envelope, push along the motion
+sensors      joint torques tau_ext = J_p^T F + b + n; noisy, quantised sensor readings
+timing       stamp jitter, header stamps and log times [ns], dropped/repeated/swapped samples
+files        CSV text, deterministic gzip, writing by replacement
+bags         JointState and WrenchStamped streams as ROS 1 and ROS 2 (sqlite3, MCAP) bags
+sim_logs     the test fixtures' scenario: one log in every format gpdmp reads
+rotations    axis-angle rotation matrices (Rodrigues) and the angle between two rotations
+pose_scenes  two arms carrying a tray that turns and tilts: Exp 3, the held-out tray task
+free_tool    a hand-held tool without an arm: positions, quaternions and the push (held out)
+===========  ==========================================================================
 
 =================  ===========================================================================
 symbol             meaning [unit]
