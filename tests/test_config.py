@@ -16,7 +16,6 @@ import pytest
 
 from gpdmp_cli.config import (
     CERTAINTY_FLOOR,
-    HANDOVER_RATE,
     HYPER_NAMES,
     AgentConfig,
     Config,
@@ -782,7 +781,7 @@ def test_defaults() -> None:
     c = cfg.cooperation
     assert (c.formation, c.handover_rate, c.certainty_floor) == (
         None,  # "pose" between agents with orientation, else "displacement"
-        HANDOVER_RATE,
+        None,  # derived at training: 200 alpha, capped for the control step
         CERTAINTY_FLOOR,
     )
 

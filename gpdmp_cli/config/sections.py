@@ -21,11 +21,17 @@ from gpdmp_cli.errors import ConfigError
 # The core's vocabulary (every name and default the core defines is taken from it)
 _GAINS = DmpParams()  # Table I
 _IK = IkSettings()
-#: Default of [cooperation] handover_rate [1/s at tau = 1 s], chosen by measurement (README,
-#: "Carrying an object"): the follower's tracking error falls roughly as 1/rho and levels off
-#: from about 20 (Exp 2, right arm: 59 / 3.0 / 1.05 / 0.37 / 0.34 mm at rho = 0 / 2 / 5 / 20
-#: / 50), while the RK4 step limit (``core.team.rollout``) tightens as rho grows.
-HANDOVER_RATE = 20.0
+#: [cooperation] handover_rate unset: rho = HANDOVER_PER_ALPHA alpha (both per unit of tau),
+#: the hand-over that much faster than the DMP's spring. A follower's velocity then differs
+#: from the one its neighbour hands over by ~alpha / rho = 0.5 % of what its own spring asks,
+#: and its formation error falls as 1 / rho (measured: Exp 2, right arm 59 / 3.0 / 1.05 / 0.37
+#: / 0.34 mm at rho = 0 / 2 / 5 / 20 / 50 with Table I's alpha = 0.1, which this gives 20; a
+#: held-out 12 s tray task with derived alpha = 2.08: relative position error 2.05 / 0.73 /
+#: 0.23 mm at rho = 20 / 60 / 200). Capped so that the RK4 step stays well inside its limit
+#: (``hand_over_rate``).
+HANDOVER_PER_ALPHA = 200.0
+#: The old fixed default, kept for the names that import it: Table I's alpha times the above.
+HANDOVER_RATE = HANDOVER_PER_ALPHA * _GAINS.alpha
 #: Default of [cooperation] certainty_floor [1] (sigma_hat units), chosen by measurement
 #: (README, "Carrying an object"): 0.01 removes the leader chatter where both agents are
 #: certain (Exp 2: 163 switches in 45-55 s at 0, 1 at 0.01) at the least cost in tracking
@@ -33,6 +39,14 @@ HANDOVER_RATE = 20.0
 CERTAINTY_FLOOR = 0.01
 RERUN_MODES = ("auto", "none", "save", "spawn", "connect", "serve")
 RECORDING_FORMATS = ("auto", "cartesian_csv", "joint_csv", "fri_csv", "rosbag", "hdf5")
+
+
+def hand_over_rate(alpha: float, tau: float, dt: float, spectral: float) -> float:
+    """The derived velocity hand-over rho [1, per unit of tau]: HANDOVER_PER_ALPHA alpha, at
+    most tau / (spectral dt), so that its mode (rate rho spectral / tau, ``spectral`` the
+    bound on the link graph's largest Laplacian eigenvalue) takes at most 40 % of RK4's step
+    limit at the control step dt [s]."""
+    return min(HANDOVER_PER_ALPHA * alpha, tau / (max(spectral, 1.0) * dt))
 
 
 def where(section: str) -> str:
@@ -224,7 +238,8 @@ class CooperationConfig:
     link sets its own ("distance": eq. (7); "displacement": the whole relative position;
     "pose": the relative pose of two tool frames; None: "pose" between agents whose
     demonstrations carry an orientation, else "displacement").
-    handover_rate [1/s at tau = 1 s]: the velocity hand-over rho (0: the paper's model);
+    handover_rate [1/s at tau = 1 s]: the velocity hand-over rho (0: the paper's model; None:
+    HANDOVER_PER_ALPHA x the DMP's alpha, capped for the control step, ``hand_over_rate``);
     certainty_floor [1]: eps added to every sigma_hat in eq. (16) and the margin by which a new
     leader must be more certain (0: the paper's model). Paper mode: formation = "distance",
     handover_rate = 0, certainty_floor = 0 (see ``core.team.cooperation``).
@@ -237,7 +252,7 @@ class CooperationConfig:
     eta_scheme: str = "constant"
     eta_max: float | None = None
     formation: str | None = None
-    handover_rate: float = HANDOVER_RATE
+    handover_rate: float | None = None
     certainty_floor: float = CERTAINTY_FLOOR
 
     def __post_init__(self) -> None:

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from gpdmp_cli.config import AgentConfig, Config, config_from_text
+from gpdmp_cli.config.sections import HANDOVER_PER_ALPHA, hand_over_rate
 from gpdmp_cli.config.team import LinkConfig
 from gpdmp_cli.core.demos.demo import Demonstration
 from gpdmp_cli.core.demos.quaternion import matrix_from_quat, normalised
@@ -102,10 +103,45 @@ def cooperation_from_config(config: Config, agents: Sequence[AgentModel]) -> Coo
         eta_max=c.eta if c.eta_max is None else c.eta_max,
         formation=tuple(kinds),
         offset=np.array(offsets, dtype=float).reshape(len(links), n),
-        handover_rate=c.handover_rate,
+        handover_rate=_handover(config, agents, links, weight),
         certainty_floor=c.certainty_floor,
         relative_position=np.array(rel_pos, dtype=float).reshape(-1, 3) if oriented else None,
         relative_rotation=np.array(rel_rot, dtype=float).reshape(-1, 3, 3) if oriented else None,
+    )
+
+
+def _handover(
+    config: Config, agents: Sequence[AgentModel], links: Sequence[tuple[int, int]],
+    weight: Sequence[float],
+) -> float:  # fmt: skip
+    """[cooperation] handover_rate, or the derived one (``config.sections.hand_over_rate``) for
+    the agents' gains, the control step and the link graph (deg_i + deg_j bounds its largest
+    Laplacian eigenvalue, as ``core.team.rollout.fastest_rate``)."""
+    given = config.cooperation.handover_rate
+    if given is not None:
+        return float(given)
+    deg = np.zeros(len(agents))
+    for (i, j), w in zip(links, weight, strict=True):
+        deg[i] += w
+        deg[j] += w
+    spectral = max((deg[i] + deg[j] for i, j in links), default=0.0)
+    p = agents[0].params
+    return hand_over_rate(p.alpha, p.tau, config.replay.dt, spectral)
+
+
+def handover_line(team: TeamModel, config: Config) -> str | None:
+    """What train says about a derived velocity hand-over (None: given, or no links)."""
+    c = team.cooperation
+    if config.cooperation.handover_rate is not None or not c.links.shape[0]:
+        return None
+    p = team.agents[0].params
+    full = HANDOVER_PER_ALPHA * p.alpha
+    capped = c.handover_rate < full * (1 - 1e-12)
+    why = (f"capped from {full:.4g} so that RK4 stays stable at dt = {team.dt:g} s"
+           if capped else "the spring's rate times 200")  # fmt: skip
+    return (
+        f"velocity hand-over rho = {c.handover_rate:.4g} (derived as {HANDOVER_PER_ALPHA:g} "
+        f"alpha: {why}); set [cooperation] handover_rate to choose it"
     )
 
 
@@ -359,9 +395,9 @@ def train_files(
         )
     with run:
         write_model(output, team)
-    gains = gains_line(team, cfg)
-    if gains:
-        echo(gains)
+    for line in (gains_line(team, cfg), handover_line(team, cfg)):
+        if line:
+            echo(line)
     for a in team.agents:
         for line in agent_summary(a):
             echo(line)

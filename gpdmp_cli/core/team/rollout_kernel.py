@@ -107,69 +107,79 @@ class Outputs(NamedTuple):
 @njit(cache=True)
 def _frame(x, p, G, R, Jl, Ji):  # pragma: no cover (compiled)
     """From the rotation coordinates e = x[p:p + 3]: R = exp(e) G, the left Jacobian Jl and
-    its inverse Ji (``core.team.cooperation``'s so3_exp, left_jacobian, left_jacobian_inv)."""
+    its inverse Ji (``core.team.cooperation``'s so3_exp, left_jacobian, left_jacobian_inv).
+    Each is I + a [e]x + b [e]x^2 with [e]x^2 = e e^T - |e|^2 I; nothing is allocated."""
     e0, e1, e2 = x[p], x[p + 1], x[p + 2]
-    th = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
-    K = np.empty((3, 3))
-    K[0, 0], K[0, 1], K[0, 2] = 0.0, -e2, e1
-    K[1, 0], K[1, 1], K[1, 2] = e2, 0.0, -e0
-    K[2, 0], K[2, 1], K[2, 2] = -e1, e0, 0.0
+    t2 = e0 * e0 + e1 * e1 + e2 * e2
+    th = np.sqrt(t2)
     if th < 1e-6:
         a, b = 1.0, 0.5  # exp: I + a K + b K^2
         ja, jb = 0.5, 1.0 / 6.0  # Jl: I + ja K + jb K^2
         ia = 1.0 / 12.0  # Ji: I - K / 2 + ia K^2
     else:
         s, c = np.sin(th), np.cos(th)
-        a, b = s / th, (1.0 - c) / (th * th)
-        ja, jb = b, (th - s) / (th * th * th)
+        a, b = s / th, (1.0 - c) / t2
+        ja, jb = b, (th - s) / (t2 * th)
         tc = min(th, np.pi - 1e-6)
         ia = 1.0 / (tc * tc) - (1.0 + np.cos(tc)) / (2.0 * tc * np.sin(tc))
-    E = np.empty((3, 3))
+    ev = (e0, e1, e2)
+    # K[i, j] for the cross-product matrix of e
+    k01, k02, k12 = -e2, e1, -e0
     for i in range(3):
         for j in range(3):
-            k2 = K[i, 0] * K[0, j] + K[i, 1] * K[1, j] + K[i, 2] * K[2, j]
+            if i == j:
+                k = 0.0
+            elif i == 0:
+                k = k01 if j == 1 else k02
+            elif i == 1:
+                k = -k01 if j == 0 else k12
+            else:
+                k = -k02 if j == 0 else -k12
+            k2 = ev[i] * ev[j] - (t2 if i == j else 0.0)
             one = 1.0 if i == j else 0.0
-            E[i, j] = one + a * K[i, j] + b * k2
-            Jl[i, j] = one + ja * K[i, j] + jb * k2
-            Ji[i, j] = one - 0.5 * K[i, j] + ia * k2
+            Jl[i, j] = one + ja * k + jb * k2
+            Ji[i, j] = one - 0.5 * k + ia * k2
+            R[i, j] = one + a * k + b * k2  # exp(e), times G below
     for i in range(3):
+        r0, r1, r2 = R[i, 0], R[i, 1], R[i, 2]
         for j in range(3):
-            R[i, j] = E[i, 0] * G[0, j] + E[i, 1] * G[1, j] + E[i, 2] * G[2, j]
+            R[i, j] = r0 * G[0, j] + r1 * G[1, j] + r2 * G[2, j]
 
 
 @njit(cache=True)
-def _turn(Ra, Rab, Rb, out):  # pragma: no cover (compiled)
-    """out = log(Ra Rab Rb^T) (3,), the rotation vector (``core.team.cooperation.so3_log``)."""
-    A = np.empty((3, 3))
-    M = np.empty((3, 3))
+def _turn(Ra, Rab, Rb, A, out):  # pragma: no cover (compiled)
+    """out = log(Ra Rab Rb^T) (3,), the rotation vector (``core.team.cooperation.so3_log``);
+    A (3, 3) is scratch."""
     for i in range(3):
         for j in range(3):
             A[i, j] = Ra[i, 0] * Rab[0, j] + Ra[i, 1] * Rab[1, j] + Ra[i, 2] * Rab[2, j]
-    for i in range(3):
-        for j in range(3):
-            M[i, j] = A[i, 0] * Rb[j, 0] + A[i, 1] * Rb[j, 1] + A[i, 2] * Rb[j, 2]
-    v0 = 0.5 * (M[2, 1] - M[1, 2])
-    v1 = 0.5 * (M[0, 2] - M[2, 0])
-    v2 = 0.5 * (M[1, 0] - M[0, 1])
+
+    def m(i, j):  # (Ra Rab Rb^T)[i, j]
+        return A[i, 0] * Rb[j, 0] + A[i, 1] * Rb[j, 1] + A[i, 2] * Rb[j, 2]
+
+    v0 = 0.5 * (m(2, 1) - m(1, 2))
+    v1 = 0.5 * (m(0, 2) - m(2, 0))
+    v2 = 0.5 * (m(1, 0) - m(0, 1))
     s = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
-    c = 0.5 * (M[0, 0] + M[1, 1] + M[2, 2] - 1.0)
+    d0, d1, d2 = m(0, 0), m(1, 1), m(2, 2)
+    c = 0.5 * (d0 + d1 + d2 - 1.0)
     th = np.arctan2(s, c)
     if s > 1e-6 or c > 0.0:
         f = th / s if s > 1e-12 else 1.0
         out[0], out[1], out[2] = f * v0, f * v1, f * v2
         return
     k = 0  # near pi: the axis from the largest diagonal of (M + I) / 2
-    for i in range(1, 3):
-        if M[i, i] > M[k, k]:
-            k = i
-    bkk = max(0.5 * (M[k, k] + 1.0), 1e-300)
-    u = np.empty(3)
-    for i in range(3):
-        u[i] = 0.5 * (M[i, k] + (1.0 if i == k else 0.0)) / np.sqrt(bkk)
-    if u[0] * v0 + u[1] * v1 + u[2] * v2 < 0.0:
+    if d1 > d0 and d1 >= d2:
+        k = 1
+    elif d2 > d0 and d2 > d1:
+        k = 2
+    bkk = np.sqrt(max(0.5 * (m(k, k) + 1.0), 1e-300))
+    u0 = 0.5 * (m(0, k) + (1.0 if k == 0 else 0.0)) / bkk
+    u1 = 0.5 * (m(1, k) + (1.0 if k == 1 else 0.0)) / bkk
+    u2 = 0.5 * (m(2, k) + (1.0 if k == 2 else 0.0)) / bkk
+    if u0 * v0 + u1 * v1 + u2 * v2 < 0.0:
         th = -th
-    for i in range(3):
-        out[i] = th * u[i]
+    out[0], out[1], out[2] = th * u0, th * u1, th * u2
 
 
 @njit(cache=True)
@@ -197,6 +207,7 @@ def _rollout(x0, z0, lns0, ag, lk, gn, pushes, need_sigma, dt, steps, out):  # p
     Jl = np.empty((N, 3, 3))
     Ji = np.empty((N, 3, 3))
     turn = np.empty(3)
+    scratch = np.empty((3, 3))
     wa = np.empty(3)
     wb = np.empty(3)
     stage_w = (0.0, 0.5, 0.5, 1.0)
@@ -308,7 +319,7 @@ def _rollout(x0, z0, lns0, ag, lk, gn, pushes, need_sigma, dt, steps, out):  # p
                         term = lk.weight[e] * (xs[a, d] - xs[b, d] + 0.5 * off)
                         c[a, d] -= term
                         c[b, d] += term
-                    _turn(Rf[a], lk.rel_rot[e], Rf[b], turn)
+                    _turn(Rf[a], lk.rel_rot[e], Rf[b], scratch, turn)
                     for d in range(3):
                         c[a, np_ + d] -= lk.weight[e] * turn[d]
                         c[b, np_ + d] += lk.weight[e] * turn[d]
