@@ -381,7 +381,8 @@ def unreachable_report(result: IKResult, t: np.ndarray, agent_name: str, tol: fl
         ang = np.where(bad, np.nan_to_num(result.orientation_error), 0.0)
         worst = int(np.argmax(ang))
         return (
-            f"agent {agent_name!r} cannot hold its tool orientation from t = {t[first]:.3f} s: "
-            f"worst {np.degrees(ang[worst]):.3g} deg at t = {t[worst]:.3f} s"
+            f"agent {agent_name!r} cannot reach its tool orientation from t = {t[first]:.3f} s: "
+            f"worst miss {np.degrees(ang[worst]):.3g} deg at t = {t[worst]:.3f} s "
+            f"({int(bad.sum())} of {bad.size} samples)"
         )
     return None

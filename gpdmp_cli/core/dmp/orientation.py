@@ -14,9 +14,15 @@ orientation is the position DMP's, from any start, for any new goal (``--goal`` 
 quaternion starts from e(0) = log(R(0) G'^T)). exp is smooth everywhere, so a replay may pass
 |e| = π without a jump; only *recorded* rotations are converted with the logarithm, whose
 branch is cut at |e| = π (a turn of 180° from the goal). The series is unwrapped across it
-(the branch nearest the previous sample: e - 2π e / |e|), and a taught turn that comes within
+from its end, where it reaches its goal (e = 0), backwards (the branch nearest the next
+sample: e - 2π e / |e|), and a taught turn that comes within
 CUT_WARNING of the cut is warned about: there, the noise of a recording decides which way round
 the tool turns.
+
+Knowledge: an agent's sigma_hat (``core.team.cooperation``) is the mean over all its n + 3
+dimensions of each one's predictive std normalised by its own sigma_n and sigma_f, so metres
+and radians are combined as fractions of what each dimension can know (0: as certain as the
+data allow, 1: the prior); an agent taught its path but not its turn is half-uncertain.
 
 Derivatives of e come from the same route as the positions': the fitted smoother (its
 posterior std of e, e', e'' weighs the targets) when the positions took it, else central
@@ -60,25 +66,43 @@ CUT_WARNING = math.radians(150.0)
 class Orientation:
     """The orientation part of a trained agent: goal, start (4,) unit quaternions (the mean
     of the demonstrations' last and first orientations); rate0 (3,) [rad/s]: the mean e' at
-    their first samples (the rotation coordinates' initial velocity, as v0 is the positions')."""
+    their first samples (the rotation coordinates' initial velocity, as v0 is the positions');
+    start_coordinates (3,) [rad]: the mean e at their first samples, as unwrapped (a replay
+    starts on the branch of the log nearest it: a taught turn of more than 180° is replayed
+    the way it was taught), or None (the principal branch)."""
 
     goal: np.ndarray
     start: np.ndarray
     rate0: np.ndarray
+    start_coordinates: np.ndarray | None = None
+
+
+def start_coordinates(start: np.ndarray, goal: np.ndarray, near: np.ndarray | None) -> np.ndarray:
+    """e (3,) of the start orientation (4,) about the goal (4,): of the branches e - 2πk e/|e|
+    (k = -1, 0, 1) the one nearest ``near`` (3,) (None: the principal one)."""
+    e = coordinates(np.asarray(start, dtype=float)[None], goal)[0]
+    th = float(np.linalg.norm(e))
+    if near is None or th < 1e-12:
+        return e
+    u = e / th
+    options = [u * (th + 2.0 * math.pi * k) for k in (-1, 0, 1)]
+    return min(options, key=lambda o: float(np.sum((o - near) ** 2)))
 
 
 def coordinates(quat: np.ndarray, goal: np.ndarray) -> np.ndarray:
     """Rotation coordinates e (T, 3) [rad] = log(R G^T) of unit quaternions quat (T, 4) about
-    the goal (4,), unwrapped across the cut |e| = π (module docstring)."""
+    the goal (4,), unwrapped across the cut |e| = π from the last sample backwards (module
+    docstring): a series that ends at its goal ends at e = 0."""
     e = log_map(multiply(np.asarray(quat, dtype=float), conjugate(goal)[None, :]))
     th = np.linalg.norm(e, axis=1)
-    # unwrap: of e and e - 2π e/|e|, the one nearer the previous sample (only far from 0 can
-    # the other branch be nearer)
-    for k in np.flatnonzero(th > 0.5 * math.pi):
-        if k == 0:
+    # unwrap from the end backwards (the goal's e = 0 is the anchor the DMP converges to): of
+    # e and e - 2π e/|e|, the one nearer the next sample (only far from 0 can the other
+    # branch be nearer)
+    for k in np.flatnonzero(th > 0.5 * math.pi)[::-1]:
+        if k == e.shape[0] - 1:
             continue
         other = e[k] * (1.0 - 2.0 * math.pi / th[k])
-        if np.sum((other - e[k - 1]) ** 2) < np.sum((e[k] - e[k - 1]) ** 2):
+        if np.sum((other - e[k + 1]) ** 2) < np.sum((e[k] - e[k + 1]) ** 2):
             e[k] = other
     return e
 

@@ -226,7 +226,9 @@ def train_agent_with_orientation(
         goal=mean_quaternion([qk[-1] for qk in q if qk is not None]),
         start=mean_quaternion([qk[0] for qk in q if qk is not None]),
         rate0=np.mean([r.xd[0] for r in rot], axis=0),
-    )
+        start_coordinates=np.mean([r.x_recorded[0] for r in rot if r.x_recorded is not None],
+                                  axis=0),
+    )  # fmt: skip
     # the demonstrations keep the orientation that trained: the smoothed coordinates' rotations
     kept = tuple(
         dataclasses.replace(d, quat=quaternions(r.x, qk[-1]))

@@ -23,7 +23,7 @@ import numpy as np
 
 from gpdmp_cli.core.demos.quaternion import matrix_from_quat, rotation_angle
 from gpdmp_cli.core.dmp.model import AgentModel
-from gpdmp_cli.core.dmp.orientation import coordinates, quaternions
+from gpdmp_cli.core.dmp.orientation import quaternions, start_coordinates
 from gpdmp_cli.core.team.cooperation import Cooperation
 from gpdmp_cli.core.team.model import TeamModel
 from gpdmp_cli.core.team.rollout import AgentDynamics, Push, Rollout, rollout
@@ -264,7 +264,10 @@ def _rollout_with_orientation(
     log(R_0 G^T), z0 = tau e'_0, ``core.dmp.orientation``); the result split back into
     positions and rotations (``Rollout``)."""
     n = start.shape[1]
-    e0 = np.stack([coordinates(start_q[i][None], goal_q[i])[0] for i in range(len(agents))])
+    e0 = np.stack([
+        start_coordinates(start_q[i], goal_q[i], a.orientation.start_coordinates)
+        for i, a in enumerate(agents) if a.orientation is not None
+    ])  # fmt: skip
     w0 = np.stack([a.params.tau * a.orientation.rate0 for a in agents if a.orientation])
     ro = rollout(
         dyn, coop, np.concatenate([start, e0], axis=1), np.concatenate([z0, w0], axis=1),

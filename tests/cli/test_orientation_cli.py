@@ -151,3 +151,30 @@ def test_orientation_off_keeps_a_position_only_agent(tmp_path: Path) -> None:
     with h5py.File(tmp_path / "model.h5") as f:
         assert "orientation" not in f["agents/tool"]
         assert f["agents/tool/gp/Y"].shape[1] == 3
+
+
+def test_a_turn_of_more_than_half_a_circle_is_replayed_the_way_it_was_taught(
+    tmp_path: Path,
+) -> None:
+    """200° about z in 2 s: the log's cut lies inside the turn. The replay turns the taught
+    way (through +100° at mid-time), not the short way round (-80°), and train warns."""
+    t = np.arange(0, 501) / 250.0
+    s = t / 2.0
+    turn = np.radians(200.0) * (10 * s**3 - 15 * s**4 + 6 * s**5)
+    half = turn / 2
+    q = np.column_stack([np.cos(half), 0 * t, 0 * t, np.sin(half)])
+    x = np.column_stack([0.1 * s, 0 * t, 0 * t])
+    np.savetxt(tmp_path / "turn.csv", np.column_stack([t, x, q]), delimiter=",",
+               header="t,x,y,z,qw,qx,qy,qz", comments="", fmt="%.12g")  # fmt: skip
+    (tmp_path / "turn.toml").write_text('[[agent]]\nname = "tool"\nrecording = "turn.csv"\n')
+    assert run("record", tmp_path / "turn.toml", "-o", tmp_path / "demos.h5").exit_code == 0
+    res = run("train", tmp_path / "demos.h5", "-o", tmp_path / "model.h5")
+    assert res.exit_code == 0, res.output
+    assert "turns 200° away from its goal" in res.output
+    assert run("replay", tmp_path / "model.h5", "-o", tmp_path / "r.h5").exit_code == 0
+    tr, qr = _replayed(tmp_path / "r.h5")
+    yaw = np.unwrap(2 * np.arctan2(qr[:, 3], qr[:, 0]))
+    yaw -= yaw[0]
+    mid = np.searchsorted(tr, 1.0)
+    assert abs(np.degrees(yaw[mid]) - 100.0) < 1.0
+    assert abs(np.degrees(yaw[-1]) - 200.0) < 0.1
