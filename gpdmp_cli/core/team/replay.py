@@ -186,16 +186,12 @@ def replay(
     ``goal_mismatch`` holds the number either way).
     """
     agents = team.agents
-    tau_train = agents[0].params.tau
-    tau_new = tau_train if tau is None else float(tau)
-    if not (np.isfinite(tau_new) and tau_new > 0):
-        raise ReplayError(f"--tau must be > 0, got {tau}")
-    scale = tau_new / tau_train
     coop = team.cooperation if cooperation is None else cooperation
     if scheme is not None:
         coop = replace(coop, scheme=scheme)
-    goal, goal_q = _override("goal", "goal", goals or {}, agents)
-    start, start_q = _override("start", "start", starts or {}, agents)
+    ts = team_start(team, goals, starts, tau)
+    scale, tau_new, tau_train = ts.scale, ts.tau, agents[0].params.tau
+    goal, goal_q, start, start_q = ts.goal, ts.goal_quat, ts.start, ts.start_quat
     if duration is None:
         duration = (
             team.duration * scale
@@ -203,14 +199,9 @@ def replay(
             else 1.5 * max(a.duration for a in agents) * scale
         )
     dt = team.dt if dt is None else float(dt)
-    dyn = [AgentDynamics(replace(a.params, tau=a.params.tau * scale), a.table) for a in agents]
-    # z = tau x' is invariant under a change of tau; the trained z0 = tau_train v0.
-    z0 = np.stack([a.params.tau * a.v0 for a in agents])
-    if goal_q is not None and start_q is not None:  # 3 rotation coordinates per agent
-        ro = _rollout_with_orientation(agents, dyn, coop, start, z0, goal, start_q, goal_q,
-                                       float(duration), dt, pushes)  # fmt: skip
-    else:
-        ro = rollout(dyn, coop, start, z0, goal, float(duration), dt, pushes)
+    ro = rollout(ts.dyn, coop, ts.x0, ts.z0, ts.goal_state, float(duration), dt, pushes,
+                 goal_rot=ts.goal_rot)  # fmt: skip
+    ro = split_rollout(ro, ts)
     mismatch = goal_mismatch(goal, coop)
     _warn_inconsistent_goals(mismatch, coop, team.names, goal_tolerance)
     applied = tuple(
@@ -254,27 +245,76 @@ def replay(
     return ReplayResult(settings=settings, rollout=ro, formation_error=own, metrics=metrics)
 
 
-def _rollout_with_orientation(
-    agents: Sequence[AgentModel], dyn: Sequence[AgentDynamics], coop: Cooperation,
-    start: np.ndarray, z0: np.ndarray, goal: np.ndarray, start_q: np.ndarray,
-    goal_q: np.ndarray, duration: float, dt: float, pushes: Sequence[Push],
-) -> Rollout:  # fmt: skip
-    """The rollout of a team whose agents all have an orientation: the state of each is its
-    positions and its rotation coordinates e = log(R G^T) about its goal G (goal 0, start
-    log(R_0 G^T), z0 = tau e'_0, ``core.dmp.orientation``); the result split back into
-    positions and rotations (``Rollout``)."""
-    n = start.shape[1]
+@dataclass(frozen=True, eq=False)
+class TeamStart:
+    """The team's DMPs and initial state for a replay (offline or online, ``gpdmp_cli.online``).
+
+    dyn: per agent its gains (tau of the replay) and table. x0, z0, goal_state (N, n_state):
+    the state's positions, then (a team with orientation) the rotation coordinates e =
+    log(R G^T) about each agent's goal G (goal 0, start log(R_0 G^T), z0 = tau e'_0,
+    ``core.dmp.orientation``); goal_rot (N, 3, 3) the G, or None. goal, start (N, n): the
+    positions; goal_quat, start_quat (N, 4) or None. tau [s/s] of the replay; scale =
+    tau / tau_train."""
+
+    dyn: tuple[AgentDynamics, ...]
+    x0: np.ndarray
+    z0: np.ndarray
+    goal_state: np.ndarray
+    goal_rot: np.ndarray | None
+    goal: np.ndarray
+    start: np.ndarray
+    goal_quat: np.ndarray | None
+    start_quat: np.ndarray | None
+    tau: float
+    scale: float
+
+    @property
+    def n_pos(self) -> int:
+        return int(self.goal.shape[1])
+
+
+def team_start(
+    team: TeamModel,
+    goals: Mapping[str, np.ndarray] | None = None,
+    starts: Mapping[str, np.ndarray] | None = None,
+    tau: float | None = None,
+) -> TeamStart:
+    """The ``TeamStart`` of ``team`` with the --goal / --start overrides {agent: values} and
+    the replay's tau (None: the trained one)."""
+    agents = team.agents
+    tau_train = agents[0].params.tau
+    tau_new = tau_train if tau is None else float(tau)
+    if not (np.isfinite(tau_new) and tau_new > 0):
+        raise ReplayError(f"--tau must be > 0, got {tau}")
+    scale = tau_new / tau_train
+    goal, goal_q = _override("goal", "goal", goals or {}, agents)
+    start, start_q = _override("start", "start", starts or {}, agents)
+    dyn = tuple(AgentDynamics(replace(a.params, tau=a.params.tau * scale), a.table)
+                for a in agents)  # fmt: skip
+    # z = tau x' is invariant under a change of tau; the trained z0 = tau_train v0.
+    z0 = np.stack([a.params.tau * a.v0 for a in agents])
+    if goal_q is None or start_q is None:
+        return TeamStart(dyn, start, z0, goal, None, goal, start, None, None, tau_new, scale)
     e0 = np.stack([
         start_coordinates(start_q[i], goal_q[i], a.orientation.start_coordinates)
         for i, a in enumerate(agents) if a.orientation is not None
     ])  # fmt: skip
     w0 = np.stack([a.params.tau * a.orientation.rate0 for a in agents if a.orientation])
-    ro = rollout(
-        dyn, coop, np.concatenate([start, e0], axis=1), np.concatenate([z0, w0], axis=1),
-        np.concatenate([goal, np.zeros_like(e0)], axis=1), duration, dt, pushes,
-        goal_rot=matrix_from_quat(goal_q),
+    return TeamStart(
+        dyn, np.concatenate([start, e0], axis=1), np.concatenate([z0, w0], axis=1),
+        np.concatenate([goal, np.zeros_like(e0)], axis=1), matrix_from_quat(goal_q), goal,
+        start, goal_q, start_q, tau_new, scale,
     )  # fmt: skip
-    quat = np.stack([quaternions(ro.x[:, i, n:], goal_q[i]) for i in range(len(agents))], axis=1)
+
+
+def split_rollout(ro: Rollout, ts: TeamStart) -> Rollout:
+    """A rollout of the state of ``ts`` split back into positions and rotations (``Rollout``);
+    as it is for a position-only team."""
+    if ts.goal_quat is None:
+        return ro
+    n = ts.n_pos
+    quat = np.stack([quaternions(ro.x[:, i, n:], ts.goal_quat[i])
+                     for i in range(ro.x.shape[1])], axis=1)  # fmt: skip
     return replace(
         ro, x=ro.x[:, :, :n], xd=ro.xd[:, :, :n], c=ro.c[:, :, :n], rot=ro.x[:, :, n:],
         rot_rate=ro.xd[:, :, n:], c_rot=ro.c[:, :, n:], quat=quat,
