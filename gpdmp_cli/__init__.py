@@ -17,4 +17,16 @@ Layers (docs/architecture.md): cli -> pipeline -> {io, viz} -> robot -> core; co
 by pipeline and cli and builds the core's settings.
 """
 
-__version__ = "0.1.0"
+from gpdmp_cli._version import __version__
+
+__all__ = ["Team", "__version__"]
+
+
+def __getattr__(name: str) -> object:
+    """``gpdmp_cli.Team`` (the online team, ``pipeline.online``), imported on first use so
+    that ``import gpdmp_cli`` stays light."""
+    if name == "Team":
+        from gpdmp_cli.pipeline.online import Team
+
+        return Team
+    raise AttributeError(f"module 'gpdmp_cli' has no attribute {name!r}")

@@ -35,6 +35,7 @@ import gpdmp_cli
 PACKAGE = Path(gpdmp_cli.__file__).resolve().parent
 #: layer -> the layers it may import (besides itself)
 ALLOWED = {
+    "api": {"pipeline", "errors"},
     "errors": set(),
     "core": {"errors"},
     "robot": {"core", "errors"},
@@ -60,9 +61,12 @@ MAX_MODULES = 20
 
 
 def layer(module: str) -> str:
-    """gpdmp_cli.<layer>.<...> -> layer; the package root and errors are "errors"."""
+    """gpdmp_cli.<layer>.<...> -> layer; errors is "errors"; the package root is "api" (its
+    one public name, ``Team``, is the online team of the pipeline, imported on first use)."""
     parts = module.split(".")
-    if len(parts) == 1 or parts[1] in ("errors", "__init__"):
+    if len(parts) == 1 or parts[1] == "__init__":
+        return "api"
+    if parts[1] in ("errors", "_version"):
         return "errors"
     return parts[1]
 

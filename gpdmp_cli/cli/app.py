@@ -48,7 +48,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import typer
 
-from gpdmp_cli import __version__
+from gpdmp_cli._version import __version__
 from gpdmp_cli.cli import inspect, plot, record, replay, train, view
 from gpdmp_cli.cli.common import AFTER_PUBLISHING
 from gpdmp_cli.io.atomic import outputs_complete

@@ -57,7 +57,7 @@ from typing import Any, Protocol
 import h5py
 import numpy as np
 
-from gpdmp_cli import __version__
+from gpdmp_cli._version import __version__
 from gpdmp_cli.core.demos.demo import Demonstration
 from gpdmp_cli.core.demos.preprocess import mean_rate
 from gpdmp_cli.errors import GpdmpError, ModelFileError

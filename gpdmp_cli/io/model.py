@@ -67,7 +67,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from gpdmp_cli import __version__
+from gpdmp_cli._version import __version__
 from gpdmp_cli.core.demos.demo import Demonstration
 from gpdmp_cli.core.dmp.dmp import DmpParams
 from gpdmp_cli.core.dmp.fit_notes import render_notes
@@ -310,11 +310,11 @@ def _read_agent(ag: h5py.Group, name: str, params: DmpParams) -> AgentModel:
     orientation = None
     if "orientation" in ag:
         og = ag["orientation"]
-        for k, shape in (("goal", (4,)), ("start", (4,)), ("rate0", (3,))):
-            check_array(f"{og.name}/{k}", og[k][()], shape)
-        for k in ("goal", "start"):
-            if abs(float(np.linalg.norm(og[k][()])) - 1.0) > 1e-9:
-                raise ModelDamage(f"{og.name}/{k} is not a unit quaternion")
+        for key, shape in (("goal", (4,)), ("start", (4,)), ("rate0", (3,))):
+            check_array(f"{og.name}/{key}", og[key][()], shape)
+        for key in ("goal", "start"):
+            if abs(float(np.linalg.norm(og[key][()])) - 1.0) > 1e-9:
+                raise ModelDamage(f"{og.name}/{key} is not a unit quaternion")
         e0 = og["start_coordinates"][()] if "start_coordinates" in og else None
         if e0 is not None:
             check_array(f"{og.name}/start_coordinates", e0, (3,))

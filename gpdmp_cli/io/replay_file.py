@@ -51,7 +51,7 @@ from typing import Any
 import h5py
 import numpy as np
 
-from gpdmp_cli import __version__
+from gpdmp_cli._version import __version__
 from gpdmp_cli.core.team.model import TeamModel
 from gpdmp_cli.core.team.replay import ReplayResult
 from gpdmp_cli.core.team.team_metrics import link_errors

@@ -43,7 +43,7 @@ from typing import Literal
 
 import numpy as np
 
-import gpdmp_cli
+from gpdmp_cli._version import __version__
 from gpdmp_cli.errors import ReplayError
 from gpdmp_cli.io.atomic import atomic_folder
 from gpdmp_cli.io.joints_csv import check_export
@@ -260,7 +260,7 @@ def export_bag(
     with atomic_folder(path) as (tmp, run_id):
         writer = Writer(tmp, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
         writer.set_custom_data("gpdmp.run_id", run_id)
-        writer.set_custom_data("gpdmp.version", gpdmp_cli.__version__)
+        writer.set_custom_data("gpdmp.version", __version__)
         with writer:
             add = writer.add_connection
             state_conns = [add(f"/{a.name}/joint_states", JOINT_STATE, typestore=store)

@@ -22,7 +22,7 @@ import os
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
-from gpdmp_cli import __version__
+from gpdmp_cli._version import __version__
 from gpdmp_cli.config import load_config
 from gpdmp_cli.errors import ConfigError, ModelFileError
 

@@ -159,14 +159,12 @@ def with_rotation(d: Demonstration, r: Demonstration) -> Demonstration:
     """One demonstration of position and rotation coordinates: x = [x, e] (T, n + 3), the
     same for x', x'' and the smoother's std (when both have one); for training only."""
 
-    def cat(a: np.ndarray | None, b: np.ndarray | None) -> np.ndarray | None:
-        return None if a is None or b is None else np.concatenate([a, b], axis=1)
+    def cat(a: np.ndarray | None, b: np.ndarray | None, axis: int = 1) -> np.ndarray | None:
+        return None if a is None or b is None else np.concatenate([a, b], axis=axis)
 
     return Demonstration(
-        t=d.t, x=cat(d.x, r.x), xd=cat(d.xd, r.xd), xdd=cat(d.xdd, r.xdd), mask=d.mask,
-        force=d.force, source=d.source, noise_std=cat(d.noise_std[None], r.noise_std[None])[0]
-        if d.noise_std is not None and r.noise_std is not None else None,
-        deriv_std=cat(d.deriv_std, r.deriv_std),
-        time_scale=cat(d.time_scale[None], r.time_scale[None])[0]
-        if d.time_scale is not None and r.time_scale is not None else None,
+        t=d.t, x=np.concatenate([d.x, r.x], axis=1), xd=np.concatenate([d.xd, r.xd], axis=1),
+        xdd=np.concatenate([d.xdd, r.xdd], axis=1), mask=d.mask, force=d.force,
+        source=d.source, noise_std=cat(d.noise_std, r.noise_std, 0),
+        deriv_std=cat(d.deriv_std, r.deriv_std), time_scale=cat(d.time_scale, r.time_scale, 0),
     )  # fmt: skip

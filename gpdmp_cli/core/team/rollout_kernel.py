@@ -460,10 +460,12 @@ def _derivs(xs, zs, ls, stage, ag, lk, gn, need_sigma, leader, wk, kx, kz, kl): 
 
 @njit(cache=True)
 def _rk4_step(x, z, lns, leader, ag, lk, gn, need_sigma, dt, wk, kx, kz, kl, xs, zs, ls,
-              record, out, k):  # fmt: skip  # pragma: no cover
+              record, out, k, ready=False):  # fmt: skip  # pragma: no cover
     """One RK4 step of the team from (x, z, lns) in place; returns the leader. With record,
     the stage-0 values (the state and its signals at this step's start) go to sample k of
-    out; with record and k == the last sample, nothing is integrated (the caller stops)."""
+    out; with record and k == the last sample, nothing is integrated (the caller stops).
+    ready: kx[0], kz[0], kl[0] already hold the derivatives at (x, z, lns) (an online team's
+    last evaluation), so stage 0 is not evaluated again."""
     N, n = x.shape
     stage_w = (0.0, 0.5, 0.5, 1.0)
     for stage in range(4):
@@ -480,7 +482,8 @@ def _rk4_step(x, z, lns, leader, ag, lk, gn, need_sigma, dt, wk, kx, kz, kl, xs,
                     xs[i, d] = x[i, d]
                     zs[i, d] = z[i, d]
                 ls[i] = lns[i]
-        leader = _derivs(xs, zs, ls, stage, ag, lk, gn, need_sigma, leader, wk, kx, kz, kl)
+        if stage > 0 or not ready:
+            leader = _derivs(xs, zs, ls, stage, ag, lk, gn, need_sigma, leader, wk, kx, kz, kl)
         if stage == 0 and record:
             out.leader[k] = leader
             for i in range(N):

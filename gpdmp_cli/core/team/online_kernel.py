@@ -1,0 +1,105 @@
+"""The compiled control cycle of an online team (``gpdmp_cli.pipeline.online``): the replay's
+RK4 step (``core.team.rollout_kernel``) and the signals at the new state in one call on a
+state object (a numba structref, so a call costs about a microsecond of dispatch instead of
+the ~10 µs of passing the team's ~60 arrays one by one).
+
+``OnlineState`` fields: x, z, lns (the state), ag, lk, gn (``pack_team``'s tables), wk, kx,
+kz, kl, xs, zs, ls (scratch), rec (``Outputs`` of one sample: the signals at the current
+state), leader, need_sigma, n_pos, goal_quat (N, 4) and quat (N, 4), rot (N, 3, 3): the
+agents' goal orientations and their current ones (a team with orientation; (N, 0)-sized
+otherwise); ready: kx[0], kz[0], kl[0] hold the derivatives at the current state (``evaluate``
+sets it, a change of the state clears it with ``changed``), so a step does not evaluate its
+stage 0 again.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numba import njit
+from numba.core import types
+from numba.experimental import structref
+
+from gpdmp_cli.core.team.rollout_kernel import _rk4_step
+
+FIELDS = ("x", "z", "lns", "ag", "lk", "gn", "wk", "kx", "kz", "kl", "xs", "zs", "ls", "rec",
+          "leader", "need_sigma", "n_pos", "goal_quat", "quat", "rot", "ready")  # fmt: skip
+
+
+@structref.register
+class OnlineStateType(types.StructRef):
+    def preprocess_fields(self, fields: Any) -> Any:
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+class OnlineState(structref.StructRefProxy):
+    """The state of an online team (module docstring); build it with ``online_state``."""
+
+
+structref.define_proxy(OnlineState, OnlineStateType, list(FIELDS))
+
+
+def online_state(**fields: Any) -> OnlineState:
+    """An ``OnlineState`` of the FIELDS given by name."""
+    return OnlineState(*(fields[k] for k in FIELDS))
+
+
+@njit(cache=True)
+def _orientations(s):  # pragma: no cover (compiled)
+    """quat_i = exp(e_i) * goal_i (w, x, y, z) and rot_i its matrix, for every agent."""
+    N = s.x.shape[0]
+    p = s.n_pos
+    for i in range(N):
+        e0, e1, e2 = s.x[i, p], s.x[i, p + 1], s.x[i, p + 2]
+        th = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+        f = 0.5 - th * th / 48.0 if th < 1e-8 else np.sin(0.5 * th) / th
+        aw, ax, ay, az = np.cos(0.5 * th), f * e0, f * e1, f * e2
+        bw, bx, by, bz = s.goal_quat[i, 0], s.goal_quat[i, 1], s.goal_quat[i, 2], s.goal_quat[i, 3]
+        w = aw * bw - ax * bx - ay * by - az * bz
+        x = aw * bx + bw * ax + ay * bz - az * by
+        y = aw * by + bw * ay + az * bx - ax * bz
+        z = aw * bz + bw * az + ax * by - ay * bx
+        s.quat[i, 0], s.quat[i, 1], s.quat[i, 2], s.quat[i, 3] = w, x, y, z
+        R = s.rot[i]
+        R[0, 0] = 1.0 - 2.0 * (y * y + z * z)
+        R[0, 1] = 2.0 * (x * y - w * z)
+        R[0, 2] = 2.0 * (x * z + w * y)
+        R[1, 0] = 2.0 * (x * y + w * z)
+        R[1, 1] = 1.0 - 2.0 * (x * x + z * z)
+        R[1, 2] = 2.0 * (y * z - w * x)
+        R[2, 0] = 2.0 * (x * z - w * y)
+        R[2, 1] = 2.0 * (y * z + w * x)
+        R[2, 2] = 1.0 - 2.0 * (x * x + y * y)
+
+
+@njit(cache=True)
+def evaluate(s):  # pragma: no cover (compiled)
+    """The signals at the current state into s.rec (the replay's stage 0), the orientations."""
+    s.leader = _rk4_step(s.x, s.z, s.lns, s.leader, s.ag, s.lk, s.gn, s.need_sigma, 0.0, s.wk,
+                         s.kx, s.kz, s.kl, s.xs, s.zs, s.ls, True, s.rec, 0)  # fmt: skip
+    s.ready = True
+    if s.quat.shape[1] == 4:
+        _orientations(s)
+
+
+@njit(cache=True)
+def changed(s):  # pragma: no cover (compiled)
+    """The state was changed from outside (a measurement's pull): the next step evaluates
+    its stage 0."""
+    s.ready = False
+
+
+@njit(cache=True)
+def step(s, dt):  # pragma: no cover (compiled)
+    """One RK4 step of dt [s] from the current state, then ``evaluate`` at the new one."""
+    s.leader = _rk4_step(s.x, s.z, s.lns, s.leader, s.ag, s.lk, s.gn, s.need_sigma, dt, s.wk,
+                         s.kx, s.kz, s.kl, s.xs, s.zs, s.ls, False, s.rec, 0, s.ready)  # fmt: skip
+    evaluate(s)
+
+
+@njit(cache=True)
+def run(s, dt, steps):  # pragma: no cover (compiled)
+    """``steps`` steps in one call (for the benchmark of the step's own cost)."""
+    for _ in range(steps):
+        step(s, dt)

@@ -1,0 +1,454 @@
+"""A taught team run online, one control cycle at a time: ``gpdmp_cli.Team``.
+
+    team = Team.load("model.h5", cooperation="dynamic")
+    team.reset()                              # start, goal: the model's (or given)
+    while running:                            # once per control cycle, e.g. at 1 kHz
+        out = team.step(0.001, measured={"left": q_left_measured})
+        send(out["left"].q)                   # the joint command (None without a robot)
+
+Each ``step`` advances the cooperative DMP (the compiled RK4 step of ``gpdmp replay``,
+``core.team.rollout_kernel``) by dt and solves each arm's IK for the new command, warm-started
+from the last cycle with the replay's first-order predictor. Without measurements (or with
+``measured`` equal to the commands) it reproduces the offline replay sample by sample.
+
+Feedback (Ijspeert et al., Neural Computation 2013, "phase stopping", extended to the team):
+with E = max_i ‖x_meas,i - x_i‖² over the agents that report a measurement (positions, in
+the position unit), every agent's DMP runs at the rate
+
+    r = 1 / (1 + 99 E / hold_error²)    (time slows to 1 % at an error of hold_error)
+
+that is, the step integrates dt r instead of dt: the whole team, its phases and its
+couplings included, slows together, so one arm held back holds the others in formation.
+``pull_rate`` k [1/s] also moves each measured agent's DMP position towards its measurement,
+x <- x + (1 - e^(-k dt)) (x_meas - x) (0, the default: the command is not pulled). Both are
+inputs that vanish when the robots follow their commands: Proposition 1 (convergence to the
+goals) holds for the time-rescaled system as it is (a positive rescaling of time does not move
+an equilibrium), and the pull only moves the state, from which the DMP converges as from any
+start.
+
+Changes while running: ``set_goal`` (the goal enters the acceleration z', so the commanded
+velocity stays continuous; with orientation the rotation coordinates are re-expressed about
+the new goal orientation, the tool's rotation and angular velocity unchanged) and ``set_tau``
+(z <- z + (tau' - tau) x', so that x' = (z + kappa c) / tau is continuous).
+
+Shapes: N agents, n positions, n_state = n (+ 3 rotation coordinates), nq joints.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gpdmp_cli.core.demos.quaternion import matrix_from_quat, quat_from_matrix
+from gpdmp_cli.core.dmp.orientation import coordinates, quaternions
+from gpdmp_cli.core.team.cooperation import left_jacobian, left_jacobian_inv
+from gpdmp_cli.core.team.model import TeamModel
+from gpdmp_cli.core.team.online_kernel import step as _step
+from gpdmp_cli.core.team.replay import team_start
+from gpdmp_cli.core.team.rollout import pack_team
+from gpdmp_cli.core.team.rollout_kernel import RK4_STEP_LIMIT, Outputs, work_arrays
+from gpdmp_cli.errors import ReplayError
+
+#: The default hold_error, as a fraction of the demonstrations' largest range: at an error of
+#: 0.5 % of the movement the team runs at 1 % of its speed.
+HOLD_FRACTION = 0.005
+#: r = 1 / (1 + STOP_GAIN E / hold_error²): 1 % of the speed at an error of hold_error.
+STOP_GAIN = 99.0
+
+
+@dataclass(eq=False)
+class AgentCommand:
+    """What ``Team.step`` returns per agent; the arrays are views that the next step
+    overwrites (copy them to keep them). x, xd (n,): commanded position [unit] and velocity
+    [unit/s]; quat (4,): commanded orientation (w, x, y, z), or None without orientation; q
+    (nq,): the joint command [rad] from the IK, or None without a robot."""
+
+    name: str
+    x: np.ndarray
+    xd: np.ndarray
+    quat: np.ndarray | None
+    q: np.ndarray | None
+    _team: Team
+    _i: int
+
+    @property
+    def sigma_hat(self) -> float:
+        """Normalised predictive std in [0, 1] (NaN without a GP variance)."""
+        return float(self._team._rec.sigma[0, self._i])
+
+    @property
+    def kappa(self) -> float:
+        return float(self._team._rec.kappa[0, self._i])
+
+    @property
+    def phase(self) -> float:
+        """The phase s (not ln s)."""
+        return math.exp(float(self._team._lns[self._i]))
+
+
+class _Arm:
+    """One arm's online IK: its robot, its compiled state (``robot.online_ik``)."""
+
+    def __init__(self, team: TeamModel, i: int) -> None:
+        from gpdmp_cli.robot.chain import chain_of
+        from gpdmp_cli.robot.models import load_robot
+
+        spec = team.agents[i].robot
+        assert spec is not None
+        self.robot = load_robot(spec.robot, spec.base, spec.tool)
+        chain = chain_of(self.robot.model, self.robot.tool_frame)
+        if chain is None:
+            raise ReplayError(
+                f"agent {team.agents[i].name!r}: the online IK needs a serial chain of revolute "
+                f"joints; {self.robot.name} is not one"
+            )
+        self.chain = chain
+        ik = team.ik
+        self.taught = ik.orientation == "taught"
+        self.hold = ik.orientation == "hold"
+        self.tol = ik.tolerance
+        self.max_iter = ik.max_iterations
+        self.q_init = (
+            self.robot.q_neutral if spec.q_init is None else np.asarray(spec.q_init, dtype=float)
+        )
+        self.q = np.zeros(self.robot.nq)
+
+    def start(self, x: np.ndarray, R: np.ndarray | None) -> None:
+        """The start configuration for the first target, as ``robot.arms`` solves it, and a
+        fresh compiled state with the DLS parameters of the trajectory (``robot.ik``)."""
+        from gpdmp_cli.robot.ik import solve_point
+        from gpdmp_cli.robot.models import tool_pose
+        from gpdmp_cli.robot.online_ik import arm_state
+
+        taught = self.taught and R is not None
+        q0, _, _ = solve_point(self.robot, x, self.q_init, hold_orientation=self.hold,
+                               tol=self.tol, R_world=R if taught else None)  # fmt: skip
+        self.q[:] = q0
+        nq = self.robot.nq
+        target = np.empty((1, 3, 3))
+        target[0] = R if taught else tool_pose(self.robot, q0).rotation
+        track = taught or self.hold
+        weight = self.tol / 1e-4 if taught else 1.0
+        self.state = arm_state(
+            placements=self.chain.placements, axes=self.chain.axes, tool=self.chain.tool,
+            q=self.q, q1=np.zeros(nq), q2=np.zeros(nq),
+            lims=np.ascontiguousarray(np.stack([self.robot.lower, self.robot.upper])),
+            par=np.array([self.tol, 1e-4, 1e-6, 1.0 if track else 0.0, weight]),
+            P=np.zeros((1, 3)), R=target, Q=np.zeros((1, nq)), res=np.zeros((2, 1)),
+            conv=np.zeros(1, dtype=np.bool_), its=np.zeros(1, dtype=np.int64), k=0,
+            conv1=False, conv2=False, max_iter=int(self.max_iter), taught=bool(taught),
+        )  # fmt: skip
+
+
+class Team:
+    """A trained team, stepped once per control cycle (module docstring). Build it with
+    :meth:`load`; ``agents`` lists the agent names in order."""
+
+    def __init__(
+        self,
+        team: TeamModel,
+        *,
+        tau: float | None = None,
+        dt: float | None = None,
+        robots: bool = True,
+        hold_error: float | None = None,
+        pull_rate: float = 0.0,
+    ) -> None:
+        self.model = team
+        self.agents: tuple[str, ...] = tuple(team.names)
+        self.dt = float(team.dt if dt is None else dt)
+        self._tau_arg = tau
+        self._robots = robots and team.has_robots
+        if not (math.isfinite(pull_rate) and pull_rate >= 0):
+            raise ReplayError(f"pull_rate must be a number >= 0 [1/s], got {pull_rate}")
+        self.pull_rate = float(pull_rate)
+        span = max(float(np.max(np.ptp(np.concatenate([d.x for d in a.demos]), axis=0)))
+                   for a in team.agents)  # fmt: skip
+        self.hold_error = HOLD_FRACTION * span if hold_error is None else float(hold_error)
+        if not (math.isfinite(self.hold_error) and self.hold_error > 0):
+            raise ReplayError(f"hold_error must be > 0 (position unit), got {hold_error}")
+        self._arms = [_Arm(team, i) if self._robots and a.robot is not None else None
+                      for i, a in enumerate(team.agents)]  # fmt: skip
+        self.reset()
+
+    @classmethod
+    def load(
+        cls,
+        path: str | Path,
+        *,
+        cooperation: str | None = None,
+        formation: str | None = None,
+        kappa_max: float | None = None,
+        handover_rate: float | None = None,
+        certainty_floor: float | None = None,
+        eta: float | None = None,
+        tau: float | None = None,
+        dt: float | None = None,
+        robots: bool = True,
+        hold_error: float | None = None,
+        pull_rate: float = 0.0,
+    ) -> Team:
+        """Read a model file (checked as ``gpdmp replay`` reads it) with the replay's
+        cooperation options as keywords (None: the model's). tau [s/s]; dt [s]: the default
+        control step (None: the model's); robots: solve the arms' IK; hold_error [position
+        unit] and pull_rate [1/s]: the feedback of the module docstring (None: 0.5 % of the
+        demonstrations' largest range)."""
+        from gpdmp_cli.pipeline.replay import read_checked_model
+        from gpdmp_cli.pipeline.replay_settings import (
+            CooperationFlags,
+            check_flags,
+            replay_settings,
+        )
+
+        flags = CooperationFlags(formation, kappa_max, eta, handover_rate, certainty_floor)
+        check_flags(flags)
+        team = replay_settings(read_checked_model(path), None, flags)
+        if cooperation is not None:
+            team = dataclasses.replace(
+                team, cooperation=dataclasses.replace(team.cooperation, scheme=cooperation)
+            )
+        return cls(team, tau=tau, dt=dt, robots=robots, hold_error=hold_error,
+                   pull_rate=pull_rate)  # fmt: skip
+
+    # --- state ---------------------------------------------------------------------------
+
+    def reset(
+        self,
+        start: Mapping[str, Any] | None = None,
+        goal: Mapping[str, Any] | None = None,
+    ) -> dict[str, AgentCommand]:
+        """Back to the start (the model's, or {agent: values} as --start / --goal: n
+        positions, or n + 4 with a quaternion qw, qx, qy, qz); returns the commands at t = 0
+        (the arms' start configurations solved)."""
+        from gpdmp_cli.core.team.online_kernel import online_state
+
+        ts = team_start(self.model, goal, start, self._tau_arg)
+        self._ts = ts
+        self._packed = pack_team(ts.dyn, self.model.cooperation, ts.goal_state, ts.goal_rot)
+        N, n = ts.x0.shape
+        self._n_pos = ts.n_pos
+        self._x = np.ascontiguousarray(ts.x0, dtype=float).copy()
+        self._z = np.ascontiguousarray(ts.z0, dtype=float).copy()
+        self._lns = np.array([math.log(d.params.s0) for d in ts.dyn])
+        self._rec = Outputs(
+            x=np.empty((1, N, n)), xd=np.empty((1, N, n)), c=np.empty((1, N, n)),
+            lns=np.empty((1, N)), sigma=np.empty((1, N)), kappa=np.empty((1, N)),
+            eta=np.empty((1, N)), leader=np.empty(1, dtype=np.int64),
+        )  # fmt: skip
+        oriented = ts.goal_quat is not None
+        self._goal_quat = ts.goal_quat.copy() if ts.goal_quat is not None else np.zeros((N, 0))
+        self._quat = np.zeros((N, 4 if oriented else 0))
+        self._rot = np.zeros((N, 3, 3))
+        self._state = online_state(
+            x=self._x, z=self._z, lns=self._lns, ag=self._packed.agents,
+            lk=self._packed.links, gn=self._packed.gains, wk=work_arrays(N, n),
+            kx=np.empty((4, N, n)), kz=np.empty((4, N, n)), kl=np.empty((4, N)),
+            xs=self._x.copy(), zs=self._z.copy(), ls=self._lns.copy(), rec=self._rec,
+            leader=-1, need_sigma=bool(self._packed.need_sigma), n_pos=int(self._n_pos),
+            goal_quat=self._goal_quat, quat=self._quat, rot=self._rot, ready=False,
+        )  # fmt: skip
+        self._oriented = oriented
+        self._tau_ratio = 1.0  # the fastest rate grows as tau shrinks (set_tau)
+        self.t = 0.0
+        self.rate = 1.0
+        self._evaluate()
+        self._out = {}
+        self._rows = [self._x[i] for i in range(N)]
+        self._rots = [self._rot[i] for i in range(N)]
+        for i, name in enumerate(self.agents):
+            arm = self._arms[i]
+            if arm is not None:
+                arm.start(
+                    self._x[i, : self._n_pos].copy(), self._rot[i].copy() if oriented else None
+                )
+            self._out[name] = AgentCommand(
+                name=name, x=self._rec.x[0, i, : self._n_pos], xd=self._rec.xd[0, i, : self._n_pos],
+                quat=self._quat[i] if oriented else None,
+                q=None if arm is None else arm.q, _team=self, _i=i,
+            )  # fmt: skip
+        self._solve_arms()
+        return self._out
+
+    def _evaluate(self) -> None:
+        """The commands and signals at the current state (the replay's stage 0)."""
+        from gpdmp_cli.core.team.online_kernel import evaluate
+
+        evaluate(self._state)
+
+    def _solve_arms(self) -> None:
+        from gpdmp_cli.robot.online_ik import solve
+
+        for i, arm in enumerate(self._arms):
+            if arm is not None:
+                solve(arm.state, self._rows[i], self._rots[i])
+
+    # --- the control cycle ---------------------------------------------------------------
+
+    def step(
+        self, dt: float | None = None, measured: Mapping[str, Any] | None = None
+    ) -> dict[str, AgentCommand]:
+        """Advance the team by dt [s] (None: the default control step) and return the new
+        commands {agent: AgentCommand}. measured: {agent: what the robot measures now}: its
+        tool position (n,), or position and orientation (n + 4: qw, qx, qy, qz) for an agent
+        with orientation, or its joint angles (nq,) for an agent with a robot (turned into the
+        tool position by forward kinematics)."""
+        h = self.dt if dt is None else float(dt)
+        if not (math.isfinite(h) and h > 0):
+            raise ReplayError(f"dt must be a finite number > 0 s, got {dt}")
+        limit = RK4_STEP_LIMIT / (self._packed.fastest_rate * self._tau_ratio)
+        if h > limit:
+            raise ReplayError(
+                f"dt = {h:g} s is above the RK4 step limit of these gains ({limit:.3g} s)"
+            )
+        rate = 1.0
+        if measured:
+            rate = self._feedback(measured, h)
+        _step(self._state, h * rate)
+        self.t += h
+        self.rate = rate
+        self._solve_arms()
+        return self._out
+
+    def _feedback(self, measured: Mapping[str, Any], h: float) -> float:
+        """The phase-stopping rate r of the measurements (module docstring), after pulling
+        the measured agents' positions towards them (pull_rate > 0)."""
+        n = self._n_pos
+        worst = 0.0
+        pull = 1.0 - math.exp(-self.pull_rate * h) if self.pull_rate > 0 else 0.0
+        for name, value in measured.items():
+            if name not in self.agents:
+                raise ReplayError(f"measured names unknown agent {name!r}; agents are "
+                                  f"{list(self.agents)}")  # fmt: skip
+            i = self.agents.index(name)
+            p = self._measured_position(i, name, value)
+            err = 0.0
+            for d in range(n):
+                diff = p[d] - self._x[i, d]
+                err += diff * diff
+                if pull:
+                    self._x[i, d] += pull * diff
+            worst = max(worst, err)
+        if pull:
+            from gpdmp_cli.core.team.online_kernel import changed
+
+            changed(self._state)
+        return 1.0 / (1.0 + STOP_GAIN * worst / (self.hold_error * self.hold_error))
+
+    def _measured_position(self, i: int, name: str, value: Any) -> np.ndarray:
+        v = np.asarray(value, dtype=float).reshape(-1)
+        n = self._n_pos
+        arm = self._arms[i]
+        sizes = [n] + ([n + 4] if self._oriented else [])
+        if arm is not None:
+            sizes.append(arm.robot.nq)
+        if v.size not in sizes or not np.all(np.isfinite(v)):
+            raise ReplayError(
+                f"measured[{name!r}] must be {' or '.join(map(str, sizes))} finite numbers "
+                f"(position{', +qw,qx,qy,qz' if self._oriented else ''}"
+                f"{', or joint angles [rad]' if arm is not None else ''}), got {v.size} values"
+            )
+        if arm is not None and v.size == arm.robot.nq and v.size not in (n, n + 4):
+            from gpdmp_cli.robot.models import tool_position
+
+            return tool_position(arm.robot, v)
+        return v[:n]
+
+    # --- changes while running -------------------------------------------------------------
+
+    def set_goal(self, agent: str, pose: Any) -> None:
+        """A new goal for ``agent``: n positions, or n + 4 with a goal orientation (qw, qx,
+        qy, qz, any sign and norm). The commanded velocity stays continuous (module
+        docstring)."""
+        if agent not in self.agents:
+            raise ReplayError(f"set_goal names unknown agent {agent!r}; agents are "
+                              f"{list(self.agents)}")  # fmt: skip
+        i = self.agents.index(agent)
+        n = self._n_pos
+        v = np.asarray(pose, dtype=float).reshape(-1)
+        ok = (n, n + 4) if self._oriented else (n,)
+        if v.size not in ok or not np.all(np.isfinite(v)):
+            raise ReplayError(f"set_goal({agent!r}) needs {' or '.join(map(str, ok))} finite "
+                              f"numbers, got {v.size}")  # fmt: skip
+        self._packed.agents.goal[i, :n] = v[:n]
+        if v.size == n + 4 and self._oriented:
+            norm = float(np.linalg.norm(v[n:]))
+            if not norm > 1e-6:
+                raise ReplayError(f"set_goal({agent!r}): the quaternion is zero")
+            new = v[n:] / norm
+            e_old = self._x[i, n:].copy()
+            w = left_jacobian(e_old) @ self._z[i, n:]  # tau times the world angular velocity
+            R = quaternions(e_old, self._goal_quat[i])
+            e_new = coordinates(R[None], new)[0]
+            self._x[i, n:] = e_new
+            self._z[i, n:] = left_jacobian_inv(e_new) @ w
+            self._goal_quat[i] = new
+            self._packed.agents.goal_rot[i] = matrix_from_quat(new)
+        self._evaluate()
+
+    def set_tau(self, tau: float) -> None:
+        """A new time scale tau [s/s] for every agent (2: twice as slow from now on); z is
+        moved so that the commanded velocity is continuous (module docstring)."""
+        if not (math.isfinite(tau) and tau > 0):
+            raise ReplayError(f"tau must be > 0, got {tau}")
+        gains = self._packed.agents.gains
+        xd = self._rec.xd[0]  # x' at the current state (all state dims)
+        for i in range(len(self.agents)):
+            # tau x' = z + kappa c: with z <- z + (tau' - tau) x' the velocity is unchanged
+            self._z[i] += (tau - gains[i, 3]) * xd[i]
+            gains[i, 3] = tau
+        self._tau_ratio = self._ts.dyn[0].params.tau / tau
+        self._evaluate()
+
+    def set_link(self, first: str, second: str, offset: Any = None, rotation: Any = None) -> None:
+        """Change a link's kept relative position while running (a re-grasp): a
+        displacement link's offset (desired x_second - x_first, n values), or a pose link's
+        second tool position in the first tool's frame (3 values) and rotation (qw, qx, qy,
+        qz). The coupling then pulls the formation to it from where it is (no jump in the
+        commanded position; its velocity changes by kappa times the new error)."""
+        from gpdmp_cli.core.demos.quaternion import normalised
+
+        coop = self.model.cooperation
+        pairs = [(self.agents[int(i)], self.agents[int(j)]) for i, j in coop.links]
+        if (first, second) not in pairs:
+            raise ReplayError(f"set_link: no link between {first!r} and {second!r}; links "
+                              f"are {[list(p) for p in pairs]}")  # fmt: skip
+        e = pairs.index((first, second))
+        lk = self._packed.links
+        if offset is not None:
+            off = np.asarray(offset, dtype=float).reshape(-1)
+            size = 3 if coop.kinds[e] == "pose" else self._n_pos
+            if off.size != size or not np.all(np.isfinite(off)):
+                raise ReplayError(f"set_link: offset needs {size} finite numbers, got {off.size}")
+            if coop.kinds[e] == "pose":
+                lk.rel_pos[e] = off
+            else:
+                lk.offset[e] = off
+        if rotation is not None:
+            if coop.kinds[e] != "pose":
+                raise ReplayError("set_link: a rotation is for a pose link")
+            R = matrix_from_quat(normalised(np.asarray(rotation, dtype=float).reshape(4)))
+            lk.rel_rot[e] = R
+        lk.rel_back[e] = lk.rel_rot[e].T @ lk.rel_pos[e]
+        self._evaluate()
+
+    @property
+    def goal_quat(self) -> np.ndarray | None:
+        """(N, 4) the agents' goal orientations, or None without orientation."""
+        return self._goal_quat if self._oriented else None
+
+    def tool_pose(self, agent: str) -> tuple[np.ndarray, np.ndarray] | None:
+        """The FK (position (3,), quaternion (4,)) of the agent's current joint command, or
+        None without a robot."""
+        arm = self._arms[self.agents.index(agent)]
+        if arm is None:
+            return None
+        from gpdmp_cli.robot.models import tool_pose
+
+        M = tool_pose(arm.robot, arm.q)
+        return np.asarray(M.translation), quat_from_matrix(np.asarray(M.rotation))

@@ -1,0 +1,166 @@
+"""The online team (``gpdmp_cli.Team``, issue 21): step by step it is the offline replay (to
+1e-12, on the Sims, Exp 2 and the orientation scenario Exp 3 with its arms' IK); an arm held
+back holds the team in formation (phase stopping) and the team completes after release; goals
+moved while running are reached without a jump in the commanded velocity; bad calls are
+refused with one clear error."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import gpdmp_cli
+from gpdmp_cli.config import load_config
+from gpdmp_cli.core.team.replay import replay
+from gpdmp_cli.errors import ReplayError
+from gpdmp_cli.io.model import write_model
+from gpdmp_cli.pipeline.record import ingest
+from gpdmp_cli.pipeline.train import train_team
+from gpdmp_cli.robot.arms import solve_arms
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _model(name: str, tmp: Path) -> Path:
+    cfg = load_config(REPO / "configs" / f"{name}.toml")
+    demos = {a: [item.demo for item in items] for a, items in ingest(cfg).items()}
+    path = tmp / f"{name}.h5"
+    write_model(path, train_team(cfg, demos))
+    return path
+
+
+@pytest.fixture(scope="module")
+def models(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    tmp = tmp_path_factory.mktemp("online")
+    return {name: _model(name, tmp) for name in ("sim2", "exp2", "exp3")}
+
+
+def _online(path: Path, steps: int, robots: bool) -> dict[str, np.ndarray]:
+    team = gpdmp_cli.Team.load(path, robots=robots)
+    out = team.reset()
+    rows: dict[str, list] = {k: [] for k in ("x", "xd", "sigma", "kappa", "phase", "q", "quat")}
+
+    def grab() -> None:
+        rows["x"].append(np.stack([out[n].x for n in team.agents]))
+        rows["xd"].append(np.stack([out[n].xd for n in team.agents]))
+        rows["sigma"].append([out[n].sigma_hat for n in team.agents])
+        rows["kappa"].append([out[n].kappa for n in team.agents])
+        rows["phase"].append([out[n].phase for n in team.agents])
+        if robots:
+            rows["q"].append(np.concatenate([out[n].q for n in team.agents]))
+        if out[team.agents[0]].quat is not None:
+            rows["quat"].append(np.stack([out[n].quat for n in team.agents]))
+
+    grab()
+    for _ in range(steps):
+        out = team.step()
+        grab()
+    return {k: np.array(v) for k, v in rows.items() if v}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["sim2", "exp2", "exp3"])
+def test_stepping_online_is_the_offline_replay(models: dict[str, Path], name: str) -> None:
+    from gpdmp_cli.pipeline.replay import read_checked_model
+
+    model = read_checked_model(models[name])
+    result = replay(model)
+    ro = result.rollout
+    robots = model.has_robots
+    on = _online(models[name], ro.t.shape[0] - 1, robots)
+    for key, ref in (("x", ro.x), ("xd", ro.xd), ("kappa", ro.kappa), ("phase", ro.phase)):
+        assert np.abs(on[key] - ref).max() <= 1e-12, key
+    both = np.isfinite(ro.sigma_hat)
+    assert np.abs(on["sigma"][both] - ro.sigma_hat[both]).max() <= 1e-12
+    if ro.quat is not None:
+        assert np.abs(on["quat"] - ro.quat).max() <= 1e-12
+    if robots:
+        arms = solve_arms(model, result)
+        q = np.concatenate([a.q for a in arms], axis=1)
+        # the IK's rotation targets come from the compiled quaternion (1e-16 from numpy's),
+        # which the DLS carries to ~1e-10 rad, far inside its tolerance of 1e-5 m
+        assert np.abs(on["q"] - q).max() <= 1e-9
+
+
+@pytest.mark.slow
+def test_an_arm_held_back_holds_the_team(models: dict[str, Path]) -> None:
+    """Exp 2, the right arm held where it is for 5 s at 30 s: the team slows to <= 10 % of
+    its speed, the left arm stays within 5 mm of its formation position next to the held
+    arm, and after the release both arms reach their goals within 2 mm."""
+    team = gpdmp_cli.Team.load(models["exp2"], robots=False)
+    out = team.reset()
+    offset = team.model.cooperation.offset[0]
+    held = None
+    rates, gaps = [], []
+    for k in range(150_000):
+        t = k * team.dt
+        measured = None
+        if 30.0 <= t < 35.0:
+            held = out["right"].x.copy() if held is None else held
+            measured = {"right": held}
+        out = team.step(measured=measured)
+        if 30.0 <= t < 35.0:
+            rates.append(team.rate)
+            gaps.append(float(np.linalg.norm(held - out["left"].x - offset)))
+    assert np.mean(rates) <= 0.1 and max(gaps) <= 5e-3
+    for a in team.model.agents:
+        assert np.linalg.norm(out[a.name].x - a.goal) <= 2e-3, a.name
+
+
+@pytest.mark.slow
+def test_goals_moved_while_running(models: dict[str, Path]) -> None:
+    """Exp 2, both goals moved by the same 5 cm at 60 s (the tray placed elsewhere): no jump
+    in the commanded velocity (its change per step stays within the replay's own largest
+    one), the new goals reached within 2 mm (after 120 s more: Table I's alpha = 0.1 settles
+    slowly), the object level (<= 1 deg)."""
+    team = gpdmp_cli.Team.load(models["exp2"], robots=False)
+    out = team.reset()
+    shift = np.array([0.0, 0.05, 0.0])
+    xd = [np.stack([out[n].xd.copy() for n in team.agents])]
+    tilt = 0.0
+    offset = team.model.cooperation.offset[0]
+    for k in range(180_000):
+        if k == 60_000:
+            for a in team.model.agents:
+                team.set_goal(a.name, a.goal + shift)
+        out = team.step()
+        xd.append(np.stack([out[n].xd.copy() for n in team.agents]))
+        rel = out["right"].x - out["left"].x
+        cos = rel @ offset / (np.linalg.norm(rel) * np.linalg.norm(offset))
+        tilt = max(tilt, float(np.degrees(np.arccos(min(1.0, cos)))))
+    jump = np.abs(np.diff(np.array(xd), axis=0)).max(axis=(1, 2))
+    assert jump[59_995:60_005].max() <= jump[:59_990].max()
+    for a in team.model.agents:
+        assert np.linalg.norm(out[a.name].x - (a.goal + shift)) <= 2e-3, a.name
+    assert tilt <= 1.0
+
+
+def test_bad_calls_are_refused(models: dict[str, Path]) -> None:
+    team = gpdmp_cli.Team.load(models["sim2"])
+    team.reset()
+    for call, match in (
+        (lambda: team.step(0.0), "dt must be"),
+        (lambda: team.step(float("nan")), "dt must be"),
+        (lambda: team.step(10.0), "RK4 step limit"),
+        (lambda: team.step(measured={"nobody": [1.0]}), "unknown agent 'nobody'"),
+        (lambda: team.step(measured={"agent1": [1.0, 2.0]}), "must be 1 finite numbers"),
+        (lambda: team.step(measured={"agent1": [float("nan")]}), "finite"),
+        (lambda: team.set_goal("agent1", [1.0, 2.0]), "needs 1 finite"),
+        (lambda: team.set_tau(-1.0), "tau must be > 0"),
+    ):
+        with pytest.raises(ReplayError, match=match):
+            call()
+
+
+def test_set_tau_keeps_the_commanded_velocity(models: dict[str, Path]) -> None:
+    team = gpdmp_cli.Team.load(models["sim2"])
+    out = team.reset()
+    for _ in range(20_000):
+        out = team.step()
+    before = out["agent1"].xd.copy()
+    team.set_tau(2.0)
+    assert np.allclose(out["agent1"].xd, before, rtol=1e-12, atol=1e-15)
+    out = team.step()
+    assert np.abs(out["agent1"].xd - before).max() <= 1e-2 * np.abs(before).max() + 1e-12
