@@ -112,6 +112,21 @@ _HELP = {
         "With a bag --export: also /<agent>/joint_trajectory, one trajectory_msgs/"
         "JointTrajectory of the whole replay (positions, velocities, time_from_start)."
     ),
+    "--plant": (
+        "Closed loop: run the online team (gpdmp_cli.Team) against simulated arms that follow "
+        "the commanded tool positions through a first-order lag (lag:T, T [s]) or a transport "
+        "delay (delay:T [s]), optionally with measurement noise (lag:0.05,noise:1e-4, std in "
+        "the position unit). The measurements slow the team when an arm falls behind (phase "
+        "stopping); metrics.json gains closed_loop (commanded vs measured error, phase delay)."
+    ),
+    "--hold": (
+        "Closed loop: hold an arm where it is from T0 to T1 [s], NAME@T0-T1 (as a person "
+        "holding it back); the team waits in formation. Repeat per hold."
+    ),
+    "--goal-at": (
+        "Closed loop: move an agent's goal while the team runs, NAME@T=x,y,z (T [s], the "
+        "position unit; +qw,qx,qy,qz for an agent with orientation). Repeat per change."
+    ),
     "--force": FORCE_HELP,
     "--strict": (
         "Exit 1 (and write nothing) when an agent ends farther from its goal than 1 mm (an "
@@ -182,6 +197,9 @@ def replay(
     certainty_floor: float | None = _option("--certainty-floor", "EPS"),
     eta: float | None = _option("--eta", "ETA"),
     push: list[str] | None = _option("--push", "NAME@T=DX[,DY[,DZ]]"),
+    plant: str | None = _option("--plant", "lag:T|delay:T"),
+    hold: list[str] | None = _option("--hold", "NAME@T0-T1"),
+    goal_at: list[str] | None = _option("--goal-at", "NAME@T=X[,Y[,Z]]"),
     force: bool = _option("--force", default=False),
     strict: bool = _option("--strict", default=False),
 ) -> None:
@@ -196,7 +214,8 @@ def replay(
         output=output, metrics=metrics, no_robots=no_robots, rerun=rerun, rrd=rrd, url=url,
         display_rate=display_rate, signal_rate=signal_rate, export=export,
         export_trajectory=export_trajectory, on_unreachable=on_unreachable, config=config,
-        pushes=parse_pushes(push), force=force, strict=strict,
+        pushes=parse_pushes(push), force=force, strict=strict, plant=plant,
+        holds=tuple(hold or ()), goal_changes=tuple(goal_at or ()),
         flags=CooperationFlags(formation, kappa_max, eta, handover_rate, certainty_floor),
     )  # fmt: skip
     replay_files(model, opts, typer.echo)

@@ -24,6 +24,8 @@ returns float64 throughout:
     /agents/<name>/ik_residual  (T,) tool-position error of the IK [m]
     /agents/<name>/p_tool   (T, 3) tool position from forward kinematics of q [m]
     /agents/<name>/ik_converged, at_limit, velocity_exceeded  (T,) bool flags per step
+    /agents/<name>/x_measured  (T, n) what the simulated arm measured (closed-loop replays:
+                            --plant, --hold; the metrics' closed_loop entry says how)
     /agents/<name>/quat     (T, 4) reproduced tool orientation, unit quaternions (w, x, y, z)
                             (agents with orientation); goal_quat, start_quat (4,)
     /agents/<name>/quat_tool  (T, 4) tool orientation from forward kinematics of q (robot
@@ -123,6 +125,8 @@ def write_replay(
             _put(g, "c", ro.c[:, i])
             g["goal"] = st.goal[i]
             g["start"] = st.start[i]
+            if result.measured is not None:
+                _put(g, "x_measured", result.measured[:, i], exact=True)
             if ro.quat is not None and st.goal_quat is not None and st.start_quat is not None:
                 _put(g, "quat", ro.quat[:, i], exact=True)
                 g["goal_quat"] = st.goal_quat[i]

@@ -12,11 +12,13 @@ from the last cycle with the replay's first-order predictor. Without measurement
 ``measured`` equal to the commands) it reproduces the offline replay sample by sample.
 
 Feedback (Ijspeert et al., Neural Computation 2013, "phase stopping", extended to the team):
-with E = max_i ‖x_meas,i - x_i‖² over the agents that report a measurement (positions, in
+with e = max_i ‖x_meas,i - x_i‖ over the agents that report a measurement (positions, in
 the position unit), every agent's DMP runs at the rate
 
-    r = 1 / (1 + 99 E / hold_error²)    (time slows to 1 % at an error of hold_error)
+    r = 1 / (1 + 999 u²),  u = max(0, e - e_ok) / (hold_error - e_ok),  e_ok = hold_error / 4
 
+(time slows to 0.1 % at an error of hold_error, not at all below e_ok, the error of a servo
+that lags a little behind; hold_error defaults to 1 % of the demonstrations' largest range),
 that is, the step integrates dt r instead of dt: the whole team, its phases and its
 couplings included, slows together, so one arm held back holds the others in formation.
 ``pull_rate`` k [1/s] also moves each measured agent's DMP position towards its measurement,
@@ -56,10 +58,16 @@ from gpdmp_cli.core.team.rollout_kernel import RK4_STEP_LIMIT, Outputs, work_arr
 from gpdmp_cli.errors import ReplayError
 
 #: The default hold_error, as a fraction of the demonstrations' largest range: at an error of
-#: 0.5 % of the movement the team runs at 1 % of its speed.
-HOLD_FRACTION = 0.005
-#: r = 1 / (1 + STOP_GAIN E / hold_error²): 1 % of the speed at an error of hold_error.
-STOP_GAIN = 99.0
+#: 1 % of the movement the team all but stops.
+HOLD_FRACTION = 0.01
+#: The phase-stopping rate r = 1 / (1 + STOP_GAIN u²), u = max(0, e - e_ok) / (hold_error -
+#: e_ok), e the largest measured error: 0.1 % of the speed at e = hold_error (an arm held
+#: back for 5 s in Exp 2: the team runs at 4.8 % of its speed; with 99, 9.1 %) ...
+STOP_GAIN = 999.0
+#: ... and none below e_ok = OK_FRACTION hold_error, the error a lagging servo makes while it
+#: follows (Exp 2 through a 50 ms lag: 0.3 mm of a 4 mm hold_error) and that should not slow
+#: the team.
+OK_FRACTION = 0.25
 
 
 @dataclass(eq=False)
@@ -197,7 +205,7 @@ class Team:
         """Read a model file (checked as ``gpdmp replay`` reads it) with the replay's
         cooperation options as keywords (None: the model's). tau [s/s]; dt [s]: the default
         control step (None: the model's); robots: solve the arms' IK; hold_error [position
-        unit] and pull_rate [1/s]: the feedback of the module docstring (None: 0.5 % of the
+        unit] and pull_rate [1/s]: the feedback of the module docstring (None: 1 % of the
         demonstrations' largest range)."""
         from gpdmp_cli.pipeline.replay import read_checked_model
         from gpdmp_cli.pipeline.replay_settings import (
@@ -338,7 +346,9 @@ class Team:
             from gpdmp_cli.core.team.online_kernel import changed
 
             changed(self._state)
-        return 1.0 / (1.0 + STOP_GAIN * worst / (self.hold_error * self.hold_error))
+        ok = OK_FRACTION * self.hold_error
+        u = max(0.0, math.sqrt(worst) - ok) / (self.hold_error - ok)
+        return 1.0 / (1.0 + STOP_GAIN * u * u)
 
     def _measured_position(self, i: int, name: str, value: Any) -> np.ndarray:
         v = np.asarray(value, dtype=float).reshape(-1)

@@ -73,7 +73,9 @@ class ReplayOptions:
     signal_rate [Hz]; on_unreachable: "stop" | "continue"; config: a file whose
     [cooperation], [replay], [ik], [[link]] tables apply; pushes: (agent, t [s], dx) each;
     flags: cooperation settings of the command line; force: replace read-only outputs;
-    strict: a goal missed (``core.team.replay.goal_misses``) is an error, nothing written.
+    strict: a goal missed (``core.team.replay.goal_misses``) is an error, nothing written;
+    plant, holds, goal_changes: a closed-loop replay (``pipeline.closed_loop``: "lag:T" |
+    "delay:T"; "NAME@T0-T1"; "NAME@T=x,y,z").
     """
 
     cooperation: str | None = None
@@ -98,6 +100,9 @@ class ReplayOptions:
     flags: CooperationFlags = field(default_factory=lambda: CooperationFlags())
     force: bool = False
     strict: bool = False
+    plant: str | None = None
+    holds: tuple[str, ...] = ()
+    goal_changes: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if self.cooperation is not None and self.cooperation not in SCHEMES:
@@ -142,6 +147,12 @@ class ReplayOptions:
         check_flags(self.flags)
 
     @property
+    def closed_loop(self) -> bool:
+        """The replay runs the online team against simulated arms (--plant, --hold,
+        --goal-at)."""
+        return self.plant is not None or bool(self.holds) or bool(self.goal_changes)
+
+    @property
     def bag_export(self) -> bool:
         """--export names a ROS 2 bag folder (any name that does not end in .csv)."""
         return self.export is not None and self.export.suffix.lower() != ".csv"
@@ -164,7 +175,8 @@ def joint_metrics(team: TeamModel, result: ReplayResult, arms: Sequence[Any]) ->
     for i, (agent, arm) in enumerate(zip(team.agents, arms, strict=True)):
         if arm is None:
             continue
-        tr, tr_all = tracking_rmse(ro.t, arm.p_tool, agent, scale)
+        clock = ro.t if result.own_time is None else result.own_time  # closed loop: own
+        tr, tr_all = tracking_rmse(clock, arm.p_tool, agent, scale)
         m["agents"][agent.name].update(
             tracking_rmse=tr,
             tracking_rmse_all=tr_all,
@@ -387,12 +399,31 @@ def replay_files(
               file=sys.stderr)  # fmt: skip
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    result = run_replay(
-        team, scheme=opts.cooperation, goals={k: np.asarray(v) for k, v in opts.goals.items()},
-        starts={k: np.asarray(v) for k, v in opts.starts.items()}, tau=opts.tau,
-        duration=opts.duration, dt=opts.dt, pushes=pushes,
-        goal_tolerance=GOAL_TOLERANCE_M if team.has_robots else 0.0,
-    )  # fmt: skip
+    goals = {k: np.asarray(v) for k, v in opts.goals.items()}
+    starts = {k: np.asarray(v) for k, v in opts.starts.items()}
+    tolerance = GOAL_TOLERANCE_M if team.has_robots else 0.0
+    if opts.closed_loop:
+        from gpdmp_cli.pipeline.closed_loop import (
+            closed_loop,
+            parse_goal_changes,
+            parse_holds,
+            parse_plant,
+        )
+
+        if pushes:
+            raise ConfigError("--push is for the open-loop replay; with --plant or --hold use "
+                              "--hold to hold an arm")  # fmt: skip
+        result, _ = closed_loop(
+            team, plant=parse_plant(opts.plant), holds=parse_holds(opts.holds),
+            goal_changes=parse_goal_changes(opts.goal_changes), scheme=opts.cooperation,
+            goals=goals, starts=starts, tau=opts.tau, duration=opts.duration, dt=opts.dt,
+            goal_tolerance=tolerance,
+        )  # fmt: skip
+    else:
+        result = run_replay(
+            team, scheme=opts.cooperation, goals=goals, starts=starts, tau=opts.tau,
+            duration=opts.duration, dt=opts.dt, pushes=pushes, goal_tolerance=tolerance,
+        )  # fmt: skip
     timings["simulation"] = time.perf_counter() - t0
     _check_finite(team, result)
     arms: list[Any] = [None] * len(team.agents)

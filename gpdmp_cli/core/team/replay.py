@@ -51,10 +51,17 @@ class ReplaySettings:
 
 @dataclass(frozen=True, eq=False)
 class ReplayResult:
+    """settings, rollout, formation_error (T, L) (each link in its own kind), metrics;
+    measured (T, N, n): what a closed-loop replay's simulated arms measured, and own_time
+    (T,) [s] the team's own time (the clock minus what phase stopping held back; tracking is
+    measured on it); both None for an open-loop replay."""
+
     settings: ReplaySettings
     rollout: Rollout
-    formation_error: np.ndarray  # (T, L), each link in its own kind
+    formation_error: np.ndarray
     metrics: dict[str, Any]
+    measured: np.ndarray | None = None
+    own_time: np.ndarray | None = None
 
 
 def _override(
@@ -185,23 +192,41 @@ def replay(
     GpdmpWarning (the rigid formation then cannot reach both goals; the metrics' per-link
     ``goal_mismatch`` holds the number either way).
     """
-    agents = team.agents
     coop = team.cooperation if cooperation is None else cooperation
     if scheme is not None:
         coop = replace(coop, scheme=scheme)
     ts = team_start(team, goals, starts, tau)
-    scale, tau_new, tau_train = ts.scale, ts.tau, agents[0].params.tau
-    goal, goal_q, start, start_q = ts.goal, ts.goal_quat, ts.start, ts.start_quat
     if duration is None:
-        duration = (
-            team.duration * scale
-            if team.duration
-            else 1.5 * max(a.duration for a in agents) * scale
-        )
+        duration = default_duration(team, ts.scale)
     dt = team.dt if dt is None else float(dt)
     ro = rollout(ts.dyn, coop, ts.x0, ts.z0, ts.goal_state, float(duration), dt, pushes,
                  goal_rot=ts.goal_rot)  # fmt: skip
     ro = split_rollout(ro, ts)
+    return replay_result(team, coop, ts, ro, dt, pushes, goal_tolerance)
+
+
+def default_duration(team: TeamModel, scale: float) -> float:
+    """The replay's duration [s] when none is given: the model's, else 1.5 x the longest
+    demonstration, times the change of tau (scale)."""
+    if team.duration:
+        return team.duration * scale
+    return 1.5 * max(a.duration for a in team.agents) * scale
+
+
+def replay_result(
+    team: TeamModel,
+    coop: Cooperation,
+    ts: TeamStart,
+    ro: Rollout,
+    dt: float,
+    pushes: Sequence[Push] = (),
+    goal_tolerance: float = 0.0,
+) -> ReplayResult:
+    """The ``ReplayResult`` (settings and metrics) of a rollout ``ro`` of the team started as
+    ``ts`` (offline by ``replay``, or step by step by the online team)."""
+    agents = team.agents
+    scale, tau_new, tau_train = ts.scale, ts.tau, agents[0].params.tau
+    goal, goal_q, start, start_q = ts.goal, ts.goal_quat, ts.start, ts.start_quat
     mismatch = goal_mismatch(goal, coop)
     _warn_inconsistent_goals(mismatch, coop, team.names, goal_tolerance)
     applied = tuple(

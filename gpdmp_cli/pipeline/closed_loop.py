@@ -1,0 +1,245 @@
+"""The closed-loop simulation of ``gpdmp replay --plant / --hold / --goal-at``: the online
+team (``pipeline.online``, the same code a robot loop calls) stepped at the control rate
+against simulated arms that follow its commands.
+
+Plant (per agent, on the tool position; the measurement it returns is what ``Team.step``
+gets as ``measured``):
+
+    lag:T      y' = (x_cmd - y) / T        a first-order lag of time constant T [s]
+    delay:T    y(t) = x_cmd(t - T)         a transport delay of T [s] (whole control steps)
+    ...,noise:S  plus Gaussian noise of std S [position unit] on every measurement (seeded)
+
+A hold ``NAME@T0-T1`` keeps that agent's arm where it is for T0 <= t < T1 (its measurement
+frozen, whatever is commanded); a goal change ``NAME@T=x,y,z`` calls ``Team.set_goal`` at the
+first control step at or after T. Tracking is measured on the team's own time (the clock
+minus what phase stopping held back). The result is a ``ReplayResult`` of the commands (what the
+offline replay would hold) with a ``closed_loop`` entry in its metrics: the plant, per agent
+the commanded-vs-measured error (max, RMS) [position unit], the phase delay [s] (how far the
+team's own time fell behind the clock: t - sum of r dt, r the phase-stopping rate), the holds
+and the goal changes; and the measured positions (T, N, n).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from gpdmp_cli.core.team.model import TeamModel
+from gpdmp_cli.core.team.replay import (
+    ReplayResult,
+    default_duration,
+    replay_result,
+    tracking_rmse,
+)
+from gpdmp_cli.core.team.rollout import Rollout
+from gpdmp_cli.errors import ConfigError
+from gpdmp_cli.pipeline.online import Team
+
+
+@dataclass(frozen=True)
+class Plant:
+    """kind "lag" | "delay"; time [s]; noise [position unit] (std)."""
+
+    kind: str
+    time: float
+    noise: float = 0.0
+
+    def describe(self) -> str:
+        return f"{self.kind}:{self.time:g}" + (f",noise:{self.noise:g}" if self.noise else "")
+
+
+@dataclass(frozen=True)
+class Hold:
+    agent: str
+    start: float
+    end: float
+
+
+@dataclass(frozen=True)
+class GoalChange:
+    agent: str
+    t: float
+    pose: tuple[float, ...]
+
+
+def parse_plant(text: str | None) -> Plant | None:
+    """ "lag:0.05" | "delay:0.02" (optionally ",noise:1e-4") -> Plant; ConfigError else."""
+    if text is None:
+        return None
+    parts = [p.strip() for p in text.split(",")]
+    kind, _, value = parts[0].partition(":")
+    noise = 0.0
+    for extra in parts[1:]:
+        key, _, v = extra.partition(":")
+        if key != "noise":
+            raise ConfigError(f"--plant {text!r}: unknown part {extra!r}; expected noise:STD")
+        noise = _number("--plant noise", v, text)
+    if kind not in ("lag", "delay"):
+        raise ConfigError(f"--plant {text!r}: expected lag:T or delay:T [s], e.g. lag:0.05")
+    t = _number("--plant", value, text)
+    if not (t > 0 if kind == "lag" else t >= 0) or not noise >= 0:
+        raise ConfigError(f"--plant {text!r}: T must be > 0 s (lag) or >= 0 s (delay), noise >= 0")
+    return Plant(kind, t, noise)
+
+
+def _number(what: str, v: str, text: str) -> float:
+    try:
+        x = float(v)
+    except ValueError:
+        raise ConfigError(f"{what} {text!r}: {v!r} is not a number") from None
+    if not math.isfinite(x):
+        raise ConfigError(f"{what} {text!r}: {v!r} is not a finite number")
+    return x
+
+
+def parse_holds(items: Sequence[str] | None) -> tuple[Hold, ...]:
+    """["right@30-35", ...] -> Holds; ConfigError on a bad item."""
+    out = []
+    for item in items or ():
+        name, at, span = item.partition("@")
+        t0, dash, t1 = span.partition("-")
+        if not at or not dash or not name.strip():
+            raise ConfigError(f"--hold {item!r}: expected NAME@T0-T1 [s], e.g. right@30-35")
+        a, b = _number("--hold", t0, item), _number("--hold", t1, item)
+        if not 0 <= a < b:
+            raise ConfigError(f"--hold {item!r}: need 0 <= T0 < T1")
+        out.append(Hold(name.strip(), a, b))
+    return tuple(out)
+
+
+def parse_goal_changes(items: Sequence[str] | None) -> tuple[GoalChange, ...]:
+    """["left@60=0.1,0,0.5", ...] -> GoalChanges; ConfigError on a bad item."""
+    out = []
+    for item in items or ():
+        head, eq, rest = item.partition("=")
+        name, at, when = head.partition("@")
+        if not eq or not at or not name.strip() or not rest.strip():
+            raise ConfigError(
+                f"--goal-at {item!r}: expected NAME@T=X[,Y[,Z]], e.g. left@60=0,0.1,0.5"
+            )
+        t = _number("--goal-at", when, item)
+        if t < 0:
+            raise ConfigError(f"--goal-at {item!r}: T must be >= 0 s")
+        pose = tuple(_number("--goal-at", v, item) for v in rest.split(","))
+        out.append(GoalChange(name.strip(), t, pose))
+    return tuple(sorted(out, key=lambda g: g.t))
+
+
+def closed_loop(
+    team: TeamModel,
+    *,
+    plant: Plant | None,
+    holds: Sequence[Hold] = (),
+    goal_changes: Sequence[GoalChange] = (),
+    scheme: str | None = None,
+    goals: Mapping[str, np.ndarray] | None = None,
+    starts: Mapping[str, np.ndarray] | None = None,
+    tau: float | None = None,
+    duration: float | None = None,
+    dt: float | None = None,
+    goal_tolerance: float = 0.0,
+    seed: int = 0,
+) -> tuple[ReplayResult, np.ndarray]:
+    """The closed-loop replay of ``team`` (module docstring): (result, measured (T, N, n))."""
+    names = list(team.names)
+    for hd in holds:
+        if hd.agent not in names:
+            raise ConfigError(f"--hold names unknown agent {hd.agent!r}; agents are {names}")
+    for g in goal_changes:
+        if g.agent not in names:
+            raise ConfigError(f"--goal-at names unknown agent {g.agent!r}; agents are {names}")
+    if scheme is not None:
+        team = dataclasses.replace(
+            team, cooperation=dataclasses.replace(team.cooperation, scheme=scheme)
+        )
+    online = Team(team, tau=tau, dt=dt, robots=False)
+    out = online.reset(start=starts, goal=goals)
+    h = online.dt
+    ts = online._ts
+    steps = round((default_duration(team, ts.scale) if duration is None else duration) / h)
+    if steps < 1:
+        raise ConfigError(f"--duration is shorter than one control step of {h:g} s")
+    N, n = len(names), ts.n_pos
+    T = steps + 1
+    rec = {k: np.empty((T, N, n)) for k in ("x", "xd", "c", "y")}
+    sig, kap, eta, lns = (np.empty((T, N)) for _ in range(4))
+    own = np.empty(T)
+    leader = np.empty(T, dtype=np.int64)
+    quat = np.empty((T, N, 4)) if online.goal_quat is not None else None
+    rng = np.random.default_rng(seed)
+    y = np.stack([out[a].x for a in names]).copy()
+    delay = 0 if plant is None or plant.kind != "delay" else round(plant.time / h)
+    history = np.repeat(y[None], delay + 1, axis=0)  # the last delay + 1 commands, a ring
+    lag = 1.0 - math.exp(-h / plant.time) if plant is not None and plant.kind == "lag" else 1.0
+    held: dict[str, np.ndarray] = {}
+    pending = list(goal_changes)
+    own_time = 0.0
+
+    src = online._rec  # the signals at the current state, (1, N, ...) arrays
+
+    def log(k: int) -> None:
+        rec["x"][k] = src.x[0, :, :n]
+        rec["xd"][k] = src.xd[0, :, :n]
+        rec["c"][k] = src.c[0, :, :n]
+        sig[k], kap[k], eta[k] = src.sigma[0], src.kappa[0], src.eta[0]
+        lns[k] = online._lns
+        if quat is not None:
+            quat[k] = online._quat
+        leader[k] = src.leader[0]
+        rec["y"][k] = y
+        own[k] = own_time
+
+    log(0)
+    for k in range(1, T):
+        t = (k - 1) * h
+        while pending and pending[0].t <= t + 1e-9:
+            g = pending.pop(0)
+            online.set_goal(g.agent, np.asarray(g.pose))
+        noisy = y + (rng.normal(0.0, plant.noise, y.shape) if plant and plant.noise else 0.0)
+        measured = {a: noisy[i] for i, a in enumerate(names)} if plant or holds else None
+        out = online.step(h, measured)
+        own_time += h * online.rate
+        cmd = src.x[0, :, :n]
+        history[k % (delay + 1)] = cmd  # a ring: the oldest is the next slot
+        target = history[(k + 1) % (delay + 1)] if delay else cmd
+        if plant is not None:
+            y = y + lag * (target - y)
+        else:
+            y = cmd.copy()
+        t_new = k * h
+        for hd in holds:
+            i = names.index(hd.agent)
+            if hd.start <= t_new < hd.end:
+                held.setdefault(hd.agent, y[i].copy())
+                y[i] = held[hd.agent]
+            else:
+                held.pop(hd.agent, None)
+        log(k)
+    t_axis = h * np.arange(T)
+    ro = Rollout(t=t_axis, x=rec["x"], xd=rec["xd"], phase=np.exp(lns), sigma_hat=sig, kappa=kap,
+                 eta=eta, c=rec["c"], leader=leader, quat=quat)  # fmt: skip
+    final_goals = np.array(online._packed.agents.goal[:, :n])
+    ts_final = dataclasses.replace(ts, goal=final_goals)
+    if online.goal_quat is not None:
+        ts_final = dataclasses.replace(ts_final, goal_quat=online.goal_quat.copy())
+    result = replay_result(team, team.cooperation, ts_final, ro, h, (), goal_tolerance)
+    # tracking on the team's own time (the clock minus what phase stopping held back): a
+    # team that waited is compared with its demonstrations where it is in them, not late
+    for i, a in enumerate(team.agents):
+        tr, tr_all = tracking_rmse(own, rec["x"][:, i], a, ts.scale)
+        result.metrics["agents"][a.name].update(tracking_rmse=tr, tracking_rmse_all=tr_all)
+    err = np.linalg.norm(rec["x"] - rec["y"], axis=2)
+    result.metrics["closed_loop"] = {
+        "plant": None if plant is None else plant.describe(),
+        "phase_delay": float(t_axis[-1] - own_time),
+        "agents": {a: {"measured_error_max": float(err[:, i].max()),
+                       "measured_error_rms": float(np.sqrt(np.mean(err[:, i] ** 2)))}
+                   for i, a in enumerate(names)},
+        "holds": [dataclasses.asdict(hd) for hd in holds],
+        "goal_changes": [dataclasses.asdict(g) for g in goal_changes],
+    }  # fmt: skip
+    return dataclasses.replace(result, measured=rec["y"], own_time=own), rec["y"]
