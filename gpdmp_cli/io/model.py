@@ -15,7 +15,8 @@ Layout (schema 1.x; root attrs ``format = "gpdmp-model"``, ``schema_version``, `
     /agents/<name>            attrs regressor, input, n_dims, notes (JSON list of strings, as
                               printed by train); datasets start, goal, v0 (n,)
     /agents/<name>/orientation  goal, start (4,) unit quaternions (w, x, y, z), rate0 (3,)
-                              [rad/s], start_coordinates (3,) [rad] (``core.dmp.orientation``);
+                              [rad/s], start_coordinates, goal_coordinates (3,) [rad], frame
+                              (4,) (``core.dmp.orientation``);
                               absent: a position-only agent.
                               With it the gp, lwr and predictor arrays have n + 3 columns
                               (the positions, then the rotation coordinates)
@@ -163,8 +164,9 @@ def _write_agent(ag: h5py.Group, a: AgentModel) -> None:
         og = ag.create_group("orientation")
         for k in ("goal", "start", "rate0"):
             og[k] = getattr(a.orientation, k)
-        if a.orientation.start_coordinates is not None:
-            og["start_coordinates"] = a.orientation.start_coordinates
+        for key in ("start_coordinates", "frame", "goal_coordinates"):
+            if getattr(a.orientation, key) is not None:
+                og[key] = getattr(a.orientation, key)
     if a.robot is not None:
         rg = ag.create_group("robot")
         rg.attrs["robot"] = a.robot.robot
@@ -315,11 +317,19 @@ def _read_agent(ag: h5py.Group, name: str, params: DmpParams) -> AgentModel:
         for key in ("goal", "start"):
             if abs(float(np.linalg.norm(og[key][()])) - 1.0) > 1e-9:
                 raise ModelDamage(f"{og.name}/{key} is not a unit quaternion")
-        e0 = og["start_coordinates"][()] if "start_coordinates" in og else None
-        if e0 is not None:
-            check_array(f"{og.name}/start_coordinates", e0, (3,))
+        extra = {}
+        for key, shape in (
+            ("start_coordinates", (3,)),
+            ("frame", (4,)),
+            ("goal_coordinates", (3,)),
+        ):
+            if key in og:
+                extra[key] = og[key][()]
+                check_array(f"{og.name}/{key}", extra[key], shape)
+        if "frame" in extra and abs(float(np.linalg.norm(extra["frame"])) - 1.0) > 1e-9:
+            raise ModelDamage(f"{og.name}/frame is not a unit quaternion")
         orientation = Orientation(goal=og["goal"][()], start=og["start"][()],
-                                  rate0=og["rate0"][()], start_coordinates=e0)  # fmt: skip
+                                  rate0=og["rate0"][()], **extra)  # fmt: skip
     n_state = int(start.shape[0]) + (N_ROT if orientation is not None else 0)
     forcing = _read_forcing(ag, n_state)
     if "diagnostics" in ag:

@@ -250,7 +250,10 @@ class Team:
             eta=np.empty((1, N)), leader=np.empty(1, dtype=np.int64),
         )  # fmt: skip
         oriented = ts.goal_quat is not None
-        self._goal_quat = ts.goal_quat.copy() if ts.goal_quat is not None else np.zeros((N, 0))
+        # the frames the rotation coordinates are about (the kernel's goal_quat) and the goals
+        frames = ts.frame_quat if ts.frame_quat is not None else ts.goal_quat
+        self._goal_quat = frames.copy() if frames is not None else np.zeros((N, 0))
+        self._goals_q = None if ts.goal_quat is None else ts.goal_quat.copy()
         self._quat = np.zeros((N, 4 if oriented else 0))
         self._rot = np.zeros((N, 3, 3))
         self._state = online_state(
@@ -303,9 +306,9 @@ class Team:
     ) -> dict[str, AgentCommand]:
         """Advance the team by dt [s] (None: the default control step) and return the new
         commands {agent: AgentCommand}. measured: {agent: what the robot measures now}: its
-        tool position (n,), or position and orientation (n + 4: qw, qx, qy, qz) for an agent
-        with orientation, or its joint angles (nq,) for an agent with a robot (turned into the
-        tool position by forward kinematics)."""
+        joint angles (nq,) for an agent with a robot (turned into the tool position by forward
+        kinematics), or its tool position (n,), or a dict {"q": ...} or {"x": ..., "quat":
+        ...}; the feedback uses the tool position."""
         h = self.dt if dt is None else float(dt)
         if not (math.isfinite(h) and h > 0):
             raise ReplayError(f"dt must be a finite number > 0 s, got {dt}")
@@ -351,19 +354,34 @@ class Team:
         return 1.0 / (1.0 + STOP_GAIN * u * u)
 
     def _measured_position(self, i: int, name: str, value: Any) -> np.ndarray:
-        v = np.asarray(value, dtype=float).reshape(-1)
+        """The tool position (n,) a measurement gives: {"q": joint angles} (forward
+        kinematics), {"x": position} (and "quat", not used by the feedback), or an array: an
+        arm's nq joint angles, else a position (n values, or n + 4 with a quaternion)."""
         n = self._n_pos
         arm = self._arms[i]
-        sizes = [n] + ([n + 4] if self._oriented else [])
-        if arm is not None:
-            sizes.append(arm.robot.nq)
-        if v.size not in sizes or not np.all(np.isfinite(v)):
+        if isinstance(value, Mapping):
+            unknown = set(value) - {"q", "x", "quat"}
+            if unknown or ("q" in value) == ("x" in value):
+                raise ReplayError(f"measured[{name!r}] must hold either 'q' or 'x' (and 'quat')"
+                                  f", got keys {sorted(value)}")  # fmt: skip
+            key = "q" if "q" in value else "x"
+            v = np.asarray(value[key], dtype=float).reshape(-1)
+            want = [arm.robot.nq] if key == "q" and arm is not None else [n]
+            if key == "q" and arm is None:
+                raise ReplayError(f"measured[{name!r}]: 'q' needs an agent with a robot")
+        else:
+            v = np.asarray(value, dtype=float).reshape(-1)
+            key = "q" if arm is not None and v.size == arm.robot.nq else "x"
+            want = [n] + ([n + 4] if self._oriented and arm is None else [])
+            if arm is not None:
+                want.append(arm.robot.nq)
+        if v.size not in want or not np.all(np.isfinite(v)):
             raise ReplayError(
-                f"measured[{name!r}] must be {' or '.join(map(str, sizes))} finite numbers "
-                f"(position{', +qw,qx,qy,qz' if self._oriented else ''}"
-                f"{', or joint angles [rad]' if arm is not None else ''}), got {v.size} values"
+                f"measured[{name!r}] must be {' or '.join(map(str, want))} finite numbers "
+                f"(the tool position{' or the joint angles [rad]' if arm is not None else ''})"
+                f", got {v.size} values"
             )
-        if arm is not None and v.size == arm.robot.nq and v.size not in (n, n + 4):
+        if key == "q" and arm is not None:
             from gpdmp_cli.robot.models import tool_position
 
             return tool_position(arm.robot, v)
@@ -397,8 +415,11 @@ class Team:
             e_new = coordinates(R[None], new)[0]
             self._x[i, n:] = e_new
             self._z[i, n:] = left_jacobian_inv(e_new) @ w
-            self._goal_quat[i] = new
+            self._goal_quat[i] = new  # the new goal is the new frame: its coordinates are 0
+            self._packed.agents.goal[i, n:] = 0.0
             self._packed.agents.goal_rot[i] = matrix_from_quat(new)
+            assert self._goals_q is not None
+            self._goals_q[i] = new
         self._evaluate()
 
     def set_tau(self, tau: float) -> None:
@@ -450,7 +471,7 @@ class Team:
     @property
     def goal_quat(self) -> np.ndarray | None:
         """(N, 4) the agents' goal orientations, or None without orientation."""
-        return self._goal_quat if self._oriented else None
+        return self._goals_q if self._oriented else None
 
     def tool_pose(self, agent: str) -> tuple[np.ndarray, np.ndarray] | None:
         """The FK (position (3,), quaternion (4,)) of the agent's current joint command, or

@@ -115,6 +115,8 @@ def _solve_arm(team: TeamModel, result: ReplayResult, i: int, spec: RobotSpec) -
         velocity_exceeded=res.velocity_exceeded,
         p_tool=tool_positions(robot, res.q),
         report=unreachable_report(res, result.rollout.t, agent.name, ik.tolerance),
-        quat_tool=quat_from_matrix(tool_rotations(robot, res.q)),
+        # the reached orientation, for a model that has one (a position-only replay skips the
+        # rotation sweep: 0.15 s and 45 MB per arm on Exp 2)
+        quat_tool=None if quat is None else quat_from_matrix(tool_rotations(robot, res.q)),
         orientation_error=res.orientation_error,
     )

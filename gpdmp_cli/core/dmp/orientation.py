@@ -64,17 +64,31 @@ CUT_WARNING = math.radians(150.0)
 
 @dataclass(frozen=True, eq=False)
 class Orientation:
-    """The orientation part of a trained agent: goal, start (4,) unit quaternions (the mean
-    of the demonstrations' last and first orientations); rate0 (3,) [rad/s]: the mean e' at
-    their first samples (the rotation coordinates' initial velocity, as v0 is the positions');
-    start_coordinates (3,) [rad]: the mean e at their first samples, as unwrapped (a replay
-    starts on the branch of the log nearest it: a taught turn of more than 180° is replayed
-    the way it was taught), or None (the principal branch)."""
+    """The orientation part of a trained agent. frame (4,): the rotation F the coordinates
+    are about (the mean of the demonstrations' last recorded orientations), e = log(R F^T);
+    goal_coordinates, start_coordinates (3,) [rad]: the trained e at the end and the start
+    (the means of the smoothed coordinates, as unwrapped: the DMP's goal and start, as a
+    position agent's goal and start are its smoothed ends); goal, start (4,): those
+    orientations, exp(e) F; rate0 (3,) [rad/s]: the mean e' at the first samples (as v0 is
+    the positions'). A replay starts on the branch of the log nearest start_coordinates, so a
+    taught turn of more than 180° is replayed the way it was taught."""
 
     goal: np.ndarray
     start: np.ndarray
     rate0: np.ndarray
     start_coordinates: np.ndarray | None = None
+    frame: np.ndarray | None = None
+    goal_coordinates: np.ndarray | None = None
+
+    @property
+    def about(self) -> np.ndarray:
+        """The frame F (4,) (the goal for a record without one)."""
+        return self.goal if self.frame is None else self.frame
+
+    @property
+    def goal_e(self) -> np.ndarray:
+        """The goal's coordinates about ``about`` (3,) [rad]."""
+        return np.zeros(N_ROT) if self.goal_coordinates is None else self.goal_coordinates
 
 
 def start_coordinates(start: np.ndarray, goal: np.ndarray, near: np.ndarray | None) -> np.ndarray:

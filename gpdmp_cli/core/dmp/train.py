@@ -222,12 +222,12 @@ def train_agent_with_orientation(
         hyper[key] = tuple(pos + (pos[:1] * N_ROT if same else [None] * N_ROT))  # type: ignore[arg-type]
     model = train_agent(name, both, params, dataclasses.replace(s, hyper=hyper))
     q = [d.quat_recorded if d.quat_recorded is not None else d.quat for d in demos]
+    frame = mean_quaternion([qk[-1] for qk in q if qk is not None])
+    e_goal, e_start = model.goal[n:], model.start[n:]  # the trained (smoothed) ends
     orientation = Orientation(
-        goal=mean_quaternion([qk[-1] for qk in q if qk is not None]),
-        start=mean_quaternion([qk[0] for qk in q if qk is not None]),
-        rate0=np.mean([r.xd[0] for r in rot], axis=0),
-        start_coordinates=np.mean([r.x_recorded[0] for r in rot if r.x_recorded is not None],
-                                  axis=0),
+        goal=quaternions(e_goal, frame), start=quaternions(e_start, frame),
+        rate0=np.mean([r.xd[0] for r in rot], axis=0), start_coordinates=e_start,
+        frame=frame, goal_coordinates=e_goal,
     )  # fmt: skip
     # the demonstrations keep the orientation that trained: the smoothed coordinates' rotations
     kept = tuple(

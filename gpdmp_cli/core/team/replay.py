@@ -276,10 +276,11 @@ class TeamStart:
 
     dyn: per agent its gains (tau of the replay) and table. x0, z0, goal_state (N, n_state):
     the state's positions, then (a team with orientation) the rotation coordinates e =
-    log(R G^T) about each agent's goal G (goal 0, start log(R_0 G^T), z0 = tau e'_0,
-    ``core.dmp.orientation``); goal_rot (N, 3, 3) the G, or None. goal, start (N, n): the
-    positions; goal_quat, start_quat (N, 4) or None. tau [s/s] of the replay; scale =
-    tau / tau_train."""
+    log(R F^T) about each agent's frame F (``core.dmp.orientation``: the trained goal and start
+    coordinates, z0 = tau e'_0; a new goal orientation G is its own frame, goal 0);
+    goal_rot (N, 3, 3) the frames' matrices, or None. goal, start (N, n): the positions;
+    goal_quat, start_quat (N, 4): the goal and start orientations, frame_quat (N, 4) the
+    frames, or None. tau [s/s] of the replay; scale = tau / tau_train."""
 
     dyn: tuple[AgentDynamics, ...]
     x0: np.ndarray
@@ -292,6 +293,7 @@ class TeamStart:
     start_quat: np.ndarray | None
     tau: float
     scale: float
+    frame_quat: np.ndarray | None = None
 
     @property
     def n_pos(self) -> int:
@@ -320,15 +322,27 @@ def team_start(
     z0 = np.stack([a.params.tau * a.v0 for a in agents])
     if goal_q is None or start_q is None:
         return TeamStart(dyn, start, z0, goal, None, goal, start, None, None, tau_new, scale)
-    e0 = np.stack([
-        start_coordinates(start_q[i], goal_q[i], a.orientation.start_coordinates)
-        for i, a in enumerate(agents) if a.orientation is not None
-    ])  # fmt: skip
+    frames, e_goal, e0 = [], [], []
+    n = goal.shape[1]
+    for i, a in enumerate(agents):
+        o = a.orientation
+        assert o is not None
+        moved = np.size((goals or {}).get(a.name, ())) == n + 4
+        # a new goal orientation: the coordinates about it (goal 0); else the trained ones
+        frames.append(goal_q[i] if moved else o.about)
+        e_goal.append(np.zeros(3) if moved else o.goal_e)
+        started = np.size((starts or {}).get(a.name, ())) == n + 4
+        if not moved and not started and o.start_coordinates is not None:
+            e0.append(o.start_coordinates)
+        else:
+            e0.append(start_coordinates(start_q[i], frames[i], o.start_coordinates))
+    frame_q = np.stack(frames)
+    goal_q = np.stack([quaternions(eg, fq) for eg, fq in zip(e_goal, frames, strict=True)])
     w0 = np.stack([a.params.tau * a.orientation.rate0 for a in agents if a.orientation])
     return TeamStart(
-        dyn, np.concatenate([start, e0], axis=1), np.concatenate([z0, w0], axis=1),
-        np.concatenate([goal, np.zeros_like(e0)], axis=1), matrix_from_quat(goal_q), goal,
-        start, goal_q, start_q, tau_new, scale,
+        dyn, np.concatenate([start, np.stack(e0)], axis=1), np.concatenate([z0, w0], axis=1),
+        np.concatenate([goal, np.stack(e_goal)], axis=1), matrix_from_quat(frame_q), goal,
+        start, goal_q, start_q, tau_new, scale, frame_q,
     )  # fmt: skip
 
 
@@ -338,7 +352,8 @@ def split_rollout(ro: Rollout, ts: TeamStart) -> Rollout:
     if ts.goal_quat is None:
         return ro
     n = ts.n_pos
-    quat = np.stack([quaternions(ro.x[:, i, n:], ts.goal_quat[i])
+    frame = ts.goal_quat if ts.frame_quat is None else ts.frame_quat
+    quat = np.stack([quaternions(ro.x[:, i, n:], frame[i])
                      for i in range(ro.x.shape[1])], axis=1)  # fmt: skip
     return replace(
         ro, x=ro.x[:, :, :n], xd=ro.xd[:, :, :n], c=ro.c[:, :, :n], rot=ro.x[:, :, n:],

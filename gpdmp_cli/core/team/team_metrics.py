@@ -74,9 +74,15 @@ def pose_errors(
     return pos, rot
 
 
-def link_errors(x: np.ndarray, coop: Cooperation, quat: np.ndarray | None = None) -> LinkErrors:
+def link_errors(
+    x: np.ndarray,
+    coop: Cooperation,
+    quat: np.ndarray | None = None,
+    pose_pos: np.ndarray | None = None,
+) -> LinkErrors:
     """The errors of every link for team positions x (T, N, n) (and orientations quat
-    (T, N, 4), which a pose link's own error needs)."""
+    (T, N, 4), which a pose link's own error needs; pose_pos (T, L): its relative position
+    error when already computed, ``pose_errors``)."""
     T, _, n = x.shape
     L = coop.links.shape[0]
     dist = np.zeros((T, L))
@@ -93,7 +99,8 @@ def link_errors(x: np.ndarray, coop: Cooperation, quat: np.ndarray | None = None
                 tilt[:, e] = _angle_deg(rel, r)
         own[:, e] = disp[:, e] if coop.kinds[e] == "displacement" else dist[:, e]
     if quat is not None and "pose" in coop.kinds:
-        pose_pos, _ = pose_errors(x, quat, coop)
+        if pose_pos is None:
+            pose_pos, _ = pose_errors(x, quat, coop)
         for e in range(L):
             if coop.kinds[e] == "pose":
                 own[:, e] = pose_pos[:, e]
@@ -149,11 +156,11 @@ def team_metrics(
     times t (T,): the metrics dict (formation_error_max/_rms, links, tilt_max_deg, pushes; per
     pose link relative_position_error_max [unit] and relative_rotation_error_max_deg) and the
     own-kind error (T, L)."""
-    le = link_errors(x, coop, quat)
-    fe = le.own
     pose_pos, pose_rot = (
         pose_errors(x, quat, coop) if quat is not None and "pose" in coop.kinds else (None, None)
     )
+    le = link_errors(x, coop, quat, pose_pos)
+    fe = le.own
     links = []
     for e, (i, j) in enumerate(coop.links):
         extra: dict[str, Any] = {}
@@ -162,10 +169,13 @@ def team_metrics(
                 "relative_position_error_max": float(np.max(pose_pos[:, e])),
                 "relative_position_error_rms": float(np.sqrt(np.mean(pose_pos[:, e] ** 2))),
                 "relative_rotation_error_max_deg": float(np.max(pose_rot[:, e])),
+                # a world-fixed offset and its tilt do not apply to a grasp that turns
+                "displacement_error_max": None,
+                "displacement_error_rms": None,
+                "tilt_max_deg": None,
             }
         links.append(
             {
-                **extra,
                 "between": [names[int(i)], names[int(j)]],
                 "formation": coop.kinds[e],
                 "distance": float(coop.distance[e]),
@@ -176,6 +186,7 @@ def team_metrics(
                 "displacement_error_rms": _finite(np.sqrt(np.mean(le.displacement[:, e] ** 2))),
                 "tilt_max_deg": _finite(np.max(le.tilt_deg[:, e])),
                 "goal_mismatch": _finite(mismatch[e]),
+                **extra,
             }
         )
     tilts = [lk["tilt_max_deg"] for lk in links if lk["tilt_max_deg"] is not None]
