@@ -54,6 +54,8 @@ class ForcingCurves:
     log_phase: (q,) grid; mean, std: (q, n) predictor mean f(s~) (eq. (9)) and predictive std
     sqrt(V + sigma_n^2) (eq. (10) plus noise; None for LWR); lwr: (q, n) an LWR fit on the same
     targets, or None. X: (m,) training log-phases; Y: (m, n) forcing targets (eq. (3)).
+    n_position: how many of the n dims are positions (the rest: an orientation's rotation
+    coordinates e_x, e_y, e_z, ``core.dmp.orientation``); None: all of them.
     """
 
     name: str
@@ -64,6 +66,12 @@ class ForcingCurves:
     lwr: np.ndarray | None
     X: np.ndarray
     Y: np.ndarray
+    n_position: int | None = None
+
+    def dim_name(self, d: int) -> str:
+        """The name of output dim d: x, y, z for a position, e_x, e_y, e_z for a rotation."""
+        n = self.Y.shape[1] if self.n_position is None else self.n_position
+        return DIM_NAMES[d] if d < n else f"e_{DIM_NAMES[d - n]} (rotation)"
 
 
 def forcing_curves(agent: AgentModel, lwr: bool = False, n_points: int = 2000) -> ForcingCurves:
@@ -80,7 +88,9 @@ def forcing_curves(agent: AgentModel, lwr: bool = False, n_points: int = 2000) -
     grid = np.linspace(float(X.min()) - 0.25 * span, top + 0.05 * span, n_points)
     mean, std = agent.table.evaluate(grid)
     baseline = fit_lwr(X, agent.Y).evaluate(grid)[0] if lwr else None
-    return ForcingCurves(agent.name, agent.regressor, grid, mean, std, baseline, X, agent.Y)
+    return ForcingCurves(
+        agent.name, agent.regressor, grid, mean, std, baseline, X, agent.Y, agent.n_dims
+    )
 
 
 def kappa_grid(kappa_max: float = 1.0, n: int = 201) -> tuple[np.ndarray, np.ndarray]:

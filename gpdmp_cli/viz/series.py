@@ -53,7 +53,8 @@ def _focus(ax: Any, c: ForcingCurves, d: int) -> None:
 def forcing_figure(curves: Sequence[ForcingCurves], fig: style.Canvas | None = None) -> Figure:
     """Fig. 1: per agent and output dimension, the forcing targets (eq. (3)), the trained mean
     f (eq. (9)) with +- 2 sigma (eq. (10), noise included) over the log-phase s~ = ln s (left)
-    and over the phase s (right), and an LWR fit when the curves have one."""
+    and over the phase s (right), and an LWR fit when the curves have one; an orientation's
+    rotation coordinates are dims of their own (after the positions)."""
     rows = [(c, d) for c in curves for d in range(c.Y.shape[1])]
     canvas, root = style.open_canvas(fig, (10.0, 1.9 * len(rows) + 1.0))
     axs = canvas.subplots(len(rows), 2, sharex="col", squeeze=False)
@@ -72,7 +73,7 @@ def forcing_figure(curves: Sequence[ForcingCurves], fig: style.Canvas | None = N
                 X, c.Y[:, d], s=5, color="k", alpha=0.6, lw=0, zorder=3, gid=f"targets:{key}"
             )
             _focus(ax, c, d)
-        axs[r, 0].set_ylabel(f"{c.name} · {DIM_NAMES[d]}\nforcing term f")
+        axs[r, 0].set_ylabel(f"{c.name} · {c.dim_name(d)}\nforcing term f")
     axs[0, 0].set_title(r"over the log-phase $\tilde{s} = \ln s$")
     axs[0, 1].set_title("over the phase $s$")
     axs[-1, 0].set_xlabel(r"log-phase $\tilde{s} = \ln s$")
