@@ -1,6 +1,9 @@
 """The replay's Rerun scene from a replay result: each agent's reached path (the arm's tool
 positions where it has one), its demonstrations and arm, the cooperation signals and the
-events (pushes, IK flags), handed to :func:`gpdmp_cli.viz.rerun_stream.stream_replay`."""
+events (pushes, IK flags), handed to :func:`gpdmp_cli.viz.rerun_stream.stream_replay`. With
+orientation, each agent's reached orientation (an arm's from its forward kinematics, else the
+reproduced one) and the orientation signals (``pose_signals``); the tilt of a pose link, whose
+object is taught to turn, is not an error and is left out."""
 
 from __future__ import annotations
 
@@ -9,11 +12,18 @@ from pathlib import Path
 
 import numpy as np
 
+from gpdmp_cli.core.demos.demo import Demonstration
+from gpdmp_cli.core.demos.quaternion import rotation_angle
+from gpdmp_cli.core.team.cooperation import Cooperation
 from gpdmp_cli.core.team.model import TeamModel
 from gpdmp_cli.core.team.replay import ReplayResult
-from gpdmp_cli.core.team.team_metrics import link_errors
+from gpdmp_cli.core.team.team_metrics import link_errors, pose_errors
 from gpdmp_cli.robot.arms import ArmReplay
+from gpdmp_cli.viz.scene import PoseSignals
 from gpdmp_cli.viz.scene_events import Events, IKFlags, PushEvent
+
+#: Metres shown in millimetres in the pose links' plot (a team of arms).
+MM_PER_M = 1e3
 
 
 def stream_to_rerun(
@@ -35,6 +45,7 @@ def stream_to_rerun(
     from gpdmp_cli.viz.rerun_stream import SceneAgent, SceneArm, Signals, stream_replay
 
     ro = result.rollout
+    quats = reached_quats(result, arms)
     agents = []
     for i, (agent, arm) in enumerate(zip(team.agents, arms, strict=True)):
         scene_arm = None
@@ -48,19 +59,107 @@ def stream_to_rerun(
                 q=arm.q,
             )
         demos = tuple((d.x, d.mask) for d in agent.demos)
-        agents.append(SceneAgent(name=agent.name, x=x, demos=demos, arm=scene_arm))
+        quat = None if quats is None else quats[:, i]
+        agents.append(SceneAgent(name=agent.name, x=x, demos=demos, arm=scene_arm, quat=quat))
     coop = result.settings.cooperation
     shown = np.stack([a.x for a in agents], axis=1)  # what the scene draws (p_tool for arms)
+    pose = None
+    if quats is not None:
+        pose = pose_signals(team, result, arms, shown, quats, "mm" if team.has_robots else "units")
     signals = Signals(
         t=ro.t, sigma=ro.sigma_hat, kappa=ro.kappa, eta=ro.eta, phase=ro.phase, leader=ro.leader,
         formation_error=result.formation_error, links=coop.links, distance=coop.distance,
-        tilt=link_errors(shown, coop).tilt_deg if coop.offset is not None else None,
+        tilt=_tilt(shown, coop, pose), pose=pose,
     )  # fmt: skip
     return stream_replay(
         agents, signals, mode=mode, path=path, url=url, display_rate=display_rate,
         on_serve=on_serve, recording_id=recording_id, signal_rate=signal_rate,
         events=replay_events(result, arms),
     )  # fmt: skip
+
+
+def reached_quats(result: ReplayResult, arms: Sequence[ArmReplay | None]) -> np.ndarray | None:
+    """(T, N, 4) the orientations the scene draws: an arm's from its forward kinematics, else
+    the reproduced ones; None for a replay without orientation."""
+    quat = result.rollout.quat
+    if quat is None:
+        return None
+    out = quat.copy()
+    for i, arm in enumerate(arms):
+        if arm is not None and arm.quat_tool is not None:
+            out[:, i] = arm.quat_tool
+    return out
+
+
+def _tilt(shown: np.ndarray, coop: Cooperation, pose: PoseSignals | None) -> np.ndarray | None:
+    """(T, L) each link's tilt against its offset [deg], NaN for a pose link (its object turns
+    as taught); None without offsets, or when every link is a pose link."""
+    if coop.offset is None:
+        return None
+    tilt = link_errors(shown, coop).tilt_deg
+    if pose is None:
+        return tilt
+    if pose.pose_link.all():
+        return None
+    tilt[:, pose.pose_link] = np.nan
+    return tilt
+
+
+def demo_angle_deg(
+    t: np.ndarray, quat: np.ndarray, demos: Sequence[Demonstration], time_scale: float
+) -> np.ndarray:
+    """(T,) the angle [deg] between orientations quat (T, 4) at times t (T,) [s] and an
+    agent's demonstrations (their trained orientation) at the same time, their time scaled
+    by ``time_scale`` (tau_replay / tau_train) and held at their last sample after their end;
+    RMS over the demonstrations with an orientation (NaN without any). Each replay sample
+    takes the demonstration's sample nearest in time, as the orientation tracking metric."""
+    sq = []
+    for d in demos:
+        if d.quat is None:
+            continue
+        td = (d.t - d.t[0]) * time_scale
+        tr = t - t[0]
+        k = np.clip(np.searchsorted(td, tr), 1, max(td.shape[0] - 1, 1))
+        k = np.where(tr - td[k - 1] < td[k] - tr, k - 1, k)  # the nearer of the two neighbours
+        sq.append(np.degrees(rotation_angle(quat, d.quat[k])) ** 2)
+    if not sq:
+        return np.full(t.shape[0], np.nan)
+    return np.sqrt(np.mean(sq, axis=0))
+
+
+def pose_signals(
+    team: TeamModel,
+    result: ReplayResult,
+    arms: Sequence[ArmReplay | None],
+    shown: np.ndarray,
+    quats: np.ndarray,
+    length_unit: str,
+) -> PoseSignals:
+    """The orientation signals of a replay with orientation: per agent the angle of its drawn
+    orientation quats (T, N, 4) to its demonstrations and an arm's IK angle (reproduced vs
+    reached), per pose link the errors of the drawn poses (positions shown (T, N, 3)); the
+    relative position in ``length_unit`` ("mm": metres times MM_PER_M, else as is)."""
+    ro = result.rollout
+    st = result.settings
+    coop = st.cooperation
+    reproduced = quats if ro.quat is None else ro.quat
+    scale = st.tau / st.tau_train
+    angles = [demo_angle_deg(ro.t, quats[:, i], a.demos, scale) for i, a in enumerate(team.agents)]
+    angle = np.stack(angles, axis=1)
+    ik = None
+    if any(arm is not None for arm in arms):
+        ik = np.full(angle.shape, np.nan)
+        for i, arm in enumerate(arms):
+            if arm is not None:
+                ik[:, i] = np.degrees(rotation_angle(reproduced[:, i], quats[:, i]))
+    pose_link = np.array([k == "pose" for k in coop.kinds], dtype=bool)
+    T, L = ro.t.shape[0], coop.links.shape[0]
+    position, rotation = np.full((T, L), np.nan), np.full((T, L), np.nan)
+    if pose_link.any():
+        position, rotation = pose_errors(shown, quats, coop)
+    if length_unit == "mm":
+        position = MM_PER_M * position
+    return PoseSignals(angle, pose_link, position, rotation, ik, length_unit)
 
 
 def replay_events(result: ReplayResult, arms: Sequence[ArmReplay | None]) -> Events:

@@ -9,6 +9,12 @@ range of each are [0, duration], not a window around the cursor):
     σ̂ normalised uncertainty [1]
     κ coupling gain [1]                  | η gain, eq. (6) [1]
     formation error [m] (and push ‖dx‖)  | object tilt [deg]   (the tilt when there is one)
+    orientation [deg] | rel. position [mm] | rel. rotation [deg]
+                                         (agents with orientation: each one's angle to its
+                                         demonstrations, an arm's IK angle; a pose link's
+                                         relative position and rotation errors, when there
+                                         is one; titles of at most 20 characters, which a
+                                         third of the column shows whole)
     leader and IK flags (state lanes)    | phase s [1]
 
 Each plot has a legend (the agents' or the links' names) and a y range fitted to its data
@@ -46,6 +52,9 @@ TITLES = {
     "tilt": "object tilt [deg]",
     "events": "leader and IK flags",
     "phase": "phase s [1]",
+    "orientation_error": "orientation [deg]",
+    "relative_position_error": "rel. position [{unit}]",
+    "relative_rotation_error": "rel. rotation [deg]",
 }
 
 
@@ -60,13 +69,17 @@ class Camera:
 @dataclass(frozen=True)
 class SceneLayout:
     """What the blueprint depends on: the replay's duration [s], the camera (None: rerun's
-    default), the y range of each plot key of ``TITLES``, and which optional plots exist."""
+    default), the y range of each plot key of ``TITLES``, and which optional plots exist
+    (``length_unit``: of the pose links' relative position error)."""
 
     duration: float | None = None
     camera: Camera | None = None
     y_ranges: dict[str, tuple[float, float]] = field(default_factory=dict)
     has_tilt: bool = True
     has_pushes: bool = False
+    has_orientation: bool = False
+    has_pose_links: bool = False
+    length_unit: str = "mm"
 
 
 def scene_box(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -141,12 +154,27 @@ def scene_layout(signals: Signals, camera: Camera | None, has_pushes: bool) -> S
     ranges["sigma"] = ranges["phase"] = (-0.02, 1.02)  # both in [0, 1] by definition
     if signals.tilt is not None:
         ranges["tilt"] = value_range(signals.tilt, floor=0.0)
+    pose = signals.pose
+    if pose is not None:
+        errors = [pose.orientation_error] + (
+            [pose.ik_orientation_error] if pose.ik_orientation_error is not None else []
+        )
+        ranges["orientation_error"] = value_range(np.concatenate(errors, axis=1), floor=0.0)
+        ranges["relative_position_error"] = value_range(
+            pose.relative_position_error[:, pose.pose_link], floor=0.0
+        )
+        ranges["relative_rotation_error"] = value_range(
+            pose.relative_rotation_error[:, pose.pose_link], floor=0.0
+        )
     return SceneLayout(
         duration=float(signals.t[-1] - signals.t[0]),
         camera=camera,
         y_ranges={k: r for k, r in ranges.items() if r is not None},
         has_tilt=signals.tilt is not None,
         has_pushes=has_pushes,
+        has_orientation=pose is not None,
+        has_pose_links=pose is not None and bool(pose.pose_link.any()),
+        length_unit=pose.length_unit if pose is not None else "mm",
     )
 
 
@@ -173,6 +201,25 @@ def _plot(key: str, contents: list[str], layout: SceneLayout, title: str | None 
         plot_legend=rrb.PlotLegend(corner="RightTop", visible=True),
         time_ranges=data_range,
     )
+
+
+def _orientation_row(layout: SceneLayout) -> list[rrb.Container | rrb.View]:
+    """The orientation errors' row (none for a position-only replay): the agents' angles, and
+    the pose links' relative position and rotation errors when there are pose links."""
+    if not layout.has_orientation:
+        return []
+    angles = _plot(
+        "orientation_error",
+        ["$origin/orientation_error/**", "$origin/ik_orientation_error/**"],
+        layout,
+    )
+    if not layout.has_pose_links:
+        return [angles]
+    title = TITLES["relative_position_error"].format(unit=layout.length_unit)
+    contents = {key: [f"$origin/{key}/**"] for key in TITLES if key.startswith("relative_")}
+    position = _plot("relative_position_error", contents["relative_position_error"], layout, title)
+    rotation = _plot("relative_rotation_error", contents["relative_rotation_error"], layout)
+    return [rrb.Horizontal(angles, position, rotation)]
 
 
 def default_blueprint(layout: SceneLayout | None = None) -> rrb.Blueprint:
@@ -214,6 +261,7 @@ def default_blueprint(layout: SceneLayout | None = None) -> rrb.Blueprint:
         rrb.Horizontal(error, _plot("tilt", ["$origin/tilt/**"], layout))
         if layout.has_tilt
         else error,
+        *_orientation_row(layout),
         rrb.Horizontal(events, _plot("phase", ["$origin/phase/**"], layout)),
     ]
     return rrb.Blueprint(

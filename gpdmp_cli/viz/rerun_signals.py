@@ -3,7 +3,8 @@
 What is logged at which rate (T control samples at the control rate, k = round(control rate /
 signal_rate) samples per bin, bins [j k, (j + 1) k)):
 
-- continuous signals (σ̂, κ, η, phase per agent; formation error, tilt per link): per bin the
+- continuous signals (σ̂, κ, η, phase per agent; formation error, tilt per link; with
+  orientation, each agent's orientation errors and each pose link's errors): per bin the
   sample of its minimum and the sample of its maximum, at their own control step (one point
   when they coincide), plus the first and the last sample; a bin with NaN also keeps its first
   NaN, so that a gap stays a gap. The line through these points has every spike of the
@@ -30,8 +31,8 @@ import rerun as rr
 
 from gpdmp_cli.core.team.model import SIGNAL_RATE
 from gpdmp_cli.viz.rerun_robot import entity_part, link_part
-from gpdmp_cli.viz.rerun_style import PALETTE, TIMELINE, agent_color, link_color
-from gpdmp_cli.viz.scene import SceneAgent, Signals
+from gpdmp_cli.viz.rerun_style import PALETTE, TIMELINE, agent_color, link_color, pale
+from gpdmp_cli.viz.scene import PoseSignals, SceneAgent, Signals
 from gpdmp_cli.viz.scene_events import Events, change_steps, ik_state_label
 
 __all__ = ["SIGNAL_RATE", "log_events", "log_signals", "minmax_indices"]
@@ -105,6 +106,44 @@ def log_signals(
         if link_values is None:
             continue
         for link, (a, b) in enumerate(signals.links):
+            part = link_part(agents[a].name, agents[b].name)
+            style = rr.SeriesLines(
+                names=f"{agents[a].name}-{agents[b].name}", colors=link_color(link)
+            )
+            _series(rec, f"signals/{key}/{part}", t, link_values[:, link], k, style)
+    if signals.pose is not None:
+        _pose_signals(rec, agents, signals.links, signals.pose, t, k)
+
+
+def _pose_signals(
+    rec: rr.RecordingStream,
+    agents: Sequence[SceneAgent],
+    links: np.ndarray,
+    pose: PoseSignals,
+    t: np.ndarray,
+    k: int,
+) -> None:
+    """Per agent with orientation its angle to the demonstrations (and an arm's IK angle, in
+    the agent's pale colour) [deg]; per pose link (of links (L, 2)) its relative position
+    and rotation errors."""
+    per_agent = {"orientation_error": (pose.orientation_error, "", 0.0)}
+    if pose.ik_orientation_error is not None:
+        per_agent["ik_orientation_error"] = (pose.ik_orientation_error, " IK", 0.5)
+    for key, (values, suffix, paleness) in per_agent.items():
+        for i, agent in enumerate(agents):
+            if agent.quat is None or np.all(np.isnan(values[:, i])):
+                continue
+            color = pale(agent_color(i), paleness) if paleness else agent_color(i)
+            style = rr.SeriesLines(names=f"{agent.name}{suffix}", colors=color)
+            _series(rec, f"signals/{key}/{entity_part(agent.name)}", t, values[:, i], k, style)
+    per_link = {
+        "relative_position_error": pose.relative_position_error,
+        "relative_rotation_error": pose.relative_rotation_error,
+    }
+    for key, link_values in per_link.items():
+        for link, (a, b) in enumerate(links):
+            if not pose.pose_link[link]:
+                continue
             part = link_part(agents[a].name, agents[b].name)
             style = rr.SeriesLines(
                 names=f"{agents[a].name}-{agents[b].name}", colors=link_color(link)

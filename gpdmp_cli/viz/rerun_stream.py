@@ -3,7 +3,8 @@
 One timeline ``time`` (a duration, seconds since ``t[0]``). What is logged at which rate:
 
 - the 3-D scene at the display rate (every ``stride``-th control sample, stride = round(control
-  rate / display rate), plus always the last sample): joints, tool markers, the object's bar;
+  rate / display rate), plus always the last sample): joints, tool markers (and tool frames),
+  the object's bar (or box);
 - the continuous signals at ``signal_rate`` as per-bin min/max (``viz.rerun_signals``: every
   spike kept at its true time and height), discrete events (leader, IK flags, pushes) at their
   exact control step;
@@ -25,13 +26,23 @@ a link:
     /<a>/demos/demo_<k>/{path,train,filtered}
                                       demonstration k: static LineStrips3D; Points3D of the
                                       training samples (mask True) and of the filtered-out ones
+    /<a>/tool_frame                   Arrows3D of the tool frame's axes (display rate; agents
+                                      with orientation, ``viz.rerun_pose``)
     /object/<a>-<b>                   LineStrips3D bar between a and b (display rate), green at
                                       zero error, red at ERROR_RED_FRACTION * max(d) of
-                                      formation error or at TILT_RED_DEG of tilt (the worse)
+                                      formation error or at TILT_RED_DEG of tilt (the worse);
+                                      a pose link's: a Boxes3D that turns with the grasp
+                                      (``viz.rerun_pose``)
     /signals/{sigma,kappa,eta,phase}/<a>, /signals/{formation_error,tilt}/<a>-<b>
                                       Scalars (min/max per bin at signal_rate), styled by
                                       static SeriesLines; tilt [deg] only when the signals
                                       have it
+    /signals/{orientation_error,ik_orientation_error}/<a>,
+    /signals/{relative_position_error,relative_rotation_error}/<a>-<b>
+                                      the same, with orientation (``Signals.pose``): each
+                                      agent's angle to its demonstrations and an arm's to the
+                                      reproduced orientation [deg]; a pose link's errors
+                                      [length unit, deg]
     /signals/leader, /signals/ik/<a>  StateChange at every change (exact step)
     /signals/push/<a>                 Scalars ‖dx‖ at each push's step (SeriesPoints)
 
@@ -55,6 +66,7 @@ import rerun.blueprint as rrb
 from gpdmp_cli.errors import ReplayError
 from gpdmp_cli.viz.rerun_blueprint import SceneLayout, fit_camera, scene_box, scene_layout
 from gpdmp_cli.viz.rerun_blueprint import default_blueprint as _blueprint
+from gpdmp_cli.viz.rerun_pose import log_object_box, log_tool_frame, object_box
 from gpdmp_cli.viz.rerun_robot import (
     LoadedRobot,
     entity_part,
@@ -74,13 +86,14 @@ from gpdmp_cli.viz.rerun_style import (
     error_colors,
     pale,
 )
-from gpdmp_cli.viz.scene import SceneAgent, SceneArm, Signals
+from gpdmp_cli.viz.scene import PoseSignals, SceneAgent, SceneArm, Signals
 from gpdmp_cli.viz.scene_events import Events
 
 __all__ = [
     "PALETTE",
     "SIGNAL_RATE",
     "Events",
+    "PoseSignals",
     "SceneAgent",
     "SceneArm",
     "Signals",
@@ -152,6 +165,8 @@ def stream_replay(
         lap = time.perf_counter()
         for i, agent in enumerate(agents):
             _log_agent(rec, agent, agent_color(i), t_scene, idx, stride, diagonal)
+            if agent.quat is not None:
+                log_tool_frame(rec, agent.name, agent.x, agent.quat, t_scene, idx, diagonal)
         _log_object(rec, agents, signals, t_scene, idx, diagonal)
         timings["scene_s"] = time.perf_counter() - lap
         lap = time.perf_counter()
@@ -281,10 +296,22 @@ def _log_object(
     diagonal: float,
 ) -> None:
     """The held object: one bar per link between the two agents, coloured by the worse of its
-    formation error (red at ``_object_red_at``) and its tilt (red at TILT_RED_DEG)."""
+    formation error (red at ``_object_red_at``) and its tilt (red at TILT_RED_DEG); a pose
+    link's object is a box (``viz.rerun_pose``), coloured by the worse of its relative
+    position error (its formation error) and its relative rotation error."""
     red_at = _object_red_at(signals)
+    pose = signals.pose
     for link, (a, b) in enumerate(signals.links):
         ea = f"object/{link_part(agents[a].name, agents[b].name)}"
+        qa = agents[a].quat
+        if pose is not None and pose.pose_link[link] and qa is not None:
+            badness = np.fmax(
+                signals.formation_error[idx, link] / red_at,
+                pose.relative_rotation_error[idx, link] / TILT_RED_DEG,
+            )
+            box = object_box(agents[a].x[idx], qa[idx], _pad3(agents[b].x)[idx])
+            log_object_box(rec, ea, box, badness, t_scene)
+            continue
         strips = np.stack([_pad3(agents[a].x)[idx], _pad3(agents[b].x)[idx]], axis=1)
         badness = signals.formation_error[idx, link] / red_at
         if signals.tilt is not None:

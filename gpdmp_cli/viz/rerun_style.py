@@ -20,7 +20,7 @@ PALETTE = np.array(
 )  # fmt: skip
 FILTERED_GREY = np.array([150, 150, 150], dtype=np.uint8)
 #: Radii as fractions of D: with D ~ 2 m for two arms 1.5 m apart, the path is 6 mm thick, the
-#: moving tool marker 2 cm, the held object's bar 1.2 cm.
+#: moving tool marker 2 cm, the held object's bar 1.2 cm, a tool frame's axes 4 mm.
 RADIUS_FRACTION = {
     "path": 0.003,
     "demo": 0.0012,
@@ -28,6 +28,7 @@ RADIUS_FRACTION = {
     "filtered": 0.0015,
     "marker": 0.01,
     "object": 0.006,
+    "axis": 0.002,
 }
 
 

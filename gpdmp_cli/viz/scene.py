@@ -1,7 +1,8 @@
 """What a replay visualisation shows: the agents (with their arms) and the cooperation signals.
 
 Plain validated containers, numpy only, so that building a scene does not import rerun.
-Shapes: T control samples, N agents, n in 1..3 position dims, nq joints, L links.
+Shapes: T control samples, N agents, n in 1..3 position dims, nq joints, L links; quaternions
+(w, x, y, z) of the tool frame in the world (``core.demos.quaternion``).
 """
 
 from __future__ import annotations
@@ -68,12 +69,15 @@ class SceneAgent:
     x: (T, n) reproduced tool/agent position, n in 1..3 (drawn padded with zeros to 3-D).
     demos: per demonstration (positions (T_d, n), training mask (T_d,) bool).
     arm: the robot carrying the tool, or None for a Cartesian agent.
+    quat: (T, 4) the tool's orientation drawn with x (an arm's from its forward kinematics),
+        unit quaternions; None for an agent without orientation (needs n = 3).
     """
 
     name: str
     x: np.ndarray
     demos: tuple[tuple[np.ndarray, np.ndarray], ...] = ()
     arm: SceneArm | None = None
+    quat: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         name = self.name
@@ -99,8 +103,63 @@ class SceneAgent:
             raise ReplayError(
                 f"agent {name!r}: q has {self.arm.q.shape[0]} samples, x has {x.shape[0]}"
             )
+        if self.quat is not None:
+            q = _array(self.quat, f"quat of agent {name!r}", 2)
+            norm = np.linalg.norm(q, axis=1) if q.ndim == 2 and q.shape[1] == 4 else None
+            if q.shape != (x.shape[0], 4) or n != 3 or norm is None or np.any(norm < 0.5):
+                raise ReplayError(
+                    f"quat of agent {name!r} must be ({x.shape[0]}, 4) unit quaternions "
+                    f"(w, x, y, z) of a 3-D agent; got {q.shape} for {n}-D positions"
+                )
+            object.__setattr__(self, "quat", q / norm[:, None])
         object.__setattr__(self, "x", x)
         object.__setattr__(self, "demos", tuple(demos))
+
+
+@dataclass(frozen=True, eq=False)
+class PoseSignals:
+    """The orientation signals of a replay whose agents have an orientation, at the control
+    rate (NaN allowed: an agent without orientation, a link that is not a pose link).
+
+    orientation_error: (T, N) angle between each agent's drawn orientation (an arm's from its
+        forward kinematics) and its demonstrations' at the same time [deg] (RMS over them).
+    ik_orientation_error: (T, N) angle between the reproduced orientation and the arm's
+        reached one [deg] (NaN for Cartesian agents), or None (no arms).
+    pose_link: (L,) bool, the links that keep a relative pose. relative_position_error,
+        relative_rotation_error: (T, L) a pose link's errors, in ``length_unit`` and [deg].
+    """
+
+    orientation_error: np.ndarray
+    pose_link: np.ndarray
+    relative_position_error: np.ndarray
+    relative_rotation_error: np.ndarray
+    ik_orientation_error: np.ndarray | None = None
+    length_unit: str = "mm"
+
+    def __post_init__(self) -> None:
+        for key in ("orientation_error", "ik_orientation_error", "relative_position_error",
+                    "relative_rotation_error"):  # fmt: skip
+            if getattr(self, key) is not None:
+                object.__setattr__(self, key, _array(getattr(self, key), key, 2, finite=False))
+        object.__setattr__(self, "pose_link", np.asarray(self.pose_link))
+
+    def check(self, n_t: int, n_agents: int, n_links: int) -> None:
+        """Raise ReplayError unless the arrays fit T = n_t samples, N agents and L links."""
+        shapes = {
+            "orientation_error": (n_t, n_agents),
+            "ik_orientation_error": (n_t, n_agents),
+            "relative_position_error": (n_t, n_links),
+            "relative_rotation_error": (n_t, n_links),
+        }
+        for key, shape in shapes.items():
+            value = getattr(self, key)
+            if value is not None and value.shape != shape:
+                raise ReplayError(f"{key} must be {shape}, got {value.shape}")
+        if self.pose_link.shape != (n_links,) or self.pose_link.dtype != np.bool_:
+            raise ReplayError(
+                f"pose_link must be ({n_links},) bool, got {self.pose_link.shape} "
+                f"{self.pose_link.dtype}"
+            )
 
 
 @dataclass(frozen=True, eq=False)
@@ -111,7 +170,8 @@ class Signals:
     kappa, eta, phase: (T, N) [1]. leader: (T,) agent index. formation_error: (T, L) in the
     position unit (each link in its own kind); links: (L, 2) agent indices; distance: (L,)
     desired distances d_ij; tilt: (T, L) angle of each link against its offset [deg] (NaN
-    allowed), or None (not drawn).
+    allowed), or None (not drawn); pose: the orientation signals, or None (a position-only
+    replay).
     """
 
     t: np.ndarray
@@ -124,6 +184,7 @@ class Signals:
     links: np.ndarray
     distance: np.ndarray
     tilt: np.ndarray | None = None
+    pose: PoseSignals | None = None
 
     def __post_init__(self) -> None:
         t = _array(self.t, "t", 1)
@@ -158,6 +219,8 @@ class Signals:
             if tilt.shape != (n_t, n_links):
                 raise ReplayError(f"tilt must be ({n_t}, {n_links}), got {tilt.shape}")
             object.__setattr__(self, "tilt", tilt)
+        if self.pose is not None:
+            self.pose.check(n_t, n_agents, n_links)
         for key, arr in per_agent.items():
             object.__setattr__(self, key, arr)
         object.__setattr__(self, "t", t)
