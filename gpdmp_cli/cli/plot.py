@@ -2,7 +2,9 @@
 
 Subcommands (figures of [Fanger2016]): ``forcing`` (Fig. 1), ``reproduction`` (Figs. 2, 4, 7),
 ``cooperation`` (Fig. 4, lower), ``paths`` (Figs. 5, 9), ``formation`` (Fig. 8), ``kappa``
-(Fig. 3), and ``report`` (record, train, replay with none/constant/dynamic cooperation and every
+(Fig. 3); for a model with orientation (issue 20) ``orientation`` (the rotation coordinates and
+the angle to the goal over time) and ``pose`` (each pose link's relative position and rotation
+errors); and ``report`` (record, train, replay with none/constant/dynamic cooperation and every
 figure in one PDF or HTML file). The output format is the suffix of ``-o``; a file is written
 only once the figure is complete (atomically), so an error leaves nothing behind.
 """
@@ -146,6 +148,33 @@ def reproduction(
     save_figure(fig, output, fmt, dpi, typer.echo, force)
 
 
+@plot_app.command("orientation", short_help="Tool orientation over time with the demonstrations.")
+@guarded
+def orientation(
+    replays: list[Path] = _REPLAYS,
+    model: Path | None = _MODEL,
+    no_demos: bool = _NO_DEMOS,
+    label: list[str] | None = _LABELS,
+    output: Path = _output("orientation.png"),
+    dpi: float = _DPI,
+    force: bool = _FORCE,
+) -> None:
+    """Per agent with orientation: the rotation coordinates e = log(R G^T) [deg] and the angle
+    to the goal orientation over time, with the demonstrations', one line per replay; the
+    orientation of the tool reached by the arm (forward kinematics) for robot replays."""
+    from gpdmp_cli.pipeline.plots import demos_for, read_runs, run_labels_for, save_figure
+    from gpdmp_cli.viz.figures import orientation_figure
+    from gpdmp_cli.viz.orientation import oriented_agents
+
+    fmt = _figure_format(output, dpi, force, [*replays, model])
+    runs = read_runs(replays)
+    oriented_agents(runs[0])  # a position-only replay: one line that says so, before the model
+    labels = run_labels_for(runs, label)
+    _team, demos, scale = demos_for(runs, model, no_demos)
+    fig = orientation_figure(runs, labels, demos, scale)
+    save_figure(fig, output, fmt, dpi, typer.echo, force)
+
+
 @plot_app.command(
     "cooperation", short_help="kappa, sigma_hat, eta and the leader over time (Fig. 4)."
 )
@@ -242,6 +271,42 @@ def formation(
     runs = read_runs(replays)
     labels = run_labels_for(runs, label)
     fig = formation_figure(runs, labels, position_unit(None, runs), yscale)
+    save_figure(fig, output, fmt, dpi, typer.echo, force)
+
+
+@plot_app.command("pose", short_help="Relative position and rotation errors of each pose link.")
+@guarded
+def pose(
+    replays: list[Path] = _REPLAYS,
+    model: Path | None = _MODEL,
+    yscale: str = typer.Option(
+        "auto",
+        "--yscale",
+        metavar="SCALE",
+        help="linear | log | auto (log when the replays' peaks differ by more than 100x).",
+    ),
+    label: list[str] | None = _LABELS,
+    output: Path = _output("pose.png"),
+    dpi: float = _DPI,
+    force: bool = _FORCE,
+) -> None:
+    """Per pose link: the relative position error (mm for arms) and the relative rotation
+    error [deg] of the reached tool poses over time, one line per replay; the relative pose
+    comes from the model (--model, default the one the replay names)."""
+    from gpdmp_cli.pipeline.plots import (
+        pose_errors_for,
+        read_runs,
+        run_labels_for,
+        save_figure,
+        team_for,
+    )
+    from gpdmp_cli.viz.figures import pose_figure
+
+    fmt = _figure_format(output, dpi, force, [*replays, model])
+    runs = read_runs(replays)
+    labels = run_labels_for(runs, label)
+    team = team_for(runs[0], model)
+    fig = pose_figure(runs, labels, pose_errors_for(runs, team), yscale)
     save_figure(fig, output, fmt, dpi, typer.echo, force)
 
 

@@ -1,6 +1,7 @@
 """The plot workflow's plumbing, shared by the ``gpdmp plot`` commands and the report: the
 output format from a file name, replay files of one team, the model with their
-demonstrations, legend labels, the position unit, and writing a figure atomically."""
+demonstrations, legend labels, the position unit, the pose links' errors, and writing a figure
+atomically."""
 
 from __future__ import annotations
 
@@ -19,6 +20,8 @@ from gpdmp_cli.io.replay_file import ReplayData, read_replay
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
+
+    from gpdmp_cli.viz.plotdata import PoseErrors
 
 FIGURE_SUFFIXES = ("png", "pdf", "svg")
 REPORT_SUFFIXES = ("pdf", "html")
@@ -150,3 +153,12 @@ def demos_for(
     team = team_for(runs[0], model)
     scale = runs[0].tau / team.agents[0].params.tau
     return team, {a.name: a.demos for a in team.agents}, scale
+
+
+def pose_errors_for(runs: Sequence[ReplayData], team: TeamModel) -> list[PoseErrors]:
+    """Each replay's pose link errors over time (``viz.plotdata.pose_link_errors``) with the
+    relative poses of ``team``, the model the replays were made from."""
+    from gpdmp_cli.viz.plotdata import pose_link_errors
+
+    unit = position_unit(team, runs)
+    return [pose_link_errors(r, team.cooperation, unit) for r in runs]

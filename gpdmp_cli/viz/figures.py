@@ -10,6 +10,8 @@ with its kind:
 ``comparison_figure``        ``paths_figure`` of several replays side by side
 ``formation_figure``         Fig. 8: each link's formation error over time
 ``tilt_figure``              the carried object's tilt over time per link
+``orientation_figure``       issue 20: rotation coordinates and angle to the goal over time
+``pose_figure``              issue 20: each pose link's relative position and rotation errors
 ``kappa_figure``             Fig. 3: kappa_i of eq. (16) over sigma_i, sigma_j
 ===========================  =========================================================
 
@@ -17,6 +19,7 @@ with its kind:
   ``METADATA``, canvases, line styles (``run_styles``), legend handles, demonstration markers;
 - :mod:`gpdmp_cli.viz.series`: forcing, reproduction and cooperation (over phase or time);
 - :mod:`gpdmp_cli.viz.links`: formation error and tilt (per link, over time);
+- :mod:`gpdmp_cli.viz.orientation`: the orientation and the pose links' errors (over time);
 - :mod:`gpdmp_cli.viz.spatial`: paths, side-by-side paths and the kappa surface.
 
 No pyplot: figures are ``Figure`` objects (no display, no global state); ``figure_bytes``
@@ -30,6 +33,7 @@ compose several figures on one page). Artists carry a ``gid`` naming what they s
 from __future__ import annotations
 
 from gpdmp_cli.viz.links import RUN_COLORS, formation_figure, tilt_figure
+from gpdmp_cli.viz.orientation import orientation_figure, pose_figure
 from gpdmp_cli.viz.series import (
     COOPERATION_ROWS,
     cooperation_figure,
@@ -70,7 +74,9 @@ __all__ = [
     "forcing_figure",
     "formation_figure",
     "kappa_figure",
+    "orientation_figure",
     "paths_figure",
+    "pose_figure",
     "reproduction_figure",
     "run_styles",
     "styled",

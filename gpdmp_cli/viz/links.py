@@ -75,13 +75,23 @@ def tilt_figure(
     )  # fmt: skip
 
 
-def _run_line(k: int, n: int) -> dict[str, Any]:
+def run_line(k: int, n: int) -> dict[str, Any]:
     """Colour and width of the line of replay k of n: earlier replays wider, so that equal
     curves stay visible."""
     return {"color": RUN_COLORS[k % len(RUN_COLORS)], "lw": 1.2 + 0.8 * (n - 1 - k)}
 
 
-def _resolve_yscale(yscale: str, values: Sequence[np.ndarray]) -> str:
+def set_yscale(ax: Any, yscale: str, values: Sequence[np.ndarray]) -> None:
+    """``yscale`` ("linear" or "log") on ``ax`` showing the series ``values``; on a log scale
+    zeros (the start) are not drawn, and six decades below the peak are kept."""
+    ax.set_yscale(yscale)
+    if yscale == "log":
+        peak = max(float(np.nanmax(v, initial=0.0)) for v in values)
+        if peak > 0:
+            ax.set_ylim(bottom=max(ax.get_ylim()[0], peak * 1e-6))
+
+
+def resolve_yscale(yscale: str, values: Sequence[np.ndarray]) -> str:
     """ "linear" or "log"; "auto" is log when the replays' peaks differ by more than 100x."""
     if yscale not in ("linear", "log", "auto"):
         raise ConfigError(f"--yscale must be linear, log or auto, got {yscale!r}")
@@ -104,7 +114,7 @@ def _link_series_figure(
 ) -> Figure:
     """One panel per link of a (T, L) series per replay (``values``), one line per replay.
     ylabel(run, link) and about(d_ij): the panel's y label and the note in its title."""
-    yscale = _resolve_yscale(yscale, values)
+    yscale = resolve_yscale(yscale, values)
     L = runs[0].links.shape[0]
     styles = style.run_styles([r.cooperation for r in runs])
     names = runs[0].names
@@ -117,19 +127,15 @@ def _link_series_figure(
             idx = thin_indices(np.nan_to_num(y))
             ax.plot(
                 run.t[idx], y[idx], ls=styles[k], gid=f"formation:{k}:{li}",
-                **_run_line(k, len(runs)),
+                **run_line(k, len(runs)),
             )  # fmt: skip
-        ax.set_yscale(yscale)
-        if yscale == "log":  # zeros (the start) are not drawn; keep six decades below the peak
-            peak = max(float(np.nanmax(v[:, li], initial=0.0)) for v in values)
-            if peak > 0:
-                ax.set_ylim(bottom=max(ax.get_ylim()[0], peak * 1e-6))
+        set_yscale(ax, yscale, [v[:, li] for v in values])
         d = runs[0].distance[li]
         ax.set_title(f"link {names[a]} – {names[b]} ({about(d)})", loc="left")
         ax.set_ylabel(ylabel(runs[0], li))
     axs[-1].set_xlabel("time [s]")
     handles = [
-        Line2D([], [], ls=ls, label=f"replay: {lab}", **_run_line(k, len(runs)))
+        Line2D([], [], ls=ls, label=f"replay: {lab}", **run_line(k, len(runs)))
         for k, (lab, ls) in enumerate(zip(labels, styles, strict=True))
     ]
     style.add_legend(canvas, handles)

@@ -1,9 +1,9 @@
 """The numbers behind the figures of :mod:`gpdmp_cli.viz.figures`, without matplotlib.
 
 Forcing-term curves over the log-phase (Fig. 1 of [Fanger2016]), the kappa surface of eq. (16)
-(Fig. 3), the plane of a spatial plot (Figs. 5, 9), legend labels of replays, the metrics
-table, and the thinning of long signals for drawing. Shapes: q query points, n output dims,
-T samples, m training samples.
+(Fig. 3), the plane of a spatial plot (Figs. 5, 9), the pose links' errors, legend labels of
+replays, the metrics table, and the thinning of long signals for drawing. Shapes: q query
+points, n output dims, T samples, m training samples, N agents, L links.
 """
 
 from __future__ import annotations
@@ -11,14 +11,18 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from gpdmp_cli.core.dmp.model import AgentModel
 from gpdmp_cli.core.gp.lwr import fit_lwr
 from gpdmp_cli.core.team.cooperation import Cooperation, gains, normalised_sigma
-from gpdmp_cli.errors import ConfigError
+from gpdmp_cli.core.team.team_metrics import pose_errors
+from gpdmp_cli.errors import ConfigError, ModelFileError
+
+if TYPE_CHECKING:  # plain-array containers; no file access here
+    from gpdmp_cli.io.replay_file import AgentTrack, ReplayData
 
 DIM_NAMES = "xyz"
 PLANES = ("xy", "yx", "xz", "zx", "yz", "zy", "3d")
@@ -151,6 +155,49 @@ def plane_axes(plane: str | None, motion: np.ndarray) -> tuple[int, ...]:
     return axes
 
 
+def reached_quat(track: AgentTrack) -> np.ndarray:
+    """(T, 4) the orientation an agent reached: an arm's from the forward kinematics of its
+    joints (quat_tool), else the reproduced one; ConfigError without orientation."""
+    q = track.quat_tool if track.quat_tool is not None else track.quat
+    if q is None:
+        raise ConfigError(f"agent {track.name!r} has no orientation")
+    return q
+
+
+@dataclass(frozen=True, eq=False)
+class PoseErrors:
+    """A replay's pose links' errors over time: position (T, L) in ``length_unit`` and
+    rotation (T, L) [deg] (NaN for the links that are not pose links, pose_link (L,) False)."""
+
+    pose_link: np.ndarray
+    position: np.ndarray
+    rotation: np.ndarray
+    length_unit: str
+
+
+def pose_link_errors(run: ReplayData, coop: Cooperation, unit: str) -> PoseErrors:
+    """The relative position and rotation errors of the pose links of ``run`` on its reached
+    poses (``AgentTrack.position``, ``reached_quat``), the relative poses taken from the model's
+    cooperation ``coop`` (the replay file has its links, not the poses); positions in ``unit``,
+    shown in mm when it is "m"."""
+    L = run.links.shape[0]
+    if coop.links.shape != run.links.shape or not np.array_equal(coop.links, run.links):
+        raise ModelFileError(
+            f"{run.path} has links {run.links.tolist()}, its model {coop.links.tolist()}; pass "
+            "the model the replay was made from (--model)"
+        )
+    pose_link = np.array([k == "pose" for k in coop.kinds], dtype=bool)
+    T = run.t.shape[0]
+    position, rotation = np.full((T, L), np.nan), np.full((T, L), np.nan)
+    if pose_link.any():
+        x = np.stack([a.position for a in run.agents], axis=1)
+        quat = np.stack([reached_quat(a) for a in run.agents], axis=1)
+        position, rotation = pose_errors(x, quat, coop)
+    if unit == "m":
+        return PoseErrors(pose_link, 1e3 * position, rotation, "mm")
+    return PoseErrors(pose_link, position, rotation, unit)
+
+
 def run_labels(
     schemes: Sequence[str], stems: Sequence[str], regressors: Sequence[str | None] | None = None
 ) -> list[str]:
@@ -172,15 +219,36 @@ def _num(v: Any, fmt: str = "{:.4g}") -> str:
     return fmt.format(v)
 
 
+def tilt_max(m: dict[str, Any]) -> float | None:
+    """The largest tilt [deg] of the links that are not pose links (a pose link's object turns
+    as taught: its angle to the start's offset is no error); the team's for older files."""
+    links = m.get("links")
+    if links is None:
+        return m.get("tilt_max_deg")
+    tilts = [lk["tilt_max_deg"] for lk in links
+             if lk.get("formation") != "pose" and lk.get("tilt_max_deg") is not None]  # fmt: skip
+    return max(tilts) if tilts else None
+
+
+def _pose_links(m: dict[str, Any]) -> list[dict[str, Any]]:
+    return [lk for lk in m.get("links", []) if "relative_rotation_error_max_deg" in lk]
+
+
 def metrics_rows(
     labels: Sequence[str], metrics: Sequence[dict[str, Any]], unit: str
 ) -> tuple[list[str], list[list[str]]]:
     """The metrics of several replays as a table: header and one row per replay and agent.
 
     The formation error (each link in its own kind), and with links that have an offset the
-    largest distance error and tilt (team quantities), are on the first row of each replay.
-    Lengths in metres (``unit`` "m", a team of arms) are shown in mm."""
+    largest distance error and tilt (team quantities; the tilt of the links that are not pose
+    links), are on the first row of each replay; with orientation, the orientation tracking
+    RMSE and goal error per agent and the pose links' largest relative position and rotation
+    errors. Lengths in metres (``unit`` "m", a team of arms) are shown in mm."""
     robots = any("ik_residual_max" in a for m in metrics for a in m["agents"].values())
+    oriented = any(
+        "orientation_tracking_rmse_deg" in a for m in metrics for a in m["agents"].values()
+    )
+    posed = any(_pose_links(m) for m in metrics)
     scale = 1.0
     if unit == "m":
         unit, scale = "mm", 1e3
@@ -195,18 +263,27 @@ def metrics_rows(
         f"RMSE all [{unit}]",
         f"goal error [{unit}]",
     ]
+    if oriented:
+        header += ["orientation RMSE [deg]", "orientation goal error [deg]"]
     if robots:
         header += [f"IK residual max [{unit}]", "limit hits", "velocity hits"]
     header += [f"formation max [{unit}]", f"formation RMS [{unit}]"]
-    tilted = any(m.get("tilt_max_deg") is not None for m in metrics)
+    tilted = any(tilt_max(m) is not None for m in metrics)
     if tilted:
         header += [f"distance error max [{unit}]", "tilt max [deg]"]
+    if posed:
+        header += [f"relative position max [{unit}]", "relative rotation max [deg]"]
     rows = []
     for label, m in zip(labels, metrics, strict=True):
         for k, (name, a) in enumerate(m["agents"].items()):
             row = [label if k == 0 else "", name]
             row += [length(a.get(key)) for key in ("tracking_rmse", "tracking_rmse_all")]
             row.append(length(a.get("goal_error")))
+            if oriented:
+                row += [
+                    _num(a.get(key), "{:.3g}")
+                    for key in ("orientation_tracking_rmse_deg", "orientation_goal_error_deg")
+                ]
             if robots:
                 row.append(length(a.get("ik_residual_max")))
                 row += [
@@ -219,8 +296,17 @@ def metrics_rows(
                 row += ["", ""]
             if tilted and k == 0:
                 dist = [lk["distance_error_max"] for lk in m.get("links", [])]
-                row += [length(max(dist) if dist else None), _num(m.get("tilt_max_deg"), "{:.3g}")]
+                row += [length(max(dist) if dist else None), _num(tilt_max(m), "{:.3g}")]
             elif tilted:
+                row += ["", ""]
+            if posed and k == 0:
+                pose = _pose_links(m)
+                row += [
+                    length(max((lk["relative_position_error_max"] for lk in pose), default=None)),
+                    _num(max((lk["relative_rotation_error_max_deg"] for lk in pose),
+                             default=None), "{:.3g}"),
+                ]  # fmt: skip
+            elif posed:
                 row += ["", ""]
             rows.append(row)
     return header, rows

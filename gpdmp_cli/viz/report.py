@@ -4,10 +4,12 @@ constant and dynamic cooperation, plus the metrics table, as one multi-page PDF 
 fixed SVG/PNG settings).
 
 Page order: summary with the metrics table, forcing term (Fig. 1 of [Fanger2016]), reproduction
-(Figs. 2, 4, 7), cooperation gains of the dynamic replay (Fig. 4, lower), spatial paths (Figs. 5,
-9; 2-D and 3-D positions only), formation error (Fig. 8; teams with links only), tilt of the
-carried object (links with an offset), the paper's model beside gpdmp's (when both were replayed
-with dynamic cooperation), kappa of eq. (16) (Fig. 3). Each page has its builder (``_PAGES``).
+(Figs. 2, 4, 7), orientation (agents with orientation), cooperation gains of the dynamic replay
+(Fig. 4, lower), spatial paths (Figs. 5, 9; 2-D and 3-D positions only), formation error (Fig. 8;
+teams with links only), the relative pose of the carried object (pose links), tilt of the
+carried object (links with an offset that are not pose links: a pose link's object turns as
+taught), the paper's model beside gpdmp's (when both were replayed with dynamic cooperation),
+kappa of eq. (16) (Fig. 3). Each page has its builder (``_PAGES``).
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ from gpdmp_cli.viz.plotdata import (
     kappa_grid,
     metrics_rows,
     plane_axes,
+    pose_link_errors,
 )
 
 if TYPE_CHECKING:
@@ -186,6 +189,22 @@ def _reproduction_page(d: _Replays) -> _PageOrNote:
     )  # fmt: skip
 
 
+def _orientation_page(d: _Replays) -> _PageOrNote:
+    if not any(a.quat is not None for a in d.runs[0].agents):
+        return None
+    return Page(
+        "Orientation",
+        "Per agent with orientation: the rotation coordinates e = log(R Gᵀ) (the rotation "
+        "from the goal orientation G to the tool's R, in world axes, in degrees) and the "
+        "angle to the goal ‖e‖ over time, the demonstrations' (filled: training samples, "
+        "hollow: filtered out) and one line per replay; for arms the orientation reached "
+        "(forward kinematics of the joints).",
+        figures.orientation_figure(
+            d.runs, d.labels, d.demos, d.time_scale, title="Orientation of the tools"
+        ),
+    )
+
+
 def _cooperation_page(d: _Replays) -> _PageOrNote:
     """The gains of the dynamic replay, else of the last one."""
     runs, labels = d.runs, d.labels
@@ -226,10 +245,28 @@ def _formation_page(d: _Replays) -> _PageOrNote:
     )
 
 
+def _pose_page(d: _Replays) -> _PageOrNote:
+    if "pose" not in d.team.cooperation.kinds:
+        return None
+    unit = "mm" if d.unit == "m" else d.unit
+    return Page(
+        "Relative pose of the carried object",
+        "Each pose link's relative position error ‖R_aᵀ (x_b − x_a) − r_ab‖ [" + unit + "] "
+        "and relative rotation error (the angle of R_abᵀ R_aᵀ R_b) [deg] over time: how far "
+        "the second tool is from where the first tool's grasp of a rigid object puts it "
+        "(T_aᵀ T_b as taught), one line per replay.",
+        figures.pose_figure(
+            d.runs, d.labels, [pose_link_errors(r, d.team.cooperation, d.unit) for r in d.runs]
+        ),
+    )
+
+
 def _tilt_page(d: _Replays) -> _PageOrNote:
     runs = d.runs
     if not runs[0].links.shape[0] or runs[0].n_dims < 2 or all(r.tilt is None for r in runs):
         return None
+    if all(k == "pose" for k in d.team.cooperation.kinds):
+        return None  # its object turns as taught: the angle to the start's offset is no error
     return Page(
         "Tilt of the carried object",
         "The angle between x_j − x_i and the link's offset (the relative position "
@@ -273,9 +310,11 @@ def _kappa_page(_d: _Replays) -> _PageOrNote:
 _PAGES: tuple[Callable[[_Replays], _PageOrNote], ...] = (
     _forcing_page,
     _reproduction_page,
+    _orientation_page,
     _cooperation_page,
     _paths_page,
     _formation_page,
+    _pose_page,
     _tilt_page,
     _comparison_page,
     _kappa_page,

@@ -18,7 +18,7 @@ from matplotlib.lines import Line2D
 
 from gpdmp_cli.core.demos.demo import Demonstration
 from gpdmp_cli.viz import style
-from gpdmp_cli.viz.plotdata import DIM_NAMES, thin_indices
+from gpdmp_cli.viz.plotdata import DIM_NAMES, thin_indices, tilt_max
 
 if TYPE_CHECKING:  # the figures read these plain-array containers; no file access here
     from gpdmp_cli.io.replay_file import ReplayData
@@ -126,7 +126,7 @@ def comparison_figure(
     root = Figure(figsize=(6.0 * len(runs), 5.4), layout="constrained")
     subs = np.atleast_1d(root.subfigures(1, len(runs), squeeze=False)).ravel()
     for sub, run, label in zip(subs, runs, labels, strict=True):
-        tilt = run.metrics.get("tilt_max_deg")
+        tilt = tilt_max(run.metrics)
         paths_figure(
             [run], [label], demos, unit, dims, t_end=t_end, fig=sub, legend=False,
             title=label + (f" (tilt max {tilt:.2g}°)" if tilt is not None else ""),

@@ -8,12 +8,21 @@ import json
 import re
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import h5py
+import numpy as np
 import pytest
+from numpy.testing import assert_allclose
+from rerun.chunk import RrdReader
+from scipy.spatial.transform import Rotation
 from typer.testing import CliRunner, Result
 
 from gpdmp_cli.cli import app as app_module
+from gpdmp_cli.io.model import read_model
+from gpdmp_cli.io.replay_file import read_replay
+from gpdmp_cli.viz.figures import orientation_figure, pose_figure
+from gpdmp_cli.viz.plotdata import pose_link_errors
 
 app = app_module.app
 runner = CliRunner()
@@ -34,6 +43,65 @@ def sim3(
     tmp_path_factory: pytest.TempPathFactory, plot_scenario: Callable[..., dict[str, Path]]
 ) -> dict[str, Path]:
     return plot_scenario(tmp_path_factory.getbasetemp(), "sim3", ("constant", "dynamic"))
+
+
+#: The pose pair: two hand-held tools ("a", "b"; Cartesian CSV with quaternions) carry a rigid
+#: 0.3 m object for 2 s at 250 Hz while it turns 40 deg about z and tilts up to 15 deg about y;
+#: b holds it at a + R_a (0.3, 0, 0) with R_b = R_a R_z(180 deg); one link (a pose link, the
+#: default between agents with orientation).
+PAIR_RATE, PAIR_DURATION, PAIR_LENGTH = 250.0, 2.0, 0.3  # [Hz], [s], [m]
+PAIR_CONFIG = """[[agent]]
+name = "a"
+recording = "a.csv"
+
+[[agent]]
+name = "b"
+recording = "b.csv"
+
+[[link]]
+between = ["a", "b"]
+"""
+
+
+def _pair_rotations(t: np.ndarray) -> Rotation:
+    s = t / PAIR_DURATION
+    mj = 10 * s**3 - 15 * s**4 + 6 * s**5
+    turn = Rotation.from_rotvec(np.radians(40.0) * mj[:, None] * [0.0, 0.0, 1.0])
+    tilt = Rotation.from_rotvec(np.radians(15.0) * np.sin(np.pi * mj)[:, None] * [0.0, 1.0, 0.0])
+    return turn * tilt
+
+
+def write_pair(folder: Path) -> Path:
+    """The pose pair's two CSVs (positions with 0.1 mm noise) and config; the config's path."""
+    t = np.arange(round(PAIR_DURATION * PAIR_RATE) + 1) / PAIR_RATE
+    s = t / PAIR_DURATION
+    mj = 10 * s**3 - 15 * s**4 + 6 * s**5
+    Ra = _pair_rotations(t)
+    xa = np.stack([0.25 * mj, -0.1 * mj, 0.05 * np.sin(np.pi * mj)], axis=1)
+    xb = xa + Ra.apply([PAIR_LENGTH, 0.0, 0.0])
+    rng = np.random.default_rng(1)
+    for name, x, R in (("a", xa, Ra), ("b", xb, Ra * Rotation.from_euler("z", np.pi))):
+        xyzw = R.as_quat()
+        table = np.column_stack([t, x + 1e-4 * rng.standard_normal(x.shape), xyzw[:, 3],
+                                 xyzw[:, :3]])  # fmt: skip
+        np.savetxt(folder / f"{name}.csv", table, delimiter=",", header="t,x,y,z,qw,qx,qy,qz",
+                   comments="", fmt="%.12g")  # fmt: skip
+    (folder / "pair.toml").write_text(PAIR_CONFIG)
+    return folder / "pair.toml"
+
+
+@pytest.fixture(scope="module")
+def pair(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """The pose pair recorded, trained and replayed (dynamic cooperation; with its .rrd)."""
+    d = tmp_path_factory.mktemp("pair")
+    config = write_pair(d)
+    for args in (("record", config, "-o", d / "demos.h5"),
+                 ("train", d / "demos.h5", "-o", d / "model.h5"),
+                 ("replay", d / "model.h5", "-o", d / "replay.h5", "--rerun", "save")):  # fmt: skip
+        res = run(*args)
+        assert res.exit_code == 0, res.output
+    return {"config": config, "model": d / "model.h5", "replay": d / "replay.h5",
+            "rrd": d / "replay.rrd"}  # fmt: skip
 
 
 def run(*args: str | Path) -> Result:
@@ -62,18 +130,25 @@ def pdf_pages(data: bytes) -> int:
         ("paths", ("sim3:constant", "sim3:dynamic", "--plane", "yx"), "png"),
         ("formation", ("sim3:constant", "sim3:dynamic", "--yscale", "log"), "pdf"),
         ("kappa", ("--kappa-max", "10"), "png"),
+        ("forcing", ("pair:model",), "png"),  # 6 dims: positions and rotation coordinates
+        ("orientation", ("pair:replay",), "png"),
+        ("pose", ("pair:replay", "--yscale", "log"), "svg"),
     ],
 )
 def test_each_command_writes_its_format(
     command: str,
     inputs: tuple[str, ...],
     fmt: str,
-    sim2: dict[str, Path],
-    sim3: dict[str, Path],
+    request: pytest.FixtureRequest,
     tmp_path: Path,
 ) -> None:
-    files = {"sim2": sim2, "sim3": sim3}
-    args = [files[a.split(":")[0]][a.split(":")[1]] if ":" in a else a for a in inputs]
+    def resolve(a: str) -> str | Path:
+        if ":" not in a:
+            return a
+        fixture, key = a.split(":")
+        return request.getfixturevalue(fixture)[key]  # only the scenarios the case needs
+
+    args = [resolve(a) for a in inputs]
     out = tmp_path / f"{command}.{fmt}"
     res = run("plot", command, *args, "-o", out)
     assert res.exit_code == 0, res.output
@@ -187,6 +262,8 @@ ERRORS = [
     (("forcing", "sim2:model", "--agent", "nobody"), "--agent 'nobody'"),
     (("forcing", "sim2:model", "--dpi", "0"), "--dpi must be between"),
     (("kappa", "--kappa-max", "-1"), "--kappa-max must be a number > 0"),
+    (("orientation", "sim2:dynamic"), "has no orientation (its agents learnt positions only)"),
+    (("pose", "sim3:dynamic"), "has no pose links"),
     (("report", "x:nowhere.toml"), "nowhere.toml does not exist"),
     (("report", "x:" + str(REPO / "configs" / "sim2.toml"), "--dt", "-1"), "--dt must be a number"),
 ]
@@ -238,3 +315,80 @@ def test_report_refuses_a_figure_suffix_before_any_work(tmp_path: Path) -> None:
     res = run("plot", "report", REPO / "configs" / "sim2.toml", "-o", out)
     assert_clean_error(res, "give a file name ending in .pdf or .html")
     assert list(tmp_path.iterdir()) == []  # not even the cache folder
+
+
+# ------------------------------------------------------------------ orientation (issue 20)
+
+
+def _lines(fig: Any) -> dict[str, Any]:
+    return {ln.get_gid(): ln for ax in fig.axes for ln in ax.get_lines() if ln.get_gid()}
+
+
+def test_the_orientation_figure_shows_the_rotation_coordinates_about_the_goal(
+    pair: dict[str, Path],
+) -> None:
+    """Each agent's lines are e = log(R Gᵀ) [deg] of the replay's orientations about its goal
+    G (checked with scipy's rotation vectors) and its angle to the goal ‖e‖; the
+    demonstrations are drawn beside them, in fewer dots than samples."""
+    run = read_replay(pair["replay"])
+    team = read_model(pair["model"])
+    fig = orientation_figure([run], ["dynamic"], {a.name: a.demos for a in team.agents})
+    lines = _lines(fig)
+    for a in run.agents:
+        assert a.quat is not None and a.goal_quat is not None
+        R = Rotation.from_quat(np.column_stack([a.quat[:, 1:], a.quat[:, 0]]))
+        G = Rotation.from_quat([*a.goal_quat[1:], a.goal_quat[0]])
+        e = np.degrees((R * G.inv()).as_rotvec())
+        for c in range(3):
+            # the same rotation vectors by two routes (gpdmp's log map, scipy's): 1e-9 deg
+            assert_allclose(lines[f"run:0:{a.name}:e{c}"].get_ydata(), e[:, c], atol=1e-9)
+        assert_allclose(lines[f"angle:0:{a.name}"].get_ydata(), np.linalg.norm(e, axis=1),
+                        atol=1e-9)  # fmt: skip
+        assert np.max(np.linalg.norm(e, axis=1)) > 35.0  # the 40 deg turn is in the figure
+        demo = lines[f"demo:{a.name}:0:e2"].get_xdata()
+        assert 0 < demo.size < team.agents[0].demos[0].t.size  # thinned to dots
+    assert [ax.get_ylabel() for ax in fig.axes[:2]] == ["e [deg]", "‖e‖ [deg]"]
+
+
+def test_the_pose_figure_is_the_replays_own_relative_pose_error(pair: dict[str, Path]) -> None:
+    """The relative position error drawn for the pose link is the replay's formation error of
+    that link (the error it was replayed with, in its own kind), and the rotation error's
+    peak the one in its metrics."""
+    run = read_replay(pair["replay"])
+    team = read_model(pair["model"])
+    errors = pose_link_errors(run, team.cooperation, "units")
+    lines = _lines(pose_figure([run], ["dynamic"], [errors]))
+    # two computations of one quantity (the replay's, the figure's); the file keeps the
+    # formation error in float32: 1e-6 relative
+    assert_allclose(lines["pose:0:0:position"].get_ydata(), run.formation_error[:, 0],
+                    rtol=1e-6, atol=1e-12)  # fmt: skip
+    peak = run.metrics["links"][0]["relative_rotation_error_max_deg"]
+    assert_allclose(np.max(lines["pose:0:0:rotation"].get_ydata()), peak, rtol=1e-9)
+
+
+def test_the_replay_scene_of_the_pose_pair_draws_its_orientation(pair: dict[str, Path]) -> None:
+    """The replay's .rrd has the tool frames, the box and the orientation signals, and no tilt
+    plot: the object of a pose link turns as taught (gpdmp_cli.viz.replay_scene)."""
+    entities: dict[str, set[str]] = {}
+    for chunk in RrdReader(pair["rrd"]).stream().to_chunks():
+        names = set(chunk.to_record_batch().schema.names)
+        entities.setdefault(chunk.entity_path, set()).update(names)
+    assert "Arrows3D:vectors" in entities["/a/tool_frame"] | entities["/b/tool_frame"]
+    assert "Boxes3D:quaternions" in entities["/object/a-b"]
+    for key in ("relative_position_error", "relative_rotation_error"):
+        assert f"/signals/{key}/a-b" in entities
+    assert {"/signals/orientation_error/a", "/signals/orientation_error/b"} <= set(entities)
+    assert not [e for e in entities if e.startswith("/signals/tilt")]
+
+
+def test_the_report_of_a_pose_pair_has_the_orientation_and_pose_pages(
+    pair: dict[str, Path], tmp_path: Path
+) -> None:
+    html = tmp_path / "pair.html"
+    res = run("plot", "report", pair["config"], "-o", html)
+    assert res.exit_code == 0, res.output
+    text = html.read_text(encoding="utf-8")
+    headings = re.findall(r"<h2>(.*?)</h2>", text)
+    assert "Orientation" in headings and "Relative pose of the carried object" in headings
+    assert "Tilt of the carried object" not in headings  # a pose link's turn is no tilt
+    assert "<th>orientation RMSE [deg]</th>" in text and "relative rotation max" in text
