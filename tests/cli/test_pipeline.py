@@ -181,8 +181,8 @@ def test_help_summaries_are_whole_sentences_and_every_writer_has_force() -> None
     top = _summaries(run("--help").output)
     plots = _summaries(run("plot", "--help").output)
     assert set(top) == {"record", "train", "replay", "inspect", "view", "plot"}
-    assert set(plots) == {"forcing", "reproduction", "cooperation", "paths", "formation",
-                          "kappa", "report"}  # fmt: skip
+    assert set(plots) == {"forcing", "reproduction", "orientation", "cooperation", "paths",
+                          "formation", "pose", "kappa", "report"}  # fmt: skip
     for name, summary in {**top, **plots}.items():
         assert summary.endswith(".") and not summary.endswith("..."), (name, summary)
         assert summary.count("(") == summary.count(")"), (name, summary)
