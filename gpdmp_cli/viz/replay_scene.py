@@ -13,7 +13,13 @@ from pathlib import Path
 import numpy as np
 
 from gpdmp_cli.core.demos.demo import Demonstration
-from gpdmp_cli.core.demos.quaternion import rotation_angle
+from gpdmp_cli.core.demos.quaternion import (
+    conjugate,
+    exp_map,
+    log_map,
+    multiply,
+    rotation_angle,
+)
 from gpdmp_cli.core.team.cooperation import Cooperation
 from gpdmp_cli.core.team.model import TeamModel
 from gpdmp_cli.core.team.replay import ReplayResult
@@ -110,21 +116,32 @@ def demo_angle_deg(
 ) -> np.ndarray:
     """(T,) the angle [deg] between orientations quat (T, 4) at times t (T,) [s] and an
     agent's demonstrations (their trained orientation) at the same time, their time scaled
-    by ``time_scale`` (tau_replay / tau_train) and held at their last sample after their end;
-    RMS over the demonstrations with an orientation (NaN without any). Each replay sample
-    takes the demonstration's sample nearest in time, as the orientation tracking metric."""
+    by ``time_scale`` (tau_replay / tau_train) and held at their ends; RMS over the
+    demonstrations with an orientation (NaN without any). A demonstration's orientation
+    between two samples is interpolated along the shorter rotation between them (slerp): the
+    nearest sample instead would add the turn of half a sample step (0.07 deg at 37 deg/s and
+    250 Hz), more than a good replay's error."""
     sq = []
     for d in demos:
         if d.quat is None:
             continue
-        td = (d.t - d.t[0]) * time_scale
-        tr = t - t[0]
-        k = np.clip(np.searchsorted(td, tr), 1, max(td.shape[0] - 1, 1))
-        k = np.where(tr - td[k - 1] < td[k] - tr, k - 1, k)  # the nearer of the two neighbours
-        sq.append(np.degrees(rotation_angle(quat, d.quat[k])) ** 2)
+        at = _slerp(d.t - d.t[0], d.quat, (t - t[0]) / time_scale)
+        sq.append(np.degrees(rotation_angle(quat, at)) ** 2)
     if not sq:
         return np.full(t.shape[0], np.nan)
     return np.sqrt(np.mean(sq, axis=0))
+
+
+def _slerp(td: np.ndarray, qd: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """(T, 4) the orientations qd (K, 4) at times td (K,) [s] interpolated at t (T,) [s]
+    (clipped to [td[0], td[-1]]): q_k exp(u log(q_k* q_k+1)), u the fraction of the step."""
+    if td.shape[0] == 1:
+        return np.repeat(qd, t.shape[0], axis=0)
+    tc = np.clip(t, td[0], td[-1])
+    k = np.clip(np.searchsorted(td, tc, side="right") - 1, 0, td.shape[0] - 2)
+    u = (tc - td[k]) / (td[k + 1] - td[k])
+    step = log_map(multiply(conjugate(qd[k]), qd[k + 1]))  # the rotation from k to k + 1
+    return multiply(qd[k], exp_map(u[:, None] * step))
 
 
 def pose_signals(

@@ -40,6 +40,8 @@ AXIS_COLORS = np.array([[220, 40, 40], [40, 170, 40], [40, 80, 230]], dtype=np.u
 #: and 16 mm thick, wide enough to show its roll, thin enough not to hide the tool frames.
 BOX_WIDTH = 0.25
 BOX_THICKNESS = 0.04
+#: The box's opacity (of 255): the tool frames and markers at its ends show through it.
+BOX_ALPHA = 160
 
 
 @dataclass(frozen=True, eq=False)
@@ -107,6 +109,6 @@ def log_object_box(
     columns = rr.Boxes3D.columns(
         centers=box.centers,
         quaternions=_xyzw(quat_from_matrix(box.rotations)),
-        colors=error_colors(badness, 1.0),
+        colors=np.column_stack([error_colors(badness, 1.0), np.full(badness.shape, BOX_ALPHA)]),
     )
     rec.send_columns(entity, indexes=[t_scene], columns=columns)

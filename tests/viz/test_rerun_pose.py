@@ -19,10 +19,9 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 from rerun.chunk import RrdReader
-from scipy.spatial.transform import Rotation
+from scipy.spatial.transform import Rotation, Slerp
 
 from gpdmp_cli.core.demos.demo import Demonstration
-from gpdmp_cli.core.demos.quaternion import matrix_from_quat
 from gpdmp_cli.errors import ReplayError
 from gpdmp_cli.viz.replay_scene import demo_angle_deg
 from gpdmp_cli.viz.rerun_blueprint import TITLES
@@ -217,24 +216,22 @@ def test_object_box_of_a_vertical_link_is_a_frame() -> None:
 
 def test_demo_angle_is_the_angle_to_the_demonstration_at_the_same_time() -> None:
     """A replay that is the demonstration turned by 5 deg about a fixed axis is 5 deg from it
-    at every sample, also after the demonstration's end (its last sample held) and with its
-    time scaled (tau_replay / tau_train = 2: the demonstration's sample k at 2 t_k)."""
+    at every sample: between the demonstration's samples (interpolated along the shorter
+    rotation, as scipy's Slerp), after its end (its last sample held) and with its time
+    scaled (tau_replay / tau_train = 2: the demonstration's sample k at 2 t_k)."""
     t_demo = np.linspace(0.0, 1.0, 101)
     R = _rotations(2.0 * t_demo)
     demo = Demonstration(t=t_demo, x=np.zeros((101, 3)), xd=np.zeros((101, 3)),
                          xdd=np.zeros((101, 3)), mask=np.ones(101, dtype=bool),
                          quat=_wxyz(R))  # fmt: skip
-
-    t = np.linspace(0.0, 3.0, 151)  # on the scaled samples (0.02 s), past their end at 2 s
-    k = np.minimum(np.arange(151), 100)
+    t = np.sort(np.r_[np.linspace(0.0, 3.0, 151), np.random.default_rng(3).uniform(0, 2, 200)])
     offset = Rotation.from_rotvec(np.radians(5.0) * np.array([0.6, 0.0, 0.8]))
-    replay = _wxyz(R[k] * offset)
-    got = demo_angle_deg(t, replay, (demo,), 2.0)
-    assert_allclose(got, 5.0, rtol=0, atol=1e-9)  # float64 angles of exact rotations
-    late = t.copy()
-    late[1:] += 0.008  # 0.4 of a scaled demonstration step late: the same nearest samples
-    assert_allclose(demo_angle_deg(late, replay, (demo,), 2.0), 5.0, rtol=0, atol=1e-9)
-    assert_allclose(matrix_from_quat(replay[:1]), (R[:1] * offset).as_matrix(), atol=1e-12)
+    between = Slerp(t_demo, R)(np.minimum(t / 2.0, 1.0))
+    got = demo_angle_deg(t, _wxyz(between * offset), (demo,), 2.0)
+    # float64 angles of the same rotations, interpolated by two routes: 1e-9 deg
+    assert_allclose(got, 5.0, rtol=0, atol=1e-9)
+    plain = demo_angle_deg(t, _wxyz(between), (demo,), 2.0)
+    assert_allclose(plain, 0.0, rtol=0, atol=1e-9)
 
 
 def test_pose_signals_of_the_wrong_shape_are_refused() -> None:
