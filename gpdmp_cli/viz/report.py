@@ -43,6 +43,10 @@ if TYPE_CHECKING:
 
 #: A4 landscape [in], the size of the summary page.
 A4_LANDSCAPE = (11.69, 8.27)
+#: The metrics table's font size [pt], and the smaller one of a table of more columns than
+#: TABLE_COLUMNS (a team of arms with orientation and a pose link has 17: at 8 pt its headers
+#: overlapped and its numbers ran into the next column).
+TABLE_FONT, TABLE_FONT_WIDE, TABLE_COLUMNS = 8.0, 6.0, 12
 
 
 @dataclass(frozen=True, eq=False)
@@ -78,7 +82,7 @@ def summary_figure(
     heads = [_two_lines(h) for h in header]
     table = ax.table(cellText=rows, colLabels=heads, loc="upper left", cellLoc="right")
     table.auto_set_font_size(False)
-    table.set_fontsize(8)
+    table.set_fontsize(TABLE_FONT if len(header) <= TABLE_COLUMNS else TABLE_FONT_WIDE)
     # columns as wide as their longest line, scaled together to the page's width
     chars = [
         max([len(line) for line in heads[c].splitlines()] + [len(r[c]) for r in rows]) + 2
