@@ -207,7 +207,7 @@ class Team:
         control step (None: the model's); robots: solve the arms' IK; hold_error [position
         unit] and pull_rate [1/s]: the feedback of the module docstring (None: 1 % of the
         demonstrations' largest range)."""
-        from gpdmp_cli.pipeline.replay import read_checked_model
+        from gpdmp_cli.pipeline.checked_model import read_checked_model
         from gpdmp_cli.pipeline.replay_settings import (
             CooperationFlags,
             check_flags,

@@ -23,7 +23,6 @@ from typing import Any
 import numpy as np
 
 from gpdmp_cli.config import RERUN_MODES, load_replay_settings
-from gpdmp_cli.config.stored import check_stored_settings
 from gpdmp_cli.core.demos.preprocess import MAX_POSITION
 from gpdmp_cli.core.demos.quaternion import rotation_angle
 from gpdmp_cli.core.team.cooperation import SCHEMES
@@ -37,11 +36,11 @@ from gpdmp_cli.core.team.replay import (
 from gpdmp_cli.core.team.replay import replay as run_replay
 from gpdmp_cli.core.team.rollout import Push, warm_up
 from gpdmp_cli.core.team.team_metrics import goal_mismatch, team_metrics
-from gpdmp_cli.errors import ConfigError, GpdmpWarning, ModelFileError, ReplayError
+from gpdmp_cli.errors import ConfigError, GpdmpWarning, ReplayError
 from gpdmp_cli.io.atomic import Output, OutputRun, check_folder, write_error
-from gpdmp_cli.io.model import REMEDY, read_model
 from gpdmp_cli.io.replay_file import metrics_json, warn_mixed, write_replay, write_text_atomic
 from gpdmp_cli.io.run_ids import file_sha256, run_id_of
+from gpdmp_cli.pipeline.checked_model import read_checked_model
 from gpdmp_cli.pipeline.replay_settings import CooperationFlags, check_flags, replay_settings
 from gpdmp_cli.pipeline.replay_text import metrics_table
 
@@ -273,21 +272,6 @@ def _solve_arms(team: TeamModel, result: ReplayResult, policy: str) -> tuple[Rep
     for rep in reports:
         print(f"warning: {rep}", file=sys.stderr)
     return joint_metrics(team, result, arms), arms
-
-
-def read_checked_model(path: str | Path) -> TeamModel:
-    """``io.model.read_model``, then the settings the model stores (agent names, [ik],
-    [replay], [cooperation]) checked by the config's own rules (``config.stored``);
-    ModelFileError if one fails."""
-    team = read_model(path)
-    try:
-        check_stored_settings(team)
-    except ConfigError as exc:
-        raise ModelFileError(
-            f"{path} is corrupt or was edited: it stores a setting that no config may hold: "
-            f"{exc}; {REMEDY}"
-        ) from None
-    return team
 
 
 def _load(
