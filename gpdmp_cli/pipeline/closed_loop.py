@@ -179,17 +179,17 @@ def closed_loop(
     pending = list(goal_changes)
     own_time = 0.0
 
-    src = online._rec  # the signals at the current state, (1, N, ...) arrays
+    src = online._rec  # row 1: the signals at the current state
 
     def log(k: int) -> None:
-        rec["x"][k] = src.x[0, :, :n]
-        rec["xd"][k] = src.xd[0, :, :n]
-        rec["c"][k] = src.c[0, :, :n]
-        sig[k], kap[k], eta[k] = src.sigma[0], src.kappa[0], src.eta[0]
+        rec["x"][k] = src.x[1, :, :n]
+        rec["xd"][k] = src.xd[1, :, :n]
+        rec["c"][k] = src.c[1, :, :n]
+        sig[k], kap[k], eta[k] = src.sigma[1], src.kappa[1], src.eta[1]
         lns[k] = online._lns
         if quat is not None:
             quat[k] = online._quat
-        leader[k] = src.leader[0]
+        leader[k] = src.leader[1]
         rec["y"][k] = y
         own[k] = own_time
 
@@ -203,7 +203,7 @@ def closed_loop(
         measured = {a: noisy[i] for i, a in enumerate(names)} if plant or holds else None
         out = online.step(h, measured)
         own_time += h * online.rate
-        cmd = src.x[0, :, :n]
+        cmd = src.x[1, :, :n]
         history[k % (delay + 1)] = cmd  # a ring: the oldest is the next slot
         target = history[(k + 1) % (delay + 1)] if delay else cmd
         if plant is not None:

@@ -53,7 +53,7 @@ from gpdmp_cli.core.team.cooperation import left_jacobian, left_jacobian_inv
 from gpdmp_cli.core.team.model import TeamModel
 from gpdmp_cli.core.team.online_kernel import step as _step
 from gpdmp_cli.core.team.replay import team_start
-from gpdmp_cli.core.team.rollout import pack_team
+from gpdmp_cli.core.team.rollout import _push_table, pack_team
 from gpdmp_cli.core.team.rollout_kernel import RK4_STEP_LIMIT, Outputs, work_arrays
 from gpdmp_cli.errors import ReplayError
 
@@ -88,11 +88,11 @@ class AgentCommand:
     @property
     def sigma_hat(self) -> float:
         """Normalised predictive std in [0, 1] (NaN without a GP variance)."""
-        return float(self._team._rec.sigma[0, self._i])
+        return float(self._team._rec.sigma[1, self._i])
 
     @property
     def kappa(self) -> float:
-        return float(self._team._rec.kappa[0, self._i])
+        return float(self._team._rec.kappa[1, self._i])
 
     @property
     def phase(self) -> float:
@@ -244,11 +244,16 @@ class Team:
         self._x = np.ascontiguousarray(ts.x0, dtype=float).copy()
         self._z = np.ascontiguousarray(ts.z0, dtype=float).copy()
         self._lns = np.array([math.log(d.params.s0) for d in ts.dyn])
-        self._rec = Outputs(
-            x=np.empty((1, N, n)), xd=np.empty((1, N, n)), c=np.empty((1, N, n)),
-            lns=np.empty((1, N)), sigma=np.empty((1, N)), kappa=np.empty((1, N)),
-            eta=np.empty((1, N)), leader=np.empty(1, dtype=np.int64),
-        )  # fmt: skip
+
+        def outputs(T: int) -> Outputs:
+            return Outputs(
+                x=np.empty((T, N, n)), xd=np.empty((T, N, n)), c=np.empty((T, N, n)),
+                lns=np.empty((T, N)), sigma=np.empty((T, N)), kappa=np.empty((T, N)),
+                eta=np.empty((T, N)), leader=np.empty(T, dtype=np.int64),
+            )  # fmt: skip
+
+        self._rec = outputs(2)  # a step's start and end: row 1 is the current state's
+        rec0 = outputs(1)
         oriented = ts.goal_quat is not None
         # the frames the rotation coordinates are about (the kernel's goal_quat) and the goals
         frames = ts.frame_quat if ts.frame_quat is not None else ts.goal_quat
@@ -257,12 +262,13 @@ class Team:
         self._quat = np.zeros((N, 4 if oriented else 0))
         self._rot = np.zeros((N, 3, 3))
         self._state = online_state(
-            x=self._x, z=self._z, lns=self._lns, ag=self._packed.agents,
-            lk=self._packed.links, gn=self._packed.gains, wk=work_arrays(N, n),
+            x=self._x, z=self._z, lns=self._lns, lead=np.full(1, -1, dtype=np.int64),
+            ag=self._packed.agents, lk=self._packed.links, gn=self._packed.gains,
+            pushes=_push_table((), N, n, 1.0, 0), wk=work_arrays(N, n),
             kx=np.empty((4, N, n)), kz=np.empty((4, N, n)), kl=np.empty((4, N)),
             xs=self._x.copy(), zs=self._z.copy(), ls=self._lns.copy(), rec=self._rec,
-            leader=-1, need_sigma=bool(self._packed.need_sigma), n_pos=int(self._n_pos),
-            goal_quat=self._goal_quat, quat=self._quat, rot=self._rot, ready=False,
+            rec0=rec0, need_sigma=bool(self._packed.need_sigma), n_pos=int(self._n_pos),
+            goal_quat=self._goal_quat, quat=self._quat, rot=self._rot,
         )  # fmt: skip
         self._oriented = oriented
         self._tau_ratio = 1.0  # the fastest rate grows as tau shrinks (set_tau)
@@ -279,7 +285,7 @@ class Team:
                     self._x[i, : self._n_pos].copy(), self._rot[i].copy() if oriented else None
                 )
             self._out[name] = AgentCommand(
-                name=name, x=self._rec.x[0, i, : self._n_pos], xd=self._rec.xd[0, i, : self._n_pos],
+                name=name, x=self._rec.x[1, i, : self._n_pos], xd=self._rec.xd[1, i, : self._n_pos],
                 quat=self._quat[i] if oriented else None,
                 q=None if arm is None else arm.q, _team=self, _i=i,
             )  # fmt: skip
@@ -345,10 +351,6 @@ class Team:
                 if pull:
                     self._x[i, d] += pull * diff
             worst = max(worst, err)
-        if pull:
-            from gpdmp_cli.core.team.online_kernel import changed
-
-            changed(self._state)
         ok = OK_FRACTION * self.hold_error
         u = max(0.0, math.sqrt(worst) - ok) / (self.hold_error - ok)
         return 1.0 / (1.0 + STOP_GAIN * u * u)
@@ -428,7 +430,7 @@ class Team:
         if not (math.isfinite(tau) and tau > 0):
             raise ReplayError(f"tau must be > 0, got {tau}")
         gains = self._packed.agents.gains
-        xd = self._rec.xd[0]  # x' at the current state (all state dims)
+        xd = self._rec.xd[1]  # x' at the current state (all state dims)
         for i in range(len(self.agents)):
             # tau x' = z + kappa c: with z <- z + (tau' - tau) x' the velocity is unchanged
             self._z[i] += (tau - gains[i, 3]) * xd[i]

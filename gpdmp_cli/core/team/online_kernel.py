@@ -3,13 +3,13 @@ RK4 step (``core.team.rollout_kernel``) and the signals at the new state in one 
 state object (a numba structref, so a call costs about a microsecond of dispatch instead of
 the ~10 µs of passing the team's ~60 arrays one by one).
 
-``OnlineState`` fields: x, z, lns (the state), ag, lk, gn (``pack_team``'s tables), wk, kx,
-kz, kl, xs, zs, ls (scratch), rec (``Outputs`` of one sample: the signals at the current
-state), leader, need_sigma, n_pos, goal_quat (N, 4) and quat (N, 4), rot (N, 3, 3): the
-agents' goal orientations and their current ones (a team with orientation; (N, 0)-sized
-otherwise); ready: kx[0], kz[0], kl[0] hold the derivatives at the current state (``evaluate``
-sets it, a change of the state clears it with ``changed``), so a step does not evaluate its
-stage 0 again.
+``OnlineState`` fields: x, z, lns (the state), lead (1,) the leader, ag, lk, gn (``pack_team``'s
+tables), pushes (none), wk, kx, kz, kl, xs, zs, ls (scratch), rec (``Outputs`` of two
+samples: a step's start and end; row 1 holds the signals at the current state), rec0 (one
+sample, for ``evaluate``), need_sigma, n_pos, goal_quat (N, 4) and quat (N, 4), rot (N, 3,
+3): the frames the agents' rotation coordinates are about and their current orientations (a
+team with orientation; (N, 0)-sized otherwise). A step is the replay's loop
+(``rollout_kernel._advance``) for one step: the same arithmetic as ``gpdmp replay``.
 """
 
 from __future__ import annotations
@@ -21,10 +21,10 @@ from numba import njit
 from numba.core import types
 from numba.experimental import structref
 
-from gpdmp_cli.core.team.rollout_kernel import _rk4_step
+from gpdmp_cli.core.team.rollout_kernel import _advance
 
-FIELDS = ("x", "z", "lns", "ag", "lk", "gn", "wk", "kx", "kz", "kl", "xs", "zs", "ls", "rec",
-          "leader", "need_sigma", "n_pos", "goal_quat", "quat", "rot", "ready")  # fmt: skip
+FIELDS = ("x", "z", "lns", "lead", "ag", "lk", "gn", "pushes", "wk", "kx", "kz", "kl", "xs",
+          "zs", "ls", "rec", "rec0", "need_sigma", "n_pos", "goal_quat", "quat", "rot")  # fmt: skip
 
 
 @structref.register
@@ -75,27 +75,30 @@ def _orientations(s):  # pragma: no cover (compiled)
 
 @njit(cache=True)
 def evaluate(s):  # pragma: no cover (compiled)
-    """The signals at the current state into s.rec (the replay's stage 0), the orientations."""
-    s.leader = _rk4_step(s.x, s.z, s.lns, s.leader, s.ag, s.lk, s.gn, s.need_sigma, 0.0, s.wk,
-                         s.kx, s.kz, s.kl, s.xs, s.zs, s.ls, True, s.rec, 0)  # fmt: skip
-    s.ready = True
+    """The signals at the current state into row 1 of s.rec (the replay's stage 0), the
+    orientations."""
+    _advance(s.x, s.z, s.lns, s.lead, s.ag, s.lk, s.gn, s.pushes, s.need_sigma, 0.0, 0, s.rec0,
+             s.wk, s.kx, s.kz, s.kl, s.xs, s.zs, s.ls)  # fmt: skip
+    r, r0 = s.rec, s.rec0
+    r.x[1] = r0.x[0]
+    r.xd[1] = r0.xd[0]
+    r.c[1] = r0.c[0]
+    r.lns[1] = r0.lns[0]
+    r.sigma[1] = r0.sigma[0]
+    r.kappa[1] = r0.kappa[0]
+    r.eta[1] = r0.eta[0]
+    r.leader[1] = r0.leader[0]
     if s.quat.shape[1] == 4:
         _orientations(s)
 
 
 @njit(cache=True)
-def changed(s):  # pragma: no cover (compiled)
-    """The state was changed from outside (a measurement's pull): the next step evaluates
-    its stage 0."""
-    s.ready = False
-
-
-@njit(cache=True)
 def step(s, dt):  # pragma: no cover (compiled)
-    """One RK4 step of dt [s] from the current state, then ``evaluate`` at the new one."""
-    s.leader = _rk4_step(s.x, s.z, s.lns, s.leader, s.ag, s.lk, s.gn, s.need_sigma, dt, s.wk,
-                         s.kx, s.kz, s.kl, s.xs, s.zs, s.ls, False, s.rec, 0, s.ready)  # fmt: skip
-    evaluate(s)
+    """One RK4 step of dt [s] from the current state; the signals at the new one in row 1."""
+    _advance(s.x, s.z, s.lns, s.lead, s.ag, s.lk, s.gn, s.pushes, s.need_sigma, dt, 1, s.rec,
+             s.wk, s.kx, s.kz, s.kl, s.xs, s.zs, s.ls)  # fmt: skip
+    if s.quat.shape[1] == 4:
+        _orientations(s)
 
 
 @njit(cache=True)

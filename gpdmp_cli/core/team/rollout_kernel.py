@@ -183,7 +183,7 @@ def _turn(Ra, Rab, Rb, A, out):  # pragma: no cover (compiled)
 
 
 class Work(NamedTuple):
-    """Scratch arrays of one evaluation of the team's derivatives (``_derivs``), allocated once
+    """Scratch arrays of the team's derivatives (``_advance``), allocated once
     per rollout (or per online team): f, c, hz (N, n); sig, kap, eta (N,) (what stage 0
     records); Rf, Jl, Ji (N, 3, 3) the tool frames and Jacobians of a team with orientation;
     turn, wa, wb (3,); scratch (3, 3)."""
@@ -214,318 +214,41 @@ def work_arrays(N: int, n: int) -> Work:
 
 
 @njit(cache=True)
-def _derivs(xs, zs, ls, stage, ag, lk, gn, need_sigma, leader, wk, kx, kz, kl):  # pragma: no cover
-    """The team's derivatives at the stage state (xs, zs, ls) into kx[stage], kz[stage],
-    kl[stage], and (at stage 0) sigma_hat, kappa, eta, c in wk; returns the leader (decided at
-    stage 0 with the floor's hysteresis)."""
-    N, n = xs.shape
-    L = lk.first.shape[0]
-    np_ = lk.n_pos
-    f, sig, kap, eta, c, hz = wk.f, wk.sig, wk.kap, wk.eta, wk.c, wk.hz
-    Rf, Jl, Ji, turn, scratch, wa, wb = wk.Rf, wk.Jl, wk.Ji, wk.turn, wk.scratch, wk.wa, wk.wb
-    floor = gn.certainty_floor
-    handing = gn.handover_rate > 0.0 and gn.scheme != _NONE
-    want_sigma = need_sigma or stage == 0
-    # forcing term and predictive std: cubic Hermite on the agent's log-phase table
-    for i in range(N):
-        lo = ag.gains[i, 4]
-        hh = ag.gains[i, 5]
-        G = ag.n_nodes[i]
-        pos = (ls[i] - lo) / hh
-        inside = pos >= 0.0 and pos <= G - 1
-        if inside:
-            j = int(pos)
-            if j > G - 2:
-                j = G - 2
-            t = pos - j
-            t2 = t * t
-            t3 = t2 * t
-            h00 = 2.0 * t3 - 3.0 * t2 + 1.0
-            h10 = (t3 - 2.0 * t2 + t) * hh
-            h01 = -2.0 * t3 + 3.0 * t2
-            h11 = (t3 - t2) * hh
-            for d in range(n):
-                f[i, d] = (
-                    h00 * ag.mean[i, j, d]
-                    + h10 * ag.dmean[i, j, d]
-                    + h01 * ag.mean[i, j + 1, d]
-                    + h11 * ag.dmean[i, j + 1, d]
-                )
-        else:
-            tail = 0 if pos < 0.0 else 2
-            for d in range(n):
-                f[i, d] = ag.tails[i, tail, d]
-        if ag.has_var[i] and want_sigma:
-            acc = 0.0
-            for d in range(n):
-                if inside:
-                    sd = (
-                        h00 * ag.std[i, j, d]
-                        + h10 * ag.dstd[i, j, d]
-                        + h01 * ag.std[i, j + 1, d]
-                        + h11 * ag.dstd[i, j + 1, d]
-                    )
-                else:
-                    sd = ag.tails[i, 1 if pos < 0.0 else 3, d]
-                span = ag.signal_std[i, d] - ag.noise_std[i, d]
-                if span < 1e-300:
-                    span = 1e-300
-                v = (sd - ag.noise_std[i, d]) / span
-                if v < 0.0:
-                    v = 0.0
-                elif v > 1.0:
-                    v = 1.0
-                acc += v
-            sig[i] = acc / n
-        else:
-            sig[i] = np.nan
-    # the leader: lowest sigma_hat (lowest index on ties), with the floor's hysteresis
-    if stage == 0:
-        best = -1
-        for i in range(N):
-            if ag.has_var[i] and (best < 0 or sig[i] < sig[best]):
-                best = i
-        if best < 0 or floor == 0.0 or leader < 0 or sig[best] + floor < sig[leader]:
-            leader = best
-    # formation coupling, per link kind (eq. (7), the displacement or the pose form)
-    for i in range(N):
-        for d in range(n):
-            c[i, d] = 0.0
-    if lk.any_pose:  # the tool frames R_i = exp(e_i) G_i and the Jacobians of e
-        for i in range(N):
-            if ag.has_rot[i]:
-                _frame(xs[i], np_, ag.goal_rot[i], Rf[i], Jl[i], Ji[i])
-    for e in range(L):
-        a = lk.first[e]
-        b = lk.second[e]
-        if lk.kind[e] == _POSE:
-            for d in range(3):
-                off = 0.0
-                for k2 in range(3):
-                    off += Rf[a, d, k2] * lk.rel_pos[e, k2] + Rf[b, d, k2] * lk.rel_back[e, k2]
-                term = lk.weight[e] * (xs[a, d] - xs[b, d] + 0.5 * off)
-                c[a, d] -= term
-                c[b, d] += term
-            _turn(Rf[a], lk.rel_rot[e], Rf[b], scratch, turn)
-            for d in range(3):
-                c[a, np_ + d] -= lk.weight[e] * turn[d]
-                c[b, np_ + d] += lk.weight[e] * turn[d]
-            continue
-        if lk.kind[e] == _DISPLACEMENT:
-            for d in range(np_):
-                term = lk.weight[e] * (xs[a, d] - xs[b, d] + lk.offset[e, d])
-                c[a, d] -= term
-                c[b, d] += term
-            continue
-        dist2 = 0.0
-        for d in range(np_):
-            dd = xs[a, d] - xs[b, d]
-            dist2 += dd * dd
-        dist = np.sqrt(dist2)
-        mag = lk.weight[e] * (dist - lk.distance[e])
-        if dist < 1e-12 * (1.0 + lk.distance[e]):
-            c[a, 0] -= mag
-            c[b, 0] += mag
-        else:
-            for d in range(np_):
-                term = mag * (xs[a, d] - xs[b, d]) / dist
-                c[a, d] -= term
-                c[b, d] += term
-    # kappa shares, eqs. (14)-(16), with the certainty floor
-    if gn.scheme == _NONE:
-        for i in range(N):
-            kap[i] = 0.0
-    elif gn.scheme == _CONSTANT:
-        for i in range(N):
-            kap[i] = 1.0 / N
-    elif gn.scheme == _LEADER:
-        best = 0
-        for i in range(1, N):
-            if sig[i] < sig[best]:
-                best = i
-        if floor > 0.0:
-            best = leader  # decided once per step, at stage 0 (below)
-        for i in range(N):
-            kap[i] = 1.0
-        kap[best] = 0.0
-    elif gn.normalize == _TEAM:
-        total = 0.0
-        for i in range(N):
-            total += sig[i] + floor
-        for i in range(N):
-            kap[i] = 1.0 / N if total < CERTAIN_SUM else (sig[i] + floor) / total
-    else:
-        for i in range(N):
-            total = sig[i] + floor
-            count = 1
-            for jj in range(N):
-                if lk.neighbours[i, jj]:
-                    total += sig[jj] + floor
-                    count += 1
-            kap[i] = 1.0 / count if total < CERTAIN_SUM else (sig[i] + floor) / total
-    for i in range(N):
-        if gn.scheme == _NONE:
-            eta[i] = 0.0
-        elif gn.eta_scheme == _ETA_CONSTANT:
-            eta[i] = gn.eta
-        else:
-            eta[i] = gn.eta_max * kap[i]
-        kap[i] *= gn.kappa_max
-    # velocity hand-over: rho sigma_hat_i sum_j delta_ij (z_j - z_i); the same link loop
-    # as the formation coupling above, written out again: the compiled step inlines both
-    if handing:
-        for i in range(N):
-            for d in range(n):
-                hz[i, d] = 0.0
-        for e in range(L):
-            a = lk.first[e]
-            b = lk.second[e]
-            if lk.kind[e] == _POSE:  # the neighbour's velocity as a rigid body's
-                w = lk.weight[e]
-                for d in range(3):
-                    wa[d] = 0.0
-                    wb[d] = 0.0
-                    for k2 in range(3):
-                        wa[d] += Jl[a, d, k2] * zs[a, np_ + k2]
-                        wb[d] += Jl[b, d, k2] * zs[b, np_ + k2]
-                r0 = xs[a, 0] - xs[b, 0]
-                r1 = xs[a, 1] - xs[b, 1]
-                r2 = xs[a, 2] - xs[b, 2]
-                ca = (
-                    wb[1] * r2 - wb[2] * r1,
-                    wb[2] * r0 - wb[0] * r2,
-                    wb[0] * r1 - wb[1] * r0,
-                )
-                cb = (
-                    wa[1] * r2 - wa[2] * r1,
-                    wa[2] * r0 - wa[0] * r2,
-                    wa[0] * r1 - wa[1] * r0,
-                )
-                for d in range(3):
-                    hz[a, d] += w * (zs[b, d] + ca[d] - zs[a, d])
-                    hz[b, d] += w * (zs[a, d] - cb[d] - zs[b, d])
-                    ia = 0.0
-                    ib = 0.0
-                    for k2 in range(3):
-                        ia += Ji[a, d, k2] * wb[k2]
-                        ib += Ji[b, d, k2] * wa[k2]
-                    hz[a, np_ + d] += w * (ia - zs[a, np_ + d])
-                    hz[b, np_ + d] += w * (ib - zs[b, np_ + d])
-                continue
-            if lk.kind[e] == _DISPLACEMENT:
-                for d in range(np_):
-                    dz = lk.weight[e] * (zs[b, d] - zs[a, d])
-                    hz[a, d] += dz
-                    hz[b, d] -= dz
-                continue
-            # a distance link hands over the velocity along the link only
-            dist2 = 0.0
-            along = 0.0
-            for d in range(np_):
-                dd = xs[a, d] - xs[b, d]
-                dist2 += dd * dd
-                along += dd * (zs[b, d] - zs[a, d])
-            if dist2 < 1e-24 * (1.0 + lk.distance[e]) ** 2:
-                continue
-            for d in range(np_):
-                dz = lk.weight[e] * along * (xs[a, d] - xs[b, d]) / dist2
-                hz[a, d] += dz
-                hz[b, d] -= dz
-        for i in range(N):
-            r = gn.handover_rate * sig[i]
-            for d in range(n):
-                hz[i, d] *= r
-    # eqs. (4)-(6)
-    for i in range(N):
-        alpha = ag.gains[i, 0]
-        beta = ag.gains[i, 1]
-        gamma = ag.gains[i, 2]
-        tau = ag.gains[i, 3]
-        ec2 = 0.0
-        for d in range(n):
-            kz[stage, i, d] = (
-                alpha * (beta * (ag.goal[i, d] - xs[i, d]) - zs[i, d]) + f[i, d] + hz[i, d]
-            ) / tau
-            cd = c[i, d]
-            if lk.any_pose and d >= np_ and ag.has_rot[i]:  # e' = J_l(e)^-1 omega
-                cd = 0.0
-                for k2 in range(3):
-                    cd += Ji[i, d - np_, k2] * c[i, np_ + k2]
-            kx[stage, i, d] = (zs[i, d] + kap[i] * cd) / tau
-            ec = eta[i] * c[i, d]
-            ec2 += ec * ec
-        kl[stage, i] = -gamma / (tau * (1.0 + ec2))
-    return leader
-
-
-@njit(cache=True)
-def _rk4_step(x, z, lns, leader, ag, lk, gn, need_sigma, dt, wk, kx, kz, kl, xs, zs, ls,
-              record, out, k, ready=False):  # fmt: skip  # pragma: no cover
-    """One RK4 step of the team from (x, z, lns) in place; returns the leader. With record,
-    the stage-0 values (the state and its signals at this step's start) go to sample k of
-    out; with record and k == the last sample, nothing is integrated (the caller stops).
-    ready: kx[0], kz[0], kl[0] already hold the derivatives at (x, z, lns) (an online team's
-    last evaluation), so stage 0 is not evaluated again."""
-    N, n = x.shape
-    stage_w = (0.0, 0.5, 0.5, 1.0)
-    for stage in range(4):
-        if stage > 0:
-            w = stage_w[stage] * dt
-            for i in range(N):
-                for d in range(n):
-                    xs[i, d] = x[i, d] + w * kx[stage - 1, i, d]
-                    zs[i, d] = z[i, d] + w * kz[stage - 1, i, d]
-                ls[i] = lns[i] + w * kl[stage - 1, i]
-        else:
-            for i in range(N):
-                for d in range(n):
-                    xs[i, d] = x[i, d]
-                    zs[i, d] = z[i, d]
-                ls[i] = lns[i]
-        if stage > 0 or not ready:
-            leader = _derivs(xs, zs, ls, stage, ag, lk, gn, need_sigma, leader, wk, kx, kz, kl)
-        if stage == 0 and record:
-            out.leader[k] = leader
-            for i in range(N):
-                for d in range(n):
-                    out.x[k, i, d] = x[i, d]
-                    out.xd[k, i, d] = kx[0, i, d]
-                    out.c[k, i, d] = wk.c[i, d]
-                out.lns[k, i] = lns[i]
-                out.sigma[k, i] = wk.sig[i]
-                out.kappa[k, i] = wk.kap[i]
-                out.eta[k, i] = wk.eta[i]
-            if k == out.x.shape[0] - 1:
-                return leader
-    w6 = dt / 6.0
-    for i in range(N):
-        for d in range(n):
-            x[i, d] += w6 * (kx[0, i, d] + 2.0 * kx[1, i, d] + 2.0 * kx[2, i, d] + kx[3, i, d])
-            z[i, d] += w6 * (kz[0, i, d] + 2.0 * kz[1, i, d] + 2.0 * kz[2, i, d] + kz[3, i, d])
-        lns[i] += w6 * (kl[0, i] + 2.0 * kl[1, i] + 2.0 * kl[2, i] + kl[3, i])
-    return leader
-
-
-@njit(cache=True)
 def _rollout(x0, z0, lns0, ag, lk, gn, pushes, need_sigma, dt, steps, out):  # pragma: no cover
-    """RK4 over (x, z, ln s) of the team for ``steps`` steps: sample k of out is the state at
-    k dt and its signals; pushes move an agent's x at the start of their step."""
+    """RK4 over (x, z, ln s) of the team for ``steps`` steps from (x0, z0, lns0): sample k of
+    out is the state at k dt and its signals (``_advance`` on copies of the state)."""
     N, n = x0.shape
-    x = x0.copy()
-    z = z0.copy()
-    lns = lns0.copy()
-    xs = x0.copy()
-    zs = z0.copy()
-    ls = lns0.copy()
     wk = Work(
         np.empty((N, n)), np.empty(N), np.empty(N), np.empty(N), np.empty((N, n)),
         np.zeros((N, n)), np.empty((N, 3, 3)), np.empty((N, 3, 3)), np.empty((N, 3, 3)),
         np.empty(3), np.empty((3, 3)), np.empty(3), np.empty(3),
     )  # fmt: skip
-    kx = np.empty((4, N, n))
-    kz = np.empty((4, N, n))
-    kl = np.empty((4, N))
-    leader = -1
+    lead = np.full(1, -1, dtype=np.int64)
+    _advance(x0.copy(), z0.copy(), lns0.copy(), lead, ag, lk, gn, pushes, need_sigma, dt,
+             steps, out, wk, np.empty((4, N, n)), np.empty((4, N, n)), np.empty((4, N)),
+             x0.copy(), z0.copy(), lns0.copy())  # fmt: skip
+
+
+@njit(cache=True)
+def _advance(x, z, lns, lead, ag, lk, gn, pushes, need_sigma, dt, steps, out, wk, kx, kz, kl,
+             xs, zs, ls):  # fmt: skip  # pragma: no cover
+    """The team's RK4 loop, in place: ``steps`` steps from the state (x, z, lns) with the
+    leader lead[0] (-1: none yet), samples 0..steps into out (out may hold more rows); on
+    return (x, z, lns, lead[0]) are the state at the last sample. wk, kx, kz, kl, xs, zs, ls:
+    scratch (``Work``; (4, N, n), (4, N, n), (4, N); copies of the state's shape), so an
+    online team's step allocates nothing. One function, so nothing is called per stage."""
+    N, n = x.shape
+    L = lk.first.shape[0]
+    f, sig, kap, eta, c, hz = wk.f, wk.sig, wk.kap, wk.eta, wk.c, wk.hz
+    Rf, Jl, Ji, turn, scratch, wa, wb = wk.Rf, wk.Jl, wk.Ji, wk.turn, wk.scratch, wk.wa, wk.wb
+    for i in range(N):
+        for d in range(n):
+            hz[i, d] = 0.0
+    np_ = lk.n_pos
+    stage_w = (0.0, 0.5, 0.5, 1.0)
+    floor = gn.certainty_floor
+    handing = gn.handover_rate > 0.0 and gn.scheme != _NONE
+    leader = lead[0]
     next_push = 0
     for k in range(steps + 1):
         while next_push < pushes.step.shape[0] and pushes.step[next_push] <= k:
@@ -533,5 +256,271 @@ def _rollout(x0, z0, lns0, ag, lk, gn, pushes, need_sigma, dt, steps, out):  # p
             for d in range(n):
                 x[a, d] += pushes.dx[next_push, d]
             next_push += 1
-        leader = _rk4_step(x, z, lns, leader, ag, lk, gn, need_sigma, dt, wk, kx, kz, kl,
-                           xs, zs, ls, True, out, k)  # fmt: skip
+        for stage in range(4):
+            if stage > 0:
+                w = stage_w[stage] * dt
+                for i in range(N):
+                    for d in range(n):
+                        xs[i, d] = x[i, d] + w * kx[stage - 1, i, d]
+                        zs[i, d] = z[i, d] + w * kz[stage - 1, i, d]
+                    ls[i] = lns[i] + w * kl[stage - 1, i]
+            else:
+                for i in range(N):
+                    for d in range(n):
+                        xs[i, d] = x[i, d]
+                        zs[i, d] = z[i, d]
+                    ls[i] = lns[i]
+            want_sigma = need_sigma or stage == 0
+            # forcing term and predictive std: cubic Hermite on the agent's log-phase table
+            for i in range(N):
+                lo = ag.gains[i, 4]
+                hh = ag.gains[i, 5]
+                G = ag.n_nodes[i]
+                pos = (ls[i] - lo) / hh
+                inside = pos >= 0.0 and pos <= G - 1
+                if inside:
+                    j = int(pos)
+                    if j > G - 2:
+                        j = G - 2
+                    t = pos - j
+                    t2 = t * t
+                    t3 = t2 * t
+                    h00 = 2.0 * t3 - 3.0 * t2 + 1.0
+                    h10 = (t3 - 2.0 * t2 + t) * hh
+                    h01 = -2.0 * t3 + 3.0 * t2
+                    h11 = (t3 - t2) * hh
+                    for d in range(n):
+                        f[i, d] = (
+                            h00 * ag.mean[i, j, d]
+                            + h10 * ag.dmean[i, j, d]
+                            + h01 * ag.mean[i, j + 1, d]
+                            + h11 * ag.dmean[i, j + 1, d]
+                        )
+                else:
+                    tail = 0 if pos < 0.0 else 2
+                    for d in range(n):
+                        f[i, d] = ag.tails[i, tail, d]
+                if ag.has_var[i] and want_sigma:
+                    acc = 0.0
+                    for d in range(n):
+                        if inside:
+                            sd = (
+                                h00 * ag.std[i, j, d]
+                                + h10 * ag.dstd[i, j, d]
+                                + h01 * ag.std[i, j + 1, d]
+                                + h11 * ag.dstd[i, j + 1, d]
+                            )
+                        else:
+                            sd = ag.tails[i, 1 if pos < 0.0 else 3, d]
+                        span = ag.signal_std[i, d] - ag.noise_std[i, d]
+                        if span < 1e-300:
+                            span = 1e-300
+                        v = (sd - ag.noise_std[i, d]) / span
+                        if v < 0.0:
+                            v = 0.0
+                        elif v > 1.0:
+                            v = 1.0
+                        acc += v
+                    sig[i] = acc / n
+                else:
+                    sig[i] = np.nan
+            # the leader: lowest sigma_hat (lowest index on ties), with the floor's hysteresis
+            if stage == 0:
+                best = -1
+                for i in range(N):
+                    if ag.has_var[i] and (best < 0 or sig[i] < sig[best]):
+                        best = i
+                if best < 0 or floor == 0.0 or leader < 0 or sig[best] + floor < sig[leader]:
+                    leader = best
+                out.leader[k] = leader
+            # formation coupling, per link kind (eq. (7), the displacement or the pose form)
+            for i in range(N):
+                for d in range(n):
+                    c[i, d] = 0.0
+            if lk.any_pose:  # the tool frames R_i = exp(e_i) G_i and the Jacobians of e
+                for i in range(N):
+                    if ag.has_rot[i]:
+                        _frame(xs[i], np_, ag.goal_rot[i], Rf[i], Jl[i], Ji[i])
+            for e in range(L):
+                a = lk.first[e]
+                b = lk.second[e]
+                if lk.kind[e] == _POSE:
+                    for d in range(3):
+                        off = 0.0
+                        for k2 in range(3):
+                            off += (
+                                Rf[a, d, k2] * lk.rel_pos[e, k2] + Rf[b, d, k2] * lk.rel_back[e, k2]
+                            )
+                        term = lk.weight[e] * (xs[a, d] - xs[b, d] + 0.5 * off)
+                        c[a, d] -= term
+                        c[b, d] += term
+                    _turn(Rf[a], lk.rel_rot[e], Rf[b], scratch, turn)
+                    for d in range(3):
+                        c[a, np_ + d] -= lk.weight[e] * turn[d]
+                        c[b, np_ + d] += lk.weight[e] * turn[d]
+                    continue
+                if lk.kind[e] == _DISPLACEMENT:
+                    for d in range(np_):
+                        term = lk.weight[e] * (xs[a, d] - xs[b, d] + lk.offset[e, d])
+                        c[a, d] -= term
+                        c[b, d] += term
+                    continue
+                dist2 = 0.0
+                for d in range(np_):
+                    dd = xs[a, d] - xs[b, d]
+                    dist2 += dd * dd
+                dist = np.sqrt(dist2)
+                mag = lk.weight[e] * (dist - lk.distance[e])
+                if dist < 1e-12 * (1.0 + lk.distance[e]):
+                    c[a, 0] -= mag
+                    c[b, 0] += mag
+                else:
+                    for d in range(np_):
+                        term = mag * (xs[a, d] - xs[b, d]) / dist
+                        c[a, d] -= term
+                        c[b, d] += term
+            # kappa shares, eqs. (14)-(16), with the certainty floor
+            if gn.scheme == _NONE:
+                for i in range(N):
+                    kap[i] = 0.0
+            elif gn.scheme == _CONSTANT:
+                for i in range(N):
+                    kap[i] = 1.0 / N
+            elif gn.scheme == _LEADER:
+                best = 0
+                for i in range(1, N):
+                    if sig[i] < sig[best]:
+                        best = i
+                if floor > 0.0:
+                    best = leader  # decided once per step, at stage 0 (below)
+                for i in range(N):
+                    kap[i] = 1.0
+                kap[best] = 0.0
+            elif gn.normalize == _TEAM:
+                total = 0.0
+                for i in range(N):
+                    total += sig[i] + floor
+                for i in range(N):
+                    kap[i] = 1.0 / N if total < CERTAIN_SUM else (sig[i] + floor) / total
+            else:
+                for i in range(N):
+                    total = sig[i] + floor
+                    count = 1
+                    for jj in range(N):
+                        if lk.neighbours[i, jj]:
+                            total += sig[jj] + floor
+                            count += 1
+                    kap[i] = 1.0 / count if total < CERTAIN_SUM else (sig[i] + floor) / total
+            for i in range(N):
+                if gn.scheme == _NONE:
+                    eta[i] = 0.0
+                elif gn.eta_scheme == _ETA_CONSTANT:
+                    eta[i] = gn.eta
+                else:
+                    eta[i] = gn.eta_max * kap[i]
+                kap[i] *= gn.kappa_max
+            # velocity hand-over: rho sigma_hat_i sum_j delta_ij (z_j - z_i); the same link loop
+            # as the formation coupling above, written out again: the compiled step inlines both
+            if handing:
+                for i in range(N):
+                    for d in range(n):
+                        hz[i, d] = 0.0
+                for e in range(L):
+                    a = lk.first[e]
+                    b = lk.second[e]
+                    if lk.kind[e] == _POSE:  # the neighbour's velocity as a rigid body's
+                        w = lk.weight[e]
+                        for d in range(3):
+                            wa[d] = 0.0
+                            wb[d] = 0.0
+                            for k2 in range(3):
+                                wa[d] += Jl[a, d, k2] * zs[a, np_ + k2]
+                                wb[d] += Jl[b, d, k2] * zs[b, np_ + k2]
+                        r0 = xs[a, 0] - xs[b, 0]
+                        r1 = xs[a, 1] - xs[b, 1]
+                        r2 = xs[a, 2] - xs[b, 2]
+                        ca = (
+                            wb[1] * r2 - wb[2] * r1,
+                            wb[2] * r0 - wb[0] * r2,
+                            wb[0] * r1 - wb[1] * r0,
+                        )
+                        cb = (
+                            wa[1] * r2 - wa[2] * r1,
+                            wa[2] * r0 - wa[0] * r2,
+                            wa[0] * r1 - wa[1] * r0,
+                        )
+                        for d in range(3):
+                            hz[a, d] += w * (zs[b, d] + ca[d] - zs[a, d])
+                            hz[b, d] += w * (zs[a, d] - cb[d] - zs[b, d])
+                            ia = 0.0
+                            ib = 0.0
+                            for k2 in range(3):
+                                ia += Ji[a, d, k2] * wb[k2]
+                                ib += Ji[b, d, k2] * wa[k2]
+                            hz[a, np_ + d] += w * (ia - zs[a, np_ + d])
+                            hz[b, np_ + d] += w * (ib - zs[b, np_ + d])
+                        continue
+                    if lk.kind[e] == _DISPLACEMENT:
+                        for d in range(np_):
+                            dz = lk.weight[e] * (zs[b, d] - zs[a, d])
+                            hz[a, d] += dz
+                            hz[b, d] -= dz
+                        continue
+                    # a distance link hands over the velocity along the link only
+                    dist2 = 0.0
+                    along = 0.0
+                    for d in range(np_):
+                        dd = xs[a, d] - xs[b, d]
+                        dist2 += dd * dd
+                        along += dd * (zs[b, d] - zs[a, d])
+                    if dist2 < 1e-24 * (1.0 + lk.distance[e]) ** 2:
+                        continue
+                    for d in range(np_):
+                        dz = lk.weight[e] * along * (xs[a, d] - xs[b, d]) / dist2
+                        hz[a, d] += dz
+                        hz[b, d] -= dz
+                for i in range(N):
+                    r = gn.handover_rate * sig[i]
+                    for d in range(n):
+                        hz[i, d] *= r
+            # eqs. (4)-(6)
+            for i in range(N):
+                alpha = ag.gains[i, 0]
+                beta = ag.gains[i, 1]
+                gamma = ag.gains[i, 2]
+                tau = ag.gains[i, 3]
+                ec2 = 0.0
+                for d in range(n):
+                    kz[stage, i, d] = (
+                        alpha * (beta * (ag.goal[i, d] - xs[i, d]) - zs[i, d]) + f[i, d] + hz[i, d]
+                    ) / tau
+                    cd = c[i, d]
+                    if lk.any_pose and d >= np_ and ag.has_rot[i]:  # e' = J_l(e)^-1 omega
+                        cd = 0.0
+                        for k2 in range(3):
+                            cd += Ji[i, d - np_, k2] * c[i, np_ + k2]
+                    kx[stage, i, d] = (zs[i, d] + kap[i] * cd) / tau
+                    ec = eta[i] * c[i, d]
+                    ec2 += ec * ec
+                kl[stage, i] = -gamma / (tau * (1.0 + ec2))
+            if stage == 0:
+                for i in range(N):
+                    for d in range(n):
+                        out.x[k, i, d] = x[i, d]
+                        out.xd[k, i, d] = kx[0, i, d]
+                        out.c[k, i, d] = c[i, d]
+                    out.lns[k, i] = lns[i]
+                    out.sigma[k, i] = sig[i]
+                    out.kappa[k, i] = kap[i]
+                    out.eta[k, i] = eta[i]
+                if k == steps:
+                    break
+        if k == steps:
+            break
+        w6 = dt / 6.0
+        for i in range(N):
+            for d in range(n):
+                x[i, d] += w6 * (kx[0, i, d] + 2.0 * kx[1, i, d] + 2.0 * kx[2, i, d] + kx[3, i, d])
+                z[i, d] += w6 * (kz[0, i, d] + 2.0 * kz[1, i, d] + 2.0 * kz[2, i, d] + kz[3, i, d])
+            lns[i] += w6 * (kl[0, i] + 2.0 * kl[1, i] + 2.0 * kl[2, i] + kl[3, i])
+    lead[0] = leader
