@@ -1,5 +1,5 @@
 """The online team (``gpdmp_cli.Team``, issue 21): step by step it is the offline replay (to
-1e-12, on the Sims, Exp 2 and the orientation scenario Exp 3 with its arms' IK); an arm held
+1e-12, on the Sims, Exps 1-2 and the orientation scenario Exp 3, with the arms' IK); an arm held
 back holds the team in formation (phase stopping) and the team completes after release; goals
 moved while running are reached without a jump in the commanded velocity; bad calls are
 refused with one clear error."""
@@ -21,6 +21,7 @@ from gpdmp_cli.pipeline.train import train_team
 from gpdmp_cli.robot.arms import solve_arms
 
 REPO = Path(__file__).resolve().parents[1]
+SCENARIOS = ("sim1", "sim2", "sim3", "exp1", "exp2", "exp3")
 
 
 def _model(name: str, tmp: Path) -> Path:
@@ -31,10 +32,21 @@ def _model(name: str, tmp: Path) -> Path:
     return path
 
 
+class _Models(dict):
+    """Trained model files by scenario name, each trained on first use."""
+
+    def __init__(self, tmp: Path) -> None:
+        super().__init__()
+        self.tmp = tmp
+
+    def __missing__(self, name: str) -> Path:
+        self[name] = _model(name, self.tmp)
+        return self[name]
+
+
 @pytest.fixture(scope="module")
 def models(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    tmp = tmp_path_factory.mktemp("online")
-    return {name: _model(name, tmp) for name in ("sim2", "exp2", "exp3")}
+    return _Models(tmp_path_factory.mktemp("online"))
 
 
 def _online(path: Path, steps: int, robots: bool) -> dict[str, np.ndarray]:
@@ -61,7 +73,7 @@ def _online(path: Path, steps: int, robots: bool) -> dict[str, np.ndarray]:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["sim2", "exp2", "exp3"])
+@pytest.mark.parametrize("name", SCENARIOS)
 def test_stepping_online_is_the_offline_replay(models: dict[str, Path], name: str) -> None:
     from gpdmp_cli.pipeline.replay import read_checked_model
 
