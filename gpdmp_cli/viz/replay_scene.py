@@ -3,7 +3,9 @@ positions where it has one), its demonstrations and arm, the cooperation signals
 events (pushes, IK flags), handed to :func:`gpdmp_cli.viz.rerun_stream.stream_replay`. With
 orientation, each agent's reached orientation (an arm's from its forward kinematics, else the
 reproduced one) and the orientation signals (``pose_signals``); the tilt of a pose link, whose
-object is taught to turn, is not an error and is left out."""
+object is taught to turn, is not an error and is left out. Of a closed-loop replay
+(``result.measured``), each agent's measured tool path beside the commanded one, its
+commanded-vs-measured distance, its holds and its goal changes (``closed_loop_events``)."""
 
 from __future__ import annotations
 
@@ -26,7 +28,7 @@ from gpdmp_cli.core.team.replay import ReplayResult
 from gpdmp_cli.core.team.team_metrics import link_errors, pose_errors
 from gpdmp_cli.robot.arms import ArmReplay
 from gpdmp_cli.viz.scene import PoseSignals
-from gpdmp_cli.viz.scene_events import Events, IKFlags, PushEvent
+from gpdmp_cli.viz.scene_events import Events, GoalChange, HoldFlags, IKFlags, PushEvent
 
 #: Metres shown in millimetres in the pose links' plot (a team of arms).
 MM_PER_M = 1e3
@@ -52,6 +54,8 @@ def stream_to_rerun(
 
     ro = result.rollout
     quats = reached_quats(result, arms)
+    measured = result.measured
+    unit = "mm" if team.has_robots else "units"
     agents = []
     for i, (agent, arm) in enumerate(zip(team.agents, arms, strict=True)):
         scene_arm = None
@@ -66,21 +70,30 @@ def stream_to_rerun(
             )
         demos = tuple((d.x, d.mask) for d in agent.demos)
         quat = None if quats is None else quats[:, i]
-        agents.append(SceneAgent(name=agent.name, x=x, demos=demos, arm=scene_arm, quat=quat))
+        y = None if measured is None else measured[:, i]
+        agents.append(
+            SceneAgent(name=agent.name, x=x, demos=demos, arm=scene_arm, quat=quat, measured=y)
+        )
     coop = result.settings.cooperation
     shown = np.stack([a.x for a in agents], axis=1)  # what the scene draws (p_tool for arms)
     pose = None
     if quats is not None:
-        pose = pose_signals(team, result, arms, shown, quats, "mm" if team.has_robots else "units")
+        pose = pose_signals(team, result, arms, shown, quats, unit)
+    measured_error = None
+    if measured is not None:  # as metrics["closed_loop"]: the commands against the plant
+        measured_error = np.linalg.norm(ro.x - measured, axis=2)
+        if unit == "mm":
+            measured_error = MM_PER_M * measured_error
     signals = Signals(
         t=ro.t, sigma=ro.sigma_hat, kappa=ro.kappa, eta=ro.eta, phase=ro.phase, leader=ro.leader,
         formation_error=result.formation_error, links=coop.links, distance=coop.distance,
-        tilt=_tilt(shown, coop, pose), pose=pose,
+        tilt=_tilt(shown, coop, pose), pose=pose, measured_error=measured_error,
+        measured_unit=unit,
     )  # fmt: skip
     return stream_replay(
         agents, signals, mode=mode, path=path, url=url, display_rate=display_rate,
         on_serve=on_serve, recording_id=recording_id, signal_rate=signal_rate,
-        events=replay_events(result, arms),
+        events=replay_events(result, arms, team.names),
     )  # fmt: skip
 
 
@@ -179,8 +192,11 @@ def pose_signals(
     return PoseSignals(angle, pose_link, position, rotation, ik, length_unit)
 
 
-def replay_events(result: ReplayResult, arms: Sequence[ArmReplay | None]) -> Events:
-    """The pushes as applied (at the control step nearest their time) and each arm's IK flags."""
+def replay_events(
+    result: ReplayResult, arms: Sequence[ArmReplay | None], names: Sequence[str] = ()
+) -> Events:
+    """The pushes as applied (at the control step nearest their time), each arm's IK flags
+    and a closed-loop replay's holds and goal changes (of the agents ``names``, in order)."""
     t = result.rollout.t
     dt = result.settings.dt
     pushes = tuple(
@@ -194,4 +210,32 @@ def replay_events(result: ReplayResult, arms: Sequence[ArmReplay | None]) -> Eve
         for i, arm in enumerate(arms)
         if arm is not None
     )
-    return Events(pushes=pushes, ik=ik)
+    holds, goals = closed_loop_events(result, names)
+    return Events(pushes=pushes, ik=ik, holds=holds, goals=goals)
+
+
+def closed_loop_events(
+    result: ReplayResult, names: Sequence[str]
+) -> tuple[tuple[HoldFlags, ...], tuple[GoalChange, ...]]:
+    """A closed-loop replay's holds (per held agent: held at the steps of t[k] in [start, end),
+    as the simulation holds it) and goal changes (at the first step at or after their time,
+    where the simulation sets them; the goal's n positions); none for an open-loop replay."""
+    cl = result.metrics.get("closed_loop")
+    if result.measured is None or cl is None:
+        return (), ()
+    t = result.rollout.t
+    names = list(names)
+    n = result.measured.shape[2]
+    held: dict[int, np.ndarray] = {}
+    for h in cl["holds"]:
+        i = names.index(h["agent"])
+        span = (t >= h["start"]) & (t < h["end"])
+        held[i] = held.get(i, np.zeros(t.shape[0], dtype=bool)) | span
+    holds = tuple(HoldFlags(i, flags) for i, flags in sorted(held.items()))
+    goals = []
+    for g in cl["goal_changes"]:
+        step = int(np.searchsorted(t - t[0], g["t"] - 1e-9))
+        if step < t.shape[0]:
+            pose = np.asarray(g["pose"], dtype=np.float64)[:n]
+            goals.append(GoalChange(names.index(g["agent"]), step, pose))
+    return holds, tuple(goals)

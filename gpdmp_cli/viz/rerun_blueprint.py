@@ -6,7 +6,8 @@ demonstrations, each with a margin) into a cone of 30 deg around the line of sig
 (``fit_camera``). Right, one column of plots over the whole replay (the x axis and the data
 range of each are [0, duration], not a window around the cursor):
 
-    σ̂ normalised uncertainty [1]
+    σ̂ normalised uncertainty [1]       | cmd − measured [mm]  (closed loop: each agent's
+                                           ‖x - measured‖, mm for arms, position unit else)
     κ coupling gain [1]                  | η gain, eq. (6) [1]
     formation error [m] (and push ‖dx‖)  | object tilt [deg]   (the tilt when there is one)
     orientation [deg] | rel. position [mm] | rel. rotation [deg]
@@ -15,7 +16,8 @@ range of each are [0, duration], not a window around the cursor):
                                          relative position and rotation errors, when there
                                          is one; titles of at most 20 characters, which a
                                          third of the column shows whole)
-    leader and IK flags (state lanes)    | phase s [1]
+    leader and IK flags (state lanes)    | phase s [1]   (closed loop with --hold: the
+                                           holds' lanes too, "leader, IK flags, holds")
 
 Each plot has a legend (the agents' or the links' names) and a y range fitted to its data
 (``value_range``: a constant η of 5e-4 gets [4.5e-4, 5.5e-4], not rerun's ±1; σ̂ and s are
@@ -51,6 +53,8 @@ TITLES = {
     "formation_error": "formation error [m]",
     "tilt": "object tilt [deg]",
     "events": "leader and IK flags",
+    "events_holds": "leader, IK flags, holds",
+    "measured_error": "cmd − measured [{unit}]",
     "phase": "phase s [1]",
     "orientation_error": "orientation [deg]",
     "relative_position_error": "rel. position [{unit}]",
@@ -70,7 +74,8 @@ class Camera:
 class SceneLayout:
     """What the blueprint depends on: the replay's duration [s], the camera (None: rerun's
     default), the y range of each plot key of ``TITLES``, and which optional plots exist
-    (``length_unit``: of the pose links' relative position error)."""
+    (``length_unit``: of the pose links' relative position error; ``measured_unit``: of a
+    closed-loop replay's commanded-vs-measured distance)."""
 
     duration: float | None = None
     camera: Camera | None = None
@@ -80,6 +85,9 @@ class SceneLayout:
     has_orientation: bool = False
     has_pose_links: bool = False
     length_unit: str = "mm"
+    has_measured: bool = False
+    has_holds: bool = False
+    measured_unit: str = "mm"
 
 
 def scene_box(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -146,7 +154,9 @@ def value_range(values: np.ndarray, *, floor: float | None = None) -> tuple[floa
     return lo - 0.05 * span, hi + 0.05 * span
 
 
-def scene_layout(signals: Signals, camera: Camera | None, has_pushes: bool) -> SceneLayout:
+def scene_layout(
+    signals: Signals, camera: Camera | None, has_pushes: bool, has_holds: bool = False
+) -> SceneLayout:
     """The layout of a replay with ``signals``: its duration, the y ranges of its plots."""
     data = {"kappa": signals.kappa, "formation_error": signals.formation_error}
     ranges = {key: value_range(v, floor=0.0) for key, v in data.items()}
@@ -154,6 +164,8 @@ def scene_layout(signals: Signals, camera: Camera | None, has_pushes: bool) -> S
     ranges["sigma"] = ranges["phase"] = (-0.02, 1.02)  # both in [0, 1] by definition
     if signals.tilt is not None:
         ranges["tilt"] = value_range(signals.tilt, floor=0.0)
+    if signals.measured_error is not None:
+        ranges["measured_error"] = value_range(signals.measured_error, floor=0.0)
     pose = signals.pose
     if pose is not None:
         errors = [pose.orientation_error] + (
@@ -175,6 +187,9 @@ def scene_layout(signals: Signals, camera: Camera | None, has_pushes: bool) -> S
         has_orientation=pose is not None,
         has_pose_links=pose is not None and bool(pose.pose_link.any()),
         length_unit=pose.length_unit if pose is not None else "mm",
+        has_measured=signals.measured_error is not None,
+        has_holds=has_holds,
+        measured_unit=signals.measured_unit,
     )
 
 
@@ -246,13 +261,19 @@ def default_blueprint(layout: SceneLayout | None = None) -> rrb.Blueprint:
     axis_x, data_range = _whole_replay(layout.duration)
     events = rrb.StateTimelineView(
         origin="/signals",
-        contents=["$origin/leader", "$origin/ik/**"],
-        name=TITLES["events"],
+        contents=["$origin/leader", "$origin/ik/**"]
+        + (["$origin/hold/**"] if layout.has_holds else []),
+        name=TITLES["events_holds" if layout.has_holds else "events"],
         time_view=axis_x,
         time_ranges=data_range,
     )
+    sigma: rrb.Container | rrb.View = _plot("sigma", ["$origin/sigma/**"], layout)
+    if layout.has_measured:
+        title = TITLES["measured_error"].format(unit=layout.measured_unit)
+        measured = _plot("measured_error", ["$origin/measured_error/**"], layout, title)
+        sigma = rrb.Horizontal(sigma, measured, column_shares=[3, 2])
     rows: list[rrb.Container | rrb.View] = [
-        _plot("sigma", ["$origin/sigma/**"], layout),
+        sigma,
         rrb.Horizontal(
             _plot("kappa", ["$origin/kappa/**"], layout),
             _plot("eta", ["$origin/eta/**"], layout),

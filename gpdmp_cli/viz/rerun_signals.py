@@ -4,7 +4,8 @@ What is logged at which rate (T control samples at the control rate, k = round(c
 signal_rate) samples per bin, bins [j k, (j + 1) k)):
 
 - continuous signals (σ̂, κ, η, phase per agent; formation error, tilt per link; with
-  orientation, each agent's orientation errors and each pose link's errors): per bin the
+  orientation, each agent's orientation errors and each pose link's errors; closed loop, each
+  agent's commanded-vs-measured distance): per bin the
   sample of its minimum and the sample of its maximum, at their own control step (one point
   when they coincide), plus the first and the last sample; a bin with NaN also keeps its first
   NaN, so that a gap stays a gap. The line through these points has every spike of the
@@ -13,8 +14,9 @@ signal_rate) samples per bin, bins [j k, (j + 1) k)):
   down to the 10 ms scale). k = 1 (signal_rate >= control rate) keeps every sample.
 - discrete events at their exact control step, not binned: the leader (a StateChange to the
   leading agent's name at every change), each arm's IK flags (a StateChange at every change of
-  the set of raised flags: "ok" or e.g. "joint limit + velocity limit") and each push (a
-  Scalars point of ‖dx‖ at its step).
+  the set of raised flags: "ok" or e.g. "joint limit + velocity limit"), each push (a
+  Scalars point of ‖dx‖ at its step) and, closed loop, each held agent's holds (a StateChange
+  "held" / "free" at their first and first free step).
 
 ``SIGNAL_RATE``, the default, was chosen by measurement on the Exp 2 main job (150 s at 1 kHz,
 2 arms, 11 series, measured again with the final stream): every sample (signal_rate 1000 Hz)
@@ -42,6 +44,7 @@ AGENT_SERIES = (("sigma", "sigma"), ("kappa", "kappa"), ("eta", "eta"), ("phase"
 IK_OK = "ok"
 IK_OK_COLOR = np.array([150, 200, 150], dtype=np.uint8)
 IK_FLAG_COLOR = np.array([214, 39, 40], dtype=np.uint8)
+HELD, FREE = "held", "free"
 
 
 def minmax_indices(values: np.ndarray, k: int) -> np.ndarray:
@@ -113,6 +116,11 @@ def log_signals(
             _series(rec, f"signals/{key}/{part}", t, link_values[:, link], k, style)
     if signals.pose is not None:
         _pose_signals(rec, agents, signals.links, signals.pose, t, k)
+    if signals.measured_error is not None:
+        for i, agent in enumerate(agents):
+            style = rr.SeriesLines(names=agent.name, colors=agent_color(i))
+            entity = f"signals/measured_error/{entity_part(agent.name)}"
+            _series(rec, entity, t, signals.measured_error[:, i], k, style)
 
 
 def _pose_signals(
@@ -177,8 +185,9 @@ def log_events(
     events: Events,
     t: np.ndarray,
 ) -> None:
-    """The leader (/signals/leader), the IK flags (/signals/ik/<agent>) and the pushes
-    (/signals/push/<agent>), each at its exact control step; t (T,) [s]."""
+    """The leader (/signals/leader), the IK flags (/signals/ik/<agent>), the holds
+    (/signals/hold/<agent>) and the pushes (/signals/push/<agent>), each at its exact control
+    step; t (T,) [s]."""
     names = [a.name for a in agents]
     leader = np.asarray(signals.leader)
     steps = change_steps(leader)
@@ -191,6 +200,12 @@ def log_events(
         states = [ik_state_label(int(c)) or IK_OK for c in codes[steps]]
         ik_palette = {s: IK_OK_COLOR if s == IK_OK else IK_FLAG_COLOR for s in states}
         _states(rec, f"signals/ik/{entity_part(names[flags.agent])}", t, steps, states, ik_palette)
+    hold_palette = {HELD: IK_FLAG_COLOR, FREE: IK_OK_COLOR}
+    for hold in events.holds:
+        steps = change_steps(hold.held)
+        states = [HELD if h else FREE for h in hold.held[steps]]
+        _states(rec, f"signals/hold/{entity_part(names[hold.agent])}", t, steps, states,
+                hold_palette)  # fmt: skip
     for i, name in enumerate(names):
         mine = [p for p in events.pushes if p.agent == i]
         if not mine:

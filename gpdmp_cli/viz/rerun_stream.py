@@ -23,6 +23,11 @@ a link:
                                       (display rate), labelled with the agent's name when it
                                       has no arm
     /<a>/label                        static Points3D at an arm's base, labelled with the name
+    /<a>/measured_path, /<a>/measured_marker
+                                      a closed-loop replay's measured tool path: the same,
+                                      thinner and in the agent's muted colour (only then)
+    /<a>/goal_changes                 Points3D of a closed-loop replay's new goals, each from
+                                      the step it is set on (only with --goal-at)
     /<a>/demos/demo_<k>/{path,train,filtered}
                                       demonstration k: static LineStrips3D; Points3D of the
                                       training samples (mask True) and of the filtered-out ones
@@ -43,7 +48,10 @@ a link:
                                       agent's angle to its demonstrations and an arm's to the
                                       reproduced orientation [deg]; a pose link's errors
                                       [length unit, deg]
+    /signals/measured_error/<a>       a closed-loop replay's ‖x - measured‖ [mm for arms,
+                                      position unit else] (only then)
     /signals/leader, /signals/ik/<a>  StateChange at every change (exact step)
+    /signals/hold/<a>                 StateChange "held" / "free" of an agent with a --hold
     /signals/push/<a>                 Scalars ‖dx‖ at each push's step (SeriesPoints)
 
 Positions are in the world frame, in the position unit of the model (metres for arms); radii
@@ -84,6 +92,7 @@ from gpdmp_cli.viz.rerun_style import (
     TIMELINE,
     agent_color,
     error_colors,
+    muted,
     pale,
 )
 from gpdmp_cli.viz.scene import PoseSignals, SceneAgent, SceneArm, Signals
@@ -151,7 +160,7 @@ def stream_replay(
     points = _scene_points(agents, [r for _, r in robots], idx)
     lower, upper = scene_box(points)
     diagonal = float(np.linalg.norm(upper - lower))
-    layout = scene_layout(signals, fit_camera(points), bool(events.pushes))
+    layout = scene_layout(signals, fit_camera(points), bool(events.pushes), bool(events.holds))
     timings: dict[str, float] = {}
     with rr.RecordingStream(app_id, recording_id=recording_id) as rec:
         address = open_sink(rec, mode, path, url, _blueprint(layout))
@@ -165,9 +174,13 @@ def stream_replay(
         lap = time.perf_counter()
         for i, agent in enumerate(agents):
             _log_agent(rec, agent, agent_color(i), t_scene, idx, stride, diagonal)
+            if agent.measured is not None:
+                _log_measured(rec, agent.name, agent.measured, agent_color(i), t_scene, idx,
+                              diagonal)  # fmt: skip
             if agent.quat is not None:
                 log_tool_frame(rec, agent.name, agent.x, agent.quat, t_scene, idx, diagonal)
         _log_object(rec, agents, signals, t_scene, idx, diagonal)
+        _log_goal_changes(rec, agents, events, t_all, diagonal)
         timings["scene_s"] = time.perf_counter() - lap
         lap = time.perf_counter()
         log_signals(rec, agents, signals, t_all, display_stride(signals.t, rate))
@@ -236,6 +249,7 @@ def _scene_points(
     over the replay, the paths and the demonstrations."""
     rows = idx[np.unique(np.linspace(0, idx.size - 1, BOX_SAMPLES).round().astype(int))]
     points = [_pad3(a.x)[idx] for a in agents]
+    points += [_pad3(a.measured)[idx] for a in agents if a.measured is not None]
     points += [_pad3(pos) for a in agents for pos, _ in a.demos]
     points += [link_positions(r, rows).reshape(-1, 3) for r in robots]
     return np.concatenate(points)
@@ -277,6 +291,60 @@ def _log_agent(
         rec.log(f"{demo}/train", rr.Points3D(p[m], colors=color, radii=r["train"]), static=True)
         filtered = rr.Points3D(p[~m], colors=FILTERED_GREY, radii=r["filtered"])
         rec.log(f"{demo}/filtered", filtered, static=True)
+
+
+def _log_measured(
+    rec: rr.RecordingStream,
+    name: str,
+    measured: np.ndarray,
+    color: np.ndarray,
+    t_scene: rr.TimeColumn,
+    idx: np.ndarray,
+    diagonal: float,
+) -> None:
+    """A closed-loop replay's measured tool path (T, n) of agent ``name`` (static) and its
+    current measured point (display rate), thinner than the commanded ones, muted colour."""
+    part = entity_part(name)
+    y = _pad3(measured)
+    dim = muted(color)
+    r = {key: RADIUS_FRACTION[f"measured_{key}"] * diagonal for key in ("path", "marker")}
+    path = rr.LineStrips3D([y[idx]], colors=dim, radii=r["path"])
+    rec.log(f"{part}/measured_path", path, static=True)
+    marker = rr.Points3D.from_fields(colors=dim, radii=r["marker"])
+    rec.log(f"{part}/measured_marker", marker, static=True)
+    rec.send_columns(
+        f"{part}/measured_marker", indexes=[t_scene], columns=rr.Points3D.columns(positions=y[idx])
+    )
+
+
+def _log_goal_changes(
+    rec: rr.RecordingStream,
+    agents: Sequence[SceneAgent],
+    events: Events,
+    t: np.ndarray,
+    diagonal: float,
+) -> None:
+    """Per agent whose goal a closed-loop replay moves, a point at each new goal from the
+    control step it is set on (at its exact time t (T,) [s]); its label "<agent> goal" shows on
+    hover only (near the agent's marker it would cover the agent's name)."""
+    for i, agent in enumerate(agents):
+        mine = sorted((g for g in events.goals if g.agent == i), key=lambda g: g.step)
+        if not mine:
+            continue
+        entity = f"{entity_part(agent.name)}/goal_changes"
+        style = rr.Points3D.from_fields(
+            colors=agent_color(i), radii=RADIUS_FRACTION["goal"] * diagonal,
+            labels=f"{agent.name} goal", show_labels=False,
+        )  # fmt: skip
+        rec.log(entity, style, static=True)
+        goals = np.stack([_pad3(g.position[None])[0] for g in mine])
+        # row k holds goals 0..k: each new goal stays from its step on
+        so_far = np.concatenate([goals[: k + 1] for k in range(len(mine))])
+        rec.send_columns(
+            entity,
+            indexes=[rr.TimeColumn(TIMELINE, duration=t[[g.step for g in mine]])],
+            columns=rr.Points3D.columns(positions=so_far).partition(np.arange(1, len(mine) + 1)),
+        )
 
 
 def _object_red_at(signals: Signals) -> float:

@@ -20,9 +20,14 @@ PALETTE = np.array(
 )  # fmt: skip
 FILTERED_GREY = np.array([150, 150, 150], dtype=np.uint8)
 #: Radii as fractions of D: with D ~ 2 m for two arms 1.5 m apart, the path is 6 mm thick, the
-#: moving tool marker 2 cm, the held object's bar 1.2 cm, a tool frame's axes 4 mm.
+#: moving tool marker 2 cm, the held object's bar 1.2 cm, a tool frame's axes 4 mm; a
+#: closed-loop replay's measured path half as thick as the commanded one (3 mm), its marker
+#: 1.2 cm, a new goal 1.6 cm.
 RADIUS_FRACTION = {
     "path": 0.003,
+    "measured_path": 0.0015,
+    "measured_marker": 0.006,
+    "goal": 0.008,
     "demo": 0.0012,
     "train": 0.0025,
     "filtered": 0.0015,
@@ -45,6 +50,12 @@ def link_color(link: int) -> np.ndarray:
 def pale(color: np.ndarray, amount: float = 0.5) -> np.ndarray:
     """``color`` mixed with white by ``amount`` in [0, 1]."""
     return ((1.0 - amount) * np.asarray(color, dtype=np.float64) + amount * 255.0).astype(np.uint8)
+
+
+def muted(color: np.ndarray, amount: float = 0.5) -> np.ndarray:
+    """``color`` mixed with mid grey (128) by ``amount`` in [0, 1]: a measured path beside
+    the agent's commanded one (``pale``, mixed with white, is its demonstrations')."""
+    return ((1.0 - amount) * np.asarray(color, dtype=np.float64) + amount * 128.0).astype(np.uint8)
 
 
 def error_colors(error: np.ndarray, red_at: float) -> np.ndarray:

@@ -71,6 +71,8 @@ class SceneAgent:
     arm: the robot carrying the tool, or None for a Cartesian agent.
     quat: (T, 4) the tool's orientation drawn with x (an arm's from its forward kinematics),
         unit quaternions; None for an agent without orientation (needs n = 3).
+    measured: (T, n) what a closed-loop replay's simulated arm measured (its tool position),
+        drawn beside x; None for an open-loop replay.
     """
 
     name: str
@@ -78,6 +80,7 @@ class SceneAgent:
     demos: tuple[tuple[np.ndarray, np.ndarray], ...] = ()
     arm: SceneArm | None = None
     quat: np.ndarray | None = None
+    measured: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         name = self.name
@@ -112,6 +115,13 @@ class SceneAgent:
                     f"(w, x, y, z) of a 3-D agent; got {q.shape} for {n}-D positions"
                 )
             object.__setattr__(self, "quat", q / norm[:, None])
+        if self.measured is not None:
+            y = _array(self.measured, f"measured of agent {name!r}", 2)
+            if y.shape != x.shape:
+                raise ReplayError(
+                    f"measured of agent {name!r} must be {x.shape} like its x, got {y.shape}"
+                )
+            object.__setattr__(self, "measured", y)
         object.__setattr__(self, "x", x)
         object.__setattr__(self, "demos", tuple(demos))
 
@@ -171,7 +181,8 @@ class Signals:
     position unit (each link in its own kind); links: (L, 2) agent indices; distance: (L,)
     desired distances d_ij; tilt: (T, L) angle of each link against its offset [deg] (NaN
     allowed), or None (not drawn); pose: the orientation signals, or None (a position-only
-    replay).
+    replay). measured_error: (T, N) a closed-loop replay's commanded-vs-measured distance
+    ‖x - measured‖ in ``measured_unit`` ("mm" for arms, else "units"), or None (open loop).
     """
 
     t: np.ndarray
@@ -185,6 +196,8 @@ class Signals:
     distance: np.ndarray
     tilt: np.ndarray | None = None
     pose: PoseSignals | None = None
+    measured_error: np.ndarray | None = None
+    measured_unit: str = "mm"
 
     def __post_init__(self) -> None:
         t = _array(self.t, "t", 1)
@@ -221,6 +234,13 @@ class Signals:
             object.__setattr__(self, "tilt", tilt)
         if self.pose is not None:
             self.pose.check(n_t, n_agents, n_links)
+        if self.measured_error is not None:
+            measured = _array(self.measured_error, "measured_error", 2, finite=False)
+            if measured.shape != (n_t, n_agents):
+                raise ReplayError(
+                    f"measured_error must be ({n_t}, {n_agents}), got {measured.shape}"
+                )
+            object.__setattr__(self, "measured_error", measured)
         for key, arr in per_agent.items():
             object.__setattr__(self, key, arr)
         object.__setattr__(self, "t", t)

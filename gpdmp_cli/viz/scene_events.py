@@ -2,7 +2,8 @@
 
 Plain validated containers, numpy only (like ``viz.scene``), so that building them does not
 import rerun. The leader changes come from ``Signals.leader``; what is here is what the
-signals do not hold: the pushes and each arm's IK flags. Shapes: T control samples, n
+signals do not hold: the pushes, each arm's IK flags and, of a closed-loop replay, the holds
+and the goal changes. Shapes: T control samples, n
 position dims.
 """
 
@@ -71,11 +72,55 @@ class IKFlags:
 
 
 @dataclass(frozen=True, eq=False)
+class HoldFlags:
+    """Agent ``agent``'s arm held (kept where it is, whatever is commanded) at each control
+    step: held (T,) bool (a closed-loop replay's ``--hold``)."""
+
+    agent: int
+    held: np.ndarray
+
+    def __post_init__(self) -> None:
+        held = np.asarray(self.held)
+        if self.agent < 0 or held.dtype != np.bool_ or held.ndim != 1:
+            raise ReplayError(
+                f"the holds of agent {self.agent} must be a (T,) bool array of an agent index "
+                f">= 0, got {held.shape} {held.dtype}"
+            )
+
+
+@dataclass(frozen=True, eq=False)
+class GoalChange:
+    """Agent ``agent``'s goal moved to ``position`` (n,) [position unit] at control step
+    ``step`` (a closed-loop replay's ``--goal-at``)."""
+
+    agent: int
+    step: int
+    position: np.ndarray
+
+    def __post_init__(self) -> None:
+        pos = np.asarray(self.position, dtype=np.float64).reshape(-1)
+        if (
+            self.agent < 0
+            or self.step < 0
+            or not 1 <= pos.size <= 3
+            or not np.all(np.isfinite(pos))
+        ):
+            raise ReplayError(
+                f"a goal change needs an agent index >= 0, a step >= 0 and 1 to 3 finite "
+                f"coordinates; got agent {self.agent}, step {self.step}, {pos.tolist()}"
+            )
+        object.__setattr__(self, "position", pos)
+
+
+@dataclass(frozen=True, eq=False)
 class Events:
-    """The pushes and the IK flags of the arms (one per agent with an arm, any order)."""
+    """The pushes, the IK flags of the arms (one per agent with an arm, any order) and a
+    closed-loop replay's holds (one per held agent) and goal changes."""
 
     pushes: tuple[PushEvent, ...] = ()
     ik: tuple[IKFlags, ...] = ()
+    holds: tuple[HoldFlags, ...] = ()
+    goals: tuple[GoalChange, ...] = ()
 
     def check(self, n_steps: int, n_agents: int) -> None:
         """Raise ReplayError unless every event fits a replay of n_steps samples, n_agents."""
@@ -90,6 +135,18 @@ class Events:
                 raise ReplayError(
                     f"the IK flags of agent {f.agent} have {f.converged.shape[0]} steps, the "
                     f"replay {n_steps} (and {n_agents} agents)"
+                )
+        for h in self.holds:
+            if h.agent >= n_agents or h.held.shape != (n_steps,):
+                raise ReplayError(
+                    f"the holds of agent {h.agent} have {h.held.shape[0]} steps, the replay "
+                    f"{n_steps} (and {n_agents} agents)"
+                )
+        for g in self.goals:
+            if g.agent >= n_agents or g.step >= n_steps:
+                raise ReplayError(
+                    f"a goal change of agent {g.agent} at step {g.step} does not fit a replay "
+                    f"of {n_agents} agents and {n_steps} steps"
                 )
 
 
