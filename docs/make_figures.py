@@ -1,4 +1,4 @@
-"""Regenerate the README figures from the bundled scenarios.
+"""Regenerate the figures of docs/user-guide.md ('Figures') from the bundled scenarios.
 
     python docs/make_figures.py [--out docs]
 

@@ -1,4 +1,5 @@
-"""Shared test set-up: one BLAS thread (as the CLI uses; see the README) and a temp HOME."""
+"""Shared test set-up: one BLAS thread (as the CLI uses; see docs/model.md, 'The replay loop')
+and a temp HOME."""
 
 import os
 import warnings

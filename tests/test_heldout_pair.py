@@ -2,7 +2,7 @@
 progress, x forward 0.25 m, y sideways 0.15 m and back, z up 0.2 m and back, 80 s), the agents
 side by side along y (offset 0.35 m), the first taught in [0, 48] s, the second in [36, 80] s,
 10 Hz Cartesian samples with analytic derivatives. gpdmp's defaults carry the object; the
-paper's model does not (README, "Carrying an object")."""
+paper's model does not (docs/model.md, "Carrying an object")."""
 
 from __future__ import annotations
 

@@ -137,8 +137,8 @@ def test_the_replay_is_about_as_close_to_the_true_movement_as_the_recording_allo
 
 def test_a_higher_rate_never_tracks_worse(cartesian: dict) -> None:
     """More samples of the same movement only help (the issue asked for "within 2 x of each
-    other"; the error falls with the rate instead, so that bound is not met at 10 Hz: see the
-    README)."""
+    other"; the error falls with the rate instead, so that bound is not met at 10 Hz: see
+    docs/user-guide.md, 'Raw recordings, as recorded')."""
     track = [cartesian[r]["metrics"]["tracking_rmse"] for r in (10.0, 100.0, 1000.0)]
     assert track[0] >= track[1] >= track[2]
 

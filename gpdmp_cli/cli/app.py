@@ -35,14 +35,15 @@ def _signal_exit(signum: int, frame: object) -> None:
 
 
 # The gpdmp command itself (not a test or a program that imports this module): the exit
-# codes of the README hold from here, before the heavy imports below.
+# codes of docs/reliability.md hold from here, before the heavy imports below.
 if os.path.basename(sys.argv[0]) == "gpdmp":
     if signal.getsignal(signal.SIGINT) != signal.SIG_IGN:  # SIG_IGN: the caller's choice
         signal.signal(signal.SIGINT, _signal_exit)
     signal.signal(signal.SIGTERM, _signal_exit)
 
 # One BLAS thread unless the user says otherwise: on a 2-core machine two BLAS threads that
-# compete with any other process made a Cholesky inverse 26x slower (see the README).
+# compete with any other process made a Cholesky inverse 26x slower (see docs/model.md,
+# 'The replay loop').
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 

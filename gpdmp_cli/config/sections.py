@@ -33,7 +33,7 @@ HANDOVER_PER_ALPHA = 200.0
 #: The old fixed default, kept for the names that import it: Table I's alpha times the above.
 HANDOVER_RATE = HANDOVER_PER_ALPHA * _GAINS.alpha
 #: Default of [cooperation] certainty_floor [1] (sigma_hat units), chosen by measurement
-#: (README, "Carrying an object"): 0.01 removes the leader chatter where both agents are
+#: (docs/model.md, "Carrying an object"): 0.01 removes the leader chatter where both agents are
 #: certain (Exp 2: 163 switches in 45-55 s at 0, 1 at 0.01) at the least cost in tracking
 #: (Sim 3 without hand-over: 0.44 / 0.68 / 1.32 at 0 / 0.01 / 0.05).
 CERTAINTY_FLOOR = 0.01

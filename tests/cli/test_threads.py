@@ -1,6 +1,6 @@
-"""The CLI runs BLAS on one thread unless the user says otherwise (gpdmp_cli/cli/app.py; the
-README gives the reason: two competing BLAS threads on a 2-core machine made a Cholesky inverse
-26x slower).
+"""The CLI runs BLAS on one thread unless the user says otherwise (gpdmp_cli/cli/app.py;
+docs/model.md, 'The replay loop', gives the reason: two competing BLAS threads on a 2-core
+machine made a Cholesky inverse 26x slower).
 
 tests/conftest.py sets the same variables for the test process, which would hide a CLI that
 stopped setting them, so each check runs in a fresh interpreter whose environment has none of

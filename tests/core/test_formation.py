@@ -256,9 +256,9 @@ def test_proposition_1_with_displacement_formation_and_handover(
     N: int, graph: str, scheme: str, rho: float, eps: float, seed: int
 ) -> None:
     """With displacement links, the hand-over, any certainty floor and goals consistent with
-    the offsets (g_j - g_i = offset), every agent converges to its goal (README, "Carrying an
-    object": beyond the data f = 0 and every sigma_hat = 1, and V = 1/2 alpha beta ‖x - g‖^2
-    + 1/2 ‖z‖^2 decreases for equal kappa)."""
+    the offsets (g_j - g_i = offset), every agent converges to its goal (docs/model.md,
+    "Carrying an object": beyond the data f = 0 and every sigma_hat = 1, and
+    V = 1/2 alpha beta ‖x - g‖^2 + 1/2 ‖z‖^2 decreases for equal kappa)."""
     rng = np.random.default_rng(seed)
     links = [(i, i + 1) for i in range(N - 1)]
     if graph == "complete":
