@@ -530,7 +530,7 @@ TOP_LEVEL_ERRORS = [
     (
         "seed = 1\n" + TWO_AGENTS,
         "config: unknown key or section 'seed'; known: ['agent', 'cooperation', 'dmp', 'gp', "
-        "'ik', 'link', 'lwr', 'record', 'replay']",
+        "'ik', 'link', 'lwr', 'record', 'replay', 'scene']",
     ),
     ("[agents]\n" + TWO_AGENTS, "config: unknown key or section 'agents'; known: ["),
     ("[links]\n" + TWO_AGENTS, "config: unknown key or section 'links'; known: ["),

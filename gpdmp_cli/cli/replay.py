@@ -133,15 +133,20 @@ _HELP = {
         "arm) or 1 % of its demonstrations' range (a Cartesian agent); without it that is a "
         "warning naming the cause and the duration the gains need."
     ),
+    "--allow-collisions": (
+        "Export (--export) even if the arms' collision capsules overlap (arm-arm, arm-object, "
+        "arm-floor/obstacle, self); without it a colliding replay exits 1, one line per "
+        "colliding pair, and writes nothing."
+    ),
     "--on-unreachable": (
         "When an arm cannot reach its target: stop (report, exit 1, write nothing) or continue "
         "(report, write the replay with the steps flagged). Default: the config's [ik] "
         "on_unreachable."
     ),
     "--config": (
-        "Replay-time settings from a config file: only its [cooperation], [replay], [ik] and "
-        "[[link]] tables are read (links matched by between), key by key over the model's; flags "
-        "override it. It never trains."
+        "Replay-time settings from a config file: only its [cooperation], [replay], [ik], "
+        "[scene] and [[link]] tables are read (links matched by between), key by key over the "
+        "model's ([scene] whole); flags override it. It never trains."
     ),
     "--formation": (
         "distance (the paper's eq. (7): keep each link's length) | displacement (keep the whole "
@@ -202,6 +207,7 @@ def replay(
     goal_at: list[str] | None = _option("--goal-at", "NAME@T=X[,Y[,Z]]"),
     force: bool = _option("--force", default=False),
     strict: bool = _option("--strict", default=False),
+    allow_collisions: bool = _option("--allow-collisions", default=False),
 ) -> None:
     """Simulate the cooperative reproduction (eqs. (4)-(6)), solve the arms' IK, stream to
     Rerun and print the metrics."""
@@ -215,6 +221,7 @@ def replay(
         display_rate=display_rate, signal_rate=signal_rate, export=export,
         export_trajectory=export_trajectory, on_unreachable=on_unreachable, config=config,
         pushes=parse_pushes(push), force=force, strict=strict, plant=plant,
+        allow_collisions=allow_collisions,
         holds=tuple(hold or ()), goal_changes=tuple(goal_at or ()),
         flags=CooperationFlags(formation, kappa_max, eta, handover_rate, certainty_floor),
     )  # fmt: skip

@@ -141,7 +141,25 @@ def _replay(raw: dict[str, Any]) -> sections.ReplayConfig:
 
 
 def _ik(raw: dict[str, Any]) -> sections.IkConfig:
-    return _take("ik", raw.get("ik", {}), sections.IkConfig, _num("ik", "tolerance"))
+    return _take(
+        "ik", raw.get("ik", {}), sections.IkConfig, _num("ik", "tolerance", "min_distance")
+    )
+
+
+def _scene(raw: dict[str, Any]) -> sections.SceneConfig:
+    """[scene] and its [[scene.obstacle]] tables."""
+    table = raw.get("scene", {})
+    if not isinstance(table, dict):
+        raise ConfigError(f"[scene] must be a table, got {type(table).__name__}")
+    items = table.get("obstacle", [])
+    if not isinstance(items, list) or not all(isinstance(o, dict) for o in items):
+        raise ConfigError("[scene] obstacles are given as [[scene.obstacle]] tables")
+    obstacles = tuple(
+        _take("[[scene.obstacle]]", o, sections.ObstacleConfig, _num("scene.obstacle", "radius"))
+        for o in items
+    )
+    return _take("scene", {**table, "obstacle": obstacles}, sections.SceneConfig,
+                 _num("scene", "floor", "object_radius"))  # fmt: skip
 
 
 def _between(v: Any) -> tuple[str, str]:
@@ -194,7 +212,7 @@ def _agent(table: dict[str, Any], base_dir: Path) -> AgentConfig:
 def config_from_text(text: str, base_dir: Path, path: Path | None = None) -> Config:
     """Parse TOML ``text``; relative recording paths are resolved against ``base_dir``."""
     where = str(path) if path else "config"
-    top = {"dmp", "gp", "lwr", "cooperation", "record", "replay", "ik", "agent", "link"}
+    top = {"dmp", "gp", "lwr", "cooperation", "record", "replay", "ik", "scene", "agent", "link"}
     raw = _parse_toml(text, where, top)
     dmp = _take(
         "dmp",
@@ -235,6 +253,7 @@ def config_from_text(text: str, base_dir: Path, path: Path | None = None) -> Con
         record=record,
         replay=_replay(raw),
         ik=_ik(raw),
+        scene=_scene(raw),
         path=path,
         text=text,
     )
@@ -251,6 +270,7 @@ class ReplaySettingsFile:
     ik: dict[str, Any]
     links: tuple[dict[str, Any], ...]
     path: Path | None = None
+    scene: sections.SceneConfig | None = None
 
 
 def _present(obj: Any, table: Any) -> dict[str, Any]:
@@ -259,10 +279,10 @@ def _present(obj: Any, table: Any) -> dict[str, Any]:
 
 
 def replay_settings_from_text(text: str, path: Path | None = None) -> ReplaySettingsFile:
-    """Read [cooperation], [replay], [ik] and [[link]] of a config (other tables are ignored,
-    [[agent]] is not required)."""
+    """Read [cooperation], [replay], [ik], [scene] (replaces the model's whole) and [[link]]
+    of a config (other tables are ignored, [[agent]] is not required)."""
     where = str(path) if path else "config"
-    top = {"cooperation", "replay", "ik", "link"}
+    top = {"cooperation", "replay", "ik", "scene", "link"}
     raw = _parse_toml(text, where, top, frozenset({"dmp", "gp", "lwr", "record", "agent"}))
     links = _links(raw, where)
     return ReplaySettingsFile(
@@ -274,6 +294,7 @@ def replay_settings_from_text(text: str, path: Path | None = None) -> ReplaySett
             for lk, table in zip(links, raw.get("link", []), strict=True)
         ),
         path=path,
+        scene=_scene(raw) if "scene" in raw else None,
     )
 
 

@@ -1,6 +1,6 @@
 """The config's section tables, each a frozen dataclass that validates itself: [dmp], [gp],
-[lwr], [cooperation], [record], [replay], [ik]. Names and defaults the core defines are taken
-from the core; a message names the section and key and says what is expected."""
+[lwr], [cooperation], [record], [replay], [ik], [scene]. Names and defaults the core defines
+are taken from the core; a message names the section and key and says what is expected."""
 
 from __future__ import annotations
 
@@ -15,7 +15,15 @@ from gpdmp_cli.core.dmp.train import EXACT_MAX, GP_METHODS
 from gpdmp_cli.core.gp.gp import HYPER_NAMES
 from gpdmp_cli.core.gp.hilbert import MAX_BASIS
 from gpdmp_cli.core.team.cooperation import ETA, ETA_SCHEMES, FORMATIONS, NORMALIZES, SCHEMES
-from gpdmp_cli.core.team.model import CONTROL_DT, DISPLAY_RATE, SIGNAL_RATE, IkSettings
+from gpdmp_cli.core.team.model import (
+    CONTROL_DT,
+    DISPLAY_RATE,
+    OBSTACLE_KINDS,
+    SIGNAL_RATE,
+    IkSettings,
+    Obstacle,
+    Scene,
+)
 from gpdmp_cli.errors import ConfigError
 
 # The core's vocabulary (every name and default the core defines is taken from it)
@@ -339,15 +347,18 @@ class IkConfig:
     "taught" for a model that learnt orientations, else "hold"; tolerance [m] on the tool
     position; max_iterations per control
     step; on_unreachable: "stop" (report and exit non-zero, nothing written) or "continue"
-    (report, write the replay with the flagged steps).
+    (report, write the replay with the flagged steps); min_distance [m]: a replay whose
+    collision capsules come closer than this warns (``robot.collision``).
     """
 
     orientation: str | None = None
     tolerance: float = _IK.tolerance
     max_iterations: int = _IK.max_iterations
     on_unreachable: str = _IK.on_unreachable
+    min_distance: float = _IK.min_distance
 
     def __post_init__(self) -> None:
+        _positive("ik", "min_distance", self.min_distance, allow_zero=True)
         if self.orientation is not None:
             _one_of("ik", "orientation", self.orientation, IK_ORIENTATIONS)
         _positive("ik", "tolerance", self.tolerance)
@@ -357,3 +368,73 @@ class IkConfig:
                 f"got {self.max_iterations!r}"
             )
         _one_of("ik", "on_unreachable", self.on_unreachable, ("stop", "continue"))
+
+
+def _point(section: str, key: str, value: Any) -> tuple[float, float, float]:
+    """[x, y, z] of finite numbers [m], or ConfigError naming the key."""
+    if not (
+        isinstance(value, list | tuple)
+        and len(value) == 3
+        and all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+        and all(math.isfinite(as_float(v)) for v in value)
+    ):
+        raise ConfigError(f"{where(section)} {key} must be [x, y, z] in metres, got {value!r}")
+    return (float(value[0]), float(value[1]), float(value[2]))
+
+
+@dataclass(frozen=True)
+class ObstacleConfig:
+    """[[scene.obstacle]]: kind "sphere" (center, radius) or "capsule" (a, b: the ends of its
+    axis, radius), in the world frame [m]. Boxes are not supported: give a capsule or sphere
+    that covers the box."""
+
+    kind: str
+    radius: float
+    center: Any = None
+    a: Any = None
+    b: Any = None
+
+    def __post_init__(self) -> None:
+        sec = "[[scene.obstacle]]"
+        _one_of(sec, "kind", self.kind, OBSTACLE_KINDS)
+        _positive(sec, "radius", self.radius)
+        keys = ("center",) if self.kind == "sphere" else ("a", "b")
+        for key in ("center", "a", "b"):
+            given = getattr(self, key) is not None
+            if given != (key in keys):
+                need = " and ".join(keys)
+                raise ConfigError(f"{sec} a {self.kind} takes {need} (and radius), not {key}"
+                                  if given else f"{sec} a {self.kind} needs {key}")  # fmt: skip
+            if given:
+                _point(sec, key, getattr(self, key))
+
+    def obstacle(self) -> Obstacle:
+        """The core's Obstacle (a sphere's a = b = its centre)."""
+        sec = "[[scene.obstacle]]"
+        a = _point(sec, "a", self.center if self.kind == "sphere" else self.a)
+        b = a if self.kind == "sphere" else _point(sec, "b", self.b)
+        return Obstacle(self.kind, a, b, float(self.radius))
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    """[scene]: what the arms must not touch besides each other (``robot.collision``). floor
+    [m]: the plane z = floor (None: no floor); object_radius [m]: the carried object of each
+    link between two arms, a capsule between the tools (None: 0.1 x the link's distance);
+    obstacle: the [[scene.obstacle]] tables."""
+
+    floor: float | None = None
+    object_radius: float | None = None
+    obstacle: tuple[ObstacleConfig, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.floor is not None and not (
+            isinstance(self.floor, int | float) and math.isfinite(self.floor)
+        ):
+            raise ConfigError(f"[scene] floor must be a finite number [m], got {self.floor!r}")
+        _positive("scene", "object_radius", self.object_radius)
+
+    def scene(self) -> Scene:
+        """The core's Scene."""
+        floor = None if self.floor is None else float(self.floor)
+        return Scene(floor, tuple(o.obstacle() for o in self.obstacle), self.object_radius)

@@ -17,7 +17,8 @@ def check_stored_settings(team: TeamModel) -> None:
     check_agent_names(list(team.names))
     ik = team.ik
     IkConfig(orientation=ik.orientation, tolerance=ik.tolerance,
-             max_iterations=ik.max_iterations, on_unreachable=ik.on_unreachable)  # fmt: skip
+             max_iterations=ik.max_iterations, on_unreachable=ik.on_unreachable,
+             min_distance=ik.min_distance)  # fmt: skip
     ReplayConfig(dt=team.dt, duration=team.duration, rerun=team.rerun,
                  display_rate=team.display_rate, signal_rate=team.signal_rate)  # fmt: skip
     c = team.cooperation

@@ -203,6 +203,7 @@ class Config:
     record: sections.RecordConfig = field(default_factory=sections.RecordConfig)
     replay: sections.ReplayConfig = field(default_factory=sections.ReplayConfig)
     ik: sections.IkConfig = field(default_factory=sections.IkConfig)
+    scene: sections.SceneConfig = field(default_factory=sections.SceneConfig)
     path: Path | None = None
     text: str = ""
 

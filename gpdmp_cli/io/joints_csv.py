@@ -4,13 +4,14 @@ for a team with orientation one ``joints_<agent>_pose.csv`` per agent (time, x, 
 qy, qz).
 
 Nothing is written unless every arm's trajectory is within its joint position, velocity and
-acceleration limits (``robot.limits``), and then every file is published together
+acceleration limits (``robot.limits``) and, unless --allow-collisions, free of collisions
+(``check_export_collisions``; the same for a ROS 2 bag), and then every file is published together
 (``io.atomic``). Shapes: T samples, nq joints.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Protocol, TypeVar
 
@@ -19,6 +20,7 @@ import numpy as np
 from gpdmp_cli.errors import ReplayError
 from gpdmp_cli.io.atomic import AtomicFiles
 from gpdmp_cli.robot.arms import ArmReplay
+from gpdmp_cli.robot.clearance import Contact
 from gpdmp_cli.robot.limits import check_joint_trajectory, describe
 
 
@@ -57,6 +59,21 @@ def check_export(arms: Sequence[ArmReplay | None], dt: float) -> None:
                 f"not exporting: agent {arm.name!r}: {describe(worst)}{more}; slow the replay "
                 "down with --tau > 1 or move the goal"
             )
+
+
+def check_export_collisions(contacts: Sequence[Contact], say: Callable[[str], None]) -> None:
+    """ReplayError if the replay's collision check (``robot.clearance``) found colliding
+    pairs: each is first told to ``say`` on a line of its own (pair, first time, depth), then
+    the error says nothing is exported and how to export anyway."""
+    if not contacts:
+        return
+    for c in contacts:
+        say(f"error: {c.describe()}")
+    n = len(contacts)
+    raise ReplayError(
+        f"not exporting: {n} colliding pair{'s' if n != 1 else ''} (listed above) — nothing "
+        "written; move the bases or the goals apart, or give --allow-collisions to export anyway"
+    )
 
 
 def pose_paths(path: Path, names: Sequence[str]) -> list[Path]:

@@ -1,7 +1,8 @@
 """The model file ``model.h5``: everything ``gpdmp replay`` needs, no m x m matrices.
 
 Layout (schema 1.x; root attrs ``format = "gpdmp-model"``, ``schema_version``, ``config``
-(TOML text), ``demos_sha256``, ``demos_file``, ``gpdmp_version``, ``created``, ``agent_order``):
+(TOML text), ``demos_sha256``, ``demos_file``, ``gpdmp_version``, ``created``, ``agent_order``, and
+``scene.json`` when the config has a [scene]: floor, obstacles, object_radius [m]):
 
     /dmp                      attrs alpha, beta, gamma, tau, s0
     /team                     attrs scheme, kappa_max, normalize, eta, eta_scheme, eta_max, dt,
@@ -22,7 +23,8 @@ Layout (schema 1.x; root attrs ``format = "gpdmp-model"``, ``schema_version``, `
                               (the positions, then the rotation coordinates)
     /team/relative_position (L, 3), relative_rotation (L, 3, 3): the tools' relative pose of
                               each link of a team with orientation (absent: none)
-    /ik                       attrs orientation, tolerance [m], max_iterations, on_unreachable
+    /ik                       attrs orientation, tolerance [m], max_iterations, on_unreachable,
+                              min_distance [m] (absent: the default)
     /agents/<name>/robot      attrs robot, base (6,) [m, rad], tool (3,) [m], q_init (nq,)
                               [rad] (absent: the robot's default) — only for robot agents
     /agents/<name>/gp         lengthscale, signal_std, noise_std (n,) — NaN for LWR;
@@ -79,7 +81,7 @@ from gpdmp_cli.core.gp.gp import Hyper
 from gpdmp_cli.core.gp.lwr import LwrModel
 from gpdmp_cli.core.gp.predictor import PhaseTable
 from gpdmp_cli.core.team.cooperation import Cooperation, offsets_along
-from gpdmp_cli.core.team.model import IkSettings, TeamModel
+from gpdmp_cli.core.team.model import IkSettings, Obstacle, Scene, TeamModel
 from gpdmp_cli.errors import GpdmpError, ModelFileError
 from gpdmp_cli.io.atomic import atomic_h5
 from gpdmp_cli.io.demos import get_quality, put_quality
@@ -131,6 +133,8 @@ def write_model(path: str | Path, team: TeamModel) -> None:
         f.attrs["agent_order"] = json.dumps(list(team.names))
         put_fields(f.create_group("dmp"), team.agents[0].params, DMP_ATTRS)
         put_fields(f.create_group("ik"), team.ik, IK_ATTRS)
+        if team.scene != Scene():
+            f.attrs["scene.json"] = json.dumps(dataclasses.asdict(team.scene))
         _write_team(f.create_group("team"), team)
         for a in team.agents:
             _write_agent(f.create_group(f"agents/{a.name}"), a)
@@ -400,8 +404,21 @@ def _read_file(f: h5py.File) -> TeamModel:
         duration=None if np.isnan(duration) else duration,
         provenance=provenance,
         ik=IkSettings(**get_fields(f["ik"], IK_ATTRS)),
+        scene=_read_scene(f),
         **get_fields(tg, TEAM_ATTRS),
     )
+
+
+def _read_scene(f: h5py.File) -> Scene:
+    """The [scene] stored as the root attribute scene.json (absent: no floor, no obstacles)."""
+    if "scene.json" not in f.attrs:
+        return Scene()
+    raw = json.loads(_s(f.attrs["scene.json"]))
+    obstacles = tuple(
+        Obstacle(o["kind"], tuple(o["a"]), tuple(o["b"]), float(o["radius"]))
+        for o in raw.get("obstacles", [])
+    )
+    return Scene(raw.get("floor"), obstacles, raw.get("object_radius"))
 
 
 def read_model(path: str | Path) -> TeamModel:

@@ -73,6 +73,8 @@ class ReplayOptions:
     [cooperation], [replay], [ik], [[link]] tables apply; pushes: (agent, t [s], dx) each;
     flags: cooperation settings of the command line; force: replace read-only outputs;
     strict: a goal missed (``core.team.replay.goal_misses``) is an error, nothing written;
+    allow_collisions: --export writes a trajectory whose collision capsules overlap
+    (``robot.clearance``; without it: exit 1, nothing written);
     plant, holds, goal_changes: a closed-loop replay (``pipeline.closed_loop``: "lag:T" |
     "delay:T"; "NAME@T0-T1"; "NAME@T=x,y,z").
     """
@@ -102,6 +104,7 @@ class ReplayOptions:
     plant: str | None = None
     holds: tuple[str, ...] = ()
     goal_changes: tuple[str, ...] = ()
+    allow_collisions: bool = False
 
     def __post_init__(self) -> None:
         if self.cooperation is not None and self.cooperation not in SCHEMES:
@@ -274,6 +277,39 @@ def _solve_arms(team: TeamModel, result: ReplayResult, policy: str) -> tuple[Rep
     return joint_metrics(team, result, arms), arms
 
 
+def _check_collisions(
+    team: TeamModel,
+    result: ReplayResult,
+    arms: Sequence[Any],
+    opts: ReplayOptions,
+    timings: dict[str, float],
+    echo: Callable[[str], None],
+) -> ReplayResult:
+    """The collision check of the arms (``robot.clearance``): its one-line summary, a
+    GpdmpWarning for each pair kind closer than [ik] min_distance, metrics["collision"], and
+    with --export (not --allow-collisions) a ReplayError if any pair collides."""
+    from gpdmp_cli.io.joints_csv import check_export_collisions
+    from gpdmp_cli.robot.clearance import check_collisions
+
+    check = check_collisions(team, arms, result.rollout.t)
+    timings["collision"] = check.seconds
+    echo(check.summary() + f" [{check.pairs} pairs x {check.samples} steps in "
+         f"{check.seconds:.2f} s]")  # fmt: skip
+    if opts.export is not None and not opts.allow_collisions:
+        check_export_collisions(check.contacts, lambda line: print(line, file=sys.stderr))
+    margin = team.ik.min_distance
+    for c in check.closest.values():
+        if c.distance < margin:
+            warnings.warn(
+                f"{c.kind} clearance {1e3 * c.distance:.1f} mm < [ik] min_distance "
+                f"{1e3 * margin:.0f} mm: {c.pair} at t = {c.time:.3f} s",
+                GpdmpWarning, stacklevel=2,
+            )  # fmt: skip
+    m = copy.deepcopy(result.metrics)
+    m["collision"] = {"min_distance": margin, **check.metrics()}
+    return dataclasses.replace(result, metrics=m)
+
+
 def _load(
     model: Path | None, opts: ReplayOptions, echo: Callable[[str], None]
 ) -> tuple[TeamModel, Path]:
@@ -416,6 +452,8 @@ def replay_files(
         result, arms = _solve_arms(team, result, opts.on_unreachable or team.ik.on_unreachable)
         timings["ik"] = time.perf_counter() - t0
     result = _check_goals(team, result, arms, opts.strict)
+    if robots:
+        result = _check_collisions(team, result, arms, opts, timings, echo)
     echo(metrics_table(result.metrics, metres=team.has_robots))
     steps = result.rollout.t.shape[0] - 1
     sim_s = timings["simulation"]

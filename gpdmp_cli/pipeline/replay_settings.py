@@ -90,6 +90,7 @@ def replay_settings(
         team = dataclasses.replace(
             team,
             ik=dataclasses.replace(team.ik, **settings.ik),
+            scene=team.scene if settings.scene is None else settings.scene.scene(),
             **{k: v for k, v in settings.replay.items()},
         )
     given = {k: v for k, v in dataclasses.asdict(flags).items() if v is not None}

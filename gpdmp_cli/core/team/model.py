@@ -14,18 +14,51 @@ CONTROL_DT = 1e-3
 DISPLAY_RATE = 50.0
 #: Default rate [Hz] of the signals' min/max bins in Rerun (measured in ``viz.rerun_signals``).
 SIGNAL_RATE = 100.0
+#: Default [ik] min_distance [m]: the clearance below which a replay warns. 3 cm covers the
+#: capsules' own error against the real links (they are drawn ~1-2 cm outside the public link
+#: dimensions, ``robot.collision``) plus a few mm of IK and tracking error, and stays well
+#: below the arms' distances on the bundled experiments (Exp 1 / 2: > 0.1 m, tests).
+MIN_DISTANCE = 0.03
+#: A carried object's radius as a fraction of its link's distance, when [scene] gives none:
+#: 0.1 makes a 0.4 m object 8 cm across.
+OBJECT_RADIUS_FRACTION = 0.1
+#: Obstacle kinds of [[scene.obstacle]].
+OBSTACLE_KINDS = ("sphere", "capsule")
 
 
 @dataclass(frozen=True)
 class IkSettings:
     """orientation "taught" (track the reproduced orientation) | "hold" | "free"; tolerance
-    [m]; max_iterations; on_unreachable "stop" |
-    "continue"."""
+    [m]; max_iterations; on_unreachable "stop" | "continue"; min_distance [m]: the clearance
+    between collision capsules below which a replay warns."""
 
     orientation: str = "hold"
     tolerance: float = 1e-5
     max_iterations: int = 50
     on_unreachable: str = "stop"
+    min_distance: float = MIN_DISTANCE
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """One fixed obstacle of the scene, in the world frame: kind "sphere" (a = b = its
+    centre) or "capsule" (the segment a-b, each (3,) [m]); radius [m]."""
+
+    kind: str
+    a: tuple[float, float, float]
+    b: tuple[float, float, float]
+    radius: float
+
+
+@dataclass(frozen=True)
+class Scene:
+    """What the arms must not touch besides each other: floor: the plane z = floor [m] (None:
+    none); obstacles; object_radius [m] of the carried object of every link between two arms
+    (None: OBJECT_RADIUS_FRACTION x the link's distance)."""
+
+    floor: float | None = None
+    obstacles: tuple[Obstacle, ...] = ()
+    object_radius: float | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -35,7 +68,8 @@ class TeamModel:
     cooperation: default settings for replay (scheme can be overridden per replay).
     dt, duration: replay defaults from the config [s] (duration None: 1.5 x demonstration).
     ik, rerun, display_rate [Hz] (3-D scene), signal_rate [Hz] (the signals' min/max bins): the
-    robot replay's settings ([ik], [replay]).
+    robot replay's settings ([ik], [replay]); scene: the floor, obstacles and carried objects
+    the collision check of a robot replay uses ([scene]).
     provenance: strings such as the demos file hash and the config text.
     """
 
@@ -48,6 +82,7 @@ class TeamModel:
     rerun: str = "auto"
     display_rate: float = DISPLAY_RATE
     signal_rate: float = SIGNAL_RATE
+    scene: Scene = field(default_factory=Scene)
 
     @property
     def has_robots(self) -> bool:

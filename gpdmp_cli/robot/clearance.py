@@ -1,0 +1,306 @@
+"""The collision check of a robot replay: the least distance of every pair of capsules
+(``robot.collision``) over the whole replay, per pair kind.
+
+Pairs, with a team's arms, links of two arms that both have robots (their carried object) and
+its ``core.team.model.Scene``:
+
+- "arm-arm": every link of one arm with every link of another;
+- "arm-object": the object of a link between two arms — a capsule between their tool points,
+  radius ``Scene.object_radius`` (None: OBJECT_RADIUS_FRACTION x the link's distance) — with
+  every link of every arm except the grasping ones of its two arms: the last two links, and
+  any link whose far end is nearer the tool along the chain than its radius + the object's +
+  NEAR_GAP (it touches the object in every configuration: the LWR's link 5 ends 0.078 m
+  above its flange);
+- "arm-scene": every link with the floor plane (except each arm's first link, which stands on
+  its mount) and with every obstacle;
+- "self": links of one arm more than one joint apart (|i - j| >= 2), except the pairs that
+  already touch at the robot's neutral configuration (``RobotModel.q_neutral``) and the pairs
+  whose links in between are shorter than both radii + NEAR_GAP: neighbours in one housing
+  (the LWR's links 4 and 6, 0.19 m of link 5 between two 0.08 m radii), within a few
+  centimetres of each other by construction of the capsules, not by the motion.
+
+Every control step counts, exactly, but not every one is computed (``bounded_sweep``): every
+STRIDE-th sample first, then between two of them only the pairs that might come closer there
+than their least distance so far (or than 0). The bound: within an interval, joint i turns by
+at most Delta_i = sum |q_i(k+1) - q_i(k)| over its steps, and a rotation by theta about an
+axis moves a point at distance rho from it by 2 rho sin(theta / 2) <= rho theta; a point of
+link j lies within the chain length R_ij (the links i..j) of joint i's axis in every
+configuration, so it moves by at most delta_j = sum_{i <= j} R_ij Delta_i (a point of the
+carried object: the larger of its two tools'), and a pair's distance cannot fall below
+max(d(start), d(end)) - delta_1 - delta_2. Pairs whose bound stays above both 0 and the least
+distance of their kind at the STRIDE-th samples are skipped there; the closest pair per kind
+and every collision (first time, depth) are those of the sweep of every sample (tests).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from gpdmp_cli.core.team.model import OBJECT_RADIUS_FRACTION, TeamModel
+from gpdmp_cli.robot.collision import (
+    arm_capsules,
+    arm_points,
+    arm_points_into,
+    bounded_sweep,
+    pair_sweep,
+)
+
+#: [m] Links nearer each other along the chain than their radii + this are not paired (module
+#: docstring): 5 cm, so that no pair is close to [ik] min_distance (3 cm) by construction.
+NEAR_GAP = 0.05
+#: Every STRIDE-th control step is computed first (module docstring): 10 (10 ms at 1 kHz, in
+#: which Exp 2's links move by < 1 cm).
+STRIDE = 10
+#: The pair kinds, in the order they are reported.
+PAIR_KINDS = ("arm-arm", "arm-object", "arm-scene", "self")
+
+
+@dataclass(frozen=True)
+class Clearance:
+    """The closest approach of one pair: kind (PAIR_KINDS), pair "a–b" (capsule names),
+    distance [m] (< 0: overlap by that depth), time [s] of that sample."""
+
+    kind: str
+    pair: str
+    distance: float
+    time: float
+
+
+@dataclass(frozen=True)
+class Contact:
+    """A pair that collides: kind, pair, first [s] the first sample with distance < 0,
+    depth [m] > 0 its deepest overlap, at [s]."""
+
+    kind: str
+    pair: str
+    first: float
+    depth: float
+    at: float
+
+    def describe(self) -> str:
+        """One line: the pair, when it first collides, how deep."""
+        return (
+            f"collision {self.pair} ({self.kind}) from t = {self.first:.3f} s, depth "
+            f"{1e3 * self.depth:.1f} mm (deepest at t = {self.at:.3f} s)"
+        )
+
+
+@dataclass(frozen=True)
+class CollisionCheck:
+    """closest: per kind that has pairs, its closest pair; contacts: every colliding pair;
+    pairs: how many pairs were checked; samples: how many samples; seconds: the check's
+    time."""
+
+    closest: dict[str, Clearance]
+    contacts: list[Contact]
+    pairs: int
+    samples: int
+    seconds: float
+
+    def metrics(self) -> dict[str, Any]:
+        """metrics.json's "collision": per kind {distance, pair, time}, and the contacts."""
+        return {
+            **{k: {"distance": c.distance, "pair": c.pair, "time": c.time}
+               for k, c in self.closest.items()},
+            "contacts": [{"pair": c.pair, "first": c.first, "depth": c.depth}
+                         for c in self.contacts],
+        }  # fmt: skip
+
+    def summary(self) -> str:
+        """One line: the closest distance per kind [mm], with its pair and time."""
+        parts = [f"{k} {1e3 * c.distance:.0f} mm ({c.pair}, t = {c.time:.2f} s)"
+                 for k, c in self.closest.items()]  # fmt: skip
+        return "clearance: " + ("; ".join(parts) if parts else "no pairs")
+
+
+class _Pairs:
+    """The capsules of a replay (end points in one (T, P, 3) array) and the pairs to check."""
+
+    def __init__(self) -> None:
+        self.caps: list[tuple[int, int]] = []
+        self.radii: list[float] = []
+        self.names: list[str] = []
+        self.pairs: list[tuple[int, int]] = []
+        self.kinds: list[str] = []
+        self.X = np.empty((0, 0, 3))  # (T, P, 3) [m]: every capsule's end points
+        self.width = 0
+        self.moves: list[np.ndarray | None] = []  # per capsule: delta (S - 1,) [m] or None
+
+    def reserve(self, p: int) -> int:
+        """The index of the first of p more points of X."""
+        self.width += p
+        return self.width - p
+
+    def capsule(
+        self, a: int, b: int, radius: float, name: str, move: np.ndarray | None = None
+    ) -> int:
+        self.caps.append((a, b))
+        self.moves.append(move)
+        self.radii.append(radius)
+        self.names.append(name)
+        return len(self.caps) - 1
+
+    def pair(self, c1: int, c2: int, kind: str) -> None:
+        self.pairs.append((c1, c2))
+        self.kinds.append(kind)
+
+
+def _self_pairs(arm: Any, P: _Pairs, first: int) -> None:
+    """The self pairs of ``arm`` (capsules first .. first + n - 1): more than one joint apart
+    and not touching at the neutral configuration (module docstring)."""
+    caps = arm_capsules(arm.robot, arm.name)
+    X0 = arm_points(caps, arm.robot.q_neutral[None, :])
+    n = arm.robot.nq
+    idx = np.array([(j, j + 1) for j in range(n)], dtype=np.int64)
+    pairs = np.array([(i, j) for i in range(n) for j in range(i + 2, n)], dtype=np.int64)
+    if pairs.shape[0] == 0:
+        return
+    d = np.empty(pairs.shape[0])
+    km, kf = np.empty(pairs.shape[0], dtype=np.int64), np.empty(pairs.shape[0], dtype=np.int64)
+    pair_sweep(X0, idx, np.full(n, caps.radius), pairs, 0.0, 1, d, km, kf)
+    length = _lengths(X0[0])
+    for (i, j), dist in zip(pairs, d, strict=True):
+        if dist > 0.0 and length[i + 1 : j].sum() >= 2 * caps.radius + NEAR_GAP:
+            P.pair(first + int(i), first + int(j), "self")
+
+
+def _lengths(X: np.ndarray) -> np.ndarray:
+    """(n + 1,) [m]: the lengths of the segments between the points X (n + 2, 3) of an arm
+    (``arm_points``): its n links, then flange -> tool. Fixed by the chain, not by q."""
+    return np.linalg.norm(np.diff(X, axis=0), axis=1)
+
+
+def _grasping(arm: Any, obj_radius: float) -> int:
+    """How many of ``arm``'s last links grasp its carried object (module docstring)."""
+    caps = arm_capsules(arm.robot, arm.name)
+    length = _lengths(arm_points(caps, arm.robot.q_neutral[None, :])[0])
+    n = arm.robot.nq
+    to_tool = np.cumsum(length[::-1])[::-1]  # to_tool[j]: from point j to the tool
+    near = [j for j in range(n) if to_tool[j + 1] < caps.radius + obj_radius + NEAR_GAP]
+    return max(2, n - min(near, default=n))
+
+
+def check_collisions(team: TeamModel, arms: Sequence[Any], t: np.ndarray) -> CollisionCheck:
+    """The collision check (module docstring) of a replay: ``arms`` the ArmReplays (None per
+    Cartesian agent, in agent order), t (T,) [s] their sample times."""
+    t0 = time.perf_counter()
+    P = _Pairs()
+    T = t.shape[0]
+    ks = np.unique(np.append(np.arange(0, T, STRIDE), T - 1)).astype(np.int64)
+    links: dict[int, tuple[int, int, int]] = {}  # agent -> first capsule, n, tool point
+    tool_moves: dict[int, np.ndarray] = {}
+    present = [(i, arm) for i, arm in enumerate(arms) if arm is not None]
+    width = sum(arm.robot.nq + 2 for _, arm in present) + 2 * len(team.scene.obstacles)
+    P.X = np.empty((T, width, 3))
+    jobs = []
+    for i, arm in present:
+        caps = arm_capsules(arm.robot, arm.name)
+        n = arm.robot.nq
+        base = P.reserve(n + 2)
+        jobs.append((caps, arm.q, P.X[:, base : base + n + 2]))
+        first = len(P.caps)
+        length = _lengths(arm_points(caps, arm.robot.q_neutral[None, :])[0])
+        moves = _moves(arm.q, length, ks)
+        for j in range(n):
+            P.capsule(base + j, base + j + 1, caps.radius, caps.names[j], moves[:, j])
+        links[i] = (first, n, base + n + 1)
+        tool_moves[i] = moves[:, n]
+        _self_pairs(arm, P, first)
+    with ThreadPoolExecutor(max_workers=max(1, min(len(jobs), os.cpu_count() or 1))) as pool:
+        list(pool.map(lambda job: arm_points_into(*job), jobs))  # compiled, nogil
+    ids = sorted(links)
+    for a, i in enumerate(ids):
+        for j in ids[a + 1 :]:
+            fi, ni, _ = links[i]
+            fj, nj, _ = links[j]
+            for ci in range(fi, fi + ni):
+                for cj in range(fj, fj + nj):
+                    P.pair(ci, cj, "arm-arm")
+    coop, scene = team.cooperation, team.scene
+    for e, (i, j) in enumerate(np.asarray(coop.links, dtype=int).reshape(-1, 2)):
+        if int(i) not in links or int(j) not in links:
+            continue
+        radius = scene.object_radius or OBJECT_RADIUS_FRACTION * float(coop.distance[e])
+        name = f"object({team.names[i]}-{team.names[j]})"
+        move = np.maximum(tool_moves[int(i)], tool_moves[int(j)])
+        obj = P.capsule(links[int(i)][2], links[int(j)][2], radius, name, move)
+        for k in ids:
+            fk, nk, _ = links[k]
+            grasp = _grasping(arms[k], radius) if k in (int(i), int(j)) else 0
+            for c in range(fk, fk + nk - grasp):
+                P.pair(c, obj, "arm-object")
+    for o, ob in enumerate(scene.obstacles):
+        base = P.reserve(2)
+        P.X[:, base : base + 2] = np.array([ob.a, ob.b], dtype=float)
+        c_ob = P.capsule(base, base + 1, ob.radius, f"obstacle{o + 1}")
+        for k in ids:
+            fk, nk, _ = links[k]
+            for c in range(fk, fk + nk):
+                P.pair(c, c_ob, "arm-scene")
+    if scene.floor is not None:
+        floor = P.capsule(0, 0, 0.0, "floor")
+        for k in ids:
+            fk, nk, _ = links[k]
+            for c in range(fk + 1, fk + nk):
+                P.pair(c, floor, "arm-scene")
+    return _sweep(P, t, -np.inf if scene.floor is None else scene.floor, ks, t0)
+
+
+def _moves(q: np.ndarray, length: np.ndarray, ks: np.ndarray) -> np.ndarray:
+    """(S - 1, n + 1) [m]: per interval ks[s]..ks[s + 1], the most a point of link j (and,
+    last, the tool point) can move (module docstring) along q (T, n) [rad]; length (n + 1,)
+    from ``_lengths``."""
+    n = q.shape[1]
+    turn = np.concatenate([np.zeros((1, n)), np.cumsum(np.abs(np.diff(q, axis=0)), axis=0)])
+    Delta = np.diff(turn[ks], axis=0)  # (S - 1, n) [rad]
+    R = np.zeros((n, n + 1))  # R[i, j]: chain length from joint i to the far end of j
+    for j in range(n + 1):
+        for i in range(min(j, n - 1) + 1):
+            R[i, j] = length[i : j + 1].sum()
+    return np.asarray(Delta @ R)
+
+
+def _sweep(P: _Pairs, t: np.ndarray, floor: float, ks: np.ndarray, t0: float) -> CollisionCheck:
+    """Run ``bounded_sweep`` over P's pairs and collect the results."""
+    K = len(P.pairs)
+    if K == 0:
+        return CollisionCheck({}, [], 0, t.shape[0], time.perf_counter() - t0)
+    X = P.X
+    pairs = np.array(P.pairs, dtype=np.int64)
+    is_floor = np.array([P.names[c2] == "floor" for _, c2 in P.pairs])
+    pairs[is_floor, 1] = -1
+    d = np.empty(K)
+    kmin, kfirst = np.empty(K, dtype=np.int64), np.empty(K, dtype=np.int64)
+    delta = np.zeros((ks.shape[0] - 1, len(P.caps)))
+    for c, move in enumerate(P.moves):
+        if move is not None:
+            delta[:, c] = move
+    group = np.array([PAIR_KINDS.index(k) for k in P.kinds], dtype=np.int64)
+    bounded_sweep(X, np.array(P.caps, dtype=np.int64), np.array(P.radii), pairs, group, floor,
+                  ks, delta, d, kmin, kfirst)  # fmt: skip
+    closest: dict[str, Clearance] = {}
+    contacts = []
+    for kind in PAIR_KINDS:
+        sel = [p for p in range(K) if P.kinds[p] == kind]
+        if not sel:
+            continue
+        best = min(sel, key=lambda p: d[p])
+        closest[kind] = Clearance(kind, _name(P, best), float(d[best]), float(t[kmin[best]]))
+        contacts += [
+            Contact(kind, _name(P, p), float(t[kfirst[p]]), float(-d[p]), float(t[kmin[p]]))
+            for p in sel
+            if kfirst[p] >= 0
+        ]
+    return CollisionCheck(closest, contacts, K, t.shape[0], time.perf_counter() - t0)
+
+
+def _name(P: _Pairs, p: int) -> str:
+    c1, c2 = P.pairs[p]
+    return f"{P.names[c1]}–{P.names[c2]}"

@@ -1,0 +1,268 @@
+"""Collision capsules of the arms and their distances (compiled).
+
+Every arm is a serial chain (``robot.chain``). Its link j (j = 1..n) is the capsule of radius r
+around the segment from joint j's origin to joint j+1's (link n: to the flange), all in the
+world frame; a zero-length segment is a sphere. The distance of two capsules is the distance
+of their segments minus both radii (< 0: they overlap, by that depth) — the closed form of
+[Ericson2005] Sec. 5.1.9 (``segment_distance``); a capsule's distance to the plane z = z0 is
+min(z_a, z_b) - z0 - r. The tests compare both with coal (``coal.distance`` of
+``coal.Capsule``s).
+
+Radii ``LINK_RADIUS`` [m]: half the widest public link dimension of each arm, rounded up by
+~1 cm (a capsule around the joint-origin segment must also hold the motor housings that stand
+out of it):
+
+| robot | link width [m] | source | r [m] |
+|---|---|---|---|
+| kuka_lwr4 | 0.12-0.14 (links 2-6) | KUKA LWR 4+ specification, link drawings | 0.08 |
+| iiwa14 | 0.13-0.16 (A2-A4 housings) | KUKA LBR iiwa 14 R820 datasheet | 0.085 |
+| panda | 0.11-0.12 | Franka Panda datasheet; example-robot-data collision meshes | 0.07 |
+| ur5 | 0.09-0.12 (shoulder, elbow) | UR5 technical drawing; ERD collision meshes | 0.07 |
+| kinova | 0.07-0.09 | Kinova Jaco2 6-DoF spec sheet; ERD collision meshes | 0.05 |
+| xarm7 | 0.10-0.12 | UFactory xArm 7 user manual; ERD collision meshes | 0.065 |
+
+The capsules follow the joint-origin segments, not the meshes: where a robot's joint axes are
+offset from the link (UR5's shoulder and elbow offsets of 0.12-0.14 m) the capsules are an
+approximation; the check's margin ``[ik] min_distance`` covers a few centimetres of it.
+
+[Ericson2005] C. Ericson, Real-Time Collision Detection, Morgan Kaufmann 2005.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from gpdmp_cli.errors import IKError
+from gpdmp_cli.robot.chain import chain_of
+from gpdmp_cli.robot.models import RobotModel
+
+#: Capsule radius [m] of every link, per robot (module docstring).
+LINK_RADIUS = {
+    "kuka_lwr4": 0.08,
+    "iiwa14": 0.085,
+    "panda": 0.07,
+    "ur5": 0.07,
+    "kinova": 0.05,
+    "xarm7": 0.065,
+}
+
+
+class ArmCapsules(NamedTuple):
+    """One arm's links as capsules. placements (n, 4, 4), axes (n, 3): its chain
+    (``robot.chain``); flange (4, 4), tool (4, 4): the flange and the tool frame in joint n's
+    frame; radius [m]; names: "<prefix>.link1" .. "<prefix>.link<n>"."""
+
+    placements: np.ndarray
+    axes: np.ndarray
+    flange: np.ndarray
+    tool: np.ndarray
+    radius: float
+    names: tuple[str, ...]
+
+
+def arm_capsules(robot: RobotModel, prefix: str) -> ArmCapsules:
+    """The capsules of ``robot``'s links, named after ``prefix`` (the agent)."""
+    chain = chain_of(robot.model, robot.tool_frame)
+    if chain is None:  # load_robot only loads serial revolute chains
+        raise IKError(f"robot {robot.name!r} is not a serial chain: no collision capsules")
+    back = np.eye(4)
+    back[:3, 3] = -robot.tool
+    flange = np.ascontiguousarray(chain.tool @ back)
+    n = robot.nq
+    names = tuple(f"{prefix}.link{j + 1}" for j in range(n))
+    return ArmCapsules(chain.placements, chain.axes, flange, chain.tool,
+                       LINK_RADIUS[robot.name], names)  # fmt: skip
+
+
+def arm_points(arm: ArmCapsules, Q: np.ndarray) -> np.ndarray:
+    """(T, n + 2, 3) [m]: along Q (T, n) [rad], the world positions of joint 1..n's origins,
+    the flange and the tool point (capsule j is points j-1 .. j)."""
+    Q = np.ascontiguousarray(Q, dtype=np.float64)
+    out = np.empty((Q.shape[0], Q.shape[1] + 2, 3))
+    _chain_points(arm.placements, arm.axes, arm.flange, arm.tool, Q, out)
+    return out
+
+
+def arm_points_into(arm: ArmCapsules, Q: np.ndarray, out: np.ndarray) -> None:
+    """``arm_points`` into out (T, n + 2, 3) (a view of a larger array); releases the GIL."""
+    _chain_points(arm.placements, arm.axes, arm.flange, arm.tool,
+                  np.ascontiguousarray(Q, dtype=np.float64), out)  # fmt: skip
+
+
+@njit(cache=True, nogil=True)
+def _chain_points(placements, axes, flange, tool, Q, out):  # pragma: no cover (compiled)
+    """out (T, n + 2, 3) <- the joint origins, flange and tool along Q (T, n): (FK) of
+    ``robot.chain`` with T_j's translation taken before joint j's rotation."""
+    n = Q.shape[1]
+    T = np.empty((4, 4))
+    M = np.empty((4, 4))
+    for k in range(Q.shape[0]):
+        T[:, :] = 0.0
+        for r in range(4):
+            T[r, r] = 1.0
+        for j in range(n):
+            for r in range(3):  # M = T placements[j]
+                for c in range(4):
+                    M[r, c] = (T[r, 0] * placements[j, 0, c] + T[r, 1] * placements[j, 1, c]
+                               + T[r, 2] * placements[j, 2, c])  # fmt: skip
+                M[r, 3] += T[r, 3]
+                out[k, j, r] = M[r, 3]
+            c_, s_ = np.cos(Q[k, j]), np.sin(Q[k, j])
+            x, y, z = axes[j, 0], axes[j, 1], axes[j, 2]
+            v = 1.0 - c_
+            R00, R01, R02 = c_ + x * x * v, x * y * v - z * s_, x * z * v + y * s_
+            R10, R11, R12 = y * x * v + z * s_, c_ + y * y * v, y * z * v - x * s_
+            R20, R21, R22 = z * x * v - y * s_, z * y * v + x * s_, c_ + z * z * v
+            for r in range(3):
+                a0, a1, a2 = M[r, 0], M[r, 1], M[r, 2]
+                T[r, 0] = a0 * R00 + a1 * R10 + a2 * R20
+                T[r, 1] = a0 * R01 + a1 * R11 + a2 * R21
+                T[r, 2] = a0 * R02 + a1 * R12 + a2 * R22
+                T[r, 3] = M[r, 3]
+        for r in range(3):
+            out[k, n, r] = (T[r, 0] * flange[0, 3] + T[r, 1] * flange[1, 3]
+                            + T[r, 2] * flange[2, 3] + T[r, 3])  # fmt: skip
+            out[k, n + 1, r] = (T[r, 0] * tool[0, 3] + T[r, 1] * tool[1, 3]
+                                + T[r, 2] * tool[2, 3] + T[r, 3])  # fmt: skip
+
+
+def segment_distance(p: np.ndarray, q: np.ndarray, u: np.ndarray, w: np.ndarray) -> float:
+    """Distance [m] between segments p-q and u-w (each point (3,) [m]); ``_segments``."""
+    X = np.ascontiguousarray(np.stack([p, q, u, w]), dtype=np.float64)[None]
+    return float(_segments(X, 0, 0, 1, 2, 3))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _segments(X, k, ia, ib, ic, id_):  # pragma: no cover (compiled)
+    """Distance [m] between the segments X[k, ia]-X[k, ib] and X[k, ic]-X[k, id_] (X (T, P, 3)):
+    [Ericson2005] Sec. 5.1.9, ClosestPtSegmentSegment, with the degenerate (point) cases."""
+    px, py, pz = X[k, ia, 0], X[k, ia, 1], X[k, ia, 2]
+    ux, uy, uz = X[k, ic, 0], X[k, ic, 1], X[k, ic, 2]
+    d1x, d1y, d1z = X[k, ib, 0] - px, X[k, ib, 1] - py, X[k, ib, 2] - pz
+    d2x, d2y, d2z = X[k, id_, 0] - ux, X[k, id_, 1] - uy, X[k, id_, 2] - uz
+    rx, ry, rz = px - ux, py - uy, pz - uz
+    a = d1x * d1x + d1y * d1y + d1z * d1z
+    e = d2x * d2x + d2y * d2y + d2z * d2z
+    f = d2x * rx + d2y * ry + d2z * rz
+    eps = 1e-18
+    s = 0.0
+    t = 0.0
+    if a <= eps and e <= eps:
+        pass
+    elif a <= eps:
+        t = min(max(f / e, 0.0), 1.0)
+    else:
+        c = d1x * rx + d1y * ry + d1z * rz
+        if e <= eps:
+            s = min(max(-c / a, 0.0), 1.0)
+        else:
+            b = d1x * d2x + d1y * d2y + d1z * d2z
+            denom = a * e - b * b  # >= 0; 0 for parallel segments: any s, take 0
+            if denom > 1e-14 * a * e:
+                s = min(max((b * f - c * e) / denom, 0.0), 1.0)
+            t = (b * s + f) / e
+            if t < 0.0:
+                t = 0.0
+                s = min(max(-c / a, 0.0), 1.0)
+            elif t > 1.0:
+                t = 1.0
+                s = min(max((b - c) / a, 0.0), 1.0)
+    dx = rx + d1x * s - d2x * t
+    dy = ry + d1y * s - d2y * t
+    dz = rz + d1z * s - d2z * t
+    return np.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@njit(cache=True, nogil=True)
+def pair_sweep(X, caps, radii, pairs, floor, stride, dmin, kmin, kfirst):  # pragma: no cover
+    """Every stride-th sample k of X (T, P, 3) [m] (and the last): for each pair
+    pairs[i] = (c1, c2) of capsules (caps (m, 2): the indices of their end points in X's
+    second axis; radii (m,) [m]; c2 = -1: the plane z = floor [m]), its distance d [m];
+    dmin (K,) <- the least d, kmin (K,) <- its sample, kfirst (K,) <- the first sample with
+    d < 0 (-1: none)."""
+    T = X.shape[0]
+    K = pairs.shape[0]
+    for i in range(K):
+        dmin[i] = np.inf
+        kmin[i] = -1
+        kfirst[i] = -1
+    k = 0
+    while k < T:
+        for i in range(K):
+            c1, c2 = pairs[i, 0], pairs[i, 1]
+            a, b = caps[c1, 0], caps[c1, 1]
+            if c2 < 0:
+                d = min(X[k, a, 2], X[k, b, 2]) - floor - radii[c1]
+            else:
+                d = _segments(X, k, a, b, caps[c2, 0], caps[c2, 1]) - radii[c1] - radii[c2]
+            if d < dmin[i]:
+                dmin[i] = d
+                kmin[i] = k
+            if d < 0.0 and kfirst[i] < 0:
+                kfirst[i] = k
+        if k == T - 1:
+            break
+        k = min(k + stride, T - 1)
+
+
+@njit(cache=True, nogil=True)
+def _pair_distance(X, k, caps, radii, c1, c2, floor):  # pragma: no cover (compiled)
+    """The distance [m] of capsules c1, c2 at sample k (c2 = -1: the plane z = floor)."""
+    a, b = caps[c1, 0], caps[c1, 1]
+    if c2 < 0:
+        return min(X[k, a, 2], X[k, b, 2]) - floor - radii[c1]
+    return _segments(X, k, a, b, caps[c2, 0], caps[c2, 1]) - radii[c1] - radii[c2]
+
+
+@njit(cache=True, nogil=True)
+def bounded_sweep(X, caps, radii, pairs, group, floor, ks, delta, dmin, kmin, kfirst):
+    """What ``pair_sweep`` finds at every sample, computing only what can matter: the
+    samples ks (S,) (0 first, T - 1 last) first, then, interval by interval, every sample
+    between ks[s] and ks[s + 1] of each pair whose lower bound there,
+    max(d(ks[s]), d(ks[s + 1])) - delta[s, c1] - delta[s, c2], is below max(U, 0), U the
+    least distance at ks of its group (group (K,) ints: a pair kind). delta (S - 1, m) [m]:
+    the most a point of capsule c moves within interval s (``clearance``). A pair left out
+    there cannot come nearer than its bound, so that every group's least distance (dmin,
+    kmin of its closest pair), every pair's first sample with d < 0 (kfirst) and, for a pair
+    that reaches d < 0, its least d are those of the sweep of every sample; the dmin of
+    other pairs are upper bounds."""
+    K = pairs.shape[0]
+    S = ks.shape[0]
+    D = np.empty((S, K))
+    upper_g = np.full(group.max() + 1, np.inf)
+    for s in range(S):
+        for i in range(K):
+            d = _pair_distance(X, ks[s], caps, radii, pairs[i, 0], pairs[i, 1], floor)
+            D[s, i] = d
+            upper_g[group[i]] = min(upper_g[group[i]], d)
+    upper = np.empty(K)
+    for i in range(K):
+        upper[i] = upper_g[group[i]]
+    for i in range(K):
+        dmin[i] = np.inf
+        kmin[i] = -1
+        kfirst[i] = -1
+    for s in range(S):
+        for i in range(K):
+            c1, c2 = pairs[i, 0], pairs[i, 1]
+            d = D[s, i]
+            if d < dmin[i]:
+                dmin[i] = d
+                kmin[i] = ks[s]
+            if d < 0.0 and kfirst[i] < 0:
+                kfirst[i] = ks[s]
+            if s == S - 1:
+                continue
+            slack = delta[s, c1] + (delta[s, c2] if c2 >= 0 else 0.0)
+            if max(d, D[s + 1, i]) - slack >= max(upper[i], 0.0):
+                continue
+            for k in range(ks[s] + 1, ks[s + 1]):
+                d = _pair_distance(X, k, caps, radii, c1, c2, floor)
+                if d < dmin[i]:
+                    dmin[i] = d
+                    kmin[i] = k
+                if d < 0.0 and kfirst[i] < 0:
+                    kfirst[i] = k
