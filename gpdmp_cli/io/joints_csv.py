@@ -68,7 +68,7 @@ def check_export_collisions(contacts: Sequence[Contact], say: Callable[[str], No
     if not contacts:
         return
     for c in contacts:
-        say(f"error: {c.describe()}")
+        say(c.describe())
     n = len(contacts)
     raise ReplayError(
         f"not exporting: {n} colliding pair{'s' if n != 1 else ''} (listed above) — nothing "
