@@ -303,12 +303,51 @@ IK_ERRORS = [
         '[ik] on_unreachable must be "stop" or "continue", got \'skip\'',
     ),
     ('solver = "dls"', "unknown key 'solver' in [ik]; known keys: ["),
+    ("min_distance = -0.01", "[ik] min_distance must be a finite number >= 0, got -0.01"),
 ]
 
 
 @pytest.mark.parametrize(("body", "message"), IK_ERRORS)
 def test_ik_errors(body: str, message: str) -> None:
     refused(section("ik", body), message)
+
+
+# ---------------------------------------------------------------------------------------------
+# [scene]: the floor, obstacles and carried objects of the collision check
+
+SCENE_ERRORS = [
+    ('floor = "low"', "[scene] floor must be a number, got 'low'"),
+    ("object_radius = 0", "[scene] object_radius must be a finite number > 0, got 0.0"),
+    ("wall = 1", "unknown key 'wall' in [scene]; known keys: ["),
+    ('[[scene.obstacle]]\nkind = "box"\nradius = 0.1',
+     '[[scene.obstacle]] kind must be "sphere" or "capsule", got \'box\''),
+    ('[[scene.obstacle]]\nkind = "sphere"\nradius = 0.1',
+     "[[scene.obstacle]] a sphere needs center"),
+    ('[[scene.obstacle]]\nkind = "sphere"\ncenter = [0, 0]\nradius = 0.1',
+     "[[scene.obstacle]] center must be [x, y, z] in metres, got [0, 0]"),
+    ('[[scene.obstacle]]\nkind = "capsule"\ncenter = [0, 0, 1]\nradius = 0.1',
+     "[[scene.obstacle]] a capsule takes a and b (and radius), not center"),
+    ('[[scene.obstacle]]\nkind = "sphere"\ncenter = [0, 0, 1]\nradius = -1',
+     "[[scene.obstacle]] radius must be a finite number > 0, got -1.0"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("body", "message"), SCENE_ERRORS)
+def test_scene_errors(body: str, message: str) -> None:
+    refused(section("scene", body), message)
+
+
+def test_scene_becomes_the_cores() -> None:
+    body = (
+        'floor = -0.02\n[[scene.obstacle]]\nkind = "sphere"\ncenter = [0, 0, 1]\nradius = 0.1\n'
+        '[[scene.obstacle]]\nkind = "capsule"\na = [0, 0, 0]\nb = [0, 1, 0]\nradius = 0.05'
+    )
+    scene = config_from_text(section("scene", body), BASE).scene.scene()
+    assert scene.floor == -0.02 and scene.object_radius is None
+    assert [o.kind for o in scene.obstacles] == ["sphere", "capsule"]
+    assert scene.obstacles[0].a == scene.obstacles[0].b == (0.0, 0.0, 1.0)
+    assert scene.obstacles[1].b == (0.0, 1.0, 0.0) and scene.obstacles[1].radius == 0.05
+    assert config_from_text(TWO_AGENTS, BASE).scene.scene().floor is None
 
 
 # ---------------------------------------------------------------------------------------------
