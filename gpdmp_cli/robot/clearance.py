@@ -164,10 +164,10 @@ def _self_pairs(arm: Any, P: _Pairs, first: int) -> None:
         return
     d = np.empty(pairs.shape[0])
     km, kf = np.empty(pairs.shape[0], dtype=np.int64), np.empty(pairs.shape[0], dtype=np.int64)
-    pair_sweep(X0, idx, np.full(n, caps.radius), pairs, 0.0, 1, d, km, kf)
+    pair_sweep(X0, idx, caps.radii, pairs, 0.0, 1, d, km, kf)
     length = _lengths(X0[0])
     for (i, j), dist in zip(pairs, d, strict=True):
-        if dist > 0.0 and length[i + 1 : j].sum() >= 2 * caps.radius + NEAR_GAP:
+        if dist > 0.0 and length[i + 1 : j].sum() >= caps.radii[i] + caps.radii[j] + NEAR_GAP:
             P.pair(first + int(i), first + int(j), "self")
 
 
@@ -183,7 +183,7 @@ def _grasping(arm: Any, obj_radius: float) -> int:
     length = _lengths(arm_points(caps, arm.robot.q_neutral[None, :])[0])
     n = arm.robot.nq
     to_tool = np.cumsum(length[::-1])[::-1]  # to_tool[j]: from point j to the tool
-    near = [j for j in range(n) if to_tool[j + 1] < caps.radius + obj_radius + NEAR_GAP]
+    near = [j for j in range(n) if to_tool[j + 1] < caps.radii[j] + obj_radius + NEAR_GAP]
     return max(2, n - min(near, default=n))
 
 
@@ -209,7 +209,7 @@ def check_collisions(team: TeamModel, arms: Sequence[Any], t: np.ndarray) -> Col
         length = _lengths(arm_points(caps, arm.robot.q_neutral[None, :])[0])
         moves = _moves(arm.q, length, ks)
         for j in range(n):
-            P.capsule(base + j, base + j + 1, caps.radius, caps.names[j], moves[:, j])
+            P.capsule(base + j, base + j + 1, float(caps.radii[j]), caps.names[j], moves[:, j])
         links[i] = (first, n, base + n + 1)
         tool_moves[i] = moves[:, n]
         _self_pairs(arm, P, first)

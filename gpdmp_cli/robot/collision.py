@@ -21,6 +21,10 @@ out of it):
 | kinova | 0.07-0.09 | Kinova Jaco2 6-DoF spec sheet; ERD collision meshes | 0.05 |
 | xarm7 | 0.10-0.12 | UFactory xArm 7 user manual; ERD collision meshes | 0.065 |
 
+The LWR's last link (joint 7 to the flange, of zero length: a sphere) is the flange disk,
+63 mm across (DIN ISO 9409-1-A50): radius ``FLANGE_RADIUS`` 0.045 m; the wrist housing above
+it is link 6. The other arms' last links are housings of the link width.
+
 The capsules follow the joint-origin segments, not the meshes: where a robot's joint axes are
 offset from the link (UR5's shoulder and elbow offsets of 0.12-0.14 m) the capsules are an
 approximation; the check's margin ``[ik] min_distance`` covers a few centimetres of it.
@@ -49,17 +53,20 @@ LINK_RADIUS = {
     "xarm7": 0.065,
 }
 
+#: Radius [m] of the last link where it is a flange disk, not a housing (module docstring).
+FLANGE_RADIUS = {"kuka_lwr4": 0.045}
+
 
 class ArmCapsules(NamedTuple):
     """One arm's links as capsules. placements (n, 4, 4), axes (n, 3): its chain
     (``robot.chain``); flange (4, 4), tool (4, 4): the flange and the tool frame in joint n's
-    frame; radius [m]; names: "<prefix>.link1" .. "<prefix>.link<n>"."""
+    frame; radii (n,) [m] per link; names: "<prefix>.link1" .. "<prefix>.link<n>"."""
 
     placements: np.ndarray
     axes: np.ndarray
     flange: np.ndarray
     tool: np.ndarray
-    radius: float
+    radii: np.ndarray
     names: tuple[str, ...]
 
 
@@ -73,8 +80,9 @@ def arm_capsules(robot: RobotModel, prefix: str) -> ArmCapsules:
     flange = np.ascontiguousarray(chain.tool @ back)
     n = robot.nq
     names = tuple(f"{prefix}.link{j + 1}" for j in range(n))
-    return ArmCapsules(chain.placements, chain.axes, flange, chain.tool,
-                       LINK_RADIUS[robot.name], names)  # fmt: skip
+    radii = np.full(n, LINK_RADIUS[robot.name])
+    radii[-1] = FLANGE_RADIUS.get(robot.name, radii[-1])
+    return ArmCapsules(chain.placements, chain.axes, flange, chain.tool, radii, names)
 
 
 def arm_points(arm: ArmCapsules, Q: np.ndarray) -> np.ndarray:

@@ -73,7 +73,7 @@ def test_capsule_distance_equals_coal() -> None:
 def test_joint_origins_equal_pinocchio(name: str) -> None:
     robot = load_robot(name, base=(0.1, -0.2, 0.3, 0.2, -0.1, 0.5), tool=(0.01, 0.02, 0.1))
     caps = arm_capsules(robot, "a")
-    assert caps.radius == LINK_RADIUS[name] and caps.names[-1] == f"a.link{robot.nq}"
+    assert caps.radii[0] == LINK_RADIUS[name] and caps.names[-1] == f"a.link{robot.nq}"
     rng = np.random.default_rng(1)
     Q = rng.uniform(robot.lower, robot.upper, size=(20, robot.nq))
     X = arm_points(caps, Q)
