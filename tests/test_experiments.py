@@ -23,12 +23,14 @@ import numpy as np
 import pytest
 
 from gpdmp_cli.config import load_config
+from gpdmp_cli.core.team.model import MIN_DISTANCE
 from gpdmp_cli.core.team.replay import replay
 from gpdmp_cli.pipeline.record import ingest
 from gpdmp_cli.pipeline.replay import joint_metrics
 from gpdmp_cli.pipeline.train import train_team
 from gpdmp_cli.robot import tool_positions
 from gpdmp_cli.robot.arms import solve_arms
+from gpdmp_cli.robot.clearance import check_collisions
 
 pytestmark = pytest.mark.slow  # the bundled robot experiments through IK (about 75 s)
 
@@ -52,7 +54,13 @@ def run_experiment(name: str) -> dict:
     result = replay(team, cooperation=paper)
     arms = solve_arms(team, result)
     out["paper"] = (joint_metrics(team, result, arms), arms)
+    out["team"] = team
     return out
+
+
+def result_team(exp: dict):  # type: ignore[no-untyped-def]
+    """The trained team of an experiment."""
+    return exp["team"]
 
 
 @pytest.fixture(scope="module", params=["exp1", "exp2"])
@@ -148,3 +156,17 @@ def test_the_papers_model_loses_the_second_arm_and_tilts_the_object(experiment: 
     assert m["tilt_max_deg"] >= 10.0
     right = m["agents"]["right"]["tracking_rmse"]
     assert right >= 0.02 and right >= 20 * dyn["agents"]["right"]["tracking_rmse"]
+
+
+def test_the_arms_keep_clear_of_each_other_the_object_and_themselves(experiment: dict) -> None:
+    """Exps 1 and 2 are collision-free with the default margin ([ik] min_distance, 3 cm) in
+    every scheme: arm-arm, arm-object (the 0.4 m object between the tools) and self pairs
+    (``robot.clearance``). Measured 2026-12-24, dynamic: Exp 2 arm-arm 240 mm, arm-object
+    76 mm, self 36 mm."""
+    for scheme in (*SCHEMES, "paper"):
+        result, arms = experiment[scheme]
+        check = check_collisions(result_team(experiment), arms, result.rollout.t)
+        assert set(check.closest) == {"arm-arm", "arm-object", "self"}
+        for kind, c in check.closest.items():
+            assert c.distance >= MIN_DISTANCE, (scheme, kind, c)
+        assert not check.contacts

@@ -198,3 +198,30 @@ def test_replay_exports_a_ros2_bag_of_the_replayed_joints(exp1: Path) -> None:
         assert len(points) == t.shape[0]
         np.testing.assert_array_equal(np.array([p.positions for p in points]), positions)
     assert "wrote" in res.output and "replay_bag" in res.output.splitlines()[-1]
+
+
+def test_export_refuses_a_colliding_replay_unless_allowed(exp1: Path) -> None:
+    """A [scene] floor at 0.45 m (--config, at replay time) cuts through every arm's second
+    link: --export exits 1 with one line per colliding pair and writes nothing;
+    --allow-collisions writes, warns and records the depth in metrics.json."""
+    scene = exp1 / "scene.toml"
+    scene.write_text("[scene]\nfloor = 0.45\n", encoding="utf-8")
+    out = exp1 / "hit.h5"
+    args = ("replay", exp1 / "model.h5", "--dt", "0.005", "--duration", "20", "-o", out,
+            "--config", scene, "--export", exp1 / "hit.csv", "--rerun", "none",
+            "--metrics", exp1 / "hit.json")  # fmt: skip
+    res = run(*args)
+    err = error_line(res)
+    assert "not exporting:" in err and "colliding pair" in err and "--allow-collisions" in err
+    hits = [ln for ln in res.stderr.splitlines() if ln.startswith("collision ")]
+    assert hits and all("floor (arm-scene) from t = " in ln and "depth" in ln for ln in hits)
+    assert any(ln.startswith("collision left.link2–floor") for ln in hits)
+    assert not out.exists() and not (exp1 / "hit_left.csv").exists()
+    assert not (exp1 / "hit.json").exists()
+    res = run(*args, "--allow-collisions")
+    assert res.exit_code == 0, res.output
+    assert "arm-scene clearance" in res.stderr and "< [ik] min_distance" in res.stderr
+    m = json.loads((exp1 / "hit.json").read_text())["collision"]
+    assert m["arm-scene"]["distance"] < 0 and m["arm-scene"]["pair"].endswith("floor")
+    assert m["arm-arm"]["distance"] > m["min_distance"] == 0.03
+    assert (exp1 / "hit_left.csv").exists() and out.exists()
