@@ -284,10 +284,11 @@ def _check_collisions(
     opts: ReplayOptions,
     timings: dict[str, float],
     echo: Callable[[str], None],
-) -> ReplayResult:
+) -> tuple[ReplayResult, Any]:
     """The collision check of the arms (``robot.clearance``): its one-line summary, a
     GpdmpWarning for each pair kind closer than [ik] min_distance, metrics["collision"], and
-    with --export (not --allow-collisions) a ReplayError if any pair collides."""
+    with --export (not --allow-collisions) a ReplayError if any pair collides. Returns the
+    result with the metrics, and the check (for the Rerun plot)."""
     from gpdmp_cli.io.joints_csv import check_export_collisions
     from gpdmp_cli.robot.clearance import check_collisions
 
@@ -307,7 +308,7 @@ def _check_collisions(
             )  # fmt: skip
     m = copy.deepcopy(result.metrics)
     m["collision"] = {"min_distance": margin, **check.metrics()}
-    return dataclasses.replace(result, metrics=m)
+    return dataclasses.replace(result, metrics=m), check
 
 
 def _load(
@@ -452,8 +453,9 @@ def replay_files(
         result, arms = _solve_arms(team, result, opts.on_unreachable or team.ik.on_unreachable)
         timings["ik"] = time.perf_counter() - t0
     result = _check_goals(team, result, arms, opts.strict)
+    clearance = None
     if robots:
-        result = _check_collisions(team, result, arms, opts, timings, echo)
+        result, clearance = _check_collisions(team, result, arms, opts, timings, echo)
     echo(metrics_table(result.metrics, metres=team.has_robots))
     steps = result.rollout.t.shape[0] - 1
     sim_s = timings["simulation"]
@@ -462,7 +464,7 @@ def replay_files(
         f"({1e6 * sim_s / max(steps * len(team.agents), 1):.2f} us per agent-step)"
         + (f"; IK {timings['ik']:.2f} s" if "ik" in timings else "")
     )
-    scene = _Scene(team, result, arms, opts, echo)
+    scene = _Scene(team, result, arms, opts, echo, clearance)
     with run:
         _write(scene, run, Path(model_path).resolve(), rrd, csvs, timings)
     if rrd is not None:
@@ -485,6 +487,7 @@ class _Scene:
     arms: list[Any]
     opts: ReplayOptions
     echo: Callable[[str], None]
+    clearance: Any = None  # robot.clearance.CollisionCheck of the arms, or None
 
     def stream(self, mode: str, path: Path | None, run_id: str) -> None:
         """The Rerun scene in ``mode`` (to ``path`` for "save"), with the run id as its
@@ -498,6 +501,7 @@ class _Scene:
             self.team, self.result, self.arms, mode=mode, path=path, url=self.opts.url,
             display_rate=self.opts.display_rate or self.team.display_rate, on_serve=served,
             recording_id=run_id, signal_rate=self.opts.signal_rate or self.team.signal_rate,
+            clearance=self.clearance,
         )  # fmt: skip
 
 

@@ -38,7 +38,7 @@ import os
 import time
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -96,13 +96,16 @@ class Contact:
 class CollisionCheck:
     """closest: per kind that has pairs, its closest pair; contacts: every colliding pair;
     pairs: how many pairs were checked; samples: how many samples; seconds: the check's
-    time."""
+    time; trace_t (S,) [s], trace {kind: (S,) [m]}: the least distance of each kind at every
+    STRIDE-th sample (a plot; the exact minimum is ``closest``)."""
 
     closest: dict[str, Clearance]
     contacts: list[Contact]
     pairs: int
     samples: int
     seconds: float
+    trace_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    trace: dict[str, np.ndarray] = field(default_factory=dict)
 
     def metrics(self) -> dict[str, Any]:
         """metrics.json's "collision": per kind {distance, pair, time}, and the contacts."""
@@ -283,8 +286,9 @@ def _sweep(P: _Pairs, t: np.ndarray, floor: float, ks: np.ndarray, t0: float) ->
         if move is not None:
             delta[:, c] = move
     group = np.array([PAIR_KINDS.index(k) for k in P.kinds], dtype=np.int64)
+    least = np.empty((ks.shape[0], len(PAIR_KINDS)))
     bounded_sweep(X, np.array(P.caps, dtype=np.int64), np.array(P.radii), pairs, group, floor,
-                  ks, delta, d, kmin, kfirst)  # fmt: skip
+                  ks, delta, d, kmin, kfirst, least)  # fmt: skip
     closest: dict[str, Clearance] = {}
     contacts = []
     for kind in PAIR_KINDS:
@@ -298,7 +302,9 @@ def _sweep(P: _Pairs, t: np.ndarray, floor: float, ks: np.ndarray, t0: float) ->
             for p in sel
             if kfirst[p] >= 0
         ]
-    return CollisionCheck(closest, contacts, K, t.shape[0], time.perf_counter() - t0)
+    trace = {k: least[:, PAIR_KINDS.index(k)].copy() for k in closest}
+    return CollisionCheck(closest, contacts, K, t.shape[0], time.perf_counter() - t0, t[ks],
+                          trace)  # fmt: skip
 
 
 def _name(P: _Pairs, p: int) -> str:

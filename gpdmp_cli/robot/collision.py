@@ -226,7 +226,7 @@ def _pair_distance(X, k, caps, radii, c1, c2, floor):  # pragma: no cover (compi
 
 
 @njit(cache=True, nogil=True)
-def bounded_sweep(X, caps, radii, pairs, group, floor, ks, delta, dmin, kmin, kfirst):
+def bounded_sweep(X, caps, radii, pairs, group, floor, ks, delta, dmin, kmin, kfirst, least):
     """What ``pair_sweep`` finds at every sample, computing only what can matter: the
     samples ks (S,) (0 first, T - 1 last) first, then, interval by interval, every sample
     between ks[s] and ks[s + 1] of each pair whose lower bound there,
@@ -236,15 +236,18 @@ def bounded_sweep(X, caps, radii, pairs, group, floor, ks, delta, dmin, kmin, kf
     there cannot come nearer than its bound, so that every group's least distance (dmin,
     kmin of its closest pair), every pair's first sample with d < 0 (kfirst) and, for a pair
     that reaches d < 0, its least d are those of the sweep of every sample; the dmin of
-    other pairs are upper bounds."""
+    other pairs are upper bounds. least (S, G) <- per group its least d at each ks (a plot's
+    signal)."""
     K = pairs.shape[0]
     S = ks.shape[0]
     D = np.empty((S, K))
     upper_g = np.full(group.max() + 1, np.inf)
+    least[:, :] = np.inf
     for s in range(S):
         for i in range(K):
             d = _pair_distance(X, ks[s], caps, radii, pairs[i, 0], pairs[i, 1], floor)
             D[s, i] = d
+            least[s, group[i]] = min(least[s, group[i]], d)
             upper_g[group[i]] = min(upper_g[group[i]], d)
     upper = np.empty(K)
     for i in range(K):

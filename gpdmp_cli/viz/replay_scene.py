@@ -27,6 +27,7 @@ from gpdmp_cli.core.team.model import TeamModel
 from gpdmp_cli.core.team.replay import ReplayResult
 from gpdmp_cli.core.team.team_metrics import link_errors, pose_errors
 from gpdmp_cli.robot.arms import ArmReplay
+from gpdmp_cli.robot.clearance import CollisionCheck
 from gpdmp_cli.viz.scene import PoseSignals
 from gpdmp_cli.viz.scene_events import Events, GoalChange, HoldFlags, IKFlags, PushEvent
 
@@ -46,11 +47,14 @@ def stream_to_rerun(
     on_serve: Callable[[str], None] | None = None,
     recording_id: str | None = None,
     signal_rate: float | None = None,
+    clearance: CollisionCheck | None = None,
 ) -> dict[str, float]:
     """Send the replay to Rerun (see ``gpdmp_cli.viz.rerun_stream`` for the modes and the
     rates: display_rate [Hz] of the 3-D scene, signal_rate [Hz] of the signals' min/max bins,
-    None: its default); timings [s]."""
+    None: its default); clearance: the arms' ``robot.clearance.CollisionCheck`` (None: not
+    plotted); timings [s]."""
     from gpdmp_cli.viz.rerun_stream import SceneAgent, SceneArm, Signals, stream_replay
+    from gpdmp_cli.viz.scene import ClearanceSignals
 
     ro = result.rollout
     quats = reached_quats(result, arms)
@@ -89,6 +93,8 @@ def stream_to_rerun(
         formation_error=result.formation_error, links=coop.links, distance=coop.distance,
         tilt=_tilt(shown, coop, pose), pose=pose, measured_error=measured_error,
         measured_unit=unit,
+        clearance=None if clearance is None or not clearance.trace
+        else ClearanceSignals(clearance.trace_t, clearance.trace),
     )  # fmt: skip
     return stream_replay(
         agents, signals, mode=mode, path=path, url=url, display_rate=display_rate,

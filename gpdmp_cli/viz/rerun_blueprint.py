@@ -16,8 +16,11 @@ range of each are [0, duration], not a window around the cursor):
                                          relative position and rotation errors, when there
                                          is one; titles of at most 20 characters, which a
                                          third of the column shows whole)
-    leader and IK flags (state lanes)    | phase s [1]   (closed loop with --hold: the
-                                           holds' lanes too, "leader, IK flags, holds")
+    leader and IK flags (state lanes)    | phase s [1] | clearance [mm]
+                                           (closed loop with --hold: the holds' lanes too,
+                                           "leader, IK flags, holds"; robots: the clearance,
+                                           the least capsule distance per pair kind,
+                                           ``robot.clearance``)
 
 Each plot has a legend (the agents' or the links' names) and a y range fitted to its data
 (``value_range``: a constant η of 5e-4 gets [4.5e-4, 5.5e-4], not rerun's ±1; σ̂ and s are
@@ -59,6 +62,7 @@ TITLES = {
     "orientation_error": "orientation [deg]",
     "relative_position_error": "rel. position [{unit}]",
     "relative_rotation_error": "rel. rotation [deg]",
+    "clearance": "clearance [mm]",
 }
 
 
@@ -88,6 +92,7 @@ class SceneLayout:
     has_measured: bool = False
     has_holds: bool = False
     measured_unit: str = "mm"
+    has_clearance: bool = False
 
 
 def scene_box(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -190,6 +195,7 @@ def scene_layout(
         has_measured=signals.measured_error is not None,
         has_holds=has_holds,
         measured_unit=signals.measured_unit,
+        has_clearance=signals.clearance is not None,
     )
 
 
@@ -283,7 +289,15 @@ def default_blueprint(layout: SceneLayout | None = None) -> rrb.Blueprint:
         if layout.has_tilt
         else error,
         *_orientation_row(layout),
-        rrb.Horizontal(events, _plot("phase", ["$origin/phase/**"], layout)),
+        rrb.Horizontal(
+            events,
+            _plot("phase", ["$origin/phase/**"], layout),
+            *(
+                [_plot("clearance", ["$origin/clearance/**"], layout)]
+                if layout.has_clearance
+                else []
+            ),
+        ),
     ]
     return rrb.Blueprint(
         rrb.Horizontal(scene, rrb.Vertical(*rows), column_shares=[1, 1]),

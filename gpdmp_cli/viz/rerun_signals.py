@@ -12,6 +12,8 @@ signal_rate) samples per bin, bins [j k, (j + 1) k)):
   control-rate signal at its true time and height; only the wiggles inside a bin are gone
   (at 100 Hz, inside 10 ms: less than a pixel on a 150 s plot, and visible again by zooming
   down to the 10 ms scale). k = 1 (signal_rate >= control rate) keeps every sample.
+- the arms' clearance (least capsule distance per pair kind, ``robot.clearance``) [mm] at
+  the check's own STRIDE-th samples, every one of them.
 - discrete events at their exact control step, not binned: the leader (a StateChange to the
   leading agent's name at every change), each arm's IK flags (a StateChange at every change of
   the set of raised flags: "ok" or e.g. "joint limit + velocity limit"), each push (a
@@ -121,6 +123,11 @@ def log_signals(
             style = rr.SeriesLines(names=agent.name, colors=agent_color(i))
             entity = f"signals/measured_error/{entity_part(agent.name)}"
             _series(rec, entity, t, signals.measured_error[:, i], k, style)
+    if signals.clearance is not None:
+        c = signals.clearance
+        for j, (kind, d) in enumerate(c.distance.items()):
+            style = rr.SeriesLines(names=f"{kind} [mm]", colors=link_color(j))
+            _series(rec, f"signals/clearance/{kind}", c.t - signals.t[0], 1e3 * d, 1, style)
 
 
 def _pose_signals(

@@ -173,8 +173,24 @@ class PoseSignals:
 
 
 @dataclass(frozen=True, eq=False)
+class ClearanceSignals:
+    """The least distance per pair kind of a robot replay's collision capsules
+    (``robot.clearance``): t (S,) [s], increasing; distance {kind: (S,) [m]}."""
+
+    t: np.ndarray
+    distance: dict[str, np.ndarray]
+
+    def __post_init__(self) -> None:
+        t = _array(self.t, "clearance t", 1)
+        for kind, d in self.distance.items():
+            if np.shape(d) != t.shape:
+                raise ReplayError(f"clearance {kind} must be ({t.shape[0]},), got {np.shape(d)}")
+        object.__setattr__(self, "t", t)
+
+
+@dataclass(frozen=True, eq=False)
 class Signals:
-    """The cooperation signals of a replay, all at the control rate.
+    """The cooperation signals of a replay, all at the control rate (clearance: at its own).
 
     t: (T,) [s], increasing. sigma: (T, N) normalised uncertainty σ̂ in [0, 1] (NaN allowed);
     kappa, eta, phase: (T, N) [1]. leader: (T,) agent index. formation_error: (T, L) in the
@@ -182,7 +198,8 @@ class Signals:
     desired distances d_ij; tilt: (T, L) angle of each link against its offset [deg] (NaN
     allowed), or None (not drawn); pose: the orientation signals, or None (a position-only
     replay). measured_error: (T, N) a closed-loop replay's commanded-vs-measured distance
-    ‖x - measured‖ in ``measured_unit`` ("mm" for arms, else "units"), or None (open loop).
+    ‖x - measured‖ in ``measured_unit`` ("mm" for arms, else "units"), or None (open loop);
+    clearance: the arms' least distance per pair kind, or None (no arms).
     """
 
     t: np.ndarray
@@ -198,6 +215,7 @@ class Signals:
     pose: PoseSignals | None = None
     measured_error: np.ndarray | None = None
     measured_unit: str = "mm"
+    clearance: ClearanceSignals | None = None
 
     def __post_init__(self) -> None:
         t = _array(self.t, "t", 1)

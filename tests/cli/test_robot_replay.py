@@ -87,7 +87,8 @@ def test_robot_replay_files(exp1: Path) -> None:
     paths = {str(p) for p in RrdReader(str(rrd)).store().summary().splitlines()}
     text = "\n".join(paths)
     for entity in ("/left/", "/right/", "/object/left-right", "/signals/kappa/left",
-                   "/signals/formation_error/left-right", "/signals/leader"):  # fmt: skip
+                   "/signals/formation_error/left-right", "/signals/leader",
+                   "/signals/clearance/arm-arm", "/signals/clearance/self"):  # fmt: skip
         assert entity in text, entity
     rerun_bin = Path(sys.executable).parent / "rerun"
     proc = subprocess.run(

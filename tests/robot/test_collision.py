@@ -93,8 +93,8 @@ def test_bounded_sweep_finds_what_every_sample_finds() -> None:
     T = arms[0].q.shape[0]
     seen = {}
 
-    def spy(X, caps, radii, pairs, group, floor, ks, delta, dmin, kmin, kfirst):
-        bounded_sweep(X, caps, radii, pairs, group, floor, ks, delta, dmin, kmin, kfirst)
+    def spy(X, caps, radii, pairs, group, floor, ks, delta, dmin, kmin, kfirst, least):
+        bounded_sweep(X, caps, radii, pairs, group, floor, ks, delta, dmin, kmin, kfirst, least)
         d, km, kf = np.empty_like(dmin), np.empty_like(kmin), np.empty_like(kfirst)
         pair_sweep(X, caps, radii, pairs, floor, 1, d, km, kf)
         seen.update(d=d, km=km, kf=kf, group=group.copy())
@@ -182,3 +182,9 @@ def test_object_floor_and_obstacles_are_checked() -> None:
     assert check.closest["arm-scene"].pair.endswith(("floor", "obstacle1"))
     assert check.metrics()["arm-arm"]["pair"] == "left.link3–right.link3"
     assert check.summary().startswith("clearance: arm-arm ")
+    # the plot's trace: every 10th sample, never below the exact minimum, reaching it within
+    # what a link moves in 10 ms
+    assert check.trace_t.shape == (201,) and set(check.trace) == set(check.closest)
+    for kind, c in check.closest.items():
+        assert check.trace[kind].min() >= c.distance
+        assert check.trace[kind].min() <= c.distance + 0.01
