@@ -30,6 +30,11 @@ carried object: the larger of its two tools'), and a pair's distance cannot fall
 max(d(start), d(end)) - delta_1 - delta_2. Pairs whose bound stays above both 0 and the least
 distance of their kind at the STRIDE-th samples are skipped there; the closest pair per kind
 and every collision (first time, depth) are those of the sweep of every sample (tests).
+Between two control steps (what the robot's controller interpolates) the same bound holds with
+the step's own Delta: on Exp 2 no link point moves more than 0.46 mm in 10 ms.
+
+Cost on Exp 2 (150 s at 1 kHz, two LWRs, 77 pairs): 0.12-0.18 s (the joint-origin FK of both
+arms in threads ~0.05 s, the bounded sweep ~0.06 s), ~5 % of ``gpdmp replay``'s 2.5 s.
 """
 
 from __future__ import annotations
