@@ -161,6 +161,8 @@ def test_bad_calls_are_refused(models: dict[str, Path]) -> None:
         (lambda: team.step(measured={"agent1": [float("nan")]}), "finite"),
         (lambda: team.set_goal("agent1", [1.0, 2.0]), "needs 1 finite"),
         (lambda: team.set_tau(-1.0), "tau must be > 0"),
+        (lambda: gpdmp_cli.Team.load(models["sim2"], dt=-1.0), "dt must be"),
+        (lambda: gpdmp_cli.Team.load(models["sim2"], cooperation="best"), "cooperation"),
     ):
         with pytest.raises(ReplayError, match=match):
             call()

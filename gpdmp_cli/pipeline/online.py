@@ -173,6 +173,8 @@ class Team:
         self.dt = float(team.dt if dt is None else dt)
         self._tau_arg = tau
         self._robots = robots and team.has_robots
+        if not (math.isfinite(self.dt) and self.dt > 0):
+            raise ReplayError(f"dt must be a finite number > 0 s, got {dt}")
         if not (math.isfinite(pull_rate) and pull_rate >= 0):
             raise ReplayError(f"pull_rate must be a number >= 0 [1/s], got {pull_rate}")
         self.pull_rate = float(pull_rate)
