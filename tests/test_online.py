@@ -117,6 +117,8 @@ def test_an_arm_held_back_holds_the_team(models: dict[str, Path]) -> None:
             rates.append(team.rate)
             gaps.append(float(np.linalg.norm(held - out["left"].x - offset)))
     assert np.mean(rates) <= 0.1 and max(gaps) <= 5e-3
+    # it stops and resumes smoothly: the rate moves by at most 1 - e^(-dt / rate_time) a step
+    assert np.abs(np.diff(rates)).max() <= 1.0 - np.exp(-team.dt / team.rate_time) + 1e-12
     for a in team.model.agents:
         assert np.linalg.norm(out[a.name].x - a.goal) <= 2e-3, a.name
 

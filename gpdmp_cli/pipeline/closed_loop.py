@@ -32,6 +32,7 @@ from gpdmp_cli.core.team.model import TeamModel
 from gpdmp_cli.core.team.replay import (
     ReplayResult,
     default_duration,
+    orientation_tracking_rmse,
     replay_result,
     tracking_rmse,
 )
@@ -232,6 +233,11 @@ def closed_loop(
     for i, a in enumerate(team.agents):
         tr, tr_all = tracking_rmse(own, rec["x"][:, i], a, ts.scale)
         result.metrics["agents"][a.name].update(tracking_rmse=tr, tracking_rmse_all=tr_all)
+        if quat is not None:
+            otr, otr_all = orientation_tracking_rmse(own, quat[:, i], a, ts.scale)
+            result.metrics["agents"][a.name].update(
+                orientation_tracking_rmse_deg=otr, orientation_tracking_rmse_all_deg=otr_all
+            )
     err = np.linalg.norm(rec["x"] - rec["y"], axis=2)
     result.metrics["closed_loop"] = {
         "plant": None if plant is None else plant.describe(),

@@ -20,7 +20,9 @@ the position unit), every agent's DMP runs at the rate
 (time slows to 0.1 % at an error of hold_error, not at all below e_ok, the error of a servo
 that lags a little behind; hold_error defaults to 1 % of the demonstrations' largest range),
 that is, the step integrates dt r instead of dt: the whole team, its phases and its
-couplings included, slows together, so one arm held back holds the others in formation.
+couplings included, slows together, so one arm held back holds the others in formation. r
+follows that target through a first-order lag of ``rate_time`` (0.1 s), so that stopping and
+resuming do not step the commanded velocities.
 ``pull_rate`` k [1/s] also moves each measured agent's DMP position towards its measurement,
 x <- x + (1 - e^(-k dt)) (x_meas - x) (0, the default: the command is not pulled). Both are
 inputs that vanish when the robots follow their commands: Proposition 1 (convergence to the
@@ -64,6 +66,10 @@ HOLD_FRACTION = 0.01
 #: e_ok), e the largest measured error: 0.1 % of the speed at e = hold_error (an arm held
 #: back for 5 s in Exp 2: the team runs at 4.8 % of its speed; with 99, 9.1 %) ...
 STOP_GAIN = 999.0
+#: The rate follows its target through a first-order lag of this time constant [s] (Team's
+#: rate_time): resuming after a hold over ~0.1 s instead of in one control step (Exp 3, an arm
+#: released at 10 s: a joint acceleration of 19.6 rad/s^2, 3x the LWR's limit, with a jump).
+RATE_TIME = 0.1
 #: ... and none below e_ok = OK_FRACTION hold_error, the error a lagging servo makes while it
 #: follows (Exp 2 through a 50 ms lag: 0.3 mm of a 4 mm hold_error) and that should not slow
 #: the team.
@@ -167,6 +173,7 @@ class Team:
         robots: bool = True,
         hold_error: float | None = None,
         pull_rate: float = 0.0,
+        rate_time: float = RATE_TIME,
     ) -> None:
         self.model = team
         self.agents: tuple[str, ...] = tuple(team.names)
@@ -178,6 +185,9 @@ class Team:
         if not (math.isfinite(pull_rate) and pull_rate >= 0):
             raise ReplayError(f"pull_rate must be a number >= 0 [1/s], got {pull_rate}")
         self.pull_rate = float(pull_rate)
+        if not (math.isfinite(rate_time) and rate_time > 0):
+            raise ReplayError(f"rate_time must be a number > 0 [s], got {rate_time}")
+        self.rate_time = float(rate_time)
         span = max(float(np.max(np.ptp(np.concatenate([d.x for d in a.demos]), axis=0)))
                    for a in team.agents)  # fmt: skip
         self.hold_error = HOLD_FRACTION * span if hold_error is None else float(hold_error)
@@ -203,12 +213,13 @@ class Team:
         robots: bool = True,
         hold_error: float | None = None,
         pull_rate: float = 0.0,
+        rate_time: float = RATE_TIME,
     ) -> Team:
         """Read a model file (checked as ``gpdmp replay`` reads it) with the replay's
         cooperation options as keywords (None: the model's). tau [s/s]; dt [s]: the default
         control step (None: the model's); robots: solve the arms' IK; hold_error [position
-        unit] and pull_rate [1/s]: the feedback of the module docstring (None: 1 % of the
-        demonstrations' largest range)."""
+        unit], pull_rate [1/s] and rate_time [s]: the feedback of the module docstring
+        (hold_error None: 1 % of the demonstrations' largest range)."""
         from gpdmp_cli.pipeline.checked_model import read_checked_model
         from gpdmp_cli.pipeline.replay_settings import (
             CooperationFlags,
@@ -224,7 +235,7 @@ class Team:
                 team, cooperation=dataclasses.replace(team.cooperation, scheme=cooperation)
             )
         return cls(team, tau=tau, dt=dt, robots=robots, hold_error=hold_error,
-                   pull_rate=pull_rate)  # fmt: skip
+                   pull_rate=pull_rate, rate_time=rate_time)  # fmt: skip
 
     # --- state ---------------------------------------------------------------------------
 
@@ -325,12 +336,12 @@ class Team:
             raise ReplayError(
                 f"dt = {h:g} s is above the RK4 step limit of these gains ({limit:.3g} s)"
             )
-        rate = 1.0
-        if measured:
-            rate = self._feedback(measured, h)
-        _step(self._state, h * rate)
+        target = self._feedback(measured, h) if measured else 1.0
+        # the rate follows its target through a first-order lag of rate_time: the team stops
+        # and resumes smoothly (a jump of r is a jump of every commanded velocity)
+        self.rate += (1.0 - math.exp(-h / self.rate_time)) * (target - self.rate)
+        _step(self._state, h * self.rate)
         self.t += h
-        self.rate = rate
         self._solve_arms()
         return self._out
 

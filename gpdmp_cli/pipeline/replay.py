@@ -189,7 +189,7 @@ def joint_metrics(team: TeamModel, result: ReplayResult, arms: Sequence[Any]) ->
             joint_velocity_violations=int(np.count_nonzero(arm.velocity_exceeded)),
         )
         if reached_q is not None and result.settings.goal_quat is not None:
-            otr, otr_all = orientation_tracking_rmse(ro.t, reached_q[:, i], agent, scale)
+            otr, otr_all = orientation_tracking_rmse(clock, reached_q[:, i], agent, scale)
             m["agents"][agent.name].update(
                 orientation_tracking_rmse_deg=otr,
                 orientation_tracking_rmse_all_deg=otr_all,
