@@ -30,7 +30,7 @@ NAMES = ("left", "right")
 #: [m] and orientation RMSE [deg] per arm, the pose link's relative position [m] and rotation
 #: [deg] error max over the whole replay. The tests allow 10x of each; the issue's targets
 #: (5 mm, 1 deg; 1 mm, 0.5 deg) are checked as well.
-MEASURED = {"left": (2.37e-5, 4.41e-3), "right": (4.88e-5, 5.94e-3), "link": (8.05e-5, 4.6e-3)}
+MEASURED = {"left": (2.37e-5, 3.5e-3), "right": (4.84e-5, 5.2e-3), "link": (8.05e-5, 4.6e-3)}
 
 
 @pytest.fixture(scope="module")
