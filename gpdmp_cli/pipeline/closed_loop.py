@@ -144,8 +144,9 @@ def closed_loop(
     dt: float | None = None,
     goal_tolerance: float = 0.0,
     seed: int = 0,
-) -> tuple[ReplayResult, np.ndarray]:
-    """The closed-loop replay of ``team`` (module docstring): (result, measured (T, N, n))."""
+) -> ReplayResult:
+    """The closed-loop replay of ``team`` (module docstring); the measurements are the
+    result's ``measured`` (T, N, n)."""
     names = list(team.names)
     for hd in holds:
         if hd.agent not in names:
@@ -248,4 +249,4 @@ def closed_loop(
         "holds": [dataclasses.asdict(hd) for hd in holds],
         "goal_changes": [dataclasses.asdict(g) for g in goal_changes],
     }  # fmt: skip
-    return dataclasses.replace(result, measured=rec["y"], own_time=own), rec["y"]
+    return dataclasses.replace(result, measured=rec["y"], own_time=own)

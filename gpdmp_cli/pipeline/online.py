@@ -53,6 +53,7 @@ from gpdmp_cli.core.demos.quaternion import matrix_from_quat, quat_from_matrix
 from gpdmp_cli.core.dmp.orientation import coordinates, quaternions
 from gpdmp_cli.core.team.cooperation import left_jacobian, left_jacobian_inv
 from gpdmp_cli.core.team.model import TeamModel
+from gpdmp_cli.core.team.online_kernel import evaluate as _evaluate_state
 from gpdmp_cli.core.team.online_kernel import step as _step
 from gpdmp_cli.core.team.replay import team_start
 from gpdmp_cli.core.team.rollout import _push_table, pack_team
@@ -289,8 +290,12 @@ class Team:
         self.rate = 1.0
         self._evaluate()
         self._out = {}
-        self._rows = [self._x[i] for i in range(N)]
-        self._rots = [self._rot[i] for i in range(N)]
+        # per arm its compiled state and its rows of the team's state (views made once)
+        self._ik = [(arm, self._x[i], self._rot[i]) for i, arm in enumerate(self._arms) if arm]
+        if self._ik:  # Pinocchio and the IK kernels only for a team with arms
+            from gpdmp_cli.robot.online_ik import solve
+
+            self._solve_ik = solve
         for i, name in enumerate(self.agents):
             arm = self._arms[i]
             if arm is not None:
@@ -307,16 +312,11 @@ class Team:
 
     def _evaluate(self) -> None:
         """The commands and signals at the current state (the replay's stage 0)."""
-        from gpdmp_cli.core.team.online_kernel import evaluate
-
-        evaluate(self._state)
+        _evaluate_state(self._state)
 
     def _solve_arms(self) -> None:
-        from gpdmp_cli.robot.online_ik import solve
-
-        for i, arm in enumerate(self._arms):
-            if arm is not None:
-                solve(arm.state, self._rows[i], self._rots[i])
+        for arm, row, rot in self._ik:
+            self._solve_ik(arm.state, row, rot)
 
     # --- the control cycle ---------------------------------------------------------------
 

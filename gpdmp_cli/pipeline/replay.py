@@ -434,7 +434,7 @@ def replay_files(
         if pushes:
             raise ConfigError("--push is for the open-loop replay; with --plant or --hold use "
                               "--hold to hold an arm")  # fmt: skip
-        result, _ = closed_loop(
+        result = closed_loop(
             team, plant=parse_plant(opts.plant), holds=parse_holds(opts.holds),
             goal_changes=parse_goal_changes(opts.goal_changes), scheme=opts.cooperation,
             goals=goals, starts=starts, tau=opts.tau, duration=opts.duration, dt=opts.dt,

@@ -67,7 +67,7 @@ def saved(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     d = tmp_path_factory.mktemp("closed-loop-rrd")
     cfg = load_config(REPO / "configs" / "sim2.toml")
     team = train_team(cfg, {a: [i.demo for i in items] for a, items in ingest(cfg).items()})
-    closed, _ = closed_loop(team, plant=Plant("lag", 0.05), holds=(HOLD,), goal_changes=(GOAL,),
+    closed = closed_loop(team, plant=Plant("lag", 0.05), holds=(HOLD,), goal_changes=(GOAL,),
                             duration=DURATION, dt=DT)  # fmt: skip
     opened = replay(team, duration=DURATION, dt=DT)
     return {

@@ -99,10 +99,3 @@ def step(s, dt):  # pragma: no cover (compiled)
              s.wk, s.kx, s.kz, s.kl, s.xs, s.zs, s.ls)  # fmt: skip
     if s.quat.shape[1] == 4:
         _orientations(s)
-
-
-@njit(cache=True)
-def run(s, dt, steps):  # pragma: no cover (compiled)
-    """``steps`` steps in one call (for the benchmark of the step's own cost)."""
-    for _ in range(steps):
-        step(s, dt)

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from gpdmp_cli.core.demos.quaternion import matrix_from_quat, quat_from_matrix, rotation_angle
 from gpdmp_cli.core.team.cooperation import Cooperation
 from gpdmp_cli.core.team.rollout import Push
 
@@ -57,8 +58,6 @@ def pose_errors(
     """Per pose link (T, L) the relative position error ‖R_a^T (x_b - x_a) - r_ab‖ [position
     unit] and the relative rotation error [deg], the angle of R_ab^T R_a^T R_b, for positions
     x (T, N, 3) and orientations quat (T, N, 4) (NaN for the other links)."""
-    from gpdmp_cli.core.demos.quaternion import matrix_from_quat, quat_from_matrix, rotation_angle
-
     T, L = x.shape[0], coop.links.shape[0]
     pos = np.full((T, L), np.nan)
     rot = np.full((T, L), np.nan)
