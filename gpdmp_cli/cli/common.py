@@ -39,8 +39,41 @@ class Terminated(BaseException):
     SIGINT), so that every ``with`` block unwinds and removes its temp files."""
 
 
-def _on_sigterm(signum: int, frame: object) -> None:
-    raise Terminated
+#: Modules whose Python code an interrupt must not be raised in (``_on_signal``).
+_UNINTERRUPTIBLE = ("numba.", "llvmlite.")
+
+
+def _in_compiler(frame: Any) -> bool:
+    """True if ``frame`` or one of its callers runs numba's or llvmlite's Python code."""
+    while frame is not None:
+        name = str(frame.f_globals.get("__name__", ""))
+        if name in ("numba", "llvmlite") or name.startswith(_UNINTERRUPTIBLE):
+            return True
+        frame = frame.f_back
+    return False
+
+
+def _on_signal(signum: int, frame: Any) -> None:
+    """SIGINT -> KeyboardInterrupt, SIGTERM -> Terminated in the main thread, except while
+    numba compiles or loads a cached kernel: there LLVM calls back into Python (the object
+    cache's ctypes callbacks), and an exception raised inside such a callback is swallowed
+    and hands LLVM an invalid buffer — the process dies of SIGSEGV (seen once in ~2 000 random
+    SIGINTs of ``gpdmp train``). The signal is then sent again after RESEND_DELAY_S, until it
+    lands outside."""
+    if _in_compiler(frame):
+        _resend(signal.Signals(signum))
+        return
+    if signum == signal.SIGTERM:
+        raise Terminated
+    raise KeyboardInterrupt
+
+
+def _resend(sig: signal.Signals) -> None:
+    """Send ``sig`` to this process again after RESEND_DELAY_S, from another thread."""
+    resend = threading.Timer(RESEND_DELAY_S, os.kill, args=(os.getpid(), sig))
+    resend.daemon = True  # the delay lets the caller return before the signal arrives
+    _RESENDS.append(resend)
+    resend.start()
 
 
 def fail(message: str) -> None:
@@ -74,11 +107,7 @@ def _unraisable(info: Any) -> None:
     reports it."""
     exc = info.exc_value
     if isinstance(exc, (KeyboardInterrupt, Terminated)):
-        sig = signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT
-        resend = threading.Timer(RESEND_DELAY_S, os.kill, args=(os.getpid(), sig))
-        resend.daemon = True  # the delay lets this hook return before the signal arrives
-        _RESENDS.append(resend)
-        resend.start()
+        _resend(signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT)
         return
     _PYTHON_UNRAISABLEHOOK(info)
 
@@ -120,10 +149,10 @@ def guarded(fn: Callable[..., Any]) -> Callable[..., Any]:
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         main = threading.current_thread() is threading.main_thread()
-        previous = signal.signal(signal.SIGTERM, _on_sigterm) if main else None
+        previous = signal.signal(signal.SIGTERM, _on_signal) if main else None
         previous_int = signal.getsignal(signal.SIGINT) if main else None
         if main and previous_int != signal.SIG_IGN:  # SIG_IGN: the caller's (nohup, a job)
-            signal.signal(signal.SIGINT, signal.default_int_handler)
+            signal.signal(signal.SIGINT, _on_signal)
         hook = sys.unraisablehook
         forget_runs()
         if main:

@@ -88,3 +88,49 @@ def test_a_signal_before_publishing_still_interrupts(
     assert res.exit_code == 143, res.output
     assert res.stderr.strip().splitlines()[-1] == "interrupted (SIGTERM)"
     assert list(tmp_path.iterdir()) == []
+
+
+def _frame_of(module: str):  # type: ignore[no-untyped-def]
+    """A live frame of code whose module is ``module`` (as numba's own Python code is)."""
+    scope: dict = {"__name__": module}
+    exec("import sys\ndef here():\n    return sys._getframe()\n", scope)
+    return scope["here"]()
+
+
+def test_no_interrupt_is_raised_inside_numba_or_llvmlite(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A signal that lands while numba compiles or loads a cached kernel (LLVM calls back into
+    Python there) is sent again later instead of raised inside the callback: raised there, it
+    is swallowed and hands LLVM an invalid buffer (a SIGSEGV, seen in the random-kill test).
+    Outside, SIGINT raises KeyboardInterrupt and SIGTERM Terminated."""
+    from gpdmp_cli.cli import common
+
+    sent: list[signal.Signals] = []
+    monkeypatch.setattr(common, "_resend", sent.append)
+    for module in ("numba.core.caching", "llvmlite.binding.executionengine"):
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            common._on_signal(sig, _frame_of(module))  # returns: no exception
+    assert sent == [signal.SIGINT, signal.SIGTERM] * 2
+    inner = _frame_of("gpdmp_cli.core.dmp.train")
+    with pytest.raises(KeyboardInterrupt):
+        common._on_signal(signal.SIGINT, inner)
+    with pytest.raises(common.Terminated):
+        common._on_signal(signal.SIGTERM, inner)
+    assert not common._in_compiler(inner) and common._in_compiler(_frame_of("numba"))
+    assert len(sent) == 4
+
+
+def test_a_deferred_signal_is_sent_again() -> None:
+    """``_resend`` delivers the signal to this process after RESEND_DELAY_S."""
+    from gpdmp_cli.cli import common
+
+    got: list[int] = []
+    old = signal.signal(signal.SIGUSR1, lambda s, _f: got.append(s))
+    try:
+        common._resend(signal.SIGUSR1)
+        deadline = time.monotonic() + 5.0
+        while not got and time.monotonic() < deadline:
+            time.sleep(0.01)
+    finally:
+        signal.signal(signal.SIGUSR1, old)
+        common._RESENDS.clear()
+    assert got == [signal.SIGUSR1]
