@@ -11,6 +11,7 @@ only SIGKILL can leave a mixed set of outputs).
 
 from __future__ import annotations
 
+import faulthandler
 import os
 import signal
 import sys
@@ -32,6 +33,7 @@ def run_cli(args: list[str], log: str, kill_after_renames: int = 0, cwd: str = "
     fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
     os.dup2(fd, 1)
     os.dup2(fd, 2)
+    faulthandler.enable(all_threads=True)  # a crash prints every thread's stack to the log
     signal.signal(signal.SIGINT, signal.default_int_handler)
     if kill_after_renames:
         from gpdmp_cli.io import atomic

@@ -130,7 +130,8 @@ def test_killed_at_random_moments(ctx, scene: Path, command: str) -> None:  # ty
             code = _finish(p)
             started = (scene / "child.log").is_file()
             log = (scene / "child.log").read_text(errors="replace") if started else ""
-            where = f"{command} trial {trial} {sig.name} exit {code}: {log[-400:]}"
+            tail = log[-4000:] if code < 0 and code != -sig else log[-400:]  # a crash: its stacks
+            where = f"{command} trial {trial} {sig.name} exit {code}: {tail}"
             assert "Traceback" not in log, where
             # exit 1 without a log: killed while the forkserver forked it, before gpdmp ran;
             # 1 with "Aborted!": SIGINT inside click, after the command's own work
