@@ -13,7 +13,10 @@ started sample to sample, with tol = 1e-5 m (and 1e-4 rad when the orientation i
                     computeFrameJacobian, np.linalg.solve, pin.integrate, np.clip per iteration
 
 Prints per-solve cost (median over repeats of the total time / samples, [us]), DLS steps per
-sample and the worst FK error [m]. BLAS is set to one thread before numpy is imported (on a
+sample and the worst FK error [m]. Then the collision avoidance (``robot.avoid``) on the
+elbow scenario of ``gpdmp_cli.testing.elbow_scene`` (2 s at 1 kHz, 6-D task): the plain IK of
+one arm against the same IK with the null-space avoidance, and what the avoidance reached.
+BLAS is set to one thread before numpy is imported (on a
 2-core machine competing BLAS threads distort timings; a control loop owns one core anyway).
 The numba compilation is measured apart and excluded.
 """
@@ -114,6 +117,39 @@ def main() -> None:
             sec, (Q, its) = timed(f, repeats)
             err = np.linalg.norm(tool_positions(robot, Q) - P, axis=1).max()
             print(f"{name:28s} {sec / T * 1e6:9.2f} {its.mean():13.2f} {err:19.2e}")
+    avoidance(repeats=3 if args.quick else 15)
+
+
+def avoidance(repeats: int) -> None:
+    """The elbow scenario: IK of the left arm with and without the avoidance, interleaved."""
+    from gpdmp_cli.core.demos.quaternion import matrix_from_quat
+    from gpdmp_cli.robot.arms import avoid_collisions
+    from gpdmp_cli.robot.clearance import avoidance as avoid_of
+    from gpdmp_cli.robot.clearance import check_collisions
+    from gpdmp_cli.testing.elbow_scene import DT, elbow_scene
+
+    team, result, arms, t = elbow_scene()
+    arm, P = arms[0], result.rollout.x[:, 0]
+    R = matrix_from_quat(result.rollout.quat[:, 0])
+    av = avoid_of(team, arms, t, 0)
+    plain, avoiding = [], []
+    solve_trajectory(arm.robot, P, arm.q[0], dt=DT, R_world=R, avoid=av)  # compile / load
+    for _ in range(repeats):
+        for out, kw in ((plain, {}), (avoiding, {"avoid": av})):
+            t0 = time.perf_counter()
+            r = solve_trajectory(arm.robot, P, arm.q[0], dt=DT, R_world=R, **kw)
+            out.append(time.perf_counter() - t0)
+    T = P.shape[0]
+    a, b = statistics.median(plain) / T * 1e6, statistics.median(avoiding) / T * 1e6
+    print(f"-- collision avoidance, elbow scenario ({T} samples, {av.pairs.shape[0]} pairs, "
+          f"active on {np.mean(r.avoided):.0%} of the steps)")  # fmt: skip
+    print(f"{'IK, plain':28s} {a:9.2f}\n{'IK, avoiding':28s} {b:9.2f}   ({b / a:.2f}x)")
+    before = check_collisions(team, arms, t)
+    new, after, rounds = avoid_collisions(team, result, list(arms), before)
+    worst = max(float(x.residual.max()) for x in new if x is not None)
+    print(f"arm-arm {1e3 * before.closest['arm-arm'].distance:.0f} -> "
+          f"{1e3 * after.closest['arm-arm'].distance:.0f} mm in {rounds} round(s), tools within "
+          f"{worst:.1e} m")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -348,7 +348,9 @@ class IkConfig:
     position; max_iterations per control
     step; on_unreachable: "stop" (report and exit non-zero, nothing written) or "continue"
     (report, write the replay with the flagged steps); min_distance [m]: a replay whose
-    collision capsules come closer than this warns (``robot.collision``).
+    collision capsules come closer than this warns (``robot.collision``); avoid (default
+    true): then the arms are solved again, kept min_distance apart through the IK's null space
+    (``robot.avoid``), the tools still on their targets.
     """
 
     orientation: str | None = None
@@ -356,9 +358,12 @@ class IkConfig:
     max_iterations: int = _IK.max_iterations
     on_unreachable: str = _IK.on_unreachable
     min_distance: float = _IK.min_distance
+    avoid: bool = _IK.avoid
 
     def __post_init__(self) -> None:
         _positive("ik", "min_distance", self.min_distance, allow_zero=True)
+        if not isinstance(self.avoid, bool):
+            raise ConfigError(f"[ik] avoid must be true or false, got {self.avoid!r}")
         if self.orientation is not None:
             _one_of("ik", "orientation", self.orientation, IK_ORIENTATIONS)
         _positive("ik", "tolerance", self.tolerance)

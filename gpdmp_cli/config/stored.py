@@ -18,7 +18,7 @@ def check_stored_settings(team: TeamModel) -> None:
     ik = team.ik
     IkConfig(orientation=ik.orientation, tolerance=ik.tolerance,
              max_iterations=ik.max_iterations, on_unreachable=ik.on_unreachable,
-             min_distance=ik.min_distance)  # fmt: skip
+             min_distance=ik.min_distance, avoid=ik.avoid)  # fmt: skip
     ReplayConfig(dt=team.dt, duration=team.duration, rerun=team.rerun,
                  display_rate=team.display_rate, signal_rate=team.signal_rate)  # fmt: skip
     c = team.cooperation

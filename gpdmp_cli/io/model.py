@@ -24,7 +24,7 @@ Layout (schema 1.x; root attrs ``format = "gpdmp-model"``, ``schema_version``, `
     /team/relative_position (L, 3), relative_rotation (L, 3, 3): the tools' relative pose of
                               each link of a team with orientation (absent: none)
     /ik                       attrs orientation, tolerance [m], max_iterations, on_unreachable,
-                              min_distance [m] (absent: the default)
+                              min_distance [m], avoid (absent: the defaults)
     /agents/<name>/robot      attrs robot, base (6,) [m, rad], tool (3,) [m], q_init (nq,)
                               [rad] (absent: the robot's default) — only for robot agents
     /agents/<name>/gp         lengthscale, signal_std, noise_std (n,) — NaN for LWR;

@@ -280,35 +280,80 @@ def _solve_arms(team: TeamModel, result: ReplayResult, policy: str) -> tuple[Rep
 def _check_collisions(
     team: TeamModel,
     result: ReplayResult,
-    arms: Sequence[Any],
+    arms: list[Any],
     opts: ReplayOptions,
     timings: dict[str, float],
     echo: Callable[[str], None],
-) -> tuple[ReplayResult, Any]:
-    """The collision check of the arms (``robot.clearance``): its one-line summary, a
-    GpdmpWarning for each pair kind closer than [ik] min_distance, metrics["collision"], and
-    with --export (not --allow-collisions) a ReplayError if any pair collides. Returns the
-    result with the metrics, and the check (for the Rerun plot)."""
+) -> tuple[ReplayResult, list[Any], Any]:
+    """The collision check of the arms (``robot.clearance``) and, where a pair comes closer
+    than [ik] min_distance and [ik] avoid is on, the arms solved again keeping clear
+    (``robot.arms.avoid_collisions``): one-line summaries, a GpdmpWarning for each pair kind
+    still closer than min_distance, metrics["collision"], and with --export (not
+    --allow-collisions) a ReplayError if any pair collides. Returns the result with the
+    metrics, the arms and the check (for the Rerun plot)."""
     from gpdmp_cli.io.joints_csv import check_export_collisions
     from gpdmp_cli.robot.clearance import check_collisions
 
     check = check_collisions(team, arms, result.rollout.t)
     timings["collision"] = check.seconds
+    margin = team.ik.min_distance
+    before = min((c.distance for c in check.closest.values()), default=float("inf"))
+    avoidance: dict[str, Any] | None = None
+    if team.ik.avoid and before < margin:
+        result, arms, check, avoidance = _avoid(team, result, arms, check, timings, echo)
     echo(check.summary() + f" [{check.pairs} pairs x {check.samples} steps in "
          f"{check.seconds:.2f} s]")  # fmt: skip
     if opts.export is not None and not opts.allow_collisions:
         check_export_collisions(check.contacts, lambda line: print(line, file=sys.stderr))
-    margin = team.ik.min_distance
     for c in check.closest.values():
         if c.distance < margin:
+            why = " (the IK's avoidance could not clear it)" if avoidance is not None else ""
             warnings.warn(
                 f"{c.kind} clearance {1e3 * c.distance:.1f} mm < [ik] min_distance "
-                f"{1e3 * margin:.0f} mm: {c.pair} at t = {c.time:.3f} s",
+                f"{1e3 * margin:.0f} mm: {c.pair} at t = {c.time:.3f} s{why}",
                 GpdmpWarning, stacklevel=2,
             )  # fmt: skip
     m = copy.deepcopy(result.metrics)
     m["collision"] = {"min_distance": margin, **check.metrics()}
-    return dataclasses.replace(result, metrics=m), check
+    if avoidance is not None:
+        m["collision"]["avoidance"] = avoidance
+    return dataclasses.replace(result, metrics=m), arms, check
+
+
+def _avoid(
+    team: TeamModel,
+    result: ReplayResult,
+    arms: list[Any],
+    check: Any,
+    timings: dict[str, float],
+    echo: Callable[[str], None],
+) -> tuple[ReplayResult, list[Any], Any, dict[str, Any]]:
+    """``robot.arms.avoid_collisions`` with a progress line per arm and round, and a summary:
+    the result with its metrics on the new arms, the arms, their check and
+    metrics["collision"]["avoidance"] (rounds, closest distance before and after [m], per
+    arm the time [s] the null space moved it)."""
+    from gpdmp_cli.robot.arms import avoid_collisions
+
+    echo(check.summary())
+    before = min(c.distance for c in check.closest.values())
+    t0 = time.perf_counter()
+    arms, check, rounds = avoid_collisions(
+        team, result, arms, check,
+        lambda name: print(f"inverse kinematics: {name} ...", file=sys.stderr, flush=True),
+    )  # fmt: skip
+    timings["avoidance"] = time.perf_counter() - t0
+    after = min(c.distance for c in check.closest.values())
+    dt = result.settings.dt
+    active = {a.name: float(dt * np.count_nonzero(a.avoided))
+              for a in arms if a is not None and a.avoided is not None}  # fmt: skip
+    moved = ", ".join(f"{n} for {s:.2f} s" for n, s in active.items()) or "no arm"
+    echo(f"collision avoidance: {rounds} round(s) in {timings['avoidance']:.2f} s, closest "
+         f"{1e3 * before:.0f} -> {1e3 * after:.0f} mm; the null space moved {moved}")  # fmt: skip
+    if rounds:
+        result = joint_metrics(team, result, arms)
+    summary = {"rounds": rounds, "closest_before": before, "closest_after": after,
+               "active_s": active}  # fmt: skip
+    return result, arms, check, summary
 
 
 def _load(
@@ -452,10 +497,10 @@ def replay_files(
         t0 = time.perf_counter()
         result, arms = _solve_arms(team, result, opts.on_unreachable or team.ik.on_unreachable)
         timings["ik"] = time.perf_counter() - t0
-    result = _check_goals(team, result, arms, opts.strict)
     clearance = None
     if robots:
-        result, clearance = _check_collisions(team, result, arms, opts, timings, echo)
+        result, arms, clearance = _check_collisions(team, result, arms, opts, timings, echo)
+    result = _check_goals(team, result, arms, opts.strict)
     echo(metrics_table(result.metrics, metres=team.has_robots))
     steps = result.rollout.t.shape[0] - 1
     sim_s = timings["simulation"]

@@ -233,6 +233,7 @@ def train_team(
             ik.max_iterations,
             ik.on_unreachable,
             ik.min_distance,
+            ik.avoid,
         ),
         scene=config.scene.scene(),
         rerun=config.replay.rerun,

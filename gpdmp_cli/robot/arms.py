@@ -19,6 +19,8 @@ from gpdmp_cli.core.demos.quaternion import matrix_from_quat, quat_from_matrix
 from gpdmp_cli.core.dmp.model import RobotSpec
 from gpdmp_cli.core.team.model import TeamModel
 from gpdmp_cli.core.team.replay import ReplayResult
+from gpdmp_cli.robot.avoid import Avoidance
+from gpdmp_cli.robot.clearance import CollisionCheck, avoidance, check_collisions
 from gpdmp_cli.robot.ik import solve_point, solve_trajectory, unreachable_report
 from gpdmp_cli.robot.models import RobotModel, load_robot, tool_positions, tool_rotations
 
@@ -28,7 +30,9 @@ class ArmReplay:
     """One arm's joint-space replay. q (T, nq) [rad]; residual (T,) [m]; converged, at_limit,
     velocity_exceeded (T,) bool; p_tool (T, 3) [m] = FK(q); report: the unreachable report;
     quat_tool (T, 4): the tool orientation of FK(q) (w, x, y, z); orientation_error (T,)
-    [rad]: its angle from the tracked (taught or held) orientation, NaN when free."""
+    [rad]: its angle from the tracked (taught or held) orientation, NaN when free; avoided
+    (T,) bool: the samples where the collision avoidance moved the arm (None: not solved with
+    it, ``avoid_collisions``)."""
 
     name: str
     robot: RobotModel
@@ -41,6 +45,7 @@ class ArmReplay:
     report: str | None
     quat_tool: np.ndarray | None = None
     orientation_error: np.ndarray | None = None
+    avoided: np.ndarray | None = None
 
 
 def solve_arms(
@@ -77,6 +82,51 @@ def solve_arms(
     return arms
 
 
+#: At most this many rounds of ``avoid_collisions`` (each arm solved once per round).
+AVOID_ROUNDS = 3
+
+
+def avoid_collisions(
+    team: TeamModel,
+    result: ReplayResult,
+    arms: list[ArmReplay | None],
+    check: CollisionCheck,
+    progress: Callable[[str], None] | None = None,
+) -> tuple[list[ArmReplay | None], CollisionCheck, int]:
+    """The arms solved again with the null-space avoidance of ``robot.avoid`` while some pair
+    of ``check`` (the collision check of ``arms``) is closer than [ik] min_distance: each
+    round solves every arm, one after the other, against the others' latest trajectories
+    (Gauss-Seidel: the second arm already sees where the first has moved), then checks
+    again. Stops once every pair is clear, after AVOID_ROUNDS, or when a round does not
+    improve the closest distance (that round is dropped). Returns the arms, their check and
+    the rounds kept (0: ``arms`` unchanged)."""
+    margin = team.ik.min_distance
+    say = progress or (lambda _name: None)
+    t = result.rollout.t
+    kept = 0
+    for rnd in range(1, AVOID_ROUNDS + 1):
+        if _closest(check) >= margin:
+            break
+        trial = list(arms)
+        for i, arm in enumerate(arms):
+            spec = team.agents[i].robot
+            if arm is None or spec is None:
+                continue
+            say(f"{arm.name}, avoiding collisions (round {rnd})")
+            trial[i] = _solve_arm(team, result, i, spec, arm.robot,
+                                  avoidance(team, trial, t, i))  # fmt: skip
+        again = check_collisions(team, trial, t)
+        if _closest(again) <= _closest(check):
+            break
+        arms, check, kept = trial, again, rnd
+    return arms, check, kept
+
+
+def _closest(check: CollisionCheck) -> float:
+    """The least distance [m] of any pair kind of ``check`` (inf: no pairs)."""
+    return min((c.distance for c in check.closest.values()), default=float("inf"))
+
+
 def _cores() -> int:
     """The processors this process may run on."""
     if hasattr(os, "sched_getaffinity"):
@@ -84,15 +134,20 @@ def _cores() -> int:
     return os.cpu_count() or 1
 
 
-def _solve_arm(team: TeamModel, result: ReplayResult, i: int, spec: RobotSpec) -> ArmReplay:
+def _solve_arm(
+    team: TeamModel, result: ReplayResult, i: int, spec: RobotSpec,
+    robot: RobotModel | None = None, avoid: Avoidance | None = None,
+) -> ArmReplay:  # fmt: skip
     """The IK of agent i, whose robot is ``spec``, along its reproduced path: the start
     configuration from q_init to the first target, then the trajectory. [ik] orientation
     "taught" (a model with orientation): the start and every sample reach the reproduced
-    orientation too (6-D, ``robot.ik``); "hold": the orientation of q_init is kept; "free"."""
+    orientation too (6-D, ``robot.ik``); "hold": the orientation of q_init is kept; "free".
+    robot: the loaded spec (None: loaded here); avoid: the null-space avoidance of
+    ``robot.avoid``."""
     ik = team.ik
     hold = ik.orientation == "hold"
     agent = team.agents[i]
-    robot = load_robot(spec.robot, spec.base, spec.tool)
+    robot = robot or load_robot(spec.robot, spec.base, spec.tool)
     x = result.rollout.x[:, i]
     quat = result.rollout.quat
     R = None
@@ -103,7 +158,7 @@ def _solve_arm(team: TeamModel, result: ReplayResult, i: int, spec: RobotSpec) -
                            R_world=None if R is None else R[0])  # fmt: skip
     res = solve_trajectory(
         robot, x, q0, dt=result.settings.dt, hold_orientation=hold, tol=ik.tolerance,
-        max_iter=ik.max_iterations, R_world=R,
+        max_iter=ik.max_iterations, R_world=R, avoid=avoid,
     )  # fmt: skip
     return ArmReplay(
         name=agent.name,
@@ -119,4 +174,5 @@ def _solve_arm(team: TeamModel, result: ReplayResult, i: int, spec: RobotSpec) -
         # rotation sweep: 0.15 s and 45 MB per arm on Exp 2)
         quat_tool=None if quat is None else quat_from_matrix(tool_rotations(robot, res.q)),
         orientation_error=res.orientation_error,
+        avoided=res.avoided,
     )

@@ -71,6 +71,13 @@ def chain_of(model: pin.Model, tool_frame: int) -> Chain | None:
 def chain_fk_jacobian(placements, axes, tool, q, H, J):  # pragma: no cover (compiled)
     """H (4, 4) <- the tool pose at q (n,) [rad]; J (6, n) <- its LOCAL_WORLD_ALIGNED Jacobian
     (module docstring). Needs 6 x n scratch for the joints' axes and origins: kept in J."""
+    chain_fk_points(placements, axes, tool, tool, q, H, J, J[:0, :3])
+
+
+@njit(cache=True, nogil=True, inline="always")
+def chain_fk_points(placements, axes, tool, flange, q, H, J, O):  # pragma: no cover (compiled)
+    """``chain_fk_jacobian``, and O (n + 1, 3) <- the joint origins o_1..o_n and the point of
+    ``flange`` (4, 4, in joint n's frame) in the world (O with 0 rows: not asked for)."""
     n = q.shape[0]
     T = np.eye(4)
     M = np.empty((4, 4))
@@ -79,23 +86,24 @@ def chain_fk_jacobian(placements, axes, tool, q, H, J):  # pragma: no cover (com
         c, s = np.cos(q[j]), np.sin(q[j])
         x, y, z = axes[j, 0], axes[j, 1], axes[j, 2]
         v = 1.0 - c  # Rodrigues: R = c I + s [a]x + (1 - c) a a^T
-        R = np.empty((3, 3))
-        R[0, 0] = c + x * x * v
-        R[0, 1] = x * y * v - z * s
-        R[0, 2] = x * z * v + y * s
-        R[1, 0] = y * x * v + z * s
-        R[1, 1] = c + y * y * v
-        R[1, 2] = y * z * v - x * s
-        R[2, 0] = z * x * v - y * s
-        R[2, 1] = z * y * v + x * s
-        R[2, 2] = c + z * z * v
+        R00, R01, R02 = c + x * x * v, x * y * v - z * s, x * z * v + y * s
+        R10, R11, R12 = y * x * v + z * s, c + y * y * v, y * z * v - x * s
+        R20, R21, R22 = z * x * v - y * s, z * y * v + x * s, c + z * z * v
         for r in range(3):
             J[3 + r, j] = M[r, 0] * x + M[r, 1] * y + M[r, 2] * z  # w_j (R a = a)
             J[r, j] = M[r, 3]  # o_j, replaced by the linear rows below
-            for k in range(3):
-                T[r, k] = M[r, 0] * R[0, k] + M[r, 1] * R[1, k] + M[r, 2] * R[2, k]
+            if O.shape[0] > 0:
+                O[j, r] = M[r, 3]
+            a0, a1, a2 = M[r, 0], M[r, 1], M[r, 2]
+            T[r, 0] = a0 * R00 + a1 * R10 + a2 * R20
+            T[r, 1] = a0 * R01 + a1 * R11 + a2 * R21
+            T[r, 2] = a0 * R02 + a1 * R12 + a2 * R22
             T[r, 3] = M[r, 3]
     _mul(T, tool, H)
+    if O.shape[0] > 0:
+        for r in range(3):
+            O[n, r] = (T[r, 0] * flange[0, 3] + T[r, 1] * flange[1, 3] + T[r, 2] * flange[2, 3]
+                       + T[r, 3])  # fmt: skip
     for j in range(n):
         d0, d1, d2 = H[0, 3] - J[0, j], H[1, 3] - J[1, j], H[2, 3] - J[2, j]
         w0, w1, w2 = J[3, j], J[4, j], J[5, j]

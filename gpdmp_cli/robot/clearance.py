@@ -49,6 +49,7 @@ from typing import Any
 import numpy as np
 
 from gpdmp_cli.core.team.model import OBJECT_RADIUS_FRACTION, TeamModel
+from gpdmp_cli.robot.avoid import FLOOR, OTHER, OWN, Avoidance
 from gpdmp_cli.robot.collision import (
     arm_capsules,
     arm_points,
@@ -140,6 +141,8 @@ class _Pairs:
         self.X = np.empty((0, 0, 3))  # (T, P, 3) [m]: every capsule's end points
         self.width = 0
         self.moves: list[np.ndarray | None] = []  # per capsule: delta (S - 1,) [m] or None
+        self.links: dict[int, tuple[int, int, int]] = {}  # arm -> first capsule, n, tool point
+        self.floor = -np.inf  # [m]
 
     def reserve(self, p: int) -> int:
         """The index of the first of p more points of X."""
@@ -199,6 +202,47 @@ def check_collisions(team: TeamModel, arms: Sequence[Any], t: np.ndarray) -> Col
     """The collision check (module docstring) of a replay: ``arms`` the ArmReplays (None per
     Cartesian agent, in agent order), t (T,) [s] their sample times."""
     t0 = time.perf_counter()
+    P, ks = _scene_pairs(team, arms, t)
+    return _sweep(P, t, P.floor, ks, t0)
+
+
+def avoidance(team: TeamModel, arms: Sequence[Any], t: np.ndarray, i: int) -> Avoidance:
+    """What arm i (an index into ``arms``) must keep away from (``robot.avoid``): every pair
+    of the check that has one of its links, the other capsules where ``arms`` (and the
+    carried objects between their tools) are now."""
+    P, _ = _scene_pairs(team, arms, t)
+    first, n, _ = P.links[i]
+    own = range(first, first + n)
+    pairs: list[tuple[int, int, int]] = []
+    other: dict[int, int] = {}  # capsule of the check -> its index in Avoidance.other_caps
+    for c1, c2 in P.pairs:
+        if c1 not in own:
+            c1, c2 = c2, c1
+        if c1 not in own:
+            continue
+        if P.names[c2] == "floor":
+            pairs.append((c1 - first, FLOOR, 0))
+        elif c2 in own:
+            pairs.append((c1 - first, OWN, c2 - first))
+        else:
+            pairs.append((c1 - first, OTHER, other.setdefault(c2, len(other))))
+    caps = sorted(other, key=other.__getitem__)
+    arm = arms[i]
+    return Avoidance(
+        pairs=np.array(pairs, dtype=np.int64).reshape(-1, 3),
+        other=P.X,
+        other_caps=np.array([P.caps[c] for c in caps], dtype=np.int64).reshape(-1, 2),
+        other_radius=np.array([P.radii[c] for c in caps]),
+        link_radius=np.array(P.radii[first : first + n]),
+        flange=arm_capsules(arm.robot, arm.name).flange,
+        floor=P.floor,
+        margin=team.ik.min_distance,
+    )
+
+
+def _scene_pairs(team: TeamModel, arms: Sequence[Any], t: np.ndarray) -> tuple[_Pairs, np.ndarray]:
+    """The capsules of the check, their end points along the replay and its pairs; the
+    samples computed first (every STRIDE-th and the last)."""
     P = _Pairs()
     T = t.shape[0]
     ks = np.unique(np.append(np.arange(0, T, STRIDE), T - 1)).astype(np.int64)
@@ -258,7 +302,9 @@ def check_collisions(team: TeamModel, arms: Sequence[Any], t: np.ndarray) -> Col
             fk, nk, _ = links[k]
             for c in range(fk + 1, fk + nk):
                 P.pair(c, floor, "arm-scene")
-    return _sweep(P, t, -np.inf if scene.floor is None else scene.floor, ks, t0)
+    P.links = links
+    P.floor = -np.inf if scene.floor is None else scene.floor
+    return P, ks
 
 
 def _moves(q: np.ndarray, length: np.ndarray, ks: np.ndarray) -> np.ndarray:

@@ -144,13 +144,10 @@ def segment_distance(p: np.ndarray, q: np.ndarray, u: np.ndarray, w: np.ndarray)
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _segments(X, k, ia, ib, ic, id_):  # pragma: no cover (compiled)
-    """Distance [m] between the segments X[k, ia]-X[k, ib] and X[k, ic]-X[k, id_] (X (T, P, 3)):
-    [Ericson2005] Sec. 5.1.9, ClosestPtSegmentSegment, with the degenerate (point) cases."""
-    px, py, pz = X[k, ia, 0], X[k, ia, 1], X[k, ia, 2]
-    ux, uy, uz = X[k, ic, 0], X[k, ic, 1], X[k, ic, 2]
-    d1x, d1y, d1z = X[k, ib, 0] - px, X[k, ib, 1] - py, X[k, ib, 2] - pz
-    d2x, d2y, d2z = X[k, id_, 0] - ux, X[k, id_, 1] - uy, X[k, id_, 2] - uz
+def closest_parameters(px, py, pz, d1x, d1y, d1z, ux, uy, uz, d2x, d2y, d2z):  # pragma: no cover
+    """(s, t) in [0, 1]^2 of the closest points p + s d1 and u + t d2 of two segments (start
+    and direction, each as 3 floats): [Ericson2005] Sec. 5.1.9, ClosestPtSegmentSegment, with
+    the degenerate (point) cases."""
     rx, ry, rz = px - ux, py - uy, pz - uz
     a = d1x * d1x + d1y * d1y + d1z * d1z
     e = d2x * d2x + d2y * d2y + d2z * d2z
@@ -178,9 +175,21 @@ def _segments(X, k, ia, ib, ic, id_):  # pragma: no cover (compiled)
             elif t > 1.0:
                 t = 1.0
                 s = min(max((b - c) / a, 0.0), 1.0)
-    dx = rx + d1x * s - d2x * t
-    dy = ry + d1y * s - d2y * t
-    dz = rz + d1z * s - d2z * t
+    return s, t
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _segments(X, k, ia, ib, ic, id_):  # pragma: no cover (compiled)
+    """Distance [m] between the segments X[k, ia]-X[k, ib] and X[k, ic]-X[k, id_] (X (T, P, 3))
+    at their closest points (``closest_parameters``)."""
+    px, py, pz = X[k, ia, 0], X[k, ia, 1], X[k, ia, 2]
+    ux, uy, uz = X[k, ic, 0], X[k, ic, 1], X[k, ic, 2]
+    d1x, d1y, d1z = X[k, ib, 0] - px, X[k, ib, 1] - py, X[k, ib, 2] - pz
+    d2x, d2y, d2z = X[k, id_, 0] - ux, X[k, id_, 1] - uy, X[k, id_, 2] - uz
+    s, t = closest_parameters(px, py, pz, d1x, d1y, d1z, ux, uy, uz, d2x, d2y, d2z)
+    dx = px - ux + d1x * s - d2x * t
+    dy = py - uy + d1y * s - d2y * t
+    dz = pz - uz + d1z * s - d2z * t
     return np.sqrt(dx * dx + dy * dy + dz * dz)
 
 

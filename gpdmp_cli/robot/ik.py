@@ -32,7 +32,18 @@ import pinocchio as pin
 from numba import njit
 
 from gpdmp_cli.errors import ConfigError, IKError
-from gpdmp_cli.robot.chain import chain_fk_jacobian, chain_of
+from gpdmp_cli.robot.avoid import (
+    ACCEL_FRACTION,
+    INFLUENCE,
+    NULL_DAMPING,
+    SPEED_FRACTION,
+    Avoidance,
+    avoid_gradient,
+    limit_step,
+    null_step,
+    rate_limit,
+)
+from gpdmp_cli.robot.chain import chain_fk_jacobian, chain_fk_points, chain_of
 from gpdmp_cli.robot.models import RobotModel
 
 _LWA = pin.LOCAL_WORLD_ALIGNED
@@ -46,7 +57,8 @@ class IKResult:
     angle from the held or taught orientation (NaN when free); converged (T,): residual <= tol (and
     angle <= angle_tol when held); at_limit (T,): a joint sits at a position limit;
     velocity_exceeded (T,): some |q_k - q_{k-1}| / dt above the velocity limit (sample 0 is
-    compared with q_init); iterations (T,): DLS steps taken.
+    compared with q_init); iterations (T,): DLS steps taken; avoided (T,): the null-space
+    avoidance moved the arm at that sample (``robot.avoid``; None: no avoidance asked for).
     """
 
     q: np.ndarray
@@ -56,6 +68,7 @@ class IKResult:
     at_limit: np.ndarray
     velocity_exceeded: np.ndarray
     iterations: np.ndarray
+    avoided: np.ndarray | None = None
 
 
 @njit(cache=True)
@@ -136,6 +149,23 @@ def _predict(q, q1, q2, lims):  # pragma: no cover (compiled)
         q[k] = min(lims[1, k], max(lims[0, k], 2.0 * q1[k] - q2[k]))
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _iterate(placements, axes, tool, P, k, q, R_des, par, lims, n, min_iter, H, J, out, conv,
+             its, ready):  # fmt: skip  # pragma: no cover (compiled)
+    """The DLS iteration of sample k (at most n steps, at least min(min_iter, n)) from q, in
+    place; conv[k], its[k] <- converged, steps taken. ready: H, J are already those of q."""
+    it = 0
+    while it <= n:
+        if it > 0 or not ready:
+            chain_fk_jacobian(placements, axes, tool, q, H, J)
+        R = R_des[k if R_des.shape[0] > 1 else 0]
+        if _dls_step(J, H, P[k], R, q, lims, par, out, it < n, it < min(min_iter, n)):
+            conv[k] = True
+            break
+        it += 1
+    its[k] = min(it, n)
+
+
 @njit(cache=True, nogil=True)
 def _track_chain(placements, axes, tool, P, q, R_des, par, lims, n_first, max_iter, min_iter,
                  predictor, Q, res, conv, its):  # fmt: skip  # pragma: no cover (compiled)
@@ -150,18 +180,58 @@ def _track_chain(placements, axes, tool, P, q, R_des, par, lims, n_first, max_it
         if predictor and k >= 2 and conv[k - 1] and conv[k - 2]:
             _predict(q, Q[k - 1], Q[k - 2], lims)
         n = n_first if k == 0 else max_iter
-        it = 0
-        while it <= n:
-            chain_fk_jacobian(placements, axes, tool, q, H, J)
-            R = R_des[k if R_des.shape[0] > 1 else 0]
-            if _dls_step(J, H, P[k], R, q, lims, par, out, it < n, it < min(min_iter, n)):
-                conv[k] = True
-                break
-            it += 1
+        _iterate(placements, axes, tool, P, k, q, R_des, par, lims, n, min_iter, H, J, out, conv,
+                 its, False)  # fmt: skip
         Q[k] = q
         res[0, k] = out[0]
         res[1, k] = out[1]
-        its[k] = min(it, n)
+
+
+@njit(cache=True, nogil=True)
+def _track_avoiding(placements, axes, tool, P, q, R_des, par, lims, n_first, max_iter, min_iter,
+                    predictor, Q, res, conv, its, flange, pairs, other, caps, other_r, link_r,
+                    av_par, av_acc, av_band, avoided):  # fmt: skip  # pragma: no cover (compiled)
+    """``_track_chain`` with the null-space avoidance of ``robot.avoid`` before each
+    sample's iteration: pairs .. link_r an ``Avoidance``, av_par = (floor, influence distance,
+    margin, most null-space motion per joint and step [rad]), av_acc (nq,) [rad]: the most the
+    null-space step may change per step and joint, av_band (nq,) [rad]: how far from a joint
+    limit its target starts to shrink; avoided (T,) <- the samples where it moved the arm.
+    The null-space motion replaces the previous step's in the predictor's extrapolation, so
+    that the swivel runs at its own speed, not at the sum of all earlier ones."""
+    nq = q.shape[0]
+    H = np.empty((4, 4))
+    J = np.empty((6, nq))
+    out = np.empty(2)
+    O = np.empty((nq + 1, 3))
+    g = np.empty(nq)
+    step = np.zeros(nq)
+    target = np.zeros(nq)
+    S_own = np.empty((nq, 4))
+    S_other = np.empty((caps.shape[0], 4))
+    nr = 6 if par[3] > 0.5 else 3
+    for k in range(P.shape[0]):
+        if predictor and k >= 2 and conv[k - 1] and conv[k - 2]:
+            _predict(q, Q[k - 1], Q[k - 2], lims)
+            for i in range(nq):  # the previous null-space step is not extrapolated
+                q[i] = min(lims[1, i], max(lims[0, i], q[i] - step[i]))
+        chain_fk_points(placements, axes, tool, flange, q, H, J, O)
+        w = avoid_gradient(O, J, k, pairs, other, caps, other_r, link_r, av_par[0], av_par[1],
+                           av_par[2], g, S_own, S_other)  # fmt: skip
+        target[:] = 0.0
+        if w > 0.0:
+            null_step(J, g, nr, par[4], NULL_DAMPING, av_par[3] * min(1.0, w), target)
+            limit_step(target, q, lims, av_band)
+        moved = rate_limit(step, target, av_acc)
+        if moved:
+            avoided[k] = True
+            for i in range(nq):
+                q[i] = min(lims[1, i], max(lims[0, i], q[i] + step[i]))
+        n = n_first if k == 0 else max_iter
+        _iterate(placements, axes, tool, P, k, q, R_des, par, lims, n, min_iter, H, J, out, conv,
+                 its, not moved)  # fmt: skip
+        Q[k] = q
+        res[0, k] = out[0]
+        res[1, k] = out[1]
 
 
 def _check_q(robot: RobotModel, q_init: np.ndarray) -> np.ndarray:
@@ -222,17 +292,20 @@ class _Track:
     error: np.ndarray
     converged: np.ndarray
     iterations: np.ndarray
+    avoided: np.ndarray | None = None
 
 
 def _track(
     robot: RobotModel, P: np.ndarray, q_start: np.ndarray, par: np.ndarray, n_first: int,
     max_iter: int, min_iter: int, predictor: bool, R_world: np.ndarray | None = None,
+    avoid: Avoidance | None = None, dt: float = 1.0,
 ) -> _Track:  # fmt: skip
     """The DLS iteration of the module docstring at every sample of P (T, 3) [m], warm-started
     from the previous sample (or the predictor), from q_start (nq,) [rad]. par: the
     ``_dls_step`` parameters (tol, angle_tol, damping, hold, rotation weight); n_first,
     max_iter: DLS steps at sample 0 and at the others; min_iter: steps taken even when the
-    start meets tol. R_world (T, 3, 3): target rotations, or None (the tool's at q_start)."""
+    start meets tol. R_world (T, 3, 3): target rotations, or None (the tool's at q_start).
+    avoid: the null-space avoidance of ``robot.avoid`` (a chain only), dt [s] its time step."""
     q = q_start.copy()
     m, d, fid, nq, T = robot.model, robot.data, robot.tool_frame, robot.nq, P.shape[0]
     lims = np.ascontiguousarray(np.stack([robot.lower, robot.upper]))
@@ -246,6 +319,19 @@ def _track(
     conv = np.zeros(T, dtype=bool)
     its = np.zeros(T, dtype=np.int64)
     chain = chain_of(m, fid)
+    if avoid is not None and chain is None:
+        raise IKError(f"robot {robot.name!r} is not a serial chain: no collision avoidance")
+    if chain is not None and avoid is not None:
+        speed = SPEED_FRACTION * float(np.min(robot.velocity_limit))  # [rad/s]
+        accel = ACCEL_FRACTION * robot.acceleration_limit  # (nq,) [rad/s^2]
+        av_par = np.array([avoid.floor, avoid.margin + INFLUENCE, avoid.margin, speed * dt])
+        avoided = np.zeros(T, dtype=bool)
+        _track_avoiding(*chain, P, q, R_des, par, lims, n_first, max_iter, min_iter, predictor,
+                        Q, res, conv, its, np.ascontiguousarray(avoid.flange), avoid.pairs,
+                        np.ascontiguousarray(avoid.other, dtype=float), avoid.other_caps,
+                        avoid.other_radius, avoid.link_radius, av_par, accel * dt * dt,
+                        2.0 * speed * speed / (2.0 * accel), avoided)  # fmt: skip
+        return _Track(Q, res, conv, its, avoided)
     if chain is not None:  # the whole loop compiled (robot.chain); the same iteration
         _track_chain(*chain, P, q, R_des, par, lims, n_first, max_iter, min_iter, predictor,
                      Q, res, conv, its)  # fmt: skip
@@ -286,6 +372,7 @@ def solve_trajectory(
     agent: str | None = None,
     R_world: np.ndarray | None = None,
     rotation_weight: float | None = None,
+    avoid: Avoidance | None = None,
 ) -> IKResult:
     """Joint trajectory whose tool point follows p_world (T, 3) [m, world], from q_init (nq,).
 
@@ -301,7 +388,8 @@ def solve_trajectory(
     error creeps past tol, which finite differences turn into acceleration spikes).
     on_unreachable: "report" (flag it in the result) or "raise" (IKError with
     unreachable_report, once the whole trajectory is solved; agent names the arm in that
-    message, default robot.name).
+    message, default robot.name). avoid: keep away from these capsules through the null space
+    (``robot.avoid``; ``avoid.other`` has T samples or one).
     """
     P = _check_targets(p_world)
     _check_settings(dt, tol, angle_tol, damping, max_iter, max_iter_first, on_unreachable)
@@ -314,7 +402,10 @@ def solve_trajectory(
     hold = hold_orientation or R_des is not None
     par = np.array([tol, angle_tol, damping, 1.0 if hold else 0.0, float(rotation_weight)])
     n_first = 4 * max_iter if max_iter_first is None else max_iter_first
-    track = _track(robot, P, q_start, par, n_first, max_iter, min_iter, predictor, R_des)
+    if avoid is not None and avoid.other.shape[0] not in (1, P.shape[0]):
+        raise IKError(f"avoid.other must have 1 or {P.shape[0]} samples, got {avoid.other.shape}")
+    track = _track(robot, P, q_start, par, n_first, max_iter, min_iter, predictor, R_des,
+                   avoid, dt)  # fmt: skip
     Q = track.q
     dQ = np.abs(np.diff(Q, axis=0, prepend=q_start[None, :])) / dt
     result = IKResult(
@@ -325,6 +416,7 @@ def solve_trajectory(
         at_limit=np.any((Q <= robot.lower) | (Q >= robot.upper), axis=1),
         velocity_exceeded=np.any(dQ > robot.velocity_limit, axis=1),
         iterations=track.iterations,
+        avoided=track.avoided,
     )
     if on_unreachable == "raise":
         msg = unreachable_report(result, np.arange(P.shape[0]) * dt, agent or robot.name, tol)

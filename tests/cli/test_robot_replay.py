@@ -222,7 +222,12 @@ def test_export_refuses_a_colliding_replay_unless_allowed(exp1: Path) -> None:
     res = run(*args, "--allow-collisions")
     assert res.exit_code == 0, res.output
     assert "arm-scene clearance" in res.stderr and "< [ik] min_distance" in res.stderr
+    # the shoulder stands on its base: the null space cannot lift it, the round is dropped
+    assert "(the IK's avoidance could not clear it)" in res.stderr
+    assert "collision avoidance: 0 round(s)" in res.output
     m = json.loads((exp1 / "hit.json").read_text())["collision"]
+    assert m["avoidance"]["rounds"] == 0
+    assert m["avoidance"]["closest_after"] == m["avoidance"]["closest_before"] < 0
     assert m["arm-scene"]["distance"] < 0 and m["arm-scene"]["pair"].endswith("floor")
     assert m["arm-arm"]["distance"] > m["min_distance"] == 0.03
     assert (exp1 / "hit_left.csv").exists() and out.exists()

@@ -30,13 +30,15 @@ OBSTACLE_KINDS = ("sphere", "capsule")
 class IkSettings:
     """orientation "taught" (track the reproduced orientation) | "hold" | "free"; tolerance
     [m]; max_iterations; on_unreachable "stop" | "continue"; min_distance [m]: the clearance
-    between collision capsules below which a replay warns."""
+    between collision capsules below which a replay warns; avoid: where a replay comes closer,
+    solve the IK again keeping the arms apart through its null space (``robot.avoid``)."""
 
     orientation: str = "hold"
     tolerance: float = 1e-5
     max_iterations: int = 50
     on_unreachable: str = "stop"
     min_distance: float = MIN_DISTANCE
+    avoid: bool = True
 
 
 @dataclass(frozen=True)
