@@ -55,6 +55,7 @@ from gpdmp_cli.robot.collision import (
     arm_points,
     arm_points_into,
     bounded_sweep,
+    pair_distances,
     pair_sweep,
 )
 
@@ -98,12 +99,39 @@ class Contact:
         )
 
 
+@dataclass(frozen=True, eq=False)
+class ContactShapes:
+    """Where the colliding pairs of a check collide, for drawing them. X (T, P, 3) [m]: the
+    check's capsule end points; ends (K, 2, 2) int: per contact k (in the order of
+    ``CollisionCheck.contacts``) the points of its two capsules in X (-1 for the floor's);
+    radii (K, 2) [m]; colliding (T, K) bool: distance < 0 at that sample."""
+
+    X: np.ndarray
+    ends: np.ndarray
+    radii: np.ndarray
+    colliding: np.ndarray
+
+    def segments(self, idx: np.ndarray) -> np.ndarray:
+        """(S, K, 2, 2, 3) [m] the two capsules' segments of every contact at samples idx
+        (a floor's member: its link's lowest end, a point)."""
+        X = self.X[idx]
+        out = X[:, np.maximum(self.ends, 0)]  # (S, K, 2, 2, 3)
+        floor = self.ends[:, 1, 0] < 0
+        if floor.any():
+            link = out[:, floor, 0]  # (S, F, 2, 3)
+            low = np.where((link[..., 0, 2] <= link[..., 1, 2])[..., None], link[..., 0, :],
+                           link[..., 1, :])  # fmt: skip
+            out[:, floor, 1] = low[:, :, None, :]
+        return out
+
+
 @dataclass(frozen=True)
 class CollisionCheck:
     """closest: per kind that has pairs, its closest pair; contacts: every colliding pair;
     pairs: how many pairs were checked; samples: how many samples; seconds: the check's
     time; trace_t (S,) [s], trace {kind: (S,) [m]}: the least distance of each kind at every
-    STRIDE-th sample (a plot; the exact minimum is ``closest``)."""
+    STRIDE-th sample (a plot; the exact minimum is ``closest``); shapes: the contacts'
+    capsules and when they collide (None: no contact)."""
 
     closest: dict[str, Clearance]
     contacts: list[Contact]
@@ -112,6 +140,7 @@ class CollisionCheck:
     seconds: float
     trace_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
     trace: dict[str, np.ndarray] = field(default_factory=dict)
+    shapes: ContactShapes | None = None
 
     def metrics(self) -> dict[str, Any]:
         """metrics.json's "collision": per kind {distance, pair, time}, and the contacts."""
@@ -342,20 +371,38 @@ def _sweep(P: _Pairs, t: np.ndarray, floor: float, ks: np.ndarray, t0: float) ->
                   ks, delta, d, kmin, kfirst, least)  # fmt: skip
     closest: dict[str, Clearance] = {}
     contacts = []
+    hits: list[int] = []
     for kind in PAIR_KINDS:
         sel = [p for p in range(K) if P.kinds[p] == kind]
         if not sel:
             continue
         best = min(sel, key=lambda p: d[p])
         closest[kind] = Clearance(kind, _name(P, best), float(d[best]), float(t[kmin[best]]))
+        hit = [p for p in sel if kfirst[p] >= 0]
+        hits += hit
         contacts += [
             Contact(kind, _name(P, p), float(t[kfirst[p]]), float(-d[p]), float(t[kmin[p]]))
-            for p in sel
-            if kfirst[p] >= 0
+            for p in hit
         ]
     trace = {k: least[:, PAIR_KINDS.index(k)].copy() for k in closest}
+    shapes = _shapes(P, pairs, floor, hits) if hits else None
     return CollisionCheck(closest, contacts, K, t.shape[0], time.perf_counter() - t0, t[ks],
-                          trace)  # fmt: skip
+                          trace, shapes)  # fmt: skip
+
+
+def _shapes(P: _Pairs, pairs: np.ndarray, floor: float, hits: list[int]) -> ContactShapes:
+    """The ContactShapes of the pairs ``hits`` (indices into ``pairs``, the sweep's)."""
+    caps = np.array(P.caps, dtype=np.int64)
+    sel = pairs[hits]
+    d = np.empty((P.X.shape[0], len(hits)))
+    pair_distances(P.X, caps, np.array(P.radii), sel, floor, d)
+    ends = np.full((len(hits), 2, 2), -1, dtype=np.int64)
+    radii = np.zeros((len(hits), 2))
+    for h, (c1, c2) in enumerate(sel):
+        ends[h, 0], radii[h, 0] = caps[c1], P.radii[c1]
+        if c2 >= 0:
+            ends[h, 1], radii[h, 1] = caps[c2], P.radii[c2]
+    return ContactShapes(P.X, ends, radii, d < 0.0)
 
 
 def _name(P: _Pairs, p: int) -> str:

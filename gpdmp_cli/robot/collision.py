@@ -235,6 +235,14 @@ def _pair_distance(X, k, caps, radii, c1, c2, floor):  # pragma: no cover (compi
 
 
 @njit(cache=True, nogil=True)
+def pair_distances(X, caps, radii, pairs, floor, out):  # pragma: no cover (compiled)
+    """out (T, K) <- the distance [m] of each pair (as ``pair_sweep``'s) at every sample of X."""
+    for k in range(X.shape[0]):
+        for i in range(pairs.shape[0]):
+            out[k, i] = _pair_distance(X, k, caps, radii, pairs[i, 0], pairs[i, 1], floor)
+
+
+@njit(cache=True, nogil=True)
 def bounded_sweep(X, caps, radii, pairs, group, floor, ks, delta, dmin, kmin, kfirst, least):
     """What ``pair_sweep`` finds at every sample, computing only what can matter: the
     samples ks (S,) (0 first, T - 1 last) first, then, interval by interval, every sample

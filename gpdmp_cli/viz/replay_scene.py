@@ -29,7 +29,14 @@ from gpdmp_cli.core.team.team_metrics import link_errors, pose_errors
 from gpdmp_cli.robot.arms import ArmReplay
 from gpdmp_cli.robot.clearance import CollisionCheck
 from gpdmp_cli.viz.scene import PoseSignals
-from gpdmp_cli.viz.scene_events import Events, GoalChange, HoldFlags, IKFlags, PushEvent
+from gpdmp_cli.viz.scene_events import (
+    Contacts,
+    Events,
+    GoalChange,
+    HoldFlags,
+    IKFlags,
+    PushEvent,
+)
 
 #: Metres shown in millimetres in the pose links' plot (a team of arms).
 MM_PER_M = 1e3
@@ -99,7 +106,7 @@ def stream_to_rerun(
     return stream_replay(
         agents, signals, mode=mode, path=path, url=url, display_rate=display_rate,
         on_serve=on_serve, recording_id=recording_id, signal_rate=signal_rate,
-        events=replay_events(result, arms, team.names),
+        events=replay_events(result, arms, team.names, clearance),
     )  # fmt: skip
 
 
@@ -199,10 +206,14 @@ def pose_signals(
 
 
 def replay_events(
-    result: ReplayResult, arms: Sequence[ArmReplay | None], names: Sequence[str] = ()
+    result: ReplayResult,
+    arms: Sequence[ArmReplay | None],
+    names: Sequence[str] = (),
+    clearance: CollisionCheck | None = None,
 ) -> Events:
-    """The pushes as applied (at the control step nearest their time), each arm's IK flags
-    and a closed-loop replay's holds and goal changes (of the agents ``names``, in order)."""
+    """The pushes as applied (at the control step nearest their time), each arm's IK flags,
+    a closed-loop replay's holds and goal changes (of the agents ``names``, in order) and the
+    colliding links of the arms' collision check ``clearance``."""
     t = result.rollout.t
     dt = result.settings.dt
     pushes = tuple(
@@ -217,7 +228,10 @@ def replay_events(
         if arm is not None
     )
     holds, goals = closed_loop_events(result, names)
-    return Events(pushes=pushes, ik=ik, holds=holds, goals=goals)
+    contacts = None
+    if clearance is not None and clearance.shapes is not None:
+        contacts = Contacts(tuple(c.pair for c in clearance.contacts), clearance.shapes)
+    return Events(pushes=pushes, ik=ik, holds=holds, goals=goals, contacts=contacts)
 
 
 def closed_loop_events(

@@ -74,6 +74,7 @@ import rerun.blueprint as rrb
 from gpdmp_cli.errors import ReplayError
 from gpdmp_cli.viz.rerun_blueprint import SceneLayout, fit_camera, scene_box, scene_layout
 from gpdmp_cli.viz.rerun_blueprint import default_blueprint as _blueprint
+from gpdmp_cli.viz.rerun_contacts import log_contacts
 from gpdmp_cli.viz.rerun_pose import log_object_box, log_tool_frame, object_box
 from gpdmp_cli.viz.rerun_robot import (
     LoadedRobot,
@@ -181,6 +182,8 @@ def stream_replay(
                 log_tool_frame(rec, agent.name, agent.x, agent.quat, t_scene, idx, diagonal)
         _log_object(rec, agents, signals, t_scene, idx, diagonal)
         _log_goal_changes(rec, agents, events, t_all, diagonal)
+        if events.contacts is not None:
+            log_contacts(rec, events.contacts, t_all, idx)
         timings["scene_s"] = time.perf_counter() - lap
         lap = time.perf_counter()
         log_signals(rec, agents, signals, t_all, display_stride(signals.t, rate))

@@ -10,6 +10,7 @@ position dims.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -113,14 +114,26 @@ class GoalChange:
 
 
 @dataclass(frozen=True, eq=False)
+class Contacts:
+    """The colliding capsule pairs of a robot replay: names (K,) "<capsule>–<capsule>" and
+    shapes, the check's ``robot.clearance.ContactShapes`` (their segments at any samples,
+    radii (K, 2) [m], colliding (T, K))."""
+
+    names: tuple[str, ...]
+    shapes: Any
+
+
+@dataclass(frozen=True, eq=False)
 class Events:
-    """The pushes, the IK flags of the arms (one per agent with an arm, any order) and a
-    closed-loop replay's holds (one per held agent) and goal changes."""
+    """The pushes, the IK flags of the arms (one per agent with an arm, any order), a
+    closed-loop replay's holds (one per held agent) and goal changes, and the colliding links
+    of a robot replay."""
 
     pushes: tuple[PushEvent, ...] = ()
     ik: tuple[IKFlags, ...] = ()
     holds: tuple[HoldFlags, ...] = ()
     goals: tuple[GoalChange, ...] = ()
+    contacts: Contacts | None = None
 
     def check(self, n_steps: int, n_agents: int) -> None:
         """Raise ReplayError unless every event fits a replay of n_steps samples, n_agents."""
@@ -147,6 +160,13 @@ class Events:
                 raise ReplayError(
                     f"a goal change of agent {g.agent} at step {g.step} does not fit a replay "
                     f"of {n_agents} agents and {n_steps} steps"
+                )
+        if self.contacts is not None:
+            colliding = np.asarray(self.contacts.shapes.colliding)
+            if colliding.shape != (n_steps, len(self.contacts.names)):
+                raise ReplayError(
+                    f"the collisions have {colliding.shape} samples x pairs, the replay "
+                    f"{n_steps} steps and {len(self.contacts.names)} pair names"
                 )
 
 
