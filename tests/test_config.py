@@ -12,6 +12,7 @@ import re
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from gpdmp_cli.config import (
@@ -319,14 +320,22 @@ SCENE_ERRORS = [
     ('floor = "low"', "[scene] floor must be a number, got 'low'"),
     ("object_radius = 0", "[scene] object_radius must be a finite number > 0, got 0.0"),
     ("wall = 1", "unknown key 'wall' in [scene]; known keys: ["),
-    ('[[scene.obstacle]]\nkind = "box"\nradius = 0.1',
-     '[[scene.obstacle]] kind must be "sphere" or "capsule", got \'box\''),
+    ('[[scene.obstacle]]\nkind = "cone"\nradius = 0.1',
+     '[[scene.obstacle]] kind must be "sphere", "capsule" or "box", got \'cone\''),
+    ('[[scene.obstacle]]\nkind = "box"\ncenter = [0, 0, 1]\nradius = 0.1',
+     "[[scene.obstacle]] a box takes center and size (and rpy), not radius"),
+    ('[[scene.obstacle]]\nkind = "box"\ncenter = [0, 0, 1]',
+     "[[scene.obstacle]] a box needs size"),
+    ('[[scene.obstacle]]\nkind = "box"\ncenter = [0, 0, 1]\nsize = [0.1, 0, 0.2]',
+     "[[scene.obstacle]] size must be three edge lengths > 0 m, got [0.1, 0, 0.2]"),
+    ('[[scene.obstacle]]\nkind = "sphere"\ncenter = [0, 0, 1]\nradius = 0.1\nrpy = [0, 0, 1]',
+     "[[scene.obstacle]] a sphere takes center and radius, not rpy"),
     ('[[scene.obstacle]]\nkind = "sphere"\nradius = 0.1',
      "[[scene.obstacle]] a sphere needs center"),
     ('[[scene.obstacle]]\nkind = "sphere"\ncenter = [0, 0]\nradius = 0.1',
      "[[scene.obstacle]] center must be [x, y, z] in metres, got [0, 0]"),
     ('[[scene.obstacle]]\nkind = "capsule"\ncenter = [0, 0, 1]\nradius = 0.1',
-     "[[scene.obstacle]] a capsule takes a and b (and radius), not center"),
+     "[[scene.obstacle]] a capsule takes a, b and radius, not center"),
     ('[[scene.obstacle]]\nkind = "sphere"\ncenter = [0, 0, 1]\nradius = -1',
      "[[scene.obstacle]] radius must be a finite number > 0, got -1.0"),
 ]  # fmt: skip
@@ -340,11 +349,18 @@ def test_scene_errors(body: str, message: str) -> None:
 def test_scene_becomes_the_cores() -> None:
     body = (
         'floor = -0.02\n[[scene.obstacle]]\nkind = "sphere"\ncenter = [0, 0, 1]\nradius = 0.1\n'
-        '[[scene.obstacle]]\nkind = "capsule"\na = [0, 0, 0]\nb = [0, 1, 0]\nradius = 0.05'
+        '[[scene.obstacle]]\nkind = "capsule"\na = [0, 0, 0]\nb = [0, 1, 0]\nradius = 0.05\n'
+        '[[scene.obstacle]]\nkind = "box"\ncenter = [0.5, 0, 0.2]\nsize = [0.4, 0.6, 0.1]\n'
+        "rpy = [0, 0, 0.5]"
     )
     scene = config_from_text(section("scene", body), BASE).scene.scene()
     assert scene.floor == -0.02 and scene.object_radius is None
-    assert [o.kind for o in scene.obstacles] == ["sphere", "capsule"]
+    assert [o.kind for o in scene.obstacles] == ["sphere", "capsule", "box"]
+    box = scene.obstacles[2]
+    assert box.a == (0.5, 0.0, 0.2) and box.half == (0.2, 0.3, 0.05) and box.rpy == (0, 0, 0.5)
+    R = box.rotation()  # a yaw of 0.5 rad
+    np.testing.assert_allclose(R, [[np.cos(0.5), -np.sin(0.5), 0], [np.sin(0.5), np.cos(0.5), 0],
+                                   [0, 0, 1]], atol=1e-15)  # fmt: skip
     assert scene.obstacles[0].a == scene.obstacles[0].b == (0.0, 0.0, 1.0)
     assert scene.obstacles[1].b == (0.0, 1.0, 0.0) and scene.obstacles[1].radius == 0.05
     assert config_from_text(TWO_AGENTS, BASE).scene.scene().floor is None

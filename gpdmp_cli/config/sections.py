@@ -389,36 +389,50 @@ def _point(section: str, key: str, value: Any) -> tuple[float, float, float]:
 
 @dataclass(frozen=True)
 class ObstacleConfig:
-    """[[scene.obstacle]]: kind "sphere" (center, radius) or "capsule" (a, b: the ends of its
-    axis, radius), in the world frame [m]. Boxes are not supported: give a capsule or sphere
-    that covers the box."""
+    """[[scene.obstacle]]: kind "sphere" (center, radius), "capsule" (a, b: the ends of its
+    axis, radius) or "box" (center, size: its edge lengths along its own x, y, z, rpy: its
+    roll, pitch, yaw [rad] in the world, default [0, 0, 0]), in the world frame [m]."""
 
     kind: str
-    radius: float
+    radius: float | None = None
     center: Any = None
     a: Any = None
     b: Any = None
+    size: Any = None
+    rpy: Any = None
 
     def __post_init__(self) -> None:
         sec = "[[scene.obstacle]]"
         _one_of(sec, "kind", self.kind, OBSTACLE_KINDS)
-        _positive(sec, "radius", self.radius)
-        keys = ("center",) if self.kind == "sphere" else ("a", "b")
-        for key in ("center", "a", "b"):
+        need = {"sphere": ("center", "radius"), "capsule": ("a", "b", "radius"),
+                "box": ("center", "size")}[self.kind]  # fmt: skip
+        allowed = need + (("rpy",) if self.kind == "box" else ())
+        for key in ("center", "a", "b", "radius", "size", "rpy"):
             given = getattr(self, key) is not None
-            if given != (key in keys):
-                need = " and ".join(keys)
-                raise ConfigError(f"{sec} a {self.kind} takes {need} (and radius), not {key}"
-                                  if given else f"{sec} a {self.kind} needs {key}")  # fmt: skip
-            if given:
+            if given and key not in allowed:
+                takes = ", ".join(need[:-1]) + " and " + need[-1]
+                extra = " (and rpy)" if self.kind == "box" else ""
+                raise ConfigError(f"{sec} a {self.kind} takes {takes}{extra}, not {key}")
+            if not given and key in need:
+                raise ConfigError(f"{sec} a {self.kind} needs {key}")
+        if self.radius is not None:
+            _positive(sec, "radius", self.radius)
+        for key in ("center", "a", "b", "rpy"):
+            if getattr(self, key) is not None:
                 _point(sec, key, getattr(self, key))
+        if self.size is not None and not all(v > 0 for v in _point(sec, "size", self.size)):
+            raise ConfigError(f"{sec} size must be three edge lengths > 0 m, got {self.size!r}")
 
     def obstacle(self) -> Obstacle:
-        """The core's Obstacle (a sphere's a = b = its centre)."""
+        """The core's Obstacle (a sphere's and a box's a = b = the centre)."""
         sec = "[[scene.obstacle]]"
-        a = _point(sec, "a", self.center if self.kind == "sphere" else self.a)
-        b = a if self.kind == "sphere" else _point(sec, "b", self.b)
-        return Obstacle(self.kind, a, b, float(self.radius))
+        a = _point(sec, "a", self.center if self.kind in ("sphere", "box") else self.a)
+        b = a if self.kind in ("sphere", "box") else _point(sec, "b", self.b)
+        if self.kind == "box":
+            half = tuple(0.5 * v for v in _point(sec, "size", self.size))
+            rpy = (0.0, 0.0, 0.0) if self.rpy is None else _point(sec, "rpy", self.rpy)
+            return Obstacle("box", a, b, 0.0, half, rpy)  # type: ignore[arg-type]
+        return Obstacle(self.kind, a, b, float(self.radius or 0.0))
 
 
 @dataclass(frozen=True)

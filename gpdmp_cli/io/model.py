@@ -415,7 +415,14 @@ def _read_scene(f: h5py.File) -> Scene:
         return Scene()
     raw = json.loads(_s(f.attrs["scene.json"]))
     obstacles = tuple(
-        Obstacle(o["kind"], tuple(o["a"]), tuple(o["b"]), float(o["radius"]))
+        Obstacle(
+            o["kind"],
+            tuple(o["a"]),
+            tuple(o["b"]),
+            float(o["radius"]),
+            None if o.get("half") is None else tuple(o["half"]),
+            tuple(o.get("rpy", (0.0, 0.0, 0.0))),
+        )
         for o in raw.get("obstacles", [])
     )
     return Scene(raw.get("floor"), obstacles, raw.get("object_radius"))

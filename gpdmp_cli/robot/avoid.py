@@ -42,7 +42,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from gpdmp_cli.robot.collision import closest_parameters
+from gpdmp_cli.robot.collision import _box_sdf, box_distance, closest_parameters
 
 #: [m] The influence band above [ik] min_distance in which a pair starts to push (module
 #: docstring): 5 cm, so that the swivel reaches full speed by the time a pair reaches the margin.
@@ -63,17 +63,18 @@ NULL_LEAK = 1e-3
 #: of g's share along a singular value s of J.
 NULL_DAMPING = 1e-12
 #: Pair kinds in ``Avoidance.pairs``: another capsule (given along the replay), one of the
-#: arm's own links, the floor plane.
-OTHER, OWN, FLOOR = 0, 1, 2
+#: arm's own links, the floor plane, a box obstacle.
+OTHER, OWN, FLOOR, BOX = 0, 1, 2, 3
 
 
 class Avoidance(NamedTuple):
     """What one arm must keep away from, for ``robot.ik.solve_trajectory``. pairs (K, 3) int:
-    (own link j, kind OTHER | OWN | FLOOR, index: a capsule of ``other_caps``, an own link,
-    unused); other (T or 1, P, 3) [m]: points at every sample (or fixed); other_caps (M, 2)
-    int: each capsule's two points in ``other``; other_radius (M,) [m]; link_radius (n,) [m]:
-    the arm's own capsules (``robot.collision``); flange (4, 4): the flange in joint n's
-    frame; floor [m]: the plane z = floor (-inf: none); margin [m]: d_s, [ik] min_distance."""
+    (own link j, kind OTHER | OWN | FLOOR | BOX, index: a capsule of ``other_caps``, an own
+    link, unused, a box of env); other (T or 1, P, 3) [m]: points at every sample (or fixed);
+    other_caps (M, 2) int: each capsule's two points in ``other``; other_radius (M,) [m];
+    link_radius (n,) [m]: the arm's own capsules (``robot.collision``); flange (4, 4): the
+    flange in joint n's frame; env: the floor and the boxes (``robot.collision.environment``);
+    margin [m]: d_s, [ik] min_distance."""
 
     pairs: np.ndarray
     other: np.ndarray
@@ -81,7 +82,7 @@ class Avoidance(NamedTuple):
     other_radius: np.ndarray
     link_radius: np.ndarray
     flange: np.ndarray
-    floor: float
+    env: np.ndarray
     margin: float
 
 
@@ -114,7 +115,7 @@ def _spheres(O, r, S):  # pragma: no cover (compiled)
 
 @njit(cache=True, nogil=True)
 def avoid_gradient(
-    O, J, k, pairs, other, caps, other_r, link_r, floor, d_in, d_s, g, S_own, S_other
+    O, J, k, pairs, other, caps, other_r, link_r, env, d_in, d_s, g, S_own, S_other
 ):  # pragma: no cover
     """g (n,) <- sum_p w_p grad_q d_p over the pairs within the influence distance d_in at
     sample k (module docstring); returns max_p w_p (0: no pair within d_in). O (n + 1, 3),
@@ -131,10 +132,22 @@ def avoid_gradient(
         j, kind, o = pairs[p, 0], pairs[p, 1], pairs[p, 2]
         ax, ay, az = O[j, 0], O[j, 1], O[j, 2]
         d1x, d1y, d1z = O[j + 1, 0] - ax, O[j + 1, 1] - ay, O[j + 1, 2] - az
+        if kind == BOX:
+            o15 = 1 + 15 * o
+            d, s = box_distance(env, o15, ax, ay, az, O[j + 1, 0], O[j + 1, 1], O[j + 1, 2])
+            d -= link_r[j]
+            if d >= d_in:
+                continue
+            cx, cy, cz = ax + s * d1x, ay + s * d1y, az + s * d1z
+            nx, ny, nz = _box_normal(env, o15, cx, cy, cz)
+            wgt = (d_in - d) / (d_in - d_s)
+            wmax = max(wmax, wgt)
+            _add_gradient(O, J, j + 1, cx, cy, cz, nx, ny, nz, wgt, g)
+            continue
         if kind == FLOOR:
             s = 0.0 if az <= O[j + 1, 2] else 1.0
             cx, cy, cz = ax + s * d1x, ay + s * d1y, az + s * d1z
-            d = cz - floor - link_r[j]
+            d = cz - env[0] - link_r[j]
             if d >= d_in:
                 continue
             wgt = (d_in - d) / (d_in - d_s)
@@ -170,6 +183,33 @@ def avoid_gradient(
         if kind == OWN:
             _add_gradient(O, J, o + 1, ex, ey, ez, nx, ny, nz, -wgt, g)
     return wmax
+
+
+@njit(cache=True, nogil=True)
+def _box_normal(env, o, x, y, z):  # pragma: no cover (compiled)
+    """The gradient of the signed distance to the box at env[o:o + 15] at the world point
+    (x, y, z): outside, the unit vector from the box's nearest point; inside, the outward
+    normal of the nearest face."""
+    _, u, v, w = _box_sdf(env, o, x, y, z)
+    h0, h1, h2 = env[o + 12], env[o + 13], env[o + 14]
+    cu, cv, cw = min(max(u, -h0), h0), min(max(v, -h1), h1), min(max(w, -h2), h2)
+    gu, gv, gw = u - cu, v - cv, w - cw
+    n = np.sqrt(gu * gu + gv * gv + gw * gw)
+    if n > 1e-12:
+        gu, gv, gw = gu / n, gv / n, gw / n
+    else:  # inside (or on the surface): the face nearest to the point
+        eu, ev, ew = abs(u) - h0, abs(v) - h1, abs(w) - h2
+        gu, gv, gw = 0.0, 0.0, 0.0
+        if eu >= ev and eu >= ew:
+            gu = 1.0 if u >= 0 else -1.0
+        elif ev >= ew:
+            gv = 1.0 if v >= 0 else -1.0
+        else:
+            gw = 1.0 if w >= 0 else -1.0
+    # back to the world: R (gu, gv, gw)
+    return (env[o + 3] * gu + env[o + 4] * gv + env[o + 5] * gw,
+            env[o + 6] * gu + env[o + 7] * gv + env[o + 8] * gw,
+            env[o + 9] * gu + env[o + 10] * gv + env[o + 11] * gw)  # fmt: skip
 
 
 @njit(cache=True, nogil=True)

@@ -12,7 +12,9 @@ its ``core.team.model.Scene``:
   NEAR_GAP (it touches the object in every configuration: the LWR's link 5 ends 0.078 m
   above its flange);
 - "arm-scene": every link with the floor plane (except each arm's first link, which stands on
-  its mount) and with every obstacle;
+  its mount) and with every obstacle (spheres and capsules as capsules; a box by the least
+  signed distance of the link's axis to it, ``robot.collision.box_distance``, minus the
+  link's radius);
 - "self": links of one arm more than one joint apart (|i - j| >= 2), except the pairs that
   already touch at the robot's neutral configuration (``RobotModel.q_neutral``) and the pairs
   whose links in between are shorter than both radii + NEAR_GAP: neighbours in one housing
@@ -49,12 +51,13 @@ from typing import Any
 import numpy as np
 
 from gpdmp_cli.core.team.model import OBJECT_RADIUS_FRACTION, TeamModel
-from gpdmp_cli.robot.avoid import FLOOR, OTHER, OWN, Avoidance
+from gpdmp_cli.robot.avoid import BOX, FLOOR, OTHER, OWN, Avoidance
 from gpdmp_cli.robot.collision import (
     arm_capsules,
     arm_points,
     arm_points_into,
     bounded_sweep,
+    environment,
     pair_distances,
     pair_sweep,
 )
@@ -103,7 +106,8 @@ class Contact:
 class ContactShapes:
     """Where the colliding pairs of a check collide, for drawing them. X (T, P, 3) [m]: the
     check's capsule end points; ends (K, 2, 2) int: per contact k (in the order of
-    ``CollisionCheck.contacts``) the points of its two capsules in X (-1 for the floor's);
+    ``CollisionCheck.contacts``) the points of its two capsules in X (-1 for a floor or box:
+    the link is drawn alone);
     radii (K, 2) [m]; colliding (T, K) bool: distance < 0 at that sample."""
 
     X: np.ndarray
@@ -113,15 +117,11 @@ class ContactShapes:
 
     def segments(self, idx: np.ndarray) -> np.ndarray:
         """(S, K, 2, 2, 3) [m] the two capsules' segments of every contact at samples idx
-        (a floor's member: its link's lowest end, a point)."""
+        (a floor's or a box's member: a point at its link's first end, of radius 0)."""
         X = self.X[idx]
         out = X[:, np.maximum(self.ends, 0)]  # (S, K, 2, 2, 3)
-        floor = self.ends[:, 1, 0] < 0
-        if floor.any():
-            link = out[:, floor, 0]  # (S, F, 2, 3)
-            low = np.where((link[..., 0, 2] <= link[..., 1, 2])[..., None], link[..., 0, :],
-                           link[..., 1, :])  # fmt: skip
-            out[:, floor, 1] = low[:, :, None, :]
+        alone = self.ends[:, 1, 0] < 0
+        out[:, alone, 1] = out[:, alone, 0, :1]
         return out
 
 
@@ -171,7 +171,8 @@ class _Pairs:
         self.width = 0
         self.moves: list[np.ndarray | None] = []  # per capsule: delta (S - 1,) [m] or None
         self.links: dict[int, tuple[int, int, int]] = {}  # arm -> first capsule, n, tool point
-        self.floor = -np.inf  # [m]
+        self.env = environment(None, [])  # the floor and the boxes (robot.collision)
+        self.special: dict[int, int] = {}  # a floor's or box's capsule -> its code in pairs
 
     def reserve(self, p: int) -> int:
         """The index of the first of p more points of X."""
@@ -204,7 +205,7 @@ def _self_pairs(arm: Any, P: _Pairs, first: int) -> None:
         return
     d = np.empty(pairs.shape[0])
     km, kf = np.empty(pairs.shape[0], dtype=np.int64), np.empty(pairs.shape[0], dtype=np.int64)
-    pair_sweep(X0, idx, caps.radii, pairs, 0.0, 1, d, km, kf)
+    pair_sweep(X0, idx, caps.radii, pairs, environment(None, []), 1, d, km, kf)
     length = _lengths(X0[0])
     for (i, j), dist in zip(pairs, d, strict=True):
         if dist > 0.0 and length[i + 1 : j].sum() >= caps.radii[i] + caps.radii[j] + NEAR_GAP:
@@ -232,7 +233,7 @@ def check_collisions(team: TeamModel, arms: Sequence[Any], t: np.ndarray) -> Col
     Cartesian agent, in agent order), t (T,) [s] their sample times."""
     t0 = time.perf_counter()
     P, ks = _scene_pairs(team, arms, t)
-    return _sweep(P, t, P.floor, ks, t0)
+    return _sweep(P, t, ks, t0)
 
 
 def avoidance(team: TeamModel, arms: Sequence[Any], t: np.ndarray, i: int) -> Avoidance:
@@ -249,8 +250,11 @@ def avoidance(team: TeamModel, arms: Sequence[Any], t: np.ndarray, i: int) -> Av
             c1, c2 = c2, c1
         if c1 not in own:
             continue
-        if P.names[c2] == "floor":
+        code = P.special.get(c2, 0)
+        if code == -1:
             pairs.append((c1 - first, FLOOR, 0))
+        elif code < -1:
+            pairs.append((c1 - first, BOX, -2 - code))
         elif c2 in own:
             pairs.append((c1 - first, OWN, c2 - first))
         else:
@@ -264,7 +268,7 @@ def avoidance(team: TeamModel, arms: Sequence[Any], t: np.ndarray, i: int) -> Av
         other_radius=np.array([P.radii[c] for c in caps]),
         link_radius=np.array(P.radii[first : first + n]),
         flange=arm_capsules(arm.robot, arm.name).flange,
-        floor=P.floor,
+        env=P.env,
         margin=team.ik.min_distance,
     )
 
@@ -279,6 +283,7 @@ def _scene_pairs(team: TeamModel, arms: Sequence[Any], t: np.ndarray) -> tuple[_
     tool_moves: dict[int, np.ndarray] = {}
     present = [(i, arm) for i, arm in enumerate(arms) if arm is not None]
     width = sum(arm.robot.nq + 2 for _, arm in present) + 2 * len(team.scene.obstacles)
+    boxes: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
     P.X = np.empty((T, width, 3))
     jobs = []
     for i, arm in present:
@@ -321,18 +326,22 @@ def _scene_pairs(team: TeamModel, arms: Sequence[Any], t: np.ndarray) -> tuple[_
         base = P.reserve(2)
         P.X[:, base : base + 2] = np.array([ob.a, ob.b], dtype=float)
         c_ob = P.capsule(base, base + 1, ob.radius, f"obstacle{o + 1}")
+        if ob.kind == "box":
+            P.special[c_ob] = -2 - len(boxes)
+            boxes.append((np.asarray(ob.a), ob.rotation(), np.asarray(ob.half)))
         for k in ids:
             fk, nk, _ = links[k]
             for c in range(fk, fk + nk):
                 P.pair(c, c_ob, "arm-scene")
     if scene.floor is not None:
         floor = P.capsule(0, 0, 0.0, "floor")
+        P.special[floor] = -1
         for k in ids:
             fk, nk, _ = links[k]
             for c in range(fk + 1, fk + nk):
                 P.pair(c, floor, "arm-scene")
     P.links = links
-    P.floor = -np.inf if scene.floor is None else scene.floor
+    P.env = environment(scene.floor, boxes)
     return P, ks
 
 
@@ -350,15 +359,14 @@ def _moves(q: np.ndarray, length: np.ndarray, ks: np.ndarray) -> np.ndarray:
     return np.asarray(Delta @ R)
 
 
-def _sweep(P: _Pairs, t: np.ndarray, floor: float, ks: np.ndarray, t0: float) -> CollisionCheck:
+def _sweep(P: _Pairs, t: np.ndarray, ks: np.ndarray, t0: float) -> CollisionCheck:
     """Run ``bounded_sweep`` over P's pairs and collect the results."""
     K = len(P.pairs)
     if K == 0:
         return CollisionCheck({}, [], 0, t.shape[0], time.perf_counter() - t0)
     X = P.X
     pairs = np.array(P.pairs, dtype=np.int64)
-    is_floor = np.array([P.names[c2] == "floor" for _, c2 in P.pairs])
-    pairs[is_floor, 1] = -1
+    pairs[:, 1] = [P.special.get(int(c2), int(c2)) for c2 in pairs[:, 1]]
     d = np.empty(K)
     kmin, kfirst = np.empty(K, dtype=np.int64), np.empty(K, dtype=np.int64)
     delta = np.zeros((ks.shape[0] - 1, len(P.caps)))
@@ -367,7 +375,7 @@ def _sweep(P: _Pairs, t: np.ndarray, floor: float, ks: np.ndarray, t0: float) ->
             delta[:, c] = move
     group = np.array([PAIR_KINDS.index(k) for k in P.kinds], dtype=np.int64)
     least = np.empty((ks.shape[0], len(PAIR_KINDS)))
-    bounded_sweep(X, np.array(P.caps, dtype=np.int64), np.array(P.radii), pairs, group, floor,
+    bounded_sweep(X, np.array(P.caps, dtype=np.int64), np.array(P.radii), pairs, group, P.env,
                   ks, delta, d, kmin, kfirst, least)  # fmt: skip
     closest: dict[str, Clearance] = {}
     contacts = []
@@ -385,17 +393,17 @@ def _sweep(P: _Pairs, t: np.ndarray, floor: float, ks: np.ndarray, t0: float) ->
             for p in hit
         ]
     trace = {k: least[:, PAIR_KINDS.index(k)].copy() for k in closest}
-    shapes = _shapes(P, pairs, floor, hits) if hits else None
+    shapes = _shapes(P, pairs, hits) if hits else None
     return CollisionCheck(closest, contacts, K, t.shape[0], time.perf_counter() - t0, t[ks],
                           trace, shapes)  # fmt: skip
 
 
-def _shapes(P: _Pairs, pairs: np.ndarray, floor: float, hits: list[int]) -> ContactShapes:
+def _shapes(P: _Pairs, pairs: np.ndarray, hits: list[int]) -> ContactShapes:
     """The ContactShapes of the pairs ``hits`` (indices into ``pairs``, the sweep's)."""
     caps = np.array(P.caps, dtype=np.int64)
     sel = pairs[hits]
     d = np.empty((P.X.shape[0], len(hits)))
-    pair_distances(P.X, caps, np.array(P.radii), sel, floor, d)
+    pair_distances(P.X, caps, np.array(P.radii), sel, P.env, d)
     ends = np.full((len(hits), 2, 2), -1, dtype=np.int64)
     radii = np.zeros((len(hits), 2))
     for h, (c1, c2) in enumerate(sel):

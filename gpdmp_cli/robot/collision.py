@@ -194,10 +194,11 @@ def _segments(X, k, ia, ib, ic, id_):  # pragma: no cover (compiled)
 
 
 @njit(cache=True, nogil=True)
-def pair_sweep(X, caps, radii, pairs, floor, stride, dmin, kmin, kfirst):  # pragma: no cover
+def pair_sweep(X, caps, radii, pairs, env, stride, dmin, kmin, kfirst):  # pragma: no cover
     """Every stride-th sample k of X (T, P, 3) [m] (and the last): for each pair
     pairs[i] = (c1, c2) of capsules (caps (m, 2): the indices of their end points in X's
-    second axis; radii (m,) [m]; c2 = -1: the plane z = floor [m]), its distance d [m];
+    second axis; radii (m,) [m]; c2 = -1: the floor, c2 <= -2: a box, both in env
+    (``environment``)), its distance d [m];
     dmin (K,) <- the least d, kmin (K,) <- its sample, kfirst (K,) <- the first sample with
     d < 0 (-1: none)."""
     T = X.shape[0]
@@ -209,12 +210,7 @@ def pair_sweep(X, caps, radii, pairs, floor, stride, dmin, kmin, kfirst):  # pra
     k = 0
     while k < T:
         for i in range(K):
-            c1, c2 = pairs[i, 0], pairs[i, 1]
-            a, b = caps[c1, 0], caps[c1, 1]
-            if c2 < 0:
-                d = min(X[k, a, 2], X[k, b, 2]) - floor - radii[c1]
-            else:
-                d = _segments(X, k, a, b, caps[c2, 0], caps[c2, 1]) - radii[c1] - radii[c2]
+            d = _pair_distance(X, k, caps, radii, pairs[i, 0], pairs[i, 1], env)
             if d < dmin[i]:
                 dmin[i] = d
                 kmin[i] = k
@@ -225,25 +221,86 @@ def pair_sweep(X, caps, radii, pairs, floor, stride, dmin, kmin, kfirst):  # pra
         k = min(k + stride, T - 1)
 
 
+#: Golden-section steps of ``box_distance``: the segment parameter to 0.618^60 ~ 3e-13.
+BOX_STEPS = 60
+
+
+def environment(
+    floor: float | None, boxes: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
+) -> np.ndarray:
+    """The env array of the sweeps: [floor (-inf: none), then per box its centre (3,) [m], its
+    rotation in the world (3, 3, row by row) and its half sizes (3,) [m]]."""
+    out = [-np.inf if floor is None else float(floor)]
+    for centre, R, half in boxes:
+        out += [*np.asarray(centre, float), *np.asarray(R, float).ravel(), *np.asarray(half, float)]
+    return np.array(out)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _box_sdf(env, o, x, y, z):  # pragma: no cover (compiled)
+    """The signed distance [m] of the world point (x, y, z) to the box at env[o:o + 15]
+    (< 0 inside), and its point in the box frame."""
+    dx, dy, dz = x - env[o], y - env[o + 1], z - env[o + 2]
+    u = env[o + 3] * dx + env[o + 6] * dy + env[o + 9] * dz  # R^T (p - c)
+    v = env[o + 4] * dx + env[o + 7] * dy + env[o + 10] * dz
+    w = env[o + 5] * dx + env[o + 8] * dy + env[o + 11] * dz
+    ex, ey, ez = abs(u) - env[o + 12], abs(v) - env[o + 13], abs(w) - env[o + 14]
+    ox, oy, oz = max(ex, 0.0), max(ey, 0.0), max(ez, 0.0)
+    return np.sqrt(ox * ox + oy * oy + oz * oz) + min(max(ex, max(ey, ez)), 0.0), u, v, w
+
+
 @njit(cache=True, nogil=True)
-def _pair_distance(X, k, caps, radii, c1, c2, floor):  # pragma: no cover (compiled)
-    """The distance [m] of capsules c1, c2 at sample k (c2 = -1: the plane z = floor)."""
+def box_distance(env, o, ax, ay, az, bx, by, bz):  # pragma: no cover (compiled)
+    """(d [m], s): the least signed distance of the segment a + s (b - a), s in [0, 1], to the
+    box at env[o:o + 15], and where. A convex set's signed distance is convex, and so along a
+    segment: golden-section search (BOX_STEPS) finds its minimum."""
+    lo, hi = 0.0, 1.0
+    g = 0.6180339887498949
+    s1, s2 = hi - g * (hi - lo), lo + g * (hi - lo)
+    dx, dy, dz = bx - ax, by - ay, bz - az
+    f1 = _box_sdf(env, o, ax + s1 * dx, ay + s1 * dy, az + s1 * dz)[0]
+    f2 = _box_sdf(env, o, ax + s2 * dx, ay + s2 * dy, az + s2 * dz)[0]
+    for _ in range(BOX_STEPS):
+        if f1 <= f2:
+            hi, s2, f2 = s2, s1, f1
+            s1 = hi - g * (hi - lo)
+            f1 = _box_sdf(env, o, ax + s1 * dx, ay + s1 * dy, az + s1 * dz)[0]
+        else:
+            lo, s1, f1 = s1, s2, f2
+            s2 = lo + g * (hi - lo)
+            f2 = _box_sdf(env, o, ax + s2 * dx, ay + s2 * dy, az + s2 * dz)[0]
+    best, at = (f1, s1) if f1 <= f2 else (f2, s2)
+    for s in (0.0, 1.0):  # the ends (a minimum there is only approached by the search)
+        f = _box_sdf(env, o, ax + s * dx, ay + s * dy, az + s * dz)[0]
+        if f < best:
+            best, at = f, s
+    return best, at
+
+
+@njit(cache=True, nogil=True)
+def _pair_distance(X, k, caps, radii, c1, c2, env):  # pragma: no cover (compiled)
+    """The distance [m] of capsule c1 at sample k to capsule c2 (c2 = -1: the plane
+    z = env[0]; c2 <= -2: box -2 - c2 of env)."""
     a, b = caps[c1, 0], caps[c1, 1]
-    if c2 < 0:
-        return min(X[k, a, 2], X[k, b, 2]) - floor - radii[c1]
+    if c2 == -1:
+        return min(X[k, a, 2], X[k, b, 2]) - env[0] - radii[c1]
+    if c2 < -1:
+        d, _ = box_distance(env, 1 + 15 * (-2 - c2), X[k, a, 0], X[k, a, 1], X[k, a, 2],
+                            X[k, b, 0], X[k, b, 1], X[k, b, 2])  # fmt: skip
+        return d - radii[c1]
     return _segments(X, k, a, b, caps[c2, 0], caps[c2, 1]) - radii[c1] - radii[c2]
 
 
 @njit(cache=True, nogil=True)
-def pair_distances(X, caps, radii, pairs, floor, out):  # pragma: no cover (compiled)
+def pair_distances(X, caps, radii, pairs, env, out):  # pragma: no cover (compiled)
     """out (T, K) <- the distance [m] of each pair (as ``pair_sweep``'s) at every sample of X."""
     for k in range(X.shape[0]):
         for i in range(pairs.shape[0]):
-            out[k, i] = _pair_distance(X, k, caps, radii, pairs[i, 0], pairs[i, 1], floor)
+            out[k, i] = _pair_distance(X, k, caps, radii, pairs[i, 0], pairs[i, 1], env)
 
 
 @njit(cache=True, nogil=True)
-def bounded_sweep(X, caps, radii, pairs, group, floor, ks, delta, dmin, kmin, kfirst, least):
+def bounded_sweep(X, caps, radii, pairs, group, env, ks, delta, dmin, kmin, kfirst, least):
     """What ``pair_sweep`` finds at every sample, computing only what can matter: the
     samples ks (S,) (0 first, T - 1 last) first, then, interval by interval, every sample
     between ks[s] and ks[s + 1] of each pair whose lower bound there,
@@ -262,7 +319,7 @@ def bounded_sweep(X, caps, radii, pairs, group, floor, ks, delta, dmin, kmin, kf
     least[:, :] = np.inf
     for s in range(S):
         for i in range(K):
-            d = _pair_distance(X, ks[s], caps, radii, pairs[i, 0], pairs[i, 1], floor)
+            d = _pair_distance(X, ks[s], caps, radii, pairs[i, 0], pairs[i, 1], env)
             D[s, i] = d
             least[s, group[i]] = min(least[s, group[i]], d)
             upper_g[group[i]] = min(upper_g[group[i]], d)
@@ -288,7 +345,7 @@ def bounded_sweep(X, caps, radii, pairs, group, floor, ks, delta, dmin, kmin, kf
             if max(d, D[s + 1, i]) - slack >= max(upper[i], 0.0):
                 continue
             for k in range(ks[s] + 1, ks[s + 1]):
-                d = _pair_distance(X, k, caps, radii, c1, c2, floor)
+                d = _pair_distance(X, k, caps, radii, c1, c2, env)
                 if d < dmin[i]:
                     dmin[i] = d
                     kmin[i] = k

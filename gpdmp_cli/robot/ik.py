@@ -190,9 +190,9 @@ def _track_chain(placements, axes, tool, P, q, R_des, par, lims, n_first, max_it
 @njit(cache=True, nogil=True)
 def _track_avoiding(placements, axes, tool, P, q, R_des, par, lims, n_first, max_iter, min_iter,
                     predictor, Q, res, conv, its, flange, pairs, other, caps, other_r, link_r,
-                    av_par, av_acc, av_band, avoided):  # fmt: skip  # pragma: no cover (compiled)
+                    env, av_par, av_acc, av_band, avoided):  # fmt: skip  # pragma: no cover
     """``_track_chain`` with the null-space avoidance of ``robot.avoid`` before each
-    sample's iteration: pairs .. link_r an ``Avoidance``, av_par = (floor, influence distance,
+    sample's iteration: pairs .. link_r, env an ``Avoidance``, av_par = (influence distance,
     margin, most null-space motion per joint and step [rad]), av_acc (nq,) [rad]: the most the
     null-space step may change per step and joint, av_band (nq,) [rad]: how far from a joint
     limit its target starts to shrink; avoided (T,) <- the samples where it moved the arm.
@@ -215,11 +215,11 @@ def _track_avoiding(placements, axes, tool, P, q, R_des, par, lims, n_first, max
             for i in range(nq):  # the previous null-space step is not extrapolated
                 q[i] = min(lims[1, i], max(lims[0, i], q[i] - step[i]))
         chain_fk_points(placements, axes, tool, flange, q, H, J, O)
-        w = avoid_gradient(O, J, k, pairs, other, caps, other_r, link_r, av_par[0], av_par[1],
-                           av_par[2], g, S_own, S_other)  # fmt: skip
+        w = avoid_gradient(O, J, k, pairs, other, caps, other_r, link_r, env, av_par[0],
+                           av_par[1], g, S_own, S_other)  # fmt: skip
         target[:] = 0.0
         if w > 0.0:
-            null_step(J, g, nr, par[4], NULL_DAMPING, av_par[3] * min(1.0, w), target)
+            null_step(J, g, nr, par[4], NULL_DAMPING, av_par[2] * min(1.0, w), target)
             limit_step(target, q, lims, av_band)
         moved = rate_limit(step, target, av_acc)
         if moved:
@@ -324,12 +324,12 @@ def _track(
     if chain is not None and avoid is not None:
         speed = SPEED_FRACTION * float(np.min(robot.velocity_limit))  # [rad/s]
         accel = ACCEL_FRACTION * robot.acceleration_limit  # (nq,) [rad/s^2]
-        av_par = np.array([avoid.floor, avoid.margin + INFLUENCE, avoid.margin, speed * dt])
+        av_par = np.array([avoid.margin + INFLUENCE, avoid.margin, speed * dt])
         avoided = np.zeros(T, dtype=bool)
         _track_avoiding(*chain, P, q, R_des, par, lims, n_first, max_iter, min_iter, predictor,
                         Q, res, conv, its, np.ascontiguousarray(avoid.flange), avoid.pairs,
                         np.ascontiguousarray(avoid.other, dtype=float), avoid.other_caps,
-                        avoid.other_radius, avoid.link_radius, av_par, accel * dt * dt,
+                        avoid.other_radius, avoid.link_radius, avoid.env, av_par, accel * dt * dt,
                         2.0 * speed * speed / (2.0 * accel), avoided)  # fmt: skip
         return _Track(Q, res, conv, its, avoided)
     if chain is not None:  # the whole loop compiled (robot.chain); the same iteration

@@ -107,6 +107,7 @@ def stream_to_rerun(
         agents, signals, mode=mode, path=path, url=url, display_rate=display_rate,
         on_serve=on_serve, recording_id=recording_id, signal_rate=signal_rate,
         events=replay_events(result, arms, team.names, clearance),
+        scene=team.scene if team.has_robots else None,
     )  # fmt: skip
 
 

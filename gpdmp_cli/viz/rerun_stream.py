@@ -66,6 +66,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import rerun as rr
@@ -74,7 +75,7 @@ import rerun.blueprint as rrb
 from gpdmp_cli.errors import ReplayError
 from gpdmp_cli.viz.rerun_blueprint import SceneLayout, fit_camera, scene_box, scene_layout
 from gpdmp_cli.viz.rerun_blueprint import default_blueprint as _blueprint
-from gpdmp_cli.viz.rerun_contacts import log_contacts
+from gpdmp_cli.viz.rerun_collisions import log_contacts, log_scene
 from gpdmp_cli.viz.rerun_pose import log_object_box, log_tool_frame, object_box
 from gpdmp_cli.viz.rerun_robot import (
     LoadedRobot,
@@ -133,6 +134,7 @@ def stream_replay(
     recording_id: str | None = None,
     signal_rate: float | None = None,
     events: Events | None = None,
+    scene: Any = None,
 ) -> dict[str, float]:
     """Log the replay of ``agents`` with ``signals`` to Rerun and return timings [s].
 
@@ -142,7 +144,8 @@ def stream_replay(
     calling ``on_serve(web_viewer_address)`` if given). display_rate: scene rate [Hz].
     recording_id: the recording's id (gpdmp passes the run id of its outputs; None: random).
     signal_rate: rate [Hz] of the min/max bins of the signals (None: ``SIGNAL_RATE``; at or
-    above the control rate: every sample). events: pushes and IK flags (None: none).
+    above the control rate: every sample). events: pushes and IK flags (None: none). scene:
+    the robot replay's ``core.team.model.Scene`` (its floor and obstacles; None: none).
     Returns {"total_s", "arms_s", "scene_s", "signals_s"}. Raises ReplayError on bad input or
     when the viewer cannot be reached.
     """
@@ -184,6 +187,8 @@ def stream_replay(
         _log_goal_changes(rec, agents, events, t_all, diagonal)
         if events.contacts is not None:
             log_contacts(rec, events.contacts, t_all, idx)
+        if scene is not None:
+            log_scene(rec, scene, lower, upper)
         timings["scene_s"] = time.perf_counter() - lap
         lap = time.perf_counter()
         log_signals(rec, agents, signals, t_all, display_stride(signals.t, rate))

@@ -24,13 +24,14 @@ def test_scene_and_min_distance_round_trip(
         obstacles=(
             Obstacle("sphere", (0.0, 0.1, 0.2), (0.0, 0.1, 0.2), 0.05),
             Obstacle("capsule", (0.0, 0.0, 0.0), (1.0, 0.0, 0.0), 0.02),
+            Obstacle("box", (0.5, 0.0, 0.3), (0.5, 0.0, 0.3), 0.0, (0.1, 0.2, 0.3), (0.1, 0, 1)),
         ),
         object_radius=0.03,
     )
     team = dataclasses.replace(
-        team, scene=scene, ik=dataclasses.replace(team.ik, min_distance=0.05)
+        team, scene=scene, ik=dataclasses.replace(team.ik, min_distance=0.05, avoid=False)
     )
     out = tmp_path_factory.mktemp("scene") / "model.h5"
     write_model(out, team)
     back = read_model(out)
-    assert back.scene == scene and back.ik.min_distance == 0.05
+    assert back.scene == scene and back.ik.min_distance == 0.05 and back.ik.avoid is False

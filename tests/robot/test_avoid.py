@@ -9,15 +9,18 @@ from __future__ import annotations
 
 import dataclasses
 
+import coal
 import numpy as np
 import pytest
 
 from gpdmp_cli.core.demos.quaternion import matrix_from_quat
+from gpdmp_cli.core.team.model import Obstacle
 from gpdmp_cli.errors import ReplayError
 from gpdmp_cli.io.joints_csv import check_export_collisions
 from gpdmp_cli.robot import load_robot
 from gpdmp_cli.robot.arms import avoid_collisions
 from gpdmp_cli.robot.avoid import (
+    BOX,
     FLOOR,
     NULL_DAMPING,
     OTHER,
@@ -27,7 +30,7 @@ from gpdmp_cli.robot.avoid import (
 )
 from gpdmp_cli.robot.chain import chain_fk_jacobian, chain_fk_points, chain_of
 from gpdmp_cli.robot.clearance import check_collisions
-from gpdmp_cli.robot.collision import arm_capsules, arm_points, segment_distance
+from gpdmp_cli.robot.collision import arm_capsules, arm_points, environment, segment_distance
 from gpdmp_cli.robot.limits import check_joint_trajectory
 from gpdmp_cli.robot.models import tool_positions, tool_rotations
 from gpdmp_cli.testing.elbow_scene import elbow_scene
@@ -41,10 +44,30 @@ def _arm() -> tuple[object, object, object]:
     return robot, chain_of(robot.model, robot.tool_frame), arm_capsules(robot, "left")
 
 
-def _distance(caps, q: np.ndarray, j: int, kind: int, o: int, seg: np.ndarray, r2: float) -> float:  # type: ignore[no-untyped-def]
-    """The capsule distance of link j at q by robot.collision (tested against coal)."""
+#: A box near link 3 of the test's configuration (``_BOX_AT`` below: its centre's offset).
+_BOX = Obstacle("box", (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, (0.05, 0.08, 0.12), (0.3, -0.2, 0.7))
+
+
+def _coal_box(p: np.ndarray, q: np.ndarray, r: float, box: Obstacle) -> float:
+    """coal's distance of the capsule of radius r around p-q to ``box``."""
+    z = (q - p) / np.linalg.norm(q - p)
+    x = np.cross(z, [1.0, 0.0, 0.0])
+    x /= np.linalg.norm(x)
+    cap = coal.Capsule(r, float(np.linalg.norm(q - p)))
+    T1 = coal.Transform3s(np.column_stack([x, np.cross(z, x), z]), (p + q) / 2)
+    T2 = coal.Transform3s(box.rotation(), np.asarray(box.a))
+    shape = coal.Box(*(2 * np.asarray(box.half)))
+    return float(coal.distance(cap, T1, shape, T2, coal.DistanceRequest(), coal.DistanceResult()))
+
+
+def _distance(caps, q: np.ndarray, j: int, kind: int, o: int, seg: np.ndarray, r2: float,  # type: ignore[no-untyped-def]
+              box: Obstacle) -> float:  # fmt: skip
+    """The distance of link j at q: capsules by robot.collision (tested against coal), a box
+    by coal."""
     X = arm_points(caps, q[None])[0]
     r = caps.radii
+    if kind == BOX:
+        return _coal_box(X[j], X[j + 1], float(r[j]), box)
     if kind == FLOOR:
         return float(min(X[j, 2], X[j + 1, 2]) - 0.0 - r[j])
     if kind == OWN:
@@ -53,7 +76,7 @@ def _distance(caps, q: np.ndarray, j: int, kind: int, o: int, seg: np.ndarray, r
 
 
 @pytest.mark.parametrize(
-    ("j", "kind", "o"), [(3, OTHER, 0), (2, OTHER, 0), (5, OWN, 1), (4, FLOOR, 0)]
+    ("j", "kind", "o"), [(3, OTHER, 0), (2, OTHER, 0), (5, OWN, 1), (4, FLOOR, 0), (3, BOX, 0)]
 )
 def test_the_distance_gradient_is_that_of_the_capsule_distance(j: int, kind: int, o: int) -> None:
     _, chain, caps = _arm()
@@ -64,7 +87,10 @@ def test_the_distance_gradient_is_that_of_the_capsule_distance(j: int, kind: int
     # a capsule nearby
     seg = np.stack([mid + np.array([0.15, 0.1, -0.05]), mid + np.array([0.1, -0.2, 0.1])])
     r2 = 0.05
-    d = _distance(caps, q, j, kind, o, seg, r2)
+    box = dataclasses.replace(_BOX, a=tuple(mid + np.array([0.0, 0.32, 0.05])))
+    env = environment(0.0, [(np.asarray(box.a), box.rotation(), np.asarray(box.half))])
+    d = _distance(caps, q, j, kind, o, seg, r2, box)
+    assert kind != BOX or d > 0  # apart: coal's distance is the reference
     d_s, d_in = d - 0.1, d + 0.2  # the pair inside the influence band: weight 2 / 3
     O, J, H, g = np.empty((8, 3)), np.empty((6, 7)), np.empty((4, 4)), np.empty(7)
     chain_fk_points(chain.placements, chain.axes, chain.tool, caps.flange, q, H, J, O)
@@ -72,12 +98,12 @@ def test_the_distance_gradient_is_that_of_the_capsule_distance(j: int, kind: int
     np.testing.assert_allclose(H[:3, 3], X[8], atol=1e-12)  # the tool
     pairs = np.array([[j, kind, o]], dtype=np.int64)
     w = avoid_gradient(O, J, 0, pairs, seg[None], np.array([[0, 1]], dtype=np.int64),
-                       np.array([r2]), caps.radii, 0.0, d_in, d_s, g, np.empty((7, 4)),
+                       np.array([r2]), caps.radii, env, d_in, d_s, g, np.empty((7, 4)),
                        np.empty((1, 4)))  # fmt: skip
     assert w == pytest.approx((d_in - d) / (d_in - d_s))
     h = 1e-6
-    fd = np.array([(_distance(caps, q + h * e, j, kind, o, seg, r2)
-                    - _distance(caps, q - h * e, j, kind, o, seg, r2)) / (2 * h)
+    fd = np.array([(_distance(caps, q + h * e, j, kind, o, seg, r2, box)
+                    - _distance(caps, q - h * e, j, kind, o, seg, r2, box)) / (2 * h)
                    for e in np.eye(7)])  # fmt: skip
     assert np.abs(fd).max() > 0.05  # the pair moves with the joints
     np.testing.assert_allclose(g / w, fd, atol=1e-7)

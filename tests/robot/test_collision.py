@@ -22,6 +22,8 @@ from gpdmp_cli.robot.collision import (
     arm_capsules,
     arm_points,
     bounded_sweep,
+    box_distance,
+    environment,
     pair_sweep,
     segment_distance,
 )
@@ -46,6 +48,45 @@ def _coal_distance(p, q, u, w, r1: float, r2: float) -> float:
     (s1, T1), (s2, T2) = shape(p, q, r1), shape(u, w, r2)
     req, res = coal.DistanceRequest(), coal.DistanceResult()
     return float(coal.distance(s1, T1, s2, T2, req, res))
+
+
+def _coal_box_distance(p, q, r: float, ob: Obstacle) -> float:
+    """coal's signed distance of the capsule of radius r around p-q to the box ``ob``."""
+    axis = q - p
+    length = float(np.linalg.norm(axis))
+    z = axis / length
+    x = np.cross(z, [1.0, 0.0, 0.0] if abs(z[0]) < 0.9 else [0.0, 1.0, 0.0])
+    x /= np.linalg.norm(x)
+    R = np.column_stack([x, np.cross(z, x), z])
+    cap = coal.Capsule(r, length), coal.Transform3s(R, (p + q) / 2)
+    box = coal.Box(*(2 * np.asarray(ob.half))), coal.Transform3s(ob.rotation(), np.asarray(ob.a))
+    return float(coal.distance(*cap, *box, coal.DistanceRequest(), coal.DistanceResult()))
+
+
+def test_box_distance_equals_coal() -> None:
+    """Segments (capsules) outside and through turned boxes: apart, box_distance minus the
+    radius is coal's distance to 1e-9 m (the golden-section search); overlapping, both are
+    negative and ours is the depth of the capsule's deepest point, which is at most coal's
+    penetration depth (the least translation that separates them)."""
+    rng = np.random.default_rng(11)
+    seen = {"apart": 0, "overlap": 0}
+    for _ in range(300):
+        half = tuple(rng.uniform(0.02, 0.3, 3))
+        ob = Obstacle("box", tuple(rng.normal(0, 0.2, 3)), (0, 0, 0), 0.0, half,
+                      tuple(rng.uniform(-np.pi, np.pi, 3)))  # fmt: skip
+        p, q = np.asarray(ob.a) + rng.normal(0, 0.4, (2, 3))
+        r = float(rng.uniform(0.01, 0.1))
+        env = environment(None, [(np.asarray(ob.a), ob.rotation(), np.asarray(half))])
+        d, s = box_distance(env, 1, *p, *q)
+        assert 0.0 <= s <= 1.0
+        ref = _coal_box_distance(p, q, r, ob)
+        if ref > 0:
+            np.testing.assert_allclose(d - r, ref, atol=1e-9)
+            seen["apart"] += 1
+        else:
+            assert ref - 1e-9 <= d - r < 1e-9
+            seen["overlap"] += 1
+    assert min(seen.values()) > 50
 
 
 def test_capsule_distance_equals_coal() -> None:
@@ -87,22 +128,26 @@ def test_joint_origins_equal_pinocchio(name: str) -> None:
 
 def test_bounded_sweep_finds_what_every_sample_finds() -> None:
     """The skipped samples of the bounded sweep hide nothing: on wiggling arms that touch and
-    part, the closest pair per kind, the first contact and the depth of every colliding pair
-    are those of the sweep of every sample."""
+    part (and pass a turned box), the closest pair per kind, the first contact and the depth
+    of every colliding pair are those of the sweep of every sample."""
     arms = _elbow_arms(wiggle=0.3)
     T = arms[0].q.shape[0]
     seen = {}
 
-    def spy(X, caps, radii, pairs, group, floor, ks, delta, dmin, kmin, kfirst, least):
-        bounded_sweep(X, caps, radii, pairs, group, floor, ks, delta, dmin, kmin, kfirst, least)
+    def spy(X, caps, radii, pairs, group, env, ks, delta, dmin, kmin, kfirst, least):
+        bounded_sweep(X, caps, radii, pairs, group, env, ks, delta, dmin, kmin, kfirst, least)
         d, km, kf = np.empty_like(dmin), np.empty_like(kmin), np.empty_like(kfirst)
-        pair_sweep(X, caps, radii, pairs, floor, 1, d, km, kf)
+        pair_sweep(X, caps, radii, pairs, env, 1, d, km, kf)
         seen.update(d=d, km=km, kf=kf, group=group.copy())
 
     mp = pytest.MonkeyPatch()
     mp.setattr(clearance, "bounded_sweep", spy)
     try:
-        check = check_collisions(_team(Scene(floor=0.2)), arms, np.arange(T) * DT)
+        box = Obstacle(
+            "box", (-0.45, 0.2, 0.78), (-0.45, 0.2, 0.78), 0.0, (0.1, 0.08, 0.05), (0.2, 0, 0.4)
+        )
+        scene = Scene(floor=0.2, obstacles=(box,))
+        check = check_collisions(_team(scene), arms, np.arange(T) * DT)
     finally:
         mp.undo()
     d, kf = seen["d"], seen["kf"]
@@ -113,6 +158,7 @@ def test_bounded_sweep_finds_what_every_sample_finds() -> None:
             assert check.closest[kind].distance == d[best]
             assert check.closest[kind].time == seen["km"][best] * DT
     assert len(check.contacts) == int(np.count_nonzero(kf >= 0)) > 0
+    assert any(c.pair.endswith("obstacle1") for c in check.contacts)  # the box is hit
     assert len(seen["group"]) > 60  # every kind of pair took part
     assert sorted(c.first for c in check.contacts) == sorted(kf[kf >= 0] * DT)
     assert sorted(c.depth for c in check.contacts) == sorted(-d[kf >= 0])

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from gpdmp_cli.core.dmp.model import AgentModel
 from gpdmp_cli.core.team.cooperation import Cooperation
 
@@ -23,7 +25,7 @@ MIN_DISTANCE = 0.03
 #: 0.1 makes a 0.4 m object 8 cm across.
 OBJECT_RADIUS_FRACTION = 0.1
 #: Obstacle kinds of [[scene.obstacle]].
-OBSTACLE_KINDS = ("sphere", "capsule")
+OBSTACLE_KINDS = ("sphere", "capsule", "box")
 
 
 @dataclass(frozen=True)
@@ -44,12 +46,26 @@ class IkSettings:
 @dataclass(frozen=True)
 class Obstacle:
     """One fixed obstacle of the scene, in the world frame: kind "sphere" (a = b = its
-    centre) or "capsule" (the segment a-b, each (3,) [m]); radius [m]."""
+    centre), "capsule" (the segment a-b, each (3,) [m]) or "box" (a = b = its centre, half
+    (3,) [m] its half sizes along its own axes, rpy (3,) [rad] its roll, pitch, yaw in the
+    world: R = Rz(yaw) Ry(pitch) Rx(roll)); radius [m] (a box: 0)."""
 
     kind: str
     a: tuple[float, float, float]
     b: tuple[float, float, float]
     radius: float
+    half: tuple[float, float, float] | None = None
+    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def rotation(self) -> np.ndarray:
+        """(3, 3) the box's rotation in the world, Rz(yaw) Ry(pitch) Rx(roll)."""
+        r, p, y = self.rpy
+        cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+        return np.array([
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ])  # fmt: skip
 
 
 @dataclass(frozen=True)

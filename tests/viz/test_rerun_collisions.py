@@ -1,4 +1,5 @@
-"""The colliding links in the Rerun scene (issue 22, item 2): the elbow scenario of
+"""The colliding links and the [scene] in the Rerun scene (issue 22, items 1 and 2): the
+floor and obstacles as what they are; the elbow scenario of
 ``gpdmp_cli.testing.elbow_scene`` without avoidance, its contacts' shapes against the arms'
 forward kinematics and the check's first contact times, and the saved entities read back:
 two red strips at every scene sample whose display period holds a collision, none before."""
@@ -15,7 +16,7 @@ from rerun.chunk import RrdReader
 from gpdmp_cli.robot.clearance import check_collisions
 from gpdmp_cli.robot.collision import arm_capsules, arm_points
 from gpdmp_cli.testing.elbow_scene import DT, elbow_scene
-from gpdmp_cli.viz.rerun_contacts import COLLISION_RED, log_contacts, shown_at
+from gpdmp_cli.viz.rerun_collisions import COLLISION_RED, log_contacts, shown_at
 from gpdmp_cli.viz.scene_events import Contacts
 
 
@@ -72,3 +73,33 @@ def test_the_colliding_links_are_drawn_red_while_they_collide(tmp_path: Path) ->
     assert times.size == idx.size and set(strips) == {0, 2}
     first_shown = times[strips.index(2)]
     assert check.contacts[0].first - 0.02 < first_shown <= check.contacts[0].first
+
+
+def test_the_floor_and_obstacles_are_drawn_as_what_they_are(tmp_path: Path) -> None:
+    from gpdmp_cli.core.team.model import Obstacle, Scene
+    from gpdmp_cli.viz.rerun_collisions import log_scene
+
+    scene = Scene(floor=0.1, obstacles=(
+        Obstacle("box", (0, 0.3, 0.6), (0, 0.3, 0.6), 0.0, (0.15, 0.1, 0.2), (0, 0, 0.5)),
+        Obstacle("sphere", (0, -0.4, 0.9), (0, -0.4, 0.9), 0.1),
+        Obstacle("capsule", (-0.3, -0.5, 0.3), (0.3, -0.5, 0.5), 0.05),
+    ))  # fmt: skip
+    path = tmp_path / "s.rrd"
+    with rr.RecordingStream("test") as rec:
+        rec.save(path)
+        log_scene(rec, scene, np.array([-1.0, -1.0, 0.0]), np.array([1.0, 1.0, 1.5]))
+    fields: dict[str, set[str]] = {}
+    batches: dict[str, object] = {}
+    for chunk in RrdReader(path).stream().to_chunks():
+        rb = chunk.to_record_batch()
+        fields.setdefault(chunk.entity_path, set()).update(rb.schema.names)
+        batches[chunk.entity_path] = rb
+    assert {"Boxes3D:half_sizes", "Boxes3D:centers"} <= fields["/scene/floor"]
+    assert "Boxes3D:quaternions" in fields["/scene/obstacle1"]
+    assert "Ellipsoids3D:half_sizes" in fields["/scene/obstacle2"]
+    assert "Capsules3D:lengths" in fields["/scene/obstacle3"]
+    cap = batches["/scene/obstacle3"]
+    assert_allclose(cap["Capsules3D:lengths"].to_pylist()[0], [np.hypot(0.6, 0.2)], rtol=1e-6)
+    floor = batches["/scene/floor"]
+    (centre,) = floor["Boxes3D:centers"].to_pylist()[0]
+    assert centre[2] < 0.1  # the slab's top at the floor
