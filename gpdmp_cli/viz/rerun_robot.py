@@ -6,7 +6,8 @@ origins, ``/<a>/base`` the static Transform3D "tf#/" -> "<a>/<root link>" (T_wor
 ``/<a>/joints/<joint>`` one Transform3D column per actuated joint. Joint values are not clamped to
 the URDF limits: the robot shows what was commanded.
 
-The robot is tinted in its agent's colour: every coloured primitive of the URDF (a cylinder,
+The URDF's collision geometry is not drawn (it would cover the visual geometry). The robot is
+tinted in its agent's colour: every coloured primitive of the URDF (a cylinder,
 sphere, box or capsule whose material is not grey) takes the agent's colour, drawn solid; grey
 parts (joints) keep theirs; meshes get the colour as their albedo factor. ``link_positions``
 is the forward kinematics of the link frames from the URDF's joint origins and axes (the
@@ -114,10 +115,13 @@ def log_robot(
 ) -> None:
     """The robot's geometry (tinted in ``color`` (3,) uint8 if given), its root attached to the
     world at T_world_base, its joints at the scene frames idx of the control times t (T,) [s]."""
+    hidden = collision_path(robot)
     with _ros_package_path(robot.arm.urdf_path):
-        robot.tree.log_to_recording(rec)
+        # the model without its collision geometry (drawn over the visual one it would hide
+        # the arm's colour; gpdmp's check draws what collides, viz.rerun_collisions)
+        rec.send_chunks(robot.tree.stream().filter(content=["+ /**", f"- {hidden}/**"]))
         if color is not None:
-            _tint(rec, robot.tree, color)
+            _tint(rec, robot.tree, color, hidden)
     T = robot.arm.T_world_base
     base = rr.Transform3D(
         translation=T[:3, 3], mat3x3=T[:3, :3], parent_frame="tf#/", child_frame=robot.root_frame
@@ -155,13 +159,20 @@ def _log_joint(
     rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=t[rows])], columns=columns)
 
 
-def _tint(rec: rr.RecordingStream, tree: rr.urdf.UrdfTree, color: np.ndarray) -> None:
+def collision_path(robot: LoadedRobot) -> str:
+    """The entity path under which rerun's URDF loader puts the robot's collision geometry."""
+    return f"/{robot.part}/{robot.tree.name}/collision_geometries"
+
+
+def _tint(rec: rr.RecordingStream, tree: rr.urdf.UrdfTree, color: np.ndarray, hidden: str) -> None:
     """Static overrides that draw the tree's coloured primitives solid in ``color`` and give its
-    meshes ``color`` as albedo factor (see the module docstring)."""
+    meshes ``color`` as albedo factor (see the module docstring); nothing under ``hidden``."""
     rgb = np.asarray(color, dtype=np.uint8)
     for chunk in tree.stream(include_joint_transforms=False):
         batch = chunk.to_record_batch()
         names, entity = batch.schema.names, chunk.entity_path
+        if entity.startswith(hidden + "/"):
+            continue
         for prefix, archetype in PRIMITIVES.items():
             column = f"{prefix}:colors"
             if column in names:

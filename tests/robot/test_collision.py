@@ -234,3 +234,60 @@ def test_object_floor_and_obstacles_are_checked() -> None:
     for kind, c in check.closest.items():
         assert check.trace[kind].min() >= c.distance
         assert check.trace[kind].min() <= c.distance + 0.01
+
+
+def _tf(M: pin.SE3) -> coal.Transform3s:
+    return coal.Transform3s(np.array(M.rotation), np.array(M.translation))
+
+
+@pytest.mark.parametrize("name", ["kuka_lwr4", "iiwa14"])
+def test_the_urdfs_collision_geometry_is_the_checks(name: str) -> None:
+    """The <collision> elements gpdmp writes into its KUKA URDFs (a cylinder and two spheres
+    per link: a capsule) are the capsules of the check: read back by Pinocchio as a collision
+    model, the least coal distance between the parts of two links of two arms (any parts: a
+    capsule is their union) equals ours, at random configurations, to 1e-9 m."""
+    from gpdmp_cli.robot.make_urdf import urdf_path
+
+    rng = np.random.default_rng(5)
+    arms = []
+    for base in ((-0.3, 0.0, 0.0, 0.0, 0.0, 0.0), (0.3, 0.1, 0.0, 0.0, 0.0, np.pi)):
+        robot = load_robot(name, base)
+        model = pin.buildModelFromUrdf(str(urdf_path(name)))
+        geom = pin.buildGeomFromUrdf(model, str(urdf_path(name)), pin.COLLISION)
+        parts = {}  # link name -> its geometry objects
+        for i, g in enumerate(geom.geometryObjects):
+            parts.setdefault(model.frames[g.parentFrame].name, []).append(i)
+        arms.append((robot, model, geom, parts, base))
+    assert sorted(arms[0][3]) == [f"link_{j}" for j in range(1, 8)]  # the base has none
+    compared = 0
+    for _ in range(10):
+        q = [rng.uniform(r.lower, r.upper) for r, *_ in arms]
+        placed = []
+        for (_, model, geom, parts, base), qa in zip(arms, q, strict=True):
+            data, gdata = model.createData(), pin.GeometryData(geom)
+            pin.updateGeometryPlacements(model, data, geom, gdata, qa)
+            M = pin.SE3(pin.rpy.rpyToMatrix(*base[3:]), np.array(base[:3]))
+            placed.append((geom, gdata, parts, M))
+        X = [
+            arm_points(arm_capsules(r, "a"), qa[None])[0]
+            for (r, *_), qa in zip(arms, q, strict=True)
+        ]
+        radius = arm_capsules(arms[0][0], "a").radii
+        for j in (2, 4, 6):
+            for k in (3, 5):
+                ours = (
+                    segment_distance(X[0][j], X[0][j + 1], X[1][k], X[1][k + 1])
+                    - radius[j]
+                    - radius[k]
+                )
+                (g1, d1, p1, M1), (g2, d2, p2, M2) = placed
+                ref = min(
+                    coal.distance(g1.geometryObjects[a].geometry, _tf(M1 * d1.oMg[a]),
+                                  g2.geometryObjects[b].geometry, _tf(M2 * d2.oMg[b]),
+                                  coal.DistanceRequest(), coal.DistanceResult())
+                    for a in p1[f"link_{j + 1}"] for b in p2[f"link_{k + 1}"]
+                )  # fmt: skip
+                if ours > 1e-3:  # apart (overlapping unions have no single depth)
+                    np.testing.assert_allclose(ref, ours, atol=1e-9)
+                    compared += 1
+    assert compared >= 40

@@ -182,3 +182,14 @@ def test_tinted_primitives_are_drawn_solid(kuka_pair: dict[str, Any]) -> None:
         if c.endswith(":fill_mode")
     }
     assert modes == {rr.components.FillMode.Solid.value}, modes
+
+
+def test_the_collision_geometry_is_not_drawn(kuka_pair: dict[str, Any]) -> None:
+    """The KUKA URDFs carry the check's capsules as <collision> elements; rerun's loader would
+    draw them over the visual geometry (grey, hiding the agent's colour): they are left out,
+    the visual geometry and its static transforms kept."""
+    entities = set(kuka_pair["final"])
+    assert not [e for e in entities if "/collision_geometries/" in e]
+    visual = [e for e in entities if e.startswith("/left/kuka_lwr4/visual_geometries/")]
+    assert len(visual) == 15
+    assert "/left/tf_static" in entities or any(e.startswith("/left/tf_static") for e in entities)

@@ -29,6 +29,18 @@
       <geometry><cylinder radius="0.07" length="0.2025"/></geometry>
       <material name="link"/>
     </visual>
+    <collision>
+      <origin xyz="0 0 0.10125" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.085" length="0.2025"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.085"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0 0 0.2025" rpy="0 0 0"/>
+      <geometry><sphere radius="0.085"/></geometry>
+    </collision>
   </link>
   <joint name="iiwa14_a2" type="revolute">
     <parent link="link_1"/>
@@ -48,6 +60,18 @@
       <geometry><cylinder radius="0.07" length="0.2045"/></geometry>
       <material name="link"/>
     </visual>
+    <collision>
+      <origin xyz="0 0 0.10225" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.085" length="0.2045"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.085"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0 0 0.2045" rpy="0 0 0"/>
+      <geometry><sphere radius="0.085"/></geometry>
+    </collision>
   </link>
   <joint name="iiwa14_a3" type="revolute">
     <parent link="link_2"/>
@@ -67,6 +91,18 @@
       <geometry><cylinder radius="0.07" length="0.2155"/></geometry>
       <material name="link"/>
     </visual>
+    <collision>
+      <origin xyz="0 0 0.10775" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.085" length="0.2155"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.085"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0 0 0.2155" rpy="0 0 0"/>
+      <geometry><sphere radius="0.085"/></geometry>
+    </collision>
   </link>
   <joint name="iiwa14_a4" type="revolute">
     <parent link="link_3"/>
@@ -86,6 +122,18 @@
       <geometry><cylinder radius="0.07" length="0.1845"/></geometry>
       <material name="link"/>
     </visual>
+    <collision>
+      <origin xyz="0 0 0.09225" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.085" length="0.1845"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.085"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0 0 0.1845" rpy="0 0 0"/>
+      <geometry><sphere radius="0.085"/></geometry>
+    </collision>
   </link>
   <joint name="iiwa14_a5" type="revolute">
     <parent link="link_4"/>
@@ -105,6 +153,18 @@
       <geometry><cylinder radius="0.07" length="0.2155"/></geometry>
       <material name="link"/>
     </visual>
+    <collision>
+      <origin xyz="0 0 0.10775" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.085" length="0.2155"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.085"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0 0 0.2155" rpy="0 0 0"/>
+      <geometry><sphere radius="0.085"/></geometry>
+    </collision>
   </link>
   <joint name="iiwa14_a6" type="revolute">
     <parent link="link_5"/>
@@ -124,6 +184,18 @@
       <geometry><cylinder radius="0.07" length="0.081"/></geometry>
       <material name="link"/>
     </visual>
+    <collision>
+      <origin xyz="0 0 0.0405" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.085" length="0.081"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.085"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0 0 0.081" rpy="0 0 0"/>
+      <geometry><sphere radius="0.085"/></geometry>
+    </collision>
   </link>
   <joint name="iiwa14_a7" type="revolute">
     <parent link="link_6"/>
@@ -143,6 +215,18 @@
       <geometry><cylinder radius="0.07" length="0.045"/></geometry>
       <material name="link"/>
     </visual>
+    <collision>
+      <origin xyz="0 0 0.0225" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.085" length="0.045"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.085"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0 0 0.045" rpy="0 0 0"/>
+      <geometry><sphere radius="0.085"/></geometry>
+    </collision>
   </link>
   <joint name="iiwa14_flange_joint" type="fixed">
     <parent link="link_7"/>

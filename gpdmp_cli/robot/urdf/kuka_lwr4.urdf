@@ -29,6 +29,18 @@
       <geometry><cylinder radius="0.06" length="0.2005"/></geometry>
       <material name="link"/>
     </visual>
+    <collision>
+      <origin xyz="0 0 0.10025" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.08" length="0.2005"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.08"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0 0 0.2005" rpy="0 0 0"/>
+      <geometry><sphere radius="0.08"/></geometry>
+    </collision>
   </link>
   <joint name="kuka_lwr4_a2" type="revolute">
     <parent link="link_1"/>
@@ -48,6 +60,18 @@
       <geometry><cylinder radius="0.06" length="0.2"/></geometry>
       <material name="link"/>
     </visual>
+    <collision>
+      <origin xyz="0 0 0.1" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.08" length="0.2"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.08"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0 0 0.2" rpy="0 0 0"/>
+      <geometry><sphere radius="0.08"/></geometry>
+    </collision>
   </link>
   <joint name="kuka_lwr4_a3" type="revolute">
     <parent link="link_2"/>
@@ -67,6 +91,18 @@
       <geometry><cylinder radius="0.06" length="0.2"/></geometry>
       <material name="link"/>
     </visual>
+    <collision>
+      <origin xyz="0 0 0.1" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.08" length="0.2"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.08"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0 0 0.2" rpy="0 0 0"/>
+      <geometry><sphere radius="0.08"/></geometry>
+    </collision>
   </link>
   <joint name="kuka_lwr4_a4" type="revolute">
     <parent link="link_3"/>
@@ -86,6 +122,18 @@
       <geometry><cylinder radius="0.06" length="0.2"/></geometry>
       <material name="link"/>
     </visual>
+    <collision>
+      <origin xyz="0 0 0.1" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.08" length="0.2"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.08"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0 0 0.2" rpy="0 0 0"/>
+      <geometry><sphere radius="0.08"/></geometry>
+    </collision>
   </link>
   <joint name="kuka_lwr4_a5" type="revolute">
     <parent link="link_4"/>
@@ -105,6 +153,18 @@
       <geometry><cylinder radius="0.06" length="0.19"/></geometry>
       <material name="link"/>
     </visual>
+    <collision>
+      <origin xyz="0 0 0.095" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.08" length="0.19"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.08"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0 0 0.19" rpy="0 0 0"/>
+      <geometry><sphere radius="0.08"/></geometry>
+    </collision>
   </link>
   <joint name="kuka_lwr4_a6" type="revolute">
     <parent link="link_5"/>
@@ -124,6 +184,18 @@
       <geometry><cylinder radius="0.06" length="0.078"/></geometry>
       <material name="link"/>
     </visual>
+    <collision>
+      <origin xyz="0 0 0.039" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.08" length="0.078"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.08"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0 0 0.078" rpy="0 0 0"/>
+      <geometry><sphere radius="0.08"/></geometry>
+    </collision>
   </link>
   <joint name="kuka_lwr4_a7" type="revolute">
     <parent link="link_6"/>
@@ -143,6 +215,10 @@
       <geometry><cylinder radius="0.06" length="0.02"/></geometry>
       <material name="link"/>
     </visual>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.045"/></geometry>
+    </collision>
   </link>
   <joint name="kuka_lwr4_flange_joint" type="fixed">
     <parent link="link_7"/>
