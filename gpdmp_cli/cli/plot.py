@@ -99,7 +99,7 @@ def forcing(
 ) -> None:
     """Forcing targets and the trained mean +- 2 sigma over the log-phase and the phase, per
     agent and dimension (Fig. 1 of the paper)."""
-    from gpdmp_cli.pipeline.plots import save_figure
+    from gpdmp_cli.pipeline.plots import position_unit, save_figure
     from gpdmp_cli.pipeline.replay import read_checked_model
     from gpdmp_cli.viz.figures import forcing_figure
     from gpdmp_cli.viz.plotdata import forcing_curves
@@ -112,7 +112,8 @@ def forcing(
         if unknown:
             raise ConfigError(f"--agent {unknown[0]!r}: the model's agents are {list(team.names)}")
         agents = [a for a in agents if a.name in agent]
-    fig = forcing_figure([forcing_curves(a, lwr=lwr) for a in agents])
+    fig = forcing_figure([forcing_curves(a, lwr=lwr) for a in agents],
+                         unit=position_unit(team, []))  # fmt: skip
     save_figure(fig, output, fmt, dpi, typer.echo, force)
 
 

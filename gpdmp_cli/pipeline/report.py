@@ -81,7 +81,7 @@ def report_files(
     with OutputRun([Output("-o", output)], {"config": config}, force):
         write_bytes_atomic(output, data)
     timings["write"] = time.perf_counter() - t0
-    n = len(report.pages) + (1 if fmt == "pdf" else 0)
+    n = len(report.pages) + (2 if fmt == "pdf" else 0)  # + the summary and metrics pages
     echo(f"wrote {output} ({n} {'pages' if fmt == 'pdf' else 'figures'})")
     return timings
 

@@ -16,7 +16,7 @@ from matplotlib.lines import Line2D
 
 from gpdmp_cli.errors import ConfigError
 from gpdmp_cli.viz import style
-from gpdmp_cli.viz.plotdata import thin_indices
+from gpdmp_cli.viz.plotdata import error_unit, thin_indices
 
 if TYPE_CHECKING:  # the figures read these plain-array containers; no file access here
     from gpdmp_cli.io.replay_file import ReplayData
@@ -35,11 +35,13 @@ def formation_figure(
 ) -> Figure:
     """Fig. 8: each link's formation error in its own kind (|‖x_i - x_j‖ - d_ij| for a
     distance link, ‖(x_j - x_i) - offset‖ for a displacement link) over time, one panel per
-    link, one line per replay. yscale: "linear", "log", or "auto" (log when the replays'
-    largest errors differ by more than a factor 100)."""
+    link, one line per replay, in mm for positions in metres (``plotdata.error_unit``).
+    yscale: "linear", "log", or "auto" (log when the replays' largest errors differ by more
+    than a factor 100)."""
     L = runs[0].links.shape[0]
     if L == 0:
         raise ConfigError(f"{runs[0].path} has no links ([[link]]): there is no formation error")
+    unit, scale = error_unit(unit)
 
     def label(_run: ReplayData, li: int) -> str:
         kinds = {r.formation[li] if r.formation else "distance" for r in runs}
@@ -50,8 +52,8 @@ def formation_figure(
         return f"error in each replay's kind [{unit}]"
 
     return _link_series_figure(
-        runs, labels, [r.formation_error for r in runs], label, yscale, fig, title,
-        lambda d: f"d = {d:.4g} {unit}",
+        runs, labels, [scale * r.formation_error for r in runs], label, yscale, fig, title,
+        lambda d: f"d = {scale * d:.4g} {unit}",
     )  # fmt: skip
 
 

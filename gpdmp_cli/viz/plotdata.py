@@ -2,8 +2,9 @@
 
 Forcing-term curves over the log-phase (Fig. 1 of [Fanger2016]), the kappa surface of eq. (16)
 (Fig. 3), the plane of a spatial plot (Figs. 5, 9), the pose links' errors, legend labels of
-replays, the metrics table, and the thinning of long signals for drawing. Shapes: q query
-points, n output dims, T samples, m training samples, N agents, L links.
+replays, and the thinning of long signals for drawing (the metrics table is
+``viz.metrics_table``'s). Shapes: q query points, n output dims, T samples, m training samples,
+N agents, L links.
 """
 
 from __future__ import annotations
@@ -15,7 +16,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from gpdmp_cli.core.dmp.forcing import GpForcing
 from gpdmp_cli.core.dmp.model import AgentModel
+from gpdmp_cli.core.dmp.train import still_dims
 from gpdmp_cli.core.gp.lwr import fit_lwr
 from gpdmp_cli.core.team.cooperation import Cooperation, gains, normalised_sigma
 from gpdmp_cli.core.team.team_metrics import pose_errors
@@ -59,7 +62,10 @@ class ForcingCurves:
     sqrt(V + sigma_n^2) (eq. (10) plus noise; None for LWR); lwr: (q, n) an LWR fit on the same
     targets, or None. X: (m,) training log-phases; Y: (m, n) forcing targets (eq. (3)).
     n_position: how many of the n dims are positions (the rest: an orientation's rotation
-    coordinates e_x, e_y, e_z, ``core.dmp.orientation``); None: all of them.
+    coordinates e_x, e_y, e_z, ``core.dmp.orientation``); None: all of them. still: (n,) per
+    dim the range of its demonstrated positions [position unit] when it does not move
+    (``core.dmp.train.still_dims``: not fitted, f = 0, its targets are noise), else None;
+    () when unknown.
     """
 
     name: str
@@ -71,6 +77,11 @@ class ForcingCurves:
     X: np.ndarray
     Y: np.ndarray
     n_position: int | None = None
+    still: tuple[float | None, ...] = ()
+
+    def still_range(self, d: int) -> float | None:
+        """The range of dim d's positions when it does not move, else None."""
+        return self.still[d] if d < len(self.still) else None
 
     def dim_name(self, d: int) -> str:
         """The name of output dim d: x, y, z for a position, e_x, e_y, e_z for a rotation."""
@@ -82,19 +93,27 @@ def forcing_curves(agent: AgentModel, lwr: bool = False, n_points: int = 2000) -
     """The agent's trained forcing term on a log-phase grid covering its data.
 
     The grid reaches a quarter of the data span below the data (where f returns to the zero
-    prior, Proposition 1) and 5 % above ln s0 (replays start at s0 and s only decays). The curve
-    is the predictor table the replay evaluates (``PhaseTable.evaluate``); with ``lwr`` an LWR
-    baseline is fitted (``core.gp.lwr.fit_lwr``) on the model's X, Y.
+    prior, Proposition 1) and ends at ln s0 (replays start at s0 and s only decays, so the
+    phase axis ends at s0 = 1). The curve is the predictor table the replay evaluates
+    (``PhaseTable.evaluate``); with ``lwr`` an LWR baseline is fitted (``core.gp.lwr.fit_lwr``)
+    on the model's X, Y. The dims that do not move are those the training left unfitted (a
+    GP's ``DimFit.still_range``), for LWR those of ``core.dmp.train.still_dims``.
     """
     X = agent.X
     top = max(float(X.max()), math.log(agent.params.s0))
     span = max(top - float(X.min()), 1e-6)
-    grid = np.linspace(float(X.min()) - 0.25 * span, top + 0.05 * span, n_points)
+    grid = np.linspace(float(X.min()) - 0.25 * span, top, n_points)
     mean, std = agent.table.evaluate(grid)
     baseline = fit_lwr(X, agent.Y).evaluate(grid)[0] if lwr else None
+    if isinstance(agent.forcing, GpForcing):
+        still = tuple(d.still_range for d in agent.forcing.dims)
+    else:
+        moves, ranges = still_dims(agent.demos)
+        still = tuple(float(r) if s else None for s, r in zip(moves, ranges, strict=True))
     return ForcingCurves(
-        agent.name, agent.regressor, grid, mean, std, baseline, X, agent.Y, agent.n_dims
-    )
+        agent.name, agent.regressor, grid, mean, std, baseline, X, agent.Y, agent.n_dims,
+        still,
+    )  # fmt: skip
 
 
 def kappa_grid(kappa_max: float = 1.0, n: int = 201) -> tuple[np.ndarray, np.ndarray]:
@@ -155,6 +174,12 @@ def plane_axes(plane: str | None, motion: np.ndarray) -> tuple[int, ...]:
     return axes
 
 
+def error_unit(unit: str) -> tuple[str, float]:
+    """(unit, factor): errors of positions in ``unit`` are shown in mm (factor 1000) when it
+    is "m" (a team of arms: sub-millimetre errors in metres need seven digits), else in it."""
+    return ("mm", 1e3) if unit == "m" else (unit, 1.0)
+
+
 def reached_quat(track: AgentTrack) -> np.ndarray:
     """(T, 4) the orientation an agent reached: an arm's from the forward kinematics of its
     joints (quat_tool), else the reproduced one; ConfigError without orientation."""
@@ -193,9 +218,8 @@ def pose_link_errors(run: ReplayData, coop: Cooperation, unit: str) -> PoseError
         x = np.stack([a.position for a in run.agents], axis=1)
         quat = np.stack([reached_quat(a) for a in run.agents], axis=1)
         position, rotation = pose_errors(x, quat, coop)
-    if unit == "m":
-        return PoseErrors(pose_link, 1e3 * position, rotation, "mm")
-    return PoseErrors(pose_link, position, rotation, unit)
+    shown, scale = error_unit(unit)
+    return PoseErrors(pose_link, scale * position, rotation, shown)
 
 
 def run_labels(
@@ -213,12 +237,6 @@ def run_labels(
     return [f"{s} ({stem})" for s, stem in zip(schemes, stems, strict=True)]
 
 
-def _num(v: Any, fmt: str = "{:.4g}") -> str:
-    if v is None or (isinstance(v, float) and not math.isfinite(v)):
-        return "–"
-    return fmt.format(v)
-
-
 def tilt_max(m: dict[str, Any]) -> float | None:
     """The largest tilt [deg] of the links that are not pose links (a pose link's object turns
     as taught: its angle to the start's offset is no error); the team's for older files."""
@@ -228,85 +246,3 @@ def tilt_max(m: dict[str, Any]) -> float | None:
     tilts = [lk["tilt_max_deg"] for lk in links
              if lk.get("formation") != "pose" and lk.get("tilt_max_deg") is not None]  # fmt: skip
     return max(tilts) if tilts else None
-
-
-def _pose_links(m: dict[str, Any]) -> list[dict[str, Any]]:
-    return [lk for lk in m.get("links", []) if "relative_rotation_error_max_deg" in lk]
-
-
-def metrics_rows(
-    labels: Sequence[str], metrics: Sequence[dict[str, Any]], unit: str
-) -> tuple[list[str], list[list[str]]]:
-    """The metrics of several replays as a table: header and one row per replay and agent.
-
-    The formation error (each link in its own kind), and with links that have an offset the
-    largest distance error and tilt (team quantities; the tilt of the links that are not pose
-    links), are on the first row of each replay; with orientation, the orientation tracking
-    RMSE and goal error per agent and the pose links' largest relative position and rotation
-    errors. Lengths in metres (``unit`` "m", a team of arms) are shown in mm."""
-    robots = any("ik_residual_max" in a for m in metrics for a in m["agents"].values())
-    oriented = any(
-        "orientation_tracking_rmse_deg" in a for m in metrics for a in m["agents"].values()
-    )
-    posed = any(_pose_links(m) for m in metrics)
-    scale = 1.0
-    if unit == "m":
-        unit, scale = "mm", 1e3
-
-    def length(v: Any) -> str:
-        return _num(None if v is None else scale * v)
-
-    header = [
-        "replay",
-        "agent",
-        f"tracking RMSE [{unit}]",
-        f"RMSE all [{unit}]",
-        f"goal error [{unit}]",
-    ]
-    if oriented:
-        header += ["orientation RMSE [deg]", "orientation goal error [deg]"]
-    if robots:
-        header += [f"IK residual max [{unit}]", "limit hits", "velocity hits"]
-    header += [f"formation max [{unit}]", f"formation RMS [{unit}]"]
-    tilted = any(tilt_max(m) is not None for m in metrics)
-    if tilted:
-        header += [f"distance error max [{unit}]", "tilt max [deg]"]
-    if posed:
-        header += [f"relative position max [{unit}]", "relative rotation max [deg]"]
-    rows = []
-    for label, m in zip(labels, metrics, strict=True):
-        for k, (name, a) in enumerate(m["agents"].items()):
-            row = [label if k == 0 else "", name]
-            row += [length(a.get(key)) for key in ("tracking_rmse", "tracking_rmse_all")]
-            row.append(length(a.get("goal_error")))
-            if oriented:
-                row += [
-                    _num(a.get(key), "{:.3g}")
-                    for key in ("orientation_tracking_rmse_deg", "orientation_goal_error_deg")
-                ]
-            if robots:
-                row.append(length(a.get("ik_residual_max")))
-                row += [
-                    _num(a.get(key), "{}")
-                    for key in ("joint_limit_violations", "joint_velocity_violations")
-                ]
-            if k == 0:
-                row += [length(m.get("formation_error_max")), length(m.get("formation_error_rms"))]
-            else:
-                row += ["", ""]
-            if tilted and k == 0:
-                dist = [lk["distance_error_max"] for lk in m.get("links", [])]
-                row += [length(max(dist) if dist else None), _num(tilt_max(m), "{:.3g}")]
-            elif tilted:
-                row += ["", ""]
-            if posed and k == 0:
-                pose = _pose_links(m)
-                row += [
-                    length(max((lk["relative_position_error_max"] for lk in pose), default=None)),
-                    _num(max((lk["relative_rotation_error_max_deg"] for lk in pose),
-                             default=None), "{:.3g}"),
-                ]  # fmt: skip
-            elif posed:
-                row += ["", ""]
-            rows.append(row)
-    return header, rows

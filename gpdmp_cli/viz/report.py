@@ -15,11 +15,13 @@ kappa of eq. (16) (Fig. 3). Each page has its builder (``_PAGES``).
 from __future__ import annotations
 
 import base64
+import contextlib
 import html
 import io
-from collections.abc import Callable, Sequence
+import textwrap
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import matplotlib as mpl
 import numpy as np
@@ -29,11 +31,11 @@ from matplotlib.figure import Figure
 from gpdmp_cli.core.demos.demo import Demonstration
 from gpdmp_cli.core.team.model import TeamModel
 from gpdmp_cli.viz import figures
+from gpdmp_cli.viz.metrics_table import MetricRow, MetricsTable, metrics_table
 from gpdmp_cli.viz.plotdata import (
     DIM_NAMES,
     forcing_curves,
     kappa_grid,
-    metrics_rows,
     plane_axes,
     pose_link_errors,
 )
@@ -41,17 +43,24 @@ from gpdmp_cli.viz.plotdata import (
 if TYPE_CHECKING:
     from gpdmp_cli.io.replay_file import ReplayData
 
-#: A4 landscape [in], the size of the summary page.
+#: A4 landscape [in], the size of the summary and metrics pages.
 A4_LANDSCAPE = (11.69, 8.27)
-#: The metrics table's font size [pt], and the smaller one of a table of more columns than
-#: TABLE_COLUMNS (a team of arms with orientation and a pose link has 17: at 8 pt its headers
-#: overlapped and its numbers ran into the next column).
-TABLE_FONT, TABLE_FONT_WIDE, TABLE_COLUMNS = 8.0, 6.0, 12
+#: Text on the pages [pt] and the characters per inch a line of it is wrapped at: 152
+#: characters of the metrics caption took 8.6 in on the page (17.6 a inch), 16 leaves a margin
+#: (unwrapped, the introduction's hyperparameter lines ran past the page's right edge).
+TEXT_FONT, CHARS_PER_INCH = 8.5, 16.0
+#: The page's margin [in], the heading's band [in] and the line height of text [in].
+PAGE_MARGIN, HEADING_BAND, LINE_HEIGHT = 0.4, 0.5, 1.45 * TEXT_FONT / 72.0
+#: The metrics tables' font [pt] (shrunk to fit the page's width) and the width [in] of one
+#: of their characters in it (numbers and bold headers average ~0.6 em).
+TABLE_FONT = 8.0
+TABLE_CHAR = 0.6 * TABLE_FONT / 72.0
 
 
 @dataclass(frozen=True, eq=False)
 class Page:
-    """One figure of the report: a heading, a caption (HTML only) and the figure."""
+    """One page of the report: a heading, a caption and the figure (the PDF draws the heading
+    above the figure and the caption below it; the HTML writes them as text)."""
 
     heading: str
     caption: str
@@ -62,53 +71,110 @@ class Page:
 class Report:
     title: str
     intro: tuple[str, ...]
-    header: list[str]
-    rows: list[list[str]]
+    metrics: MetricsTable
     pages: tuple[Page, ...]
 
 
+def wrap_lines(lines: Sequence[str], width: int) -> list[str]:
+    """``lines`` wrapped at ``width`` characters, each continuation indented two spaces more
+    than its line (an empty line stays)."""
+    out: list[str] = []
+    for line in lines:
+        indent = " " * (len(line) - len(line.lstrip(" ")))
+        out += textwrap.wrap(line, width, subsequent_indent=indent + "  ") or [""]
+    return out
+
+
 @figures.styled
-def summary_figure(
-    title: str, intro: Sequence[str], header: list[str], rows: list[list[str]]
-) -> Figure:
-    """The first page: title, the text lines ``intro`` and the metrics table."""
+def summary_figure(title: str, intro: Sequence[str]) -> Figure:
+    """The first page: the title and the text lines ``intro`` (wrapped to the page)."""
     fig = Figure(figsize=A4_LANDSCAPE)
-    fig.text(0.05, 0.94, title, fontsize=15, weight="bold", va="top")
-    fig.text(0.05, 0.89, "\n".join(intro), fontsize=8.5, va="top", linespacing=1.5)
-    top = 0.89 - 0.025 * (len(intro) + 2)
-    ax = fig.add_axes((0.05, 0.05, 0.9, max(top - 0.05, 0.1)))
-    ax.axis("off")
-    ax.set_title("Metrics of the replays", loc="left", fontsize=10, weight="bold")
-    heads = [_two_lines(h) for h in header]
-    table = ax.table(cellText=rows, colLabels=heads, loc="upper left", cellLoc="right")
-    table.auto_set_font_size(False)
-    table.set_fontsize(TABLE_FONT if len(header) <= TABLE_COLUMNS else TABLE_FONT_WIDE)
-    # columns as wide as their longest line, scaled together to the page's width
+    w, h = A4_LANDSCAPE
+    fig.text(PAGE_MARGIN / w, 1 - PAGE_MARGIN / h, title, fontsize=15, weight="bold", va="top")
+    text = wrap_lines(intro, int((w - 2 * PAGE_MARGIN) * CHARS_PER_INCH))
+    fig.text(PAGE_MARGIN / w, 1 - (PAGE_MARGIN + HEADING_BAND) / h, "\n".join(text),
+             fontsize=TEXT_FONT, va="top", linespacing=1.45, gid="intro")  # fmt: skip
+    return fig
+
+
+#: The metrics page's heading, and what it says under its tables.
+METRICS_HEADING = "Metrics of the replays"
+METRICS_CAPTION = (
+    "One row per metric with its unit, one column per replay and agent (the agents' metrics) "
+    "or per replay (the team's). Tracking RMSE: against the demonstrations over their time; "
+    "RMSE all: over the whole replay; goal error: at the end; formation error: each link in "
+    "its own kind; tilt: of the links that are not pose links; \u2013: not measured."
+)
+
+
+def _table_cells(table: MetricsTable, team: bool) -> tuple[list[str], list[list[str]]]:
+    """(header, rows) of the agents' table (team False) or the team's: metric, unit, then a
+    column per (replay, agent) headed "replay\nagent", or per replay."""
+    if team:
+        head = [textwrap.fill(r, 16) for r in table.replays]
+        rows = table.team_rows
+    else:
+        head = [textwrap.fill(r, 16) + "\n" + a for r, a in table.columns]
+        rows = table.agent_rows
+    return ["metric", "unit", *head], [[r.name, r.unit, *r.values] for r in rows]
+
+
+@figures.styled
+def metrics_figure(table: MetricsTable) -> Figure:
+    """The metrics page: the agents' table, then the team's (when it has rows), each a row per
+    metric; the font shrinks until the wider table fits the page's width."""
+    parts = [_table_cells(table, team=False)]
+    if table.team_rows:
+        parts.append(_table_cells(table, team=True))
     chars = [
-        max([len(line) for line in heads[c].splitlines()] + [len(r[c]) for r in rows]) + 2
-        for c in range(len(header))
-    ]
-    # rows of ~0.044 of the page's height, fewer when many rows must fit
-    row_h = min(0.0435 / max(top - 0.05, 0.1), 1.0 / (len(rows) + 2))
+        [max(len(line) for cell in [head[c]] + [r[c] for r in rows] for line in cell.split("\n"))
+         + 3 for c in range(len(head))]
+        for head, rows in parts
+    ]  # fmt: skip
+    w = A4_LANDSCAPE[0]
+    usable = w - 2 * PAGE_MARGIN
+    font = min(TABLE_FONT, TABLE_FONT * usable / (max(sum(c) for c in chars) * TABLE_CHAR))
+    char_in, row_in = TABLE_CHAR * font / TABLE_FONT, 1.6 * font / 72.0
+    heights = [row_in * (max(h.count("\n") for h in head) + 1 + len(rows)) for head, rows in parts]
+    caption = textwrap.wrap(METRICS_CAPTION, int(usable * CHARS_PER_INCH))
+    body = HEADING_BAND + sum(heights) + 0.6 * len(parts) + LINE_HEIGHT * (len(caption) + 1)
+    h = max(A4_LANDSCAPE[1], 2 * PAGE_MARGIN + body)
+    fig = Figure(figsize=(w, h))
+    fig.text(PAGE_MARGIN / w, 1 - PAGE_MARGIN / h, METRICS_HEADING, fontsize=13, weight="bold",
+             va="top", gid="heading")  # fmt: skip
+    top = PAGE_MARGIN + HEADING_BAND
+    titles = ["Per agent", "Per team (its links)"]
+    for (head, rows), widths, height, name in zip(parts, chars, heights, titles, strict=False):
+        fig.text(PAGE_MARGIN / w, 1 - top / h, name, fontsize=9.5, weight="bold", va="top")
+        top += 0.3
+        box = (PAGE_MARGIN / w, 1 - (top + height) / h, sum(widths) * char_in / w, height / h)
+        _draw_table(fig.add_axes(box), head, rows, widths, font)
+        top += height + 0.3
+    fig.text(PAGE_MARGIN / w, 1 - (top + LINE_HEIGHT) / h, "\n".join(caption),
+             fontsize=TEXT_FONT, va="top", linespacing=1.45, gid="caption")  # fmt: skip
+    return fig
+
+
+def _draw_table(
+    ax: Any, head: list[str], rows: list[list[str]], widths: list[int], font: float
+) -> None:
+    """A table filling ``ax``: ``head`` (bold, grey) over ``rows``; columns as wide as
+    ``widths`` [characters]; the first two columns (metric, unit) left-aligned."""
+    ax.axis("off")
+    table = ax.table(cellText=rows or [[""] * len(head)], colLabels=head, cellLoc="right",
+                     bbox=(0.0, 0.0, 1.0, 1.0))  # fmt: skip
+    table.auto_set_font_size(False)
+    table.set_fontsize(font)
+    head_lines = max(h.count("\n") for h in head) + 1
     for (r, c), cell in table.get_celld().items():
-        cell.set_width(chars[c] / sum(chars))
-        cell.set_height(row_h * (2 if r == 0 else 1))
+        cell.set_width(widths[c] / sum(widths))
+        cell.set_height(head_lines if r == 0 else 1.0)
         cell.set_linewidth(0.4)
         if r == 0:
             cell.set_facecolor("0.9")
             cell.set_text_props(weight="bold")
         if c < 2:
             cell.set_text_props(ha="left")
-    return fig
-
-
-def _two_lines(text: str) -> str:
-    """A long header on two lines, split at the space nearest its middle."""
-    if len(text) <= 14 or " " not in text:
-        return text
-    spaces = [k for k, ch in enumerate(text) if ch == " "]
-    k = min(spaces, key=lambda k: abs(k - len(text) / 2))
-    return text[:k] + "\n" + text[k + 1 :]
 
 
 @dataclass(frozen=True, eq=False)
@@ -158,7 +224,7 @@ def build_report(
 ) -> Report:
     """All pages for ``team`` and its replays ``runs`` (typically none, constant, dynamic), in
     the order of ``_PAGES``; the summary's text is ``intro`` and a line per page not drawn."""
-    header, rows = metrics_rows(labels, [r.metrics for r in runs], unit)
+    table = metrics_table(labels, [r.metrics for r in runs], unit)
     data = _Replays(team, runs, labels, unit)
     pages: list[Page] = []
     notes = list(intro)
@@ -168,7 +234,7 @@ def build_report(
             pages.append(got)
         elif got is not None:
             notes.append(got)
-    return Report(title, tuple(notes), header, rows, tuple(pages))
+    return Report(title, tuple(notes), table, tuple(pages))
 
 
 def _forcing_page(d: _Replays) -> _PageOrNote:
@@ -177,7 +243,7 @@ def _forcing_page(d: _Replays) -> _PageOrNote:
         "Training targets (eq. (3)), the trained mean with ± 2σ (predictive std, noise "
         "included) over the log-phase and over the phase, and an LWR fit on the same "
         "targets (cf. Fig. 1 of Fanger et al. 2016).",
-        figures.forcing_figure([forcing_curves(a, lwr=True) for a in d.team.agents]),
+        figures.forcing_figure([forcing_curves(a, lwr=True) for a in d.team.agents], unit=d.unit),
     )
 
 
@@ -326,14 +392,44 @@ _PAGES: tuple[Callable[[_Replays], _PageOrNote], ...] = (
 
 
 def pdf_bytes(report: Report) -> bytes:
-    """The report as a multi-page PDF: the summary page, then one page per figure."""
+    """The report as a multi-page PDF: the summary page, the metrics page, then one page per
+    figure with its heading above it and its caption below it (``framed``)."""
     buf = io.BytesIO()
     meta = dict(figures.METADATA["pdf"], Title=report.title)
     with mpl.rc_context(figures.STYLE), PdfPages(buf, metadata=meta) as pdf:
-        pdf.savefig(summary_figure(report.title, report.intro, report.header, report.rows))
+        pdf.savefig(summary_figure(report.title, report.intro))
+        pdf.savefig(metrics_figure(report.metrics))
         for page in report.pages:
-            pdf.savefig(page.figure)
+            with framed(page):
+                pdf.savefig(page.figure)
     return buf.getvalue()
+
+
+@contextlib.contextmanager
+def framed(page: Page) -> Iterator[Figure]:
+    """``page.figure`` as a PDF page, for as long as the context lasts: its title (the
+    figure's suptitle, else the page's heading) bold at the top left, and the page's caption
+    under the figure (wrapped to its width), both placed by the constrained layout so that
+    nothing overlaps them; afterwards the figure is as it was (the HTML writes the heading
+    and the caption as text)."""
+    fig = page.figure
+    w = float(fig.get_size_inches()[0])
+    title = fig.get_suptitle()
+    lines = textwrap.wrap(page.caption, int((w - 2 * PAGE_MARGIN) * CHARS_PER_INCH))
+    left = PAGE_MARGIN / w
+    fig.suptitle(title or page.heading, x=left, ha="left", fontsize=13, fontweight="bold")
+    caption = fig.supxlabel("\n".join(lines), x=left, ha="left", ma="left",
+                            fontsize=TEXT_FONT, linespacing=1.45)  # fmt: skip
+    caption.set_visible(True)
+    caption.set_in_layout(True)
+    try:
+        yield fig
+    finally:
+        caption.set_visible(False)
+        caption.set_in_layout(False)
+        rc = mpl.rcParams
+        fig.suptitle(title, x=0.5, ha="center", fontsize=rc["figure.titlesize"],
+                     fontweight=rc["figure.titleweight"])  # fmt: skip
 
 
 _CSS = """
@@ -358,18 +454,10 @@ def html_text(report: Report, dpi: float = 110.0) -> str:
         f"<title>{e(report.title)}</title><style>{_CSS}</style></head><body>",
         f"<h1>{e(report.title)}</h1>",
         f'<p class="intro">{e(chr(10).join(report.intro))}</p>',
-        "<h2>Metrics of the replays</h2>",
-        '<table class="metrics"><thead><tr>'
-        + "".join(f"<th>{e(h)}</th>" for h in report.header)
-        + "</tr></thead><tbody>",
+        f"<h2>{e(METRICS_HEADING)}</h2>",
+        *_html_tables(report.metrics),
+        f"<p>{e(METRICS_CAPTION)}</p>",
     ]
-    for row in report.rows:
-        cells = [
-            f'<td class="name">{e(v)}</td>' if c < 2 else f"<td>{e(v)}</td>"
-            for c, v in enumerate(row)
-        ]
-        out.append("<tr>" + "".join(cells) + "</tr>")
-    out.append("</tbody></table>")
     for page in report.pages:
         png = base64.b64encode(figures.figure_bytes(page.figure, "png", dpi)).decode("ascii")
         out += [
@@ -379,3 +467,40 @@ def html_text(report: Report, dpi: float = 110.0) -> str:
         ]
     out.append("</body></html>")
     return "\n".join(out) + "\n"
+
+
+def _html_tables(table: MetricsTable) -> list[str]:
+    """The metrics as HTML tables, a row per metric: the agents' (a header row of replays, each
+    over its agents' columns, and one of agents) and the team's (when it has rows)."""
+    e = html.escape
+    n = len(table.agents)
+    out = [
+        "<h3>Per agent</h3>",
+        '<table class="metrics"><thead><tr><th rowspan="2">metric</th><th rowspan="2">unit</th>'
+        + "".join(f'<th colspan="{n}">{e(r)}</th>' for r in table.replays)
+        + "</tr><tr>"
+        + "".join(f"<th>{e(a)}</th>" for _, a in table.columns)
+        + "</tr></thead><tbody>",
+        *_html_rows(table.agent_rows),
+        "</tbody></table>",
+    ]
+    if table.team_rows:
+        out += [
+            "<h3>Per team (its links)</h3>",
+            '<table class="metrics"><thead><tr><th>metric</th><th>unit</th>'
+            + "".join(f"<th>{e(r)}</th>" for r in table.replays)
+            + "</tr></thead><tbody>",
+            *_html_rows(table.team_rows),
+            "</tbody></table>",
+        ]
+    return out
+
+
+def _html_rows(rows: Sequence[MetricRow]) -> list[str]:
+    e = html.escape
+    return [
+        f'<tr><td class="name">{e(r.name)}</td><td class="name">{e(r.unit)}</td>'
+        + "".join(f"<td>{e(v)}</td>" for v in r.values)
+        + "</tr>"
+        for r in rows
+    ]

@@ -49,12 +49,29 @@ def _focus(ax: Any, c: ForcingCurves, d: int) -> None:
     ax.set_ylim(max(band_lo, lo - r) - 0.05 * r, min(band_hi, hi + r) + 0.05 * r)
 
 
+def _still_panel(ax: Any, c: ForcingCurves, d: int, unit: str) -> None:
+    """A dim that does not move: said in the panel, and a y-range as wide as the agent's
+    other (moving) dims' targets, so that its targets (noise, ~1e-9) stay a flat line at 0
+    instead of being magnified into apparent motion."""
+    moving = [k for k in range(c.Y.shape[1]) if c.still_range(k) is None]
+    half = max((float(np.max(np.abs(c.Y[:, k]))) for k in moving), default=0.0) or 1.0
+    ax.set_ylim(-1.1 * half, 1.1 * half)
+    ax.text(
+        0.5, 0.5, f"does not move (range {c.still_range(d):.2g} {unit}): not fitted, f = 0",
+        transform=ax.transAxes, ha="center", va="center", fontsize=8.5, color="0.25",
+        bbox={"fc": "white", "ec": "0.7", "pad": 3.0}, gid=f"still:{c.name}:{d}",
+    )  # fmt: skip
+
+
 @style.styled
-def forcing_figure(curves: Sequence[ForcingCurves], fig: style.Canvas | None = None) -> Figure:
+def forcing_figure(
+    curves: Sequence[ForcingCurves], fig: style.Canvas | None = None, unit: str = "units"
+) -> Figure:
     """Fig. 1: per agent and output dimension, the forcing targets (eq. (3)), the trained mean
     f (eq. (9)) with +- 2 sigma (eq. (10), noise included) over the log-phase s~ = ln s (left)
-    and over the phase s (right), and an LWR fit when the curves have one; an orientation's
-    rotation coordinates are dims of their own (after the positions)."""
+    and over the phase s in (0, s0] (right), and an LWR fit when the curves have one; an
+    orientation's rotation coordinates are dims of their own (after the positions). A dim that
+    does not move says so (its range of positions in ``unit``) on a fixed y-range."""
     rows = [(c, d) for c in curves for d in range(c.Y.shape[1])]
     canvas, root = style.open_canvas(fig, (10.0, 1.9 * len(rows) + 1.0))
     axs = canvas.subplots(len(rows), 2, sharex="col", squeeze=False)
@@ -72,7 +89,11 @@ def forcing_figure(curves: Sequence[ForcingCurves], fig: style.Canvas | None = N
             ax.scatter(
                 X, c.Y[:, d], s=5, color="k", alpha=0.6, lw=0, zorder=3, gid=f"targets:{key}"
             )
-            _focus(ax, c, d)
+            if c.still_range(d) is not None:
+                _still_panel(ax, c, d, unit)
+            else:
+                _focus(ax, c, d)
+            ax.set_xlim(xs[0], xs[-1])
         axs[r, 0].set_ylabel(f"{c.name} · {c.dim_name(d)}\nforcing term f")
     axs[0, 0].set_title(r"over the log-phase $\tilde{s} = \ln s$")
     axs[0, 1].set_title("over the phase $s$")
@@ -129,7 +150,7 @@ def reproduction_figure(
                 idx = thin_indices(y)
                 ax.plot(
                     run.t[idx], y[idx], color=color, ls=styles[k], zorder=3,
-                    gid=f"run:{k}:{name}:{d}",
+                    lw=style.agent_width(i, len(names)), gid=f"run:{k}:{name}:{d}",
                 )  # fmt: skip
                 vals.append(y)
         v = np.concatenate(vals)
@@ -176,7 +197,8 @@ def cooperation_figure(
         for i, a in enumerate(run.agents):
             y = getattr(a, key)
             idx = thin_indices(y)
-            ax.plot(run.t[idx], y[idx], color=f"C{i}", gid=f"{key}:{a.name}")
+            ax.plot(run.t[idx], y[idx], gid=f"{key}:{a.name}",
+                    **style.agent_line(i, len(names)))  # fmt: skip
         ax.set_ylabel({"kappa": r"$\kappa_i$", "sigma": r"$\hat\sigma_i \in [0, 1]$",
                        "eta": r"$\eta_i$"}[key])  # fmt: skip
         if key == "sigma":
@@ -186,7 +208,7 @@ def cooperation_figure(
         if key == "eta":
             ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 3))
     axs[-1].set_xlabel("time [s]")
-    style.add_legend(canvas, style.agent_handles(names))
+    style.add_legend(canvas, style.agent_handles(names, styled_lines=True))
     canvas.suptitle(title or f"Cooperation gains over time (replay: {label})")
     return root
 

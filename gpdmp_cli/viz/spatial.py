@@ -62,7 +62,7 @@ def paths_figure(
             idx = thin_indices(p[:, list(dims)])
             ax.plot(
                 *[p[idx, d] for d in dims], color=color, ls=styles[k], zorder=3,
-                gid=f"run:{k}:{name}",
+                lw=style.agent_width(i, len(names)), gid=f"run:{k}:{name}",
             )  # fmt: skip
     for k, run in enumerate(runs):
         end = run.t[-1] if t_end is None else min(t_end, run.t[-1])
@@ -83,7 +83,9 @@ def _formation_instants(
     ax: Any, run: ReplayData, k: int, ls: str, dims: tuple[int, ...], times: np.ndarray
 ) -> None:
     """The links of replay k (line style ls) at the samples nearest after ``times`` [s]; for
-    the first replay (k = 0) each instant is labelled just above the middle of the first link."""
+    the first replay (k = 0) each instant is labelled just above the middle of the first link,
+    a label that would overlap an earlier one a line higher (``label_levels``)."""
+    anchors = []
     for m_, tm in enumerate(times):
         s = min(int(np.searchsorted(run.t, tm)), run.t.size - 1)
         P = np.stack([a.position[s, list(dims)] for a in run.agents])
@@ -93,13 +95,46 @@ def _formation_instants(
                 *seg, color="0.25", ls=ls, lw=0.9, marker="o", ms=3,
                 gid=f"formation:{k}:{m_}:{li}",
             )  # fmt: skip
-        if k == 0:
-            at = P[run.links[0]].mean(axis=0) if run.links.shape[0] else P[0]
-            text = f"t = {run.t[s]:.3g} s"
-            if len(dims) == 3:
-                ax.text(*at, text, **_INSTANT_TEXT)
-            else:
-                ax.annotate(text, at, xytext=(0, 5), textcoords="offset points", **_INSTANT_TEXT)
+        at = P[run.links[0]].mean(axis=0) if run.links.shape[0] else P[0]
+        anchors.append((at, f"t = {run.t[s]:.3g} s"))
+    if k != 0:
+        return
+    if len(dims) == 3:
+        for at, text in anchors:
+            ax.text(*at, text, **_INSTANT_TEXT)
+        return
+    box = ax.dataLim
+    span = np.array([max(box.width, 1e-12), max(box.height, 1e-12)])
+    where = np.array([(at - (box.x0, box.y0)) / span for at, _ in anchors])
+    height_pt = ax.bbox.height * 72.0 / ax.get_figure(root=True).dpi
+    lifts = label_lifts(where)
+    for (at, text), lift in zip(anchors, lifts, strict=True):
+        ax.annotate(text, at, xytext=(0, 5 + lift * height_pt), textcoords="offset points",
+                    gid=f"instant:{text}", **_INSTANT_TEXT)  # fmt: skip
+
+
+#: A label of an instant covers LABEL_WIDTH x LABEL_HEIGHT of the axes (7 pt text, "t = 100 s",
+#: on a ~6 x 4 in panel: ~0.45 x 0.12 in, with room).
+LABEL_WIDTH, LABEL_HEIGHT = 0.11, 0.055
+
+
+def label_lifts(where: np.ndarray) -> list[float]:
+    """How far to raise each label at ``where`` (K, 2), its anchor in fractions of the axes,
+    also in fractions of the axes' height: 0, or just enough to clear every earlier label
+    that its box (LABEL_WIDTH x LABEL_HEIGHT above its anchor) would overlap. At "t = 0 s" and
+    "t = 25 s" of Exp 2's paths, a formation still near its start, the labels overlapped."""
+    bottoms: list[float] = []
+    clear = LABEL_HEIGHT * (1 - 1e-9)  # a label lifted by exactly LABEL_HEIGHT is clear
+    for k, (x, y) in enumerate(where):
+        bottom = float(y)
+        for _ in range(k):  # each lift clears one more label: at most k of them
+            hit = [bottoms[j] for j in range(k) if abs(x - where[j, 0]) < LABEL_WIDTH
+                   and abs(bottom - bottoms[j]) < clear]  # fmt: skip
+            if not hit:
+                break
+            bottom = max(hit) + LABEL_HEIGHT
+        bottoms.append(bottom)
+    return [b - float(y) for b, (_, y) in zip(bottoms, where, strict=True)]
 
 
 def _paths_handles(
@@ -156,6 +191,7 @@ def kappa_figure(
     ax.grid(False)
     ax.set_xlabel(r"$\sigma_i$ (normalised: $\sigma_n = 0$, $\sigma_f = 1$)")
     ax.set_ylabel(r"$\sigma_j$")
-    canvas.colorbar(im, ax=ax, label=r"$\kappa_i$")
+    bar = canvas.colorbar(im, ax=ax)
+    bar.ax.set_title(r"$\kappa_i$", fontsize=9)  # above the bar: a label beside it was cut
     canvas.suptitle(rf"$\kappa_i$ of eq. (16), $\kappa_{{\max}} = {kappa_max:g}$")
     return root

@@ -108,9 +108,27 @@ def add_legend(fig: Canvas, handles: list[Any], ncols: int = 1) -> None:
     fig.legend(handles=handles, loc="outside right upper", ncols=ncols)
 
 
-def agent_handles(names: Sequence[str]) -> list[Any]:
-    """One legend entry per agent, in its colour."""
-    return [Line2D([], [], color=f"C{i}", lw=2.5, label=n) for i, n in enumerate(names)]
+def agent_width(i: int, n: int) -> float:
+    """Line width [pt] of agent i of n: earlier agents wider, so that where two agents share a
+    value (Exp 2's tools on one arc in the yz-plane, equal gains) the later line lies inside the
+    earlier one instead of hiding it."""
+    return 1.2 + 1.0 * (n - 1 - i)
+
+
+def agent_line(i: int, n: int) -> dict[str, Any]:
+    """Colour, line style and width of agent i of n in a figure of one replay (the gains):
+    a style per agent as well as a colour, so that equal values stay apart."""
+    return {"color": f"C{i}", "ls": LINESTYLES[i % len(LINESTYLES)], "lw": agent_width(i, n)}
+
+
+def agent_handles(names: Sequence[str], styled_lines: bool = False) -> list[Any]:
+    """One legend entry per agent, in its colour (``styled_lines``: and its ``agent_line``)."""
+    n = len(names)
+    return [
+        Line2D([], [], label=name, **(agent_line(i, n) if styled_lines else
+                                      {"color": f"C{i}", "lw": 2.5}))
+        for i, name in enumerate(names)
+    ]  # fmt: skip
 
 
 def demo_handles(recorded: bool = False) -> list[Any]:

@@ -186,8 +186,8 @@ def test_report_pdf_and_html_for_sim2(tmp_path: Path) -> None:
     cache = tmp_path / "sim2_cache"
     assert f"cache: {cache}" in res.stdout and "recording and training" in res.stdout
     data = pdf.read_bytes()
-    # summary + forcing, reproduction, cooperation, formation, kappa (Sim 2 is 1-D: no paths)
-    assert data.startswith(b"%PDF") and pdf_pages(data) == 6
+    # summary, metrics + forcing, reproduction, cooperation, formation, kappa (1-D: no paths)
+    assert data.startswith(b"%PDF") and pdf_pages(data) == 7
     assert b"CreationDate" not in data
     (folder,) = cache.iterdir()
     replays = {p.name for p in folder.glob("replay-*.h5")}
@@ -206,7 +206,7 @@ def test_report_pdf_and_html_for_sim2(tmp_path: Path) -> None:
     for scheme in ("none", "constant", "dynamic"):
         with h5py.File(folder / f"replay-{scheme}-dt0.01.h5") as f:
             m = json.loads(f.attrs["metrics"])
-        assert f'<td class="name">{scheme}</td>' in text
+        assert f'<th colspan="2">{scheme}</th>' in text  # over its agents' columns
         for agent in ("agent1", "agent2"):
             assert f"<td>{m['agents'][agent]['tracking_rmse']:.4g}</td>" in text
         assert f"<td>{m['formation_error_max']:.4g}</td>" in text
@@ -391,4 +391,6 @@ def test_the_report_of_a_pose_pair_has_the_orientation_and_pose_pages(
     headings = re.findall(r"<h2>(.*?)</h2>", text)
     assert "Orientation" in headings and "Relative pose of the carried object" in headings
     assert "Tilt of the carried object" not in headings  # a pose link's turn is no tilt
-    assert "<th>orientation RMSE [deg]</th>" in text and "relative rotation max" in text
+    # a row per metric, its unit in a cell of its own
+    assert '<td class="name">orientation RMSE</td><td class="name">deg</td>' in text
+    assert '<td class="name">relative rotation max (pose links)</td><td class="name">deg' in text

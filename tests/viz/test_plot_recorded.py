@@ -89,17 +89,51 @@ def test_paths_draw_the_recorded_positions(sim3: dict[str, Any]) -> None:
     assert LEGEND in _legend(fig)
 
 
-def test_the_metrics_table_of_arms_is_in_mm() -> None:
-    from gpdmp_cli.viz.plotdata import metrics_rows
+def test_the_metrics_table_of_arms_is_in_mm_and_deg_with_a_row_per_metric() -> None:
+    """A team of arms with orientation and a pose link has 17 metrics: as columns their headers
+    overlapped on the page; as rows each carries its unit, lengths in mm, angles in deg."""
+    from gpdmp_cli.viz.metrics_table import metrics_table
+    from gpdmp_cli.viz.report import A4_LANDSCAPE, metrics_figure
 
-    m = {"agents": {"left": {"tracking_rmse": 4.189e-4, "tracking_rmse_all": 3.846e-4,
-                             "goal_error": 2.628e-4, "ik_residual_max": 3.5e-13,
-                             "joint_limit_violations": 0, "joint_velocity_violations": 0}},
-         "formation_error_max": 1.308e-5, "formation_error_rms": 4.0e-6}  # fmt: skip
-    header, rows = metrics_rows(["dynamic"], [m], "m")
-    assert header[2:5] == ["tracking RMSE [mm]", "RMSE all [mm]", "goal error [mm]"]
-    assert "IK residual max [mm]" in header and "formation max [mm]" in header
-    assert rows[0][2:5] == ["0.4189", "0.3846", "0.2628"]
+    agent = {"tracking_rmse": 4.189e-4, "tracking_rmse_all": 3.846e-4, "goal_error": 2.628e-4,
+             "orientation_tracking_rmse_deg": 0.00353, "orientation_goal_error_deg": 2.6e-4,
+             "ik_residual_max": 3.5e-13, "joint_limit_violations": 0,
+             "joint_velocity_violations": 0}  # fmt: skip
+    link = {"formation": "pose", "between": ["left", "right"], "tilt_max_deg": None,
+            "distance_error_max": 4.4e-6, "relative_position_error_max": 8.05e-5,
+            "relative_rotation_error_max_deg": 0.0046}  # fmt: skip
+    m = {"agents": {"left": agent, "right": agent}, "formation_error_max": 8.05e-5,
+         "formation_error_rms": 3.5e-5, "links": [link]}  # fmt: skip
+    # the paper's model replays Exp 3's pose link as a distance link: it tilts
+    paper = {**m, "links": [{"formation": "distance", "between": ["left", "right"],
+                             "tilt_max_deg": 42.9, "distance_error_max": 4.107e-3}]}  # fmt: skip
+    labels = ["none", "constant", "dynamic", "dynamic (paper's model)"]
+    table = metrics_table(labels, [m, m, m, paper], "m")
+    units = {r.name: r.unit for r in table.agent_rows + table.team_rows}
+    assert units == {
+        "tracking RMSE": "mm", "RMSE all (whole replay)": "mm", "goal error": "mm",
+        "orientation RMSE": "deg", "orientation goal error": "deg", "IK residual max": "mm",
+        "joint limit hits": "1", "joint velocity hits": "1", "formation error max": "mm",
+        "formation error RMS": "mm", "distance error max": "mm",
+        "tilt max (not pose links)": "deg", "relative position max (pose links)": "mm",
+        "relative rotation max (pose links)": "deg",
+    }  # fmt: skip
+    assert table.agent_rows[0].values[:2] == ("0.4189", "0.4189")
+    assert len(table.columns) == 8 and all(len(r.values) == 8 for r in table.agent_rows)
+    team = {r.name: r.values for r in table.team_rows}
+    assert team["relative position max (pose links)"] == ("0.0805",) * 3 + ("–",)
+    # a pose link's object turns as taught: no tilt; the paper's distance link tilts
+    assert team["tilt max (not pose links)"] == ("–",) * 3 + ("42.9",)
+    assert team["distance error max"] == ("0.0044",) * 3 + ("4.107",)
+    # on the page: every table inside the page's width, at a font no smaller than 6 pt
+    fig = metrics_figure(table)
+    assert tuple(fig.get_size_inches()) == A4_LANDSCAPE
+    for ax in fig.axes:
+        box = ax.get_position()
+        assert 0 < box.x0 and box.x1 < 1 and 0 < box.y0 and box.y1 < 1
+        (tab,) = ax.tables
+        sizes = {c.get_text().get_fontsize() for c in tab.get_celld().values()}
+        assert min(sizes) >= 6.0
 
 
 def test_the_reports_introduction_ends_at_a_whole_sentence() -> None:

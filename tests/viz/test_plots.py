@@ -22,15 +22,17 @@ from gpdmp_cli.errors import ConfigError
 from gpdmp_cli.io.model import read_model
 from gpdmp_cli.io.replay_file import ReplayData, read_replay
 from gpdmp_cli.viz import figures
+from gpdmp_cli.viz.metrics_table import metrics_table
 from gpdmp_cli.viz.plotdata import (
+    ForcingCurves,
     forcing_curves,
     kappa_grid,
-    metrics_rows,
     plane_axes,
     run_labels,
     thin_indices,
 )
-from gpdmp_cli.viz.report import build_report, html_text, pdf_bytes
+from gpdmp_cli.viz.report import Page, build_report, framed, html_text, pdf_bytes
+from gpdmp_cli.viz.spatial import LABEL_HEIGHT, LABEL_WIDTH, label_lifts
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -157,6 +159,27 @@ def test_forcing_figure_shows_the_models_targets_mean_band_and_lwr(sim2: dict[st
     assert abs(c.mean[0, 0]) < 0.05 * abs(c.mean[:, 0]).max()
     assert c.std is not None and c.std[0, 0] > 0.9 * a.signal_std[0]
     assert fig.axes[-2].get_xlabel().startswith("log-phase")
+    # the phase axis stays within (0, s0 = 1]: replays start at s0 and s only decays
+    assert fig.axes[-1].get_xlabel() == "phase $s$"
+    lo, hi = fig.axes[-1].get_xlim()
+    assert 0 < lo and hi == pytest.approx(1.0, abs=1e-12)
+    assert_drawn(fig)
+
+
+def test_a_dimension_that_does_not_move_says_so_on_a_sensible_range() -> None:
+    """Exp 2's x: forcing targets of ~1e-9 (noise, not fitted): autoscaled, the panel showed
+    them as a movement; now it says "does not move" on the moving dim's scale."""
+    X = np.linspace(-6.0, 0.0, 50)
+    rng = np.random.default_rng(0)
+    Y = np.c_[1e-9 * rng.standard_normal(50), 2e-3 * np.sin(X)]
+    mean = np.c_[np.zeros(50), 2e-3 * np.sin(X)]
+    c = ForcingCurves("left", "gp", X, mean, None, None, X, Y, still=(2.9e-7, None))
+    fig = figures.forcing_figure([c], unit="m")
+    texts = {t.get_gid(): t.get_text() for ax in fig.axes for t in ax.texts}
+    assert texts["still:left:0"] == "does not move (range 2.9e-07 m): not fitted, f = 0"
+    assert "still:left:1" not in texts
+    lo, hi = fig.axes[0].get_ylim()  # row 0, log-phase column
+    assert hi - lo > 1e-3  # the other dim's scale (2e-3), not the 1e-9 noise
     assert_drawn(fig)
 
 
@@ -208,6 +231,11 @@ def test_cooperation_figure_shows_kappa_sigma_eta_and_the_leader(sim2: dict[str,
     assert_array_equal(held, run.leader)
     assert set(np.unique(run.leader)) == {0, 1}  # Sim 2: the roles switch
     assert fig.axes[1].get_ylabel() == r"$\hat\sigma_i \in [0, 1]$"
+    # equal gains (Sim 2's eta is the same for both) stay apart: a style and width per agent
+    one, two = ln["eta:agent1"], ln["eta:agent2"]
+    assert_allclose(one.get_ydata(), two.get_ydata())
+    assert one.get_linestyle() != two.get_linestyle()
+    assert one.get_linewidth() > two.get_linewidth()
     assert_drawn(fig)
 
 
@@ -295,15 +323,56 @@ def test_figure_bytes_are_deterministic(sim2: dict[str, Any]) -> None:
         figures.figure_bytes(build(), "jpg")
 
 
-def test_metrics_rows_hold_every_agent_of_every_run(sim2: dict[str, Any]) -> None:
+def test_the_metrics_table_has_a_row_per_metric_and_a_column_per_agent(
+    sim2: dict[str, Any],
+) -> None:
     runs = sim2["runs"]
-    header, rows = metrics_rows(["constant", "dynamic"], [r.metrics for r in runs], "units")
-    assert header[:3] == ["replay", "agent", "tracking RMSE [units]"]
-    assert [r[:2] for r in rows] == [["constant", "agent1"], ["", "agent2"]] * 1 + [
-        ["dynamic", "agent1"],
-        ["", "agent2"],
-    ]
-    assert rows[2][2] == f"{runs[1].metrics['agents']['agent1']['tracking_rmse']:.4g}"
+    table = metrics_table(["constant", "dynamic"], [r.metrics for r in runs], "units")
+    assert table.columns == [("constant", "agent1"), ("constant", "agent2"),
+                             ("dynamic", "agent1"), ("dynamic", "agent2")]  # fmt: skip
+    rows = {r.name: r for r in table.agent_rows}
+    assert list(rows) == ["tracking RMSE", "RMSE all (whole replay)", "goal error"]
+    # a Cartesian team: every length in the recordings' unit, never metres
+    assert {r.unit for r in table.agent_rows + table.team_rows} == {"units"}
+    assert rows["tracking RMSE"].values[2] == (
+        f"{runs[1].metrics['agents']['agent1']['tracking_rmse']:.4g}"
+    )
+    team = {r.name: r.values for r in table.team_rows}
+    assert team["formation error max"] == tuple(
+        f"{r.metrics['formation_error_max']:.4g}" for r in runs
+    )
+
+
+def test_instant_labels_that_would_overlap_are_lifted_clear() -> None:
+    where = np.array([[0.1, 0.2], [0.12, 0.21], [0.6, 0.2], [0.11, 0.2]])
+    lifts = label_lifts(where)
+    assert lifts[0] == 0.0 and lifts[2] == 0.0  # alone
+    bottoms = where[:, 1] + lifts
+    for i in range(4):
+        for j in range(i):
+            apart = abs(where[i, 0] - where[j, 0]) >= LABEL_WIDTH
+            assert apart or abs(bottoms[i] - bottoms[j]) >= LABEL_HEIGHT - 1e-12, (i, j)
+    assert lifts[1] > 0 and lifts[3] > lifts[1]
+    # labels at one point (a formation that has not moved yet) stack, each exactly one label
+    # higher: a lift that rounds to just under LABEL_HEIGHT must not be taken for an overlap
+    # (it looped forever)
+    same = label_lifts(np.full((4, 2), [0.5, 0.1]))
+    assert_allclose(same, LABEL_HEIGHT * np.arange(4), rtol=0, atol=1e-12)
+
+
+def test_a_framed_page_has_its_title_and_caption_and_is_restored() -> None:
+    fig = figures.kappa_figure(*kappa_grid(1.0)[:2], 1.0)
+    size, title = tuple(fig.get_size_inches()), fig.get_suptitle()
+    page = Page("The dynamic coupling gain", "A caption " * 30, fig)
+    with framed(page) as f:
+        assert f.get_suptitle() == title
+        caption = f.get_supxlabel()
+        assert caption.replace("\n", " ").split() == page.caption.split()
+        assert max(len(line) for line in caption.splitlines()) < len(page.caption)  # wrapped
+        png = imread(io.BytesIO(figures.figure_bytes(f, "png", 60)))
+    assert tuple(fig.get_size_inches()) == size and fig.get_suptitle() == title
+    plain = imread(io.BytesIO(figures.figure_bytes(fig, "png", 60)))
+    assert png.shape == plain.shape and not np.array_equal(png, plain)  # the caption drawn
 
 
 @pytest.mark.slow
@@ -320,6 +389,6 @@ def test_report_pages_and_formats(sim2: dict[str, Any]) -> None:
     ]
     assert any("1-D" in line for line in report.intro)
     pdf = pdf_bytes(report)
-    assert pdf.startswith(b"%PDF") and len(re.findall(rb"/Type\s*/Page[^s]", pdf)) == 6
+    assert pdf.startswith(b"%PDF") and len(re.findall(rb"/Type\s*/Page[^s]", pdf)) == 7
     text = html_text(report, dpi=40)
     assert text.count('src="data:image/png;base64,') == 5 and "<table" in text
