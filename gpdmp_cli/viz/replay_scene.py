@@ -28,7 +28,7 @@ from gpdmp_cli.core.team.replay import ReplayResult
 from gpdmp_cli.core.team.team_metrics import link_errors, pose_errors
 from gpdmp_cli.robot.arms import ArmReplay
 from gpdmp_cli.robot.clearance import CollisionCheck
-from gpdmp_cli.viz.scene import PoseSignals
+from gpdmp_cli.viz.scene import MM_PER_M, PoseSignals
 from gpdmp_cli.viz.scene_events import (
     Contacts,
     Events,
@@ -37,9 +37,6 @@ from gpdmp_cli.viz.scene_events import (
     IKFlags,
     PushEvent,
 )
-
-#: Metres shown in millimetres in the pose links' plot (a team of arms).
-MM_PER_M = 1e3
 
 
 def stream_to_rerun(
@@ -93,13 +90,11 @@ def stream_to_rerun(
     measured_error = None
     if measured is not None:  # as metrics["closed_loop"]: the commands against the plant
         measured_error = np.linalg.norm(ro.x - measured, axis=2)
-        if unit == "mm":
-            measured_error = MM_PER_M * measured_error
     signals = Signals(
         t=ro.t, sigma=ro.sigma_hat, kappa=ro.kappa, eta=ro.eta, phase=ro.phase, leader=ro.leader,
         formation_error=result.formation_error, links=coop.links, distance=coop.distance,
         tilt=_tilt(shown, coop, pose), pose=pose, measured_error=measured_error,
-        measured_unit=unit,
+        length_unit=unit,
         clearance=None if clearance is None or not clearance.trace
         else ClearanceSignals(clearance.trace_t, clearance.trace),
     )  # fmt: skip

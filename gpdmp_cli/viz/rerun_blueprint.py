@@ -1,10 +1,11 @@
 """The default layout of the replay in the Rerun viewer, and its 3-D camera.
 
-Left: the 3-D scene, seen from the front (-y), 25 deg above and 20 deg to the side, at the
-distance that fits the scene (every arm link over the replay, the paths and the
-demonstrations, each with a margin) into a cone of 30 deg around the line of sight
-(``fit_camera``). Right, one column of plots over the whole replay (the x axis and the data
-range of each are [0, duration], not a window around the cursor):
+Left, on SCENE_SHARE of the window's width: the 3-D scene, seen from the front (-y), 25 deg
+above and 20 deg to the side, looking at the centre of the scene's box (every arm link over the
+replay, the paths and the demonstrations) from the distance at which those points, each with a
+margin, fill FILL of the panel's width or height, whichever binds first, through the viewer's
+own field of view (``fit_camera``). Right, one column of plots over the whole replay (the x
+axis and the data range of each are [0, duration], not a window around the cursor):
 
     σ̂ normalised uncertainty [1]       | cmd − measured [mm]  (closed loop: each agent's
                                            ‖x - measured‖, mm for arms, position unit else)
@@ -43,17 +44,27 @@ from gpdmp_cli.viz.scene import Signals
 #: Camera direction: azimuth from -y towards +x, elevation above the xy plane [deg].
 CAMERA_AZIMUTH_DEG = 20.0
 CAMERA_ELEVATION_DEG = 25.0
-#: The field of view the scene is fitted into [deg]: a cone well inside the viewer's own
-#: (~55 deg vertically, measured on a screenshot), so that a margin remains.
-CAMERA_FOV_DEG = 30.0
+#: The viewer's vertical field of view [deg]: Rerun's eye (``DEFAULT_FOV_Y`` = 55 deg in its
+#: spatial view; a screenshot of Exp 2 in rerun 0.47's web viewer agreed within the arms' radii).
+VIEWER_FOV_Y_DEG = 55.0
+#: The 3-D panel's share of the window's width (the plots get the rest): with half of it, as
+#: before, the panel was taller than wide and two arms side by side (wider than tall) filled a
+#: quarter of its height.
+SCENE_SHARE = (3, 2)
+#: Width / height of the 3-D panel in the default layout: 960 x 902 px (SCENE_SHARE of a
+#: 1600 x 1000 window, without the title and time bars) on the web viewer's screenshot.
+PANEL_ASPECT = 960 / 902
+#: The fraction of the panel's half-width or half-height, from its centre, that the farthest
+#: point with its margin reaches (whichever binds first): room for a label and the time bar.
+FILL = 0.85
 #: Room around the scene's points, as a fraction of their box's diagonal (link radii, markers):
-#: the box is grown by it on each side, and the camera keeps a ball of it around each point.
+#: the box is grown by it on each side, and the camera keeps it around each point.
 BOX_MARGIN = 0.05
 TITLES = {
     "sigma": "σ̂ normalised uncertainty [1]",
     "kappa": "κ coupling gain [1]",
     "eta": "η gain, eq. (6) [1]",
-    "formation_error": "formation error [m]",
+    "formation_error": "formation error [{unit}]",
     "tilt": "object tilt [deg]",
     "events": "leader and IK flags",
     "events_holds": "leader, IK flags, holds",
@@ -78,7 +89,7 @@ class Camera:
 class SceneLayout:
     """What the blueprint depends on: the replay's duration [s], the camera (None: rerun's
     default), the y range of each plot key of ``TITLES``, and which optional plots exist
-    (``length_unit``: of the pose links' relative position error; ``measured_unit``: of a
+    (``length_unit``: of the formation error, the pose links' relative position error and a
     closed-loop replay's commanded-vs-measured distance)."""
 
     duration: float | None = None
@@ -91,7 +102,6 @@ class SceneLayout:
     length_unit: str = "mm"
     has_measured: bool = False
     has_holds: bool = False
-    measured_unit: str = "mm"
     has_clearance: bool = False
 
 
@@ -117,29 +127,47 @@ def _margin(lo: np.ndarray, hi: np.ndarray) -> float:
     return BOX_MARGIN * max(float(np.linalg.norm(hi - lo)), 1e-3)
 
 
+def view_axes() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(d, right, up), unit vectors (3,) in the world frame: d from the look target to the eye
+    (CAMERA_AZIMUTH_DEG, CAMERA_ELEVATION_DEG), and the screen's right and up axes (z up)."""
+    az, el = np.radians(CAMERA_AZIMUTH_DEG), np.radians(CAMERA_ELEVATION_DEG)
+    d = np.array([np.sin(az) * np.cos(el), -np.cos(az) * np.cos(el), np.sin(el)])
+    right = np.cross(-d, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    return d, right, np.cross(right, -d)
+
+
 def fit_camera(points: np.ndarray) -> Camera:
-    """The camera (module docstring) looking at the centre c of the box around points (K, 3),
-    at the smallest distance s from c at which every ball of radius m = BOX_MARGIN × the box's
-    diagonal around a point lies in the cone of full angle CAMERA_FOV_DEG around the line of
-    sight. With d the unit direction to the eye, r = p - c, ρ = |r - (r.d) d| its distance
-    from that line and h = fov / 2: s >= r.d + ρ / tan h + m / sin h (the ball's distance to
-    the cone's surface, a sin h - ρ cos h with a = s - r.d, at least m). Fitted to the points,
-    not to the corners of their box, which lie far outside an arm seen from above the side."""
+    """The camera (module docstring) that frames points (K, 3): from the direction d of
+    ``view_axes``, at the smallest distance at which every point, grown by m = BOX_MARGIN x
+    its box's diagonal, is within FILL of the panel's half-width and half-height, looking at
+    the point that centres them on the panel.
+
+    With c the box's centre, r = p - c, the look target c + alpha right + beta up and the eye
+    s d from it, a point's depth is s - r.d and its offset on the screen axis a (right or up)
+    is r.a - alpha (resp. beta). A pinhole of half-angle h_a (tan h_up = tan(fov_y / 2),
+    tan h_right = PANEL_ASPECT tan h_up) shows it within FILL where
+    |r.a - alpha| + m <= k_a (s - r.d), k_a = FILL tan h_a. The smallest s for axis a is
+    (A + B + 2 m) / (2 k_a) at alpha = (A - B) / 2, with A = max(k_a r.d + r.a) and
+    B = max(k_a r.d - r.a) (the two sides balanced); s is the larger of the two axes'."""
     p = _finite_points(points)
     if p.shape[0] == 0:
         p = np.array(np.meshgrid(*[(-1.0, 1.0)] * 3)).T.reshape(-1, 3)
     lo, hi = p.min(axis=0), p.max(axis=0)
     c = 0.5 * (lo + hi)
     m = _margin(lo, hi)
-    az, el = np.radians(CAMERA_AZIMUTH_DEG), np.radians(CAMERA_ELEVATION_DEG)
-    d = np.array([np.sin(az) * np.cos(el), -np.cos(az) * np.cos(el), np.sin(el)])
-    h = np.radians(CAMERA_FOV_DEG) / 2.0
+    d, right, up = view_axes()
+    tan_up = np.tan(np.radians(VIEWER_FOV_Y_DEG) / 2.0)
     r = p - c
     along = r @ d
-    across = np.linalg.norm(r - along[:, None] * d, axis=1)
-    s = float(np.max(along + across / np.tan(h))) + m / np.sin(h)
-    eye = c + s * d
-    return Camera(tuple(map(float, eye)), tuple(map(float, c)))  # type: ignore[arg-type]
+    target, s = c.copy(), 0.0
+    for axis, tan_h in ((right, PANEL_ASPECT * tan_up), (up, tan_up)):
+        k = FILL * tan_h
+        A, B = float(np.max(k * along + r @ axis)), float(np.max(k * along - r @ axis))
+        target += 0.5 * (A - B) * axis
+        s = max(s, (A + B + 2.0 * m) / (2.0 * k))
+    eye = target + s * d
+    return Camera(tuple(map(float, eye)), tuple(map(float, target)))  # type: ignore[arg-type]
 
 
 def value_range(values: np.ndarray, *, floor: float | None = None) -> tuple[float, float] | None:
@@ -163,14 +191,17 @@ def scene_layout(
     signals: Signals, camera: Camera | None, has_pushes: bool, has_holds: bool = False
 ) -> SceneLayout:
     """The layout of a replay with ``signals``: its duration, the y ranges of its plots."""
-    data = {"kappa": signals.kappa, "formation_error": signals.formation_error}
-    ranges = {key: value_range(v, floor=0.0) for key, v in data.items()}
+    error = signals.length_scale * signals.formation_error
+    ranges = {key: value_range(v, floor=0.0) for key, v in
+              (("kappa", signals.kappa), ("formation_error", error))}  # fmt: skip
     ranges["eta"] = value_range(signals.eta)  # a constant η of 5e-4 is shown around it, not at 0
     ranges["sigma"] = ranges["phase"] = (-0.02, 1.02)  # both in [0, 1] by definition
     if signals.tilt is not None:
         ranges["tilt"] = value_range(signals.tilt, floor=0.0)
     if signals.measured_error is not None:
-        ranges["measured_error"] = value_range(signals.measured_error, floor=0.0)
+        ranges["measured_error"] = value_range(
+            signals.length_scale * signals.measured_error, floor=0.0
+        )
     pose = signals.pose
     if pose is not None:
         errors = [pose.orientation_error] + (
@@ -191,10 +222,9 @@ def scene_layout(
         has_pushes=has_pushes,
         has_orientation=pose is not None,
         has_pose_links=pose is not None and bool(pose.pose_link.any()),
-        length_unit=pose.length_unit if pose is not None else "mm",
+        length_unit=signals.length_unit,
         has_measured=signals.measured_error is not None,
         has_holds=has_holds,
-        measured_unit=signals.measured_unit,
         has_clearance=signals.clearance is not None,
     )
 
@@ -257,7 +287,9 @@ def default_blueprint(layout: SceneLayout | None = None) -> rrb.Blueprint:
     scene = rrb.Spatial3DView(
         origin="/", contents=["+ /**", "- /signals/**"], name="scene", eye_controls=eye
     )
-    error_title = TITLES["formation_error"] + (" and push ‖dx‖" if layout.has_pushes else "")
+    error_title = TITLES["formation_error"].format(unit=layout.length_unit) + (
+        " and push ‖dx‖" if layout.has_pushes else ""
+    )
     error = _plot(
         "formation_error",
         ["$origin/formation_error/**", "$origin/push/**"],
@@ -275,7 +307,7 @@ def default_blueprint(layout: SceneLayout | None = None) -> rrb.Blueprint:
     )
     sigma: rrb.Container | rrb.View = _plot("sigma", ["$origin/sigma/**"], layout)
     if layout.has_measured:
-        title = TITLES["measured_error"].format(unit=layout.measured_unit)
+        title = TITLES["measured_error"].format(unit=layout.length_unit)
         measured = _plot("measured_error", ["$origin/measured_error/**"], layout, title)
         sigma = rrb.Horizontal(sigma, measured, column_shares=[3, 2])
     rows: list[rrb.Container | rrb.View] = [
@@ -300,7 +332,7 @@ def default_blueprint(layout: SceneLayout | None = None) -> rrb.Blueprint:
         ),
     ]
     return rrb.Blueprint(
-        rrb.Horizontal(scene, rrb.Vertical(*rows), column_shares=[1, 1]),
+        rrb.Horizontal(scene, rrb.Vertical(*rows), column_shares=list(SCENE_SHARE)),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
         rrb.TimePanel(state="collapsed", timeline=TIMELINE),

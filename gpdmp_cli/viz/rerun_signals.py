@@ -106,7 +106,8 @@ def log_signals(
         for i, agent in enumerate(agents):
             style = rr.SeriesLines(names=agent.name, colors=agent_color(i))
             _series(rec, f"signals/{key}/{entity_part(agent.name)}", t, values[:, i], k, style)
-    per_link = {"formation_error": signals.formation_error, "tilt": signals.tilt}
+    scale = signals.length_scale
+    per_link = {"formation_error": scale * signals.formation_error, "tilt": signals.tilt}
     for key, link_values in per_link.items():
         if link_values is None:
             continue
@@ -122,7 +123,7 @@ def log_signals(
         for i, agent in enumerate(agents):
             style = rr.SeriesLines(names=agent.name, colors=agent_color(i))
             entity = f"signals/measured_error/{entity_part(agent.name)}"
-            _series(rec, entity, t, signals.measured_error[:, i], k, style)
+            _series(rec, entity, t, scale * signals.measured_error[:, i], k, style)
     if signals.clearance is not None:
         c = signals.clearance
         for j, (kind, d) in enumerate(c.distance.items()):
@@ -223,5 +224,5 @@ def log_events(
         rec.send_columns(
             entity,
             indexes=[rr.TimeColumn(TIMELINE, duration=t[[p.step for p in mine]])],
-            columns=rr.Scalars.columns(scalars=[p.size for p in mine]),
+            columns=rr.Scalars.columns(scalars=[signals.length_scale * p.size for p in mine]),
         )

@@ -27,6 +27,10 @@ def _array(value: object, what: str, ndim: int, *, finite: bool = True) -> np.nd
     return arr
 
 
+#: Metres shown in millimetres in the plots of a team of arms.
+MM_PER_M = 1e3
+
+
 @dataclass(frozen=True, eq=False)
 class SceneArm:
     """A robot arm drawn from its URDF.
@@ -198,8 +202,10 @@ class Signals:
     desired distances d_ij; tilt: (T, L) angle of each link against its offset [deg] (NaN
     allowed), or None (not drawn); pose: the orientation signals, or None (a position-only
     replay). measured_error: (T, N) a closed-loop replay's commanded-vs-measured distance
-    ‖x - measured‖ in ``measured_unit`` ("mm" for arms, else "units"), or None (open loop);
-    clearance: the arms' least distance per pair kind, or None (no arms).
+    ‖x - measured‖ in the position unit, or None (open loop); clearance: the arms' least
+    distance per pair kind, or None (no arms). length_unit: the unit the plots show the
+    formation error, the pushes and measured_error in: "mm" for arms (positions in metres,
+    plotted times ``length_scale``), else the positions' own ("units").
     """
 
     t: np.ndarray
@@ -214,8 +220,13 @@ class Signals:
     tilt: np.ndarray | None = None
     pose: PoseSignals | None = None
     measured_error: np.ndarray | None = None
-    measured_unit: str = "mm"
+    length_unit: str = "units"
     clearance: ClearanceSignals | None = None
+
+    @property
+    def length_scale(self) -> float:
+        """Plotted length per position unit: MM_PER_M for "mm" (arms), else 1."""
+        return MM_PER_M if self.length_unit == "mm" else 1.0
 
     def __post_init__(self) -> None:
         t = _array(self.t, "t", 1)
@@ -259,6 +270,15 @@ class Signals:
                     f"measured_error must be ({n_t}, {n_agents}), got {measured.shape}"
                 )
             object.__setattr__(self, "measured_error", measured)
+        if self.length_unit not in ("mm", "units"):
+            raise ReplayError(
+                f'length_unit must be "mm" (arms) or "units", got {self.length_unit!r}'
+            )
+        if self.pose is not None and self.pose.length_unit != self.length_unit:
+            raise ReplayError(
+                f"the pose links' errors are in {self.pose.length_unit!r}, the other lengths in "
+                f"{self.length_unit!r}; pass one unit (Signals(length_unit=...))"
+            )
         for key, arr in per_agent.items():
             object.__setattr__(self, key, arr)
         object.__setattr__(self, "t", t)

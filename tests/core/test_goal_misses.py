@@ -49,4 +49,6 @@ def test_an_arms_miss_is_said_in_mm() -> None:
     arm = GoalMiss("left", 0.00657, 1e-3, "duration", 284.7, metres=True)
     assert arm.describe().startswith("agent 'left' ends 6.57 mm from its goal (more than 1 mm)")
     plain = GoalMiss("a", 0.5, 0.2, "held")
-    assert plain.describe().startswith("agent 'a' ends 0.5 from its goal (more than 0.2)")
+    assert plain.describe().startswith(
+        "agent 'a' ends 0.5 units from its goal (more than 0.2 units)"
+    )

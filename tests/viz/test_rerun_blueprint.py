@@ -1,5 +1,6 @@
-"""Tests of gpdmp_cli.viz.rerun_blueprint: the fitted camera (checked by the angles a point is
-seen under from the eye, not by the fitting formula), the y ranges, the scene's box."""
+"""Tests of gpdmp_cli.viz.rerun_blueprint: the fitted camera (checked by projecting the points
+through a pinhole built here from the eye and target, not by the fitting formula), the y ranges,
+the scene's box."""
 
 from __future__ import annotations
 
@@ -15,24 +16,33 @@ from gpdmp_cli.viz.rerun_blueprint import (
     BOX_MARGIN,
     CAMERA_AZIMUTH_DEG,
     CAMERA_ELEVATION_DEG,
-    CAMERA_FOV_DEG,
+    FILL,
+    PANEL_ASPECT,
+    VIEWER_FOV_Y_DEG,
     Camera,
     fit_camera,
     scene_box,
     value_range,
 )
 
-HALF_FOV = np.radians(CAMERA_FOV_DEG) / 2.0
+TAN_UP = np.tan(np.radians(VIEWER_FOV_Y_DEG) / 2.0)
 
 
-def _angles(camera: Camera, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The angle [rad] between the line of sight and the ray to each point (K, 3) from the eye,
-    and the distance [position unit] from the eye to each point."""
+def screen(camera: Camera, points: np.ndarray, grow: float = 0.0) -> np.ndarray:
+    """(K, 4) where each point (K, 3), grown by ``grow`` on the screen's axes, reaches on the
+    panel: its right, left, top and bottom edges as fractions of the half-width and half-height
+    from the centre (1: the panel's edge), through a pinhole at the eye looking at the target
+    (z up, VIEWER_FOV_Y_DEG high, PANEL_ASPECT wide)."""
     eye, target = np.array(camera.position), np.array(camera.look_target)
-    axis = (target - eye) / np.linalg.norm(target - eye)
+    forward = (target - eye) / np.linalg.norm(target - eye)
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
     ray = points - eye
-    across = np.linalg.norm(np.cross(ray, axis), axis=1)
-    return np.arctan2(across, ray @ axis), np.linalg.norm(ray, axis=1)  # atan2: exact near 0
+    depth = ray @ forward
+    x, y = ray @ right, ray @ up
+    wx, wy = depth * TAN_UP * PANEL_ASPECT, depth * TAN_UP
+    return np.c_[(x + grow) / wx, (x - grow) / wx, (y + grow) / wy, (y - grow) / wy]
 
 
 def _corners(lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
@@ -40,19 +50,38 @@ def _corners(lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
                      for z in (lower[2], upper[2])])  # fmt: skip
 
 
-def test_every_corner_of_a_box_is_inside_the_view_cone() -> None:
-    """Two arms' worth of box, given by its corners: each corner is seen under at most half
-    the field of view (15 deg) from the eye, the farthest one at exactly that angle minus its
-    margin ball."""
+def _check_framed(camera: Camera, points: np.ndarray) -> np.ndarray:
+    """Every point with its margin within FILL of the panel, the binding ones at FILL on both
+    sides of the binding axis (the eye looks at the scene's centre on the panel and is as close
+    as that allows); returns the points' extent (right, left, top, bottom) without margin."""
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    margin = BOX_MARGIN * max(float(np.linalg.norm(hi - lo)), 1e-3)
+    edges = screen(camera, points, margin)
+    eye, target = np.array(camera.position), np.array(camera.look_target)
+    assert np.all((points - eye) @ (target - eye) > 0)  # every point in front of the eye
+    reach = np.array([edges[:, 0].max(), -edges[:, 1].min(), edges[:, 2].max(),
+                      -edges[:, 3].min()])  # fmt: skip
+    # float64 geometry: 1e-9 of the panel
+    assert np.all(reach <= FILL + 1e-9), reach
+    binding = 0 if max(reach[:2]) >= max(reach[2:]) else 2
+    assert_allclose(reach[binding : binding + 2], FILL, rtol=0, atol=1e-9)
+    return reach
+
+
+def test_the_camera_frames_two_arms_to_fill_the_panel() -> None:
+    """Two arms' worth of box (1.2 m apart, 1 m tall), given by its corners: they reach FILL of
+    the panel's width on both sides, and more than half of its height."""
     lower, upper = np.array([-1.2, -0.4, -0.05]), np.array([1.2, 0.5, 1.0])
     corners = _corners(lower, upper)
     camera = fit_camera(corners)
-    angle, dist = _angles(camera, corners)
-    assert np.all(angle <= HALF_FOV)
-    margin = BOX_MARGIN * np.linalg.norm(upper - lower)
-    # float64 trigonometry: 1e-9 rad
-    assert_allclose(np.max(angle + np.arcsin(margin / dist)), HALF_FOV, rtol=0, atol=1e-9)
-    assert_allclose(camera.look_target, (lower + upper) / 2, rtol=0, atol=1e-12)
+    reach = _check_framed(camera, corners)
+    assert min(reach[2:]) > 0.5, reach  # the issue's target: at least half of the panel
+    # the look target is the box's centre moved across the line of sight only (to centre the
+    # projection): it lies on the line from the eye through a point of the box's centre line
+    eye, target = np.array(camera.position), np.array(camera.look_target)
+    centre = (lower + upper) / 2
+    d = (eye - target) / np.linalg.norm(eye - target)
+    assert abs((target - centre) @ d) < 1e-12 * np.linalg.norm(eye - target)
 
 
 def test_the_eye_is_in_front_above_and_to_the_side() -> None:
@@ -72,23 +101,23 @@ POINTS = arrays(
 
 @settings(max_examples=examples(300), deadline=None)
 @given(points=POINTS)
-def test_every_point_and_its_margin_ball_is_inside_the_view_cone(points: np.ndarray) -> None:
+def test_every_point_and_its_margin_is_inside_the_panel_as_close_as_allowed(
+    points: np.ndarray,
+) -> None:
     camera = fit_camera(points)
+    eye = np.array(camera.position)
     lo, hi = points.min(axis=0), points.max(axis=0)
     margin = BOX_MARGIN * max(float(np.linalg.norm(hi - lo)), 1e-3)
-    angle, dist = _angles(camera, points)
-    assert np.all(dist > margin)  # the eye is outside every ball
-    seen = angle + np.arcsin(margin / dist)  # the angle under which each ball's far edge is
-    assert np.all(seen <= HALF_FOV + 1e-9)
-    # as close as that allows: the worst ball touches the cone (else it is needlessly far)
-    assert_allclose(seen.max(), HALF_FOV, rtol=0, atol=1e-9)
+    assert np.all(np.linalg.norm(points - eye, axis=1) > margin)  # the eye is outside the scene
+    _check_framed(camera, points)
 
 
 def test_nan_points_are_ignored_and_no_points_give_a_default() -> None:
     points = np.array([[0.0, 0.0, 0.0], [1.0, 2.0, 3.0], [np.nan, 0.0, 0.0]])
     assert fit_camera(points) == fit_camera(points[:2])
-    empty = fit_camera(np.full((2, 3), np.nan))
-    assert_allclose(empty.look_target, [0.0, 0.0, 0.0])
+    empty = fit_camera(np.full((2, 3), np.nan))  # frames the cube [-1, 1]^3
+    assert empty == fit_camera(_corners(-np.ones(3), np.ones(3)))
+    _check_framed(empty, _corners(-np.ones(3), np.ones(3)))
     lower, upper = scene_box(np.full((2, 3), np.nan))
     assert lower.tolist() == [-1.0] * 3 and upper.tolist() == [1.0] * 3
 

@@ -85,7 +85,7 @@ def _scene(oriented: bool) -> tuple[list[SceneAgent], Signals]:
         t=t, sigma=np.full((T, 2), 0.5), kappa=np.ones((T, 2)), eta=np.full((T, 2), 5e-4),
         phase=np.exp(-t)[:, None].repeat(2, axis=1), leader=np.zeros(T, dtype=np.int64),
         formation_error=error, links=np.array([[0, 1]]), distance=np.array([LENGTH]),
-        pose=pose,
+        pose=pose, length_unit="mm",  # positions in metres: lengths plotted in mm
     )  # fmt: skip
     return agents, signals
 
@@ -147,6 +147,19 @@ def test_an_oriented_replay_has_tool_frames_a_box_and_the_orientation_signals(
     assert not _column(chunks, "/object/a-b", "LineStrips3D:strips")  # ... instead of the bar
     unit = TITLES["relative_position_error"].format(unit="mm")
     assert {TITLES["orientation_error"], unit, TITLES["relative_rotation_error"]} <= _titles(path)
+
+
+def test_lengths_of_a_team_in_metres_are_plotted_in_mm(saved: dict[str, Any]) -> None:
+    """The scene's positions are in metres (length_unit "mm"): the formation error is logged
+    and titled in mm, as the pose links' relative position error is."""
+    path, chunks = saved["pose"]
+    _, signals = _scene(True)
+    logged = np.array(_column(chunks, "/signals/formation_error/a-b", "Scalars:scalars"))
+    # the min/max bins keep the peak: exactly 1000 x the error in metres (float64 both)
+    assert_allclose(logged.max(), 1e3 * signals.formation_error.max(), rtol=1e-12)
+    assert TITLES["formation_error"].format(unit="mm") in _titles(path)
+    with pytest.raises(ReplayError, match="the pose links' errors are in 'mm'"):
+        Signals(**{**vars(signals), "length_unit": "units"})
 
 
 def test_a_position_only_replay_has_none_of_them(saved: dict[str, Any]) -> None:

@@ -30,7 +30,7 @@ from rerun.chunk import RrdReader
 import gpdmp_cli.viz.rerun_sinks as sinks
 import gpdmp_cli.viz.rerun_stream as rerun_stream
 from gpdmp_cli.errors import ReplayError
-from gpdmp_cli.viz.rerun_blueprint import CAMERA_FOV_DEG, TITLES
+from gpdmp_cli.viz.rerun_blueprint import FILL, PANEL_ASPECT, TITLES, VIEWER_FOV_Y_DEG
 from gpdmp_cli.viz.rerun_robot import link_positions, load_robot
 from gpdmp_cli.viz.rerun_stream import (
     SIGNAL_RATE,
@@ -403,7 +403,8 @@ def test_blueprint_has_the_scene_and_one_plot_per_signal(saved: dict[str, Any]) 
         name: (v["ViewBlueprint:class_identifier"][0], v["ViewBlueprint:space_origin"][0])
         for name, v in views.items()
     }
-    error_title = TITLES["formation_error"] + " and push ‖dx‖"  # the scene has a push
+    # the scene has a push; its signals are in the default unit, "units" (not metres)
+    error_title = TITLES["formation_error"].format(unit="units") + " and push ‖dx‖"
     plots = {TITLES[k] for k in ("sigma", "kappa", "eta", "tilt", "phase")} | {error_title}
     assert kinds == {"scene": ("3D", "/")} | {n: ("TimeSeries", "/signals") for n in plots} | {
         TITLES["events"]: ("StateTimeline", "/signals")
@@ -427,7 +428,8 @@ def test_blueprint_has_the_scene_and_one_plot_per_signal(saved: dict[str, Any]) 
 
 def test_the_camera_sees_the_whole_robot_and_every_path(saved: dict[str, Any]) -> None:
     """Every link frame of the arm (at each scene frame) and every path and demonstration
-    sample lies inside the view cone (CAMERA_FOV_DEG) of the stored default camera."""
+    sample lies inside the 3-D panel (VIEWER_FOV_Y_DEG high, PANEL_ASPECT wide) seen from the
+    stored default camera, and the farthest ones reach FILL of it."""
     eye_controls = _blueprint_views(saved["path"])["scene"]
     eye = np.array(eye_controls["EyeControls3D:position"][0])
     target = np.array(eye_controls["EyeControls3D:look_target"][0])
@@ -440,12 +442,20 @@ def test_the_camera_sees_the_whole_robot_and_every_path(saved: dict[str, Any]) -
         pad = np.zeros((a.x.shape[0], 3 - a.x.shape[1]))
         points += [np.c_[a.x, pad]] + [np.c_[p, pad] for p, _ in a.demos]
     p = np.concatenate(points) - eye
-    axis = (target - eye) / np.linalg.norm(target - eye)
-    angle = np.degrees(np.arccos(np.clip(p @ axis / np.linalg.norm(p, axis=1), -1.0, 1.0)))
-    # float32 storage of the camera: 1e-4 deg of slack
-    assert angle.max() <= CAMERA_FOV_DEG / 2 + 1e-4
-    # and the camera is not simply far away: the box's margin leaves the scene > 60 % of it
-    assert angle.max() > 0.6 * CAMERA_FOV_DEG / 2
+    forward = (target - eye) / np.linalg.norm(target - eye)
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    tan_up = np.tan(np.radians(VIEWER_FOV_Y_DEG) / 2)
+    depth = p @ forward
+    reach = np.c_[np.abs(p @ right) / (depth * tan_up * PANEL_ASPECT), np.abs(p @ up) / (
+        depth * tan_up)]  # fmt: skip
+    assert np.all(depth > 0)
+    # inside FILL (the box's margin keeps the points, float32 in the file, well inside it)
+    assert reach.max() <= FILL
+    # and the camera is not simply far away: beside the margin (5 % of the box's diagonal
+    # around each point) the scene reaches 0.68 of the panel here
+    assert reach.max() > 0.6
 
 
 def test_file_passes_rrd_verify(saved: dict[str, Any], tmp_path: Path) -> None:

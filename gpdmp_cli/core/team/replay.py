@@ -391,7 +391,7 @@ class GoalMiss:
         if self.metres:
             dist = f"{1e3 * self.error:.3g} mm from its goal (more than {1e3 * self.limit:.3g} mm)"
         else:
-            dist = f"{self.error:.3g} from its goal (more than {self.limit:.3g})"
+            dist = f"{self.error:.3g} units from its goal (more than {self.limit:.3g} units)"
         head = f"agent {self.agent!r} ends {dist}"
         if self.cause == "duration":
             return (
