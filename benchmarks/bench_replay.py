@@ -35,7 +35,7 @@ from gpdmp_cli.pipeline.record import record_files
 from gpdmp_cli.pipeline.replay import ReplayOptions, joint_metrics, replay_files
 from gpdmp_cli.pipeline.train import train_files
 from gpdmp_cli.robot.arms import solve_arms
-from gpdmp_cli.viz.replay_scene import stream_to_rerun
+from gpdmp_cli.viz.rerun.replay_scene import stream_to_rerun
 
 
 def quiet(_: str) -> None:

@@ -19,7 +19,7 @@ def inspect(
     its entities, time span and how to open it)."""
     if file.suffix == ".rrd":
         from gpdmp_cli.io.run_ids import run_id_of
-        from gpdmp_cli.viz.rrd_info import describe_rrd
+        from gpdmp_cli.viz.rerun.rrd_info import describe_rrd
 
         lines = describe_rrd(file)
         run = run_id_of(file, ".rrd")

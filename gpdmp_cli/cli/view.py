@@ -19,7 +19,7 @@ def view(
 ) -> None:
     """Open a .rrd in Rerun's viewer (the `rerun` executable beside this Python, else on PATH);
     it needs a display."""
-    from gpdmp_cli.viz.rerun_sinks import viewer_executable
+    from gpdmp_cli.viz.rerun.sinks import viewer_executable
 
     if not file.is_file():
         raise ReplayError(f"{file}: no such file; write it with gpdmp replay (--rrd FILE)")

@@ -448,7 +448,7 @@ def replay_files(
             "name for the tool poses of a team with orientation"
         )
     if mode != "none":
-        from gpdmp_cli.viz.rerun_sinks import check_sink  # rerun: not for --rerun none
+        from gpdmp_cli.viz.rerun.sinks import check_sink  # rerun: not for --rerun none
 
         check_sink(mode, Path("replay.rrd") if mode == "save" else None, opts.url)
     outs, rrd, csvs = _outputs(team, opts, mode, robots)
@@ -537,7 +537,7 @@ class _Scene:
     def stream(self, mode: str, path: Path | None, run_id: str) -> None:
         """The Rerun scene in ``mode`` (to ``path`` for "save"), with the run id as its
         recording id."""
-        from gpdmp_cli.viz.replay_scene import stream_to_rerun
+        from gpdmp_cli.viz.rerun.replay_scene import stream_to_rerun
 
         def served(url_: str) -> None:
             self.echo(f"serving the replay to Rerun viewers at {url_} (Ctrl-C to stop)")
@@ -590,7 +590,7 @@ def _write(
         tmp = run.temp_for(rrd)
         try:
             scene.stream("save", Path(tmp), run.run_id)
-        except OSError as exc:  # the .rrd's bytes could not be written (viz.rerun_sinks)
+        except OSError as exc:  # the .rrd's bytes could not be written (viz.rerun.sinks)
             raise write_error(rrd, exc) from None
         if run_id_of(tmp, ".rrd") != run.run_id:
             raise ReplayError(f"the Rerun file {rrd} could not be written completely (disk "

@@ -368,7 +368,7 @@ def test_the_pose_figure_is_the_replays_own_relative_pose_error(pair: dict[str, 
 
 def test_the_replay_scene_of_the_pose_pair_draws_its_orientation(pair: dict[str, Path]) -> None:
     """The replay's .rrd has the tool frames, the box and the orientation signals, and no tilt
-    plot: the object of a pose link turns as taught (gpdmp_cli.viz.replay_scene)."""
+    plot: the object of a pose link turns as taught (gpdmp_cli.viz.rerun.replay_scene)."""
     entities: dict[str, set[str]] = {}
     for chunk in RrdReader(pair["rrd"]).stream().to_chunks():
         names = set(chunk.to_record_batch().schema.names)

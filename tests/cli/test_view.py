@@ -57,7 +57,7 @@ def test_view_runs_the_viewer_on_the_file(tmp_path: Path, monkeypatch: pytest.Mo
     fake = tmp_path / "rerun"
     fake.write_text(f'#!/bin/sh\necho "$@" > {seen}\n')
     fake.chmod(0o755)
-    import gpdmp_cli.viz.rerun_sinks as sinks
+    import gpdmp_cli.viz.rerun.sinks as sinks
 
     monkeypatch.setattr(sinks, "viewer_executable", lambda: str(fake))
     res = run("view", f)
@@ -69,7 +69,7 @@ def test_view_errors_are_one_line(tmp_path: Path, monkeypatch: pytest.MonkeyPatc
     res = run("view", tmp_path / "none.rrd")
     assert res.exit_code == 1 and "no such file" in res.stderr
     f = _rrd(tmp_path / "r.rrd")
-    import gpdmp_cli.viz.rerun_sinks as sinks
+    import gpdmp_cli.viz.rerun.sinks as sinks
 
     monkeypatch.setattr(sinks, "viewer_executable", lambda: None)
     res = run("view", f)

@@ -312,7 +312,7 @@ def test_every_file_kind_to_every_command(sim: Path, tmp_path: Path) -> None:
                 p.unlink()
     assert outcomes[("train", "demos")] == 0 and outcomes[("replay", "model")] == 0
     assert outcomes[("record", "config")] == 0
-    assert outcomes[("inspect", "rrd")] == 0  # gpdmp inspect describes a .rrd (viz.rrd_info)
+    assert outcomes[("inspect", "rrd")] == 0  # gpdmp inspect describes a .rrd (viz.rerun.rrd_info)
 
 
 def test_demos_without_their_config_name_the_fix(sim: Path, tmp_path: Path) -> None:

@@ -1,4 +1,4 @@
-"""Tests of gpdmp_cli.viz.rerun_blueprint: the fitted camera (checked by projecting the points
+"""Tests of gpdmp_cli.viz.rerun.blueprint: the fitted camera (checked by projecting the points
 through a pinhole built here from the eye and target, not by the fitting formula), the y ranges,
 the scene's box."""
 
@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from numpy.testing import assert_allclose
 
-from gpdmp_cli.viz.rerun_blueprint import (
+from gpdmp_cli.viz.rerun.blueprint import (
     BOX_MARGIN,
     CAMERA_AZIMUTH_DEG,
     CAMERA_ELEVATION_DEG,

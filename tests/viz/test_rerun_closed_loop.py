@@ -20,8 +20,8 @@ from gpdmp_cli.core.team.replay import replay
 from gpdmp_cli.pipeline.closed_loop import GoalChange, Hold, Plant, closed_loop
 from gpdmp_cli.pipeline.record import ingest
 from gpdmp_cli.pipeline.train import train_team
-from gpdmp_cli.viz.replay_scene import stream_to_rerun
-from gpdmp_cli.viz.rerun_blueprint import TITLES
+from gpdmp_cli.viz.rerun.blueprint import TITLES
+from gpdmp_cli.viz.rerun.replay_scene import stream_to_rerun
 
 REPO = Path(__file__).resolve().parents[2]
 DURATION, DT = 8.0, 0.01  # [s]: short and coarse, so that the test stays fast

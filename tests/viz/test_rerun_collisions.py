@@ -16,8 +16,8 @@ from rerun.chunk import RrdReader
 from gpdmp_cli.robot.clearance import check_collisions
 from gpdmp_cli.robot.collision import arm_capsules, arm_points
 from gpdmp_cli.testing.elbow_scene import DT, elbow_scene
-from gpdmp_cli.viz.rerun_collisions import COLLISION_RED, log_contacts, shown_at
-from gpdmp_cli.viz.scene_events import Contacts
+from gpdmp_cli.viz.rerun.collisions import COLLISION_RED, log_contacts, shown_at
+from gpdmp_cli.viz.rerun.scene_events import Contacts
 
 
 def test_contact_shapes_are_the_colliding_capsules_when_they_collide() -> None:
@@ -77,7 +77,7 @@ def test_the_colliding_links_are_drawn_red_while_they_collide(tmp_path: Path) ->
 
 def test_the_floor_and_obstacles_are_drawn_as_what_they_are(tmp_path: Path) -> None:
     from gpdmp_cli.core.team.model import Obstacle, Scene
-    from gpdmp_cli.viz.rerun_collisions import log_scene
+    from gpdmp_cli.viz.rerun.collisions import log_scene
 
     scene = Scene(floor=0.1, obstacles=(
         Obstacle("box", (0, 0.3, 0.6), (0, 0.3, 0.6), 0.0, (0.15, 0.1, 0.2), (0, 0, 0.5)),

@@ -1,5 +1,5 @@
-"""Tests of the orientation in the Rerun scene (gpdmp_cli.viz.rerun_pose, the pose signals of
-viz.rerun_signals and the orientation row of viz.rerun_blueprint): an oriented replay saved as
+"""Tests of the orientation in the Rerun scene (gpdmp_cli.viz.rerun.pose, the pose signals of
+viz.rerun.signals and the orientation row of viz.rerun.blueprint): an oriented replay saved as
 .rrd and read back has a tool frame per agent, a box for its pose link and the orientation
 signals; the same replay without orientation has none of them (its bar and plots as before).
 
@@ -23,10 +23,10 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from gpdmp_cli.core.demos.demo import Demonstration
 from gpdmp_cli.errors import ReplayError
-from gpdmp_cli.viz.replay_scene import demo_angle_deg
-from gpdmp_cli.viz.rerun_blueprint import TITLES
-from gpdmp_cli.viz.rerun_pose import AXIS_FRACTION, BOX_THICKNESS, BOX_WIDTH, object_box
-from gpdmp_cli.viz.rerun_stream import (
+from gpdmp_cli.viz.rerun.blueprint import TITLES
+from gpdmp_cli.viz.rerun.pose import AXIS_FRACTION, BOX_THICKNESS, BOX_WIDTH, object_box
+from gpdmp_cli.viz.rerun.replay_scene import demo_angle_deg
+from gpdmp_cli.viz.rerun.stream import (
     PoseSignals,
     SceneAgent,
     Signals,

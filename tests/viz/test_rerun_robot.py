@@ -1,4 +1,4 @@
-"""Tests of gpdmp_cli.viz.rerun_robot: the link frames against Pinocchio's forward kinematics,
+"""Tests of gpdmp_cli.viz.rerun.robot: the link frames against Pinocchio's forward kinematics,
 the joint deadband against its promise, and the arms' tint read back from a saved .rrd."""
 
 from __future__ import annotations
@@ -18,14 +18,14 @@ from rerun.chunk import RrdReader
 
 from gpdmp_cli.robot import ROBOT_NAMES, RobotModel, tool_positions
 from gpdmp_cli.robot import load_robot as load_model
-from gpdmp_cli.viz.rerun_robot import (
+from gpdmp_cli.viz.rerun.robot import (
     GREY_SPREAD,
     deadband_rows,
     link_names,
     link_positions,
     load_robot,
 )
-from gpdmp_cli.viz.rerun_stream import PALETTE, SceneAgent, SceneArm, Signals, stream_replay
+from gpdmp_cli.viz.rerun.stream import PALETTE, SceneAgent, SceneArm, Signals, stream_replay
 
 #: A base pose with every coordinate non-zero [m, rad], so that a wrong frame order shows.
 BASE = (0.3, -0.2, 0.1, 0.1, -0.2, 0.7)

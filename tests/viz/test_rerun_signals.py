@@ -1,4 +1,4 @@
-"""Tests of gpdmp_cli.viz.rerun_signals.minmax_indices against a brute-force per-bin loop, and
+"""Tests of gpdmp_cli.viz.rerun.signals.minmax_indices against a brute-force per-bin loop, and
 of what its result promises: each bin's extremes at their own sample, gaps kept."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from examples import examples
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gpdmp_cli.viz.rerun_signals import minmax_indices
+from gpdmp_cli.viz.rerun.signals import minmax_indices
 
 
 def _reference(values: list[float], k: int) -> list[int]:

@@ -1,4 +1,4 @@
-"""Tests of gpdmp_cli.viz.rerun_stream: a replay saved as .rrd and read back, and its errors.
+"""Tests of gpdmp_cli.viz.rerun.stream: a replay saved as .rrd and read back, and its errors.
 
 The scene: agent "left" is a UR5 (example-robot-data) driven by a sinusoidal q, agent "right" is
 a planar Cartesian agent (n = 2), one link between them; 2 s at 1 kHz, scene at 50 Hz, signals
@@ -27,12 +27,13 @@ import rerun as rr
 from numpy.testing import assert_allclose, assert_array_equal
 from rerun.chunk import RrdReader
 
-import gpdmp_cli.viz.rerun_sinks as sinks
-import gpdmp_cli.viz.rerun_stream as rerun_stream
+import gpdmp_cli.viz.rerun.sinks as sinks
+import gpdmp_cli.viz.rerun.stream as rerun_stream
 from gpdmp_cli.errors import ReplayError
-from gpdmp_cli.viz.rerun_blueprint import FILL, PANEL_ASPECT, TITLES, VIEWER_FOV_Y_DEG
-from gpdmp_cli.viz.rerun_robot import link_positions, load_robot
-from gpdmp_cli.viz.rerun_stream import (
+from gpdmp_cli.viz.rerun.blueprint import FILL, PANEL_ASPECT, TITLES, VIEWER_FOV_Y_DEG
+from gpdmp_cli.viz.rerun.robot import link_positions, load_robot
+from gpdmp_cli.viz.rerun.scene_events import Events, IKFlags, PushEvent
+from gpdmp_cli.viz.rerun.stream import (
     SIGNAL_RATE,
     SceneAgent,
     SceneArm,
@@ -42,7 +43,6 @@ from gpdmp_cli.viz.rerun_stream import (
     every,
     stream_replay,
 )
-from gpdmp_cli.viz.scene_events import Events, IKFlags, PushEvent
 
 RATE = 1000.0  # control rate [Hz]
 DISPLAY = 50.0  # scene rate [Hz]

@@ -14,7 +14,7 @@ from gpdmp_cli.core.team.cooperation import Cooperation
 #: The control step of the robots [s] (1 kHz) and the rate of the Rerun scene [Hz].
 CONTROL_DT = 1e-3
 DISPLAY_RATE = 50.0
-#: Default rate [Hz] of the signals' min/max bins in Rerun (measured in ``viz.rerun_signals``).
+#: Default rate [Hz] of the signals' min/max bins in Rerun (measured in ``viz.rerun.signals``).
 SIGNAL_RATE = 100.0
 #: Default [ik] min_distance [m]: the clearance below which a replay warns. 3 cm covers the
 #: capsules' own error against the real links (they are drawn ~1-2 cm outside the public link

@@ -27,8 +27,8 @@ import numpy as np
 import rerun as rr
 
 from gpdmp_cli.core.demos.quaternion import matrix_from_quat, quat_from_matrix
-from gpdmp_cli.viz.rerun_robot import entity_part
-from gpdmp_cli.viz.rerun_style import RADIUS_FRACTION, error_colors
+from gpdmp_cli.viz.rerun.robot import entity_part
+from gpdmp_cli.viz.rerun.style import RADIUS_FRACTION, error_colors
 
 #: The tool frame's axes are this fraction of the scene's diagonal D long: 0.16 m for two
 #: arms (D ~ 2 m; Exp 3: 0.157 m), of which the wrist's geometry hides the first ~7 cm (at

@@ -34,10 +34,10 @@ import numpy as np
 import rerun as rr
 
 from gpdmp_cli.core.team.model import SIGNAL_RATE
-from gpdmp_cli.viz.rerun_robot import entity_part, link_part
-from gpdmp_cli.viz.rerun_style import PALETTE, TIMELINE, agent_color, link_color, pale
-from gpdmp_cli.viz.scene import PoseSignals, SceneAgent, Signals
-from gpdmp_cli.viz.scene_events import Events, change_steps, ik_state_label
+from gpdmp_cli.viz.rerun.robot import entity_part, link_part
+from gpdmp_cli.viz.rerun.scene import PoseSignals, SceneAgent, Signals
+from gpdmp_cli.viz.rerun.scene_events import Events, change_steps, ik_state_label
+from gpdmp_cli.viz.rerun.style import PALETTE, TIMELINE, agent_color, link_color, pale
 
 __all__ = ["SIGNAL_RATE", "log_events", "log_signals", "minmax_indices"]
 

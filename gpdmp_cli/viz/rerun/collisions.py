@@ -20,9 +20,9 @@ import numpy as np
 import rerun as rr
 from scipy.spatial.transform import Rotation
 
-from gpdmp_cli.viz.rerun_robot import entity_part
-from gpdmp_cli.viz.rerun_style import TIMELINE
-from gpdmp_cli.viz.scene_events import Contacts
+from gpdmp_cli.viz.rerun.robot import entity_part
+from gpdmp_cli.viz.rerun.scene_events import Contacts
+from gpdmp_cli.viz.rerun.style import TIMELINE
 
 #: The obstacles' and the floor's colour (RGBA: a muted sand, partly transparent).
 SCENE_COLOR = np.array([170, 150, 120, 110], dtype=np.uint8)

@@ -5,7 +5,7 @@ One timeline ``time`` (a duration, seconds since ``t[0]``). What is logged at wh
 - the 3-D scene at the display rate (every ``stride``-th control sample, stride = round(control
   rate / display rate), plus always the last sample): joints, tool markers (and tool frames),
   the object's bar (or box);
-- the continuous signals at ``signal_rate`` as per-bin min/max (``viz.rerun_signals``: every
+- the continuous signals at ``signal_rate`` as per-bin min/max (``viz.rerun.signals``: every
   spike kept at its true time and height), discrete events (leader, IK flags, pushes) at their
   exact control step;
 - static, once: the URDF geometry, the paths (at the display stride) and the demonstrations.
@@ -15,7 +15,7 @@ a link:
 
     /                                 ViewCoordinates RIGHT_HAND_Z_UP (static)
     /<a>/<robot>/...                  URDF geometry (rerun's URDF loader), frames "<a>/<link>",
-                                      tinted in the agent's colour (``viz.rerun_robot``)
+                                      tinted in the agent's colour (``viz.rerun.robot``)
     /<a>/tf_static                    the URDF's joint origins (static Transform3D)
     /<a>/base                         static Transform3D "tf#/" -> "<a>/<root link>" = T_world_base
     /<a>/joints/<joint>               Transform3D of each actuated joint (display rate)
@@ -32,12 +32,12 @@ a link:
                                       demonstration k: static LineStrips3D; Points3D of the
                                       training samples (mask True) and of the filtered-out ones
     /<a>/tool_frame                   Arrows3D of the tool frame's axes (display rate; agents
-                                      with orientation, ``viz.rerun_pose``)
+                                      with orientation, ``viz.rerun.pose``)
     /object/<a>-<b>                   LineStrips3D bar between a and b (display rate), green at
                                       zero error, red at ERROR_RED_FRACTION * max(d) of
                                       formation error or at TILT_RED_DEG of tilt (the worse);
                                       a pose link's: a Boxes3D that turns with the grasp
-                                      (``viz.rerun_pose``)
+                                      (``viz.rerun.pose``)
     /signals/{sigma,kappa,eta,phase}/<a>, /signals/{formation_error,tilt}/<a>-<b>
                                       Scalars (min/max per bin at signal_rate), styled by
                                       static SeriesLines; tilt [deg] only when the signals
@@ -55,9 +55,9 @@ a link:
     /signals/push/<a>                 Scalars ‖dx‖ at each push's step (SeriesPoints)
 
 Positions are in the world frame, in the position unit of the model (metres for arms); radii
-are fractions of the scene's bounding-box diagonal (``viz.rerun_style.RADIUS_FRACTION``).
+are fractions of the scene's bounding-box diagonal (``viz.rerun.style.RADIUS_FRACTION``).
 Demonstrations are drawn with the scene's stride. Joint values are not clamped to the URDF
-limits: the robot shows what was commanded. The default blueprint (``viz.rerun_blueprint``)
+limits: the robot shows what was commanded. The default blueprint (``viz.rerun.blueprint``)
 frames the scene's points and shows the whole replay in every plot.
 """
 
@@ -73,11 +73,11 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from gpdmp_cli.errors import ReplayError
-from gpdmp_cli.viz.rerun_blueprint import SceneLayout, fit_camera, scene_box, scene_layout
-from gpdmp_cli.viz.rerun_blueprint import default_blueprint as _blueprint
-from gpdmp_cli.viz.rerun_collisions import log_contacts, log_scene
-from gpdmp_cli.viz.rerun_pose import log_object_box, log_tool_frame, object_box
-from gpdmp_cli.viz.rerun_robot import (
+from gpdmp_cli.viz.rerun.blueprint import SceneLayout, fit_camera, scene_box, scene_layout
+from gpdmp_cli.viz.rerun.blueprint import default_blueprint as _blueprint
+from gpdmp_cli.viz.rerun.collisions import log_contacts, log_scene
+from gpdmp_cli.viz.rerun.pose import log_object_box, log_tool_frame, object_box
+from gpdmp_cli.viz.rerun.robot import (
     LoadedRobot,
     entity_part,
     link_part,
@@ -85,9 +85,11 @@ from gpdmp_cli.viz.rerun_robot import (
     load_robot,
     log_robot,
 )
-from gpdmp_cli.viz.rerun_signals import SIGNAL_RATE, log_events, log_signals
-from gpdmp_cli.viz.rerun_sinks import RrdFile, check_sink, open_sink, serve_until_interrupted
-from gpdmp_cli.viz.rerun_style import (
+from gpdmp_cli.viz.rerun.scene import PoseSignals, SceneAgent, SceneArm, Signals
+from gpdmp_cli.viz.rerun.scene_events import Events
+from gpdmp_cli.viz.rerun.signals import SIGNAL_RATE, log_events, log_signals
+from gpdmp_cli.viz.rerun.sinks import RrdFile, check_sink, open_sink, serve_until_interrupted
+from gpdmp_cli.viz.rerun.style import (
     FILTERED_GREY,
     PALETTE,
     RADIUS_FRACTION,
@@ -97,8 +99,6 @@ from gpdmp_cli.viz.rerun_style import (
     muted,
     pale,
 )
-from gpdmp_cli.viz.scene import PoseSignals, SceneAgent, SceneArm, Signals
-from gpdmp_cli.viz.scene_events import Events
 
 __all__ = [
     "PALETTE",
@@ -211,7 +211,7 @@ def stream_replay(
 
 
 def default_blueprint(layout: SceneLayout | None = None) -> rrb.Blueprint:
-    """The default layout (``viz.rerun_blueprint``); without ``layout``, rerun's camera and
+    """The default layout (``viz.rerun.blueprint``); without ``layout``, rerun's camera and
     every plot over all its data."""
     return _blueprint(layout)
 
@@ -373,7 +373,7 @@ def _log_object(
 ) -> None:
     """The held object: one bar per link between the two agents, coloured by the worse of its
     formation error (red at ``_object_red_at``) and its tilt (red at TILT_RED_DEG); a pose
-    link's object is a box (``viz.rerun_pose``), coloured by the worse of its relative
+    link's object is a box (``viz.rerun.pose``), coloured by the worse of its relative
     position error (its formation error) and its relative rotation error."""
     red_at = _object_red_at(signals)
     pose = signals.pose

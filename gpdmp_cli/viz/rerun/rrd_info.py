@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 
 from gpdmp_cli.errors import ModelFileError
-from gpdmp_cli.viz.rerun_sinks import viewer_executable
+from gpdmp_cli.viz.rerun.sinks import viewer_executable
 
-#: The entity roots of gpdmp's scene (``viz.rerun_stream``), in the order they are listed.
+#: The entity roots of gpdmp's scene (``viz.rerun.stream``), in the order they are listed.
 ROOTS = ("arms and agents", "object", "signals", "other")
 
 

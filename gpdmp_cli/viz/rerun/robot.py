@@ -28,8 +28,8 @@ import rerun as rr
 from scipy.spatial.transform import Rotation
 
 from gpdmp_cli.errors import ReplayError
-from gpdmp_cli.viz.rerun_style import TIMELINE
-from gpdmp_cli.viz.scene import SceneArm
+from gpdmp_cli.viz.rerun.scene import SceneArm
+from gpdmp_cli.viz.rerun.style import TIMELINE
 
 
 def entity_part(name: str) -> str:
@@ -118,7 +118,7 @@ def log_robot(
     hidden = collision_path(robot)
     with _ros_package_path(robot.arm.urdf_path):
         # the model without its collision geometry (drawn over the visual one it would hide
-        # the arm's colour; gpdmp's check draws what collides, viz.rerun_collisions)
+        # the arm's colour; gpdmp's check draws what collides, viz.rerun.collisions)
         rec.send_chunks(robot.tree.stream().filter(content=["+ /**", f"- {hidden}/**"]))
         if color is not None:
             _tint(rec, robot.tree, color, hidden)

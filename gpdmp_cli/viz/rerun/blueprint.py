@@ -38,8 +38,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import rerun.blueprint as rrb
 
-from gpdmp_cli.viz.rerun_style import TIMELINE
-from gpdmp_cli.viz.scene import Signals
+from gpdmp_cli.viz.rerun.scene import Signals
+from gpdmp_cli.viz.rerun.style import TIMELINE
 
 #: Camera direction: azimuth from -y towards +x, elevation above the xy plane [deg].
 CAMERA_AZIMUTH_DEG = 20.0

@@ -1,6 +1,6 @@
 """The discrete events of a replay that the Rerun stream logs at their exact control step.
 
-Plain validated containers, numpy only (like ``viz.scene``), so that building them does not
+Plain validated containers, numpy only (like ``viz.rerun.scene``), so that building them does not
 import rerun. The leader changes come from ``Signals.leader``; what is here is what the
 signals do not hold: the pushes, each arm's IK flags and, of a closed-loop replay, the holds
 and the goal changes. Shapes: T control samples, n

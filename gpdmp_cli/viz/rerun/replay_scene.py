@@ -1,6 +1,6 @@
 """The replay's Rerun scene from a replay result: each agent's reached path (the arm's tool
 positions where it has one), its demonstrations and arm, the cooperation signals and the
-events (pushes, IK flags), handed to :func:`gpdmp_cli.viz.rerun_stream.stream_replay`. With
+events (pushes, IK flags), handed to :func:`gpdmp_cli.viz.rerun.stream.stream_replay`. With
 orientation, each agent's reached orientation (an arm's from its forward kinematics, else the
 reproduced one) and the orientation signals (``pose_signals``); the tilt of a pose link, whose
 object is taught to turn, is not an error and is left out. Of a closed-loop replay
@@ -28,8 +28,8 @@ from gpdmp_cli.core.team.replay import ReplayResult
 from gpdmp_cli.core.team.team_metrics import link_errors, pose_errors
 from gpdmp_cli.robot.arms import ArmReplay
 from gpdmp_cli.robot.clearance import CollisionCheck
-from gpdmp_cli.viz.scene import MM_PER_M, PoseSignals
-from gpdmp_cli.viz.scene_events import (
+from gpdmp_cli.viz.rerun.scene import MM_PER_M, PoseSignals
+from gpdmp_cli.viz.rerun.scene_events import (
     Contacts,
     Events,
     GoalChange,
@@ -53,12 +53,12 @@ def stream_to_rerun(
     signal_rate: float | None = None,
     clearance: CollisionCheck | None = None,
 ) -> dict[str, float]:
-    """Send the replay to Rerun (see ``gpdmp_cli.viz.rerun_stream`` for the modes and the
+    """Send the replay to Rerun (see ``gpdmp_cli.viz.rerun.stream`` for the modes and the
     rates: display_rate [Hz] of the 3-D scene, signal_rate [Hz] of the signals' min/max bins,
     None: its default); clearance: the arms' ``robot.clearance.CollisionCheck`` (None: not
     plotted); timings [s]."""
-    from gpdmp_cli.viz.rerun_stream import SceneAgent, SceneArm, Signals, stream_replay
-    from gpdmp_cli.viz.scene import ClearanceSignals
+    from gpdmp_cli.viz.rerun.scene import ClearanceSignals
+    from gpdmp_cli.viz.rerun.stream import SceneAgent, SceneArm, Signals, stream_replay
 
     ro = result.rollout
     quats = reached_quats(result, arms)
