@@ -72,6 +72,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from gpdmp_cli.core.team.model import OBJECT_RADIUS_FRACTION
 from gpdmp_cli.errors import ReplayError
 from gpdmp_cli.viz.rerun.blueprint import SceneLayout, fit_camera, scene_box, scene_layout
 from gpdmp_cli.viz.rerun.blueprint import default_blueprint as _blueprint
@@ -183,7 +184,7 @@ def stream_replay(
                               diagonal)  # fmt: skip
             if agent.quat is not None:
                 log_tool_frame(rec, agent.name, agent.x, agent.quat, t_scene, idx, diagonal)
-        _log_object(rec, agents, signals, t_scene, idx, diagonal)
+        _log_object(rec, agents, signals, t_scene, idx, diagonal, scene)
         _log_goal_changes(rec, agents, events, t_all, diagonal)
         if events.contacts is not None:
             log_contacts(rec, events.contacts, t_all, idx)
@@ -370,9 +371,12 @@ def _log_object(
     t_scene: rr.TimeColumn,
     idx: np.ndarray,
     diagonal: float,
+    scene: Any = None,
 ) -> None:
     """The held object: one bar per link between the two agents, coloured by the worse of its
-    formation error (red at ``_object_red_at``) and its tilt (red at TILT_RED_DEG); a pose
+    formation error (red at ``_object_red_at``) and its tilt (red at TILT_RED_DEG) — for arms
+    (``scene`` given) as thick as the collision check's object (``[scene] object_radius``,
+    default OBJECT_RADIUS_FRACTION of the link's distance), else a thin line; a pose
     link's object is a box (``viz.rerun.pose``), coloured by the worse of its relative
     position error (its formation error) and its relative rotation error."""
     red_at = _object_red_at(signals)
@@ -395,6 +399,8 @@ def _log_object(
             badness = np.where(np.isnan(tilt), badness, np.fmax(badness, tilt))
         colors = error_colors(badness, 1.0)
         radius = RADIUS_FRACTION["object"] * diagonal
+        if scene is not None and signals.distance[link] > 0:  # arms: the check's body
+            radius = scene.object_radius or OBJECT_RADIUS_FRACTION * float(signals.distance[link])
         rec.log(ea, rr.LineStrips3D.from_fields(radii=radius), static=True)
         rec.send_columns(
             ea, indexes=[t_scene], columns=rr.LineStrips3D.columns(strips=strips, colors=colors)
