@@ -42,6 +42,7 @@ returns float64 throughout:
 from __future__ import annotations
 
 import datetime as _dt
+import functools
 import json
 import math
 import warnings
@@ -59,6 +60,7 @@ from gpdmp_cli.core.team.replay import ReplayResult
 from gpdmp_cli.core.team.team_metrics import link_errors
 from gpdmp_cli.errors import GpdmpError, GpdmpWarning, ModelFileError
 from gpdmp_cli.io.atomic import atomic_h5, write_bytes_atomic
+from gpdmp_cli.io.h5chunks import DeflatedSeries
 from gpdmp_cli.io.h5util import open_gpdmp_h5
 from gpdmp_cli.io.run_ids import set_problems
 
@@ -102,7 +104,8 @@ def write_replay(
     outputs: the run's other files (``run_outputs``, checked by ``set_problems``)."""
     ro = result.rollout
     st = result.settings
-    with atomic_h5(path, FORMAT) as f:
+    with atomic_h5(path, FORMAT) as f, DeflatedSeries() as series:
+        put = functools.partial(_put, series)
         f.attrs["cooperation"] = st.cooperation.scheme
         f.attrs["dt"] = st.dt
         f.attrs["duration"] = st.duration
@@ -115,34 +118,34 @@ def write_replay(
         f.attrs["run_outputs"] = json.dumps([dict(o) for o in outputs])
         for i, name in enumerate(team.names):
             g = f.create_group(f"agents/{name}")
-            _put(g, "t", ro.t, exact=True)
-            _put(g, "x", ro.x[:, i], exact=True)
-            _put(g, "xd", ro.xd[:, i])
-            _put(g, "phase", ro.phase[:, i])
-            _put(g, "sigma", ro.sigma_hat[:, i])
-            _put(g, "kappa", ro.kappa[:, i])
-            _put(g, "eta", ro.eta[:, i])
-            _put(g, "c", ro.c[:, i])
+            put(g, "t", ro.t, exact=True)
+            put(g, "x", ro.x[:, i], exact=True)
+            put(g, "xd", ro.xd[:, i])
+            put(g, "phase", ro.phase[:, i])
+            put(g, "sigma", ro.sigma_hat[:, i])
+            put(g, "kappa", ro.kappa[:, i])
+            put(g, "eta", ro.eta[:, i])
+            put(g, "c", ro.c[:, i])
             g["goal"] = st.goal[i]
             g["start"] = st.start[i]
             if result.measured is not None:
-                _put(g, "x_measured", result.measured[:, i], exact=True)
+                put(g, "x_measured", result.measured[:, i], exact=True)
             if ro.quat is not None and st.goal_quat is not None and st.start_quat is not None:
-                _put(g, "quat", ro.quat[:, i], exact=True)
+                put(g, "quat", ro.quat[:, i], exact=True)
                 g["goal_quat"] = st.goal_quat[i]
                 g["start_quat"] = st.start_quat[i]
             arm = arms[i] if arms is not None else None
             if arm is not None:
-                _put(g, "q", arm.q)
-                _put(g, "ik_residual", arm.residual)
-                _put(g, "p_tool", arm.p_tool, exact=True)
-                _put(g, "ik_converged", arm.converged)
-                _put(g, "at_limit", arm.at_limit)
-                _put(g, "velocity_exceeded", arm.velocity_exceeded)
+                put(g, "q", arm.q)
+                put(g, "ik_residual", arm.residual)
+                put(g, "p_tool", arm.p_tool, exact=True)
+                put(g, "ik_converged", arm.converged)
+                put(g, "at_limit", arm.at_limit)
+                put(g, "velocity_exceeded", arm.velocity_exceeded)
                 if ro.quat is not None and arm.quat_tool is not None:
-                    _put(g, "quat_tool", arm.quat_tool, exact=True)
+                    put(g, "quat_tool", arm.quat_tool, exact=True)
                     if arm.orientation_error is not None:
-                        _put(g, "ik_orientation_error", arm.orientation_error)
+                        put(g, "ik_orientation_error", arm.orientation_error)
                 g.attrs["robot"] = arm.robot.name
                 g.attrs["joint_names"] = json.dumps(list(arm.robot.joint_names))
         tg = f.create_group("team")
@@ -150,34 +153,36 @@ def write_replay(
         tg.attrs["formation"] = json.dumps(list(coop.kinds))
         tg.attrs["handover_rate"] = coop.handover_rate
         tg.attrs["certainty_floor"] = coop.certainty_floor
-        _put(tg, "leader", ro.leader)
+        put(tg, "leader", ro.leader)
         tg["links"] = coop.links.astype(np.int64).reshape(-1, 2)
         tg["distance"] = coop.distance
-        _put(tg, "formation_error", result.formation_error)
+        put(tg, "formation_error", result.formation_error)
         if coop.offset is not None:
             reached = ro.x.copy()
             for i, arm in enumerate(arms or ()):
                 if arm is not None:
                     reached[:, i] = arm.p_tool
             tg["offset"] = coop.offset
-            _put(tg, "tilt", link_errors(reached, coop).tilt_deg)
+            put(tg, "tilt", link_errors(reached, coop).tilt_deg)
         if coop.relative_position is not None and coop.relative_rotation is not None:
             tg["relative_position"] = coop.relative_position
             tg["relative_rotation"] = coop.relative_rotation
 
 
-def _put(g: h5py.Group, name: str, a: np.ndarray, exact: bool = False) -> None:
+def _put(
+    series: DeflatedSeries, g: h5py.Group, name: str, a: np.ndarray, exact: bool = False
+) -> None:
     """A time series into ``g``: chunked and compressed (gzip level 1 with byte shuffle:
-    standard HDF5, readable by every tool); float64 stored as float32 unless ``exact`` (time
-    and the positions the metrics are computed on stay float64)."""
+    standard HDF5, readable by every tool; the chunks deflated in threads, ``io.h5chunks``);
+    float64 stored as float32 unless ``exact`` (time and the positions the metrics are
+    computed on stay float64)."""
     a = np.asarray(a)
     if a.size < COMPRESS_MIN:
         g[name] = a
         return
     if not exact and a.dtype == np.float64:
         a = a.astype(np.float32)
-    g.create_dataset(name, data=a, chunks=True, compression="gzip", compression_opts=1,
-                     shuffle=True)  # fmt: skip
+    series.put(g, name, a)
 
 
 def _get(g: h5py.Group, name: str) -> np.ndarray:
