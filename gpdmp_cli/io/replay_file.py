@@ -60,8 +60,7 @@ from gpdmp_cli.core.team.replay import ReplayResult
 from gpdmp_cli.core.team.team_metrics import link_errors
 from gpdmp_cli.errors import GpdmpError, GpdmpWarning, ModelFileError
 from gpdmp_cli.io.atomic import atomic_h5, write_bytes_atomic
-from gpdmp_cli.io.h5chunks import DeflatedSeries
-from gpdmp_cli.io.h5util import open_gpdmp_h5
+from gpdmp_cli.io.h5util import DeflatedSeries, open_gpdmp_h5
 from gpdmp_cli.io.run_ids import set_problems
 
 FORMAT = "gpdmp-replay"
@@ -173,7 +172,8 @@ def _put(
     series: DeflatedSeries, g: h5py.Group, name: str, a: np.ndarray, exact: bool = False
 ) -> None:
     """A time series into ``g``: chunked and compressed (gzip level 1 with byte shuffle:
-    standard HDF5, readable by every tool; the chunks deflated in threads, ``io.h5chunks``);
+    standard HDF5, readable by every tool; the chunks deflated in threads by
+    ``io.h5util.DeflatedSeries``);
     float64 stored as float32 unless ``exact`` (time and the positions the metrics are
     computed on stay float64)."""
     a = np.asarray(a)

@@ -1,5 +1,5 @@
-"""io.h5chunks: the chunks it deflates in threads are the bytes HDF5's own filter pipeline
-writes, so the file reads back the same in any HDF5 tool."""
+"""io.h5util.DeflatedSeries: the chunks it deflates in threads are the bytes HDF5's own
+filter pipeline writes, so the file reads back the same in any HDF5 tool."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import h5py
 import numpy as np
 import pytest
 
-from gpdmp_cli.io.h5chunks import DeflatedSeries
+from gpdmp_cli.io.h5util import DeflatedSeries
 
 
 def _series(rng: np.random.Generator) -> dict[str, np.ndarray]:
