@@ -50,7 +50,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 import typer
 
 from gpdmp_cli._version import __version__
-from gpdmp_cli.cli import inspect, plot, record, replay, train, view
+from gpdmp_cli.cli import inspect, plot, record, replay, train, view, warm_up
 from gpdmp_cli.cli.common import AFTER_PUBLISHING
 from gpdmp_cli.io.atomic import outputs_complete
 
@@ -91,6 +91,9 @@ app.command("replay", short_help="Cooperative replay, arms' IK, Rerun scene, met
 )
 app.command("inspect", short_help="What a gpdmp file holds.")(inspect.inspect)
 app.command("view", short_help="Open a .rrd in Rerun's viewer (needs a display).")(view.view)
+app.command("warm-up", short_help="Compile the kernels once, so the first replay starts warm.")(
+    warm_up.warm_up
+)
 app.add_typer(plot.plot_app, name="plot", short_help="Figures and the report (PNG, PDF, SVG).")
 
 
