@@ -1,7 +1,7 @@
 """Benchmark suite of gpdmp (issue 6): fit, replay, a DMP peer, memory, a 10-agent team.
 
     pip install -e ".[test,bench]"   # scikit-learn; movement_primitives, the DMP peer
-    python benchmarks/bench_suite.py [--quick] [--json out.json]
+    python benchmarks/bench_suite.py [--quick] [--json out.json] [--sections startup,peer]
 
 One table per comparison on stdout, every number in the JSON file (default
 ``bench_suite.json`` in the current folder), and a final "targets" list whose met / not met
@@ -72,6 +72,10 @@ Sections
 7. Peak memory at m = 60 000: train (the fit subprocesses of 1 and 2, VmHWM during the fit)
    and replay (3 agents with the headline's table, 100 s; VmHWM reset just before it).
 8. A 10-agent ring, 1 kHz, 100 s replay: wall time, formation error, goal convergence.
+9. Start-up (issue 23), whole fresh processes beside a reference of the same sitting:
+   ``gpdmp --help``, the CLI's import, the warm Exp 2 replay with and without the .rrd (x
+   real time) and the cold first replay (empty numba cache). ``--sections startup,peer``
+   runs only those.
 """
 
 from __future__ import annotations

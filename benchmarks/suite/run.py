@@ -23,6 +23,7 @@ from suite.sections.headline import bench_headline
 from suite.sections.memory import bench_memory
 from suite.sections.peer import bench_peer
 from suite.sections.replay_cost import bench_replay
+from suite.sections.startup import bench_startup
 from suite.sections.team import bench_team
 from suite.targets import targets
 from suite.workers import serve
@@ -53,6 +54,7 @@ FULL: dict[str, Any] = {
     "mem_replay_s": 100.0,
     "team_s": 100.0,  # [8]
     "team_repeats": 3,
+    "startup_repeats": 5,  # [9]
 }
 QUICK: dict[str, Any] = {
     **FULL,
@@ -71,6 +73,7 @@ QUICK: dict[str, Any] = {
     "peer_opt_repeats": 1,
     "mem_replay_s": 10.0,
     "team_repeats": 1,
+    "startup_repeats": 3,
 }
 
 
@@ -94,18 +97,33 @@ def _environment(quick: bool, cfg: dict) -> dict[str, Any]:
     return env
 
 
-def _sections(cfg: dict, res: dict[str, Any], compile_s: float) -> None:
-    """Run sections [1]-[8] in order, each result under its key of res."""
+#: The sections in order; --sections picks some (those that need another's results: with it).
+SECTIONS = ("fit", "headline", "growth", "exact_size", "replay", "peer", "memory", "team",
+            "startup")  # fmt: skip
+
+
+def _sections(cfg: dict, res: dict[str, Any], compile_s: float, only: set[str]) -> None:
+    """Run sections [1]-[9] in order (those in ``only``), each result under its key of res."""
     with tempfile.TemporaryDirectory() as tmp_s:
         tmp = Path(tmp_s)
-        res["fit"] = bench_fit(cfg, tmp)
-        res["headline"] = bench_headline(cfg, tmp)
-        res["growth"] = bench_growth(cfg, res["fit"], res["headline"])
-        res["exact_size"] = bench_exact_size(cfg, res["fit"])
-        res["replay"] = bench_replay(cfg, tmp, compile_s, res["headline"]["spec"]["m"])
-        res["peer"] = bench_peer(cfg)
-        res["memory"] = bench_memory(cfg, tmp, res["fit"], res["headline"])
-        res["team"] = bench_team(cfg, tmp)
+        if "fit" in only:
+            res["fit"] = bench_fit(cfg, tmp)
+        if "headline" in only:
+            res["headline"] = bench_headline(cfg, tmp)
+        if "growth" in only:
+            res["growth"] = bench_growth(cfg, res["fit"], res["headline"])
+        if "exact_size" in only:
+            res["exact_size"] = bench_exact_size(cfg, res["fit"])
+        if "replay" in only:
+            res["replay"] = bench_replay(cfg, tmp, compile_s, res["headline"]["spec"]["m"])
+        if "peer" in only:
+            res["peer"] = bench_peer(cfg)
+        if "memory" in only:
+            res["memory"] = bench_memory(cfg, tmp, res["fit"], res["headline"])
+        if "team" in only:
+            res["team"] = bench_team(cfg, tmp)
+        if "startup" in only:
+            res["startup"] = bench_startup(cfg, tmp)
 
 
 def main(description: str = "gpdmp benchmark suite") -> None:
@@ -113,6 +131,9 @@ def main(description: str = "gpdmp benchmark suite") -> None:
     ap = argparse.ArgumentParser(description=description)
     ap.add_argument("--quick", action="store_true", help="fewer repeats and sizes (~1 min)")
     ap.add_argument("--json", default="bench_suite.json", help="output JSON path")
+    ap.add_argument("--sections", default=",".join(SECTIONS),
+                    help=f"comma-separated, of {', '.join(SECTIONS)} (default: all); growth, "
+                    "exact_size and memory need fit and headline, replay headline")  # fmt: skip
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.worker:
@@ -120,6 +141,9 @@ def main(description: str = "gpdmp benchmark suite") -> None:
         return
     from gpdmp_cli.core.team.rollout import warm_up
 
+    only = set(args.sections.split(","))
+    if only - set(SECTIONS):
+        ap.error(f"unknown sections {sorted(only - set(SECTIONS))}; choose from {SECTIONS}")
     cfg = QUICK if args.quick else FULL
     env = _environment(args.quick, cfg)
     t_start = time.perf_counter()
@@ -128,7 +152,7 @@ def main(description: str = "gpdmp benchmark suite") -> None:
           " -- other processes on the machine distort the timings")  # fmt: skip
     compile_s = warm_up()
     res: dict[str, Any] = {"quick": args.quick, "config": cfg, "env": env}
-    _sections(cfg, res, compile_s)
+    _sections(cfg, res, compile_s, only)
     res["targets"] = targets(res)
     res["total_wall_s"] = time.perf_counter() - t_start
     res["env"]["loadavg_start"] = load0

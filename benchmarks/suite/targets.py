@@ -142,15 +142,35 @@ def _team(t: dict) -> list[Target]:
     return [_target(name, t["wall_s"] < 10.0, f"{t['wall_s']:.2f} s")]
 
 
+def _startup(rows: dict) -> list[Target]:
+    """Issue 23's start-up targets (section [9])."""
+    out = []
+    for name, key, limit in (
+        ("gpdmp --help <= 0.3 s", "gpdmp --help", 0.3),
+        ("warm Exp 2 replay, --rerun none, fresh process >= 100x real time (<= 1.5 s)",
+         "warm replay, --rerun none", 1.5),
+        ("warm Exp 2 replay with the .rrd, fresh process >= 60x real time (<= 2.5 s)",
+         "warm replay, --rerun save", 2.5),
+        ("cold first Exp 2 replay (empty numba cache) <= 12 s",
+         "cold first replay, --rerun none", 12.0),
+    ):  # fmt: skip
+        r = rows[key]
+        xrt = f" ({r['x_real_time']:.0f}x real time)" if "x_real_time" in r else ""
+        out.append(_target(name, r["s"] <= limit, f"{r['s']:.3f} s{xrt}"))
+    return out
+
+
 def targets(res: dict) -> list[Target]:
-    """The targets, in the order of the sections, from the results dict of ``suite.run``."""
-    h = res["headline"]["result"]
-    return [
-        *_headline(h),
-        *_raw(res["headline"].get("raw", {})),
-        *_approximation(res["fit"]["rows"], h),
-        *_exact_size(res["exact_size"]),
-        *_replay(res["replay"]),
-        *_peer(res["peer"]),
-        *_team(res["team"]),
-    ]
+    """The targets, in the order of the sections, from the results dict of ``suite.run``
+    (of the sections that ran)."""
+    out: list[Target] = []
+    if "headline" in res:
+        h = res["headline"]["result"]
+        out += [*_headline(h), *_raw(res["headline"].get("raw", {}))]
+        if "fit" in res:
+            out += _approximation(res["fit"]["rows"], h)
+    for key, fn in (("exact_size", _exact_size), ("replay", _replay), ("peer", _peer),
+                    ("team", _team), ("startup", _startup)):  # fmt: skip
+        if key in res:
+            out += fn(res[key])
+    return out
