@@ -180,7 +180,7 @@ def test_help_summaries_are_whole_sentences_and_every_writer_has_force() -> None
     given whole, and each command that writes a file can replace a read-only one."""
     top = _summaries(run("--help").output)
     plots = _summaries(run("plot", "--help").output)
-    assert set(top) == {"record", "train", "replay", "inspect", "view", "plot"}
+    assert set(top) == {"record", "train", "replay", "inspect", "view", "warm-up", "plot"}
     assert set(plots) == {"forcing", "reproduction", "orientation", "cooperation", "paths",
                           "formation", "pose", "kappa", "report"}  # fmt: skip
     for name, summary in {**top, **plots}.items():
