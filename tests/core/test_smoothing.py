@@ -201,3 +201,14 @@ def test_irregular_stamps_and_errors() -> None:
     assert np.all(np.sqrt(np.mean((sm.xdd - a) ** 2, axis=0)) < 0.05 * np.abs(a).max(axis=0))
     with pytest.raises(RecordingError, match="too few to estimate the noise"):
         smooth_derivatives(t[:5], x[:5], "short.csv")
+
+
+def test_a_time_gap_beyond_the_smoothers_resolution_is_one_line() -> None:
+    """A time stamp 4e5 years before the rest (a fuzzed joint CSV found it): normalised to
+    [0, 1] the other steps round to nothing (the filter divided by zero); refused instead."""
+    t = np.concatenate([[-1.26e13], 0.002 * np.arange(19)])
+    x = np.sin(t)[:, None]
+    with pytest.raises(RecordingError, match=r"rec\.csv: the times span 1\.26e\+13 s but the "
+                       r"shortest step is 0\.002 s"):  # fmt: skip
+        smooth_derivatives(t, x, "rec.csv")
+    smooth_derivatives(t[1:], x[1:], "rec.csv")  # without it: fine

@@ -50,6 +50,9 @@ DIFFUSE = 1e6
 LOG10_LAMBDA = (-4.0, 24.0)
 #: Innovations left out of the likelihood (the diffuse prior's transient: three states).
 N_BURN = 3
+#: The shortest time step, as a fraction of the span, that the smoother resolves (time is
+#: normalised to [0, 1]: 1e-10 of the span is ~1e6 ulps; a 10 h log at 1 kHz has 3e-8).
+MIN_RELATIVE_STEP = 1e-10
 
 
 @dataclass(frozen=True)
@@ -331,6 +334,12 @@ def smooth_derivatives(t: np.ndarray, x: np.ndarray, source: str = "") -> Smooth
         raise RecordingError(
             f"{source}: {T} samples are too few to estimate the noise and smooth; record "
             'longer, or use [record] derivative = "central"'
+        )
+    span, step = float(t[-1] - t[0]), float(np.min(np.diff(t)))
+    if not step > MIN_RELATIVE_STEP * span:
+        raise RecordingError(
+            f"{source}: the times span {span:.4g} s but the shortest step is {step:.3g} s "
+            "(a gap or a wrong time stamp in the time column?); fix the times"
         )
     cols = [smooth_dimension(t, x[:, d]) for d in range(n)]
     xs = np.stack([c[0][:, 0] for c in cols], axis=1)
