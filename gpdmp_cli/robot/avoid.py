@@ -43,6 +43,7 @@ import numpy as np
 from numba import njit
 
 from gpdmp_cli.robot.collision import _box_sdf, box_distance, closest_parameters
+from gpdmp_cli.robot.linalg import cholesky_solve
 
 #: [m] The influence band above [ik] min_distance in which a pair starts to push (module
 #: docstring): 5 cm, so that the swivel reaches full speed by the time a pair reaches the margin.
@@ -239,23 +240,7 @@ def null_step(J, g, nr, wr, damping, size, dq):  # pragma: no cover (compiled)
                 s += Jl[i, k] * Jl[j, k]
             A[i, j] = s
         A[i, i] += damping
-    for j in range(nr):  # Cholesky in the lower triangle, then y <- A^-1 J g
-        for k in range(j):
-            A[j, j] -= A[j, k] * A[j, k]
-        A[j, j] = np.sqrt(A[j, j])
-        for i in range(j + 1, nr):
-            s = A[i, j]
-            for k in range(j):
-                s -= A[i, k] * A[j, k]
-            A[i, j] = s / A[j, j]
-    for i in range(nr):
-        for k in range(i):
-            y[i] -= A[i, k] * y[k]
-        y[i] /= A[i, i]
-    for i in range(nr - 1, -1, -1):
-        for k in range(i + 1, nr):
-            y[i] -= A[k, i] * y[k]
-        y[i] /= A[i, i]
+    cholesky_solve(A, y, nr)  # y <- (J J^T + lambda I)^-1 J g
     big = 0.0
     top = 0.0
     n2 = 0.0

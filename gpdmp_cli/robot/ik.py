@@ -44,6 +44,7 @@ from gpdmp_cli.robot.avoid import (
     rate_limit,
 )
 from gpdmp_cli.robot.chain import chain_fk_jacobian, chain_fk_points, chain_of
+from gpdmp_cli.robot.linalg import cholesky_solve
 from gpdmp_cli.robot.models import RobotModel
 
 _LWA = pin.LOCAL_WORLD_ALIGNED
@@ -117,23 +118,7 @@ def _dls_step(J, H, target, R_des, q, lims, par, out, do_step, force):  # pragma
                 s += J[i, k] * J[j, k]
             A[i, j] = s
         A[i, i] += par[2] + 0.5 * n2
-    for j in range(nr):
-        for k in range(j):
-            A[j, j] -= A[j, k] * A[j, k]
-        A[j, j] = np.sqrt(A[j, j])
-        for i in range(j + 1, nr):
-            s = A[i, j]
-            for k in range(j):
-                s -= A[i, k] * A[j, k]
-            A[i, j] = s / A[j, j]
-    for i in range(nr):  # forward then back substitution: e <- (L L^T)^-1 e
-        for k in range(i):
-            e[i] -= A[i, k] * e[k]
-        e[i] /= A[i, i]
-    for i in range(nr - 1, -1, -1):
-        for k in range(i + 1, nr):
-            e[i] -= A[k, i] * e[k]
-        e[i] /= A[i, i]
+    cholesky_solve(A, e, nr)  # e <- (J J^T + lambda I)^-1 e
     for k in range(nv):
         v = q[k]
         for i in range(nr):
