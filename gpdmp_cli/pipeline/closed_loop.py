@@ -25,6 +25,7 @@ import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -130,6 +131,57 @@ def parse_goal_changes(items: Sequence[str] | None) -> tuple[GoalChange, ...]:
     return tuple(sorted(out, key=lambda g: g.t))
 
 
+class _Arms:
+    """The plant of a closed-loop replay: the arms' positions y (N, n), which follow the
+    commands through a first-order lag or a transport delay (or exactly, without a plant),
+    are held where ``--hold`` says, and are measured with the plant's noise."""
+
+    def __init__(self, plant: Plant | None, holds: Sequence[Hold], names: list[str],
+                 y0: np.ndarray, h: float, seed: int) -> None:  # fmt: skip
+        self.plant, self.holds, self.names = plant, holds, names
+        self.y = y0
+        self.rng = np.random.default_rng(seed)
+        self.delay = 0 if plant is None or plant.kind != "delay" else round(plant.time / h)
+        self.history = np.repeat(y0[None], self.delay + 1, axis=0)  # the last commands, a ring
+        lagging = plant is not None and plant.kind == "lag"
+        self.lag = 1.0 - math.exp(-h / plant.time) if plant is not None and lagging else 1.0
+        self.held: dict[str, np.ndarray] = {}
+
+    def measured(self) -> dict[str, np.ndarray] | None:
+        """What the arms report this cycle (None without a plant and holds: the commands)."""
+        p = self.plant
+        noisy = self.y + (self.rng.normal(0.0, p.noise, self.y.shape) if p and p.noise else 0.0)
+        return {a: noisy[i] for i, a in enumerate(self.names)} if p or self.holds else None
+
+    def follow(self, k: int, cmd: np.ndarray, t_new: float) -> None:
+        """The arms after cycle k, commanded cmd (N, n), at time t_new [s]."""
+        d = self.delay
+        self.history[k % (d + 1)] = cmd  # a ring: the oldest is the next slot
+        target = self.history[(k + 1) % (d + 1)] if d else cmd
+        if self.plant is not None:
+            self.y = self.y + self.lag * (target - self.y)
+        else:
+            self.y = cmd.copy()
+        for hd in self.holds:
+            i = self.names.index(hd.agent)
+            if hd.start <= t_new < hd.end:
+                self.held.setdefault(hd.agent, self.y[i].copy())
+                self.y[i] = self.held[hd.agent]
+            else:
+                self.held.pop(hd.agent, None)
+
+
+def _check_agents(team: TeamModel, holds: Sequence[Hold], goals: Sequence[GoalChange]) -> None:
+    """ConfigError for a --hold or --goal-at that names an agent the team does not have."""
+    names = list(team.names)
+    for hd in holds:
+        if hd.agent not in names:
+            raise ConfigError(f"--hold names unknown agent {hd.agent!r}; agents are {names}")
+    for g in goals:
+        if g.agent not in names:
+            raise ConfigError(f"--goal-at names unknown agent {g.agent!r}; agents are {names}")
+
+
 def closed_loop(
     team: TeamModel,
     *,
@@ -147,13 +199,8 @@ def closed_loop(
 ) -> ReplayResult:
     """The closed-loop replay of ``team`` (module docstring); the measurements are the
     result's ``measured`` (T, N, n)."""
+    _check_agents(team, holds, goal_changes)
     names = list(team.names)
-    for hd in holds:
-        if hd.agent not in names:
-            raise ConfigError(f"--hold names unknown agent {hd.agent!r}; agents are {names}")
-    for g in goal_changes:
-        if g.agent not in names:
-            raise ConfigError(f"--goal-at names unknown agent {g.agent!r}; agents are {names}")
     if scheme is not None:
         team = dataclasses.replace(
             team, cooperation=dataclasses.replace(team.cooperation, scheme=scheme)
@@ -172,12 +219,7 @@ def closed_loop(
     own = np.empty(T)
     leader = np.empty(T, dtype=np.int64)
     quat = np.empty((T, N, 4)) if online.goal_quat is not None else None
-    rng = np.random.default_rng(seed)
-    y = np.stack([out[a].x for a in names]).copy()
-    delay = 0 if plant is None or plant.kind != "delay" else round(plant.time / h)
-    history = np.repeat(y[None], delay + 1, axis=0)  # the last delay + 1 commands, a ring
-    lag = 1.0 - math.exp(-h / plant.time) if plant is not None and plant.kind == "lag" else 1.0
-    held: dict[str, np.ndarray] = {}
+    arms = _Arms(plant, holds, names, np.stack([out[a].x for a in names]).copy(), h, seed)
     pending = list(goal_changes)
     own_time = 0.0
 
@@ -192,7 +234,7 @@ def closed_loop(
         if quat is not None:
             quat[k] = online._quat
         leader[k] = src.leader[1]
-        rec["y"][k] = y
+        rec["y"][k] = arms.y
         own[k] = own_time
 
     log(0)
@@ -201,25 +243,9 @@ def closed_loop(
         while pending and pending[0].t <= t + 1e-9:
             g = pending.pop(0)
             online.set_goal(g.agent, np.asarray(g.pose))
-        noisy = y + (rng.normal(0.0, plant.noise, y.shape) if plant and plant.noise else 0.0)
-        measured = {a: noisy[i] for i, a in enumerate(names)} if plant or holds else None
-        out = online.step(h, measured)
+        online.step(h, arms.measured())
         own_time += h * online.rate
-        cmd = src.x[1, :, :n]
-        history[k % (delay + 1)] = cmd  # a ring: the oldest is the next slot
-        target = history[(k + 1) % (delay + 1)] if delay else cmd
-        if plant is not None:
-            y = y + lag * (target - y)
-        else:
-            y = cmd.copy()
-        t_new = k * h
-        for hd in holds:
-            i = names.index(hd.agent)
-            if hd.start <= t_new < hd.end:
-                held.setdefault(hd.agent, y[i].copy())
-                y[i] = held[hd.agent]
-            else:
-                held.pop(hd.agent, None)
+        arms.follow(k, src.x[1, :, :n], k * h)
         log(k)
     t_axis = h * np.arange(T)
     ro = Rollout(t=t_axis, x=rec["x"], xd=rec["xd"], phase=np.exp(lns), sigma_hat=sig, kappa=kap,
@@ -229,24 +255,38 @@ def closed_loop(
     if online.goal_quat is not None:
         ts_final = dataclasses.replace(ts_final, goal_quat=online.goal_quat.copy())
     result = replay_result(team, team.cooperation, ts_final, ro, h, (), goal_tolerance)
-    # tracking on the team's own time (the clock minus what phase stopping held back): a
-    # team that waited is compared with its demonstrations where it is in them, not late
-    for i, a in enumerate(team.agents):
-        tr, tr_all = tracking_rmse(own, rec["x"][:, i], a, ts.scale)
-        result.metrics["agents"][a.name].update(tracking_rmse=tr, tracking_rmse_all=tr_all)
-        if quat is not None:
-            otr, otr_all = orientation_tracking_rmse(own, quat[:, i], a, ts.scale)
-            result.metrics["agents"][a.name].update(
-                orientation_tracking_rmse_deg=otr, orientation_tracking_rmse_all_deg=otr_all
-            )
+    _own_time_metrics(result, team, own, rec["x"], quat, ts.scale)
     err = np.linalg.norm(rec["x"] - rec["y"], axis=2)
-    result.metrics["closed_loop"] = {
+    result.metrics["closed_loop"] = _metrics(plant, holds, goal_changes, names, err,
+                                             float(t_axis[-1] - own_time))  # fmt: skip
+    return dataclasses.replace(result, measured=rec["y"], own_time=own)
+
+
+def _metrics(plant: Plant | None, holds: Sequence[Hold], goals: Sequence[GoalChange],
+             names: list[str], err: np.ndarray, delay: float) -> dict[str, Any]:  # fmt: skip
+    """metrics["closed_loop"]: the plant, the phase delay [s], per agent the measured-vs-
+    commanded error (err (T, N)) max and RMS, the holds and the goal changes."""
+    return {
         "plant": None if plant is None else plant.describe(),
-        "phase_delay": float(t_axis[-1] - own_time),
+        "phase_delay": delay,
         "agents": {a: {"measured_error_max": float(err[:, i].max()),
                        "measured_error_rms": float(np.sqrt(np.mean(err[:, i] ** 2)))}
                    for i, a in enumerate(names)},
         "holds": [dataclasses.asdict(hd) for hd in holds],
-        "goal_changes": [dataclasses.asdict(g) for g in goal_changes],
+        "goal_changes": [dataclasses.asdict(g) for g in goals],
     }  # fmt: skip
-    return dataclasses.replace(result, measured=rec["y"], own_time=own)
+
+
+def _own_time_metrics(result: ReplayResult, team: TeamModel, own: np.ndarray, x: np.ndarray,
+                      quat: np.ndarray | None, scale: float) -> None:  # fmt: skip
+    """The tracking metrics on the team's own time own (T,) [s] (the clock minus what phase
+    stopping held back), in place: a team that waited is compared with its demonstrations
+    where it is in them, not late. x (T, N, n), quat (T, N, 4) or None."""
+    for i, a in enumerate(team.agents):
+        tr, tr_all = tracking_rmse(own, x[:, i], a, scale)
+        result.metrics["agents"][a.name].update(tracking_rmse=tr, tracking_rmse_all=tr_all)
+        if quat is not None:
+            otr, otr_all = orientation_tracking_rmse(own, quat[:, i], a, scale)
+            result.metrics["agents"][a.name].update(
+                orientation_tracking_rmse_deg=otr, orientation_tracking_rmse_all_deg=otr_all
+            )

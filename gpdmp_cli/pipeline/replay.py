@@ -361,6 +361,35 @@ def _avoid(
     return result, arms, check, summary
 
 
+def _simulate(team: TeamModel, opts: ReplayOptions, pushes: list[Push]) -> ReplayResult:
+    """The team's replay with ``opts``: open loop (with ``pushes``), or closed loop through
+    a plant (--plant, --hold, --goal-at)."""
+    goals = {k: np.asarray(v) for k, v in opts.goals.items()}
+    starts = {k: np.asarray(v) for k, v in opts.starts.items()}
+    tolerance = GOAL_TOLERANCE_M if team.has_robots else 0.0
+    if not opts.closed_loop:
+        return run_replay(
+            team, scheme=opts.cooperation, goals=goals, starts=starts, tau=opts.tau,
+            duration=opts.duration, dt=opts.dt, pushes=pushes, goal_tolerance=tolerance,
+        )  # fmt: skip
+    from gpdmp_cli.pipeline.closed_loop import (
+        closed_loop,
+        parse_goal_changes,
+        parse_holds,
+        parse_plant,
+    )
+
+    if pushes:
+        raise ConfigError("--push is for the open-loop replay; with --plant or --hold use "
+                          "--hold to hold an arm")  # fmt: skip
+    return closed_loop(
+        team, plant=parse_plant(opts.plant), holds=parse_holds(opts.holds),
+        goal_changes=parse_goal_changes(opts.goal_changes), scheme=opts.cooperation,
+        goals=goals, starts=starts, tau=opts.tau, duration=opts.duration, dt=opts.dt,
+        goal_tolerance=tolerance,
+    )  # fmt: skip
+
+
 def _load(
     model: Path | None, opts: ReplayOptions, echo: Callable[[str], None]
 ) -> tuple[TeamModel, Path]:
@@ -470,31 +499,7 @@ def replay_files(
               file=sys.stderr)  # fmt: skip
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    goals = {k: np.asarray(v) for k, v in opts.goals.items()}
-    starts = {k: np.asarray(v) for k, v in opts.starts.items()}
-    tolerance = GOAL_TOLERANCE_M if team.has_robots else 0.0
-    if opts.closed_loop:
-        from gpdmp_cli.pipeline.closed_loop import (
-            closed_loop,
-            parse_goal_changes,
-            parse_holds,
-            parse_plant,
-        )
-
-        if pushes:
-            raise ConfigError("--push is for the open-loop replay; with --plant or --hold use "
-                              "--hold to hold an arm")  # fmt: skip
-        result = closed_loop(
-            team, plant=parse_plant(opts.plant), holds=parse_holds(opts.holds),
-            goal_changes=parse_goal_changes(opts.goal_changes), scheme=opts.cooperation,
-            goals=goals, starts=starts, tau=opts.tau, duration=opts.duration, dt=opts.dt,
-            goal_tolerance=tolerance,
-        )  # fmt: skip
-    else:
-        result = run_replay(
-            team, scheme=opts.cooperation, goals=goals, starts=starts, tau=opts.tau,
-            duration=opts.duration, dt=opts.dt, pushes=pushes, goal_tolerance=tolerance,
-        )  # fmt: skip
+    result = _simulate(team, opts, pushes)
     timings["simulation"] = time.perf_counter() - t0
     _check_finite(team, result)
     arms: list[Any] = [None] * len(team.agents)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -61,6 +62,16 @@ def metrics_table(metrics: dict[str, Any], metres: bool = False) -> str:
         )
         if k == 0:
             lines.append("  ".join("-" * w for w in widths))
+    lines += _team_lines(metrics, length, unit, metres)
+    return "\n".join(lines)
+
+
+def _team_lines(
+    metrics: dict[str, Any], length: Callable[[Any], str], unit: str, metres: bool
+) -> list[str]:
+    """The team's lines of ``metrics_table``: the formation error, each link, the leader
+    switches and the pushes (``length`` writes a length in ``unit``)."""
+    lines: list[str] = []
     if metrics["formation_error_max"] is not None:
         lines.append(
             f"formation error (each link in its own kind) [{unit}]: max "
@@ -94,4 +105,4 @@ def metrics_table(metrics: dict[str, Any], metres: bool = False) -> str:
             f"{'m' if metres else 'units'}: formation error peak {length(push['error_peak'])} "
             f"{unit}, " + ("not recovered" if rec is None else f"recovered after {rec:.3g} s")
         )
-    return "\n".join(lines)
+    return lines

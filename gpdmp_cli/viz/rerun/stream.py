@@ -164,32 +164,18 @@ def stream_replay(
     robots = [(i, load_robot(a.name, a.arm)) for i, a in enumerate(agents) if a.arm is not None]
     points = _scene_points(agents, [r for _, r in robots], idx)
     lower, upper = scene_box(points)
-    diagonal = float(np.linalg.norm(upper - lower))
     layout = scene_layout(signals, fit_camera(points), bool(events.pushes), bool(events.holds))
     timings: dict[str, float] = {}
     with rr.RecordingStream(app_id, recording_id=recording_id) as rec:
         address = open_sink(rec, mode, path, url, _blueprint(layout))
         rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         t_all = signals.t - signals.t[0]
-        t_scene = rr.TimeColumn(TIMELINE, duration=t_all[idx])
         lap = time.perf_counter()
         for i, robot in robots:
             log_robot(rec, robot, t_all, idx, agent_color(i))
         timings["arms_s"] = time.perf_counter() - lap
         lap = time.perf_counter()
-        for i, agent in enumerate(agents):
-            _log_agent(rec, agent, agent_color(i), t_scene, idx, stride, diagonal)
-            if agent.measured is not None:
-                _log_measured(rec, agent.name, agent.measured, agent_color(i), t_scene, idx,
-                              diagonal)  # fmt: skip
-            if agent.quat is not None:
-                log_tool_frame(rec, agent.name, agent.x, agent.quat, t_scene, idx, diagonal)
-        _log_object(rec, agents, signals, t_scene, idx, diagonal, scene)
-        _log_goal_changes(rec, agents, events, t_all, diagonal)
-        if events.contacts is not None:
-            log_contacts(rec, events.contacts, t_all, idx)
-        if scene is not None:
-            log_scene(rec, scene, lower, upper)
+        _log_scene(rec, agents, signals, events, scene, t_all, idx, stride, (lower, upper))
         timings["scene_s"] = time.perf_counter() - lap
         lap = time.perf_counter()
         log_signals(rec, agents, signals, t_all, display_stride(signals.t, rate))
@@ -209,6 +195,37 @@ def stream_replay(
             serve_until_interrupted()
     timings.setdefault("total_s", time.perf_counter() - tic)
     return timings
+
+
+def _log_scene(
+    rec: rr.RecordingStream,
+    agents: Sequence[SceneAgent],
+    signals: Signals,
+    events: Events,
+    scene: Any,
+    t_all: np.ndarray,
+    idx: np.ndarray,
+    stride: int,
+    box: tuple[np.ndarray, np.ndarray],
+) -> None:
+    """The 3-D scene but the arms: each agent's paths (commanded, measured, tool frame), the
+    held objects, the goal changes, the colliding links and the [scene]'s floor and obstacles,
+    at the scene samples idx of the times t_all (T,) [s]; box: the scene's (lower, upper)."""
+    diagonal = float(np.linalg.norm(box[1] - box[0]))
+    t_scene = rr.TimeColumn(TIMELINE, duration=t_all[idx])
+    for i, agent in enumerate(agents):
+        _log_agent(rec, agent, agent_color(i), t_scene, idx, stride, diagonal)
+        if agent.measured is not None:
+            _log_measured(rec, agent.name, agent.measured, agent_color(i), t_scene, idx,
+                          diagonal)  # fmt: skip
+        if agent.quat is not None:
+            log_tool_frame(rec, agent.name, agent.x, agent.quat, t_scene, idx, diagonal)
+    _log_object(rec, agents, signals, t_scene, idx, diagonal, scene)
+    _log_goal_changes(rec, agents, events, t_all, diagonal)
+    if events.contacts is not None:
+        log_contacts(rec, events.contacts, t_all, idx)
+    if scene is not None:
+        log_scene(rec, scene, *box)
 
 
 def default_blueprint(layout: SceneLayout | None = None) -> rrb.Blueprint:
