@@ -16,7 +16,6 @@ import sys
 import time
 import warnings
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -60,10 +59,6 @@ __all__ = [
 #: Inconsistent goals of a robot team (in metres) are reported above this mismatch (or 1 % of
 #: the link's offset, if larger): 1 mm.
 GOAL_TOLERANCE_M = 1e-3
-
-#: The .rrd is written in a thread while replay.h5 is (``_write``); False: one after the
-#: other (the tests compare both ways).
-PARALLEL_WRITES = True
 
 
 @dataclass(frozen=True)
@@ -570,9 +565,8 @@ def _write(
 ) -> None:
     """Every file of the replay into ``run``'s temp files: the joint export first (its writer
     checks the joint limits, so a violation stops the run before anything else is written),
-    metrics.json (with the run id), then the .rrd (checked complete) in a thread while
-    replay.h5 with the list of its co-outputs is written (the .rrd's entry is its run id,
-    known before it is written)."""
+    metrics.json (with the run id), the .rrd (checked complete), then replay.h5 with the list
+    of its co-outputs."""
     opts, result = scene.opts, scene.result
     base = opts.output.resolve().parent
     manifest: list[dict[str, str]] = []
@@ -596,33 +590,20 @@ def _write(
         text = metrics_json({**result.metrics, "run_id": run.run_id})
         write_text_atomic(opts.metrics, text + "\n")
         manifest.append({"path": _relative(opts.metrics, base), "run_id": run.run_id})
-    if rrd is None or not PARALLEL_WRITES:
-        if rrd is not None:
-            manifest.append({"path": _relative(rrd, base), "run_id": run.run_id})
-            _save_rrd(scene, run, rrd, timings)
-        write_replay(opts.output, scene.team, result, model_file=str(model), arms=scene.arms,
-                     outputs=manifest)  # fmt: skip
-        return
-    manifest.append({"path": _relative(rrd, base), "run_id": run.run_id})
-    with ThreadPoolExecutor(max_workers=1) as pool:  # the .rrd beside replay.h5
-        saved = pool.submit(_save_rrd, scene, run, rrd, timings)
-        write_replay(opts.output, scene.team, result, model_file=str(model), arms=scene.arms,
-                     outputs=manifest)  # fmt: skip
-        saved.result()
-
-
-def _save_rrd(scene: _Scene, run: OutputRun, rrd: Path, timings: dict[str, float]) -> None:
-    """The Rerun scene into ``run``'s temp file for ``rrd``, checked complete."""
-    t0 = time.perf_counter()
-    tmp = run.temp_for(rrd)
-    try:
-        scene.stream("save", Path(tmp), run.run_id)
-    except OSError as exc:  # the .rrd's bytes could not be written (viz.rerun.sinks)
-        raise write_error(rrd, exc) from None
-    if run_id_of(tmp, ".rrd") != run.run_id:
-        raise ReplayError(f"the Rerun file {rrd} could not be written completely (disk "
-                          "full?) — nothing written")  # fmt: skip
-    timings["rerun"] = time.perf_counter() - t0
+    if rrd is not None:
+        t0 = time.perf_counter()
+        tmp = run.temp_for(rrd)
+        try:
+            scene.stream("save", Path(tmp), run.run_id)
+        except OSError as exc:  # the .rrd's bytes could not be written (viz.rerun.sinks)
+            raise write_error(rrd, exc) from None
+        if run_id_of(tmp, ".rrd") != run.run_id:
+            raise ReplayError(f"the Rerun file {rrd} could not be written completely (disk "
+                              "full?) — nothing written")  # fmt: skip
+        timings["rerun"] = time.perf_counter() - t0
+        manifest.append({"path": _relative(rrd, base), "run_id": run.run_id})
+    write_replay(opts.output, scene.team, result, model_file=str(model), arms=scene.arms,
+                 outputs=manifest)  # fmt: skip
 
 
 def _relative(path: Path, base: Path) -> str:
