@@ -10,16 +10,16 @@ axis and the data range of each are [0, duration], not a window around the curso
     σ̂ normalised uncertainty [1]       | cmd − measured [mm]  (closed loop: each agent's
                                            ‖x - measured‖, mm for arms, position unit else)
     κ coupling gain [1]                  | η gain, eq. (6) [1]
-    formation error [m] (and push ‖dx‖)  | object tilt [deg]   (the tilt when there is one)
-    orientation [deg] | rel. position [mm] | rel. rotation [deg]
+    formation error [mm] (and push ‖dx‖) | object tilt [deg]   (the tilt when there is one)
+    orient. [deg] | rel. pos. [mm] | rel. rot. [deg]  (short: the panels are narrow)
                                          (agents with orientation: each one's angle to its
                                          demonstrations, an arm's IK angle; a pose link's
                                          relative position and rotation errors, when there
                                          is one; titles of at most 20 characters, which a
                                          third of the column shows whole)
-    leader and IK flags (state lanes)    | phase s [1] | clearance [mm]
+    leader, IK (state lanes)             | phase s [1] | clearance [mm]
                                            (closed loop with --hold: the holds' lanes too,
-                                           "leader, IK flags, holds"; robots: the clearance,
+                                           "leader, IK, holds"; robots: the clearance,
                                            the least capsule distance per pair kind,
                                            ``robot.clearance``)
 
@@ -66,13 +66,13 @@ TITLES = {
     "eta": "η gain, eq. (6) [1]",
     "formation_error": "formation error [{unit}]",
     "tilt": "object tilt [deg]",
-    "events": "leader and IK flags",
-    "events_holds": "leader, IK flags, holds",
+    "events": "leader, IK",
+    "events_holds": "leader, IK, holds",
     "measured_error": "cmd − measured [{unit}]",
     "phase": "phase s [1]",
-    "orientation_error": "orientation [deg]",
-    "relative_position_error": "rel. position [{unit}]",
-    "relative_rotation_error": "rel. rotation [deg]",
+    "orientation_error": "orient. [deg]",
+    "relative_position_error": "rel. pos. [{unit}]",
+    "relative_rotation_error": "rel. rot. [deg]",
     "clearance": "clearance [mm]",
 }
 
