@@ -50,6 +50,12 @@ _LABELS = typer.Option(
 )
 _DPI = typer.Option(150.0, "--dpi", metavar="DPI", help="Resolution of PNG output [dots per inch].")
 _FORCE = typer.Option(False, "--force", help=FORCE_HELP)
+_YSCALE = typer.Option(
+    "auto",
+    "--yscale",
+    metavar="SCALE",
+    help="linear | log | auto (log when the replays' peaks differ by more than 100x).",
+)
 
 
 def _output(default: str) -> Any:
@@ -78,7 +84,8 @@ def _figure_format(
 
 # ----------------------------------------------------------------------------------- commands
 # typer reads each command's options from its signature: the shared ones (replays, model,
-# labels, output, dpi, force) repeat in the parameter lists by design, defined once above.
+# labels, output, dpi, force, yscale) repeat in the parameter lists by design, defined once
+# above.
 # Each command imports the pipeline it calls: `gpdmp --help` and the other commands need
 # none of it (scipy, numba, h5py, matplotlib).
 
@@ -253,12 +260,7 @@ def paths(
 @guarded
 def formation(
     replays: list[Path] = _REPLAYS,
-    yscale: str = typer.Option(
-        "auto",
-        "--yscale",
-        metavar="SCALE",
-        help="linear | log | auto (log when the replays' peaks differ by more than 100x).",
-    ),
+    yscale: str = _YSCALE,
     label: list[str] | None = _LABELS,
     output: Path = _output("formation.png"),
     dpi: float = _DPI,
@@ -280,12 +282,7 @@ def formation(
 def pose(
     replays: list[Path] = _REPLAYS,
     model: Path | None = _MODEL,
-    yscale: str = typer.Option(
-        "auto",
-        "--yscale",
-        metavar="SCALE",
-        help="linear | log | auto (log when the replays' peaks differ by more than 100x).",
-    ),
+    yscale: str = _YSCALE,
     label: list[str] | None = _LABELS,
     output: Path = _output("pose.png"),
     dpi: float = _DPI,
