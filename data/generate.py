@@ -94,7 +94,7 @@ from __future__ import annotations
 
 import argparse
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -264,8 +264,21 @@ def generate(out: Path) -> list[Path]:
     return sim1(out) + sim2(out) + sim3(out)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def _size(path: Path) -> int:
+    """The size of the file ``path`` [bytes], or the sum of its files' for a folder (a bag)."""
+    if path.is_dir():
+        return sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
+    return path.stat().st_size
+
+
+def generator_main(
+    generate: Callable[[Path], list[Path]], doc: str | None, argv: Sequence[str] | None
+) -> int:
+    """The command line of a data generator (this one, ``generate_robot.py`` and
+    ``generate_exp3.py``, which load it with ``runpy``): ``[--out DIR]`` (default: ``data/``),
+    ``generate(DIR)``, then a line ``wrote PATH (SIZE bytes)`` per path it returns; the
+    description is the first line of ``doc`` (the script's docstring)."""
+    parser = argparse.ArgumentParser(description=(doc or "").splitlines()[0])
     parser.add_argument(
         "--out",
         type=Path,
@@ -274,8 +287,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     for path in generate(args.out):
-        print(f"wrote {path} ({path.stat().st_size} bytes)")
+        print(f"wrote {path} ({_size(path)} bytes)")
     return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return generator_main(generate, __doc__, argv)
 
 
 if __name__ == "__main__":

@@ -74,12 +74,15 @@ rounding boundary of its format by one unit of its last digit (tests/test_exp3_d
 
 from __future__ import annotations
 
-import argparse
+import runpy
 from collections.abc import Sequence
 from pathlib import Path
 
 from gpdmp_cli.testing.files import gzip_bytes, replacing
 from gpdmp_cli.testing.pose_scenes import SIDES, exp3, joint_csv_text, teach
+
+# The command line shared by the data generators (``generator_main``).
+_GEN = runpy.run_path(str(Path(__file__).resolve().with_name("generate.py")))
 
 
 def file_name(side: str) -> str:
@@ -101,17 +104,7 @@ def generate(out: Path) -> list[Path]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
-    parser.add_argument(
-        "--out",
-        type=Path,
-        default=Path(__file__).resolve().parent,
-        help="output directory (default: the directory of this script, data/)",
-    )
-    args = parser.parse_args(argv)
-    for path in generate(args.out):
-        print(f"wrote {path} ({path.stat().st_size} bytes)")
-    return 0
+    return _GEN["generator_main"](generate, __doc__, argv)
 
 
 if __name__ == "__main__":

@@ -132,7 +132,6 @@ only the content is promised.
 
 from __future__ import annotations
 
-import argparse
 import functools
 import math
 import runpy
@@ -390,24 +389,8 @@ def generate(out: Path) -> list[Path]:
     return [*write_exp1(out), write_exp2(out)]
 
 
-def _size(path: Path) -> int:
-    if path.is_dir():
-        return sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
-    return path.stat().st_size
-
-
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
-    parser.add_argument(
-        "--out",
-        type=Path,
-        default=Path(__file__).resolve().parent,
-        help="output directory (default: the directory of this script, data/)",
-    )
-    args = parser.parse_args(argv)
-    for path in generate(args.out):
-        print(f"wrote {path} ({_size(path)} bytes)")
-    return 0
+    return _GEN["generator_main"](generate, __doc__, argv)
 
 
 if __name__ == "__main__":
