@@ -18,6 +18,7 @@ import importlib.metadata
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import pinocchio as pin
@@ -215,37 +216,33 @@ def tool_position(robot: RobotModel, q: np.ndarray) -> np.ndarray:
 
 def tool_positions(robot: RobotModel, Q: np.ndarray) -> np.ndarray:
     """World positions (T, 3) [m] of the tool point along Q (T, nq) [rad]."""
-    Q = np.asarray(Q, dtype=float)
-    out = np.empty((Q.shape[0], 3))
-    m, d, fid = robot.model, robot.data, robot.tool_frame
-    chain = chain_of(m, fid)
-    if chain is not None and Q.ndim == 2 and Q.shape[1] == robot.nq:  # compiled (robot.chain)
-        chain_tool_sweep(
-            *chain, np.ascontiguousarray(Q), out, np.empty((0, 3, robot.nq)), np.empty((0, 3, 3))
-        )
-        return out
-    for k in range(Q.shape[0]):
-        pin.forwardKinematics(m, d, Q[k])
-        out[k] = pin.updateFramePlacement(m, d, fid).translation
-    return out
+    return _tool_sweep(robot, Q, "translation")
 
 
 def tool_rotations(robot: RobotModel, Q: np.ndarray) -> np.ndarray:
     """World rotations (T, 3, 3) of the tool frame along Q (T, nq) [rad]: R maps tool-frame
     vectors into the world (base pose baked in; the tool offset moves the point, not the
     frame's orientation, which is the flange's). Pinocchio's ``oMf[tool].rotation``."""
+    return _tool_sweep(robot, Q, "rotation")
+
+
+def _tool_sweep(
+    robot: RobotModel, Q: np.ndarray, part: Literal["translation", "rotation"]
+) -> np.ndarray:
+    """The tool frame's world ``part`` along Q (T, nq) [rad]: positions (T, 3) [m] or
+    rotations (T, 3, 3); compiled (robot.chain) for a serial chain, else Pinocchio per row."""
     Q = np.asarray(Q, dtype=float)
-    out = np.empty((Q.shape[0], 3, 3))
+    out = np.empty((Q.shape[0], 3) if part == "translation" else (Q.shape[0], 3, 3))
     m, d, fid = robot.model, robot.data, robot.tool_frame
     chain = chain_of(m, fid)
     if chain is not None and Q.ndim == 2 and Q.shape[1] == robot.nq:  # compiled (robot.chain)
-        chain_tool_sweep(
-            *chain, np.ascontiguousarray(Q), np.empty((0, 3)), np.empty((0, 3, robot.nq)), out
-        )
+        p_out = out if part == "translation" else np.empty((0, 3))
+        R_out = out if part == "rotation" else np.empty((0, 3, 3))
+        chain_tool_sweep(*chain, np.ascontiguousarray(Q), p_out, np.empty((0, 3, robot.nq)), R_out)
         return out
     for k in range(Q.shape[0]):
         pin.forwardKinematics(m, d, Q[k])
-        out[k] = pin.updateFramePlacement(m, d, fid).rotation
+        out[k] = getattr(pin.updateFramePlacement(m, d, fid), part)
     return out
 
 
