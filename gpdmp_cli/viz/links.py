@@ -83,6 +83,15 @@ def run_line(k: int, n: int) -> dict[str, Any]:
     return {"color": RUN_COLORS[k % len(RUN_COLORS)], "lw": 1.2 + 0.8 * (n - 1 - k)}
 
 
+def run_line_handles(labels: Sequence[str], styles: Sequence[str]) -> list[Any]:
+    """One legend entry per replay, in its line style and its ``run_line`` colour and width
+    (labels, styles: one per replay, in order)."""
+    return [
+        Line2D([], [], ls=ls, label=f"replay: {lab}", **run_line(k, len(styles)))
+        for k, (lab, ls) in enumerate(zip(labels, styles, strict=True))
+    ]
+
+
 def set_yscale(ax: Any, yscale: str, values: Sequence[np.ndarray]) -> None:
     """``yscale`` ("linear" or "log") on ``ax`` showing the series ``values``; on a log scale
     zeros (the start) are not drawn, and six decades below the peak are kept."""
@@ -136,10 +145,6 @@ def _link_series_figure(
         ax.set_title(f"link {names[a]} – {names[b]} ({about(d)})", loc="left")
         ax.set_ylabel(ylabel(runs[0], li))
     axs[-1].set_xlabel("time [s]")
-    handles = [
-        Line2D([], [], ls=ls, label=f"replay: {lab}", **run_line(k, len(runs)))
-        for k, (lab, ls) in enumerate(zip(labels, styles, strict=True))
-    ]
-    style.add_legend(canvas, handles)
+    style.add_legend(canvas, run_line_handles(labels, styles))
     canvas.suptitle(title)
     return root

@@ -27,7 +27,7 @@ from gpdmp_cli.core.demos.demo import Demonstration
 from gpdmp_cli.core.dmp.orientation import coordinates
 from gpdmp_cli.errors import ConfigError
 from gpdmp_cli.viz import style
-from gpdmp_cli.viz.links import resolve_yscale, run_line, set_yscale
+from gpdmp_cli.viz.links import resolve_yscale, run_line, run_line_handles, set_yscale
 from gpdmp_cli.viz.plotdata import DIM_NAMES, PoseErrors, reached_quat, thin_indices
 
 if TYPE_CHECKING:  # the figures read these plain-array containers; no file access here
@@ -193,10 +193,6 @@ def pose_figure(
         axs[r, 1].set_ylabel("rotation error [deg]")
     axs[-1, 0].set_xlabel("time [s]")
     axs[-1, 1].set_xlabel("time [s]")
-    handles = [
-        Line2D([], [], ls=ls, label=f"replay: {lab}", **run_line(k, len(runs)))
-        for k, (lab, ls) in enumerate(zip(labels, styles, strict=True))
-    ]
-    style.add_legend(canvas, handles)
+    style.add_legend(canvas, run_line_handles(labels, styles))
     canvas.suptitle(title)
     return root
