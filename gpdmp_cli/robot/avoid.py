@@ -17,12 +17,17 @@ pseudo-inverse of ``robot.ik``'s step), scaled to at most
 
     min(1, max_p w_p) x SPEED_FRACTION x (the slowest joint's velocity limit) x dt
 
-per joint and step: zero where every pair is at d_i or farther, full speed at d_s and below,
-continuous in between (no step in the commanded joint velocity when a pair enters the band).
-The DLS iterations that follow bring the tool back within the IK tolerance (the null-space
-motion moves it only to second order). This is the redundancy resolution of [Maciejewski1985]
-(A. A. Maciejewski, C. A. Klein, "Obstacle avoidance for kinematically redundant manipulators
-in dynamically varying environments", IJRR 4(3), 1985) with the distance gradient of
+per joint and step: zero where every pair is at d_i or farther, full speed at d_s and below.
+That target is shrunk near a joint limit (``limit_step``: it slows to a stop there instead of
+being clipped), and the motion follows it with its joint velocity changing by at most
+ACCEL_FRACTION of each joint's acceleration limit (``rate_limit``): no step in the commanded
+joint velocity when a pair enters or leaves the band. A step that the damped projector lets
+through but that moves the tool (NULL_LEAK: g has no share in the null space, e.g. a stretched
+wrist, joints 5 and 7 in line, has no swivel) is refused. The DLS iterations that follow bring
+the tool back within the IK tolerance (the null-space motion moves it only to second order).
+This is the redundancy resolution of [Maciejewski1985] (A. A. Maciejewski, C. A. Klein,
+"Obstacle avoidance for kinematically redundant manipulators in dynamically varying
+environments", IJRR 4(3), 1985) with the distance gradient of
 [Khatib1986] (O. Khatib, "Real-time obstacle avoidance for manipulators and mobile robots",
 IJRR 5(1), 1986) and the influence band of [Faverjon1987] (B. Faverjon, P. Tournassoud, "A
 local based approach for path planning of manipulators with a high number of degrees of
@@ -30,9 +35,10 @@ freedom", ICRA 1987). The tool itself never yields: a pair that the null space c
 (a tool target inside an obstacle, arms whose tools meet) stays, and the replay's collision
 check reports it.
 
-The other arms, the object and the obstacles are given as capsules along the replay (the
-other arms' links from their current joint trajectories: ``pipeline.replay`` solves the arms
-one after the other, each against the others' latest trajectories).
+The other arms and the object are given as capsules along the replay, the floor and boxes
+in ``env`` (``robot.collision.environment``): the other arms' links from their current joint
+trajectories, as ``robot.arms.avoid_collisions`` solves the arms one after the other, each
+against the others' latest trajectories.
 """
 
 from __future__ import annotations
@@ -42,7 +48,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from gpdmp_cli.robot.collision import _box_sdf, box_distance, closest_parameters
+from gpdmp_cli.robot.collision import box_distance, box_sdf, closest_parameters
 from gpdmp_cli.robot.linalg import cholesky_solve
 
 #: [m] The influence band above [ik] min_distance in which a pair starts to push (module
@@ -191,7 +197,7 @@ def _box_normal(env, o, x, y, z):  # pragma: no cover (compiled)
     """The gradient of the signed distance to the box at env[o:o + 15] at the world point
     (x, y, z): outside, the unit vector from the box's nearest point; inside, the outward
     normal of the nearest face."""
-    _, u, v, w = _box_sdf(env, o, x, y, z)
+    _, u, v, w = box_sdf(env, o, x, y, z)
     h0, h1, h2 = env[o + 12], env[o + 13], env[o + 14]
     cu, cv, cw = min(max(u, -h0), h0), min(max(v, -h1), h1), min(max(w, -h2), h2)
     gu, gv, gw = u - cu, v - cv, w - cw

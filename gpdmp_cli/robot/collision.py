@@ -237,7 +237,7 @@ def environment(
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _box_sdf(env, o, x, y, z):  # pragma: no cover (compiled)
+def box_sdf(env, o, x, y, z):  # pragma: no cover (compiled)
     """The signed distance [m] of the world point (x, y, z) to the box at env[o:o + 15]
     (< 0 inside), and its point in the box frame."""
     dx, dy, dz = x - env[o], y - env[o + 1], z - env[o + 2]
@@ -258,20 +258,20 @@ def box_distance(env, o, ax, ay, az, bx, by, bz):  # pragma: no cover (compiled)
     g = 0.6180339887498949
     s1, s2 = hi - g * (hi - lo), lo + g * (hi - lo)
     dx, dy, dz = bx - ax, by - ay, bz - az
-    f1 = _box_sdf(env, o, ax + s1 * dx, ay + s1 * dy, az + s1 * dz)[0]
-    f2 = _box_sdf(env, o, ax + s2 * dx, ay + s2 * dy, az + s2 * dz)[0]
+    f1 = box_sdf(env, o, ax + s1 * dx, ay + s1 * dy, az + s1 * dz)[0]
+    f2 = box_sdf(env, o, ax + s2 * dx, ay + s2 * dy, az + s2 * dz)[0]
     for _ in range(BOX_STEPS):
         if f1 <= f2:
             hi, s2, f2 = s2, s1, f1
             s1 = hi - g * (hi - lo)
-            f1 = _box_sdf(env, o, ax + s1 * dx, ay + s1 * dy, az + s1 * dz)[0]
+            f1 = box_sdf(env, o, ax + s1 * dx, ay + s1 * dy, az + s1 * dz)[0]
         else:
             lo, s1, f1 = s1, s2, f2
             s2 = lo + g * (hi - lo)
-            f2 = _box_sdf(env, o, ax + s2 * dx, ay + s2 * dy, az + s2 * dz)[0]
+            f2 = box_sdf(env, o, ax + s2 * dx, ay + s2 * dy, az + s2 * dz)[0]
     best, at = (f1, s1) if f1 <= f2 else (f2, s2)
     for s in (0.0, 1.0):  # the ends (a minimum there is only approached by the search)
-        f = _box_sdf(env, o, ax + s * dx, ay + s * dy, az + s * dz)[0]
+        f = box_sdf(env, o, ax + s * dx, ay + s * dy, az + s * dz)[0]
         if f < best:
             best, at = f, s
     return best, at
