@@ -34,7 +34,15 @@ def run_cli(args: list[str], log: str, kill_after_renames: int = 0, cwd: str = "
     os.dup2(fd, 1)
     os.dup2(fd, 2)
     faulthandler.enable(all_threads=True)  # a crash prints every thread's stack to the log
-    signal.signal(signal.SIGINT, signal.default_int_handler)
+    # the handlers the gpdmp console script installs before typer runs (cli.app): a signal
+    # before the command's own handling (cli.common.guarded) ends the process at once. With
+    # Python's default handler instead, a KeyboardInterrupt raised inside typer's parameter
+    # set-up (pydantic's validators, imported there) was swallowed as "Exception ignored" and
+    # the command ran on: the harness would test a CLI that users do not run.
+    from gpdmp_cli.cli.app import _signal_exit
+
+    signal.signal(signal.SIGINT, _signal_exit)
+    signal.signal(signal.SIGTERM, _signal_exit)
     if kill_after_renames:
         from gpdmp_cli.io import atomic
 
