@@ -4,7 +4,7 @@
 Layout (schema 1.x; root attrs ``format = "gpdmp-replay"``, ``schema_version``, ``cooperation``,
 ``dt`` [s], ``duration`` [s], ``tau``, ``model_file``, ``metrics`` (the metrics as JSON),
 ``agent_order``, ``gpdmp_version``, ``created``, ``run_id``, ``run_outputs``: JSON list of the
-run's other files, each {"path" relative to replay.h5's folder, and "run_id" or "sha256"}).
+run's other files, each {"path" relative to replay.h5's folder, and "run_id", "sha256" or both}).
 Time series are chunked and gzip-compressed (level 1, byte shuffle: 64 MB -> 14 MB for the
 150 s Exp 2 replay, +0.3 s to write); t, x and p_tool are float64, the other float series
 float32 (7 significant digits: q to 2e-7 rad, plenty for a plot or a robot) — ``read_replay``

@@ -60,15 +60,17 @@ def file_sha256(path: str | Path) -> str:
 
 def mixed_set(manifest: Sequence[Mapping[str, str]], run_id: str, base: Path) -> list[str]:
     """What is wrong with a run's set of outputs: ``manifest`` lists each co-output as
-    {"path" (relative to ``base``), and "run_id" or "sha256"}; each problem one phrase."""
+    {"path" (relative to ``base``), and "run_id" or "sha256" or both (the digest checked first:
+    an .rrd's id needs Rerun imported)}; each problem one phrase."""
     problems = []
     for entry in manifest:
         p = base / entry["path"]
         if not p.exists():
             problems.append(f"{p} is missing")
-        elif "sha256" in entry:
-            if file_sha256(p) != entry["sha256"]:
-                problems.append(f"{p} is not the file this run wrote")
+        elif "sha256" in entry and file_sha256(p) == entry["sha256"]:
+            continue
+        elif "run_id" not in entry:
+            problems.append(f"{p} is not the file this run wrote")
         elif run_id_of(p) != run_id:
             problems.append(f"{p} comes from another run ({run_id_of(p) or 'no run id'})")
     return problems

@@ -601,7 +601,9 @@ def _write(
             raise ReplayError(f"the Rerun file {rrd} could not be written completely (disk "
                               "full?) — nothing written")  # fmt: skip
         timings["rerun"] = time.perf_counter() - t0
-        manifest.append({"path": _relative(rrd, base), "run_id": run.run_id})
+        # the digest beside the id: checking a later run's set then needs no Rerun import
+        manifest.append({"path": _relative(rrd, base), "run_id": run.run_id,
+                         "sha256": file_sha256(tmp)})  # fmt: skip
     write_replay(opts.output, scene.team, result, model_file=str(model), arms=scene.arms,
                  outputs=manifest)  # fmt: skip
 

@@ -8,11 +8,13 @@ from __future__ import annotations
 import errno
 import json
 import os
+import shutil
 import stat
 import subprocess
 import sys
 from pathlib import Path
 
+import h5py
 import pytest
 from typer.testing import CliRunner, Result
 
@@ -179,6 +181,31 @@ def test_one_run_id_across_the_outputs_and_rrd_verifies(sim: Path, tmp_path: Pat
     assert verify.returncode == 0, verify.stderr
     inspect = run("inspect", out)
     assert "run outputs: 2 other file(s), all of this run" in inspect.output
+
+
+def test_checking_a_set_with_an_rrd_needs_no_rerun(sim: Path, tmp_path: Path) -> None:
+    """replay.h5 lists its .rrd with the file's SHA-256 beside the run id: the next run's check
+    of the old set (and inspect's) hashes it instead of importing Rerun to read its id (0.55 s
+    of a warm `gpdmp replay --rerun none`); another run's .rrd is still 'another run'."""
+    out = tmp_path / "r.h5"
+    for extra in ((), ("--force",)):
+        res = run("replay", sim / "model.h5", *REPLAY, "-o", out, "--rerun", "save", *extra)
+        assert res.exit_code == 0, res.output
+        if not extra:
+            shutil.copy(tmp_path / "r.rrd", tmp_path / "first.rrd")
+    with h5py.File(out, "r") as f:
+        listed = json.loads(f.attrs["run_outputs"])
+    (entry,) = [e for e in listed if e["path"] == "r.rrd"]
+    assert entry["run_id"] == run_id_of(tmp_path / "r.rrd")
+    assert entry["sha256"].startswith("sha256:")
+    code = ("import sys; from gpdmp_cli.io.replay_file import set_problems; "
+            f"print(set_problems({str(out)!r})); print('rerun' in sys.modules)")  # fmt: skip
+    probe = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                           check=True, timeout=120).stdout.split("\n")  # fmt: skip
+    assert probe[:2] == ["[]", "False"], probe
+    (tmp_path / "first.rrd").replace(tmp_path / "r.rrd")  # the rrd of the first run
+    problems = set_problems(out)
+    assert len(problems) == 1 and "comes from another run" in problems[0], problems
 
 
 def test_stale_temps_of_dead_writers_are_removed(tmp_path: Path) -> None:
