@@ -1,5 +1,6 @@
-"""A plain-numpy twin of the compiled rollout (``gpdmp_cli.core.team.rollout._rollout``), written
-from the equations in ``gpdmp_cli.core.team.cooperation`` with its numpy functions, for tests only.
+"""A plain-numpy twin of the compiled rollout (``gpdmp_cli.core.team.rollout_kernel._advance``),
+written from the equations in ``gpdmp_cli.core.team.cooperation`` with its numpy functions, for
+tests only.
 
 Slow (Python per stage), so only for short runs. Returns the same fields as a Rollout.
 """

@@ -46,7 +46,8 @@ from gpdmp_cli.core.team.rollout_kernel import (
     LinkTables,
     Outputs,
     PushTable,
-    _rollout,
+    _advance,
+    work_arrays,
 )
 from gpdmp_cli.errors import ReplayError
 
@@ -326,19 +327,15 @@ def rollout_packed(
         eta=np.empty((T, N)),
         leader=np.empty(T, dtype=np.int64),
     )
-    _rollout(
-        np.ascontiguousarray(x0, dtype=float),
-        np.ascontiguousarray(z0, dtype=float),
-        np.ascontiguousarray(lns0, dtype=float),
-        packed.agents,
-        packed.links,
-        packed.gains,
-        _push_table(pushes, N, packed.n_pos or n, float(dt), steps, n),
-        packed.need_sigma,
-        float(dt),
-        steps,
-        out,
-    )
+    # the loop called from here, not from a compiled wrapper: numba would optimise the whole
+    # loop once more in the wrapper's module (12.2 -> 7.6 s of a cold first compile)
+    x, z, lns = (np.array(a, dtype=float, order="C") for a in (x0, z0, lns0))
+    _advance(
+        x, z, lns, np.full(1, -1, dtype=np.int64), packed.agents, packed.links, packed.gains,
+        _push_table(pushes, N, packed.n_pos or n, float(dt), steps, n), packed.need_sigma,
+        float(dt), steps, out, work_arrays(N, n), np.empty((4, N, n)), np.empty((4, N, n)),
+        np.empty((4, N)), x.copy(), z.copy(), lns.copy(),
+    )  # fmt: skip
     return Rollout(
         t=dt * np.arange(T),
         x=out.x,

@@ -214,22 +214,6 @@ def work_arrays(N: int, n: int) -> Work:
 
 
 @njit(cache=True)
-def _rollout(x0, z0, lns0, ag, lk, gn, pushes, need_sigma, dt, steps, out):  # pragma: no cover
-    """RK4 over (x, z, ln s) of the team for ``steps`` steps from (x0, z0, lns0): sample k of
-    out is the state at k dt and its signals (``_advance`` on copies of the state)."""
-    N, n = x0.shape
-    wk = Work(
-        np.empty((N, n)), np.empty(N), np.empty(N), np.empty(N), np.empty((N, n)),
-        np.zeros((N, n)), np.empty((N, 3, 3)), np.empty((N, 3, 3)), np.empty((N, 3, 3)),
-        np.empty(3), np.empty((3, 3)), np.empty(3), np.empty(3),
-    )  # fmt: skip
-    lead = np.full(1, -1, dtype=np.int64)
-    _advance(x0.copy(), z0.copy(), lns0.copy(), lead, ag, lk, gn, pushes, need_sigma, dt,
-             steps, out, wk, np.empty((4, N, n)), np.empty((4, N, n)), np.empty((4, N)),
-             x0.copy(), z0.copy(), lns0.copy())  # fmt: skip
-
-
-@njit(cache=True)
 def _advance(x, z, lns, lead, ag, lk, gn, pushes, need_sigma, dt, steps, out, wk, kx, kz, kl,
              xs, zs, ls):  # fmt: skip  # pragma: no cover
     """The team's RK4 loop, in place: ``steps`` steps from the state (x, z, lns) with the
