@@ -1,11 +1,15 @@
-"""Shared test set-up: one BLAS thread (as the CLI uses; see docs/model.md, 'The replay loop')
-and a temp HOME."""
+"""Shared test set-up: one BLAS thread (as the CLI uses; see docs/model.md, 'The replay loop'),
+no second compiling process, and a temp HOME."""
 
 import os
 import warnings
 
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
+# The arms' kernels compile in the test process, not in the second process that a replay with
+# robots starts on a cold numba cache (robot.precompile): on a fresh clone that would add a
+# progress line to whichever test comes first. tests/robot/test_precompile.py tests it.
+os.environ.setdefault("GPDMP_NO_PRECOMPILE", "1")
 
 from collections.abc import Callable
 from pathlib import Path

@@ -465,9 +465,28 @@ def replay_files(
     """The whole ``gpdmp replay``: read ``model`` (None: the bundled scenario, trained into the
     cache on first use), apply ``opts``, check every output and the Rerun sink, simulate, solve
     the arms, then publish every file together (``io.atomic.OutputRun``: replay.h5, metrics,
-    .rrd, joint CSVs, one run id), stream to a live Rerun viewer, and ``echo`` the metrics."""
+    .rrd, joint CSVs, one run id), stream to a live Rerun viewer, and ``echo`` the metrics.
+    On a cold numba cache the arms' kernels compile in a second process meanwhile
+    (``robot.precompile``)."""
+    from gpdmp_cli.robot.precompile import Background
+
+    compiling = Background()
+    try:
+        return _replay(model, opts, echo, compiling)
+    finally:
+        compiling.stop()
+
+
+def _replay(
+    model: Path | None, opts: ReplayOptions, echo: Callable[[str], None], compiling: Any
+) -> ReplayRun:
+    """``replay_files``, with the second process ``compiling`` (``robot.precompile``)."""
+    if model is None and not opts.no_robots:
+        compiling.start()  # the bundled team has arms, and recording and training it takes a while
     team, model_path = _load(model, opts, echo)
     robots = team.has_robots and not opts.no_robots
+    if robots:
+        compiling.start()
     mode = opts.rerun or team.rerun
     if mode == "auto":
         mode = "save" if robots else "none"
@@ -499,6 +518,7 @@ def replay_files(
     _check_finite(team, result)
     arms: list[Any] = [None] * len(team.agents)
     if robots:
+        compiling.wait(lambda line: print(line, file=sys.stderr, flush=True))
         t0 = time.perf_counter()
         result, arms = _solve_arms(team, result, opts.on_unreachable or team.ik.on_unreachable)
         timings["ik"] = time.perf_counter() - t0

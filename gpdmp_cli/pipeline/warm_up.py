@@ -9,8 +9,9 @@ What numba compiles when (each kernel once per installation, then loaded from it
 - ``gpdmp train``: the GP fit's kernels (``core.gp``) and the predictor table's;
 - ``gpdmp replay``: the replay kernel (``core.team.rollout_kernel``), then with robots the IK
   (``robot.ik._track_chain``, ``robot.chain``'s FK sweep) and the collision check
-  (``robot.collision``); ``robot.ik._track_avoiding`` only when a pair comes closer than
-  [ik] min_distance (collision avoidance), so not here;
+  (``robot.collision``) — on a cold cache in a second process that starts with the replay
+  (``robot.precompile``; here, with step 1); ``robot.ik._track_avoiding`` only when a pair
+  comes closer than [ik] min_distance (collision avoidance), so not here;
 - ``Team.step`` (online): ``core.team.online_kernel`` and ``robot.online_ik``, on first use.
 """
 
@@ -33,6 +34,7 @@ def warm_up(echo: Callable[[str], None]) -> list[tuple[str, float]]:
     from gpdmp_cli.core.team.rollout import warm_up as warm_rollout
     from gpdmp_cli.pipeline.bundled import prepare_bundled
     from gpdmp_cli.pipeline.replay import ReplayOptions, replay_files
+    from gpdmp_cli.robot.precompile import Background
 
     model: list[Path] = []
 
@@ -49,10 +51,17 @@ def warm_up(echo: Callable[[str], None]) -> list[tuple[str, float]]:
         ("the arms' IK and the collision check (a 1 s replay of Exp 2)", replay_short),
     ]  # fmt: skip
     done = []
-    for k, (name, fn) in enumerate(steps, 1):
-        echo(f"warm-up {k} of {len(steps)}: {name} ...")
-        t0 = time.perf_counter()
-        fn()
-        done.append((name, time.perf_counter() - t0))
-        echo(f"warm-up {k} of {len(steps)}: done in {done[-1][1]:.1f} s")
+    compiling = Background()  # the arms' kernels in a second process meanwhile, on a cold cache
+    compiling.start()
+    try:
+        for k, (name, fn) in enumerate(steps, 1):
+            echo(f"warm-up {k} of {len(steps)}: {name} ...")
+            t0 = time.perf_counter()
+            if k == len(steps):
+                compiling.wait(echo)
+            fn()
+            done.append((name, time.perf_counter() - t0))
+            echo(f"warm-up {k} of {len(steps)}: done in {done[-1][1]:.1f} s")
+    finally:
+        compiling.stop()
     return done

@@ -1,0 +1,147 @@
+"""The arms' compiled kernels (IK, the FK sweeps, the collision check), compiled in a second
+process while the replay does what does not need them.
+
+On a cold numba cache (after ``pip install``) a replay with robots compiles the rollout kernel
+(``core.team.rollout_kernel``) and, later, the arms' kernels, one after the other: numba
+compiles under a process-wide lock, so threads cannot share that work, but a second process
+can. ``gpdmp replay`` therefore starts ``python -m gpdmp_cli.robot.precompile`` as soon as it
+knows the team has arms and their kernels have no cache entry (``cold``), and waits for it
+(``Background.wait``) just before the IK: by then the kernels load from the cache the second
+process wrote, instead of compiling for seconds more. Numba writes each cache file to a
+temporary name and renames it, so the two processes never see half a file; if the second
+process fails or is too slow, the replay compiles the kernels itself, as without it.
+
+The second process runs the real code paths (``robot.arms.solve_arms`` and
+``robot.clearance.check_collisions``) on a short synthetic scene of two KUKA LWR 4+
+(``robot.joint_scene``), with the orientation held and taught, so it compiles exactly the
+signatures a replay uses; ``tests/robot/test_precompile.py`` checks that a replay after it
+compiles none of the arms' kernels again.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+
+#: Samples of the synthetic scene: the kernels' types do not depend on the length.
+SAMPLES = 40
+#: How long a replay waits for the second process before compiling the kernels itself [s].
+WAIT_S = 300.0
+
+
+def _kernels() -> list:
+    """The dispatchers a replay with robots calls (their callees are compiled with them)."""
+    from gpdmp_cli.robot import chain, collision, ik
+
+    return [
+        ik._track_chain,
+        chain.chain_tool_sweep,
+        collision._chain_points,
+        collision.pair_sweep,
+        collision.bounded_sweep,
+    ]
+
+
+def cold() -> bool:
+    """True if some kernel of ``_kernels`` has no cache entry for its current source (numba's
+    cache index, read as numba reads it); False if every one has, or if the cache cannot be
+    read (then nothing is started)."""
+    try:
+        return any(not k._cache._cache_file._load_index() for k in _kernels())
+    except (AttributeError, OSError, ValueError, EOFError):  # numba's internals moved
+        return False
+
+
+def compile_kernels() -> None:
+    """Call every kernel of a replay with robots, through the code a replay runs, on the
+    synthetic scene: the IK with the orientation taught and held, the tool sweeps, the
+    collision check."""
+    import numpy as np
+
+    from gpdmp_cli.robot.arms import solve_arms
+    from gpdmp_cli.robot.clearance import check_collisions
+    from gpdmp_cli.robot.joint_scene import facing_pair
+
+    q = np.array([0.0, 0.3, 0.0, -1.2, 0.0, 0.9, 0.0])
+    team, result, _arms, t = facing_pair(q, q + 0.1, SAMPLES, 1e-3)
+    ro = result.rollout
+    for orientation in ("taught", "hold"):
+        team.ik = dataclasses.replace(team.ik, orientation=orientation)
+        if orientation == "hold":
+            ro.quat = None
+        arms = solve_arms(team, result, parallel=False)  # type: ignore[arg-type]
+        check_collisions(team, arms, t)  # type: ignore[arg-type]
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+class Background:
+    """The second process (module docstring): ``start`` it, ``wait`` for it before the IK,
+    ``stop`` it if the replay ends first."""
+
+    def __init__(self) -> None:
+        self._proc: subprocess.Popen[bytes] | None = None
+        self._started = False
+        #: the second process's exit status once waited for (None: not started, or stopped)
+        self.returncode: int | None = None
+
+    def start(self) -> None:
+        """Start the second process once, unless it would not help: a warm cache, a single
+        core, or ``GPDMP_NO_PRECOMPILE`` set."""
+        if self._started:
+            return
+        self._started = True
+        if os.environ.get("GPDMP_NO_PRECOMPILE") or _cores() < 2 or not cold():
+            return
+        try:
+            self._proc = subprocess.Popen(
+                [sys.executable, "-m", "gpdmp_cli.robot.precompile"],
+                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            )  # fmt: skip
+        except OSError:
+            self._proc = None
+
+    @property
+    def running(self) -> bool:
+        return self._proc is not None and self._proc.poll() is None
+
+    def wait(self, echo: Callable[[str], None]) -> None:
+        """Until the second process has ended (``echo`` a line if that takes a while), at most
+        WAIT_S; then it is stopped and the caller compiles what is missing itself."""
+        if self._proc is None:
+            return
+        if self.running:
+            echo("waiting for the arms' kernels, compiled in a second process (once) ...")
+        t0 = time.perf_counter()
+        try:
+            self._proc.wait(timeout=WAIT_S)
+        except subprocess.TimeoutExpired:
+            self.stop()
+        else:
+            self.returncode = self._proc.returncode
+            if time.perf_counter() - t0 > 1.0:
+                echo(f"... compiled; waited {time.perf_counter() - t0:.1f} s")
+        self._proc = None
+
+    def stop(self) -> None:
+        """End the second process if it still runs (the replay failed or was interrupted)."""
+        if self._proc is not None and self._proc.poll() is None:
+            self._proc.terminate()
+            try:
+                self._proc.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                self._proc.kill()
+        self._proc = None
+
+
+if __name__ == "__main__":
+    compile_kernels()

@@ -1,0 +1,105 @@
+"""``robot.precompile``: the second process compiles exactly the arms' kernels a replay calls,
+so that the replay after it loads them all from the cache and compiles none again."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from gpdmp_cli.cli.app import app
+from gpdmp_cli.robot import precompile
+
+ROBOT_MODULES = ("ik.", "chain.", "collision.", "avoid.", "linalg.")
+
+
+def _two_arm_model(folder: Path) -> Path:
+    """Two LWR 4 facing each other, each taught a 2 s reach (100 Hz), a displacement link
+    between them (the default for positions), trained with fixed hyperparameters."""
+    from gpdmp_cli.robot.models import load_robot, tool_position
+
+    t = np.arange(0.0, 2.0 + 1e-9, 0.01)
+    s = t / 2.0
+    shape = 10 * s**3 - 15 * s**4 + 6 * s**5
+    agents = []
+    for name, bx, yaw in (("left", -0.75, 0.0), ("right", 0.75, np.pi)):
+        base = f"[{bx}, 0, 0, 0, 0, {yaw!r}]"
+        robot = load_robot("kuka_lwr4", (bx, 0, 0, 0, 0, yaw))
+        x = tool_position(robot, robot.q_neutral) + shape[:, None] * np.array([0.0, 0.08, -0.05])
+        rows = ["t,x,y,z,f"] + [f"{ti:.4f},{a:.6f},{b:.6f},{c:.6f},5.0" for ti, (a, b, c) in
+                                zip(t, x, strict=True)]  # fmt: skip
+        (folder / f"{name}.csv").write_text("\n".join(rows) + "\n")
+        agents.append(f'[[agent]]\nname = "{name}"\nrecording = "{name}.csv"\n'
+                      f'robot = "kuka_lwr4"\nbase = {base}\n')  # fmt: skip
+    (folder / "team.toml").write_text(
+        '[gp]\noptimize = false\n\n[replay]\nrerun = "none"\n\n' + "\n".join(agents)
+        + '\n[[link]]\nbetween = ["left", "right"]\n'
+    )  # fmt: skip
+    runner = CliRunner()
+    res = runner.invoke(app, ["record", str(folder / "team.toml"), "-o", str(folder / "d.h5")])
+    assert res.exit_code == 0, res.output
+    res = runner.invoke(app, ["train", str(folder / "d.h5"), "-o", str(folder / "model.h5")])
+    assert res.exit_code == 0, res.output
+    return folder / "model.h5"
+
+
+def _cold(env: dict[str, str]) -> bool:
+    """``precompile.cold()`` in a fresh interpreter with ``env``'s numba cache."""
+    code = "from gpdmp_cli.robot.precompile import cold; print(cold())"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         check=True, timeout=120).stdout  # fmt: skip
+    return out.strip() == "True"
+
+
+def _robot_cache_files(cache: Path) -> set[str]:
+    return {p.name for p in cache.rglob("*.nbc") if p.name.startswith(ROBOT_MODULES)}
+
+
+@pytest.mark.slow
+def test_a_replay_after_the_second_process_compiles_no_arm_kernel(tmp_path: Path) -> None:
+    model = _two_arm_model(tmp_path)
+    cache = tmp_path / "numba-cache"
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache), "GPDMP_NO_PRECOMPILE": "1"}
+    assert _cold(env)  # an empty cache
+    subprocess.run([sys.executable, "-m", "gpdmp_cli.robot.precompile"], env=env, check=True,
+                   timeout=600)  # fmt: skip
+    assert not _cold(env)
+    compiled = _robot_cache_files(cache)
+    assert any(n.startswith("ik._track_chain") for n in compiled), compiled
+    assert any(n.startswith("collision.bounded_sweep") for n in compiled), compiled
+    done = subprocess.run(
+        [sys.executable, "-c", "from gpdmp_cli.cli.app import main; main()", "replay",
+         str(model), "-o", str(tmp_path / "r.h5"), "--duration", "3"],
+        env=env, capture_output=True, text=True, timeout=600, cwd=tmp_path,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "inverse kinematics" in done.stderr  # the arms were solved (and checked)
+    assert _robot_cache_files(cache) == compiled  # nothing compiled again, nothing new
+
+
+def test_nothing_is_started_when_switched_off(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("GPDMP_NO_PRECOMPILE", "1")
+    bg = precompile.Background()
+    bg.start()
+    assert not bg.running
+    bg.wait(lambda line: pytest.fail(f"waited: {line}"))  # returns at once, says nothing
+    bg.stop()
+
+
+def test_the_replay_waits_for_the_second_process(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("GPDMP_NO_PRECOMPILE")
+    monkeypatch.setattr(precompile, "cold", lambda: True)
+    monkeypatch.setattr(precompile, "_cores", lambda: 2)
+    bg = precompile.Background()
+    bg.start()
+    assert bg.running  # a fresh interpreter takes longer than this to import numba
+    lines: list[str] = []
+    bg.wait(lines.append)
+    assert lines[0].startswith("waiting for the arms' kernels"), lines
+    assert bg.returncode == 0  # the synthetic scene ran through the IK and the check
+    assert not bg.running
