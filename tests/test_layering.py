@@ -283,7 +283,7 @@ def test_the_core_rules_pass_the_right_way() -> None:
         "from gpdmp_cli.core.choices import check_choice\n"
         "from gpdmp_cli.core.demos.demo import Demonstration\n"
         "from gpdmp_cli.core.dmp.model import AgentModel\n"
-        "from gpdmp_cli.core.gp.predictor import PhaseTable\n"
+        "from gpdmp_cli.core.gp.phase_table import PhaseTable\n"
     )
     imported = imports_of("gpdmp_cli.core.team.x", source)
     assert len(imported) == 4

@@ -74,7 +74,7 @@ def code_version() -> str:
 
 def train_defaults() -> dict[str, Any]:
     """The defaults of train_agent: the fields of a default TrainSettings."""
-    from gpdmp_cli.core.dmp.train import TrainSettings
+    from gpdmp_cli.core.dmp.train_settings import TrainSettings
 
     return {k: sorted(v) if isinstance(v, frozenset) else v
             for k, v in asdict(TrainSettings()).items()}  # fmt: skip

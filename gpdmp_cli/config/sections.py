@@ -11,9 +11,9 @@ from typing import Any
 
 from gpdmp_cli.core.demos.preprocess import DERIVATIVES, RecordSettings
 from gpdmp_cli.core.dmp.dmp import DmpParams
-from gpdmp_cli.core.dmp.train import EXACT_MAX, GP_METHODS
-from gpdmp_cli.core.gp.gp import HYPER_NAMES
-from gpdmp_cli.core.gp.hilbert import MAX_BASIS
+from gpdmp_cli.core.dmp.train_settings import EXACT_MAX, GP_METHODS
+from gpdmp_cli.core.gp.hyper import HYPER_NAMES
+from gpdmp_cli.core.gp.limits import MAX_BASIS
 from gpdmp_cli.core.team.cooperation import ETA, ETA_SCHEMES, FORMATIONS, NORMALIZES, SCHEMES
 from gpdmp_cli.core.team.model import (
     CONTROL_DT,

@@ -11,8 +11,8 @@ from pathlib import Path
 from gpdmp_cli.config import sections
 from gpdmp_cli.config.sections import FORMATIONS, RECORDING_FORMATS, _one_of, _positive
 from gpdmp_cli.core.dmp.dmp import DmpParams, gains_for_duration
-from gpdmp_cli.core.dmp.train import TrainSettings
-from gpdmp_cli.core.gp.gp import HYPER_NAMES
+from gpdmp_cli.core.dmp.train_settings import TrainSettings
+from gpdmp_cli.core.gp.hyper import HYPER_NAMES
 from gpdmp_cli.core.team.cooperation import default_kappa_max
 from gpdmp_cli.errors import ConfigError
 

@@ -77,9 +77,9 @@ from gpdmp_cli.core.dmp.fit_notes import render_notes
 from gpdmp_cli.core.dmp.forcing import Diagnostic, DimFit, GpForcing, LwrForcing
 from gpdmp_cli.core.dmp.model import AgentModel, RobotSpec
 from gpdmp_cli.core.dmp.orientation import N_ROT, Orientation
-from gpdmp_cli.core.gp.gp import Hyper
+from gpdmp_cli.core.gp.hyper import Hyper
 from gpdmp_cli.core.gp.lwr import LwrModel
-from gpdmp_cli.core.gp.predictor import PhaseTable
+from gpdmp_cli.core.gp.phase_table import PhaseTable
 from gpdmp_cli.core.team.cooperation import Cooperation, offsets_along
 from gpdmp_cli.core.team.model import IkSettings, Obstacle, Scene, TeamModel
 from gpdmp_cli.errors import GpdmpError, ModelFileError

@@ -23,7 +23,8 @@ from gpdmp_cli.core.demos.demo import Demonstration
 from gpdmp_cli.core.demos.quaternion import matrix_from_quat, normalised
 from gpdmp_cli.core.dmp.fit_notes import render_notes
 from gpdmp_cli.core.dmp.model import AgentModel, RobotSpec
-from gpdmp_cli.core.dmp.train import TrainSettings, train_agent, train_agent_with_orientation
+from gpdmp_cli.core.dmp.train import train_agent, train_agent_with_orientation
+from gpdmp_cli.core.dmp.train_settings import TrainSettings
 from gpdmp_cli.core.team.cooperation import Cooperation, offsets_along
 from gpdmp_cli.core.team.model import IkSettings, TeamModel
 from gpdmp_cli.errors import ConfigError, FitError, GpdmpError, GpdmpWarning, ModelFileError

@@ -1,6 +1,7 @@
 """A command imports only what it needs (issue 23): `gpdmp --help` and `gpdmp inspect FILE.h5`
 start without the numerics (scipy, the numba kernels), the robot code (pinocchio), the viewer
-(rerun) and the plots (matplotlib); `gpdmp replay --rerun none` without rerun. Each is run in
+(rerun) and the plots (matplotlib); `gpdmp replay --rerun none` without rerun and without the
+training code. Each is run in
 a fresh interpreter, as the console script runs it, and the heavy top-level packages then in
 ``sys.modules`` are read back. How long the start takes is measured, not asserted here."""
 
@@ -25,17 +26,27 @@ _PROBE = (
     "    main()\n"
     "except SystemExit:\n"
     "    pass\n"
-    "print(json.dumps(sorted({k.split('.')[0] for k in sys.modules})))\n"
+    "print(json.dumps(sorted(sys.modules)))\n"
 )
+#: What a replay of a trained model has no use for: the training code (the GP fit, the reduced-
+#: rank machinery, scipy's filters and special functions). numba itself imports scipy.linalg
+#: (for its BLAS), so that one is not on the list.
+TRAINING = ["gpdmp_cli.core.dmp.train", "gpdmp_cli.core.gp.gp", "gpdmp_cli.core.gp.hilbert",
+            "gpdmp_cli.core.gp.predictor", "scipy.ndimage", "scipy.special"]  # fmt: skip
 
 
-def _imported_by(*args: str | Path, cwd: Path | None = None) -> set[str]:
-    """The top-level packages imported once ``gpdmp ARGS`` has run in a fresh interpreter."""
+def _modules_of(*args: str | Path, cwd: Path | None = None) -> set[str]:
+    """The modules imported once ``gpdmp ARGS`` has run in a fresh interpreter."""
     out = subprocess.run(
         [sys.executable, "-c", _PROBE, *map(str, args)],
         check=True, capture_output=True, text=True, timeout=300, cwd=cwd,
     )  # fmt: skip
     return set(json.loads(out.stdout.strip().splitlines()[-1]))
+
+
+def _imported_by(*args: str | Path, cwd: Path | None = None) -> set[str]:
+    """The top-level packages imported once ``gpdmp ARGS`` has run in a fresh interpreter."""
+    return {m.split(".")[0] for m in _modules_of(*args, cwd=cwd)}
 
 
 @pytest.fixture(scope="module")
@@ -58,9 +69,12 @@ def test_inspect_of_an_hdf5_file_imports_no_numerics_robot_or_viewer(
         assert "h5py" in imported  # control: the probe sees what the command does import
 
 
-def test_replay_without_rerun_does_not_import_rerun(sim2: dict[str, Path], tmp_path: Path) -> None:
+def test_replay_without_rerun_imports_neither_rerun_nor_the_training_code(
+    sim2: dict[str, Path], tmp_path: Path
+) -> None:
     args = ("replay", sim2["model"], "--rerun", "none", "--dt", "0.01", "-o", tmp_path / "r.h5")
-    imported = _imported_by(*args, cwd=tmp_path)
+    modules = _modules_of(*args, cwd=tmp_path)
     assert (tmp_path / "r.h5").is_file()  # the replay ran
-    assert "rerun" not in imported
-    assert "numba" in imported  # control: it did compute
+    assert "rerun" not in {m.split(".")[0] for m in modules}
+    assert modules.isdisjoint(TRAINING), sorted(modules.intersection(TRAINING))
+    assert {"numba", "gpdmp_cli.core.gp.phase_table"} <= modules  # control: it did compute

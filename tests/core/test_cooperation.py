@@ -16,7 +16,8 @@ from numpy.testing import assert_allclose
 from gpdmp_cli.core.dmp.dmp import DmpParams
 from gpdmp_cli.core.gp import gp
 from gpdmp_cli.core.gp.gp import Hyper
-from gpdmp_cli.core.gp.predictor import PhaseTable, table_from_gp
+from gpdmp_cli.core.gp.phase_table import PhaseTable
+from gpdmp_cli.core.gp.predictor import table_from_gp
 from gpdmp_cli.core.team.cooperation import (
     CERTAIN_SUM,
     Cooperation,

@@ -17,7 +17,7 @@ from gpdmp_cli.core.demos.preprocess import process_recording
 from gpdmp_cli.core.dmp.diagnostics import CODES, diagnose_fit, diagnose_overshoot
 from gpdmp_cli.core.dmp.forcing import DimFit
 from gpdmp_cli.core.gp.gp import Hyper
-from gpdmp_cli.core.gp.predictor import PhaseTable
+from gpdmp_cli.core.gp.phase_table import PhaseTable
 from gpdmp_cli.errors import GpdmpWarning
 from gpdmp_cli.pipeline.record import ingest
 from gpdmp_cli.pipeline.train import train_team

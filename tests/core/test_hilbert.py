@@ -51,7 +51,6 @@ from gpdmp_cli.core.gp.hilbert import trig_sums as _trig_sums
 from gpdmp_cli.core.gp.hilbert.basis import posterior_basis
 from gpdmp_cli.core.gp.hilbert.projection import groups_for, project
 from gpdmp_cli.core.gp.hilbert.solve import (
-    NORMAL_EQUATIONS_TOL,
     REFINE_ABOVE,
     SOLVERS,
     condition,
@@ -60,6 +59,7 @@ from gpdmp_cli.core.gp.hilbert.solve import (
     solve_qr,
 )
 from gpdmp_cli.core.gp.hilbert.sums import residual_sums, sine_series
+from gpdmp_cli.core.gp.limits import NORMAL_EQUATIONS_TOL
 from gpdmp_cli.core.gp.predictor import table_from_gp
 from gpdmp_cli.errors import FitError
 

@@ -18,11 +18,10 @@ from numpy.testing import assert_allclose
 from gpdmp_cli.core.dmp.dmp import DmpParams
 from gpdmp_cli.core.gp import gp
 from gpdmp_cli.core.gp.gp import GPPosterior, Hyper
+from gpdmp_cli.core.gp.phase_table import PhaseTable, hermite
 from gpdmp_cli.core.gp.predictor import (
-    PhaseTable,
     _build,
     _uniform_nodes,
-    hermite,
     table_from_function,
     table_from_gp,
 )

@@ -17,7 +17,8 @@ from numpy.testing import assert_allclose
 from gpdmp_cli.config import config_from_text
 from gpdmp_cli.core.demos.demo import Demonstration
 from gpdmp_cli.core.dmp.dmp import DmpParams, forcing_targets, rest_samples, training_set
-from gpdmp_cli.core.dmp.train import TrainSettings, train_agent
+from gpdmp_cli.core.dmp.train import train_agent
+from gpdmp_cli.core.dmp.train_settings import TrainSettings
 
 TABLE_I = DmpParams()  # alpha 0.1, beta 0.025, gamma 0.05, tau 1, s0 1: ln s = -0.05 t
 #: Fixed hyperparameters on the targets' scale (~1e-3 here): the rest is what is tested, not

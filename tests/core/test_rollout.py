@@ -13,7 +13,8 @@ from gpdmp_cli.core.demos.demo import Demonstration
 from gpdmp_cli.core.dmp.dmp import DmpParams
 from gpdmp_cli.core.gp import gp
 from gpdmp_cli.core.gp.gp import Hyper
-from gpdmp_cli.core.gp.predictor import PhaseTable, table_from_gp
+from gpdmp_cli.core.gp.phase_table import PhaseTable
+from gpdmp_cli.core.gp.predictor import table_from_gp
 from gpdmp_cli.core.team.cooperation import Cooperation, leader_sequence
 from gpdmp_cli.core.team.replay import replay
 from gpdmp_cli.core.team.rollout import AgentDynamics, Rollout, rollout

@@ -31,7 +31,7 @@ import numpy as np
 from gpdmp_cli.core.demos.demo import Demonstration
 from gpdmp_cli.core.demos.preprocess import END_SPEED_FRACTION, ends_moving
 from gpdmp_cli.core.dmp.forcing import BOUND_RTOL, Diagnostic, DimFit
-from gpdmp_cli.core.gp.predictor import PhaseTable
+from gpdmp_cli.core.gp.phase_table import PhaseTable
 
 CODES = {
     "noise_dominates": "the forcing targets are mostly noise",

@@ -9,8 +9,8 @@ import numpy as np
 from gpdmp_cli.core.demos.quality import NOISE_ONLY_RANGE
 from gpdmp_cli.core.dmp.forcing import DimFit, GpForcing
 from gpdmp_cli.core.dmp.model import AgentModel
-from gpdmp_cli.core.gp.gp import HYPER_NAMES
-from gpdmp_cli.core.gp.hilbert.solve import NORMAL_EQUATIONS_TOL
+from gpdmp_cli.core.gp.hyper import HYPER_NAMES
+from gpdmp_cli.core.gp.limits import NORMAL_EQUATIONS_TOL
 from gpdmp_cli.core.gp.optimise import describe_report
 
 #: The predictor table's default bound [signal_std], and the largest it is relaxed to when a

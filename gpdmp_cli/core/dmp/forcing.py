@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gpdmp_cli.core.gp.gp import HYPER_NAMES, Hyper
+from gpdmp_cli.core.gp.hyper import HYPER_NAMES, Hyper
 from gpdmp_cli.core.gp.lwr import LwrModel
 
 #: A hyperparameter within this relative distance of a bound counts as at the bound.

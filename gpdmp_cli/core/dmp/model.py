@@ -21,7 +21,7 @@ from gpdmp_cli.core.dmp.dmp import DmpParams
 from gpdmp_cli.core.dmp.forcing import Diagnostic, GpForcing, LwrForcing
 from gpdmp_cli.core.dmp.orientation import N_ROT, Orientation
 from gpdmp_cli.core.gp.lwr import LwrModel
-from gpdmp_cli.core.gp.predictor import PhaseTable
+from gpdmp_cli.core.gp.phase_table import PhaseTable
 
 
 @dataclass(frozen=True)

@@ -14,14 +14,13 @@ import functools
 import math
 import os
 import warnings
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor, as_completed
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from gpdmp_cli.core.choices import check_choice
 from gpdmp_cli.core.demos.demo import Demonstration
 from gpdmp_cli.core.demos.quality import NOISE_ONLY_RANGE
 from gpdmp_cli.core.dmp.diagnostics import diagnose_demos, diagnose_fit, diagnose_overshoot
@@ -43,6 +42,7 @@ from gpdmp_cli.core.dmp.orientation import (
     rotation_demo,
     with_rotation,
 )
+from gpdmp_cli.core.dmp.train_settings import TrainSettings
 from gpdmp_cli.core.gp.gp import (
     HYPER_NAMES,
     GPPosterior,
@@ -53,7 +53,6 @@ from gpdmp_cli.core.gp.gp import (
     posterior,
 )
 from gpdmp_cli.core.gp.hilbert import (
-    MAX_BASIS,
     GramCache,
     HilbertPosterior,
     fit_hilbert,
@@ -62,52 +61,17 @@ from gpdmp_cli.core.gp.hilbert import (
 )
 from gpdmp_cli.core.gp.lwr import fit_lwr
 from gpdmp_cli.core.gp.noise import spread_noise
-from gpdmp_cli.core.gp.predictor import PhaseTable, table_from_function, table_from_gp
+from gpdmp_cli.core.gp.phase_table import PhaseTable
+from gpdmp_cli.core.gp.predictor import table_from_function, table_from_gp
 from gpdmp_cli.errors import FitError, GpdmpWarning
 
 #: The exact GP is O(m^3); beyond this many training samples per dimension it is refused.
 MAX_EXACT_SAMPLES = 8_000
-#: Default of ``[gp] exact_max``: with method "auto", larger m per dimension gets the
-#: reduced-rank posterior (an exact posterior at m = 2 000 costs ~1 s per dimension).
-EXACT_MAX = 2_000
-GP_METHODS = ("auto", "exact", "hilbert")
-REGRESSORS = ("gp", "lwr")
-INPUTS = ("log_phase", "phase")
 #: The lengthscale's lower bound as a fraction of the smoother's time scale (its half-power
 #: period): below it the fit would follow the smoother's own correlated error.
 RESOLUTION = 0.5
 #: The seed of each dimension's deterministic restarts (the same model on every run).
 RESTART_SEED = 0
-
-
-@dataclass(frozen=True)
-class TrainSettings:
-    """How to train one agent (``config`` builds it from ``[gp]`` and ``[lwr]``).
-
-    regressor: "gp" | "lwr"; input_kind: "log_phase" | "phase" (the GP's input); hyper: per
-    hyperparameter name one value or one per dimension (None: derived from the data); bounds:
-    per name (low, high) (None: derived); optimize: the names fitted by maximum likelihood;
-    restarts: extra random starts; method: "auto" | "exact" | "hilbert"; exact_max: the
-    largest m of an exact posterior under "auto"; max_basis: the most sine features of the
-    reduced-rank GP; n_basis: LWR basis functions (None: derived); rest_after_end: train on
-    virtual rest samples after each demonstration's end as well (``core.dmp.dmp.training_set``)."""
-
-    regressor: str = "gp"
-    input_kind: str = "log_phase"
-    hyper: Mapping[str, tuple[float, ...] | None] = field(default_factory=dict)
-    bounds: Mapping[str, tuple[float, float] | None] = field(default_factory=dict)
-    optimize: frozenset[str] = frozenset(HYPER_NAMES)
-    restarts: int = 2
-    method: str = "auto"
-    exact_max: int = EXACT_MAX
-    max_basis: int = MAX_BASIS
-    n_basis: int | None = None
-    rest_after_end: bool = False
-
-    def __post_init__(self) -> None:
-        check_choice(self.regressor, REGRESSORS, "regressor", FitError)
-        check_choice(self.input_kind, INPUTS, "input", FitError)
-        check_choice(self.method, GP_METHODS, "method", FitError)
 
 
 def _per_dim(name: str, value: tuple[float, ...] | None, n: int) -> list[float | None]:

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gpdmp_cli.core.dmp.dmp import DmpParams
-from gpdmp_cli.core.gp.predictor import PhaseTable
+from gpdmp_cli.core.gp.phase_table import PhaseTable
 from gpdmp_cli.core.team.cooperation import (
     ETA_CODES,
     FORMATION_CODES,
@@ -372,7 +372,7 @@ def rollout(
 
 def warm_up() -> float:
     """Compile (or load from cache) the rollout kernel; returns the time it took [s]."""
-    from gpdmp_cli.core.gp.predictor import PhaseTable
+    from gpdmp_cli.core.gp.phase_table import PhaseTable
 
     t0 = time.perf_counter()
     one = np.ones((2, 1))

@@ -64,7 +64,6 @@ One concept per module; this package re-exports the public names: ::
 """
 
 from gpdmp_cli.core.gp.hilbert.basis import (
-    MAX_BASIS,
     PREDICT_REACH,
     REACH,
     TAIL_LENGTHSCALES,
@@ -80,6 +79,7 @@ from gpdmp_cli.core.gp.hilbert.likelihood import hilbert_lml
 from gpdmp_cli.core.gp.hilbert.posterior import HilbertPosterior, hilbert_posterior
 from gpdmp_cli.core.gp.hilbert.projection import GramCache
 from gpdmp_cli.core.gp.hilbert.sums import features, trig_sums
+from gpdmp_cli.core.gp.limits import MAX_BASIS
 
 __all__ = [
     "MAX_BASIS",

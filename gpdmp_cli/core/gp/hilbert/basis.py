@@ -29,8 +29,6 @@ TAIL_LENGTHSCALES = 10.0
 #: so that the Dirichlet basis, which errs near its ends, is as far from the last table node as
 #: it is from the data in a fit.
 PREDICT_REACH = TAIL_LENGTHSCALES + REACH
-#: Default of ``[gp] max_basis``: the most basis functions of one approximation.
-MAX_BASIS = 1_024
 
 
 def spectral_cutoff(m: int, signal_hi: float, noise_lo: float, eps: float = 1e-3) -> float:

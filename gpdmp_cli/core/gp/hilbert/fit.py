@@ -16,11 +16,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from gpdmp_cli.core.gp.gp_data import check_data, check_extra, rms
-from gpdmp_cli.core.gp.hilbert.basis import MAX_BASIS, posterior_basis, spectral_cutoff
+from gpdmp_cli.core.gp.hilbert.basis import posterior_basis, spectral_cutoff
 from gpdmp_cli.core.gp.hilbert.likelihood import HilbertEvaluator
 from gpdmp_cli.core.gp.hilbert.posterior import HilbertPosterior, hilbert_posterior
 from gpdmp_cli.core.gp.hilbert.projection import GramCache
 from gpdmp_cli.core.gp.hyper import Hyper, SearchSpace, check_fit_args
+from gpdmp_cli.core.gp.limits import MAX_BASIS
 from gpdmp_cli.core.gp.optimise import Search, maximise, restart_points, restart_rng
 from gpdmp_cli.errors import FitError
 

@@ -23,11 +23,12 @@ import numpy as np
 from scipy.linalg import lapack
 
 from gpdmp_cli.core.gp.gp_data import check_data, check_extra, rms
-from gpdmp_cli.core.gp.hilbert.basis import MAX_BASIS, REACH, Basis, make_basis, spectral_cutoff
+from gpdmp_cli.core.gp.hilbert.basis import REACH, Basis, make_basis, spectral_cutoff
 from gpdmp_cli.core.gp.hilbert.projection import GramCache, Projection, groups_for, project
 from gpdmp_cli.core.gp.hilbert.solve import Solved, solve
 from gpdmp_cli.core.gp.hilbert.sums import sin_sums
 from gpdmp_cli.core.gp.hyper import HYPER_NAMES, Hyper
+from gpdmp_cli.core.gp.limits import MAX_BASIS
 from gpdmp_cli.errors import FitError
 
 

@@ -19,7 +19,6 @@ from scipy.linalg import solve_triangular
 
 from gpdmp_cli.core.gp.gp_data import check_data, check_extra, rms
 from gpdmp_cli.core.gp.hilbert.basis import (
-    MAX_BASIS,
     Basis,
     beyond_tails,
     posterior_basis,
@@ -29,6 +28,7 @@ from gpdmp_cli.core.gp.hilbert.basis import (
 from gpdmp_cli.core.gp.hilbert.solve import solve_posterior
 from gpdmp_cli.core.gp.hilbert.sums import features, sine_series
 from gpdmp_cli.core.gp.hyper import Hyper
+from gpdmp_cli.core.gp.limits import MAX_BASIS
 from gpdmp_cli.errors import FitError
 
 

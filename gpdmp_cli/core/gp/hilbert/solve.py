@@ -25,13 +25,10 @@ from gpdmp_cli.core.gp.hilbert.basis import Basis
 from gpdmp_cli.core.gp.hilbert.projection import Groups, groups_for, project
 from gpdmp_cli.core.gp.hilbert.sums import features, residual_sums
 from gpdmp_cli.core.gp.kernel import LOG_2PI
+from gpdmp_cli.core.gp.limits import NORMAL_EQUATIONS_TOL
 
 _QR_CHUNK = 4_096  # rows per block of the streamed QR (2 048: 3 % slower, 8 192: 20 %)
 _TP_BLOCK = 32  # dtpqrt's block size nb (measured at M = 458: 32 1.5 s, 64 2.0 s, 128 2.3 s)
-#: The largest bound on the normal equations' rounding error of a posterior's predictive std
-#: [signal_std] that :func:`solve_posterior` accepts; above it, the streamed QR. The predictor
-#: table's tolerance (``core.dmp.fit_notes.TABLE_TOL``); the bound is 11-18x the measured error.
-NORMAL_EQUATIONS_TOL = 1e-7
 #: The mean is refined (:func:`refine_mean`) where the factor's bound on its rounding,
 #: eps cond_1(Z) |a| [signal_std] (25-50x the error), is above this: a tenth of the predictor
 #: table's tolerance.
