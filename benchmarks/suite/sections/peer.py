@@ -15,6 +15,9 @@ from suite.measure import median_time
 FIXED_ROW = "gpdmp fixed (data-derived)"
 OPT_ROW = "gpdmp optimised (l, sigma_f, sigma_n)"
 FIXED_OPT_ROW = "gpdmp fixed (= optimised values)"
+#: The default posterior at this m is the exact one (m <= [gp] exact_max); the reduced-rank one
+#: ([gp] method = "hilbert") reproduces the demonstration as closely at a quarter of the cost.
+FIXED_HILBERT_ROW = "gpdmp fixed, method = hilbert"
 MP_ROW = "movement_primitives DMP (10 weights/dim)"
 DT = 1e-3  # [s]
 _HYPER_NAMES = ("lengthscale", "signal_std", "noise_std")
@@ -26,7 +29,9 @@ def rmse_to_demo(t: np.ndarray, x: np.ndarray, demo) -> float:
     return float(np.sqrt(np.mean(np.sum((xr - demo.x) ** 2, axis=1))))
 
 
-def _gp_row(demo, p, optimize: frozenset[str], reps: int, hyper=None) -> tuple[dict, Any]:
+def _gp_row(
+    demo, p, optimize: frozenset[str], reps: int, hyper=None, method: str = "auto"
+) -> tuple[dict, Any]:
     """(row, model) of gpdmp: median train and replay times [s] and the replay's RMSE."""
     from gpdmp_cli.core.dmp.train import train_agent
     from gpdmp_cli.core.team.cooperation import Cooperation
@@ -37,7 +42,8 @@ def _gp_row(demo, p, optimize: frozenset[str], reps: int, hyper=None) -> tuple[d
     box: dict[str, Any] = {}
 
     def train() -> None:
-        box["m"] = train_agent("a", [demo], p, hyper=hyper or {}, optimize=optimize)
+        box["m"] = train_agent("a", [demo], p, hyper=hyper or {}, optimize=optimize,
+                               method=method)  # fmt: skip
 
     t_tr = median_time(train, reps)
     mdl = box["m"]
@@ -65,8 +71,10 @@ def _gpdmp_rows(cfg: dict, demo, p) -> dict[str, dict]:
 
     reps = cfg["peer_repeats"]
     train_agent("warm", [demo], p)  # numba cache load of the reduced-rank search, excluded
+    train_agent("warm", [demo], p, method="hilbert")
     rows: dict[str, dict] = {}
     rows[FIXED_ROW] = _gp_row(demo, p, frozenset(), reps)[0]
+    rows[FIXED_HILBERT_ROW] = _gp_row(demo, p, frozenset(), reps, method="hilbert")[0]
     rows[OPT_ROW], mdl = _gp_row(demo, p, frozenset(_HYPER_NAMES), cfg["peer_opt_repeats"])
     fixed_opt = {k: tuple(getattr(mdl, k).tolist()) for k in _HYPER_NAMES}
     rows[FIXED_OPT_ROW] = _gp_row(demo, p, frozenset(), reps, hyper=fixed_opt)[0]
