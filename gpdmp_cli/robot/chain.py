@@ -82,23 +82,13 @@ def chain_fk_points(placements, axes, tool, flange, q, H, J, O):  # pragma: no c
     T = np.eye(4)
     M = np.empty((4, 4))
     for j in range(n):
-        _mul(T, placements[j], M)
-        c, s = np.cos(q[j]), np.sin(q[j])
+        _joint(T, placements[j], axes[j], q[j], M)
         x, y, z = axes[j, 0], axes[j, 1], axes[j, 2]
-        v = 1.0 - c  # Rodrigues: R = c I + s [a]x + (1 - c) a a^T
-        R00, R01, R02 = c + x * x * v, x * y * v - z * s, x * z * v + y * s
-        R10, R11, R12 = y * x * v + z * s, c + y * y * v, y * z * v - x * s
-        R20, R21, R22 = z * x * v - y * s, z * y * v + x * s, c + z * z * v
         for r in range(3):
             J[3 + r, j] = M[r, 0] * x + M[r, 1] * y + M[r, 2] * z  # w_j (R a = a)
             J[r, j] = M[r, 3]  # o_j, replaced by the linear rows below
             if O.shape[0] > 0:
                 O[j, r] = M[r, 3]
-            a0, a1, a2 = M[r, 0], M[r, 1], M[r, 2]
-            T[r, 0] = a0 * R00 + a1 * R10 + a2 * R20
-            T[r, 1] = a0 * R01 + a1 * R11 + a2 * R21
-            T[r, 2] = a0 * R02 + a1 * R12 + a2 * R22
-            T[r, 3] = M[r, 3]
     _mul(T, tool, H)
     if O.shape[0] > 0:
         for r in range(3):
@@ -110,6 +100,38 @@ def chain_fk_points(placements, axes, tool, flange, q, H, J, O):  # pragma: no c
         J[0, j] = w1 * d2 - w2 * d1
         J[1, j] = w2 * d0 - w0 * d2
         J[2, j] = w0 * d1 - w1 * d0
+
+
+@njit(cache=True, nogil=True)
+def chain_fk_pose(placements, axes, tool, q, H, T, M):  # pragma: no cover (compiled)
+    """H (4, 4) <- the tool pose at q (n,) [rad] ((FK) of the module docstring), without the
+    Jacobian and without allocating: T, M (4, 4) are the caller's scratch. The same
+    arithmetic as ``chain_fk_jacobian``'s H."""
+    for r in range(4):
+        for c in range(4):
+            T[r, c] = 1.0 if r == c else 0.0
+    for j in range(q.shape[0]):
+        _joint(T, placements[j], axes[j], q[j], M)
+    _mul(T, tool, H)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _joint(T, placement, axis, qj, M):  # pragma: no cover (compiled)
+    """One joint of (FK): M <- T_{j-1} M_j (its rotation block maps a_j to w_j, its last
+    column is o_j), then T <- M Rot(a_j, q_j) (Rodrigues), in place; T's last row stays."""
+    _mul(T, placement, M)
+    c, s = np.cos(qj), np.sin(qj)
+    x, y, z = axis[0], axis[1], axis[2]
+    v = 1.0 - c  # Rodrigues: R = c I + s [a]x + (1 - c) a a^T
+    R00, R01, R02 = c + x * x * v, x * y * v - z * s, x * z * v + y * s
+    R10, R11, R12 = y * x * v + z * s, c + y * y * v, y * z * v - x * s
+    R20, R21, R22 = z * x * v - y * s, z * y * v + x * s, c + z * z * v
+    for r in range(3):
+        a0, a1, a2 = M[r, 0], M[r, 1], M[r, 2]
+        T[r, 0] = a0 * R00 + a1 * R10 + a2 * R20
+        T[r, 1] = a0 * R01 + a1 * R11 + a2 * R21
+        T[r, 2] = a0 * R02 + a1 * R12 + a2 * R22
+        T[r, 3] = M[r, 3]
 
 
 @njit(cache=True, nogil=True)
