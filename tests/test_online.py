@@ -6,6 +6,7 @@ refused with one clear error."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -180,3 +181,115 @@ def test_set_tau_keeps_the_commanded_velocity(models: dict[str, Path]) -> None:
     assert np.allclose(out["agent1"].xd, before, rtol=1e-12, atol=1e-15)
     out = team.step()
     assert np.abs(out["agent1"].xd - before).max() <= 1e-2 * np.abs(before).max() + 1e-12
+
+
+def _angle_deg(qa: np.ndarray, qb: np.ndarray) -> float:
+    """The angle [deg] between two orientations (w, x, y, z), by scipy (an independent
+    reference for the feedback's own quaternion arithmetic)."""
+    from scipy.spatial.transform import Rotation
+
+    ra, rb = (Rotation.from_quat(np.roll(q, -1)) for q in (qa, qb))  # scipy: (x, y, z, w)
+    return float(np.degrees((ra.inv() * rb).magnitude()))
+
+
+@pytest.mark.slow
+def test_a_held_orientation_holds_the_team(models: dict[str, Path]) -> None:
+    """Exp 3, the right tool's orientation held for 5 s at 5 s (it turns at ~3°/s then)
+    while its position follows the command: the team waits (<= 10 % of its speed, the
+    commanded orientation within hold_angle of the held one) and, once released, ends as
+    without the hold. Without the orientation in the feedback nothing would slow down."""
+    team = gpdmp_cli.Team.load(models["exp3"], robots=False)
+    dt, steps = team.dt, round(40.0 / team.dt)
+    free = team.reset()
+    for _ in range(steps):
+        free = team.step()
+    ends = {a: (free[a].x.copy(), free[a].quat.copy()) for a in team.agents}
+    out = team.reset()
+    held = None
+    rates, angles = [], []
+    for k in range(steps):
+        measured = None
+        if 5.0 <= k * dt < 10.0:
+            held = out["right"].quat.copy() if held is None else held
+            measured = {"right": {"x": out["right"].x, "quat": held}}
+        out = team.step(measured=measured)
+        if 5.0 <= k * dt < 10.0:
+            rates.append(team.rate)
+            angles.append(_angle_deg(held, out["right"].quat))
+    assert np.mean(rates) <= 0.1
+    assert max(angles) <= team.hold_angle
+    for a in team.agents:
+        # the same ends as without the hold: Table I's slow spring has settled by 40 s to
+        # well below the 2 mm / 0.1° the arms are asked to reach
+        assert np.linalg.norm(out[a].x - ends[a][0]) <= 2e-3, a
+        assert _angle_deg(out[a].quat, ends[a][1]) <= 0.1, a
+
+
+@pytest.mark.slow
+def test_measured_joints_give_the_tool_orientation(models: dict[str, Path]) -> None:
+    """Exp 3 with the arms' IK, the measured joint angles fed back: as commanded, the team
+    runs at full speed; the right wrist turned 5° about the flange axis (the tool point,
+    on that axis, does not move: Pinocchio's FK) stops it, the orientation error being
+    above hold_angle (2°)."""
+    from gpdmp_cli.robot.models import tool_pose
+
+    team = gpdmp_cli.Team.load(models["exp3"])
+    out = team.reset()
+    for _ in range(3000):
+        out = team.step(measured={a: out[a].q.copy() for a in team.agents})
+    assert team.rate == 1.0  # the IK meets 1e-5 m and 1e-4 rad: far below a quarter of both
+    robot = team._arms[1].robot
+    turned = out["right"].q.copy()
+    turned[-1] += np.radians(5.0)
+    p0, p1 = tool_pose(robot, out["right"].q), tool_pose(robot, turned)
+    np.testing.assert_allclose(p1.translation, p0.translation, rtol=0, atol=1e-12)
+    assert np.degrees(np.arccos((np.trace(p0.rotation.T @ p1.rotation) - 1) / 2)) > 4.99
+    for _ in range(1000):  # 1 s: ten of the rate's time constants
+        turned = out["right"].q.copy()
+        turned[-1] += np.radians(5.0)
+        out = team.step(measured={"left": out["left"].q.copy(), "right": turned})
+    assert team.rate <= 0.01
+    for bad, match in (
+        ({"x": out["right"].x, "quat": [0.0, 0.0, 0.0, 0.0]}, "zero quaternion"),
+        ({"x": out["right"].x, "quat": [1.0, 0.0, float("nan"), 0.0]}, "not finite"),
+        ({"x": out["right"].x, "quat": [1.0, 0.0, 0.0]}, "must be 4 numbers"),
+        ({"q": out["right"].q, "quat": [1.0, 0.0, 0.0, 0.0]}, "either 'q' or 'x'"),
+        (np.full(7, np.nan), "not finite"),
+    ):
+        with pytest.raises(ReplayError, match=match):
+            team.step(measured={"right": bad})
+
+
+def _nrt_allocations(run: Callable[[], object], cycles: int) -> float:
+    """Compiled (numba NRT) allocations per call of ``run``, counted by numba's own
+    statistics (switched on for the count; _nrt_python is where numba 0.58+ keeps the
+    switch)."""
+    from numba.core.runtime import _nrt_python, rtsys
+
+    run()  # compiled and warm
+    _nrt_python.memsys_enable_stats()
+    try:
+        before = rtsys.get_allocation_stats().alloc
+        for _ in range(cycles):
+            run()
+        return (rtsys.get_allocation_stats().alloc - before) / cycles
+    finally:
+        _nrt_python.memsys_disable_stats()
+
+
+@pytest.mark.slow
+def test_a_measured_cycle_allocates_nothing(models: dict[str, Path]) -> None:
+    """Exp 3 (positions and orientations): a step with measured positions or poses
+    allocates no compiled array, as a step without; measured joint angles (their FK)
+    allocate nothing beyond what the step without them does."""
+    team = gpdmp_cli.Team.load(models["exp3"], robots=False)
+    out = team.reset()
+    pose = {a: {"x": out[a].x.copy(), "quat": out[a].quat.copy()} for a in team.agents}
+    position = {a: out[a].x.copy() for a in team.agents}
+    for measured in (None, position, pose):
+        assert _nrt_allocations(lambda m=measured: team.step(measured=m), 50) == 0.0
+    arms = gpdmp_cli.Team.load(models["exp3"])
+    out = arms.reset()
+    joints = {a: out[a].q.copy() for a in arms.agents}
+    base = _nrt_allocations(lambda: arms.step(), 50)
+    assert _nrt_allocations(lambda: arms.step(measured=joints), 50) == base

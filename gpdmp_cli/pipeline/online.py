@@ -11,20 +11,30 @@ Each ``step`` advances the cooperative DMP (the compiled RK4 step of ``gpdmp rep
 from the last cycle with the replay's first-order predictor. Without measurements (or with
 ``measured`` equal to the commands) it reproduces the offline replay sample by sample.
 
-Feedback (Ijspeert et al., Neural Computation 2013, "phase stopping", extended to the team):
-with e = max_i ‖x_meas,i - x_i‖ over the agents that report a measurement (positions, in
-the position unit), every agent's DMP runs at the rate
+Feedback (Ijspeert et al., Neural Computation 2013, "phase stopping", extended to the team
+and to the pose): over the agents that report a measurement, e = max_i ‖x_meas,i - x_i‖ (the
+position error, in the position unit) and, over those that report an orientation (a
+quaternion, or joint angles of an arm whose IK tracks the taught orientation), θ = max_i
+∠(R_i^T R_meas,i) [deg] (the angle between commanded and measured tool orientation); every
+agent's DMP runs at the rate
 
-    r = 1 / (1 + 999 u²),  u = max(0, e - e_ok) / (hold_error - e_ok),  e_ok = hold_error / 4
+    r = 1 / (1 + 999 u²),  u = max(u_x, u_θ),
+    u_x = max(0, e - e_ok) / (hold_error - e_ok),   e_ok = hold_error / 4,
+    u_θ = max(0, θ - θ_ok) / (hold_angle - θ_ok),   θ_ok = hold_angle / 4
 
-(time slows to 0.1 % at an error of hold_error, not at all below e_ok, the error of a servo
-that lags a little behind; hold_error defaults to 1 % of the demonstrations' largest range),
+(time slows to 0.1 % at a position error of hold_error or an orientation error of
+hold_angle, not at all below a quarter of them, the error of a servo that lags a little
+behind; hold_error defaults to 1 % of the demonstrations' largest range, hold_angle to 2°),
 that is, the step integrates dt r instead of dt: the whole team, its phases and its
 couplings included, slows together, so one arm held back holds the others in formation. r
 follows that target through a first-order lag of ``rate_time`` (0.1 s), so that stopping and
 resuming do not step the commanded velocities.
 ``pull_rate`` k [1/s] also moves each measured agent's DMP position towards its measurement,
-x <- x + (1 - e^(-k dt)) (x_meas - x) (0, the default: the command is not pulled). Both are
+x <- x + (1 - e^(-k dt)) (x_meas - x) (0, the default: the command is not pulled; the
+orientation is not pulled). Measurements are read into preallocated buffers and the errors,
+the pull and r computed in one compiled call (``online_kernel.feedback``); joint angles go
+through the compiled chain FK (``robot.online_ik.measured_pose``): nothing is allocated
+per cycle for an array measurement. Both are
 inputs that vanish when the robots follow their commands: Proposition 1 (convergence to the
 goals) holds for the time-rescaled system as it is (a positive rescaling of time does not move
 an equilibrium), and the pull only moves the state, from which the DMP converges as from any
@@ -54,6 +64,7 @@ from gpdmp_cli.core.dmp.orientation import coordinates, quaternions
 from gpdmp_cli.core.team.cooperation import left_jacobian, left_jacobian_inv
 from gpdmp_cli.core.team.model import TeamModel
 from gpdmp_cli.core.team.online_kernel import evaluate as _evaluate_state
+from gpdmp_cli.core.team.online_kernel import feedback as _feedback_rate
 from gpdmp_cli.core.team.online_kernel import step as _step
 from gpdmp_cli.core.team.replay import team_start
 from gpdmp_cli.core.team.rollout import _push_table, pack_team
@@ -75,6 +86,21 @@ RATE_TIME = 0.1
 #: follows (Exp 2 through a 50 ms lag: 0.3 mm of a 4 mm hold_error) and that should not slow
 #: the team.
 OK_FRACTION = 0.25
+#: The orientation error [deg] at which the team all but stops, as hold_error for positions
+#: (none below OK_FRACTION of it, 0.5°): Exp 3's tools turn at up to 3.6°/s, 0.18° behind a
+#: 50 ms lag; and at the 6-D IK's weight of 0.1 m/rad (tolerance / angle tolerance) 2° counts
+#: as 3.5 mm, about Exp 3's hold_error of 4 mm.
+HOLD_ANGLE = 2.0
+
+
+#: The kind of a measurement of joint angles (``Team._accepts``; 1: a position, 2: a pose).
+_JOINTS = 3
+
+
+def _vector(value: Any) -> np.ndarray:
+    """value as a contiguous float64 vector (the array itself when it is one: no copy)."""
+    v = np.ascontiguousarray(value, dtype=np.float64)
+    return v if v.ndim == 1 else v.reshape(-1)
 
 
 @dataclass(eq=False)
@@ -133,10 +159,12 @@ class _Arm:
             self.robot.q_neutral if spec.q_init is None else np.asarray(spec.q_init, dtype=float)
         )
         self.q = np.zeros(self.robot.nq)
+        self.q_measured = np.zeros(self.robot.nq)  # the joints a cycle measured (Team._take)
 
-    def start(self, x: np.ndarray, R: np.ndarray | None) -> None:
+    def start(self, x: np.ndarray, R: np.ndarray | None, measured: np.ndarray) -> None:
         """The start configuration for the first target, as ``robot.arms`` solves it, and a
-        fresh compiled state with the DLS parameters of the trajectory (``robot.ik``)."""
+        fresh compiled state with the DLS parameters of the trajectory (``robot.ik``);
+        measured (7,): the team's buffer row that the FK of q_measured goes into."""
         from gpdmp_cli.robot.ik import solve_point
         from gpdmp_cli.robot.models import tool_pose
         from gpdmp_cli.robot.online_ik import arm_state
@@ -158,6 +186,8 @@ class _Arm:
             P=np.zeros((1, 3)), R=target, Q=np.zeros((1, nq)), res=np.zeros((2, 1)),
             conv=np.zeros(1, dtype=np.bool_), its=np.zeros(1, dtype=np.int64), k=0,
             conv1=False, conv2=False, max_iter=int(self.max_iter), taught=bool(taught),
+            qm=self.q_measured, meas=measured, Hm=np.empty((4, 4)), Tm=np.empty((4, 4)),
+            Mm=np.empty((4, 4)),
         )  # fmt: skip
 
 
@@ -173,11 +203,13 @@ class Team:
         dt: float | None = None,
         robots: bool = True,
         hold_error: float | None = None,
+        hold_angle: float = HOLD_ANGLE,
         pull_rate: float = 0.0,
         rate_time: float = RATE_TIME,
     ) -> None:
         self.model = team
         self.agents: tuple[str, ...] = tuple(team.names)
+        self._index = {name: i for i, name in enumerate(self.agents)}
         self.dt = float(team.dt if dt is None else dt)
         self._tau_arg = tau
         self._robots = robots and team.has_robots
@@ -194,6 +226,9 @@ class Team:
         self.hold_error = HOLD_FRACTION * span if hold_error is None else float(hold_error)
         if not (math.isfinite(self.hold_error) and self.hold_error > 0):
             raise ReplayError(f"hold_error must be > 0 (position unit), got {hold_error}")
+        if not (math.isfinite(hold_angle) and 0 < hold_angle <= 180):
+            raise ReplayError(f"hold_angle must be in (0, 180] degrees, got {hold_angle}")
+        self.hold_angle = float(hold_angle)
         self._arms = [_Arm(team, i) if self._robots and a.robot is not None else None
                       for i, a in enumerate(team.agents)]  # fmt: skip
         self.reset()
@@ -213,14 +248,15 @@ class Team:
         dt: float | None = None,
         robots: bool = True,
         hold_error: float | None = None,
+        hold_angle: float = HOLD_ANGLE,
         pull_rate: float = 0.0,
         rate_time: float = RATE_TIME,
     ) -> Team:
         """Read a model file (checked as ``gpdmp replay`` reads it) with the replay's
         cooperation options as keywords (None: the model's). tau [s/s]; dt [s]: the default
         control step (None: the model's); robots: solve the arms' IK; hold_error [position
-        unit], pull_rate [1/s] and rate_time [s]: the feedback of the module docstring
-        (hold_error None: 1 % of the demonstrations' largest range)."""
+        unit], hold_angle [deg], pull_rate [1/s] and rate_time [s]: the feedback of the module
+        docstring (hold_error None: 1 % of the demonstrations' largest range)."""
         from gpdmp_cli.pipeline.checked_model import read_checked_model
         from gpdmp_cli.pipeline.replay_settings import (
             CooperationFlags,
@@ -236,7 +272,7 @@ class Team:
                 team, cooperation=dataclasses.replace(team.cooperation, scheme=cooperation)
             )
         return cls(team, tau=tau, dt=dt, robots=robots, hold_error=hold_error,
-                   pull_rate=pull_rate, rate_time=rate_time)  # fmt: skip
+                   hold_angle=hold_angle, pull_rate=pull_rate, rate_time=rate_time)  # fmt: skip
 
     # --- state ---------------------------------------------------------------------------
 
@@ -275,6 +311,8 @@ class Team:
         self._goals_q = None if ts.goal_quat is None else ts.goal_quat.copy()
         self._quat = np.zeros((N, 4 if oriented else 0))
         self._rot = np.zeros((N, 3, 3))
+        self._oriented = oriented
+        self._feedback_buffers(N)
         self._state = online_state(
             x=self._x, z=self._z, lns=self._lns, lead=np.full(1, -1, dtype=np.int64),
             ag=self._packed.agents, lk=self._packed.links, gn=self._packed.gains,
@@ -282,9 +320,9 @@ class Team:
             kx=np.empty((4, N, n)), kz=np.empty((4, N, n)), kl=np.empty((4, N)),
             xs=self._x.copy(), zs=self._z.copy(), ls=self._lns.copy(), rec=self._rec,
             rec0=rec0, need_sigma=bool(self._packed.need_sigma), n_pos=int(self._n_pos),
-            goal_quat=self._goal_quat, quat=self._quat, rot=self._rot,
+            goal_quat=self._goal_quat, quat=self._quat, rot=self._rot, meas=self._meas,
+            kinds=self._kinds, fb=self._par,
         )  # fmt: skip
-        self._oriented = oriented
         self._tau_ratio = 1.0  # the fastest rate grows as tau shrinks (set_tau)
         self.t = 0.0
         self.rate = 1.0
@@ -293,15 +331,15 @@ class Team:
         # per arm its compiled state and its rows of the team's state (views made once)
         self._ik = [(arm, self._x[i], self._rot[i]) for i, arm in enumerate(self._arms) if arm]
         if self._ik:  # Pinocchio and the IK kernels only for a team with arms
-            from gpdmp_cli.robot.online_ik import solve
+            from gpdmp_cli.robot.online_ik import measured_pose, solve
 
             self._solve_ik = solve
+            self._measured_pose = measured_pose
         for i, name in enumerate(self.agents):
             arm = self._arms[i]
             if arm is not None:
-                arm.start(
-                    self._x[i, : self._n_pos].copy(), self._rot[i].copy() if oriented else None
-                )
+                R = self._rot[i].copy() if oriented else None
+                arm.start(self._x[i, : self._n_pos].copy(), R, self._rows[i])
             self._out[name] = AgentCommand(
                 name=name, x=self._rec.x[1, i, : self._n_pos], xd=self._rec.xd[1, i, : self._n_pos],
                 quat=self._quat[i] if oriented else None,
@@ -309,6 +347,24 @@ class Team:
             )  # fmt: skip
         self._solve_arms()
         return self._out
+
+    def _feedback_buffers(self, N: int) -> None:
+        """The buffers of a cycle's measurements (``online_kernel.feedback``): per agent its
+        position (+ quaternion) and kind, and the feedback's parameters."""
+        self._meas = np.zeros((N, self._n_pos + 4))
+        self._kinds = np.zeros(N, dtype=np.int64)
+        n = self._n_pos
+        # an array measurement by its size: n a position, n + 4 a pose (no robot: an arm's
+        # n + 4 may be its joints), nq an arm's joint angles
+        self._accepts = [{n: 1, **({n + 4: 2} if self._oriented and a is None else {}),
+                          **({a.robot.nq: _JOINTS} if a is not None else {})}
+                         for a in self._arms]  # fmt: skip
+        self._rows = list(self._meas)  # views made once: (n + 4,), (n,), (4,) per agent
+        self._row_pos = [r[: self._n_pos] for r in self._rows]
+        self._row_quat = [r[self._n_pos :] for r in self._rows]
+        ok, ok_angle = OK_FRACTION * self.hold_error, OK_FRACTION * math.radians(self.hold_angle)
+        self._par = np.array([0.0, ok, self.hold_error, ok_angle, math.radians(self.hold_angle),
+                              STOP_GAIN])  # fmt: skip
 
     def _evaluate(self) -> None:
         """The commands and signals at the current state (the replay's stage 0)."""
@@ -325,9 +381,12 @@ class Team:
     ) -> dict[str, AgentCommand]:
         """Advance the team by dt [s] (None: the default control step) and return the new
         commands {agent: AgentCommand}. measured: {agent: what the robot measures now}: its
-        joint angles (nq,) for an agent with a robot (turned into the tool position by forward
-        kinematics), or its tool position (n,), or a dict {"q": ...} or {"x": ..., "quat":
-        ...}; the feedback uses the tool position."""
+        joint angles (nq,) [rad] for an agent with a robot (turned into the tool pose by the
+        compiled forward kinematics), or its tool position (n,) (n + 4 with a quaternion w,
+        x, y, z for an agent without a robot), or a dict {"q": ...} or {"x": ..., "quat":
+        ...}. The feedback (module docstring) uses the tool position and, where the model has
+        orientation, the measured orientation (a quaternion, or the FK of the joint angles
+        where the IK tracks the taught orientation)."""
         h = self.dt if dt is None else float(dt)
         if not (math.isfinite(h) and h > 0):
             raise ReplayError(f"dt must be a finite number > 0 s, got {dt}")
@@ -347,60 +406,73 @@ class Team:
 
     def _feedback(self, measured: Mapping[str, Any], h: float) -> float:
         """The phase-stopping rate r of the measurements (module docstring), after pulling
-        the measured agents' positions towards them (pull_rate > 0)."""
-        n = self._n_pos
-        worst = 0.0
-        pull = 1.0 - math.exp(-self.pull_rate * h) if self.pull_rate > 0 else 0.0
+        the measured agents' positions towards them (pull_rate > 0): each measurement into
+        its row of the cycle's buffer, then one compiled call (``online_kernel.feedback``)."""
+        kinds = self._kinds
+        kinds.fill(0)
         for name, value in measured.items():
-            if name not in self.agents:
+            i = self._index.get(name)
+            if i is None:
                 raise ReplayError(f"measured names unknown agent {name!r}; agents are "
                                   f"{list(self.agents)}")  # fmt: skip
-            i = self.agents.index(name)
-            p = self._measured_position(i, name, value)
-            err = 0.0
-            for d in range(n):
-                diff = p[d] - self._x[i, d]
-                err += diff * diff
-                if pull:
-                    self._x[i, d] += pull * diff
-            worst = max(worst, err)
-        ok = OK_FRACTION * self.hold_error
-        u = max(0.0, math.sqrt(worst) - ok) / (self.hold_error - ok)
-        return 1.0 / (1.0 + STOP_GAIN * u * u)
+            kinds[i] = self._take(i, name, value)
+        self._par[0] = 1.0 - math.exp(-self.pull_rate * h) if self.pull_rate > 0 else 0.0
+        r = _feedback_rate(self._state)
+        if r < 0:
+            i = round(-r) - 1
+            raise ReplayError(f"measured[{self.agents[i]!r}] holds a value that is not finite "
+                              f"(or a zero quaternion): {measured[self.agents[i]]!r}")  # fmt: skip
+        return r
 
-    def _measured_position(self, i: int, name: str, value: Any) -> np.ndarray:
-        """The tool position (n,) a measurement gives: {"q": joint angles} (forward
-        kinematics), {"x": position} (and "quat", not used by the feedback), or an array: an
-        arm's nq joint angles, else a position (n values, or n + 4 with a quaternion)."""
-        n = self._n_pos
+    def _take(self, i: int, name: str, value: Any) -> int:
+        """Agent i's measurement into self._meas[i] (an arm's joint angles through its FK);
+        returns its kind for ``online_kernel.feedback`` (1: a position, 2: a pose)."""
         arm = self._arms[i]
-        if isinstance(value, Mapping):
-            unknown = set(value) - {"q", "x", "quat"}
-            if unknown or ("q" in value) == ("x" in value):
-                raise ReplayError(f"measured[{name!r}] must hold either 'q' or 'x' (and 'quat')"
-                                  f", got keys {sorted(value)}")  # fmt: skip
-            key = "q" if "q" in value else "x"
-            v = np.asarray(value[key], dtype=float).reshape(-1)
-            want = [arm.robot.nq] if key == "q" and arm is not None else [n]
-            if key == "q" and arm is None:
-                raise ReplayError(f"measured[{name!r}]: 'q' needs an agent with a robot")
+        quat = None
+        if type(value) is np.ndarray or not isinstance(value, Mapping):  # the fast path
+            v = _vector(value)
+            kind = self._accepts[i].get(v.size, 0)
         else:
-            v = np.asarray(value, dtype=float).reshape(-1)
-            key = "q" if arm is not None and v.size == arm.robot.nq else "x"
-            want = [n] + ([n + 4] if self._oriented and arm is None else [])
-            if arm is not None:
-                want.append(arm.robot.nq)
-        if v.size not in want or not np.all(np.isfinite(v)):
-            raise ReplayError(
-                f"measured[{name!r}] must be {' or '.join(map(str, want))} finite numbers "
-                f"(the tool position{' or the joint angles [rad]' if arm is not None else ''})"
-                f", got {v.size} values"
-            )
-        if key == "q" and arm is not None:
-            from gpdmp_cli.robot.models import tool_position
+            kind, v, quat = self._unpack(i, name, value)
+        if kind == 0:
+            raise self._size_error(i, name, v.size)
+        if kind == _JOINTS and arm is not None:
+            np.copyto(arm.q_measured, v)
+            self._measured_pose(arm.state)  # its FK into self._meas[i]
+            return 2 if self._oriented and arm.taught else 1
+        np.copyto(self._row_pos[i] if kind == 1 else self._rows[i], v)
+        if quat is not None and self._oriented:
+            np.copyto(self._row_quat[i], quat)
+            return 2
+        return kind
 
-            return tool_position(arm.robot, v)
-        return v[:n]
+    def _unpack(self, i: int, name: str, value: Mapping[str, Any]) -> tuple[int, Any, Any]:
+        """A measurement given as {"q": joint angles} or {"x": position, "quat": (w, x, y, z),
+        optional}: (kind as ``_accepts``, or 0 for a wrong size; the values; the quaternion
+        or None)."""
+        arm = self._arms[i]
+        joints = "q" in value
+        mixed = joints and "quat" in value  # the orientation of joints is their FK's
+        if set(value) - {"q", "x", "quat"} or joints == ("x" in value) or mixed:
+            raise ReplayError(f"measured[{name!r}] must hold either 'q' or 'x' (and 'quat'), "
+                              f"got keys {sorted(value)}")  # fmt: skip
+        if joints and arm is None:
+            raise ReplayError(f"measured[{name!r}]: 'q' needs an agent with a robot")
+        v = _vector(value["q" if joints else "x"])
+        want = arm.robot.nq if joints and arm is not None else self._n_pos
+        quat = None
+        if "quat" in value:
+            quat = _vector(value["quat"])
+            if quat.size != 4:
+                raise ReplayError(f"measured[{name!r}]['quat'] must be 4 numbers (w, x, y, z), "
+                                  f"got {quat.size}")  # fmt: skip
+        return (0 if v.size != want else _JOINTS if joints else 1), v, quat
+
+    def _size_error(self, i: int, name: str, size: int) -> ReplayError:
+        sizes = " or ".join(str(k) for k in sorted(self._accepts[i]))
+        joints = " or the joint angles [rad]" if self._arms[i] is not None else ""
+        return ReplayError(f"measured[{name!r}] must be {sizes} finite numbers (the tool "
+                           f"position{joints}), got {size} values")  # fmt: skip
 
     # --- changes while running -------------------------------------------------------------
 

@@ -7,21 +7,26 @@ offline replay's IK, cycle by cycle.
 ``ArmState`` fields: placements, axes, tool (the ``robot.chain``), q (nq,) the current command
 [rad], q1, q2 the previous two, lims (2, nq), par (5,) the DLS parameters (``robot.ik``), P
 (1, 3), R (1, 3, 3) the target, Q (1, nq), res (2, 1), conv (1,), its (1,) scratch, k the
-cycle count, conv1, conv2 the previous two cycles' convergence, max_iter, taught (track R).
+cycle count, conv1, conv2 the previous two cycles' convergence, max_iter, taught (track R);
+qm (nq,) measured joint angles [rad] and meas (7,) their tool pose (``measured_pose``), Hm,
+Tm, Mm (4, 4) its scratch.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
 from numba import njit
 from numba.core import types
 from numba.experimental import structref
 
+from gpdmp_cli.robot.chain import chain_fk_pose
 from gpdmp_cli.robot.ik import _predict, _track_chain
 
 FIELDS = ("placements", "axes", "tool", "q", "q1", "q2", "lims", "par", "P", "R", "Q", "res",
-          "conv", "its", "k", "conv1", "conv2", "max_iter", "taught")  # fmt: skip
+          "conv", "its", "k", "conv1", "conv2", "max_iter", "taught", "qm", "meas", "Hm", "Tm",
+          "Mm")  # fmt: skip
 
 
 @structref.register
@@ -66,3 +71,38 @@ def solve(a, x, R):  # pragma: no cover (compiled)
     a.conv2 = a.conv1
     a.conv1 = a.conv[0]
     a.k += 1
+
+
+@njit(cache=True)
+def measured_pose(a):  # pragma: no cover (compiled)
+    """The tool pose at the measured joint angles a.qm (nq,) [rad] (the chain's FK, nothing
+    allocated): a.meas[:3] <- its position [m], a.meas[3:7] <- its orientation (w, x, y, z)."""
+    H, out = a.Hm, a.meas
+    chain_fk_pose(a.placements, a.axes, a.tool, a.qm, H, a.Tm, a.Mm)
+    for d in range(3):
+        out[d] = H[d, 3]
+    quat_of_rotation(H, out[3:7])
+
+
+@njit(cache=True, inline="always")
+def quat_of_rotation(R, out):  # pragma: no cover (compiled)
+    """out (4,) <- the unit quaternion (w, x, y, z), w >= 0, of the rotation block of R (3+,
+    3+): [Shepperd1978], as ``core.demos.quaternion.quat_from_matrix`` (its numpy twin): of 4w²,
+    4x², 4y², 4z² the largest gives one component, the off-diagonal sums the other three."""
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    c0 = 1.0 + tr  # 4w², then 4x², 4y², 4z²
+    c1, c2, c3 = 1.0 + 2.0 * R[0, 0] - tr, 1.0 + 2.0 * R[1, 1] - tr, 1.0 + 2.0 * R[2, 2] - tr
+    wx, wy, wz = R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]  # 4wx, 4wy, 4wz
+    xy, xz, yz = R[1, 0] + R[0, 1], R[0, 2] + R[2, 0], R[2, 1] + R[1, 2]  # 4xy, 4xz, 4yz
+    # with the largest, say 4w², the quaternion is (4w², 4wx, 4wy, 4wz) / (4w): normalised
+    if c0 >= c1 and c0 >= c2 and c0 >= c3:
+        w, x, y, z = c0, wx, wy, wz
+    elif c1 >= c2 and c1 >= c3:
+        w, x, y, z = wx, c1, xy, xz
+    elif c2 >= c3:
+        w, x, y, z = wy, xy, c2, yz
+    else:
+        w, x, y, z = wz, xz, yz, c3
+    sign = -1.0 if w < 0.0 else 1.0
+    nrm = sign / np.sqrt(w * w + x * x + y * y + z * z)
+    out[0], out[1], out[2], out[3] = w * nrm, x * nrm, y * nrm, z * nrm

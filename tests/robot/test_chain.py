@@ -10,7 +10,7 @@ import pytest
 
 import gpdmp_cli.robot.ik as ik
 from gpdmp_cli.robot import ROBOT_NAMES, load_robot, solve_trajectory, tool_positions
-from gpdmp_cli.robot.chain import chain_fk_jacobian, chain_of, chain_tool_sweep
+from gpdmp_cli.robot.chain import chain_fk_jacobian, chain_fk_pose, chain_of, chain_tool_sweep
 
 
 @pytest.mark.parametrize("name", ROBOT_NAMES)
@@ -36,6 +36,50 @@ def test_pose_and_jacobian_equal_pinocchio(name: str) -> None:
         pin.forwardKinematics(robot.model, robot.data, Q[k])
         ref = pin.updateFramePlacement(robot.model, robot.data, robot.tool_frame).translation
         np.testing.assert_allclose(out[k], ref, rtol=0, atol=1e-14)
+
+
+@pytest.mark.parametrize("name", ROBOT_NAMES)
+def test_the_pose_only_fk_equals_pinocchio(name: str) -> None:
+    """chain_fk_pose (the online team's FK of measured joints, on caller scratch) is
+    Pinocchio's tool pose, and the tool orientation's quaternion is scipy's."""
+    from scipy.spatial.transform import Rotation
+
+    from gpdmp_cli.robot.online_ik import quat_of_rotation
+
+    robot = load_robot(name, base=(0.1, -0.2, 0.3, 0.2, -0.1, 0.5), tool=(0.01, 0.02, 0.1))
+    chain = chain_of(robot.model, robot.tool_frame)
+    assert chain is not None
+    rng = np.random.default_rng(4)
+    H, T, M = np.full((4, 4), np.nan), np.full((4, 4), np.nan), np.empty((4, 4))
+    quat = np.empty(4)
+    for q in rng.uniform(robot.lower, robot.upper, size=(30, robot.nq)):
+        chain_fk_pose(*chain, q, H, T, M)
+        pin.forwardKinematics(robot.model, robot.data, q)
+        H_ref = pin.updateFramePlacement(robot.model, robot.data, robot.tool_frame).homogeneous
+        np.testing.assert_allclose(H, H_ref, rtol=0, atol=1e-14)
+        quat_of_rotation(H, quat)
+        ref = np.roll(Rotation.from_matrix(H_ref[:3, :3]).as_quat(), 1)  # (w, x, y, z)
+        np.testing.assert_allclose(quat, ref * np.sign(ref[0]), rtol=0, atol=1e-14)
+
+
+def test_the_compiled_quaternion_of_half_turns() -> None:
+    """quat_of_rotation at 180° (w = 0, where the trace formula fails) and near it, about
+    axes along and off the coordinate axes: scipy's quaternion up to its sign."""
+    from scipy.spatial.transform import Rotation
+
+    from gpdmp_cli.robot.online_ik import quat_of_rotation
+
+    quat = np.empty(4)
+    rng = np.random.default_rng(5)
+    axes = np.vstack([np.eye(3), rng.normal(size=(20, 3))])
+    for axis in axes / np.linalg.norm(axes, axis=1, keepdims=True):
+        for angle in (np.pi, np.pi - 1e-7, 1e-9, 2.0):
+            R = Rotation.from_rotvec(angle * axis)
+            quat_of_rotation(R.as_matrix(), quat)
+            ref = np.roll(R.as_quat(), 1)
+            # a few ulps: the normalisation of (4w², 4wx, ...) rounds each component once or twice
+            assert min(np.abs(quat - ref).max(), np.abs(quat + ref).max()) <= 1e-15
+            assert quat[0] >= 0.0
 
 
 def test_other_models_are_not_chains() -> None:

@@ -8,7 +8,8 @@ tables), pushes (none), wk, kx, kz, kl, xs, zs, ls (scratch), rec (``Outputs`` o
 samples: a step's start and end; row 1 holds the signals at the current state), rec0 (one
 sample, for ``evaluate``), need_sigma, n_pos, goal_quat (N, 4) and quat (N, 4), rot (N, 3,
 3): the frames the agents' rotation coordinates are about and their current orientations (a
-team with orientation; (N, 0)-sized otherwise). A step is the replay's loop
+team with orientation; (N, 0)-sized otherwise); meas (N, n_pos + 4), kinds (N,), fb (6,): a
+cycle's measurements and the feedback's parameters (``feedback``). A step is the replay's loop
 (``rollout_kernel._advance``) for one step: the same arithmetic as ``gpdmp replay``.
 """
 
@@ -24,7 +25,8 @@ from numba.experimental import structref
 from gpdmp_cli.core.team.rollout_kernel import _advance
 
 FIELDS = ("x", "z", "lns", "lead", "ag", "lk", "gn", "pushes", "wk", "kx", "kz", "kl", "xs",
-          "zs", "ls", "rec", "rec0", "need_sigma", "n_pos", "goal_quat", "quat", "rot")  # fmt: skip
+          "zs", "ls", "rec", "rec0", "need_sigma", "n_pos", "goal_quat", "quat", "rot", "meas",
+          "kinds", "fb")  # fmt: skip
 
 
 @structref.register
@@ -99,3 +101,53 @@ def step(s, dt):  # pragma: no cover (compiled)
              s.wk, s.kx, s.kz, s.kl, s.xs, s.zs, s.ls)  # fmt: skip
     if s.quat.shape[1] == 4:
         _orientations(s)
+
+
+@njit(cache=True)
+def feedback(s):  # pragma: no cover (compiled)
+    """The phase-stopping rate of the measurements (``pipeline.online``'s docstring), after
+    pulling the measured positions towards them; nothing allocated. s.meas (N, n_pos + 4):
+    per agent the measured position and, where s.kinds[i] == 2, its orientation (w, x, y, z,
+    any sign and norm); kinds (N,): 0 not measured, 1 the position, 2 the pose. s.fb: the pull
+    1 - e^(-k dt), e_ok, hold_error [position unit], θ_ok, hold_angle [rad], STOP_GAIN.
+    Returns r in (0, 1], or -1 - i when agent i's measurement is not finite (or its
+    quaternion is zero): nothing is pulled then."""
+    N, p = s.x.shape[0], s.n_pos
+    meas, kinds, par = s.meas, s.kinds, s.fb
+    u = 0.0
+    for i in range(N):
+        if kinds[i] == 0:
+            continue
+        e2 = 0.0
+        for d in range(p):
+            diff = meas[i, d] - s.x[i, d]
+            e2 += diff * diff
+        if not np.isfinite(e2):
+            return -1.0 - i
+        u = max(u, (np.sqrt(e2) - par[1]) / (par[2] - par[1]))
+        if kinds[i] == 2 and s.quat.shape[1] == 4:
+            angle = _angle(s.quat[i], meas[i, p:])
+            if not np.isfinite(angle):
+                return -1.0 - i
+            u = max(u, (angle - par[3]) / (par[4] - par[3]))
+    if par[0] > 0.0:
+        for i in range(N):
+            if kinds[i] != 0:
+                for d in range(p):
+                    s.x[i, d] += par[0] * (meas[i, d] - s.x[i, d])
+    return 1.0 / (1.0 + par[5] * u * u)
+
+
+@njit(cache=True, inline="always")
+def _angle(c, m):  # pragma: no cover (compiled)
+    """The angle [rad] in [0, pi] between the unit quaternion c (4,) and m (4,), which may
+    have any norm (NaN when it is 0 or not finite): 2 atan2(|v|, |w|) of c* m / |m|, exact
+    near 0 (``core.demos.quaternion.rotation_angle``)."""
+    nm = np.sqrt(m[0] * m[0] + m[1] * m[1] + m[2] * m[2] + m[3] * m[3])
+    if not (nm > 1e-9 and np.isfinite(nm)):
+        return np.nan
+    w = c[0] * m[0] + c[1] * m[1] + c[2] * m[2] + c[3] * m[3]
+    v0 = c[0] * m[1] - m[0] * c[1] - (c[2] * m[3] - c[3] * m[2])
+    v1 = c[0] * m[2] - m[0] * c[2] - (c[3] * m[1] - c[1] * m[3])
+    v2 = c[0] * m[3] - m[0] * c[3] - (c[1] * m[2] - c[2] * m[1])
+    return 2.0 * np.arctan2(np.sqrt(v0 * v0 + v1 * v1 + v2 * v2), abs(w))
