@@ -278,18 +278,19 @@ def _nrt_allocations(run: Callable[[], object], cycles: int) -> float:
 
 
 @pytest.mark.slow
-def test_a_measured_cycle_allocates_nothing(models: dict[str, Path]) -> None:
-    """Exp 3 (positions and orientations): a step with measured positions or poses
-    allocates no compiled array, as a step without; measured joint angles (their FK)
-    allocate nothing beyond what the step without them does."""
-    team = gpdmp_cli.Team.load(models["exp3"], robots=False)
-    out = team.reset()
-    pose = {a: {"x": out[a].x.copy(), "quat": out[a].quat.copy()} for a in team.agents}
-    position = {a: out[a].x.copy() for a in team.agents}
-    for measured in (None, position, pose):
-        assert _nrt_allocations(lambda m=measured: team.step(measured=m), 50) == 0.0
-    arms = gpdmp_cli.Team.load(models["exp3"])
-    out = arms.reset()
-    joints = {a: out[a].q.copy() for a in arms.agents}
-    base = _nrt_allocations(lambda: arms.step(), 50)
-    assert _nrt_allocations(lambda: arms.step(measured=joints), 50) == base
+def test_a_cycle_allocates_nothing(models: dict[str, Path]) -> None:
+    """Exp 3 (positions and orientations): a step allocates no compiled array, without or
+    with measured positions or poses, and with the arms' IK, also with measured joint angles
+    (their FK): every buffer of the team, the IK and the feedback is made at reset."""
+    for robots in (False, True):
+        team = gpdmp_cli.Team.load(models["exp3"], robots=robots)
+        out = team.reset()
+        cases: list[dict | None] = [
+            None,
+            {a: out[a].x.copy() for a in team.agents},
+            {a: {"x": out[a].x.copy(), "quat": out[a].quat.copy()} for a in team.agents},
+        ]
+        if robots:
+            cases.append({a: out[a].q.copy() for a in team.agents})
+        for measured in cases:
+            assert _nrt_allocations(lambda t=team, m=measured: t.step(measured=m), 50) == 0.0

@@ -161,14 +161,17 @@ class _Arm:
         self.q = np.zeros(self.robot.nq)
         self.q_measured = np.zeros(self.robot.nq)  # the joints a cycle measured (Team._take)
 
-    def start(self, x: np.ndarray, R: np.ndarray | None, measured: np.ndarray) -> None:
+    def start(self, x_row: np.ndarray, rot: np.ndarray | None, measured: np.ndarray) -> None:
         """The start configuration for the first target, as ``robot.arms`` solves it, and a
-        fresh compiled state with the DLS parameters of the trajectory (``robot.ik``);
-        measured (7,): the team's buffer row that the FK of q_measured goes into."""
+        fresh compiled state with the DLS parameters of the trajectory (``robot.ik``). x_row
+        (n_state,), rot (3, 3) (None without orientation): the team's rows of this arm, which
+        every cycle's IK reads; measured (7,): the team's buffer row for the FK of
+        q_measured."""
         from gpdmp_cli.robot.ik import solve_point
         from gpdmp_cli.robot.models import tool_pose
         from gpdmp_cli.robot.online_ik import arm_state
 
+        x, R = x_row[:3].copy(), None if rot is None else rot.copy()
         taught = self.taught and R is not None
         q0, _, _ = solve_point(self.robot, x, self.q_init, hold_orientation=self.hold,
                                tol=self.tol, R_world=R if taught else None)  # fmt: skip
@@ -186,8 +189,8 @@ class _Arm:
             P=np.zeros((1, 3)), R=target, Q=np.zeros((1, nq)), res=np.zeros((2, 1)),
             conv=np.zeros(1, dtype=np.bool_), its=np.zeros(1, dtype=np.int64), k=0,
             conv1=False, conv2=False, max_iter=int(self.max_iter), taught=bool(taught),
-            qm=self.q_measured, meas=measured, Hm=np.empty((4, 4)), Tm=np.empty((4, 4)),
-            Mm=np.empty((4, 4)),
+            x=x_row, rot=np.zeros((3, 3)) if rot is None else rot, qm=self.q_measured,
+            meas=measured,
         )  # fmt: skip
 
 
@@ -328,8 +331,7 @@ class Team:
         self.rate = 1.0
         self._evaluate()
         self._out = {}
-        # per arm its compiled state and its rows of the team's state (views made once)
-        self._ik = [(arm, self._x[i], self._rot[i]) for i, arm in enumerate(self._arms) if arm]
+        self._ik = [arm for arm in self._arms if arm is not None]
         if self._ik:  # Pinocchio and the IK kernels only for a team with arms
             from gpdmp_cli.robot.online_ik import measured_pose, solve
 
@@ -338,8 +340,7 @@ class Team:
         for i, name in enumerate(self.agents):
             arm = self._arms[i]
             if arm is not None:
-                R = self._rot[i].copy() if oriented else None
-                arm.start(self._x[i, : self._n_pos].copy(), R, self._rows[i])
+                arm.start(self._x[i], self._rot[i] if oriented else None, self._rows[i])
             self._out[name] = AgentCommand(
                 name=name, x=self._rec.x[1, i, : self._n_pos], xd=self._rec.xd[1, i, : self._n_pos],
                 quat=self._quat[i] if oriented else None,
@@ -371,8 +372,8 @@ class Team:
         _evaluate_state(self._state)
 
     def _solve_arms(self) -> None:
-        for arm, row, rot in self._ik:
-            self._solve_ik(arm.state, row, rot)
+        for arm in self._ik:
+            self._solve_ik(arm.state)  # its target: its rows of the team's state
 
     # --- the control cycle ---------------------------------------------------------------
 

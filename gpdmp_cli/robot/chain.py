@@ -70,17 +70,19 @@ def chain_of(model: pin.Model, tool_frame: int) -> Chain | None:
 @njit(cache=True, nogil=True)
 def chain_fk_jacobian(placements, axes, tool, q, H, J):  # pragma: no cover (compiled)
     """H (4, 4) <- the tool pose at q (n,) [rad]; J (6, n) <- its LOCAL_WORLD_ALIGNED Jacobian
-    (module docstring). Needs 6 x n scratch for the joints' axes and origins: kept in J."""
-    chain_fk_points(placements, axes, tool, tool, q, H, J, J[:0, :3])
+    (module docstring). Needs 6 x n scratch for the joints' axes and origins: kept in J; and
+    two 4 x 4 (allocated here: ``chain_fk_points`` takes them from a loop's caller)."""
+    chain_fk_points(placements, axes, tool, tool, q, H, J, J[:0, :3], np.empty((4, 4)),
+                    np.empty((4, 4)))  # fmt: skip
 
 
 @njit(cache=True, nogil=True, inline="always")
-def chain_fk_points(placements, axes, tool, flange, q, H, J, O):  # pragma: no cover (compiled)
+def chain_fk_points(placements, axes, tool, flange, q, H, J, O, T, M):  # pragma: no cover
     """``chain_fk_jacobian``, and O (n + 1, 3) <- the joint origins o_1..o_n and the point of
-    ``flange`` (4, 4, in joint n's frame) in the world (O with 0 rows: not asked for)."""
+    ``flange`` (4, 4, in joint n's frame) in the world (O with 0 rows: not asked for); T, M
+    (4, 4): scratch (nothing allocated)."""
     n = q.shape[0]
-    T = np.eye(4)
-    M = np.empty((4, 4))
+    _identity(T)
     for j in range(n):
         _joint(T, placements[j], axes[j], q[j], M)
         x, y, z = axes[j, 0], axes[j, 1], axes[j, 2]
@@ -107,12 +109,17 @@ def chain_fk_pose(placements, axes, tool, q, H, T, M):  # pragma: no cover (comp
     """H (4, 4) <- the tool pose at q (n,) [rad] ((FK) of the module docstring), without the
     Jacobian and without allocating: T, M (4, 4) are the caller's scratch. The same
     arithmetic as ``chain_fk_jacobian``'s H."""
-    for r in range(4):
-        for c in range(4):
-            T[r, c] = 1.0 if r == c else 0.0
+    _identity(T)
     for j in range(q.shape[0]):
         _joint(T, placements[j], axes[j], q[j], M)
     _mul(T, tool, H)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _identity(T):  # pragma: no cover (compiled)
+    for r in range(4):
+        for c in range(4):
+            T[r, c] = 1.0 if r == c else 0.0
 
 
 @njit(cache=True, nogil=True, inline="always")

@@ -43,7 +43,7 @@ from gpdmp_cli.robot.avoid import (
     null_step,
     rate_limit,
 )
-from gpdmp_cli.robot.chain import chain_fk_jacobian, chain_fk_points, chain_of
+from gpdmp_cli.robot.chain import chain_fk_points, chain_of
 from gpdmp_cli.robot.linalg import cholesky_solve
 from gpdmp_cli.robot.models import RobotModel
 
@@ -72,24 +72,32 @@ class IKResult:
     avoided: np.ndarray | None = None
 
 
+@njit(cache=True, nogil=True)
+def dls_scratch():  # pragma: no cover (compiled)
+    """The scratch S of the DLS iteration, made once per trajectory (or per online arm):
+    T, M (4, 4) for the chain FK (``robot.chain.chain_fk_points``), e (6,), r (3, 3), A (6, 6)
+    for a step (``_dls_step``)."""
+    return np.empty((4, 4)), np.empty((4, 4)), np.empty(6), np.empty((3, 3)), np.empty((6, 6))
+
+
 @njit(cache=True)
-def _dls_step(J, H, target, R_des, q, lims, par, out, do_step, force):  # pragma: no cover
+def _dls_step(J, H, target, R_des, q, lims, par, out, do_step, force, S):  # pragma: no cover
     """Error at q (from J (6, nq) and tool pose H (4, 4)); out = [|e_p|, angle]. True if it
     meets tol (and not force); else, if do_step, one clamped DLS step on q in place (then
     False). par: tol, angle_tol, damping, hold (0/1: track R_des (3, 3)), rotation weight
-    [m/rad]; lims (2, nq). J's angular rows are scaled in place."""
+    [m/rad]; lims (2, nq); S: ``dls_scratch`` (nothing allocated). J's angular rows are
+    scaled in place."""
     hold = par[3] > 0.5
     wr = par[4]
     nr = 6 if hold else 3
     nv = q.shape[0]
-    e = np.empty(nr)
+    e, r, A = S[2], S[3], S[4]  # e[:nr], A[:nr, :nr] used
     for i in range(3):
         e[i] = target[i] - H[i, 3]
     n2 = e[0] * e[0] + e[1] * e[1] + e[2] * e[2]
     out[0] = np.sqrt(n2)
     out[1] = np.nan
     if hold:  # log3(R_des R^T), R = H[:3, :3]; angle by atan2 (exact near 0, unlike arccos)
-        r = np.empty((3, 3))
         for i in range(3):
             for j in range(3):
                 r[i, j] = R_des[i, 0] * H[j, 0] + R_des[i, 1] * H[j, 1] + R_des[i, 2] * H[j, 2]
@@ -110,7 +118,7 @@ def _dls_step(J, H, target, R_des, q, lims, par, out, do_step, force):  # pragma
         return True
     if not do_step:
         return converged
-    A = np.empty((nr, nr))  # J J^T + lambda I, then its Cholesky factor in the lower triangle
+    # A: J J^T + lambda I, then its Cholesky factor in the lower triangle
     for i in range(nr):
         for j in range(i + 1):
             s = 0.0
@@ -136,15 +144,16 @@ def _predict(q, q1, q2, lims):  # pragma: no cover (compiled)
 
 @njit(cache=True, nogil=True, inline="always")
 def _iterate(placements, axes, tool, P, k, q, R_des, par, lims, n, min_iter, H, J, out, conv,
-             its, ready):  # fmt: skip  # pragma: no cover (compiled)
+             its, ready, S):  # fmt: skip  # pragma: no cover (compiled)
     """The DLS iteration of sample k (at most n steps, at least min(min_iter, n)) from q, in
-    place; conv[k], its[k] <- converged, steps taken. ready: H, J are already those of q."""
+    place; conv[k], its[k] <- converged, steps taken. ready: H, J are already those of q;
+    S: ``dls_scratch``."""
     it = 0
     while it <= n:
         if it > 0 or not ready:
-            chain_fk_jacobian(placements, axes, tool, q, H, J)
+            chain_fk_points(placements, axes, tool, tool, q, H, J, J[:0, :3], S[0], S[1])
         R = R_des[k if R_des.shape[0] > 1 else 0]
-        if _dls_step(J, H, P[k], R, q, lims, par, out, it < n, it < min(min_iter, n)):
+        if _dls_step(J, H, P[k], R, q, lims, par, out, it < n, it < min(min_iter, n), S):
             conv[k] = True
             break
         it += 1
@@ -158,15 +167,22 @@ def _track_chain(placements, axes, tool, P, q, R_des, par, lims, n_first, max_it
     res, conv, its; q (nq,) is the start and is overwritten. R_des (T or 1, 3, 3): the target
     rotation of each sample (one for all when it has one)."""
     nq = q.shape[0]
-    H = np.empty((4, 4))
-    J = np.empty((6, nq))
-    out = np.empty(2)
+    track_on(placements, axes, tool, P, q, R_des, par, lims, n_first, max_iter, min_iter,
+             predictor, Q, res, conv, its, np.empty((4, 4)), np.empty((6, nq)), np.empty(2),
+             dls_scratch())  # fmt: skip
+
+
+@njit(cache=True, nogil=True)
+def track_on(placements, axes, tool, P, q, R_des, par, lims, n_first, max_iter, min_iter,
+             predictor, Q, res, conv, its, H, J, out, S):  # fmt: skip  # pragma: no cover
+    """``_track_chain`` on the caller's scratch (nothing allocated): H (4, 4), J (6, nq), out
+    (2,), S ``dls_scratch`` (the online IK keeps them in its state)."""
     for k in range(P.shape[0]):
         if predictor and k >= 2 and conv[k - 1] and conv[k - 2]:
             _predict(q, Q[k - 1], Q[k - 2], lims)
         n = n_first if k == 0 else max_iter
         _iterate(placements, axes, tool, P, k, q, R_des, par, lims, n, min_iter, H, J, out, conv,
-                 its, False)  # fmt: skip
+                 its, False, S)  # fmt: skip
         Q[k] = q
         res[0, k] = out[0]
         res[1, k] = out[1]
@@ -193,13 +209,14 @@ def _track_avoiding(placements, axes, tool, P, q, R_des, par, lims, n_first, max
     target = np.zeros(nq)
     S_own = np.empty((nq, 4))
     S_other = np.empty((caps.shape[0], 4))
+    S = dls_scratch()
     nr = 6 if par[3] > 0.5 else 3
     for k in range(P.shape[0]):
         if predictor and k >= 2 and conv[k - 1] and conv[k - 2]:
             _predict(q, Q[k - 1], Q[k - 2], lims)
             for i in range(nq):  # the previous null-space step is not extrapolated
                 q[i] = min(lims[1, i], max(lims[0, i], q[i] - step[i]))
-        chain_fk_points(placements, axes, tool, flange, q, H, J, O)
+        chain_fk_points(placements, axes, tool, flange, q, H, J, O, S[0], S[1])
         w = avoid_gradient(O, J, k, pairs, other, caps, other_r, link_r, env, av_par[0],
                            av_par[1], g, S_own, S_other)  # fmt: skip
         target[:] = 0.0
@@ -213,7 +230,7 @@ def _track_avoiding(placements, axes, tool, P, q, R_des, par, lims, n_first, max
                 q[i] = min(lims[1, i], max(lims[0, i], q[i] + step[i]))
         n = n_first if k == 0 else max_iter
         _iterate(placements, axes, tool, P, k, q, R_des, par, lims, n, min_iter, H, J, out, conv,
-                 its, not moved)  # fmt: skip
+                 its, not moved, S)  # fmt: skip
         Q[k] = q
         res[0, k] = out[0]
         res[1, k] = out[1]
@@ -322,6 +339,7 @@ def _track(
                      Q, res, conv, its)  # fmt: skip
         return _Track(Q, res, conv, its)
     out = np.empty(2)
+    S = dls_scratch()
     for k in range(T):
         if predictor and k >= 2 and conv[k - 1] and conv[k - 2]:
             _predict(q, Q[k - 1], Q[k - 2], lims)
@@ -330,7 +348,7 @@ def _track(
         for it in range(n + 1):
             J = pin.computeFrameJacobian(m, d, q, fid, _LWA)
             H = pin.updateFramePlacement(m, d, fid).homogeneous  # (the fastest way to oMf)
-            if _dls_step(J, H, target, R, q, lims, par, out, it < n, it < min(min_iter, n)):
+            if _dls_step(J, H, target, R, q, lims, par, out, it < n, it < min(min_iter, n), S):
                 conv[k] = True
                 break
         Q[k] = q

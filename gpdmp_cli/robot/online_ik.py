@@ -8,8 +8,10 @@ offline replay's IK, cycle by cycle.
 [rad], q1, q2 the previous two, lims (2, nq), par (5,) the DLS parameters (``robot.ik``), P
 (1, 3), R (1, 3, 3) the target, Q (1, nq), res (2, 1), conv (1,), its (1,) scratch, k the
 cycle count, conv1, conv2 the previous two cycles' convergence, max_iter, taught (track R);
-qm (nq,) measured joint angles [rad] and meas (7,) their tool pose (``measured_pose``), Hm,
-Tm, Mm (4, 4) its scratch.
+x (3+,), rot (3, 3): the team's commanded position and rotation of this arm (views of its
+state: the target of a cycle); qm (nq,) measured joint angles [rad] and meas (7,) their tool
+pose (``measured_pose``); H (4, 4), J (6, nq), out (2,), T, M, e, r, A: the DLS iteration's
+scratch (``robot.ik.track_on``, ``dls_scratch``), so that a cycle allocates nothing.
 """
 
 from __future__ import annotations
@@ -22,11 +24,11 @@ from numba.core import types
 from numba.experimental import structref
 
 from gpdmp_cli.robot.chain import chain_fk_pose
-from gpdmp_cli.robot.ik import _predict, _track_chain
+from gpdmp_cli.robot.ik import _predict, dls_scratch, track_on
 
 FIELDS = ("placements", "axes", "tool", "q", "q1", "q2", "lims", "par", "P", "R", "Q", "res",
-          "conv", "its", "k", "conv1", "conv2", "max_iter", "taught", "qm", "meas", "Hm", "Tm",
-          "Mm")  # fmt: skip
+          "conv", "its", "k", "conv1", "conv2", "max_iter", "taught", "x", "rot", "qm", "meas",
+          "H", "J", "out", "T", "M", "e", "r", "A")  # fmt: skip
 
 
 @structref.register
@@ -43,26 +45,31 @@ structref.define_proxy(ArmState, ArmStateType, list(FIELDS))
 
 
 def arm_state(**fields: Any) -> ArmState:
-    """An ``ArmState`` of the FIELDS given by name."""
+    """An ``ArmState`` of the FIELDS given by name, with its scratch (H .. A) made here."""
+    nq = fields["q"].shape[0]
+    T, M, e, r, A = dls_scratch()
+    fields.update(H=np.empty((4, 4)), J=np.empty((6, nq)), out=np.empty(2), T=T, M=M, e=e, r=r,
+                  A=A)  # fmt: skip
     return ArmState(*(fields[k] for k in FIELDS))
 
 
 @njit(cache=True)
-def solve(a, x, R):  # pragma: no cover (compiled)
-    """One cycle: the target x (3+,) (its first 3 values) and, when the arm tracks the taught
-    orientation, the rotation R (3, 3); the new command in a.q."""
+def solve(a):  # pragma: no cover (compiled)
+    """One cycle: the target a.x (its first 3 values) and, when the arm tracks the taught
+    orientation, the rotation a.rot; the new command in a.q (nothing allocated)."""
     if a.k >= 2 and a.conv1 and a.conv2:
         _predict(a.q, a.q1, a.q2, a.lims)
     for d in range(3):
-        a.P[0, d] = x[d]
+        a.P[0, d] = a.x[d]
     if a.taught:
         for i in range(3):
             for j in range(3):
-                a.R[0, i, j] = R[i, j]
+                a.R[0, i, j] = a.rot[i, j]
     n = 4 * a.max_iter if a.k == 0 else a.max_iter
     a.conv[0] = False
-    _track_chain(a.placements, a.axes, a.tool, a.P, a.q, a.R, a.par, a.lims, n, a.max_iter, 1,
-                 False, a.Q, a.res, a.conv, a.its)  # fmt: skip
+    S = (a.T, a.M, a.e, a.r, a.A)
+    track_on(a.placements, a.axes, a.tool, a.P, a.q, a.R, a.par, a.lims, n, a.max_iter, 1,
+             False, a.Q, a.res, a.conv, a.its, a.H, a.J, a.out, S)  # fmt: skip
     nq = a.q.shape[0]
     for j in range(nq):
         a.q2[j] = a.q1[j]
@@ -75,10 +82,11 @@ def solve(a, x, R):  # pragma: no cover (compiled)
 
 @njit(cache=True)
 def measured_pose(a):  # pragma: no cover (compiled)
-    """The tool pose at the measured joint angles a.qm (nq,) [rad] (the chain's FK, nothing
-    allocated): a.meas[:3] <- its position [m], a.meas[3:7] <- its orientation (w, x, y, z)."""
-    H, out = a.Hm, a.meas
-    chain_fk_pose(a.placements, a.axes, a.tool, a.qm, H, a.Tm, a.Mm)
+    """The tool pose at the measured joint angles a.qm (nq,) [rad] (the chain's FK, on the
+    IK's scratch: nothing allocated): a.meas[:3] <- its position [m], a.meas[3:7] <- its
+    orientation (w, x, y, z)."""
+    H, out = a.H, a.meas
+    chain_fk_pose(a.placements, a.axes, a.tool, a.qm, H, a.T, a.M)
     for d in range(3):
         out[d] = H[d, 3]
     quat_of_rotation(H, out[3:7])

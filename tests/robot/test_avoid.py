@@ -93,7 +93,8 @@ def test_the_distance_gradient_is_that_of_the_capsule_distance(j: int, kind: int
     assert kind != BOX or d > 0  # apart: coal's distance is the reference
     d_s, d_in = d - 0.1, d + 0.2  # the pair inside the influence band: weight 2 / 3
     O, J, H, g = np.empty((8, 3)), np.empty((6, 7)), np.empty((4, 4)), np.empty(7)
-    chain_fk_points(chain.placements, chain.axes, chain.tool, caps.flange, q, H, J, O)
+    T, M = np.empty((4, 4)), np.empty((4, 4))  # the FK's scratch
+    chain_fk_points(chain.placements, chain.axes, chain.tool, caps.flange, q, H, J, O, T, M)
     np.testing.assert_allclose(O, X[:8], atol=1e-12)  # the joint origins and the flange
     np.testing.assert_allclose(H[:3, 3], X[8], atol=1e-12)  # the tool
     pairs = np.array([[j, kind, o]], dtype=np.int64)
