@@ -294,3 +294,90 @@ def test_a_cycle_allocates_nothing(models: dict[str, Path]) -> None:
             cases.append({a: out[a].q.copy() for a in team.agents})
         for measured in cases:
             assert _nrt_allocations(lambda t=team, m=measured: t.step(measured=m), 50) == 0.0
+
+
+def _velocity_steps(
+    team: gpdmp_cli.Team, steps: int, at: int, change: Callable[[], None]
+) -> tuple[np.ndarray, dict]:
+    """Per step the largest change of any commanded velocity component, over ``steps`` steps
+    with ``change()`` called before step ``at``; and the last commands."""
+    out = team.reset()
+    xd = [np.concatenate([out[a].xd for a in team.agents])]
+    for k in range(steps):
+        if k == at:
+            change()
+        out = team.step()
+        xd.append(np.concatenate([out[a].xd for a in team.agents]))
+    return np.abs(np.diff(np.array(xd), axis=0)).max(axis=1), out
+
+
+@pytest.mark.slow
+def test_a_re_grasp_blends_in_without_a_velocity_jump(models: dict[str, Path]) -> None:
+    """Exp 2, the link's offset moved 5 cm at 20 s (set_link): the kept offset follows a
+    minimum-jerk blend over 2 s, so the commanded velocity changes per step by at most the
+    replay's own largest change plus kappa_max delta (15/8) |change| dt / (tau D) (the
+    coupling acts on the velocity, the blend's steepest slope is 15/8 per D), not by kappa
+    |change| at once (0.5 m/s); the arms then keep the new offset (0.1 mm, 3 s later)."""
+    team = gpdmp_cli.Team.load(models["exp2"], robots=False)
+    coop, dt = team.model.cooperation, team.dt
+    shift = np.array([0.0, 0.05, 0.0])
+    new = coop.offset[0] + shift
+    at = round(20.0 / dt)
+    jump, out = _velocity_steps(team, round(25.0 / dt), at,
+                                lambda: team.set_link("left", "right", offset=new))  # fmt: skip
+    tau = float(team.model.agents[0].params.tau)
+    bound = coop.kappa_max * coop.weight[0] * 15 / 8 * 0.05 * dt / (tau * 2.0)
+    assert jump[at:].max() <= jump[:at].max() + bound
+    np.testing.assert_allclose(out["right"].x - out["left"].x, new, rtol=0, atol=1e-4)
+
+
+@pytest.mark.slow
+def test_a_pose_link_re_grasp_turns_the_kept_grasp(models: dict[str, Path]) -> None:
+    """Exp 3's pose link: the second tool's kept position moved 2 cm and its kept rotation
+    turned 5° about the first tool's z at 25 s (the tray at rest): the velocity stays within
+    the same bound, and 5 s later the tools' relative pose, read from the commands, is the
+    new one (0.1 mm, 0.01°)."""
+    from scipy.spatial.transform import Rotation
+
+    team = gpdmp_cli.Team.load(models["exp3"], robots=False)
+    coop, dt = team.model.cooperation, team.dt
+    rel_pos = coop.relative_position[0] + np.array([0.0, 0.02, 0.0])
+    R_new = coop.relative_rotation[0] @ Rotation.from_euler("z", 5.0, degrees=True).as_matrix()
+    q_new = np.roll(Rotation.from_matrix(R_new).as_quat(), 1)
+    at = round(25.0 / dt)
+    jump, out = _velocity_steps(team, round(30.0 / dt), at, lambda: team.set_link(
+        "left", "right", offset=rel_pos, rotation=q_new))  # fmt: skip
+    tau = float(team.model.agents[0].params.tau)
+    turn = 0.02 + np.radians(5.0) * np.linalg.norm(coop.relative_position[0])  # |change| [m]
+    bound = coop.kappa_max * coop.weight[0] * 15 / 8 * turn * dt / (tau * 2.0)
+    assert jump[at:].max() <= jump[:at].max() + bound
+    Ra, Rb = (Rotation.from_quat(np.roll(out[a].quat, -1)) for a in ("left", "right"))
+    np.testing.assert_allclose(Ra.inv().apply(out["right"].x - out["left"].x), rel_pos,
+                               rtol=0, atol=1e-4)  # fmt: skip
+    assert np.degrees(((Ra.inv() * Rb).inv() * Rotation.from_matrix(R_new)).magnitude()) <= 0.01
+
+
+def test_a_distance_link_takes_the_new_distance(models: dict[str, Path]) -> None:
+    """Sim 2's distance link (100 units): set_link with an offset of 120 at 30 s makes the
+    kept distance 120 (an offset's norm, as a config's [[link]] offset); 10 s later the
+    agents are 120 apart to within the formation's own error (< 1 unit, as around 100
+    before). Bad set_link calls are refused."""
+    team = gpdmp_cli.Team.load(models["sim2"])
+    out = team.reset()
+    gaps = []
+    for k in range(round(40.0 / team.dt)):
+        if k == round(30.0 / team.dt):
+            team.set_link("agent1", "agent2", offset=[120.0])
+        out = team.step()
+        if k == round(29.0 / team.dt):
+            gaps.append(float(out["agent2"].x[0] - out["agent1"].x[0]))
+    gaps.append(float(out["agent2"].x[0] - out["agent1"].x[0]))
+    assert abs(gaps[0] - 100.0) <= 1.0 and abs(gaps[1] - 120.0) <= 1.0
+    for call, match in (
+        (lambda: team.set_link("agent1", "agent2", [1.0], duration=-1.0), "duration must be"),
+        (lambda: team.set_link("agent1", "agent2", rotation=[1, 0, 0, 0]), "for a pose link"),
+        (lambda: team.set_link("agent2", "agent1", [1.0]), "no link between"),
+        (lambda: team.set_link("agent1", "agent2", [1.0, 2.0]), "needs 1 finite"),
+    ):
+        with pytest.raises(ReplayError, match=match):
+            call()

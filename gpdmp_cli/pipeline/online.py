@@ -42,8 +42,14 @@ start.
 
 Changes while running: ``set_goal`` (the goal enters the acceleration z', so the commanded
 velocity stays continuous; with orientation the rotation coordinates are re-expressed about
-the new goal orientation, the tool's rotation and angular velocity unchanged) and ``set_tau``
-(z <- z + (tau' - tau) x', so that x' = (z + kappa c) / tau is continuous).
+the new goal orientation, the tool's rotation and angular velocity unchanged), ``set_tau``
+(z <- z + (tau' - tau) x', so that x' = (z + kappa c) / tau is continuous) and ``set_link``
+(a re-grasp). The coupling c enters the velocity itself, so a link's kept offset r changed at
+once would step every commanded velocity by kappa delta |r' - r| / tau (Exp 2, 5 cm: 0.5
+m/s in one step); set_link instead moves it by a minimum-jerk blend r(s) = r + sigma(s)(r' -
+r), sigma = 10 s³ - 15 s⁴ + 6 s⁵, s = (own time since the call) / D (D = ``duration``, 2 s;
+a pose link's rotation R exp(sigma log(R^T R'))): the velocity then changes per step by at
+most kappa_max delta (15/8) |r' - r| dt / (tau D) beyond the DMP's own change.
 
 Shapes: N agents, n positions, n_state = n (+ 3 rotation coordinates), nq joints.
 """
@@ -59,7 +65,13 @@ from typing import Any
 
 import numpy as np
 
-from gpdmp_cli.core.demos.quaternion import matrix_from_quat, quat_from_matrix
+from gpdmp_cli.core.demos.quaternion import (
+    exp_map,
+    log_map,
+    matrix_from_quat,
+    normalised,
+    quat_from_matrix,
+)
 from gpdmp_cli.core.dmp.orientation import coordinates, quaternions
 from gpdmp_cli.core.team.cooperation import left_jacobian, left_jacobian_inv
 from gpdmp_cli.core.team.model import TeamModel
@@ -91,6 +103,28 @@ OK_FRACTION = 0.25
 #: 50 ms lag; and at the 6-D IK's weight of 0.1 m/rad (tolerance / angle tolerance) 2° counts
 #: as 3.5 mm, about Exp 3's hold_error of 4 mm.
 HOLD_ANGLE = 2.0
+
+
+#: The default duration [s] of a set_link blend (of the team's own time): a 5 cm re-grasp
+#: then moves the tools apart at up to 15/8 x 5 cm / 2 s = 4.7 cm/s and accelerates them by
+#: at most 5.8 x 5 cm / (2 s)² = 0.072 m/s², half of Exp 3's own largest acceleration.
+LINK_BLEND = 2.0
+
+
+@dataclass(eq=False)
+class _Blend:
+    """A link's kept relative pose on its way to a new one (``Team.set_link``): link e, its
+    values at the start (``Team._link_view``) and their change, the pose link's rotation at
+    the start (3, 3) and the turn to the new one (a rotation vector [rad], or None), the
+    duration [s] and the team's own time elapsed since the start [s]."""
+
+    e: int
+    start: np.ndarray
+    change: np.ndarray
+    rot: np.ndarray | None
+    turn: np.ndarray | None
+    duration: float
+    elapsed: float = 0.0
 
 
 #: The kind of a measurement of joint angles (``Team._accepts``; 1: a position, 2: a pose).
@@ -327,6 +361,7 @@ class Team:
             kinds=self._kinds, fb=self._par,
         )  # fmt: skip
         self._tau_ratio = 1.0  # the fastest rate grows as tau shrinks (set_tau)
+        self._blends: list[_Blend] = []  # set_link's blends under way
         self.t = 0.0
         self.rate = 1.0
         self._evaluate()
@@ -400,6 +435,8 @@ class Team:
         # the rate follows its target through a first-order lag of rate_time: the team stops
         # and resumes smoothly (a jump of r is a jump of every commanded velocity)
         self.rate += (1.0 - math.exp(-h / self.rate_time)) * (target - self.rate)
+        if self._blends:  # a set_link on its way, on the team's own time
+            self._advance_links(h * self.rate)
         _step(self._state, h * self.rate)
         self.t += h
         self._solve_arms()
@@ -524,37 +561,75 @@ class Team:
         self._tau_ratio = self._ts.dyn[0].params.tau / tau
         self._evaluate()
 
-    def set_link(self, first: str, second: str, offset: Any = None, rotation: Any = None) -> None:
-        """Change a link's kept relative position while running (a re-grasp): a
-        displacement link's offset (desired x_second - x_first, n values), or a pose link's
-        second tool position in the first tool's frame (3 values) and rotation (qw, qx, qy,
-        qz). The coupling then pulls the formation to it from where it is (no jump in the
-        commanded position; its velocity changes by kappa times the new error)."""
-        from gpdmp_cli.core.demos.quaternion import normalised
-
+    def set_link(self, first: str, second: str, offset: Any = None, rotation: Any = None,
+                 duration: float = LINK_BLEND) -> None:  # fmt: skip
+        """Change a link's kept relative pose while running (a re-grasp): a displacement
+        link's offset (desired x_second - x_first, n values; for a distance link its norm is
+        the new distance), or a pose link's second tool position in the first tool's frame
+        (3 values) and rotation (qw, qx, qy, qz). The kept pose moves from the current one to
+        the new one over ``duration`` [s] of the team's own time by a minimum-jerk blend
+        (module docstring: the commanded velocity stays continuous); duration 0 switches at
+        once (the velocity then jumps by kappa times the change / tau)."""
         coop = self.model.cooperation
         pairs = [(self.agents[int(i)], self.agents[int(j)]) for i, j in coop.links]
         if (first, second) not in pairs:
             raise ReplayError(f"set_link: no link between {first!r} and {second!r}; links "
                               f"are {[list(p) for p in pairs]}")  # fmt: skip
+        if not (math.isfinite(duration) and duration >= 0):
+            raise ReplayError(f"set_link: duration must be a number >= 0 s, got {duration}")
         e = pairs.index((first, second))
-        lk = self._packed.links
+        kind, lk = coop.kinds[e], self._packed.links
+        if rotation is not None and kind != "pose":
+            raise ReplayError("set_link: a rotation is for a pose link")
+        view = self._link_view(e)
+        target = view.copy()
         if offset is not None:
             off = np.asarray(offset, dtype=float).reshape(-1)
-            size = 3 if coop.kinds[e] == "pose" else self._n_pos
+            size = 3 if kind == "pose" else self._n_pos
             if off.size != size or not np.all(np.isfinite(off)):
                 raise ReplayError(f"set_link: offset needs {size} finite numbers, got {off.size}")
-            if coop.kinds[e] == "pose":
-                lk.rel_pos[e] = off
-            else:
-                lk.offset[e] = off
-        if rotation is not None:
-            if coop.kinds[e] != "pose":
-                raise ReplayError("set_link: a rotation is for a pose link")
-            R = matrix_from_quat(normalised(np.asarray(rotation, dtype=float).reshape(4)))
-            lk.rel_rot[e] = R
-        lk.rel_back[e] = lk.rel_rot[e].T @ lk.rel_pos[e]
-        self._evaluate()
+            target = np.array([np.linalg.norm(off)]) if kind == "distance" else off
+        turn = None
+        if kind == "pose":
+            R = lk.rel_rot[e].copy()
+            if rotation is not None:
+                new = matrix_from_quat(normalised(np.asarray(rotation, dtype=float).reshape(4)))
+                turn = log_map(quat_from_matrix(R.T @ new))
+        self._blends = [b for b in self._blends if b.e != e]
+        blend = _Blend(e, view.copy(), target - view, None if turn is None else R, turn,
+                       float(duration))  # fmt: skip
+        if duration == 0:
+            self._apply_blend(blend, 1.0)
+            self._evaluate()
+        else:
+            self._blends.append(blend)
+
+    def _link_view(self, e: int) -> np.ndarray:
+        """The values of link e that set_link changes (a view of the packed tables): a
+        displacement link's offset (n,), a distance link's distance (1,), a pose link's
+        relative position (3,)."""
+        lk, kind = self._packed.links, self.model.cooperation.kinds[e]
+        if kind == "pose":
+            return lk.rel_pos[e]
+        return lk.distance[e : e + 1] if kind == "distance" else lk.offset[e]
+
+    def _apply_blend(self, b: _Blend, s: float) -> None:
+        """Link b.e at the fraction s in [0, 1] of its blend: sigma(s) = 10 s³ - 15 s⁴ + 6 s⁵
+        of the way from its start (rotation: R_start exp(sigma turn))."""
+        sigma = s * s * s * (10.0 + s * (6.0 * s - 15.0))
+        lk = self._packed.links
+        self._link_view(b.e)[:] = b.start + sigma * b.change
+        if b.rot is not None and b.turn is not None:
+            lk.rel_rot[b.e] = b.rot @ matrix_from_quat(exp_map(sigma * b.turn))
+        if self.model.cooperation.kinds[b.e] == "pose":
+            lk.rel_back[b.e] = lk.rel_rot[b.e].T @ lk.rel_pos[b.e]
+
+    def _advance_links(self, h: float) -> None:
+        """The links being blended (set_link) after h [s] more of the team's own time."""
+        for b in self._blends:
+            b.elapsed = min(b.duration, b.elapsed + h)
+            self._apply_blend(b, b.elapsed / b.duration)
+        self._blends = [b for b in self._blends if b.elapsed < b.duration]
 
     @property
     def goal_quat(self) -> np.ndarray | None:
