@@ -381,3 +381,34 @@ def test_a_distance_link_takes_the_new_distance(models: dict[str, Path]) -> None
     ):
         with pytest.raises(ReplayError, match=match):
             call()
+
+
+def test_a_config_file_applies_as_in_the_replay(models: dict[str, Path], tmp_path: Path) -> None:
+    """Team.load(config=) reads a replay-time settings file as ``gpdmp replay --config``
+    does: Sim 2 with [cooperation] kappa_max = 3 and [replay] dt = 2 ms steps online to
+    what the command line writes (1e-12), and a keyword wins over the file."""
+    import h5py
+    from typer.testing import CliRunner
+
+    from gpdmp_cli.cli import app as app_module
+
+    cfg = tmp_path / "settings.toml"
+    cfg.write_text("[cooperation]\nkappa_max = 3.0\n\n[replay]\ndt = 0.002\n")
+    out_h5 = tmp_path / "r.h5"
+    res = CliRunner().invoke(app_module.app, ["replay", str(models["sim2"]), "-o", str(out_h5),
+                                              "--config", str(cfg), "--rerun", "none"])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    with h5py.File(out_h5) as f:
+        ref = np.stack([f[f"agents/{a}/x"][()] for a in ("agent1", "agent2")], axis=1)
+    team = gpdmp_cli.Team.load(models["sim2"], config=cfg)
+    assert team.dt == 0.002 and team.model.cooperation.kappa_max == 3.0
+    out = team.reset()
+    x = [np.stack([out[a].x.copy() for a in team.agents])]
+    for _ in range(ref.shape[0] - 1):
+        out = team.step()
+        x.append(np.stack([out[a].x.copy() for a in team.agents]))
+    assert np.abs(np.array(x) - ref).max() <= 1e-12
+    assert (
+        gpdmp_cli.Team.load(models["sim2"], config=cfg, kappa_max=4.0).model.cooperation.kappa_max
+        == 4.0
+    )

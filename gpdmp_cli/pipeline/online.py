@@ -275,6 +275,7 @@ class Team:
         cls,
         path: str | Path,
         *,
+        config: str | Path | None = None,
         cooperation: str | None = None,
         formation: str | None = None,
         kappa_max: float | None = None,
@@ -290,10 +291,13 @@ class Team:
         rate_time: float = RATE_TIME,
     ) -> Team:
         """Read a model file (checked as ``gpdmp replay`` reads it) with the replay's
-        cooperation options as keywords (None: the model's). tau [s/s]; dt [s]: the default
+        options as keywords (None: the model's): config, a file of replay-time settings as
+        ``--config`` ([cooperation], [replay], [ik], [[link]]; a keyword wins over it), and
+        the cooperation flags. tau [s/s]; dt [s]: the default
         control step (None: the model's); robots: solve the arms' IK; hold_error [position
         unit], hold_angle [deg], pull_rate [1/s] and rate_time [s]: the feedback of the module
         docstring (hold_error None: 1 % of the demonstrations' largest range)."""
+        from gpdmp_cli.config import load_replay_settings
         from gpdmp_cli.pipeline.checked_model import read_checked_model
         from gpdmp_cli.pipeline.replay_settings import (
             CooperationFlags,
@@ -303,7 +307,8 @@ class Team:
 
         flags = CooperationFlags(formation, kappa_max, eta, handover_rate, certainty_floor)
         check_flags(flags)
-        team = replay_settings(read_checked_model(path), None, flags)
+        settings = None if config is None else load_replay_settings(config)
+        team = replay_settings(read_checked_model(path), settings, flags)
         if cooperation is not None:
             team = dataclasses.replace(
                 team, cooperation=dataclasses.replace(team.cooperation, scheme=cooperation)
