@@ -160,6 +160,7 @@ def test_bad_calls_are_refused(models: dict[str, Path]) -> None:
         (lambda: team.step(float("nan")), "dt must be"),
         (lambda: team.step(10.0), "RK4 step limit"),
         (lambda: team.step(measured={"nobody": [1.0]}), "unknown agent 'nobody'"),
+        (lambda: team.step(measured=[1.0]), "measured must be a dict"),  # type: ignore[arg-type]
         (lambda: team.step(measured={"agent1": [1.0, 2.0]}), "must be 1 finite numbers"),
         (lambda: team.step(measured={"agent1": [float("nan")]}), "finite"),
         (lambda: team.set_goal("agent1", [1.0, 2.0]), "needs 1 finite"),

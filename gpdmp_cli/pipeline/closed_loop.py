@@ -182,6 +182,19 @@ def _check_agents(team: TeamModel, holds: Sequence[Hold], goals: Sequence[GoalCh
             raise ConfigError(f"--goal-at names unknown agent {g.agent!r}; agents are {names}")
 
 
+def _check_goal_sizes(online: Team, goals: Sequence[GoalChange]) -> None:
+    """ConfigError for a --goal-at with the wrong number of values, before anything runs."""
+    n = online._n_pos
+    sizes = [n] + ([n + 4] if online.goal_quat is not None else [])
+    for g in goals:
+        if len(g.pose) not in sizes:
+            raise ConfigError(
+                f"--goal-at {g.agent}@{g.t:g}: needs {' or '.join(map(str, sizes))} numbers "
+                f"(the goal position{', then qw, qx, qy, qz' if len(sizes) > 1 else ''}), "
+                f"got {len(g.pose)}"
+            )
+
+
 def closed_loop(
     team: TeamModel,
     *,
@@ -207,6 +220,7 @@ def closed_loop(
         )
     online = Team(team, tau=tau, dt=dt, robots=False)
     out = online.reset(start=starts, goal=goals)
+    _check_goal_sizes(online, goal_changes)
     h = online.dt
     ts = online._ts
     steps = round((default_duration(team, ts.scale) if duration is None else duration) / h)

@@ -436,7 +436,7 @@ class Team:
             raise ReplayError(
                 f"dt = {h:g} s is above the RK4 step limit of these gains ({limit:.3g} s)"
             )
-        target = self._feedback(measured, h) if measured else 1.0
+        target = 1.0 if measured is None else self._feedback(measured, h)
         # the rate follows its target through a first-order lag of rate_time: the team stops
         # and resumes smoothly (a jump of r is a jump of every commanded velocity)
         self.rate += (1.0 - math.exp(-h / self.rate_time)) * (target - self.rate)
@@ -451,6 +451,9 @@ class Team:
         """The phase-stopping rate r of the measurements (module docstring), after pulling
         the measured agents' positions towards them (pull_rate > 0): each measurement into
         its row of the cycle's buffer, then one compiled call (``online_kernel.feedback``)."""
+        if type(measured) is not dict and not isinstance(measured, Mapping):
+            raise ReplayError(f"measured must be a dict {{agent: measurement}} (or None), got "
+                              f"{type(measured).__name__}")  # fmt: skip
         kinds = self._kinds
         kinds.fill(0)
         for name, value in measured.items():

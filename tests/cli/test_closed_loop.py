@@ -74,6 +74,7 @@ def test_without_hold_or_noise_the_closed_loop_is_the_replay(sim2: Path) -> None
         (["--hold", "agent2"], "expected NAME@T0-T1"),
         (["--hold", "nobody@1-2"], "unknown agent 'nobody'"),
         (["--goal-at", "agent1=3"], "expected NAME@T=X"),
+        (["--plant", "lag:0.1", "--goal-at", "agent1@60=1,2"], "agent1@60: needs 1 numbers"),
         (["--plant", "lag:0.1", "--push", "agent1@10=1"], "--push is for the open-loop"),
     ],
 )
