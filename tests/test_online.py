@@ -413,3 +413,21 @@ def test_a_config_file_applies_as_in_the_replay(models: dict[str, Path], tmp_pat
         gpdmp_cli.Team.load(models["sim2"], config=cfg, kappa_max=4.0).model.cooperation.kappa_max
         == 4.0
     )
+
+
+@pytest.mark.slow
+def test_the_example_loop_runs(
+    models: dict[str, Path], monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """examples/online_loop.py on Exp 2 with the right arm held in [30, 35] s (its joints
+    frozen: their FK is the feedback) runs against the API as documented and both arms end
+    within 2 mm of their goals."""
+    import runpy
+    import sys
+
+    args = ["online_loop.py", str(models["exp2"]), "--hold", "right@30-35"]
+    monkeypatch.setattr(sys, "argv", args)
+    runpy.run_path(str(REPO / "examples" / "online_loop.py"), run_name="__main__")
+    lines = capsys.readouterr().out.splitlines()
+    ends = [float(line.split(" ends ")[1].split()[0]) for line in lines if " ends " in line]
+    assert len(ends) == 2 and max(ends) <= 2.0, lines
