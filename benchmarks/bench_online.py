@@ -6,11 +6,13 @@ movement_primitives' ``DMP.step`` (its Cython RK4 step) on the same machine.
 Records and trains Exp 2 (two KUKA LWR 4+, position only) and Exp 3 (the same arms with
 orientation and a pose link) into a temp folder, then times, each as the median of N runs of
 a Python loop over the whole replay (Python call overhead included, one BLAS thread):
-``Team.step`` without IK and with both arms' IK, per call [us]; the whole 1 kHz loop of 100 s
-with IK [s of CPU]; and movement_primitives' ``DMP.step`` of one 3-D DMP (50 weights per
-dimension, its default gains, trained on the left arm's Exp 2 path) per call, for each of
-the team's agents (two calls per cycle), as the reference. Targets (issue 21): a step
-without IK <= 5 us, with IK <= 15 us, 100 s at 1 kHz with IK <= 2 s of CPU.
+``Team.step`` without IK and with both arms' IK, per call [us]; with both arms' IK and their
+measured joint angles fed back (what a robot loop calls: the commands of the cycle before,
+turned into tool poses by the FK; the copy into the measurement included) [us]; the whole
+1 kHz loop of 100 s with IK [s of CPU]; and movement_primitives' ``DMP.step`` of one 3-D
+DMP (50 weights per dimension, its default gains, trained on the left arm's Exp 2 path) per
+call, for each of the team's agents (two calls per cycle), as the reference. Targets (issue
+21): a step without IK <= 5 us, with IK <= 15 us, 100 s at 1 kHz with IK <= 2 s of CPU.
 """
 
 from __future__ import annotations
@@ -39,12 +41,18 @@ def quiet(_: str) -> None:
     return None
 
 
-def loop(team: gpdmp_cli.Team, steps: int) -> tuple[float, float]:
-    """(us per step() call, s of CPU for the loop) over ``steps`` cycles from a reset."""
-    team.reset()
+def loop(team: gpdmp_cli.Team, steps: int, fed_back: bool = False) -> tuple[float, float]:
+    """(us per step() call, s of CPU for the loop) over ``steps`` cycles from a reset;
+    fed_back: each cycle measures the arms' joints at the last command (copied in place)."""
+    out = team.reset()
+    q = {name: c.q.copy() for name, c in out.items() if c.q is not None}
+    measured = q if fed_back else None
     c0, t0 = time.process_time(), time.perf_counter()
     for _ in range(steps):
-        team.step()
+        out = team.step(measured=measured)
+        if fed_back:
+            for name, v in q.items():
+                v[:] = out[name].q
     return 1e6 * (time.perf_counter() - t0) / steps, time.process_time() - c0
 
 
@@ -83,9 +91,11 @@ def main() -> None:
             steps = 100_000  # 100 s at 1 kHz
             no_ik = [loop(free, steps)[0] for _ in range(args.repeats)]
             with_ik = [loop(arms, steps) for _ in range(args.repeats)]
+            fed = [loop(arms, steps, fed_back=True)[0] for _ in range(args.repeats)]
             rows.append((name, statistics.median(no_ik),
                          statistics.median(u for u, _ in with_ik),
-                         statistics.median(c for _, c in with_ik)))  # fmt: skip
+                         statistics.median(c for _, c in with_ik),
+                         statistics.median(fed)))  # fmt: skip
         peer = statistics.median(peer_step(d / "exp2.h5", 100_000) for _ in range(args.repeats))
     print(
         f"movement_primitives DMP.step (rk4-cython, one 3-D DMP): {peer:.2f} us per call; "
@@ -93,10 +103,12 @@ def main() -> None:
     )
     print(
         f"{'team':6s} {'step() no IK [us]':>18s} {'ratio to peer x2':>17s} "
-        f"{'step() with IK [us]':>20s} {'100 s at 1 kHz, CPU [s]':>24s}"
+        f"{'step() with IK [us]':>20s} {'with IK, q fed back [us]':>25s} "
+        f"{'100 s at 1 kHz, CPU [s]':>24s}"
     )
-    for name, no_ik, ik, cpu in rows:
-        print(f"{name:6s} {no_ik:18.2f} {no_ik / (2 * peer):17.2f} {ik:20.2f} {cpu:24.2f}")
+    for name, no_ik, ik, cpu, fed in rows:
+        print(f"{name:6s} {no_ik:18.2f} {no_ik / (2 * peer):17.2f} {ik:20.2f} {fed:25.2f} "
+              f"{cpu:24.2f}")  # fmt: skip
     e2 = rows[0]
     print("targets (Exp 2): step without IK <= 5 us: "
           f"{'met' if e2[1] <= 5 else 'NOT MET'}; with IK <= 15 us: "
