@@ -459,9 +459,14 @@ def solve_point(
     return r.q[0], float(r.residual[0]), bool(r.converged[0])
 
 
-def unreachable_report(result: IKResult, t: np.ndarray, agent_name: str, tol: float) -> str | None:
+def unreachable_report(
+    result: IKResult, t: np.ndarray, agent_name: str, tol: float, angle_tol: float = 1e-4
+) -> str | None:
     """One line on where the arm misses its targets by more than tol [m], or None if it never
-    does (or, failing that, where it cannot hold its orientation). t (T,) [s]: sample times."""
+    does (or, failing that, where it cannot hold its orientation). t (T,) [s]: sample times.
+    Where the orientation is tracked and missed there by more than angle_tol [rad] too, the
+    line also gives that miss in degrees: an orientation the arm cannot reach pulls the tool
+    point off as well (both are weighed in one least-squares step), and the angle says why."""
     miss = result.residual > tol
     if miss.any():
         first, worst = int(np.argmax(miss)), int(np.argmax(result.residual))
@@ -469,6 +474,7 @@ def unreachable_report(result: IKResult, t: np.ndarray, agent_name: str, tol: fl
             f"agent {agent_name!r} cannot reach its target from t = {t[first]:.3f} s: "
             f"worst miss {result.residual[worst]:.3g} m at t = {t[worst]:.3f} s "
             f"({int(miss.sum())} of {miss.size} samples off by more than {tol:g} m)"
+            + _orientation_miss(result, miss, t, angle_tol)
         )
     if not result.converged.all():
         bad = ~result.converged
@@ -481,3 +487,16 @@ def unreachable_report(result: IKResult, t: np.ndarray, agent_name: str, tol: fl
             f"({int(bad.sum())} of {bad.size} samples)"
         )
     return None
+
+
+def _orientation_miss(result: IKResult, miss: np.ndarray, t: np.ndarray, angle_tol: float) -> str:
+    """'; its tool orientation misses by up to X deg at t = T s' over the samples ``miss``
+    (T,) bool, or '' where the orientation is free (NaN) or met there within angle_tol [rad]."""
+    ang = np.where(miss, np.nan_to_num(result.orientation_error), 0.0)
+    worst = int(np.argmax(ang))
+    if ang[worst] <= angle_tol:
+        return ""
+    return (
+        f"; its tool orientation misses by up to {np.degrees(ang[worst]):.3g} deg "
+        f"at t = {t[worst]:.3f} s"
+    )

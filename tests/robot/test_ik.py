@@ -86,6 +86,34 @@ def test_unreachable_target_is_flagged_and_reported():
         solve_trajectory(r, P, r.q_neutral, dt=DT, on_unreachable="raise", agent="right")
 
 
+def test_an_unreachable_orientation_is_reported_in_degrees():
+    """A turn the wrist cannot make (120 deg about the world y axis, the tool low in front of
+    the base) pulls the tool point off too; the report names the orientation's miss in
+    degrees, the worst angle between the taught rotation and Pinocchio's FK of the solution
+    over the missed samples (issue 20, item 4)."""
+    r = load_robot("kuka_lwr4")
+    M0 = tool_pose(r, r.q_neutral)
+    T = 200
+    s = np.linspace(0.0, 1.0, T)
+    R = np.stack([pin.exp3(np.radians(120) * (3 * v**2 - 2 * v**3) * np.array([0.0, 1.0, 0.0]))
+                  @ M0.rotation for v in s])  # fmt: skip
+    P = np.repeat((M0.translation * [1.0, 1.0, 0.4])[None], T, axis=0)
+    t = np.arange(T) * DT
+    res = solve_trajectory(r, P, r.q_neutral, dt=DT, R_world=R)
+    miss = res.residual > 1e-5
+    assert miss.any()
+    angles = np.array([np.linalg.norm(pin.log3(Rk.T @ tool_pose(r, q).rotation))
+                       for Rk, q in zip(R, res.q, strict=True)])  # fmt: skip
+    worst = int(np.argmax(np.where(miss, angles, 0.0)))
+    assert np.degrees(angles[worst]) > 10  # the wrist really cannot follow
+    msg = unreachable_report(res, t, "left", 1e-5)
+    assert msg is not None and msg.startswith("agent 'left' cannot reach its target from t = ")
+    assert msg.endswith(
+        f"; its tool orientation misses by up to {np.degrees(angles[worst]):.3g} deg "
+        f"at t = {t[worst]:.3f} s"
+    )
+
+
 def test_reachable_trajectory_gives_no_report():
     r = load_robot("panda")
     P = curve(tool_position(r, r.q_neutral), 0.2)
