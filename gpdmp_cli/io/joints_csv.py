@@ -1,7 +1,7 @@
 """Export of the arms' joint trajectories as CSV files: ``joints.csv`` -> one
 ``joints_<agent>.csv`` per arm with columns time [s], q1..qn [rad] at the control rate, and
-for a team with orientation one ``joints_<agent>_pose.csv`` per agent (time, x, y, z, qw, qx,
-qy, qz).
+for a team with orientation one ``joints_<agent>_pose.csv`` per agent (t, x, y, z, qw, qx,
+qy, qz: the columns of a Cartesian recording, so ``gpdmp record`` reads it back).
 
 Nothing is written unless every arm's trajectory is within its joint position, velocity and
 acceleration limits (``robot.limits``) and, unless --allow-collisions, free of collisions
@@ -89,7 +89,7 @@ def export_joints(
     poses: Sequence[tuple[str, np.ndarray, np.ndarray]] = (),
 ) -> list[Path]:
     """Check the limits (``check_export``), then write ``<stem>_<agent>.csv`` (columns time
-    [s], q1..qn [rad]) for each arm, and ``<stem>_<agent>_pose.csv`` (time [s], x, y, z
+    [s], q1..qn [rad]) for each arm, and ``<stem>_<agent>_pose.csv`` (t [s], x, y, z
     [position unit], qw, qx, qy, qz) for each of ``poses`` (name, positions (T, 3),
     orientations (T, 4)): the tool pose an arm reaches, or a Cartesian agent's reproduced one.
     Nothing is written if any arm violates a limit."""
@@ -106,5 +106,5 @@ def export_joints(
         for (_, x, quat), target in zip(poses, pose_targets, strict=True):
             with out.open(target, "w", encoding="ascii") as fh:
                 np.savetxt(fh, np.column_stack([t, x, quat]), delimiter=",",
-                           header="time,x,y,z,qw,qx,qy,qz", comments="", fmt="%.9f")  # fmt: skip
+                           header="t,x,y,z,qw,qx,qy,qz", comments="", fmt="%.9f")  # fmt: skip
     return [target for _, target in targets] + pose_targets

@@ -140,6 +140,33 @@ def test_files_carry_the_orientation(tool: dict[str, Path]) -> None:
     assert np.allclose(np.linalg.norm(table[:, 4:], axis=1), 1.0, atol=1e-8)
 
 
+def test_the_exported_pose_csv_is_a_cartesian_recording_of_the_pose(
+    tool: dict[str, Path],
+) -> None:
+    """--export's pose CSV has the columns t, x, y, z, qw, qx, qy, qz (issue 20, item 5), so
+    that ``gpdmp record`` reads it back as a Cartesian recording with orientation; its
+    rotations are the taught ones (scipy, against the noise-free motion: 0.1 deg is ~3x the
+    recording's 0.03 deg noise per axis)."""
+    d = tool["dir"] / "again"
+    d.mkdir()
+    res = run("replay", tool["model"], "-o", d / "r.h5", "--export", d / "pose.csv")
+    assert res.exit_code == 0, res.output
+    path = d / "pose_tool_pose.csv"
+    assert path.read_text().splitlines()[0] == "t,x,y,z,qw,qx,qy,qz"
+    table = np.loadtxt(path, delimiter=",", skiprows=1)
+    taught = table[:, 0] <= DURATION
+    got = Rotation.from_quat(table[taught][:, [5, 6, 7, 4]])
+    angle = (got.inv() * _rotations(table[taught, 0])).magnitude()
+    assert np.degrees(angle).max() < 0.1
+    (d / "again.toml").write_text('[[agent]]\nname = "tool"\nrecording = "pose_tool_pose.csv"\n')
+    res = run("record", d / "again.toml", "-o", d / "demos.h5")
+    assert res.exit_code == 0, res.output
+    with h5py.File(d / "demos.h5") as f:
+        quat = f["agents/tool/demo_0/quat_recorded"][()]
+    assert_rows = np.abs(np.sum(quat * table[:, 4:], axis=1))  # the same rotations, any sign
+    np.testing.assert_allclose(assert_rows, 1.0, rtol=0, atol=1e-9)  # 9 decimals in the file
+
+
 def test_orientation_off_keeps_a_position_only_agent(tmp_path: Path) -> None:
     write_tool(tmp_path / "tool.csv")
     (tmp_path / "tool.toml").write_text(
