@@ -15,9 +15,11 @@ _CONFIG = typer.Argument(
     show_default=False,
     help=(
         "The gpdmp config file: its agent tables name each agent and its recording(s) "
-        "(Cartesian CSV with columns t in s; x, y, z in m; optional fx, fy, fz or f in "
-        "N; or joint CSV, FRI CSV, ROS bags, HDF5 with a robot model; paths relative to "
-        "the config file), and its record table sets the preprocessing."
+        "(Cartesian CSV with columns t in s; x, y, z in m; optional qw, qx, qy, qz, the "
+        "tool's orientation in the world frame as a quaternion of any sign and norm; optional "
+        "fx, fy, fz or f in N; or joint CSV, FRI CSV, ROS bags, HDF5 with a robot model, whose "
+        "forward kinematics gives the orientation; paths relative to the config file), and "
+        "its record table sets the preprocessing."
     ),
 )
 _OUTPUT = typer.Option(

@@ -104,9 +104,11 @@ _HELP = {
     "--export": (
         "Write each arm's joint trajectory at the control rate, after checking joint position, "
         "velocity and acceleration limits. A name ending in .csv: one CSV per arm, "
-        "<name>_<agent>.csv (time [s], q1..qn [rad]); any other name: a ROS 2 bag folder (MCAP) "
-        "with /<agent>/joint_states (sensor_msgs/JointState, the URDF's joint names, stamps from "
-        "0) for `ros2 bag play`."
+        "<name>_<agent>.csv (time [s], q1..qn [rad]), and for a team with orientation one "
+        "<name>_<agent>_pose.csv per agent (t [s], x, y, z, qw, qx, qy, qz: the tool pose "
+        "reached, a Cartesian recording `gpdmp record` reads); any other name: a ROS 2 bag "
+        "folder (MCAP) with /<agent>/joint_states (sensor_msgs/JointState, the URDF's joint "
+        "names, stamps from 0) for `ros2 bag play`."
     ),
     "--export-trajectory": (
         "With a bag --export: also /<agent>/joint_trajectory, one trajectory_msgs/"
@@ -150,7 +152,9 @@ _HELP = {
     ),
     "--formation": (
         "distance (the paper's eq. (7): keep each link's length) | displacement (keep the whole "
-        "relative position: the carried object stays level), for every link. Default: the model's."
+        "relative position: the carried object stays level) | pose (keep the two tools' "
+        "relative pose: the object may turn; agents with orientation only), for every link. "
+        "Default: the model's."
     ),
     "--kappa-max": "Team coupling gain kappa_max [1] (>= 0; the paper: 5 N). Default: the model's.",
     "--handover-rate": (
