@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gpdmp_cli.config import FORMATIONS, LinkConfig, ReplaySettingsFile
+from gpdmp_cli.core.demos.quaternion import matrix_from_quat, normalised
 from gpdmp_cli.core.team.cooperation import Cooperation, default_kappa_max
 from gpdmp_cli.core.team.model import TeamModel
 from gpdmp_cli.errors import ConfigError
@@ -36,6 +37,8 @@ def _file_links(team: TeamModel, coop: Cooperation, settings: ReplaySettingsFile
     dist = coop.distance.astype(float).copy()
     weight = coop.weight.astype(float).copy()
     offset = None if coop.offset is None else coop.offset.copy()
+    rel_pos = None if coop.relative_position is None else coop.relative_position.copy()
+    rel_rot = None if coop.relative_rotation is None else coop.relative_rotation.copy()
     team_kind = settings.cooperation.get("formation")
     for entry in settings.links:
         a, b = entry["between"]
@@ -50,7 +53,15 @@ def _file_links(team: TeamModel, coop: Cooperation, settings: ReplaySettingsFile
             )
         link = LinkConfig(**entry)
         kind = link.kind(link.formation or team_kind or kinds[e])
-        if link.offset is not None:
+        if kind == "pose" and (link.offset is not None or link.rotation is not None):
+            if rel_pos is None or rel_rot is None:
+                raise ConfigError(
+                    f"--config: [[link]] {[a, b]}: a pose link needs both agents' orientations; "
+                    "this model has none"
+                )
+            rel_pos[e], rel_rot[e] = _grasp(link, sign > 0, rel_pos[e], rel_rot[e])
+            dist[e] = float(np.linalg.norm(rel_pos[e]))
+        elif link.offset is not None:
             off = sign * np.asarray(link.offset, dtype=float)
             if offset is None or off.shape != offset[e].shape:
                 raise ConfigError(
@@ -67,8 +78,30 @@ def _file_links(team: TeamModel, coop: Cooperation, settings: ReplaySettingsFile
             weight[e] = link.weight
         kinds[e] = kind
     return dataclasses.replace(
-        coop, distance=dist, weight=weight, formation=tuple(kinds), offset=offset
-    )
+        coop, distance=dist, weight=weight, formation=tuple(kinds), offset=offset,
+        relative_position=rel_pos, relative_rotation=rel_rot,
+    )  # fmt: skip
+
+
+def _grasp(
+    link: LinkConfig, forward: bool, r_ab: np.ndarray, R_ab: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """A pose link's relative pose T_ab (r_ab (3,) [position units]: the second tool in the
+    first tool's frame; R_ab (3, 3)) with the file's offset and rotation (qw, qx, qy, qz) put
+    in, each where given, the model's otherwise. ``forward``: the file names the link in the
+    model's order; else its values are T_ba = T_ab^-1 (the first tool in the second's frame:
+    R_ba = R_ab^T, r_ba = -R_ab^T r_ab), and so is what it leaves out."""
+    r, R = (r_ab, R_ab) if forward else (-R_ab.T @ r_ab, R_ab.T)
+    if link.rotation is not None:
+        R = matrix_from_quat(normalised(np.asarray(link.rotation, dtype=float)))
+    if link.offset is not None:
+        r = np.asarray(link.offset, dtype=float)
+        if r.shape != (3,):
+            raise ConfigError(
+                f"--config: [[link]] {list(link.between)}: a pose link's offset must be "
+                f"[dx, dy, dz] (the second tool in the first tool's frame), got {list(r)}"
+            )
+    return (r, R) if forward else (-R.T @ r, R.T)
 
 
 def replay_settings(

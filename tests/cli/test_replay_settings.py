@@ -9,7 +9,9 @@ import json
 from pathlib import Path
 
 import h5py
+import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 from typer.testing import CliRunner, Result
 
 from gpdmp_cli.cli import app as app_module
@@ -203,3 +205,110 @@ def test_config_formation_errors() -> None:
     assert cfg.cooperation.formation is None
     unset = config_from_text(head + '[[link]]\nbetween = ["a", "b"]\n', Path(".")).links[0]
     assert unset.kind(None) == "displacement" and unset.kind(None, oriented=True) == "pose"
+
+
+# --- a pose link's grasp from --config ---------------------------------------------------------
+
+GRASP = Rotation.from_euler("zx", [170.0, 10.0], degrees=True), np.array([-0.30, 0.05, 0.02])
+
+
+def _write_pair(d: Path) -> None:
+    """Two hand-held tools (Cartesian CSVs with quaternions) holding one rigid object: a turns
+    40 deg about a slanted axis while it moves 0.2 m; T_b = T_a T_ab with the grasp GRASP."""
+    t = np.arange(0, 201) / 100.0  # [s]
+    s = t / 2.0
+    mj = 10 * s**3 - 15 * s**4 + 6 * s**5
+    R_a = Rotation.from_rotvec(np.radians(40) * mj[:, None] * np.array([0.36, 0.48, 0.8]))
+    x_a = np.stack([0.2 * mj, 0.1 * mj, 0.3 + 0.05 * mj], axis=1)
+    R_ab, r_ab = GRASP
+    poses = {"a": (x_a, R_a), "b": (x_a + R_a.apply(r_ab), R_a * R_ab)}
+    for name, (x, R) in poses.items():
+        xyzw = R.as_quat()
+        table = np.column_stack([t, x, xyzw[:, 3], xyzw[:, :3]])
+        np.savetxt(d / f"{name}.csv", table, delimiter=",", header="t,x,y,z,qw,qx,qy,qz",
+                   comments="", fmt="%.12g")  # fmt: skip
+    (d / "pair.toml").write_text(
+        '[[agent]]\nname = "a"\nrecording = "a.csv"\n[[agent]]\nname = "b"\nrecording = "b.csv"\n'
+        '[[link]]\nbetween = ["a", "b"]\n'
+    )
+
+
+@pytest.fixture(scope="module")
+def pair(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    d = tmp_path_factory.mktemp("pose-pair")
+    _write_pair(d)
+    assert run("record", d / "pair.toml", "-o", d / "demos.h5").exit_code == 0
+    res = run("train", d / "demos.h5", "-o", d / "model.h5")
+    assert res.exit_code == 0, res.output
+    return {"dir": d, "model": d / "model.h5"}
+
+
+def _quat(R: Rotation) -> list[float]:
+    x, y, z, w = R.as_quat()
+    return [float(w), float(x), float(y), float(z)]
+
+
+def _link_file(d: Path, name: str, between: str, R: Rotation | None, r: np.ndarray | None) -> Path:
+    lines = ["[[link]]", f"between = {between}"]
+    if r is not None:
+        lines.append(f"offset = [{', '.join(repr(float(v)) for v in r)}]")
+    if R is not None:
+        lines.append(f"rotation = [{', '.join(repr(v) for v in _quat(R))}]")
+    path = d / f"{name}.toml"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _replayed_grasp(path: Path) -> tuple[Rotation, np.ndarray]:
+    """The grasp the replay kept (R_ab, r_ab), as its file stores it."""
+    with h5py.File(path) as f:
+        return Rotation.from_matrix(f["team/relative_rotation"][0]), f["team/relative_position"][0]
+
+
+def test_a_pose_links_offset_and_rotation_in_config_are_the_kept_grasp(
+    pair: dict[str, Path],
+) -> None:
+    """[[link]] offset and rotation of a --config file replace a pose link's grasp (the second
+    tool's position and rotation in the first's frame), not a displacement offset the link does
+    not use; named the other way round (between = [b, a]) they are T_ba = T_ab^-1 and give the
+    same replay. The reproduced tools then hold the new grasp, checked by scipy at the end."""
+    d = pair["dir"]
+    R_new = Rotation.from_euler("zx", [160.0, 0.0], degrees=True)
+    r_new = np.array([-0.28, 0.0, 0.02])
+    forward = _link_file(d, "fwd", '["a", "b"]', R_new, r_new)
+    reverse = _link_file(d, "rev", '["b", "a"]', R_new.inv(), -R_new.inv().apply(r_new))
+    files = {}
+    for name, cfg in (("fwd", forward), ("rev", reverse), ("taught", None)):
+        files[name] = d / f"{name}.h5"
+        extra = ["--config", cfg] if cfg is not None else []
+        res = run("replay", pair["model"], "-o", files[name], "--duration", "12", *extra)
+        assert res.exit_code == 0, res.output
+    for name in ("fwd", "rev"):
+        R_kept, r_kept = _replayed_grasp(files[name])
+        assert (R_kept.inv() * R_new).magnitude() < 1e-9  # the file's rotation (scipy's matrix)
+        np.testing.assert_allclose(r_kept, r_new, rtol=0, atol=1e-12)
+    R_taught, r_taught = _replayed_grasp(files["taught"])
+    assert (R_taught.inv() * GRASP[0]).magnitude() < 1e-6  # from the first samples
+    np.testing.assert_allclose(r_taught, GRASP[1], rtol=0, atol=1e-6)
+    with h5py.File(files["fwd"]) as f, h5py.File(files["rev"]) as g:
+        for agent in ("a", "b"):
+            np.testing.assert_allclose(f[f"agents/{agent}/x"][()], g[f"agents/{agent}/x"][()],
+                                       rtol=0, atol=1e-12)  # fmt: skip
+        q_a, q_b = f["agents/a/quat"][-1], f["agents/b/quat"][-1]
+        x_a, x_b = f["agents/a/x"][-1], f["agents/b/x"][-1]
+    R_a = Rotation.from_quat([*q_a[1:], q_a[0]])
+    R_b = Rotation.from_quat([*q_b[1:], q_b[0]])
+    # the goals were taught with the old grasp (0.02 m and 10 deg apart): the coupling holds
+    # the new one against them to within a tenth of that difference
+    assert (R_a.inv() * R_b * R_new.inv()).magnitude() < np.radians(1.0)
+    assert np.linalg.norm(R_a.inv().apply(x_b - x_a) - r_new) < 0.002
+
+
+def test_a_pose_link_in_config_needs_orientation(sim2: dict[str, Path]) -> None:
+    cfg = sim2["dir"] / "pose.toml"
+    cfg.write_text('[[link]]\nbetween = ["agent1", "agent2"]\nformation = "pose"\n'
+                   "offset = [1.0, 0.0, 0.0]\n")  # fmt: skip
+    out = sim2["dir"] / "never.h5"
+    res = run("replay", sim2["model"], "--dt", "0.01", "-o", out, "--config", cfg)
+    assert_clean_error(res, "a pose link needs both agents' orientations")
+    assert not out.exists()
