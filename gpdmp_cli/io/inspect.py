@@ -144,7 +144,7 @@ def orientation_lines(f: h5py.File) -> list[str]:
         if keys:
             counts[name] = (sum("quat" in holder[k] for k in keys), len(keys))
     if not counts:
-        return []
+        return _replay_orientation_line(agents)
     parts = []
     for name, (with_quat, n) in counts.items():
         if "orientation" in agents[name]:  # a model that learnt it
@@ -156,3 +156,18 @@ def orientation_lines(f: h5py.File) -> list[str]:
         else:
             parts.append(f"{name} in {with_quat} of {n} demonstrations")
     return [f"  orientation (quat, w x y z): {', '.join(parts)}"]
+
+
+def _replay_orientation_line(agents: h5py.Group) -> list[str]:
+    """A replay file's line: which agents were reproduced with an orientation (``quat``) and,
+    with a robot, reached one (``quat_tool``, FK of q); [] for a file without replayed agents."""
+    parts = []
+    for name, ag in agents.items():
+        if not isinstance(ag, h5py.Group) or "x" not in ag:
+            continue
+        if "quat" not in ag:
+            parts.append(f"{name} no (position only)")
+        else:
+            parts.append(f"{name} reproduced" + (" and reached (quat_tool)" if "quat_tool" in ag
+                                                 else ""))  # fmt: skip
+    return [f"  orientation (quat, w x y z): {', '.join(parts)}"] if parts else []

@@ -178,6 +178,16 @@ def test_orientation_off_keeps_a_position_only_agent(tmp_path: Path) -> None:
     with h5py.File(tmp_path / "model.h5") as f:
         assert "orientation" not in f["agents/tool"]
         assert f["agents/tool/gp/Y"].shape[1] == 3
+    res = run("replay", tmp_path / "model.h5", "-o", tmp_path / "replay.h5")
+    assert res.exit_code == 0, res.output
+    res = run("inspect", tmp_path / "replay.h5")
+    assert "orientation (quat, w x y z): tool no (position only)" in res.output
+
+
+def test_inspect_of_a_replay_says_which_agents_have_orientation(tool: dict[str, Path]) -> None:
+    res = run("inspect", tool["replay"])
+    assert res.exit_code == 0, res.output
+    assert "orientation (quat, w x y z): tool reproduced\n" in res.output
 
 
 def test_a_turn_of_more_than_half_a_circle_is_replayed_the_way_it_was_taught(
