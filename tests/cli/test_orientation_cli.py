@@ -107,6 +107,29 @@ def test_a_new_goal_orientation_is_reached(tool: dict[str, Path]) -> None:
     assert not (d / "bad.h5").exists()
 
 
+@pytest.mark.parametrize(("turn", "warned"), [(175.0, True), (140.0, False)])
+def test_a_new_goal_near_a_half_turn_from_the_start_is_warned_about(
+    tool: dict[str, Path], turn: float, warned: bool
+) -> None:
+    """A --goal orientation 175 deg from the start (the recording's first rotation turned
+    about a slanted axis, scipy) is near the log's cut, where the way round is a choice: one
+    warning line naming the agent and the angle; 140 deg is not (the cut warning is 150)."""
+    d = tool["dir"]
+    axis = np.array([0.48, 0.6, 0.64])
+    goal = Rotation.from_rotvec(np.radians(turn) * axis) * _rotations(np.zeros(1))[0]
+    x, y, z, w = goal.as_quat()
+    res = run("replay", tool["model"], "-o", d / f"turn{turn:.0f}.h5",
+              "--goal", f"tool=0.2,0.0,0.1,{w},{x},{y},{z}")  # fmt: skip
+    assert res.exit_code == 0, res.output
+    lines = [line for line in res.stderr.splitlines() if "from the goal orientation" in line]
+    if warned:
+        assert len(lines) == 1 and lines[0].startswith("warning: agent 'tool': ")
+        assert f"is {turn:.0f}° from the goal" in lines[0]  # +-0.5 deg: the start is the
+        # trained (smoothed) one, within the recording's 0.03 deg noise of its first sample
+    else:
+        assert lines == []
+
+
 def test_flipped_quaternion_signs_give_the_same_replay(tool: dict[str, Path]) -> None:
     d = tool["dir"] / "flipped"
     d.mkdir()

@@ -23,7 +23,7 @@ import numpy as np
 
 from gpdmp_cli.core.demos.quaternion import matrix_from_quat, rotation_angle
 from gpdmp_cli.core.dmp.model import AgentModel
-from gpdmp_cli.core.dmp.orientation import quaternions, start_coordinates
+from gpdmp_cli.core.dmp.orientation import CUT_WARNING, quaternions, start_coordinates
 from gpdmp_cli.core.team.cooperation import Cooperation
 from gpdmp_cli.core.team.model import TeamModel
 from gpdmp_cli.core.team.rollout import AgentDynamics, Push, Rollout, rollout
@@ -336,6 +336,7 @@ def team_start(
             e0.append(o.start_coordinates)
         else:
             e0.append(start_coordinates(start_q[i], frames[i], o.start_coordinates))
+            _warn_near_half_turn(a.name, start_q[i], goal_q[i] if moved else o.goal)
     frame_q = np.stack(frames)
     goal_q = np.stack([quaternions(eg, fq) for eg, fq in zip(e_goal, frames, strict=True)])
     w0 = np.stack([a.params.tau * a.orientation.rate0 for a in agents if a.orientation])
@@ -344,6 +345,22 @@ def team_start(
         np.concatenate([goal, np.stack(e_goal)], axis=1), matrix_from_quat(frame_q), goal,
         start, goal_q, start_q, tau_new, scale, frame_q,
     )  # fmt: skip
+
+
+def _warn_near_half_turn(name: str, start: np.ndarray, goal: np.ndarray) -> None:
+    """GpdmpWarning when a --goal / --start orientation (4,) puts the start within
+    ``CUT_WARNING`` of a half turn from the goal (4,): there the way round is a choice (the
+    branch nearest the taught turn), and a slightly different quaternion turns the other way."""
+    angle = float(rotation_angle(start[None], goal[None])[0])
+    if angle > CUT_WARNING:
+        warnings.warn(
+            f"agent {name!r}: the start orientation is {np.degrees(angle):.0f}° from the goal "
+            f"orientation (more than {np.degrees(CUT_WARNING):.0f}°, near the 180° where the "
+            "way round is ambiguous); the tool turns the way nearest its taught turn, and a "
+            "slightly different --goal or --start may turn it the other way round",
+            GpdmpWarning,
+            stacklevel=4,
+        )
 
 
 def split_rollout(ro: Rollout, ts: TeamStart) -> Rollout:
