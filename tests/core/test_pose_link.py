@@ -165,3 +165,57 @@ def test_a_pose_link_needs_orientation() -> None:
     agents = [AgentDynamics(DmpParams(), _table(i, 3)) for i in range(2)]
     with pytest.raises(ReplayError, match="orientation"):
         rollout(agents, coop, np.zeros((2, 3)), np.zeros((2, 3)), np.zeros((2, 3)), 0.01, 0.001)
+
+
+@settings(max_examples=examples(20), deadline=None)
+@given(
+    st.sampled_from(["constant", "dynamic"]),
+    st.floats(0.0, 20.0),
+    st.floats(0.0, 0.2),
+    st.floats(0.0, 90.0),
+    st.floats(0.0, 45.0),
+    st.integers(0, 2**32 - 1),
+)
+def test_proposition_1_with_a_pose_link(
+    scheme: str, rho: float, eps: float, turn: float, off: float, seed: int
+) -> None:
+    """Proposition 1 extended to the pose link: with goals that hold the grasp (G_b = G_a
+    R_ab, g_b = g_a + G_a r_ab), the hand-over and any certainty floor, both agents reach
+    their goal positions and orientations from any positions and velocity states, the first
+    tool up to 90 deg from its goal and the second off the grasp by up to 45 deg: beyond the
+    data f = 0, and at the goals the coupling vanishes. The reached rotations are rebuilt by
+    scipy from e, R = exp(e) G. (Not from anywhere: with e unwrapped in R^3 and the grasp on
+    SO(3), starts near a half turn with the grasp broken by 90-170 deg can settle where both
+    tools sit ~171 deg from their goals, coupling against springs; docs/model.md.)"""
+    rng = np.random.default_rng(seed)
+    G_a, R_ab = Rotation.random(2, random_state=rng.integers(1 << 31))
+    r_ab = rng.normal(scale=0.5, size=3)
+    G = np.stack([G_a.as_matrix(), (G_a * R_ab).as_matrix()])
+    g_a = rng.uniform(-1.0, 1.0, size=3)
+    goal = np.zeros((2, 6))
+    goal[0, :3], goal[1, :3] = g_a, g_a + G_a.apply(r_ab)
+    coop = _pose_coop(R_ab.as_matrix(), r_ab, scheme=scheme, kappa_max=10.0,
+                      handover_rate=rho, certainty_floor=eps)  # fmt: skip
+    agents = [AgentDynamics(DmpParams(alpha=2.0, beta=0.5, gamma=1.0), _table(i, 6))
+              for i in range(2)]  # fmt: skip
+    u, w = rng.normal(size=(2, 3))
+    e_a = u / np.linalg.norm(u) * np.radians(turn)
+    R_b = (
+        Rotation.from_rotvec(w / np.linalg.norm(w) * np.radians(off))
+        * Rotation.from_rotvec(e_a)
+        * G_a
+        * R_ab
+    )  # the second tool off the grasp by ``off``
+    x0 = np.zeros((2, 6))
+    x0[:, :3] = rng.uniform(-1.0, 1.0, size=(2, 3))
+    x0[0, 3:] = e_a
+    x0[1, 3:] = (R_b * Rotation.from_matrix(G[1]).inv()).as_rotvec()
+    z0 = rng.normal(size=(2, 6))
+    ro = rollout(agents, coop, x0, z0, goal, 40.0, 0.002, goal_rot=G)
+    move = float(np.max(np.linalg.norm(x0[:, :3] - goal[:, :3], axis=1))) + 1.0
+    # as the displacement property (test_formation): critically damped at 1/s, ~1e-14 of
+    # the move 35 s after the data; 1e-6 leaves room for the coupling
+    assert np.max(np.linalg.norm(ro.x[-1, :, :3] - goal[:, :3], axis=1)) <= 1e-6 * move
+    for i in range(2):
+        reached = Rotation.from_rotvec(ro.x[-1, i, 3:]) * Rotation.from_matrix(G[i])
+        assert (reached.inv() * Rotation.from_matrix(G[i])).magnitude() <= 1e-6
