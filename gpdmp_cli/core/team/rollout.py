@@ -46,8 +46,7 @@ from gpdmp_cli.core.team.rollout_kernel import (
     LinkTables,
     Outputs,
     PushTable,
-    _advance,
-    work_arrays,
+    _replay_loop,
 )
 from gpdmp_cli.errors import ReplayError
 
@@ -327,14 +326,11 @@ def rollout_packed(
         eta=np.empty((T, N)),
         leader=np.empty(T, dtype=np.int64),
     )
-    # the loop called from here, not from a compiled wrapper: numba would optimise the whole
-    # loop once more in the wrapper's module (12.2 -> 7.6 s of a cold first compile)
     x, z, lns = (np.array(a, dtype=float, order="C") for a in (x0, z0, lns0))
-    _advance(
-        x, z, lns, np.full(1, -1, dtype=np.int64), packed.agents, packed.links, packed.gains,
+    _replay_loop(
+        x, z, lns, packed.agents, packed.links, packed.gains,
         _push_table(pushes, N, packed.n_pos or n, float(dt), steps, n), packed.need_sigma,
-        float(dt), steps, out, work_arrays(N, n), np.empty((4, N, n)), np.empty((4, N, n)),
-        np.empty((4, N)), x.copy(), z.copy(), lns.copy(),
+        float(dt), steps, out,
     )  # fmt: skip
     return Rollout(
         t=dt * np.arange(T),

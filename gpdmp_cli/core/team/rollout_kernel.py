@@ -214,13 +214,41 @@ def work_arrays(N: int, n: int) -> Work:
 
 
 @njit(cache=True)
+def _replay_loop(x, z, lns, ag, lk, gn, pushes, need_sigma, dt, steps, out):  # pragma: no cover
+    """The offline replay: ``_loop`` from the state (x, z, lns) (advanced in place) with no
+    leader yet, its scratch allocated here. The loop is inlined (numba's inline="always"), so
+    LLVM sees arrays this function made instead of arguments that may overlap: Exp 2's replay
+    step 0.75 -> 0.30 us per agent-step against calling ``_advance`` with scratch from Python
+    (the same arithmetic, so the same numbers)."""
+    N, n = x.shape
+    wk = Work(
+        np.empty((N, n)), np.empty(N), np.empty(N), np.empty(N), np.empty((N, n)),
+        np.zeros((N, n)), np.empty((N, 3, 3)), np.empty((N, 3, 3)), np.empty((N, 3, 3)),
+        np.empty(3), np.empty((3, 3)), np.empty(3), np.empty(3),
+    )  # fmt: skip
+    _loop(x, z, lns, np.full(1, -1, dtype=np.int64), ag, lk, gn, pushes, need_sigma, dt, steps,
+          out, wk, np.empty((4, N, n)), np.empty((4, N, n)), np.empty((4, N)), x.copy(),
+          z.copy(), lns.copy())  # fmt: skip
+
+
+@njit(cache=True)
 def _advance(x, z, lns, lead, ag, lk, gn, pushes, need_sigma, dt, steps, out, wk, kx, kz, kl,
              xs, zs, ls):  # fmt: skip  # pragma: no cover
+    """``_loop`` on the caller's state and scratch (the online team: nothing allocated per
+    step)."""
+    _loop(x, z, lns, lead, ag, lk, gn, pushes, need_sigma, dt, steps, out, wk, kx, kz, kl, xs,
+          zs, ls)  # fmt: skip
+
+
+@njit(inline="always")
+def _loop(x, z, lns, lead, ag, lk, gn, pushes, need_sigma, dt, steps, out, wk, kx, kz, kl,
+          xs, zs, ls):  # fmt: skip  # pragma: no cover
     """The team's RK4 loop, in place: ``steps`` steps from the state (x, z, lns) with the
     leader lead[0] (-1: none yet), samples 0..steps into out (out may hold more rows); on
     return (x, z, lns, lead[0]) are the state at the last sample. wk, kx, kz, kl, xs, zs, ls:
-    scratch (``Work``; (4, N, n), (4, N, n), (4, N); copies of the state's shape), so an
-    online team's step allocates nothing. One function, so nothing is called per stage."""
+    scratch (``Work``; (4, N, n), (4, N, n), (4, N); copies of the state's shape). One
+    function, so nothing is called per stage; inlined into its two callers, the offline
+    replay (``_replay_loop``) and the online step (``_advance``)."""
     N, n = x.shape
     L = lk.first.shape[0]
     f, sig, kap, eta, c, hz = wk.f, wk.sig, wk.kap, wk.eta, wk.c, wk.hz
