@@ -31,7 +31,7 @@ from gpdmp_cli.io.run_ids import run_id_of
 pytestmark = pytest.mark.slow
 
 REPO = Path(__file__).resolve().parents[2]
-TRIALS = 20  # per command and signal
+TRIALS = 14  # per command and signal (42 trials per command: CI has 15 min in all)
 SEED = 20261218
 SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGKILL)
 TIMEOUT_S = 60.0
