@@ -7,7 +7,7 @@ import warnings
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 # The arms' kernels compile in the test process, not in the second process that a replay with
-# robots starts on a cold numba cache (robot.precompile): on a fresh clone that would add a
+# robots starts on a cold numba cache (pipeline.precompile): on a fresh clone that would add a
 # progress line to whichever test comes first. tests/robot/test_precompile.py tests it.
 os.environ.setdefault("GPDMP_NO_PRECOMPILE", "1")
 

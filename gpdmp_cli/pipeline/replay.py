@@ -41,6 +41,7 @@ from gpdmp_cli.io.atomic import Output, OutputRun, check_folder, write_error
 from gpdmp_cli.io.replay_file import metrics_json, warn_mixed, write_replay, write_text_atomic
 from gpdmp_cli.io.run_ids import file_sha256, run_id_of
 from gpdmp_cli.pipeline.checked_model import read_checked_model
+from gpdmp_cli.pipeline.precompile import Background
 from gpdmp_cli.pipeline.replay_settings import CooperationFlags, check_flags, replay_settings
 from gpdmp_cli.pipeline.replay_text import metrics_table
 
@@ -467,9 +468,7 @@ def replay_files(
     the arms, then publish every file together (``io.atomic.OutputRun``: replay.h5, metrics,
     .rrd, joint CSVs, one run id), stream to a live Rerun viewer, and ``echo`` the metrics.
     On a cold numba cache the arms' kernels compile in a second process meanwhile
-    (``robot.precompile``)."""
-    from gpdmp_cli.robot.precompile import Background
-
+    (``pipeline.precompile``)."""
     compiling = Background()
     try:
         return _replay(model, opts, echo, compiling)
@@ -478,9 +477,9 @@ def replay_files(
 
 
 def _replay(
-    model: Path | None, opts: ReplayOptions, echo: Callable[[str], None], compiling: Any
+    model: Path | None, opts: ReplayOptions, echo: Callable[[str], None], compiling: Background
 ) -> ReplayRun:
-    """``replay_files``, with the second process ``compiling`` (``robot.precompile``)."""
+    """``replay_files``, with the second process ``compiling`` (``pipeline.precompile``)."""
     if model is None and not opts.no_robots:
         compiling.start()  # the bundled team has arms, and recording and training it takes a while
     team, model_path = _load(model, opts, echo)

@@ -10,7 +10,7 @@ What numba compiles when (each kernel once per installation, then loaded from it
 - ``gpdmp replay``: the replay kernel (``core.team.rollout_kernel``), then with robots the IK
   (``robot.ik._track_chain``, ``robot.chain``'s FK sweep) and the collision check
   (``robot.collision``) — on a cold cache in a second process that starts with the replay
-  (``robot.precompile``; here, with step 1); ``robot.ik._track_avoiding`` only when a pair
+  (``pipeline.precompile``; here, with step 1); ``robot.ik._track_avoiding`` only when a pair
   comes closer than [ik] min_distance (collision avoidance), so not here;
 - ``Team.step`` (online): ``core.team.online_kernel`` and ``robot.online_ik``, on first use.
 """
@@ -33,8 +33,8 @@ def warm_up(echo: Callable[[str], None]) -> list[tuple[str, float]]:
     (step, seconds) of each."""
     from gpdmp_cli.core.team.rollout import warm_up as warm_rollout
     from gpdmp_cli.pipeline.bundled import prepare_bundled
+    from gpdmp_cli.pipeline.precompile import Background
     from gpdmp_cli.pipeline.replay import ReplayOptions, replay_files
-    from gpdmp_cli.robot.precompile import Background
 
     model: list[Path] = []
 

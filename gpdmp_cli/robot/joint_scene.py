@@ -3,7 +3,7 @@ motion (``facing_pair``): the few attributes of a team, a replay result and the 
 ``robot.arms.solve_arms``, ``robot.clearance.check_collisions`` and
 ``robot.arms.avoid_collisions`` read, not a trained model, so the scene is exact. The elbow
 scenario of the collision avoidance (``testing.elbow_scene``) and the second compiling
-process (``robot.precompile``) are built on it.
+process (``pipeline.precompile``) are built on it.
 """
 
 from __future__ import annotations

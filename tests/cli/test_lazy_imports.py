@@ -76,5 +76,6 @@ def test_replay_without_rerun_imports_neither_rerun_nor_the_training_code(
     modules = _modules_of(*args, cwd=tmp_path)
     assert (tmp_path / "r.h5").is_file()  # the replay ran
     assert "rerun" not in {m.split(".")[0] for m in modules}
+    assert "pinocchio" not in {m.split(".")[0] for m in modules}  # a team without arms
     assert modules.isdisjoint(TRAINING), sorted(modules.intersection(TRAINING))
     assert {"numba", "gpdmp_cli.core.gp.phase_table"} <= modules  # control: it did compute

@@ -1,4 +1,4 @@
-"""``robot.precompile``: the second process compiles exactly the arms' kernels a replay calls,
+"""``pipeline.precompile``: the second process compiles exactly the arms' kernels a replay calls,
 so that the replay after it loads them all from the cache and compiles none again."""
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import pytest
 from typer.testing import CliRunner
 
 from gpdmp_cli.cli.app import app
-from gpdmp_cli.robot import precompile
+from gpdmp_cli.pipeline import precompile
 
 ROBOT_MODULES = ("ik.", "chain.", "collision.", "avoid.", "linalg.")
 
@@ -50,7 +50,7 @@ def _two_arm_model(folder: Path) -> Path:
 
 def _cold(env: dict[str, str]) -> bool:
     """``precompile.cold()`` in a fresh interpreter with ``env``'s numba cache."""
-    code = "from gpdmp_cli.robot.precompile import cold; print(cold())"
+    code = "from gpdmp_cli.pipeline.precompile import cold; print(cold())"
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
                          check=True, timeout=120).stdout  # fmt: skip
     return out.strip() == "True"
@@ -66,7 +66,7 @@ def test_a_replay_after_the_second_process_compiles_no_arm_kernel(tmp_path: Path
     cache = tmp_path / "numba-cache"
     env = {**os.environ, "NUMBA_CACHE_DIR": str(cache), "GPDMP_NO_PRECOMPILE": "1"}
     assert _cold(env)  # an empty cache
-    subprocess.run([sys.executable, "-m", "gpdmp_cli.robot.precompile"], env=env, check=True,
+    subprocess.run([sys.executable, "-m", "gpdmp_cli.pipeline.precompile"], env=env, check=True,
                    timeout=600)  # fmt: skip
     assert not _cold(env)
     compiled = _robot_cache_files(cache)

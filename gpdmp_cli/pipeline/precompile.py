@@ -4,7 +4,7 @@ process while the replay does what does not need them.
 On a cold numba cache (after ``pip install``) a replay with robots compiles the rollout kernel
 (``core.team.rollout_kernel``) and, later, the arms' kernels, one after the other: numba
 compiles under a process-wide lock, so threads cannot share that work, but a second process
-can. ``gpdmp replay`` therefore starts ``python -m gpdmp_cli.robot.precompile`` as soon as it
+can. ``gpdmp replay`` therefore starts ``python -m gpdmp_cli.pipeline.precompile`` as soon as it
 knows the team has arms and their kernels have no cache entry (``cold``), and waits for it
 (``Background.wait``) just before the IK: by then the kernels load from the cache the second
 process wrote, instead of compiling for seconds more. Numba writes each cache file to a
@@ -26,6 +26,9 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
+
+# Only the standard library at import: a Cartesian replay imports this module and must not
+# import the robot package (Pinocchio); the robot code is imported where it is used.
 
 #: Samples of the synthetic scene: the kernels' types do not depend on the length.
 SAMPLES = 40
@@ -104,7 +107,7 @@ class Background:
             return
         try:
             self._proc = subprocess.Popen(
-                [sys.executable, "-m", "gpdmp_cli.robot.precompile"],
+                [sys.executable, "-m", "gpdmp_cli.pipeline.precompile"],
                 stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
             )  # fmt: skip
         except OSError:
