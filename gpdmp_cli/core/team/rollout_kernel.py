@@ -217,9 +217,10 @@ def work_arrays(N: int, n: int) -> Work:
 def _replay_loop(x, z, lns, ag, lk, gn, pushes, need_sigma, dt, steps, out):  # pragma: no cover
     """The offline replay: ``_loop`` from the state (x, z, lns) (advanced in place) with no
     leader yet, its scratch allocated here. The loop is inlined (numba's inline="always"), so
-    LLVM sees arrays this function made instead of arguments that may overlap: Exp 2's replay
-    step 0.75 -> 0.30 us per agent-step against calling ``_advance`` with scratch from Python
-    (the same arithmetic, so the same numbers)."""
+    it runs on arrays made in the same compiled function, as before the online team shared it:
+    on Exp 2, 0.91-0.96 -> 0.48 us per agent-step in ``gpdmp replay``'s rollout against calling
+    ``_advance`` with scratch made in Python (0.75 -> 0.30 in a harness on the packed team).
+    Why arguments are slower was not isolated; the arithmetic is the same, so are the numbers."""
     N, n = x.shape
     wk = Work(
         np.empty((N, n)), np.empty(N), np.empty(N), np.empty(N), np.empty((N, n)),
