@@ -84,7 +84,7 @@ def chain_fk_points(placements, axes, tool, flange, q, H, J, O, T, M):  # pragma
     n = q.shape[0]
     _identity(T)
     for j in range(n):
-        _joint(T, placements[j], axes[j], q[j], M)
+        joint_transform(T, placements[j], axes[j], q[j], M)
         x, y, z = axes[j, 0], axes[j, 1], axes[j, 2]
         for r in range(3):
             J[3 + r, j] = M[r, 0] * x + M[r, 1] * y + M[r, 2] * z  # w_j (R a = a)
@@ -111,7 +111,7 @@ def chain_fk_pose(placements, axes, tool, q, H, T, M):  # pragma: no cover (comp
     arithmetic as ``chain_fk_jacobian``'s H."""
     _identity(T)
     for j in range(q.shape[0]):
-        _joint(T, placements[j], axes[j], q[j], M)
+        joint_transform(T, placements[j], axes[j], q[j], M)
     _mul(T, tool, H)
 
 
@@ -123,7 +123,7 @@ def _identity(T):  # pragma: no cover (compiled)
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _joint(T, placement, axis, qj, M):  # pragma: no cover (compiled)
+def joint_transform(T, placement, axis, qj, M):  # pragma: no cover (compiled)
     """One joint of (FK): M <- T_{j-1} M_j (its rotation block maps a_j to w_j, its last
     column is o_j), then T <- M Rot(a_j, q_j) (Rodrigues), in place; T's last row stays."""
     _mul(T, placement, M)

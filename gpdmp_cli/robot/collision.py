@@ -40,7 +40,7 @@ import numpy as np
 from numba import njit
 
 from gpdmp_cli.errors import IKError
-from gpdmp_cli.robot.chain import chain_of
+from gpdmp_cli.robot.chain import chain_of, joint_transform
 from gpdmp_cli.robot.models import RobotModel
 
 #: Capsule radius [m] of every link, per robot (module docstring).
@@ -112,24 +112,9 @@ def _chain_points(placements, axes, flange, tool, Q, out):  # pragma: no cover (
         for r in range(4):
             T[r, r] = 1.0
         for j in range(n):
-            for r in range(3):  # M = T placements[j]
-                for c in range(4):
-                    M[r, c] = (T[r, 0] * placements[j, 0, c] + T[r, 1] * placements[j, 1, c]
-                               + T[r, 2] * placements[j, 2, c])  # fmt: skip
-                M[r, 3] += T[r, 3]
-                out[k, j, r] = M[r, 3]
-            c_, s_ = np.cos(Q[k, j]), np.sin(Q[k, j])
-            x, y, z = axes[j, 0], axes[j, 1], axes[j, 2]
-            v = 1.0 - c_
-            R00, R01, R02 = c_ + x * x * v, x * y * v - z * s_, x * z * v + y * s_
-            R10, R11, R12 = y * x * v + z * s_, c_ + y * y * v, y * z * v - x * s_
-            R20, R21, R22 = z * x * v - y * s_, z * y * v + x * s_, c_ + z * z * v
+            joint_transform(T, placements[j], axes[j], Q[k, j], M)  # M[:3, 3]: the joint origin
             for r in range(3):
-                a0, a1, a2 = M[r, 0], M[r, 1], M[r, 2]
-                T[r, 0] = a0 * R00 + a1 * R10 + a2 * R20
-                T[r, 1] = a0 * R01 + a1 * R11 + a2 * R21
-                T[r, 2] = a0 * R02 + a1 * R12 + a2 * R22
-                T[r, 3] = M[r, 3]
+                out[k, j, r] = M[r, 3]
         for r in range(3):
             out[k, n, r] = (T[r, 0] * flange[0, 3] + T[r, 1] * flange[1, 3]
                             + T[r, 2] * flange[2, 3] + T[r, 3])  # fmt: skip
