@@ -44,7 +44,6 @@ def _kernels() -> list:
         ik._track_chain,
         chain.chain_tool_sweep,
         collision._chain_points,
-        collision.pair_sweep,
         collision.bounded_sweep,
     ]
 

@@ -59,7 +59,6 @@ from gpdmp_cli.robot.collision import (
     bounded_sweep,
     environment,
     pair_distances,
-    pair_sweep,
 )
 
 #: [m] Links nearer each other along the chain than their radii + this are not paired (module
@@ -205,7 +204,11 @@ def _self_pairs(arm: Any, P: _Pairs, first: int) -> None:
         return
     d = np.empty(pairs.shape[0])
     km, kf = np.empty(pairs.shape[0], dtype=np.int64), np.empty(pairs.shape[0], dtype=np.int64)
-    pair_sweep(X0, idx, caps.radii, pairs, environment(None, []), 1, d, km, kf)
+    # the replay's sweep on this one sample (a kernel of its own would compile for seconds)
+    K = pairs.shape[0]
+    bounded_sweep(X0, idx, caps.radii, pairs, np.zeros(K, dtype=np.int64),
+                  environment(None, []), np.zeros(1, dtype=np.int64), np.zeros((0, n)), d, km,
+                  kf, np.empty((1, 1)))  # fmt: skip
     length = _lengths(X0[0])
     for (i, j), dist in zip(pairs, d, strict=True):
         if dist > 0.0 and length[i + 1 : j].sum() >= caps.radii[i] + caps.radii[j] + NEAR_GAP:
@@ -290,7 +293,7 @@ def _scene_pairs(team: TeamModel, arms: Sequence[Any], t: np.ndarray) -> tuple[_
         caps = arm_capsules(arm.robot, arm.name)
         n = arm.robot.nq
         base = P.reserve(n + 2)
-        jobs.append((caps, arm.q, P.X[:, base : base + n + 2]))
+        jobs.append((caps, arm.q, P.X, base))
         first = len(P.caps)
         length = _lengths(arm_points(caps, arm.robot.q_neutral[None, :])[0])
         moves = _moves(arm.q, length, ks)

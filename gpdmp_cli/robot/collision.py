@@ -90,20 +90,22 @@ def arm_points(arm: ArmCapsules, Q: np.ndarray) -> np.ndarray:
     the flange and the tool point (capsule j is points j-1 .. j)."""
     Q = np.ascontiguousarray(Q, dtype=np.float64)
     out = np.empty((Q.shape[0], Q.shape[1] + 2, 3))
-    _chain_points(arm.placements, arm.axes, arm.flange, arm.tool, Q, out)
+    _chain_points(arm.placements, arm.axes, arm.flange, arm.tool, Q, out, 0)
     return out
 
 
-def arm_points_into(arm: ArmCapsules, Q: np.ndarray, out: np.ndarray) -> None:
-    """``arm_points`` into out (T, n + 2, 3) (a view of a larger array); releases the GIL."""
+def arm_points_into(arm: ArmCapsules, Q: np.ndarray, out: np.ndarray, base: int) -> None:
+    """``arm_points`` into out[:, base:base + n + 2] (out (T, P, 3) C-contiguous, the points
+    of the whole scene); releases the GIL."""
     _chain_points(arm.placements, arm.axes, arm.flange, arm.tool,
-                  np.ascontiguousarray(Q, dtype=np.float64), out)  # fmt: skip
+                  np.ascontiguousarray(Q, dtype=np.float64), out, base)  # fmt: skip
 
 
 @njit(cache=True, nogil=True)
-def _chain_points(placements, axes, flange, tool, Q, out):  # pragma: no cover (compiled)
-    """out (T, n + 2, 3) <- the joint origins, flange and tool along Q (T, n): (FK) of
-    ``robot.chain`` with T_j's translation taken before joint j's rotation."""
+def _chain_points(placements, axes, flange, tool, Q, out, base):  # pragma: no cover (compiled)
+    """out[:, base:base + n + 2] (out (T, P, 3) C-contiguous; one signature for a whole scene
+    and for one arm, not one per view) <- the joint origins, flange and tool along Q (T, n):
+    (FK) of ``robot.chain`` with T_j's translation taken before joint j's rotation."""
     n = Q.shape[1]
     T = np.empty((4, 4))
     M = np.empty((4, 4))
@@ -114,12 +116,12 @@ def _chain_points(placements, axes, flange, tool, Q, out):  # pragma: no cover (
         for j in range(n):
             joint_transform(T, placements[j], axes[j], Q[k, j], M)  # M[:3, 3]: the joint origin
             for r in range(3):
-                out[k, j, r] = M[r, 3]
+                out[k, base + j, r] = M[r, 3]
         for r in range(3):
-            out[k, n, r] = (T[r, 0] * flange[0, 3] + T[r, 1] * flange[1, 3]
-                            + T[r, 2] * flange[2, 3] + T[r, 3])  # fmt: skip
-            out[k, n + 1, r] = (T[r, 0] * tool[0, 3] + T[r, 1] * tool[1, 3]
-                                + T[r, 2] * tool[2, 3] + T[r, 3])  # fmt: skip
+            out[k, base + n, r] = (T[r, 0] * flange[0, 3] + T[r, 1] * flange[1, 3]
+                                   + T[r, 2] * flange[2, 3] + T[r, 3])  # fmt: skip
+            out[k, base + n + 1, r] = (T[r, 0] * tool[0, 3] + T[r, 1] * tool[1, 3]
+                                       + T[r, 2] * tool[2, 3] + T[r, 3])  # fmt: skip
 
 
 def segment_distance(p: np.ndarray, q: np.ndarray, u: np.ndarray, w: np.ndarray) -> float:
@@ -221,7 +223,7 @@ def environment(
     return np.array(out)
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True)
 def box_sdf(env, o, x, y, z):  # pragma: no cover (compiled)
     """The signed distance [m] of the world point (x, y, z) to the box at env[o:o + 15]
     (< 0 inside), and its point in the box frame."""
@@ -300,7 +302,10 @@ def bounded_sweep(X, caps, radii, pairs, group, env, ks, delta, dmin, kmin, kfir
     K = pairs.shape[0]
     S = ks.shape[0]
     D = np.empty((S, K))
-    upper_g = np.full(group.max() + 1, np.inf)
+    G = 0
+    for i in range(K):  # not group.max(): numba's max compiles for a second
+        G = max(G, group[i] + 1)
+    upper_g = np.full(G, np.inf)
     least[:, :] = np.inf
     for s in range(S):
         for i in range(K):

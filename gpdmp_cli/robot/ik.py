@@ -183,7 +183,8 @@ def track_on(placements, axes, tool, P, q, R_des, par, lims, n_first, max_iter, 
         n = n_first if k == 0 else max_iter
         _iterate(placements, axes, tool, P, k, q, R_des, par, lims, n, min_iter, H, J, out, conv,
                  its, False, S)  # fmt: skip
-        Q[k] = q
+        for i in range(q.shape[0]):  # not Q[k] = q: its shape check compiles string code (3 s)
+            Q[k, i] = q[i]
         res[0, k] = out[0]
         res[1, k] = out[1]
 
@@ -231,7 +232,8 @@ def _track_avoiding(placements, axes, tool, P, q, R_des, par, lims, n_first, max
         n = n_first if k == 0 else max_iter
         _iterate(placements, axes, tool, P, k, q, R_des, par, lims, n, min_iter, H, J, out, conv,
                  its, not moved, S)  # fmt: skip
-        Q[k] = q
+        for i in range(q.shape[0]):  # not Q[k] = q: its shape check compiles string code (3 s)
+            Q[k, i] = q[i]
         res[0, k] = out[0]
         res[1, k] = out[1]
 
