@@ -4,17 +4,21 @@ process while the replay does what does not need them.
 On a cold numba cache (after ``pip install``) a replay with robots compiles the rollout kernel
 (``core.team.rollout_kernel``) and, later, the arms' kernels, one after the other: numba
 compiles under a process-wide lock, so threads cannot share that work, but a second process
-can. ``gpdmp replay`` therefore starts ``python -m gpdmp_cli.pipeline.precompile`` as soon as it
-knows the team has arms and their kernels have no cache entry (``cold``), and waits for it
-(``Background.wait``) just before the IK: by then the kernels load from the cache the second
-process wrote, instead of compiling for seconds more. Numba writes each cache file to a
-temporary name and renames it, so the two processes never see half a file; if the second
-process fails or is too slow, the replay compiles the kernels itself, as without it.
+can. ``gpdmp replay`` therefore starts ``python -m gpdmp_cli.pipeline.precompile arms`` as
+soon as it knows the team has arms and their kernels have no cache entry (``cold``); that
+process compiles the IK and the tool sweep (``_kernels("arms")``). The replay compiles the
+rollout kernel meanwhile, simulates, then compiles the collision check's kernels itself
+(``compile_collision``: the two processes' parts take about as long, 8-10 s each of CPU on
+the 2-core machine), and waits for the second process (``Background.wait``) just before the
+IK: by then the IK loads from the cache the second process wrote, instead of compiling for
+seconds more. Numba writes each cache file to a temporary name and renames it, so the two
+processes never see half a file; if the second process fails or is too slow, the replay
+compiles the kernels itself, as without it.
 
-The second process runs the real code paths (``robot.arms.solve_arms`` and
+Both parts run the real code paths (``robot.arms.solve_arms`` and
 ``robot.clearance.check_collisions``) on a short synthetic scene of two KUKA LWR 4+
-(``robot.joint_scene``), with the orientation held and taught, so it compiles exactly the
-signatures a replay uses; ``tests/robot/test_precompile.py`` checks that a replay after it
+(``robot.joint_scene``), with the orientation held and taught, so they compile exactly the
+signatures a replay uses; ``tests/robot/test_precompile.py`` checks that a replay after them
 compiles none of the arms' kernels again.
 """
 
@@ -26,6 +30,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
+from typing import Any
 
 # Only the standard library at import: a Cartesian replay imports this module and must not
 # import the robot package (Pinocchio); the robot code is imported where it is used.
@@ -36,47 +41,64 @@ SAMPLES = 40
 WAIT_S = 300.0
 
 
-def _kernels() -> list:
-    """The dispatchers a replay with robots calls (their callees are compiled with them)."""
+def _kernels(part: str = "all") -> list:
+    """The dispatchers a replay with robots calls (their callees are compiled with them): the
+    second process's part ("arms": the IK and the tool sweep, which the replay needs first),
+    the replay's own ("collision": the collision check's, compiled by ``compile_collision``
+    while the second process compiles the IK), or "all"."""
     from gpdmp_cli.robot import chain, collision, ik
 
-    return [
-        ik._track_chain,
-        chain.chain_tool_sweep,
-        collision._chain_points,
-        collision.bounded_sweep,
-    ]
+    arms = [ik._track_chain, chain.chain_tool_sweep]
+    check = [collision._chain_points, collision.bounded_sweep]
+    return {"arms": arms, "collision": check, "all": arms + check}[part]
 
 
-def cold() -> bool:
-    """True if some kernel of ``_kernels`` has no cache entry for its current source (numba's
-    cache index, read as numba reads it); False if every one has, or if the cache cannot be
-    read (then nothing is started)."""
+def cold(part: str = "all") -> bool:
+    """True if some kernel of ``_kernels(part)`` has no cache entry for its current source
+    (numba's cache index, read as numba reads it); False if every one has, or if the cache
+    cannot be read (then nothing is started)."""
     try:
-        return any(not k._cache._cache_file._load_index() for k in _kernels())
+        return any(not k._cache._cache_file._load_index() for k in _kernels(part))
     except (AttributeError, OSError, ValueError, EOFError):  # numba's internals moved
         return False
 
 
-def compile_kernels() -> None:
-    """Call every kernel of a replay with robots, through the code a replay runs, on the
-    synthetic scene: the IK with the orientation taught and held, the tool sweeps, the
-    collision check."""
+def _scene(fk: bool = True) -> Any:
+    """``robot.joint_scene.facing_pair`` of SAMPLES samples (its FK only with ``fk``)."""
     import numpy as np
 
-    from gpdmp_cli.robot.arms import solve_arms
-    from gpdmp_cli.robot.clearance import check_collisions
     from gpdmp_cli.robot.joint_scene import facing_pair
 
     q = np.array([0.0, 0.3, 0.0, -1.2, 0.0, 0.9, 0.0])
-    team, result, _arms, t = facing_pair(q, q + 0.1, SAMPLES, 1e-3)
-    ro = result.rollout
-    for orientation in ("taught", "hold"):
-        team.ik = dataclasses.replace(team.ik, orientation=orientation)
-        if orientation == "hold":
-            ro.quat = None
-        arms = solve_arms(team, result, parallel=False)  # type: ignore[arg-type]
-        check_collisions(team, arms, t)  # type: ignore[arg-type]
+    return facing_pair(q, q + 0.1, SAMPLES, 1e-3, fk=fk)
+
+
+def compile_kernels(part: str = "all") -> None:
+    """Call every kernel of ``_kernels(part)``, through the code a replay runs, on the
+    synthetic scene: the IK with the orientation taught and held and the tool sweeps
+    ("arms"), the collision check ("collision")."""
+    from gpdmp_cli.robot.arms import solve_arms
+
+    if part in ("arms", "all"):
+        team, result, _arms, _t = _scene()
+        ro = result.rollout
+        for orientation in ("taught", "hold"):
+            team.ik = dataclasses.replace(team.ik, orientation=orientation)
+            if orientation == "hold":
+                ro.quat = None
+            solve_arms(team, result, parallel=False)
+    if part in ("collision", "all"):
+        compile_collision()
+
+
+def compile_collision() -> None:
+    """The collision check's kernels (``robot.clearance.check_collisions``) on the synthetic
+    scene's joints; its tools' forward kinematics is not computed, so that no kernel of the
+    second process's part is compiled here too."""
+    from gpdmp_cli.robot.clearance import check_collisions
+
+    team, _result, arms, t = _scene(fk=False)
+    check_collisions(team, arms, t)
 
 
 def _cores() -> int:
@@ -102,11 +124,11 @@ class Background:
         if self._started:
             return
         self._started = True
-        if os.environ.get("GPDMP_NO_PRECOMPILE") or _cores() < 2 or not cold():
+        if os.environ.get("GPDMP_NO_PRECOMPILE") or _cores() < 2 or not cold("arms"):
             return
         try:
             self._proc = subprocess.Popen(
-                [sys.executable, "-m", "gpdmp_cli.pipeline.precompile"],
+                [sys.executable, "-m", "gpdmp_cli.pipeline.precompile", "arms"],
                 stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
             )  # fmt: skip
         except OSError:
@@ -146,4 +168,4 @@ class Background:
 
 
 if __name__ == "__main__":
-    compile_kernels()
+    compile_kernels(sys.argv[1] if len(sys.argv) > 1 else "all")

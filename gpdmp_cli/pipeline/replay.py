@@ -41,7 +41,7 @@ from gpdmp_cli.io.atomic import Output, OutputRun, check_folder, write_error
 from gpdmp_cli.io.replay_file import metrics_json, warn_mixed, write_replay, write_text_atomic
 from gpdmp_cli.io.run_ids import file_sha256, run_id_of
 from gpdmp_cli.pipeline.checked_model import read_checked_model
-from gpdmp_cli.pipeline.precompile import Background
+from gpdmp_cli.pipeline.precompile import Background, cold, compile_collision
 from gpdmp_cli.pipeline.replay_settings import CooperationFlags, check_flags, replay_settings
 from gpdmp_cli.pipeline.replay_text import metrics_table
 
@@ -506,7 +506,7 @@ def _replay(
     with run.locked():  # not while another run publishes onto the same set (io.atomic)
         warn_mixed(opts.output)
     pushes = _pushes(team, opts.pushes)
-    compile_s = warm_up()
+    compile_s = warm_up(pose="pose" in team.cooperation.kinds)
     if compile_s > 1.0:
         print(f"compiled the replay kernel in {compile_s:.1f} s (cached for later runs)",
               file=sys.stderr)  # fmt: skip
@@ -517,7 +517,14 @@ def _replay(
     _check_finite(team, result)
     arms: list[Any] = [None] * len(team.agents)
     if robots:
-        compiling.wait(lambda line: print(line, file=sys.stderr, flush=True))
+        say = lambda line: print(line, file=sys.stderr, flush=True)  # noqa: E731
+        if compiling.running and cold("collision"):  # this process's part (precompile)
+            t0 = time.perf_counter()
+            say("compiling the collision check's kernels while a second process compiles the "
+                "IK (once) ...")  # fmt: skip
+            compile_collision()
+            say(f"... compiled in {time.perf_counter() - t0:.1f} s")
+        compiling.wait(say)
         t0 = time.perf_counter()
         result, arms = _solve_arms(team, result, opts.on_unreachable or team.ik.on_unreachable)
         timings["ik"] = time.perf_counter() - t0

@@ -1,4 +1,4 @@
-"""A plain-numpy twin of the compiled rollout (``gpdmp_cli.core.team.rollout_kernel._advance``),
+"""A plain-numpy twin of the compiled rollout (``gpdmp_cli.core.team.rollout_kernel._loop``),
 written from the equations in ``gpdmp_cli.core.team.cooperation`` with its numpy functions, for
 tests only.
 

@@ -93,7 +93,7 @@ def test_nothing_is_started_when_switched_off(monkeypatch: pytest.MonkeyPatch) -
 
 def test_the_replay_waits_for_the_second_process(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.delenv("GPDMP_NO_PRECOMPILE")
-    monkeypatch.setattr(precompile, "cold", lambda: True)
+    monkeypatch.setattr(precompile, "cold", lambda part="all": True)
     monkeypatch.setattr(precompile, "_cores", lambda: 2)
     bg = precompile.Background()
     bg.start()
@@ -101,5 +101,19 @@ def test_the_replay_waits_for_the_second_process(monkeypatch: pytest.MonkeyPatch
     lines: list[str] = []
     bg.wait(lines.append)
     assert lines[0].startswith("waiting for the arms' kernels"), lines
-    assert bg.returncode == 0  # the synthetic scene ran through the IK and the check
+    assert bg.returncode == 0  # the synthetic scene ran through the IK (the second's part)
     assert not bg.running
+
+
+@pytest.mark.slow
+def test_the_replays_part_compiles_none_of_the_second_process_kernels(tmp_path: Path) -> None:
+    """The replay compiles the collision check's kernels while the second process compiles the
+    IK and the tool sweep (``precompile``'s docstring): its part must not compile those too."""
+    cache = tmp_path / "numba-cache"
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
+    code = "from gpdmp_cli.pipeline.precompile import compile_collision; compile_collision()"
+    subprocess.run([sys.executable, "-c", code], env=env, check=True, timeout=600)
+    compiled = _robot_cache_files(cache)
+    assert any(n.startswith("collision.bounded_sweep") for n in compiled), compiled
+    # the FK step they share (chain._mul, a few lines) is compiled by both
+    assert not any(n.startswith(("ik.", "chain.chain_")) for n in compiled), compiled

@@ -10,7 +10,8 @@ sample, for ``evaluate``), need_sigma, n_pos, goal_quat (N, 4) and quat (N, 4), 
 3): the frames the agents' rotation coordinates are about and their current orientations (a
 team with orientation; (N, 0)-sized otherwise); meas (N, n_pos + 4), kinds (N,), fb (6,): a
 cycle's measurements and the feedback's parameters (``feedback``). A step is the replay's loop
-(``rollout_kernel._advance``) for one step: the same arithmetic as ``gpdmp replay``.
+(``rollout_kernel._loop``, on the state's scratch) for one step: the same arithmetic as
+``gpdmp replay``.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from numba import njit
 from numba.core import types
 from numba.experimental import structref
 
-from gpdmp_cli.core.team.rollout_kernel import _advance
+from gpdmp_cli.core.team.rollout_kernel import _loop
 
 FIELDS = ("x", "z", "lns", "lead", "ag", "lk", "gn", "pushes", "wk", "kx", "kz", "kl", "xs",
           "zs", "ls", "rec", "rec0", "need_sigma", "n_pos", "goal_quat", "quat", "rot", "meas",
@@ -79,8 +80,8 @@ def _orientations(s):  # pragma: no cover (compiled)
 def evaluate(s):  # pragma: no cover (compiled)
     """The signals at the current state into row 1 of s.rec (the replay's stage 0), the
     orientations."""
-    _advance(s.x, s.z, s.lns, s.lead, s.ag, s.lk, s.gn, s.pushes, s.need_sigma, 0.0, 0, s.rec0,
-             s.wk, s.kx, s.kz, s.kl, s.xs, s.zs, s.ls)  # fmt: skip
+    _loop(s.x, s.z, s.lns, s.lead, s.ag, s.lk, s.gn, s.pushes, s.need_sigma, 0.0, 0, s.rec0,
+          s.wk, s.kx, s.kz, s.kl, s.xs, s.zs, s.ls, s.lk.any_pose)  # fmt: skip
     r, r0 = s.rec, s.rec0
     r.x[1] = r0.x[0]
     r.xd[1] = r0.xd[0]
@@ -97,8 +98,8 @@ def evaluate(s):  # pragma: no cover (compiled)
 @njit(cache=True)
 def step(s, dt):  # pragma: no cover (compiled)
     """One RK4 step of dt [s] from the current state; the signals at the new one in row 1."""
-    _advance(s.x, s.z, s.lns, s.lead, s.ag, s.lk, s.gn, s.pushes, s.need_sigma, dt, 1, s.rec,
-             s.wk, s.kx, s.kz, s.kl, s.xs, s.zs, s.ls)  # fmt: skip
+    _loop(s.x, s.z, s.lns, s.lead, s.ag, s.lk, s.gn, s.pushes, s.need_sigma, dt, 1, s.rec,
+          s.wk, s.kx, s.kz, s.kl, s.xs, s.zs, s.ls, s.lk.any_pose)  # fmt: skip
     if s.quat.shape[1] == 4:
         _orientations(s)
 

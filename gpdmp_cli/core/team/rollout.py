@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -46,7 +46,7 @@ from gpdmp_cli.core.team.rollout_kernel import (
     LinkTables,
     Outputs,
     PushTable,
-    _replay_loop,
+    _loop,
 )
 from gpdmp_cli.errors import ReplayError
 
@@ -327,10 +327,12 @@ def rollout_packed(
         leader=np.empty(T, dtype=np.int64),
     )
     x, z, lns = (np.array(a, dtype=float, order="C") for a in (x0, z0, lns0))
-    _replay_loop(
-        x, z, lns, packed.agents, packed.links, packed.gains,
+    # no leader yet, the scratch made in the kernel, the pose terms only for pose links
+    _loop(
+        x, z, lns, None, packed.agents, packed.links, packed.gains,
         _push_table(pushes, N, packed.n_pos or n, float(dt), steps, n), packed.need_sigma,
-        float(dt), steps, out,
+        float(dt), steps, out, None, None, None, None, None, None, None,
+        True if packed.links.any_pose else None,
     )  # fmt: skip
     return Rollout(
         t=dt * np.arange(T),
@@ -366,8 +368,10 @@ def rollout(
     return rollout_packed(packed, x0, z0, lns0, duration, dt, pushes)
 
 
-def warm_up() -> float:
-    """Compile (or load from cache) the rollout kernel; returns the time it took [s]."""
+def warm_up(pose: bool = False) -> float:
+    """Compile (or load from cache) the rollout kernel of a team without pose links, and with
+    ``pose`` that of a team with them too (``rollout_kernel._loop``: the pose terms are
+    compiled only into the second); returns the time it took [s]."""
     from gpdmp_cli.core.gp.phase_table import PhaseTable
 
     t0 = time.perf_counter()
@@ -393,13 +397,9 @@ def warm_up() -> float:
         weight=np.zeros(0),
         scheme="none",
     )
-    rollout(
-        [AgentDynamics(DmpParams(), tb)],
-        coop,
-        np.zeros((1, 1)),
-        np.zeros((1, 1)),
-        np.zeros((1, 1)),
-        0.002,
-        0.001,
-    )
+    packed = pack_team([AgentDynamics(DmpParams(), tb)], coop, np.zeros((1, 1)))
+    for any_pose in (False, True) if pose else (False,):
+        # the same arrays: a pose-link kernel on a team without one takes none of its terms
+        team = replace(packed, links=packed.links._replace(any_pose=any_pose))
+        rollout_packed(team, np.zeros((1, 1)), np.zeros((1, 1)), np.zeros(1), 0.002, 0.001)
     return time.perf_counter() - t0

@@ -183,7 +183,7 @@ def _turn(Ra, Rab, Rb, A, out):  # pragma: no cover (compiled)
 
 
 class Work(NamedTuple):
-    """Scratch arrays of the team's derivatives (``_advance``), allocated once
+    """Scratch arrays of the team's derivatives (``_loop``), allocated once
     per rollout (or per online team): f, c, hz (N, n); sig, kap, eta (N,) (what stage 0
     records); Rf, Jl, Ji (N, 3, 3) the tool frames and Jacobians of a team with orientation;
     turn, wa, wb (3,); scratch (3, 3)."""
@@ -214,43 +214,38 @@ def work_arrays(N: int, n: int) -> Work:
 
 
 @njit(cache=True)
-def _replay_loop(x, z, lns, ag, lk, gn, pushes, need_sigma, dt, steps, out):  # pragma: no cover
-    """The offline replay: ``_loop`` from the state (x, z, lns) (advanced in place) with no
-    leader yet, its scratch allocated here. The loop is inlined (numba's inline="always"), so
-    it runs on arrays made in the same compiled function, as before the online team shared it:
-    on Exp 2, 0.91-0.96 -> 0.48 us per agent-step in ``gpdmp replay``'s rollout against calling
-    ``_advance`` with scratch made in Python (0.75 -> 0.30 in a harness on the packed team).
-    Why arguments are slower was not isolated; the arithmetic is the same, so are the numbers."""
-    N, n = x.shape
-    wk = Work(
-        np.empty((N, n)), np.empty(N), np.empty(N), np.empty(N), np.empty((N, n)),
-        np.zeros((N, n)), np.empty((N, 3, 3)), np.empty((N, 3, 3)), np.empty((N, 3, 3)),
-        np.empty(3), np.empty((3, 3)), np.empty(3), np.empty(3),
-    )  # fmt: skip
-    _loop(x, z, lns, np.full(1, -1, dtype=np.int64), ag, lk, gn, pushes, need_sigma, dt, steps,
-          out, wk, np.empty((4, N, n)), np.empty((4, N, n)), np.empty((4, N)), x.copy(),
-          z.copy(), lns.copy())  # fmt: skip
-
-
-@njit(cache=True)
-def _advance(x, z, lns, lead, ag, lk, gn, pushes, need_sigma, dt, steps, out, wk, kx, kz, kl,
-             xs, zs, ls):  # fmt: skip  # pragma: no cover
-    """``_loop`` on the caller's state and scratch (the online team: nothing allocated per
-    step)."""
-    _loop(x, z, lns, lead, ag, lk, gn, pushes, need_sigma, dt, steps, out, wk, kx, kz, kl, xs,
-          zs, ls)  # fmt: skip
-
-
-@njit(inline="always")
 def _loop(x, z, lns, lead, ag, lk, gn, pushes, need_sigma, dt, steps, out, wk, kx, kz, kl,
-          xs, zs, ls):  # fmt: skip  # pragma: no cover
+          xs, zs, ls, pose):  # fmt: skip  # pragma: no cover
     """The team's RK4 loop, in place: ``steps`` steps from the state (x, z, lns) with the
     leader lead[0] (-1: none yet), samples 0..steps into out (out may hold more rows); on
     return (x, z, lns, lead[0]) are the state at the last sample. wk, kx, kz, kl, xs, zs, ls:
     scratch (``Work``; (4, N, n), (4, N, n), (4, N); copies of the state's shape). One
-    function, so nothing is called per stage; inlined into its two callers, the offline
-    replay (``_replay_loop``) and the online step (``_advance``)."""
+    function, so nothing is called per stage.
+
+    Two of its arguments may be None, and numba then compiles a variant without the code they
+    would need (it drops a branch on ``arg is None`` before typing it):
+
+    - lead and the scratch None (the offline replay, ``core.team.rollout``): no leader yet, and
+      the scratch is made here. A compiled function's own arrays run faster than arguments
+      (on Exp 2 0.48 against 0.91-0.96 us per agent-step in ``gpdmp replay``'s rollout; why
+      was not isolated), so the online team passes its scratch (nothing allocated per step)
+      and the replay does not;
+    - pose None: the team has no pose link, and the pose terms are compiled out; else
+      lk.any_pose (a bool).
+
+    On Exp 2's packed team, against the loop inlined (numba's inline="always") into an
+    offline and an online caller, in one sitting: numba's passes 14.5 -> 5.0 s of compile
+    (the inlining pass alone took 6.8 s), 11 800 -> 10 000 lines of LLVM IR, and 0.34 -> 0.24
+    us per agent-step; the samples are bit-identical."""
     N, n = x.shape
+    if wk is None:
+        wk = Work(
+            np.empty((N, n)), np.empty(N), np.empty(N), np.empty(N), np.empty((N, n)),
+            np.zeros((N, n)), np.empty((N, 3, 3)), np.empty((N, 3, 3)), np.empty((N, 3, 3)),
+            np.empty(3), np.empty((3, 3)), np.empty(3), np.empty(3),
+        )  # fmt: skip
+        kx, kz, kl = np.empty((4, N, n)), np.empty((4, N, n)), np.empty((4, N))
+        xs, zs, ls = x.copy(), z.copy(), lns.copy()
     L = lk.first.shape[0]
     f, sig, kap, eta, c, hz = wk.f, wk.sig, wk.kap, wk.eta, wk.c, wk.hz
     Rf, Jl, Ji, turn, scratch, wa, wb = wk.Rf, wk.Jl, wk.Ji, wk.turn, wk.scratch, wk.wa, wk.wb
@@ -261,7 +256,7 @@ def _loop(x, z, lns, lead, ag, lk, gn, pushes, need_sigma, dt, steps, out, wk, k
     stage_w = (0.0, 0.5, 0.5, 1.0)
     floor = gn.certainty_floor
     handing = gn.handover_rate > 0.0 and gn.scheme != _NONE
-    leader = lead[0]
+    leader = -1 if lead is None else lead[0]
     next_push = 0
     for k in range(steps + 1):
         while next_push < pushes.step.shape[0] and pushes.step[next_push] <= k:
@@ -350,14 +345,14 @@ def _loop(x, z, lns, lead, ag, lk, gn, pushes, need_sigma, dt, steps, out, wk, k
             for i in range(N):
                 for d in range(n):
                     c[i, d] = 0.0
-            if lk.any_pose:  # the tool frames R_i = exp(e_i) G_i and the Jacobians of e
+            if pose is not None and pose:  # the tool frames R_i = exp(e_i) G_i, e's Jacobians
                 for i in range(N):
                     if ag.has_rot[i]:
                         _frame(xs[i], np_, ag.goal_rot[i], Rf[i], Jl[i], Ji[i])
             for e in range(L):
                 a = lk.first[e]
                 b = lk.second[e]
-                if lk.kind[e] == _POSE:
+                if pose is not None and lk.kind[e] == _POSE:
                     for d in range(3):
                         off = 0.0
                         for k2 in range(3):
@@ -441,7 +436,8 @@ def _loop(x, z, lns, lead, ag, lk, gn, pushes, need_sigma, dt, steps, out, wk, k
                 for e in range(L):
                     a = lk.first[e]
                     b = lk.second[e]
-                    if lk.kind[e] == _POSE:  # the neighbour's velocity as a rigid body's
+                    # a pose link: the neighbour's velocity as a rigid body's
+                    if pose is not None and lk.kind[e] == _POSE:
                         w = lk.weight[e]
                         for d in range(3):
                             wa[d] = 0.0
@@ -508,7 +504,8 @@ def _loop(x, z, lns, lead, ag, lk, gn, pushes, need_sigma, dt, steps, out, wk, k
                         alpha * (beta * (ag.goal[i, d] - xs[i, d]) - zs[i, d]) + f[i, d] + hz[i, d]
                     ) / tau
                     cd = c[i, d]
-                    if lk.any_pose and d >= np_ and ag.has_rot[i]:  # e' = J_l(e)^-1 omega
+                    # e' = J_l(e)^-1 omega
+                    if pose is not None and pose and d >= np_ and ag.has_rot[i]:
                         cd = 0.0
                         for k2 in range(3):
                             cd += Ji[i, d - np_, k2] * c[i, np_ + k2]
@@ -536,4 +533,5 @@ def _loop(x, z, lns, lead, ag, lk, gn, pushes, need_sigma, dt, steps, out, wk, k
                 x[i, d] += w6 * (kx[0, i, d] + 2.0 * kx[1, i, d] + 2.0 * kx[2, i, d] + kx[3, i, d])
                 z[i, d] += w6 * (kz[0, i, d] + 2.0 * kz[1, i, d] + 2.0 * kz[2, i, d] + kz[3, i, d])
             lns[i] += w6 * (kl[0, i] + 2.0 * kl[1, i] + 2.0 * kl[2, i] + kl[3, i])
-    lead[0] = leader
+    if lead is not None:
+        lead[0] = leader
