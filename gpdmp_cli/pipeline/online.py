@@ -363,7 +363,7 @@ class Team:
             xs=self._x.copy(), zs=self._z.copy(), ls=self._lns.copy(), rec=self._rec,
             rec0=rec0, need_sigma=bool(self._packed.need_sigma), n_pos=int(self._n_pos),
             goal_quat=self._goal_quat, quat=self._quat, rot=self._rot, meas=self._meas,
-            kinds=self._kinds, fb=self._par,
+            kinds=self._kinds, fb=self._par, pose=True if self._packed.links.any_pose else None,
         )  # fmt: skip
         self._tau_ratio = 1.0  # the fastest rate grows as tau shrinks (set_tau)
         self._blends: list[_Blend] = []  # set_link's blends under way

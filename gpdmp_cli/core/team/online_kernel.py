@@ -9,9 +9,10 @@ samples: a step's start and end; row 1 holds the signals at the current state), 
 sample, for ``evaluate``), need_sigma, n_pos, goal_quat (N, 4) and quat (N, 4), rot (N, 3,
 3): the frames the agents' rotation coordinates are about and their current orientations (a
 team with orientation; (N, 0)-sized otherwise); meas (N, n_pos + 4), kinds (N,), fb (6,): a
-cycle's measurements and the feedback's parameters (``feedback``). A step is the replay's loop
-(``rollout_kernel._loop``, on the state's scratch) for one step: the same arithmetic as
-``gpdmp replay``.
+cycle's measurements and the feedback's parameters (``feedback``); pose: None for a team
+without pose links (the loop's pose terms are then compiled out, ``rollout_kernel._loop``),
+else True. A step is the replay's loop (``rollout_kernel._loop``, on the state's scratch) for
+one step: the same arithmetic as ``gpdmp replay``.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from gpdmp_cli.core.team.rollout_kernel import _loop
 
 FIELDS = ("x", "z", "lns", "lead", "ag", "lk", "gn", "pushes", "wk", "kx", "kz", "kl", "xs",
           "zs", "ls", "rec", "rec0", "need_sigma", "n_pos", "goal_quat", "quat", "rot", "meas",
-          "kinds", "fb")  # fmt: skip
+          "kinds", "fb", "pose")  # fmt: skip
 
 
 @structref.register
@@ -79,17 +80,24 @@ def _orientations(s):  # pragma: no cover (compiled)
 @njit(cache=True)
 def evaluate(s):  # pragma: no cover (compiled)
     """The signals at the current state into row 1 of s.rec (the replay's stage 0), the
-    orientations."""
-    _loop(s.x, s.z, s.lns, s.lead, s.ag, s.lk, s.gn, s.pushes, s.need_sigma, 0.0, 0, s.rec0,
-          s.wk, s.kx, s.kz, s.kl, s.xs, s.zs, s.ls, s.lk.any_pose)  # fmt: skip
+    orientations. The step counts passed to ``_loop`` here and in ``step`` are int64, not
+    literal constants: numba would compile the loop once per literal (two compiles of
+    several seconds each)."""
+    _loop(s.x, s.z, s.lns, s.lead, s.ag, s.lk, s.gn, s.pushes, s.need_sigma, 0.0, np.int64(0),
+          s.rec0, s.wk, s.kx, s.kz, s.kl, s.xs, s.zs, s.ls, s.pose)  # fmt: skip
     r, r0 = s.rec, s.rec0
-    r.x[1] = r0.x[0]
-    r.xd[1] = r0.xd[0]
-    r.c[1] = r0.c[0]
-    r.lns[1] = r0.lns[0]
-    r.sigma[1] = r0.sigma[0]
-    r.kappa[1] = r0.kappa[0]
-    r.eta[1] = r0.eta[0]
+    N, n = s.x.shape
+    # element by element: a row assignment (r.x[1] = r0.x[0]) makes numba compile its
+    # shape-mismatch message, seconds of string code
+    for i in range(N):
+        for d in range(n):
+            r.x[1, i, d] = r0.x[0, i, d]
+            r.xd[1, i, d] = r0.xd[0, i, d]
+            r.c[1, i, d] = r0.c[0, i, d]
+        r.lns[1, i] = r0.lns[0, i]
+        r.sigma[1, i] = r0.sigma[0, i]
+        r.kappa[1, i] = r0.kappa[0, i]
+        r.eta[1, i] = r0.eta[0, i]
     r.leader[1] = r0.leader[0]
     if s.quat.shape[1] == 4:
         _orientations(s)
@@ -98,8 +106,8 @@ def evaluate(s):  # pragma: no cover (compiled)
 @njit(cache=True)
 def step(s, dt):  # pragma: no cover (compiled)
     """One RK4 step of dt [s] from the current state; the signals at the new one in row 1."""
-    _loop(s.x, s.z, s.lns, s.lead, s.ag, s.lk, s.gn, s.pushes, s.need_sigma, dt, 1, s.rec,
-          s.wk, s.kx, s.kz, s.kl, s.xs, s.zs, s.ls, s.lk.any_pose)  # fmt: skip
+    _loop(s.x, s.z, s.lns, s.lead, s.ag, s.lk, s.gn, s.pushes, s.need_sigma, dt, np.int64(1), s.rec,
+          s.wk, s.kx, s.kz, s.kl, s.xs, s.zs, s.ls, s.pose)  # fmt: skip
     if s.quat.shape[1] == 4:
         _orientations(s)
 
