@@ -7,10 +7,12 @@ and is registered here; no subcommand module imports another. Only this layer tu
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import os
 import signal
 import sys
+from typing import NoReturn
 
 
 def _signal_exit(signum: int, frame: object) -> None:
@@ -116,4 +118,28 @@ def main() -> None:
     if came and code in (0, None) and outputs_complete() is not None:
         name = "SIGTERM" if signal.SIGTERM in came else "SIGINT"
         typer.echo(f"{AFTER_PUBLISHING} ({name})", err=True)
-    sys.exit(code)
+    _exit(code)
+
+
+def _exit(code: int | str | None) -> NoReturn:
+    """End the process with ``code`` as ``sys.exit`` would, without the interpreter's
+    teardown: the exit handlers run (atexit: Rerun's flush, the thread pools' joins) and the
+    standard streams are flushed, but nothing is freed object by object. With every file
+    closed and published by then, that teardown changes nothing on disk and took 0.4-0.6 s
+    after a 2.5-3 s warm ``gpdmp replay`` of Exp 2 (numba's compiled code, Pinocchio's
+    models, the modules). Only the console script does this: ``app`` run in a test process
+    returns as before."""
+    if code is None:
+        status = 0
+    elif isinstance(code, int):
+        status = code & 0xFF
+    else:  # sys.exit("message"): the message on stderr, status 1
+        print(code, file=sys.stderr)
+        status = 1
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe: the status still counts
+            pass
+    os._exit(status)

@@ -43,14 +43,17 @@ WAIT_S = 300.0
 
 def _kernels(part: str = "all") -> list:
     """The dispatchers a replay with robots calls (their callees are compiled with them): the
-    second process's part ("arms": the IK and the tool sweep, which the replay needs first),
-    the replay's own ("collision": the collision check's, compiled by ``compile_collision``
-    while the second process compiles the IK), or "all"."""
+    second process's part ("arms": the IK and the tool sweep, which the replay needs first,
+    and the collision check's joint-origin sweep, compiled first so that it is in the cache
+    when the replay gets to its own part), the replay's own ("collision": the collision
+    check's pair sweep, compiled by ``compile_collision`` while the second process compiles
+    the IK), or "all"."""
     from gpdmp_cli.robot import chain, collision, ik
 
-    arms = [ik._track_chain, chain.chain_tool_sweep]
-    check = [collision._chain_points, collision.bounded_sweep]
-    return {"arms": arms, "collision": check, "all": arms + check}[part]
+    arms = [ik._track_chain, chain.chain_tool_sweep, collision._chain_points]
+    check = [collision.bounded_sweep]
+    parts: dict[str, list[Any]] = {"arms": arms, "collision": check, "all": arms + check}
+    return parts[part]
 
 
 def cold(part: str = "all") -> bool:
@@ -80,7 +83,10 @@ def compile_kernels(part: str = "all") -> None:
     from gpdmp_cli.robot.arms import solve_arms
 
     if part in ("arms", "all"):
-        team, result, _arms, _t = _scene()
+        from gpdmp_cli.robot.collision import arm_capsules, arm_points
+
+        team, result, arms, _t = _scene()
+        arm_points(arm_capsules(arms[0].robot, arms[0].name), arms[0].q)
         ro = result.rollout
         for orientation in ("taught", "hold"):
             team.ik = dataclasses.replace(team.ik, orientation=orientation)

@@ -21,6 +21,8 @@ HEAVY = ["scipy", "numba", "pinocchio", "rerun", "matplotlib"]
 _PROBE = (
     "import json, sys\n"
     "sys.argv = ['gpdmp', *sys.argv[1:]]\n"
+    "import gpdmp_cli.cli.app as script\n"
+    "script._exit = sys.exit  # return, to read sys.modules (the script skips the teardown)\n"
     "from gpdmp_cli.cli.app import main\n"
     "try:\n"
     "    main()\n"

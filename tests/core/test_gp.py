@@ -365,3 +365,18 @@ def test_bad_fit_arguments() -> None:
         gp.fit_gp(X, y, start, {"noise_std"}, {"noise_std": (1.0, 0.1)})
     with pytest.raises(FitError, match="restarts must be a whole number"):
         gp.fit_gp(X, y, start, {"noise_std"}, b, restarts=-1)
+
+
+@pytest.mark.parametrize("hetero", [False, True])
+def test_the_fit_rmse_from_the_weights_is_that_of_the_mean_at_the_data(hetero: bool) -> None:
+    """``train._fit_rmse`` of an exact posterior uses y - K_f alpha = (sigma_n^2 + jitter +
+    extra) alpha instead of forming K_f again; the reference is the mean predicted at X."""
+    from gpdmp_cli.core.dmp.train import _fit_rmse
+
+    rng = np.random.default_rng(3)
+    X = np.sort(rng.uniform(0.0, 1.0, 400))
+    y = np.sin(6.0 * X) + 0.01 * rng.normal(size=400)
+    extra = 1e-4 * rng.uniform(size=400) if hetero else None
+    post = gp.posterior(X, y, Hyper(lengthscale=0.1, signal_std=1.0, noise_std=0.01), extra)
+    direct = float(np.sqrt(np.mean((post.predict(X, return_var=False)[0] - y) ** 2)))
+    assert _fit_rmse(post, X, y) == pytest.approx(direct, rel=1e-9)

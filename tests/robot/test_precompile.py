@@ -115,5 +115,6 @@ def test_the_replays_part_compiles_none_of_the_second_process_kernels(tmp_path: 
     subprocess.run([sys.executable, "-c", code], env=env, check=True, timeout=600)
     compiled = _robot_cache_files(cache)
     assert any(n.startswith("collision.bounded_sweep") for n in compiled), compiled
-    # the FK step they share (chain._mul, a few lines) is compiled by both
+    # its joint-origin sweep (and the FK step it shares, chain._mul) loads from the second
+    # process's cache when that is there first, as here not
     assert not any(n.startswith(("ik.", "chain.chain_")) for n in compiled), compiled

@@ -455,6 +455,19 @@ def _checked(record: DimFit, errors: tuple[float, float] | None) -> DimFit:
     return dataclasses.replace(record, error_mean=errors[0], error_std=errors[1])
 
 
+def _fit_rmse(post: GPPosterior | HilbertPosterior, X: np.ndarray, y: np.ndarray) -> float:
+    """RMSE [target units] of the posterior mean at the training inputs X against y. For an
+    exact posterior from its weights alone: (K_f + (sigma_n^2 + jitter) I + diag(extra)) alpha
+    = y, so y - K_f alpha = (sigma_n^2 + jitter + extra) alpha, without forming K_f again
+    (an m x m kernel and its product: 3-4 ms per dimension at m = 1 000)."""
+    if isinstance(post, GPPosterior):
+        noise = post.hyper.noise_std**2 + post.jitter
+        if post.extra is not None:
+            noise = noise + post.extra
+        return float(np.sqrt(np.mean((noise * post.alpha) ** 2)))
+    return float(np.sqrt(np.mean((post.predict(X, return_var=False)[0] - y) ** 2)))
+
+
 def _fit_dim(job: _Job, d: int) -> tuple[GPPosterior | HilbertPosterior, DimFit, _Check | None]:
     """Fit dimension d: its posterior, its fit record and, for a reduced-rank posterior, the
     error estimate still to run (``_self_consistency``: its fields are NaN until then)."""
@@ -515,7 +528,7 @@ def _fit_dim(job: _Job, d: int) -> tuple[GPPosterior | HilbertPosterior, DimFit,
         post = fit.posterior
         rec["log_marginal_likelihood"] = fit.log_marginal_likelihood
         converged, message = fit.converged, fit.message
-    rmse = float(np.sqrt(np.mean((post.predict(job.Xin, return_var=False)[0] - y) ** 2)))
+    rmse = _fit_rmse(post, job.Xin, y)
     record = DimFit(
         hyper=post.hyper, fit_rmse=rmse, start=start,
         bounds={k: b[k] for k in s.optimize}, optimized=tuple(k for k in HYPER_NAMES
