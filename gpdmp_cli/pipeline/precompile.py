@@ -44,13 +44,18 @@ WAIT_S = 300.0
 def _kernels(part: str = "all") -> list:
     """The dispatchers a replay with robots calls (their callees are compiled with them): the
     second process's part ("arms": the IK and the tool sweep, which the replay needs first,
-    and the collision check's joint-origin sweep, compiled first so that it is in the cache
-    when the replay gets to its own part), the replay's own ("collision": the collision
-    check's pair sweep, compiled by ``compile_collision`` while the second process compiles
-    the IK), or "all"."""
+    and the collision check's joint-origin sweep and box distance, compiled first so that
+    they are in the cache when the replay gets to its own part), the replay's own
+    ("collision": the collision check's pair sweep, compiled by ``compile_collision`` while
+    the second process compiles the IK), or "all"."""
     from gpdmp_cli.robot import chain, collision, ik
 
-    arms = [ik._track_chain, chain.chain_tool_sweep, collision._chain_points]
+    arms = [
+        ik._track_chain,
+        chain.chain_tool_sweep,
+        collision._chain_points,
+        collision.box_distance,
+    ]
     check = [collision.bounded_sweep]
     parts: dict[str, list[Any]] = {"arms": arms, "collision": check, "all": arms + check}
     return parts[part]
@@ -83,10 +88,16 @@ def compile_kernels(part: str = "all") -> None:
     from gpdmp_cli.robot.arms import solve_arms
 
     if part in ("arms", "all"):
-        from gpdmp_cli.robot.collision import arm_capsules, arm_points
+        import numpy as np
+
+        from gpdmp_cli.robot.collision import arm_capsules, arm_points, box_distance, environment
 
         team, result, arms, _t = _scene()
         arm_points(arm_capsules(arms[0].robot, arms[0].name), arms[0].q)
+        # the pair sweep's distance to a box, with the types it calls it with (int64 offset,
+        # float64 end points): the replay's pair sweep then loads it from the cache
+        box = environment(None, [(np.zeros(3), np.eye(3), np.ones(3))])
+        box_distance(box, 1, 0.0, 0.0, 2.0, 0.5, 0.5, 2.5)
         ro = result.rollout
         for orientation in ("taught", "hold"):
             team.ik = dataclasses.replace(team.ik, orientation=orientation)
