@@ -6,25 +6,24 @@ On a cold numba cache (after ``pip install``) a replay with robots compiles the 
 compiles under a process-wide lock, so threads cannot share that work, but a second process
 can. ``gpdmp replay`` therefore starts ``python -m gpdmp_cli.pipeline.precompile arms`` as
 soon as it knows the team has arms and their kernels have no cache entry (``cold``); that
-process compiles the IK and the tool sweep (``_kernels("arms")``). The replay compiles the
-rollout kernel meanwhile, simulates, then compiles the collision check's kernels itself
-(``compile_collision``: the two processes' parts take about as long, 8-10 s each of CPU on
-the 2-core machine), and waits for the second process (``Background.wait``) just before the
-IK: by then the IK loads from the cache the second process wrote, instead of compiling for
-seconds more. Numba writes each cache file to a temporary name and renames it, so the two
-processes never see half a file; if the second process fails or is too slow, the replay
-compiles the kernels itself, as without it.
+process compiles the IK (``_kernels("arms")``). The replay compiles the rollout kernel
+meanwhile, simulates, then compiles its own part (``compile_own``: the collision check's pair
+sweep and the tools' FK sweep), and waits for the second process (``Background.wait``) just
+before the IK: by then the IK loads from the cache the second process wrote, instead of
+compiling for seconds more. Numba writes each cache file to a temporary name and renames it,
+so the two processes never see half a file; if the second process fails or is too slow, the
+replay compiles the kernels itself, as without it.
 
-Both parts run the real code paths (``robot.arms.solve_arms`` and
-``robot.clearance.check_collisions``) on a short synthetic scene of two KUKA LWR 4+
-(``robot.joint_scene``), with the orientation held and taught, so they compile exactly the
-signatures a replay uses; ``tests/robot/test_precompile.py`` checks that a replay after them
-compiles none of the arms' kernels again.
+Both parts run the real code paths (``robot.ik.solve_point`` and ``solve_trajectory`` as
+``robot.arms`` calls them, with the orientation taught and held; ``robot.clearance.
+check_collisions``; ``robot.models.tool_positions``) on a short synthetic scene of two KUKA
+LWR 4+ (``robot.joint_scene``), so they compile exactly the signatures a replay uses;
+``tests/robot/test_precompile.py`` checks that a replay after them compiles none of the arms'
+kernels again.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import os
 import subprocess
 import sys
@@ -43,21 +42,17 @@ WAIT_S = 300.0
 
 def _kernels(part: str = "all") -> list:
     """The dispatchers a replay with robots calls (their callees are compiled with them): the
-    second process's part ("arms": the IK and the tool sweep, which the replay needs first,
-    and the collision check's joint-origin sweep and box distance, compiled first so that
-    they are in the cache when the replay gets to its own part), the replay's own
-    ("collision": the collision check's pair sweep, compiled by ``compile_collision`` while
-    the second process compiles the IK), or "all"."""
+    second process's part ("arms": the IK, and first the collision check's joint-origin sweep
+    and box distance, so that they are in the cache when the replay needs them), the replay's
+    own ("own": the collision check's pair sweep and the tools' FK sweep, compiled by
+    ``compile_own`` while the second process compiles the IK), or "all". The parts take about
+    as long (4-6 s each of CPU on the 2-core machine, with the replay kernel before the
+    replay's)."""
     from gpdmp_cli.robot import chain, collision, ik
 
-    arms = [
-        ik._track_chain,
-        chain.chain_tool_sweep,
-        collision._chain_points,
-        collision.box_distance,
-    ]
-    check = [collision.bounded_sweep]
-    parts: dict[str, list[Any]] = {"arms": arms, "collision": check, "all": arms + check}
+    arms = [collision._chain_points, collision.box_distance, ik._track_chain]
+    own = [collision.bounded_sweep, chain.chain_tool_sweep]
+    parts: dict[str, list[Any]] = {"arms": arms, "own": own, "all": arms + own}
     return parts[part]
 
 
@@ -71,51 +66,63 @@ def cold(part: str = "all") -> bool:
         return False
 
 
-def _scene(fk: bool = True) -> Any:
-    """``robot.joint_scene.facing_pair`` of SAMPLES samples (its FK only with ``fk``)."""
+def _scene() -> Any:
+    """``robot.joint_scene.facing_pair`` of SAMPLES samples, without its tools' FK (the
+    collision check reads the joints)."""
     import numpy as np
 
     from gpdmp_cli.robot.joint_scene import facing_pair
 
     q = np.array([0.0, 0.3, 0.0, -1.2, 0.0, 0.9, 0.0])
-    return facing_pair(q, q + 0.1, SAMPLES, 1e-3, fk=fk)
+    return facing_pair(q, q + 0.1, SAMPLES, 1e-3, fk=False)
 
 
 def compile_kernels(part: str = "all") -> None:
-    """Call every kernel of ``_kernels(part)``, through the code a replay runs, on the
-    synthetic scene: the IK with the orientation taught and held and the tool sweeps
-    ("arms"), the collision check ("collision")."""
-    from gpdmp_cli.robot.arms import solve_arms
-
+    """Call every kernel of ``_kernels(part)`` through the code a replay runs, on the
+    synthetic scene: "arms" (``_compile_arms``), "own" (``compile_own``) or "all"."""
     if part in ("arms", "all"):
-        import numpy as np
-
-        from gpdmp_cli.robot.collision import arm_capsules, arm_points, box_distance, environment
-
-        team, result, arms, _t = _scene()
-        arm_points(arm_capsules(arms[0].robot, arms[0].name), arms[0].q)
-        # the pair sweep's distance to a box, with the types it calls it with (int64 offset,
-        # float64 end points): the replay's pair sweep then loads it from the cache
-        box = environment(None, [(np.zeros(3), np.eye(3), np.ones(3))])
-        box_distance(box, 1, 0.0, 0.0, 2.0, 0.5, 0.5, 2.5)
-        ro = result.rollout
-        for orientation in ("taught", "hold"):
-            team.ik = dataclasses.replace(team.ik, orientation=orientation)
-            if orientation == "hold":
-                ro.quat = None
-            solve_arms(team, result, parallel=False)
-    if part in ("collision", "all"):
-        compile_collision()
+        _compile_arms()
+    if part in ("own", "all"):
+        compile_own()
 
 
-def compile_collision() -> None:
-    """The collision check's kernels (``robot.clearance.check_collisions``) on the synthetic
-    scene's joints; its tools' forward kinematics is not computed, so that no kernel of the
-    second process's part is compiled here too."""
+def _compile_arms() -> None:
+    """The second process's part: the joint-origin sweep and the box distance (with the types
+    the pair sweep calls it with: an int64 offset, float64 end points), then the IK of one
+    arm as ``robot.arms`` solves it: the start (``solve_point``) and the trajectory with the
+    orientation taught and held, to targets from Pinocchio's FK (not the compiled FK sweep,
+    which is the replay's part)."""
+    import numpy as np
+
+    from gpdmp_cli.robot.collision import arm_capsules, arm_points, box_distance, environment
+    from gpdmp_cli.robot.ik import solve_point, solve_trajectory
+    from gpdmp_cli.robot.models import tool_pose
+
+    _team, _result, arms, _t = _scene()
+    arm = arms[0]
+    arm_points(arm_capsules(arm.robot, arm.name), arm.q)
+    box = environment(None, [(np.zeros(3), np.eye(3), np.ones(3))])
+    box_distance(box, 1, 0.0, 0.0, 2.0, 0.5, 0.5, 2.5)
+    poses = [tool_pose(arm.robot, q) for q in arm.q]
+    P = np.array([h.translation for h in poses])
+    R = np.array([h.rotation for h in poses])
+    q0, _, _ = solve_point(arm.robot, P[0], arm.q[0], R_world=R[0])
+    solve_trajectory(arm.robot, P, q0, dt=1e-3, R_world=R)
+    q0, _, _ = solve_point(arm.robot, P[0], arm.q[0], hold_orientation=True)
+    solve_trajectory(arm.robot, P, q0, dt=1e-3, hold_orientation=True)
+
+
+def compile_own() -> None:
+    """The replay's own part: the collision check (``robot.clearance.check_collisions``) on
+    the synthetic scene's joints, and the tools' FK sweep (``robot.models.tool_positions``
+    and ``tool_rotations``)."""
     from gpdmp_cli.robot.clearance import check_collisions
+    from gpdmp_cli.robot.models import tool_positions, tool_rotations
 
-    team, _result, arms, t = _scene(fk=False)
+    team, _result, arms, t = _scene()
     check_collisions(team, arms, t)
+    tool_positions(arms[0].robot, arms[0].q)
+    tool_rotations(arms[0].robot, arms[0].q)
 
 
 def _cores() -> int:

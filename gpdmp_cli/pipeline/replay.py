@@ -41,7 +41,7 @@ from gpdmp_cli.io.atomic import Output, OutputRun, check_folder, write_error
 from gpdmp_cli.io.replay_file import metrics_json, warn_mixed, write_replay, write_text_atomic
 from gpdmp_cli.io.run_ids import file_sha256, run_id_of
 from gpdmp_cli.pipeline.checked_model import read_checked_model
-from gpdmp_cli.pipeline.precompile import Background, cold, compile_collision
+from gpdmp_cli.pipeline.precompile import Background, cold, compile_own
 from gpdmp_cli.pipeline.replay_settings import CooperationFlags, check_flags, replay_settings
 from gpdmp_cli.pipeline.replay_text import metrics_table
 
@@ -518,11 +518,11 @@ def _replay(
     arms: list[Any] = [None] * len(team.agents)
     if robots:
         say = lambda line: print(line, file=sys.stderr, flush=True)  # noqa: E731
-        if compiling.running and cold("collision"):  # this process's part (precompile)
+        if compiling.running and cold("own"):  # this process's part (precompile)
             t0 = time.perf_counter()
-            say("compiling the collision check's kernels while a second process compiles the "
-                "IK (once) ...")  # fmt: skip
-            compile_collision()
+            say("compiling the collision check and the tools' FK while a second process "
+                "compiles the IK (once) ...")  # fmt: skip
+            compile_own()
             say(f"... compiled in {time.perf_counter() - t0:.1f} s")
         compiling.wait(say)
         t0 = time.perf_counter()

@@ -106,15 +106,21 @@ def test_the_replay_waits_for_the_second_process(monkeypatch: pytest.MonkeyPatch
 
 
 @pytest.mark.slow
-def test_the_replays_part_compiles_none_of_the_second_process_kernels(tmp_path: Path) -> None:
-    """The replay compiles the collision check's kernels while the second process compiles the
-    IK and the tool sweep (``precompile``'s docstring): its part must not compile those too."""
+@pytest.mark.parametrize(
+    ("part", "theirs"), [("own", ("ik.",)), ("arms", ("collision.bounded", "chain.chain_"))]
+)
+def test_each_part_compiles_none_of_the_others_kernels(
+    tmp_path: Path, part: str, theirs: tuple[str, ...]
+) -> None:
+    """The replay compiles its own part while the second process compiles the IK
+    (``precompile``'s docstring): neither compiles the other's main kernels. (The joint-origin
+    sweep and the FK step they share, chain._mul, load from the second's cache when that is
+    there first, as here not.)"""
     cache = tmp_path / "numba-cache"
     env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
-    code = "from gpdmp_cli.pipeline.precompile import compile_collision; compile_collision()"
+    code = f"from gpdmp_cli.pipeline.precompile import compile_kernels; compile_kernels({part!r})"
     subprocess.run([sys.executable, "-c", code], env=env, check=True, timeout=600)
     compiled = _robot_cache_files(cache)
-    assert any(n.startswith("collision.bounded_sweep") for n in compiled), compiled
-    # its joint-origin sweep (and the FK step it shares, chain._mul) loads from the second
-    # process's cache when that is there first, as here not
-    assert not any(n.startswith(("ik.", "chain.chain_")) for n in compiled), compiled
+    mine = "collision.bounded_sweep" if part == "own" else "ik._track_chain"
+    assert any(n.startswith(mine) for n in compiled), compiled
+    assert not any(n.startswith(theirs) for n in compiled), compiled
