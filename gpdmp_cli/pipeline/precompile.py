@@ -1,4 +1,4 @@
-"""The arms' compiled kernels (IK, the FK sweeps, the collision check), compiled in a second
+"""The arms' compiled kernels (the IK, the collision check), compiled in a second
 process while the replay does what does not need them.
 
 On a cold numba cache (after ``pip install``) a replay with robots compiles the rollout kernel
@@ -8,16 +8,16 @@ can. ``gpdmp replay`` therefore starts ``python -m gpdmp_cli.pipeline.precompile
 soon as it knows the team has arms and their kernels have no cache entry (``cold``); that
 process compiles the IK (``_kernels("arms")``). The replay compiles the rollout kernel
 meanwhile, simulates, then compiles its own part (``compile_own``: the collision check's pair
-sweep and the tools' FK sweep), and waits for the second process (``Background.wait``) just
-before the IK: by then the IK loads from the cache the second process wrote, instead of
-compiling for seconds more. Numba writes each cache file to a temporary name and renames it,
-so the two processes never see half a file; if the second process fails or is too slow, the
-replay compiles the kernels itself, as without it.
+sweep), and waits for the second process (``Background.wait``) just before the IK: by then
+the IK loads from the cache the second process wrote, instead of compiling for seconds more.
+Numba writes each cache file to a temporary name and renames it, so the two processes never
+see half a file; if the second process fails or is too slow, the replay compiles the kernels
+itself, as without it.
 
 Both parts run the real code paths (``robot.ik.solve_point`` and ``solve_trajectory`` as
-``robot.arms`` calls them, with the orientation taught and held; ``robot.clearance.
-check_collisions``; ``robot.models.tool_positions``) on a short synthetic scene of two KUKA
-LWR 4+ (``robot.joint_scene``), so they compile exactly the signatures a replay uses;
+``robot.arms`` calls them, with the orientation taught and held;
+``robot.clearance.check_collisions``) on a short synthetic scene of two KUKA LWR 4+
+(``robot.joint_scene``), so they compile exactly the signatures a replay uses;
 ``tests/robot/test_precompile.py`` checks that a replay after them compiles none of the arms'
 kernels again.
 """
@@ -44,14 +44,12 @@ def _kernels(part: str = "all") -> list:
     """The dispatchers a replay with robots calls (their callees are compiled with them): the
     second process's part ("arms": the IK, and first the collision check's joint-origin sweep
     and box distance, so that they are in the cache when the replay needs them), the replay's
-    own ("own": the collision check's pair sweep and the tools' FK sweep, compiled by
-    ``compile_own`` while the second process compiles the IK), or "all". The parts take about
-    as long (4-6 s each of CPU on the 2-core machine, with the replay kernel before the
-    replay's)."""
-    from gpdmp_cli.robot import chain, collision, ik
+    own ("own": the collision check's pair sweep, compiled by ``compile_own`` while the second
+    process compiles the IK), or "all"."""
+    from gpdmp_cli.robot import collision, ik
 
     arms = [collision._chain_points, collision.box_distance, ik._track_chain]
-    own = [collision.bounded_sweep, chain.chain_tool_sweep]
+    own = [collision.bounded_sweep]
     parts: dict[str, list[Any]] = {"arms": arms, "own": own, "all": arms + own}
     return parts[part]
 
@@ -90,8 +88,7 @@ def _compile_arms() -> None:
     """The second process's part: the joint-origin sweep and the box distance (with the types
     the pair sweep calls it with: an int64 offset, float64 end points), then the IK of one
     arm as ``robot.arms`` solves it: the start (``solve_point``) and the trajectory with the
-    orientation taught and held, to targets from Pinocchio's FK (not the compiled FK sweep,
-    which is the replay's part)."""
+    orientation taught and held, to targets from Pinocchio's FK."""
     import numpy as np
 
     from gpdmp_cli.robot.collision import arm_capsules, arm_points, box_distance, environment
@@ -114,15 +111,12 @@ def _compile_arms() -> None:
 
 def compile_own() -> None:
     """The replay's own part: the collision check (``robot.clearance.check_collisions``) on
-    the synthetic scene's joints, and the tools' FK sweep (``robot.models.tool_positions``
-    and ``tool_rotations``)."""
+    the synthetic scene's joints. (The tools' poses come from the IK, ``IKResult.tool``: a
+    replay compiles no FK sweep.)"""
     from gpdmp_cli.robot.clearance import check_collisions
-    from gpdmp_cli.robot.models import tool_positions, tool_rotations
 
     team, _result, arms, t = _scene()
     check_collisions(team, arms, t)
-    tool_positions(arms[0].robot, arms[0].q)
-    tool_rotations(arms[0].robot, arms[0].q)
 
 
 def _cores() -> int:

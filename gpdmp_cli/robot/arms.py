@@ -22,7 +22,7 @@ from gpdmp_cli.core.team.replay import ReplayResult
 from gpdmp_cli.robot.avoid import Avoidance
 from gpdmp_cli.robot.clearance import CollisionCheck, avoidance, check_collisions
 from gpdmp_cli.robot.ik import solve_point, solve_trajectory, unreachable_report
-from gpdmp_cli.robot.models import RobotModel, load_robot, tool_positions, tool_rotations
+from gpdmp_cli.robot.models import RobotModel, load_robot
 
 
 @dataclass(frozen=True, eq=False)
@@ -160,6 +160,8 @@ def _solve_arm(
         robot, x, q0, dt=result.settings.dt, hold_orientation=hold, tol=ik.tolerance,
         max_iter=ik.max_iterations, R_world=R, avoid=avoid,
     )  # fmt: skip
+    tool = res.tool
+    assert tool is not None  # solve_trajectory's result has it
     return ArmReplay(
         name=agent.name,
         robot=robot,
@@ -168,11 +170,13 @@ def _solve_arm(
         converged=res.converged,
         at_limit=res.at_limit,
         velocity_exceeded=res.velocity_exceeded,
-        p_tool=tool_positions(robot, res.q),
+        # the tool pose from the IK's last FK of each sample (the same arithmetic as
+        # tool_positions(robot, res.q)): no second sweep, 0.12 s per arm on Exp 2
+        p_tool=np.ascontiguousarray(tool[:, :, 3]),
         report=unreachable_report(res, result.rollout.t, agent.name, ik.tolerance),
         # the reached orientation, for a model that has one (a position-only replay skips the
         # rotation sweep: 0.15 s and 45 MB per arm on Exp 2)
-        quat_tool=None if quat is None else quat_from_matrix(tool_rotations(robot, res.q)),
+        quat_tool=None if quat is None else quat_from_matrix(np.ascontiguousarray(tool[:, :, :3])),
         orientation_error=res.orientation_error,
         avoided=res.avoided,
     )

@@ -59,7 +59,10 @@ class IKResult:
     angle <= angle_tol when held); at_limit (T,): a joint sits at a position limit;
     velocity_exceeded (T,): some |q_k - q_{k-1}| / dt above the velocity limit (sample 0 is
     compared with q_init); iterations (T,): DLS steps taken; avoided (T,): the null-space
-    avoidance moved the arm at that sample (``robot.avoid``; None: no avoidance asked for).
+    avoidance moved the arm at that sample (``robot.avoid``; None: no avoidance asked for);
+    tool (T, 3, 4): the tool pose [R | p] (world, [m]) at q, from the iteration's last forward
+    kinematics (the same arithmetic as ``robot.models.tool_positions`` and ``tool_rotations``
+    of q: no second sweep).
     """
 
     q: np.ndarray
@@ -70,6 +73,7 @@ class IKResult:
     velocity_exceeded: np.ndarray
     iterations: np.ndarray
     avoided: np.ndarray | None = None
+    tool: np.ndarray | None = None
 
 
 @njit(cache=True, nogil=True)
@@ -162,21 +166,22 @@ def _iterate(placements, axes, tool, P, k, q, R_des, par, lims, n, min_iter, H, 
 
 @njit(cache=True, nogil=True)
 def _track_chain(placements, axes, tool, P, q, R_des, par, lims, n_first, max_iter, min_iter,
-                 predictor, Q, res, conv, its):  # fmt: skip  # pragma: no cover (compiled)
+                 predictor, Q, res, conv, its, Ht):  # fmt: skip  # pragma: no cover (compiled)
     """``_track``'s loop on a ``robot.chain`` (its FK and Jacobian compiled too): fills Q,
-    res, conv, its; q (nq,) is the start and is overwritten. R_des (T or 1, 3, 3): the target
-    rotation of each sample (one for all when it has one)."""
+    res, conv, its, Ht; q (nq,) is the start and is overwritten. R_des (T or 1, 3, 3): the
+    target rotation of each sample (one for all when it has one)."""
     nq = q.shape[0]
     track_on(placements, axes, tool, P, q, R_des, par, lims, n_first, max_iter, min_iter,
-             predictor, Q, res, conv, its, np.empty((4, 4)), np.empty((6, nq)), np.empty(2),
-             dls_scratch())  # fmt: skip
+             predictor, Q, res, conv, its, Ht, np.empty((4, 4)), np.empty((6, nq)),
+             np.empty(2), dls_scratch())  # fmt: skip
 
 
 @njit(cache=True, nogil=True)
 def track_on(placements, axes, tool, P, q, R_des, par, lims, n_first, max_iter, min_iter,
-             predictor, Q, res, conv, its, H, J, out, S):  # fmt: skip  # pragma: no cover
+             predictor, Q, res, conv, its, Ht, H, J, out, S):  # fmt: skip  # pragma: no cover
     """``_track_chain`` on the caller's scratch (nothing allocated): H (4, 4), J (6, nq), out
-    (2,), S ``dls_scratch`` (the online IK keeps them in its state)."""
+    (2,), S ``dls_scratch`` (the online IK keeps them in its state). Ht (T, 3, 4) <- the tool
+    pose at each sample's q (the last FK of its iteration), or (0, 3, 4): not asked for."""
     for k in range(P.shape[0]):
         if predictor and k >= 2 and conv[k - 1] and conv[k - 2]:
             _predict(q, Q[k - 1], Q[k - 2], lims)
@@ -187,17 +192,22 @@ def track_on(placements, axes, tool, P, q, R_des, par, lims, n_first, max_iter, 
             Q[k, i] = q[i]
         res[0, k] = out[0]
         res[1, k] = out[1]
+        if Ht.shape[0] > 0:  # H is the FK of q: the iteration ends on one
+            for r in range(3):
+                for c in range(4):
+                    Ht[k, r, c] = H[r, c]
 
 
 @njit(cache=True, nogil=True)
 def _track_avoiding(placements, axes, tool, P, q, R_des, par, lims, n_first, max_iter, min_iter,
-                    predictor, Q, res, conv, its, flange, pairs, other, caps, other_r, link_r,
+                    predictor, Q, res, conv, its, Ht, flange, pairs, other, caps, other_r, link_r,
                     env, av_par, av_acc, av_band, avoided):  # fmt: skip  # pragma: no cover
     """``_track_chain`` with the null-space avoidance of ``robot.avoid`` before each
     sample's iteration: pairs .. link_r, env an ``Avoidance``, av_par = (influence distance,
     margin, most null-space motion per joint and step [rad]), av_acc (nq,) [rad]: the most the
     null-space step may change per step and joint, av_band (nq,) [rad]: how far from a joint
-    limit its target starts to shrink; avoided (T,) <- the samples where it moved the arm.
+    limit its target starts to shrink; avoided (T,) <- the samples where it moved the arm;
+    Ht as ``track_on``'s.
     The null-space motion replaces the previous step's in the predictor's extrapolation, so
     that the swivel runs at its own speed, not at the sum of all earlier ones."""
     nq = q.shape[0]
@@ -236,6 +246,10 @@ def _track_avoiding(placements, axes, tool, P, q, R_des, par, lims, n_first, max
             Q[k, i] = q[i]
         res[0, k] = out[0]
         res[1, k] = out[1]
+        if Ht.shape[0] > 0:  # H is the FK of q: the iteration ends on one
+            for r in range(3):
+                for c in range(4):
+                    Ht[k, r, c] = H[r, c]
 
 
 def _check_q(robot: RobotModel, q_init: np.ndarray) -> np.ndarray:
@@ -290,12 +304,14 @@ def _check_settings(
 @dataclass(frozen=True, eq=False)
 class _Track:
     """What the per-sample loop found: q (T, nq) [rad]; error (2, T): tool position error [m]
-    and angle [rad] (NaN when not held); converged (T,); iterations (T,): DLS steps."""
+    and angle [rad] (NaN when not held); converged (T,); iterations (T,): DLS steps; tool
+    (T, 3, 4): the tool pose at q (``IKResult``)."""
 
     q: np.ndarray
     error: np.ndarray
     converged: np.ndarray
     iterations: np.ndarray
+    tool: np.ndarray
     avoided: np.ndarray | None = None
 
 
@@ -322,6 +338,7 @@ def _track(
     res = np.empty((2, T))
     conv = np.zeros(T, dtype=bool)
     its = np.zeros(T, dtype=np.int64)
+    Ht = np.empty((T, 3, 4))
     chain = chain_of(m, fid)
     if avoid is not None and chain is None:
         raise IKError(f"robot {robot.name!r} is not a serial chain: no collision avoidance")
@@ -331,15 +348,15 @@ def _track(
         av_par = np.array([avoid.margin + INFLUENCE, avoid.margin, speed * dt])
         avoided = np.zeros(T, dtype=bool)
         _track_avoiding(*chain, P, q, R_des, par, lims, n_first, max_iter, min_iter, predictor,
-                        Q, res, conv, its, np.ascontiguousarray(avoid.flange), avoid.pairs,
+                        Q, res, conv, its, Ht, np.ascontiguousarray(avoid.flange), avoid.pairs,
                         np.ascontiguousarray(avoid.other, dtype=float), avoid.other_caps,
                         avoid.other_radius, avoid.link_radius, avoid.env, av_par, accel * dt * dt,
                         2.0 * speed * speed / (2.0 * accel), avoided)  # fmt: skip
-        return _Track(Q, res, conv, its, avoided)
+        return _Track(Q, res, conv, its, Ht, avoided)
     if chain is not None:  # the whole loop compiled (robot.chain); the same iteration
         _track_chain(*chain, P, q, R_des, par, lims, n_first, max_iter, min_iter, predictor,
-                     Q, res, conv, its)  # fmt: skip
-        return _Track(Q, res, conv, its)
+                     Q, res, conv, its, Ht)  # fmt: skip
+        return _Track(Q, res, conv, its, Ht)
     out = np.empty(2)
     S = dls_scratch()
     for k in range(T):
@@ -356,7 +373,8 @@ def _track(
         Q[k] = q
         res[:, k] = out
         its[k] = it
-    return _Track(Q, res, conv, its)
+        Ht[k] = H[:3]  # the FK of q: the iteration ends on one
+    return _Track(Q, res, conv, its, Ht)
 
 
 def solve_trajectory(
@@ -422,6 +440,7 @@ def solve_trajectory(
         velocity_exceeded=np.any(dQ > robot.velocity_limit, axis=1),
         iterations=track.iterations,
         avoided=track.avoided,
+        tool=track.tool,
     )
     if on_unreachable == "raise":
         msg = unreachable_report(result, np.arange(P.shape[0]) * dt, agent or robot.name, tol)

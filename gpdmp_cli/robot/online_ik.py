@@ -28,7 +28,7 @@ from gpdmp_cli.robot.ik import _predict, dls_scratch, track_on
 
 FIELDS = ("placements", "axes", "tool", "q", "q1", "q2", "lims", "par", "P", "R", "Q", "res",
           "conv", "its", "k", "conv1", "conv2", "max_iter", "taught", "x", "rot", "qm", "meas",
-          "H", "J", "out", "T", "M", "e", "r", "A")  # fmt: skip
+          "H", "J", "out", "T", "M", "e", "r", "A", "Ht")  # fmt: skip
 
 
 @structref.register
@@ -49,7 +49,7 @@ def arm_state(**fields: Any) -> ArmState:
     nq = fields["q"].shape[0]
     T, M, e, r, A = dls_scratch()
     fields.update(H=np.empty((4, 4)), J=np.empty((6, nq)), out=np.empty(2), T=T, M=M, e=e, r=r,
-                  A=A)  # fmt: skip
+                  A=A, Ht=np.empty((0, 3, 4)))  # fmt: skip
     return ArmState(*(fields[k] for k in FIELDS))
 
 
@@ -69,7 +69,7 @@ def solve(a):  # pragma: no cover (compiled)
     a.conv[0] = False
     S = (a.T, a.M, a.e, a.r, a.A)
     track_on(a.placements, a.axes, a.tool, a.P, a.q, a.R, a.par, a.lims, n, a.max_iter, 1,
-             False, a.Q, a.res, a.conv, a.its, a.H, a.J, a.out, S)  # fmt: skip
+             False, a.Q, a.res, a.conv, a.its, a.Ht, a.H, a.J, a.out, S)  # fmt: skip
     nq = a.q.shape[0]
     for j in range(nq):
         a.q2[j] = a.q1[j]

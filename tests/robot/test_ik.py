@@ -52,6 +52,33 @@ def test_fk_of_ik_reproduces_the_trajectory(robot, hold):
         assert np.isnan(r.orientation_error).all()
 
 
+@pytest.mark.parametrize("avoiding", [False, True])
+def test_the_tool_pose_of_the_ik_is_the_fk_of_its_joints(robot, avoiding):
+    """``IKResult.tool``, from the iteration's last FK, against Pinocchio's FK of the joints
+    and against the compiled sweep (``tool_positions``, which the replay used before)."""
+    M0 = tool_pose(robot, robot.q_neutral)
+    P = curve(M0.translation, duration=0.5)
+    avoid = None
+    if avoiding:  # the avoiding loop (robot.avoid), here from a floor 5 m down: never near
+        from gpdmp_cli.robot.avoid import FLOOR, Avoidance
+        from gpdmp_cli.robot.collision import arm_capsules, environment
+
+        caps = arm_capsules(robot, "a")
+        n = robot.nq
+        avoid = Avoidance(
+            pairs=np.array([[n - 1, FLOOR, 0]], dtype=np.int64), other=np.zeros((1, 0, 3)),
+            other_caps=np.zeros((0, 2), dtype=np.int64), other_radius=np.zeros(0),
+            link_radius=np.asarray(caps.radii[:n]), flange=caps.flange,
+            env=environment(-5.0, []), margin=0.05,
+        )  # fmt: skip
+    r = solve_trajectory(robot, P, robot.q_neutral, dt=DT, avoid=avoid)
+    assert r.tool is not None and r.tool.shape == (P.shape[0], 3, 4)
+    for k in range(0, P.shape[0], 50):
+        H = tool_pose(robot, r.q[k]).homogeneous
+        assert_allclose(r.tool[k], H[:3], atol=1e-12)
+    assert np.array_equal(r.tool[:, :, 3], tool_positions(robot, r.q))  # the same arithmetic
+
+
 @settings(max_examples=examples(20), deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), name=st.sampled_from(ROBOT_NAMES))
 def test_solve_point_reaches_nearby_reachable_points(seed, name):
