@@ -467,7 +467,7 @@ def replay_files(
     cache on first use), apply ``opts``, check every output and the Rerun sink, simulate, solve
     the arms, then publish every file together (``io.atomic.OutputRun``: replay.h5, metrics,
     .rrd, joint CSVs, one run id), stream to a live Rerun viewer, and ``echo`` the metrics.
-    On a cold numba cache the arms' kernels compile in a second process meanwhile
+    On a cold numba cache the IK compiles in a second process meanwhile
     (``pipeline.precompile``)."""
     compiling = Background()
     try:

@@ -7,10 +7,11 @@ What numba compiles when (each kernel once per installation, then loaded from it
 
 - ``gpdmp record``: the smoother (``core.demos.smoothing``);
 - ``gpdmp train``: the GP fit's kernels (``core.gp``) and the predictor table's;
-- ``gpdmp replay``: the replay kernel (``core.team.rollout_kernel``), then with robots the IK
-  (``robot.ik._track_chain``, ``robot.chain``'s FK sweep) and the collision check
-  (``robot.collision``) — on a cold cache in a second process that starts with the replay
-  (``pipeline.precompile``; here, with step 1); ``robot.ik._track_avoiding`` only when a pair
+- ``gpdmp replay``: the replay kernel (``core.team.rollout_kernel``; a team with pose links
+  has its own), then with robots the IK (``robot.ik._track_chain``) and the collision check
+  (``robot.collision``) — on a cold cache the IK in a second process that starts with the
+  replay, while the replay compiles the collision check's pair sweep (``pipeline.precompile``;
+  here, the second process starts with step 1); ``robot.ik._track_avoiding`` only when a pair
   comes closer than [ik] min_distance (collision avoidance), so not here;
 - ``Team.step`` (online): ``core.team.online_kernel`` and ``robot.online_ik``, on first use.
 """
