@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 import os
 import sys
 import time
@@ -517,7 +518,7 @@ def _replay(
     _check_finite(team, result)
     arms: list[Any] = [None] * len(team.agents)
     if robots:
-        say = lambda line: print(line, file=sys.stderr, flush=True)  # noqa: E731
+        say = functools.partial(print, file=sys.stderr, flush=True)
         if compiling.running and cold("own"):  # this process's part (precompile)
             t0 = time.perf_counter()
             say("compiling the collision check and the tools' FK while a second process "

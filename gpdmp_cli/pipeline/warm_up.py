@@ -46,7 +46,8 @@ def warm_up(echo: Callable[[str], None]) -> list[tuple[str, float]]:
             replay_files(model[0], opts)
 
     steps: list[tuple[str, Callable[[], object]]] = [
-        ("the replay kernels (with and without pose links)", lambda: warm_rollout(pose=True)),
+        ("the replay kernels (with and without pose links)",
+         lambda: (warm_rollout(pose=False), warm_rollout(pose=True))),
         ("the bundled Exp 2: record and train (smoother, GP fit)",
          lambda: model.append(prepare_bundled(echo))),
         ("the arms' IK and the collision check (a 1 s replay of Exp 2)", replay_short),

@@ -174,8 +174,7 @@ def _solve_arm(
         # tool_positions(robot, res.q)): no second sweep, 0.12 s per arm on Exp 2
         p_tool=np.ascontiguousarray(tool[:, :, 3]),
         report=unreachable_report(res, result.rollout.t, agent.name, ik.tolerance),
-        # the reached orientation, for a model that has one (a position-only replay skips the
-        # rotation sweep: 0.15 s and 45 MB per arm on Exp 2)
+        # the reached orientation, for a model that has one (a position-only replay keeps none)
         quat_tool=None if quat is None else quat_from_matrix(np.ascontiguousarray(tool[:, :, :3])),
         orientation_error=res.orientation_error,
         avoided=res.avoided,

@@ -369,9 +369,9 @@ def rollout(
 
 
 def warm_up(pose: bool = False) -> float:
-    """Compile (or load from cache) the rollout kernel of a team without pose links, and with
-    ``pose`` that of a team with them too (``rollout_kernel._loop``: the pose terms are
-    compiled only into the second); returns the time it took [s]."""
+    """Compile (or load from cache) the rollout kernel of a team without pose links, or with
+    ``pose`` that of a team with them (``rollout_kernel._loop``: the pose terms are compiled
+    only into the second); returns the time it took [s]."""
     from gpdmp_cli.core.gp.phase_table import PhaseTable
 
     t0 = time.perf_counter()
@@ -398,8 +398,7 @@ def warm_up(pose: bool = False) -> float:
         scheme="none",
     )
     packed = pack_team([AgentDynamics(DmpParams(), tb)], coop, np.zeros((1, 1)))
-    for any_pose in (False, True) if pose else (False,):
-        # the same arrays: a pose-link kernel on a team without one takes none of its terms
-        team = replace(packed, links=packed.links._replace(any_pose=any_pose))
-        rollout_packed(team, np.zeros((1, 1)), np.zeros((1, 1)), np.zeros(1), 0.002, 0.001)
+    # the same arrays for both: a pose-link kernel on a team without one takes none of its terms
+    team = replace(packed, links=packed.links._replace(any_pose=pose))
+    rollout_packed(team, np.zeros((1, 1)), np.zeros((1, 1)), np.zeros(1), 0.002, 0.001)
     return time.perf_counter() - t0
