@@ -139,6 +139,21 @@ def _dls_step(J, H, target, R_des, q, lims, par, out, do_step, force, S):  # pra
     return False
 
 
+@njit(cache=True, nogil=True)
+def _record(k, q, out, H, Q, res, Ht):  # pragma: no cover (compiled)
+    """Sample k's result: Q[k] <- q, res[:, k] <- out, and Ht[k] <- H[:3] when Ht has rows (H
+    is the FK of q: the iteration ends on one). Element by element: a row assignment (Q[k] =
+    q) makes numba compile its shape-mismatch message, 3 s of string code."""
+    for i in range(q.shape[0]):
+        Q[k, i] = q[i]
+    res[0, k] = out[0]
+    res[1, k] = out[1]
+    if Ht.shape[0] > 0:
+        for r in range(3):
+            for c in range(4):
+                Ht[k, r, c] = H[r, c]
+
+
 @njit(cache=True)
 def _predict(q, q1, q2, lims):  # pragma: no cover (compiled)
     """q <- clip(2 q1 - q2), in place."""
@@ -188,14 +203,7 @@ def track_on(placements, axes, tool, P, q, R_des, par, lims, n_first, max_iter, 
         n = n_first if k == 0 else max_iter
         _iterate(placements, axes, tool, P, k, q, R_des, par, lims, n, min_iter, H, J, out, conv,
                  its, False, S)  # fmt: skip
-        for i in range(q.shape[0]):  # not Q[k] = q: its shape check compiles string code (3 s)
-            Q[k, i] = q[i]
-        res[0, k] = out[0]
-        res[1, k] = out[1]
-        if Ht.shape[0] > 0:  # H is the FK of q: the iteration ends on one
-            for r in range(3):
-                for c in range(4):
-                    Ht[k, r, c] = H[r, c]
+        _record(k, q, out, H, Q, res, Ht)
 
 
 @njit(cache=True, nogil=True)
@@ -242,14 +250,7 @@ def _track_avoiding(placements, axes, tool, P, q, R_des, par, lims, n_first, max
         n = n_first if k == 0 else max_iter
         _iterate(placements, axes, tool, P, k, q, R_des, par, lims, n, min_iter, H, J, out, conv,
                  its, not moved, S)  # fmt: skip
-        for i in range(q.shape[0]):  # not Q[k] = q: its shape check compiles string code (3 s)
-            Q[k, i] = q[i]
-        res[0, k] = out[0]
-        res[1, k] = out[1]
-        if Ht.shape[0] > 0:  # H is the FK of q: the iteration ends on one
-            for r in range(3):
-                for c in range(4):
-                    Ht[k, r, c] = H[r, c]
+        _record(k, q, out, H, Q, res, Ht)
 
 
 def _check_q(robot: RobotModel, q_init: np.ndarray) -> np.ndarray:
