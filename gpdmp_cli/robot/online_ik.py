@@ -11,7 +11,8 @@ cycle count, conv1, conv2 the previous two cycles' convergence, max_iter, taught
 x (3+,), rot (3, 3): the team's commanded position and rotation of this arm (views of its
 state: the target of a cycle); qm (nq,) measured joint angles [rad] and meas (7,) their tool
 pose (``measured_pose``); H (4, 4), J (6, nq), out (2,), T, M, e, r, A: the DLS iteration's
-scratch (``robot.ik.track_on``, ``dls_scratch``), so that a cycle allocates nothing.
+scratch (``robot.ik.track_on``, ``dls_scratch``), so that a cycle allocates nothing; Ht
+(0, 3, 4): no tool pose recorded (a cycle's is H).
 """
 
 from __future__ import annotations
