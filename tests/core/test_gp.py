@@ -380,3 +380,53 @@ def test_the_fit_rmse_from_the_weights_is_that_of_the_mean_at_the_data(hetero: b
     post = gp.posterior(X, y, Hyper(lengthscale=0.1, signal_std=1.0, noise_std=0.01), extra)
     direct = float(np.sqrt(np.mean((post.predict(X, return_var=False)[0] - y) ** 2)))
     assert _fit_rmse(post, X, y) == pytest.approx(direct, rel=1e-9)
+
+
+# --- columns sharing one factorisation (``posteriors``) -----------------------------------
+
+
+def _columns() -> tuple[np.ndarray, list[np.ndarray], list[Hyper]]:
+    """Three target columns on one input set: the first two with the data-derived kind of
+    hyperparameters (the same l, sigma_n = sigma_f / 100, sigma_f their RMS), the third with
+    another length-scale."""
+    rng = np.random.default_rng(7)
+    X = np.sort(rng.uniform(0.0, 10.0, 300))
+    ys = [78.3 * np.sin(X), 34.29 * np.cos(0.7 * X), np.sin(3.0 * X)]
+    hs = []
+    for y, ell in zip(ys, (0.9, 0.9, 0.4), strict=True):
+        s = float(np.sqrt(np.mean(y**2)))
+        hs.append(Hyper(lengthscale=ell, signal_std=s, noise_std=1e-2 * s))
+    return X, ys, hs
+
+
+def test_columns_with_one_kernel_up_to_scale_share_a_factor_and_match_their_own_fits() -> None:
+    """The reference of each column is its own posterior (K_y factorised as it stands) and
+    scikit-learn's; the shared columns' factors are one factor scaled by sigma_f."""
+    X, ys, hs = _columns()
+    posts = gp.posteriors(X, ys, hs, [None] * 3)
+    own = [gp.posterior(X, y, h) for y, h in zip(ys, hs, strict=True)]
+    a, b, c = posts
+    # one factor: L_b / sigma_f,b is L_a / sigma_f,a; the third column has its own
+    assert_allclose(a.L / hs[0].signal_std, b.L / hs[1].signal_std, rtol=0, atol=1e-15)
+    assert np.array_equal(c.L, own[2].L) and np.array_equal(c.alpha, own[2].alpha)
+    assert gp.kernel_ratio(a, b) == pytest.approx((hs[1].signal_std / hs[0].signal_std) ** 2)
+    assert gp.kernel_ratio(a, c) is None
+    Xs = np.linspace(-2.0, 12.0, 57)
+    for p, q, h, y in zip(posts, own, hs, ys, strict=True):
+        mean, var = p.predict(Xs)
+        ref_mean, ref_var = q.predict(Xs)
+        assert_allclose(mean, ref_mean, rtol=1e-9, atol=1e-9 * h.signal_std)
+        assert_allclose(var, ref_var, rtol=0, atol=1e-9 * h.signal_std**2)
+        assert p.log_marginal_likelihood == pytest.approx(q.log_marginal_likelihood, rel=1e-10)
+        sk = GaussianProcessRegressor(_sk_kernel(h), alpha=0.0, optimizer=None)
+        sk_mean = sk.fit(X[:, None], y).predict(Xs[:, None])
+        assert_allclose(mean, sk_mean, rtol=1e-7, atol=1e-7 * h.signal_std)
+
+
+def test_a_noise_ratio_off_by_more_than_rounding_is_not_shared() -> None:
+    X, ys, hs = _columns()
+    h1 = Hyper(hs[0].lengthscale, hs[1].signal_std, hs[1].noise_std * (1.0 + 1e-12))
+    a, b = gp.posteriors(X, ys[:2], [hs[0], h1], [None, None])
+    assert gp.kernel_ratio(a, b) is None
+    own = gp.posterior(X, ys[1], h1)
+    assert np.array_equal(b.L, own.L) and np.array_equal(b.alpha, own.alpha)

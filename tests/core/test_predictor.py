@@ -338,3 +338,39 @@ def test_rollout_interpolation_matches_table() -> None:
     # central difference: error ~ dt^2/6 |z'''|; z''' ~ f'' ~ f (gamma/(tau l))^2 <= 1e2 f for
     # l = 0.1: ~1e-4 sigma_f. A wrong table, tail or index in the compiled twin is O(sigma_f).
     assert np.all(np.max(np.abs(f_est - mean[1:-1]), axis=0) <= 1e-3 * sf)
+
+
+def test_posteriors_sharing_a_kernel_tabulate_as_each_would_alone() -> None:
+    """``table_from_gp`` evaluates columns with one kernel up to sigma_f^2 (``gp.posteriors``
+    factorised them once) with one evaluator; the reference is each column tabulated from its
+    own posterior alone. A table of a column on its own is what it was before the grouping:
+    its evaluator is that column's."""
+    from gpdmp_cli.core.gp.posterior_derivatives import grouped_evaluators
+
+    rng = np.random.default_rng(5)
+    X = np.sort(rng.uniform(-4.6, 0.0, 400))
+    ys = [60.0 * np.sin(2.0 * X), 25.0 * np.cos(3.0 * X)]
+    hs = [Hyper(lengthscale=0.3, signal_std=s, noise_std=s / 100) for s in (60.0, 25.0)]
+    posts = gp.posteriors(X, ys, hs, [None, None])
+    groups = grouped_evaluators(posts)
+    assert [g.members for g in groups] == [(0, 1)]
+    shared = table_from_gp(posts)
+    alone = [table_from_gp([gp.posterior(X, y, h)]) for y, h in zip(ys, hs, strict=True)]
+    for d, t in enumerate(alone):
+        assert (t.lo, t.h, t.mean.shape[0]) == (shared.lo, shared.h, shared.mean.shape[0])
+        for name in ("mean", "dmean", "std", "dstd"):
+            ref = getattr(t, name)[:, 0]
+            assert_allclose(getattr(shared, name)[:, d], ref, rtol=0,
+                            atol=1e-9 * np.max(np.abs(ref)), err_msg=f"dim {d} {name}")  # fmt: skip
+    # a column with a kernel of its own (another noise ratio) has its own evaluator, bit for
+    # bit the one it has alone
+    from gpdmp_cli.core.gp.posterior_derivatives import derivative_evaluator
+
+    c = gp.posterior(X, np.sin(5.0 * X), Hyper(lengthscale=0.3, signal_std=1.0, noise_std=0.05))
+    groups = grouped_evaluators([posts[0], c, posts[1]])
+    assert [g.members for g in groups] == [(0, 2), (1,)]
+    u = np.linspace(-6.0, 1.0, 333)
+    got = groups[1](u)
+    ref = derivative_evaluator(c)(u)
+    for k in range(4):
+        assert np.array_equal(np.squeeze(got[k]), ref[k])

@@ -51,6 +51,7 @@ from gpdmp_cli.core.gp.gp import (
     default_start,
     fit_gp,
     posterior,
+    posteriors,
 )
 from gpdmp_cli.core.gp.hilbert import (
     GramCache,
@@ -359,6 +360,8 @@ def _fit_dims(
     dimensions are independent: they are fitted on all cores (numba and LAPACK release the
     GIL; one BLAS thread each), and each error estimate is queued as soon as its fit is done,
     so that 3 dimensions on 2 cores do not leave one core idle for a whole dimension."""
+    if not job.post_hilbert and not job.settings.optimize:
+        return _fixed_exact(job, dims)
     workers = min(len(dims), os.cpu_count() or 1)
     if workers <= 1:
         done = [_fit_dim(job, d) for d in dims]
@@ -377,6 +380,21 @@ def _fit_dims(
             _checked(results[d][1], checks[d].result() if d in checks else None) for d in dims
         )
     return [results[d][0] for d in dims], records
+
+
+def _fixed_exact(
+    job: _Job, dims: Sequence[int]
+) -> tuple[list[GPPosterior | HilbertPosterior], tuple[DimFit, ...]]:
+    """``_fit_dims`` of exact posteriors at fixed hyperparameters: one ``posteriors`` call,
+    in which dimensions with the same kernel up to sigma_f (the data-derived defaults: l from
+    the inputs, sigma_n = sigma_f / 100) share one factorisation. In this thread: the O(m^3)
+    work left is one factorisation per distinct kernel (two threads in scipy's LAPACK
+    wrappers, which hold the GIL, ran slower than one)."""
+    starts = {d: _start(job, d) for d in dims}
+    posts = posteriors(job.Xin, [job.Y[:, d] for d in dims],
+                       [starts[d].start for d in dims], [starts[d].ex for d in dims])  # fmt: skip
+    done = [_fit_dim(job, d, starts[d], p) for d, p in zip(dims, posts, strict=True)]
+    return [p for p, _, _ in done], tuple(r for _, r, _ in done)
 
 
 #: A dimension "does not move" when the range of its positions over every demonstration is
@@ -468,9 +486,20 @@ def _fit_rmse(post: GPPosterior | HilbertPosterior, X: np.ndarray, y: np.ndarray
     return float(np.sqrt(np.mean((post.predict(X, return_var=False)[0] - y) ** 2)))
 
 
-def _fit_dim(job: _Job, d: int) -> tuple[GPPosterior | HilbertPosterior, DimFit, _Check | None]:
-    """Fit dimension d: its posterior, its fit record and, for a reduced-rank posterior, the
-    error estimate still to run (``_self_consistency``: its fields are NaN until then)."""
+@dataclass(frozen=True)
+class _Start:
+    """Dimension d's search space: its start (or fixed) hyperparameters, bounds b of every
+    name, the smoother floors raised into b, its extra noise variances ex (m,) or None."""
+
+    start: Hyper
+    b: dict[str, tuple[float, float]]
+    floors: tuple[str, ...]
+    ex: np.ndarray | None
+
+
+def _start(job: _Job, d: int) -> _Start:
+    """Dimension d's :class:`_Start`: data-derived bounds, raised to the smoother's floors,
+    replaced by the configured ones; the start from them unless given."""
     s = job.settings
     y = job.Y[:, d]
     derived = default_bounds(job.Xin, y)
@@ -491,6 +520,20 @@ def _fit_dim(job: _Job, d: int) -> tuple[GPPosterior | HilbertPosterior, DimFit,
     start_default = default_start(job.Xin, y, b)
     start = Hyper(**{k: (job.given[k][d] or getattr(start_default, k)) for k in HYPER_NAMES})
     ex = None if job.extra is None else job.extra[:, d]
+    return _Start(start, b, tuple(floors), ex)
+
+
+def _fit_dim(
+    job: _Job, d: int, st: _Start | None = None, fixed: GPPosterior | None = None
+) -> tuple[GPPosterior | HilbertPosterior, DimFit, _Check | None]:
+    """Fit dimension d: its posterior, its fit record and, for a reduced-rank posterior, the
+    error estimate still to run (``_self_consistency``: its fields are NaN until then).
+    st: its :class:`_Start` if made already; fixed: its exact posterior at st.start when
+    nothing is optimised (made with the other dimensions', ``_fixed_exact``)."""
+    s = job.settings
+    y = job.Y[:, d]
+    st = st or _start(job, d)
+    start, b, floors, ex = st.start, st.b, st.floors, st.ex
     rng = np.random.default_rng(RESTART_SEED)
     rec: dict[str, Any] = {}
     check: _Check | None = None
@@ -522,7 +565,11 @@ def _fit_dim(job: _Job, d: int) -> tuple[GPPosterior | HilbertPosterior, DimFit,
                 "search_basis_size": hp.M,
             }
         converged, message = res.converged, res.message
-    else:  # method "exact", or a fixed-hyperparameter exact posterior
+    elif fixed is not None:
+        post = fixed
+        rec["log_marginal_likelihood"] = post.log_marginal_likelihood
+        converged, message = True, "no optimisation"
+    else:  # method "exact": the search of the exact likelihood
         fit = fit_gp(job.Xin, y, start, s.optimize, {k: b[k] for k in s.optimize}, s.restarts,
                      extra=ex, rng=rng)  # fmt: skip
         post = fit.posterior

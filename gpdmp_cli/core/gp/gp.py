@@ -47,7 +47,7 @@ re-exports the names of the modules it is built on, ::
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -76,8 +76,10 @@ __all__ = [
     "default_bounds",
     "default_start",
     "fit_gp",
+    "kernel_ratio",
     "log_marginal_likelihood",
     "posterior",
+    "posteriors",
     "se_kernel",
 ]
 
@@ -203,24 +205,120 @@ def posterior(
     X: (m,) inputs [GP-input units]; y: (m,) targets [target units]; extra: (m,) per-sample
     noise variances added to sigma_n^2 (heteroscedastic noise) or None. Returns a
     :class:`GPPosterior`. Raises FitError on bad data or when K + sigma_n^2 I cannot be
-    factorised even with jitter up to 1e-6 sigma_f^2.
+    factorised even with jitter up to 1e-6 sigma_f^2. One column of :func:`posteriors`.
     """
-    X, y = check_data(X, y)
+    return posteriors(X, [y], [hyper], [extra])[0]
+
+
+def posteriors(
+    X: np.ndarray,
+    ys: Sequence[np.ndarray],
+    hypers: Sequence[Hyper],
+    extras: Sequence[np.ndarray | None],
+) -> list[GPPosterior]:
+    """:func:`posterior` of several target columns on the same inputs X, one per
+    (y, hyper, extra) in order.
+
+    Columns whose K_y are the same up to their signal variance, K_y = sigma_f^2 (E + (r +
+    jitter') I + diag(extra) / sigma_f^2) with E = exp(-D^2 / (2 l^2)) and r = (sigma_n /
+    sigma_f)^2 (equal l, and r and extra / sigma_f^2 within SHARE_RTOL: a multi-output fit
+    at fixed data-derived or given hyperparameters), share one kernel matrix and one O(m^3)
+    factorisation: the first one's K_y is factorised as it stands, as [RW2006] Alg. 2.1
+    l.2, and column i, with K_y = rho K_y,first (rho = sigma_f,i^2 / sigma_f,first^2), has L
+    = sqrt(rho) L_first and alpha = (L_first L_first^T)^-1 y / rho. A column equal in
+    sigma_f to the first (rho = 1) is therefore bit for bit its own fit.
+    """
+    X, _ = check_data(X, ys[0])
     m = X.shape[0]
-    extra = check_extra(extra, m)
-    E = se_kernel(X, X, hyper.lengthscale, 1.0)
-    L, jitter = cholesky_with_jitter(
-        E, np.empty_like(E), sq(hyper.signal_std), sq(hyper.noise_std), extra
-    )
-    del E
-    if L is None:
-        raise FitError(_fail_message(m, hyper))
-    alpha, info = lapack.dpotrs(L, y, lower=1)  # [RW2006] Alg. 2.1 l.3: alpha = L^T \ (L \ y)
-    if info != 0 or not np.all(np.isfinite(alpha)):
-        raise FitError(_fail_message(m, hyper))
-    for a in (X, y, L, alpha):
-        a.flags.writeable = False
-    return GPPosterior(X=X, y=y, hyper=hyper, L=L, alpha=alpha, jitter=float(jitter), extra=extra)
+    cols = []
+    for y, hyper, extra in zip(ys, hypers, extras, strict=True):
+        y = check_data(X, y)[1]
+        extra = check_extra(extra, m)
+        sf2 = sq(hyper.signal_std)
+        r = sq(hyper.noise_std / hyper.signal_std) if math.isfinite(sf2) and sf2 > 0 else math.nan
+        unit = None if extra is None or not math.isfinite(r) else extra / sf2
+        cols.append((y, hyper, extra, sf2, r, unit))
+    out: list[GPPosterior | None] = [None] * len(cols)
+    for group in _unit_groups(cols):
+        _, h0, extra0, sf2_0, _, _ = cols[group[0]]
+        E = se_kernel(X, X, h0.lengthscale, 1.0)
+        L, jitter0 = cholesky_with_jitter(E, np.empty_like(E), sf2_0, sq(h0.noise_std), extra0)
+        del E
+        if L is None:
+            raise FitError(_fail_message(m, h0))
+        for k, i in enumerate(group):
+            y, hyper, extra, sf2, _, _ = cols[i]
+            rho = sf2 / sf2_0  # K_y of column i = rho K_y of the first (1.0 for the first)
+            alpha, info = lapack.dpotrs(L, y, lower=1)  # Alg. 2.1 l.3: L^T \ (L \ y)
+            alpha /= rho
+            if info != 0 or not np.all(np.isfinite(alpha)):
+                raise FitError(_fail_message(m, hyper))
+            Li = L if k == 0 else L * (hyper.signal_std / h0.signal_std)
+            out[i] = GPPosterior(X=X, y=y, hyper=hyper, L=Li, alpha=alpha,
+                                 jitter=float(jitter0 * rho), extra=extra)  # fmt: skip
+        for i in group:  # read-only once every column has its copy of the factor
+            post = out[i]
+            assert post is not None
+            for a in (post.y, post.L, post.alpha):
+                a.flags.writeable = False
+    X.flags.writeable = False
+    return [p for p in out if p is not None]
+
+
+#: Unit matrices of :func:`posteriors` within this relative difference share a factorisation:
+#: float64's rounding of sigma_n / sigma_f (the default sigma_n = sigma_f / 100 of two
+#: dimensions differs by an ulp in one case in twenty), far below the factorisation's own
+#: backward error (~m eps |K_y|).
+SHARE_RTOL = 4e-16
+
+
+def _close(a: float | np.ndarray, b: float | np.ndarray) -> bool:
+    return bool(np.all(np.abs(np.subtract(a, b)) <= SHARE_RTOL * np.abs(b)))
+
+
+def _same_unit(h: Hyper, r: float, unit: np.ndarray | None, h0: Hyper, r0: float,
+               unit0: np.ndarray | None) -> bool:  # fmt: skip
+    return (
+        math.isfinite(r) and math.isfinite(r0) and h.lengthscale == h0.lengthscale
+        and _close(r, r0)
+        and ((unit is None and unit0 is None)
+             or (unit is not None and unit0 is not None and _close(unit, unit0)))
+    )  # fmt: skip
+
+
+def _unit_groups(cols: list[tuple]) -> list[list[int]]:
+    """Indices of the columns of :func:`posteriors` grouped by their unit matrix: the same
+    length-scale, and r and extra / sigma_f^2 equal within SHARE_RTOL; a column with no
+    finite r is a group of its own."""
+    groups: list[list[int]] = []
+    for i, (_, h, _, _, r, unit) in enumerate(cols):
+        for g in groups:
+            _, h0, _, _, r0, unit0 = cols[g[0]]
+            if _same_unit(h, r, unit, h0, r0, unit0):
+                g.append(i)
+                break
+        else:
+            groups.append([i])
+    return groups
+
+
+def kernel_ratio(a: GPPosterior, b: GPPosterior) -> float | None:
+    """rho = sigma_f,b^2 / sigma_f,a^2 when b's K_y is rho times a's (the same inputs,
+    length-scale, and noise ratio, extra noise and jitter relative to sigma_f^2, within
+    SHARE_RTOL: the columns :func:`posteriors` factorised once), else None. Then b's
+    latent variance is rho times a's, and b's mean is a's kernel row times rho alpha_b."""
+    sa, sb = sq(a.hyper.signal_std), sq(b.hyper.signal_std)
+    if not (math.isfinite(sa) and sa > 0 and math.isfinite(sb) and sb > 0):
+        return None
+    if not (a.X is b.X or np.array_equal(a.X, b.X)):
+        return None
+    ra, rb = (sq(p.hyper.noise_std / p.hyper.signal_std) for p in (a, b))
+    ua = None if a.extra is None else a.extra / sa
+    ub = None if b.extra is None else b.extra / sb
+    if not (_same_unit(b.hyper, rb, ub, a.hyper, ra, ua)
+            and _close(b.jitter / sb, a.jitter / sa)):  # fmt: skip
+        return None
+    return sb / sa
 
 
 @dataclass(frozen=True)

@@ -11,15 +11,20 @@ evaluators, chosen by :func:`derivative_evaluator`:
 - :class:`HilbertGP`, a reduced-rank posterior (``core.gp.hilbert``): O(M^2) per point, from the
   (M, M) factor alone.
 
-Each is a callable x (q,) -> (mean, dmean/dx, V, dV/dx), each (q,).
+Each is a callable x (q,) -> (mean, dmean/dx, V, dV/dx), each (q,). :func:`grouped_evaluators`
+gives exact posteriors whose kernels agree up to sigma_f^2 (``core.gp.gp.posteriors``
+factorised them once) one evaluator: their variance once, their means as columns.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from dataclasses import dataclass
+
 import numpy as np
 from scipy.linalg import solve_triangular
 
-from gpdmp_cli.core.gp.gp import GPPosterior
+from gpdmp_cli.core.gp.gp import GPPosterior, kernel_ratio
 from gpdmp_cli.core.gp.gp_data import rms
 from gpdmp_cli.core.gp.hilbert import (
     Basis,
@@ -52,20 +57,23 @@ class WindowedGP:
     (MEAN_REACH; K^-1 y can oscillate, so no smaller window; see PERFORMANCE.md).
     """
 
-    def __init__(self, post: GPPosterior) -> None:
+    def __init__(self, post: GPPosterior, alphas: Sequence[np.ndarray] | None = None) -> None:
         order = np.argsort(post.X, kind="stable")
         self.X = post.X[order]
         self.alpha = post.alpha[order]
+        self.alphas = None if alphas is None else [a[order] for a in alphas]
         self.Kinv = post.inverse()[np.ix_(order, order)]
         self.ell = post.hyper.lengthscale
         self.sf2 = post.hyper.signal_std**2
         self.sn2 = post.hyper.noise_std**2
 
     def __call__(self, u: np.ndarray, chunk: int = 128) -> tuple[np.ndarray, ...]:
-        """u (q,) sorted ascending -> mean, dmean/du, var, dvar/du, each (q,)."""
+        """u (q,) sorted ascending -> mean, dmean/du, var, dvar/du, each (q,) (mean and
+        dmean (q, g) for g alphas)."""
         q = u.shape[0]
-        mean = np.empty(q)
-        dmean = np.empty(q)
+        cols = [self.alpha] if self.alphas is None else self.alphas
+        mean = np.empty((q, len(cols)))
+        dmean = np.empty_like(mean)
         var = np.empty(q)
         dvar = np.empty(q)
         reach = VARIANCE_REACH * self.ell
@@ -78,8 +86,9 @@ class WindowedGP:
             diff = uc[:, None] - self.X[None, j0:j1]
             ks = self.sf2 * np.exp(-0.5 * (diff / self.ell) ** 2)
             dks = -diff / self.ell**2 * ks
-            mean[a:b] = ks @ self.alpha[j0:j1]  # eq. (9)
-            dmean[a:b] = dks @ self.alpha[j0:j1]
+            for j, alpha in enumerate(cols):  # a column at a time: each as when alone
+                mean[a:b, j] = ks @ alpha[j0:j1]  # eq. (9)
+                dmean[a:b, j] = dks @ alpha[j0:j1]
             i0 = int(np.searchsorted(self.X, uc[0] - reach, side="left"))
             i1 = int(np.searchsorted(self.X, uc[-1] + reach, side="right"))
             if i1 > i0:
@@ -91,6 +100,8 @@ class WindowedGP:
                 var[a:b] = self.sf2
                 dvar[a:b] = 0.0
         np.maximum(var, 0.0, out=var)
+        if self.alphas is None:
+            return mean[:, 0], dmean[:, 0], var, dvar
         return mean, dmean, var, dvar
 
 
@@ -105,9 +116,12 @@ class ExpandedGP:
     point instead of O(m^2) per point, and the variance in the backward-stable form of
     [RW2006] Alg. 2.1 l.5-6 (an explicit K^-1 loses it when sigma_n << sigma_f).
     basis: :func:`~gpdmp_cli.core.gp.hilbert.posterior_basis` at :func:`expansion_cutoff`.
+    alphas: g weight columns (m,) in place of post.alpha (``grouped_evaluators``), or None.
     """
 
-    def __init__(self, post: GPPosterior, basis: Basis) -> None:
+    def __init__(
+        self, post: GPPosterior, basis: Basis, alphas: Sequence[np.ndarray] | None = None
+    ) -> None:
         h = post.hyper
         self.basis = basis
         self.hyper = h
@@ -118,25 +132,33 @@ class ExpandedGP:
         KX = sn * (s2 / np.sqrt(self.basis.half_width))  # (m, M): k(X_i, x) = KX[i] . sin(j t)
         # phi_j(x) = sin(j t(x)) / sqrt(L): the 1 / sqrt(L) of phi(x) goes into u and W.
         self.u = (KX.T @ post.alpha) / np.sqrt(self.basis.half_width)
+        self.us = (
+            None if alphas is None else [(KX.T @ a) / np.sqrt(basis.half_width) for a in alphas]
+        )
         B = solve_triangular(post.L, KX, lower=True, check_finite=False, overwrite_b=True)
         self.W = (B.T @ B) / self.basis.half_width
 
     def __call__(self, x: np.ndarray, chunk: int = 8192) -> tuple[np.ndarray, ...]:
-        """x (q,) -> mean, dmean/dx, var, dvar/dx, each (q,); the prior beyond
-        TAIL_LENGTHSCALES from the data (as exact there as the table's tails)."""
+        """x (q,) -> mean, dmean/dx, var, dvar/dx, each (q,) (mean and dmean (q, g) for
+        g alphas); the prior beyond TAIL_LENGTHSCALES from the data (as exact there as
+        the table's tails)."""
         q = x.shape[0]
-        out = [np.empty(q) for _ in range(4)]
+        us = [self.u] if self.us is None else self.us
+        out = [np.empty((q, len(us))) for _ in range(2)] + [np.empty(q) for _ in range(2)]
         bs = self.basis
         om = bs.omega
         for i0 in range(0, q, chunk):
             sl = slice(i0, min(q, i0 + chunk))
             sn, cs = features(bs.angle(x[sl]), bs.n)
             dcs = cs * om
-            out[0][sl] = sn @ self.u
-            out[1][sl] = dcs @ self.u
+            for j, u in enumerate(us):  # a column at a time: each as when alone
+                out[0][sl, j] = sn @ u
+                out[1][sl, j] = dcs @ u
             Ws = sn @ self.W
             out[2][sl] = self.sf2 - np.einsum("ij,ij->i", Ws, sn)
             out[3][sl] = -2.0 * np.einsum("ij,ij->i", Ws, dcs)
+        if self.us is None:
+            out[0], out[1] = out[0][:, 0], out[1][:, 0]
         return prior_beyond_tails(out, x, self.x_lo, self.x_hi, self.hyper)
 
 
@@ -160,13 +182,69 @@ def expansion_cutoff(post: GPPosterior) -> float:
 
 def derivative_evaluator(
     post: GPPosterior | HilbertPosterior,
+    alphas: Sequence[np.ndarray] | None = None,
+    cutoff: float | None = None,
 ) -> WindowedGP | ExpandedGP | HilbertGP:
     """The evaluator of ``post``: :class:`HilbertGP` for a reduced-rank posterior; for an exact
     one :class:`ExpandedGP` while its basis has at most EXPANSION_MAX_RATIO functions per
-    training sample, else :class:`WindowedGP`."""
+    training sample, else :class:`WindowedGP`. alphas: g weight columns (m,) in place of
+    post.alpha (exact only); cutoff: the expansion's w_M l (default :func:`expansion_cutoff`)."""
     if isinstance(post, HilbertPosterior):
+        if alphas is not None:
+            raise ValueError("a reduced-rank posterior takes no weight columns")
         return HilbertGP(post)
-    basis = posterior_basis(post.X, post.hyper, expansion_cutoff(post))
+    basis = posterior_basis(post.X, post.hyper, cutoff or expansion_cutoff(post))
     if basis.n <= EXPANSION_MAX_RATIO * post.m:
-        return ExpandedGP(post, basis)
-    return WindowedGP(post)
+        return ExpandedGP(post, basis, alphas)
+    return WindowedGP(post, alphas)
+
+
+@dataclass(frozen=True)
+class EvaluatorGroup:
+    """One evaluator for the posteriors ``members`` (indices into the caller's list), whose
+    K_y are rho times the first one's (``core.gp.gp.kernel_ratio``). Called with x (q,), it
+    returns mean, dmean (q, g) of each member, and the first one's var, dvar (q,): member j's
+    are rho[j] times them."""
+
+    evaluator: WindowedGP | ExpandedGP | HilbertGP
+    members: tuple[int, ...]
+    rho: np.ndarray
+
+    def __call__(self, x: np.ndarray) -> tuple[np.ndarray, ...]:
+        mean, dmean, var, dvar = self.evaluator(x)
+        if len(self.members) == 1:
+            return mean[:, None], dmean[:, None], var, dvar
+        return mean, dmean, var, dvar
+
+
+def grouped_evaluators(posts: Sequence[GPPosterior | HilbertPosterior]) -> list[EvaluatorGroup]:
+    """The evaluators of ``posts`` (every index in one group): exact posteriors with the same
+    kernel up to sigma_f^2 (as ``core.gp.gp.posteriors`` factorises them) share one, which
+    computes the latent variance once and the means of all of them from its kernel rows
+    (mean_j = k_0(x, X) rho_j alpha_j), at the largest expansion cutoff of the members. A
+    group of one is :func:`derivative_evaluator` of its posterior, bit for bit."""
+    heads: list[list[int]] = []
+    rhos: list[list[float]] = []
+    for i, p in enumerate(posts):
+        for g, rho in zip(heads, rhos, strict=True):
+            a = posts[g[0]]
+            ratio = (kernel_ratio(a, p) if isinstance(a, GPPosterior)
+                     and isinstance(p, GPPosterior) else None)  # fmt: skip
+            if ratio is not None:
+                g.append(i)
+                rho.append(ratio)
+                break
+        else:
+            heads.append([i])
+            rhos.append([1.0])
+    out = []
+    for g, rho in zip(heads, rhos, strict=True):
+        head = posts[g[0]]
+        if len(g) == 1:
+            ev = derivative_evaluator(head)
+        else:  # kernel_ratio groups exact posteriors only
+            exact = [p for i in g if isinstance(p := posts[i], GPPosterior)]
+            alphas = [r * p.alpha for p, r in zip(exact, rho, strict=True)]
+            ev = derivative_evaluator(exact[0], alphas, max(expansion_cutoff(p) for p in exact))
+        out.append(EvaluatorGroup(ev, tuple(g), np.array(rho)))
+    return out

@@ -40,7 +40,7 @@ from gpdmp_cli.core.gp.gp import GPPosterior
 # prior; defined in core.gp.hilbert, whose posterior interval (PREDICT_REACH) is derived from it.
 from gpdmp_cli.core.gp.hilbert import TAIL_LENGTHSCALES, HilbertPosterior
 from gpdmp_cli.core.gp.phase_table import PhaseTable, hermite
-from gpdmp_cli.core.gp.posterior_derivatives import derivative_evaluator
+from gpdmp_cli.core.gp.posterior_derivatives import grouped_evaluators
 from gpdmp_cli.errors import FitError
 
 __all__ = [
@@ -113,7 +113,8 @@ class _PosteriorColumns:
         extra_var: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None,
         rest_gate: tuple[float, float] | None = None,
     ) -> None:
-        self.evaluators = [derivative_evaluator(p) for p in posts]
+        self.groups = grouped_evaluators(posts)
+        self.n = len(posts)
         self.grid = grid
         self.sn = noise_std
         self.extra_var = extra_var
@@ -121,16 +122,22 @@ class _PosteriorColumns:
 
     def __call__(self, s_log: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         u, du = self.grid.to_input(s_log)
-        workers = min(len(self.evaluators), os.cpu_count() or 1)
-        if workers > 1:  # the dimensions on all cores (LAPACK and the sums release the GIL)
+        workers = min(len(self.groups), os.cpu_count() or 1)
+        if workers > 1:  # the groups on all cores (LAPACK and the sums release the GIL)
             with ThreadPoolExecutor(max_workers=workers) as pool:
-                cols = list(pool.map(lambda w: w(u), self.evaluators))
+                cols = list(pool.map(lambda w: w(u), self.groups))
         else:
-            cols = [w(u) for w in self.evaluators]
-        mean = np.stack([c[0] for c in cols], axis=1)
-        dmean = np.stack([c[1] for c in cols], axis=1) * du[:, None]
-        var = np.stack([c[2] for c in cols], axis=1)
-        dvar = np.stack([c[3] for c in cols], axis=1) * du[:, None]
+            cols = [w(u) for w in self.groups]
+        q = u.shape[0]
+        mean, dmean, var, dvar = (np.empty((q, self.n)) for _ in range(4))
+        for g, (m, dm, v, dv) in zip(self.groups, cols, strict=True):
+            idx = list(g.members)
+            mean[:, idx] = m
+            dmean[:, idx] = dm
+            var[:, idx] = v[:, None] * g.rho
+            dvar[:, idx] = dv[:, None] * g.rho
+        dmean *= du[:, None]
+        dvar *= du[:, None]
         if self.extra_var is not None:
             v, dv = self.extra_var(s_log)
             var = var + v
