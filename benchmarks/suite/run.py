@@ -50,6 +50,7 @@ FULL: dict[str, Any] = {
     "replay_repeats": 5,
     "peer_repeats": 5,  # [6]
     "peer_opt_repeats": 3,
+    "peer_pairs": 15,  # interleaved rounds of gpdmp fixed (both posteriors) and the peer
     "mem_m": 60000,  # [7]
     "mem_replay_s": 100.0,
     "team_s": 100.0,  # [8]
@@ -71,6 +72,7 @@ QUICK: dict[str, Any] = {
     "replay_repeats": 3,
     "peer_repeats": 3,
     "peer_opt_repeats": 1,
+    "peer_pairs": 5,
     "mem_replay_s": 10.0,
     "team_repeats": 1,
     "startup_repeats": 3,

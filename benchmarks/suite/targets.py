@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from suite.sections.exact_size import AUTO_ROW, SK_ROW, lml_equal_or_better, lml_tolerance
 from suite.sections.fit_vs_m import DIRECT_ERROR_MAX_M
-from suite.sections.peer import FIXED_HILBERT_ROW, FIXED_ROW, MP_ROW, OPT_ROW
+from suite.sections.peer import FIXED_ROW, MP_ROW, OPT_ROW
 from suite.tables import error_summary
 
 ERROR_TARGET = 1e-3  # [signal_std]
@@ -125,12 +125,15 @@ def _peer(peer: dict) -> list[Target]:
                            fx["total_s"] <= 3 * mp["total_s"],
                            f"{1e3 * fx['total_s']:.1f} ms vs {1e3 * mp['total_s']:.1f} ms "
                            f"({fx['total_s'] / mp['total_s']:.2f}x)"))  # fmt: skip
-        for name, row in (("default", fx), ('method = "hilbert"', rows.get(FIXED_HILBERT_ROW))):
-            if row is not None:  # issue 23: no slower than the peer on its own ground
-                out.append(_target(f"gpdmp fixed ({name}) <= 1.0x movement_primitives' time",
-                                   row["total_s"] <= mp["total_s"],
-                                   f"{1e3 * row['total_s']:.1f} ms vs {1e3 * mp['total_s']:.1f} "
-                                   f"ms ({row['total_s'] / mp['total_s']:.2f}x)"))  # fmt: skip
+        inter = peer.get("interleaved") or {}
+        for name, key in (("default", "default"), ('method = "hilbert"', "hilbert")):
+            r = inter.get(key)
+            if r is not None:  # issue 23: no slower than the peer on its own ground
+                out.append(_target(f"gpdmp fixed ({name}) <= 1.0x movement_primitives' time "
+                                   "(interleaved rounds, median ratio)", r["median_ratio"] <= 1.0,
+                                   f"{r['median_ms']:.1f} ms vs {inter['peer']['median_ms']:.1f} "
+                                   f"ms, {r['median_ratio']:.2f}x (rounds {min(r['ratios']):.2f}-"
+                                   f"{max(r['ratios']):.2f}x)"))  # fmt: skip
         rmse = f"{fx['rmse']:.2e} vs {mp['rmse']:.2e}"
         out.append(_target("gpdmp (fixed) lower RMSE than movement_primitives",
                            fx["rmse"] < mp["rmse"], rmse))  # fmt: skip

@@ -5,6 +5,7 @@ RMSE [unit] to the demonstration. Runs in this process (numba compile excluded).
 
 from __future__ import annotations
 
+import statistics
 from typing import Any
 
 import numpy as np
@@ -107,6 +108,47 @@ def _mp_row(cfg: dict, demo) -> dict:
             "rmse": rmse_to_demo(Tm, Ym, demo)}  # fmt: skip
 
 
+def _interleaved(cfg: dict, demo, p) -> dict[str, dict]:
+    """Issue 23's comparison: rounds of gpdmp fixed train + replay (the default posterior and
+    ``method = "hilbert"``) and movement_primitives' imitate + open_loop, one after the other
+    in a rotating order, so that the machine's drift (here up to 1.7x within minutes) moves
+    all three alike. {name: {"ratios": per-round time / the peer's, "median_ratio",
+    "median_ms"}} for "default" and "hilbert", and {"median_ms"} for the peer."""
+    from movement_primitives.dmp import DMP
+
+    from gpdmp_cli.core.dmp.train import train_agent
+    from gpdmp_cli.core.team.cooperation import Cooperation
+    from gpdmp_cli.core.team.rollout import AgentDynamics, rollout
+
+    coop = Cooperation(n_agents=1, links=np.zeros((0, 2), dtype=np.int64),
+                       distance=np.zeros(0), weight=np.zeros(0), scheme="none")  # fmt: skip
+
+    def gpdmp(method: str) -> None:
+        mdl = train_agent("a", [demo], p, hyper={}, optimize=frozenset(), method=method)
+        rollout([AgentDynamics(p, mdl.table)], coop, mdl.start[None], (p.tau * mdl.v0)[None],
+                mdl.goal[None], demo.duration, DT)  # fmt: skip
+
+    def peer() -> None:
+        dmp = DMP(n_dims=2, execution_time=demo.duration, dt=DT)
+        dmp.imitate(demo.t, demo.x)
+        dmp.configure(start_y=demo.x[0], goal_y=demo.x[-1])
+        dmp.open_loop()
+
+    runs = {"default": lambda: gpdmp("auto"), "hilbert": lambda: gpdmp("hilbert"),
+            "peer": peer}  # fmt: skip
+    names = list(runs)
+    times: dict[str, list[float]] = {k: [] for k in names}
+    for k in range(cfg["peer_pairs"]):
+        for name in names[k % 3 :] + names[: k % 3]:
+            times[name].append(median_time(runs[name], 1))
+    out: dict[str, dict] = {"peer": {"median_ms": 1e3 * statistics.median(times["peer"])}}
+    for name in ("default", "hilbert"):
+        ratios = [a / b for a, b in zip(times[name], times["peer"], strict=True)]
+        out[name] = {"ratios": ratios, "median_ratio": statistics.median(ratios),
+                     "median_ms": 1e3 * statistics.median(times[name])}  # fmt: skip
+    return out
+
+
 def _print_rows(cfg: dict, D: float, rows: dict[str, dict], mp_status: str) -> None:
     print(
         f"\n[6] single agent, 1 000-sample 2-D curve (min-jerk + bump, unit scale), "
@@ -139,5 +181,17 @@ def bench_peer(cfg: dict) -> dict:
     except Exception as e:  # a missing or broken peer is reported, not fatal
         mp_status = f"not available: {type(e).__name__}: {e}"
     _print_rows(cfg, demo.duration, rows, mp_status)
-    return {"rows": rows, "movement_primitives": mp_status, "gains": {
-        "alpha": p.alpha, "beta": p.beta, "gamma": p.gamma, "tau": p.tau}}  # fmt: skip
+    interleaved = None
+    if mp_status == "ok":
+        interleaved = _interleaved(cfg, demo, p)
+        print(f"  interleaved, {cfg['peer_pairs']} rounds of the three in a rotating order "
+              f"(train + replay; the peer: imitate + open_loop), medians: peer "
+              f"{interleaved['peer']['median_ms']:.2f} ms")  # fmt: skip
+        for name in ("default", "hilbert"):
+            r = interleaved[name]
+            print(f"    gpdmp fixed, {name:<8} {r['median_ms']:7.2f} ms, per-round ratio to the "
+                  f"peer: median {r['median_ratio']:.2f}x (range {min(r['ratios']):.2f}-"
+                  f"{max(r['ratios']):.2f}x)")  # fmt: skip
+    gains = {"alpha": p.alpha, "beta": p.beta, "gamma": p.gamma, "tau": p.tau}
+    return {"rows": rows, "movement_primitives": mp_status, "interleaved": interleaved,
+            "gains": gains}  # fmt: skip
