@@ -68,7 +68,9 @@ Sections
    one scikit-learn ``predict(return_std=True)`` query (m = 1 000, 5 000).
 6. A 1 000-sample 2-D demonstration: gpdmp train (fixed data-derived hyperparameters, and
    optimised) + replay vs movement_primitives' DMP.imitate + open_loop, time and RMSE to the
-   demonstration, both at movement_primitives' gains, dt = 1 ms.
+   demonstration, both at movement_primitives' gains, dt = 1 ms; then rounds of gpdmp fixed
+   (default and reduced-rank posterior) and the peer in a rotating order, whose median
+   per-round ratio is issue 23's target (the peer's own speed moves by 1.6x here).
 7. Peak memory at m = 60 000: train (the fit subprocesses of 1 and 2, VmHWM during the fit)
    and replay (3 agents with the headline's table, 100 s; VmHWM reset just before it).
 8. A 10-agent ring, 1 kHz, 100 s replay: wall time, formation error, goal convergence.
