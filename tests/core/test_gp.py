@@ -430,3 +430,29 @@ def test_a_noise_ratio_off_by_more_than_rounding_is_not_shared() -> None:
     assert gp.kernel_ratio(a, b) is None
     own = gp.posterior(X, ys[1], h1)
     assert np.array_equal(b.L, own.L) and np.array_equal(b.alpha, own.alpha)
+
+
+def test_columns_share_with_extra_noise_in_proportion_and_not_without() -> None:
+    """Per-sample noise variances that scale with sigma_f^2 keep the kernels proportional (one
+    factor); the same variances on both columns do not (a factor each, as their own fits)."""
+    X, ys, hs = _columns()
+    rng = np.random.default_rng(11)
+    e0 = hs[0].noise_std ** 2 * rng.uniform(0.5, 2.0, X.shape[0])
+    rho = (hs[1].signal_std / hs[0].signal_std) ** 2
+    for extra1, shared in ((rho * e0, True), (e0, False)):
+        a, b = gp.posteriors(X, ys[:2], hs[:2], [e0, extra1])
+        assert (gp.kernel_ratio(a, b) is not None) is shared
+        own = gp.posterior(X, ys[1], hs[1], extra1)
+        mean, var = b.predict(X[::7])
+        ref_mean, ref_var = own.predict(X[::7])
+        assert_allclose(mean, ref_mean, rtol=1e-9, atol=1e-9 * hs[1].signal_std)
+        assert_allclose(var, ref_var, rtol=0, atol=1e-9 * hs[1].signal_std ** 2)
+        if not shared:
+            assert np.array_equal(b.alpha, own.alpha)
+
+
+def test_a_signal_variance_that_overflows_is_refused_alone() -> None:
+    X, ys, hs = _columns()
+    huge = Hyper(hs[0].lengthscale, 1e200, 1e198)
+    with pytest.raises(FitError, match="signal_std\\^2 overflows float64"):
+        gp.posteriors(X, ys[:2], [hs[0], huge], [None, None])
