@@ -193,3 +193,75 @@ def test_the_collision_geometry_is_not_drawn(kuka_pair: dict[str, Any]) -> None:
     visual = [e for e in entities if e.startswith("/left/kuka_lwr4/visual_geometries/")]
     assert len(visual) == 15
     assert "/left/tf_static" in entities or any(e.startswith("/left/tf_static") for e in entities)
+
+
+def _columns(cols: Any) -> dict[str, list[Any]]:
+    """{component: one value per row} of a ComponentColumnList."""
+    return {str(c.component_descriptor()): [v[0] for v in c.as_arrow_array().to_pylist()]
+            for c in cols}  # fmt: skip
+
+
+def _assert_same_transforms(ours: Any, rerun_cols: Any, what: str) -> None:
+    """Our Transform3D columns against rerun's: the same frames; translations and quaternions
+    (up to sign: q and -q are one rotation) to rerun's float32 rounding."""
+    a, b = _columns(ours), _columns(rerun_cols)
+    assert sorted(a) == sorted(b), what
+    for name in ("Transform3D:parent_frame", "Transform3D:child_frame"):
+        assert a[name] == b[name], what
+    assert_allclose(a["Transform3D:translation"], b["Transform3D:translation"], rtol=0,
+                    atol=1e-6, err_msg=what)  # fmt: skip
+    qa, qb = np.array(a["Transform3D:quaternion"]), np.array(b["Transform3D:quaternion"])
+    sign = np.where(np.sum(qa * qb, axis=1) < 0, -1.0, 1.0)[:, None]
+    assert_allclose(qa * sign, qb, rtol=0, atol=1e-6, err_msg=what)
+
+
+@pytest.mark.parametrize("name", ROBOT_NAMES)
+def test_joint_transforms_are_rerun_urdf_joints_own(name: str) -> None:
+    """The joint stream's transforms (computed here, vectorised) against rerun's
+    ``UrdfJoint.compute_transform_columns``, unclamped, at values inside and beyond the
+    limits, on every movable joint of the bundled robots."""
+    from gpdmp_cli.viz.rerun.robot import joint_transforms
+
+    robot = load_model(name, BASE)
+    viz = load_robot("left", _scene_arm(robot, _random_q(robot, 3, np.random.default_rng(1))))
+    q = np.random.default_rng(2).uniform(-4.0, 4.0, 40)
+    for joint in viz.joints:
+        t, quat = joint_transforms(joint, q)
+        ours = rr.Transform3D.columns(
+            translation=t, quaternion=quat,
+            parent_frame=[viz.frame_prefix + joint.parent_link] * 40,
+            child_frame=[viz.frame_prefix + joint.child_link] * 40,
+        )  # fmt: skip
+        _assert_same_transforms(ours, joint.compute_transform_columns(q.tolist(), clamp=False),
+                                f"{name} {joint.name}")  # fmt: skip
+
+
+def test_joint_transforms_of_a_prismatic_and_a_fixed_joint_with_turned_origins(tmp_path) -> None:
+    urdf = tmp_path / "slide.urdf"
+    urdf.write_text("""<?xml version="1.0"?>
+<robot name="slide">
+  <link name="base"/><link name="carriage"/><link name="tool"/>
+  <joint name="slide" type="prismatic">
+    <parent link="base"/><child link="carriage"/>
+    <origin xyz="0.1 -0.2 0.3" rpy="0.3 -0.5 1.1"/><axis xyz="1 2 -0.5"/>
+    <limit lower="-0.5" upper="0.5" effort="1" velocity="1"/>
+  </joint>
+  <joint name="mount" type="fixed">
+    <parent link="carriage"/><child link="tool"/><origin xyz="0 0 0.05" rpy="0.2 0 -0.4"/>
+  </joint>
+</robot>
+""")
+    from gpdmp_cli.viz.rerun.robot import joint_transforms
+
+    tree = rr.urdf.UrdfTree.from_file_path(urdf, "a", frame_prefix="a/")
+    q = np.linspace(-0.9, 0.9, 7)  # beyond the limits too: unclamped
+    for joint in tree.joints():
+        values = q if joint.joint_type == "prismatic" else np.zeros(7)
+        t, quat = joint_transforms(joint, values)
+        ours = rr.Transform3D.columns(translation=t, quaternion=quat,
+                                      parent_frame=["a/" + joint.parent_link] * 7,
+                                      child_frame=["a/" + joint.child_link] * 7)  # fmt: skip
+        ref = joint.compute_transform_columns(
+            values.tolist() if joint.num_values else np.zeros((7, 0)), clamp=False
+        )
+        _assert_same_transforms(ours, ref, joint.name)

@@ -66,6 +66,7 @@ class LoadedRobot:
     tree: rr.urdf.UrdfTree
     joints: tuple[rr.urdf.UrdfJoint, ...]
     root_frame: str
+    frame_prefix: str  # of every link's transform frame, "<name>/"
 
 
 def load_robot(name: str, arm: SceneArm) -> LoadedRobot:
@@ -88,7 +89,7 @@ def load_robot(name: str, arm: SceneArm) -> LoadedRobot:
             f"its movable joints are {known}"
         )
     found = tuple(j for j in joints if j is not None)
-    return LoadedRobot(part, arm, tree, found, f"{name}/{tree.root_link().name}")
+    return LoadedRobot(part, arm, tree, found, f"{name}/{tree.root_link().name}", f"{name}/")
 
 
 #: A joint's transform is logged again once it moved by more than this [rad, or m for a
@@ -129,7 +130,7 @@ def log_robot(
     rec.log(f"{robot.part}/base", base, static=True)
     for j, joint in enumerate(robot.joints):
         entity = f"{robot.part}/joints/{entity_part(joint.name)}"
-        _log_joint(rec, entity, joint, robot.arm.q[idx, j], t[idx])
+        _log_joint(rec, entity, joint, robot.arm.q[idx, j], t[idx], robot.frame_prefix)
 
 
 def deadband_rows(q: np.ndarray, tol: float) -> np.ndarray:
@@ -150,13 +151,54 @@ def deadband_rows(q: np.ndarray, tol: float) -> np.ndarray:
 
 
 def _log_joint(
-    rec: rr.RecordingStream, entity: str, joint: rr.urdf.UrdfJoint, q: np.ndarray, t: np.ndarray
+    rec: rr.RecordingStream,
+    entity: str,
+    joint: rr.urdf.UrdfJoint,
+    q: np.ndarray,
+    t: np.ndarray,
+    prefix: str,
 ) -> None:
     """One joint's Transform3D at the scene frames t (K,) [s], q (K,) [rad or m], where it
-    moves by more than JOINT_DEADBAND from the last logged value (``deadband_rows``)."""
+    moves by more than JOINT_DEADBAND from the last logged value (``deadband_rows``); its
+    frames are the links' with ``prefix``."""
     rows = deadband_rows(q, JOINT_DEADBAND)
-    columns = joint.compute_transform_columns(q[rows].tolist(), clamp=False)
+    moved = joint_transforms(joint, q[rows])
+    if moved is None:  # a joint type of several values: rerun's own computation
+        columns = joint.compute_transform_columns(q[rows].tolist(), clamp=False)
+    else:
+        n = rows.shape[0]
+        columns = rr.Transform3D.columns(
+            translation=moved[0], quaternion=moved[1],
+            parent_frame=[prefix + joint.parent_link] * n,
+            child_frame=[prefix + joint.child_link] * n,
+        )  # fmt: skip
     rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=t[rows])], columns=columns)
+
+
+def joint_transforms(
+    joint: rr.urdf.UrdfJoint, q: np.ndarray
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """(translations (K, 3) [m], quaternions (K, 4) x, y, z, w) of the joint's child link in
+    its parent link at the values q (K,) [rad or m], unclamped: the URDF origin (xyz, rpy),
+    then the motion along the unit axis, as ``link_positions`` composes them and as rerun's
+    ``UrdfJoint.compute_transform_columns`` returns them (to its float32 rounding), for a
+    revolute, continuous, prismatic or fixed joint; None for another type. Vectorised: rerun's
+    took 0.21 s for the 14 joints of Exp 2's .rrd, most of its joint stream."""
+    kind = joint.joint_type
+    if kind not in ("revolute", "continuous", "prismatic", "fixed"):
+        return None
+    K = q.shape[0]
+    origin = Rotation.from_euler("xyz", joint.origin_rpy)
+    xyz = np.asarray(joint.origin_xyz, dtype=np.float64)
+    axis = np.asarray(joint.axis, dtype=np.float64)
+    axis = axis / (np.linalg.norm(axis) or 1.0)
+    if kind in ("revolute", "continuous"):
+        quat = (origin * Rotation.from_rotvec(q[:, None] * axis)).as_quat()
+        return np.broadcast_to(xyz, (K, 3)).copy(), quat
+    quat = np.broadcast_to(origin.as_quat(), (K, 4)).copy()
+    if kind == "fixed":
+        return np.broadcast_to(xyz, (K, 3)).copy(), quat
+    return xyz + origin.apply(q[:, None] * axis), quat
 
 
 def collision_path(robot: LoadedRobot) -> str:
