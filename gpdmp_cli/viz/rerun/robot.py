@@ -11,7 +11,8 @@ tinted in its agent's colour: every coloured primitive of the URDF (a cylinder,
 sphere, box or capsule whose material is not grey) takes the agent's colour, drawn solid; grey
 parts (joints) keep theirs; meshes get the colour as their albedo factor. ``link_positions``
 is the forward kinematics of the link frames from the URDF's joint origins and axes (the
-scene's bounding box and camera need it; rerun does the drawing itself).
+scene's bounding box and camera need it; rerun does the drawing itself), ``joint_transforms``
+each joint's transform in the same way, vectorised, for the joint columns.
 """
 
 from __future__ import annotations
