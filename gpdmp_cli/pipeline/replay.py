@@ -521,8 +521,8 @@ def _replay(
         say = functools.partial(print, file=sys.stderr, flush=True)
         if compiling.running and cold("own"):  # this process's part (precompile)
             t0 = time.perf_counter()
-            say("compiling the collision check and the tools' FK while a second process "
-                "compiles the IK (once) ...")  # fmt: skip
+            say("compiling the collision check while a second process compiles the IK "
+                "(once) ...")  # fmt: skip
             compile_own()
             say(f"... compiled in {time.perf_counter() - t0:.1f} s")
         compiling.wait(say)
