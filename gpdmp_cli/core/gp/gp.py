@@ -234,10 +234,7 @@ def posteriors(
     for y, hyper, extra in zip(ys, hypers, extras, strict=True):
         y = check_data(X, y)[1]
         extra = check_extra(extra, m)
-        sf2 = sq(hyper.signal_std)
-        r = sq(hyper.noise_std / hyper.signal_std) if math.isfinite(sf2) and sf2 > 0 else math.nan
-        unit = None if extra is None or not math.isfinite(r) else extra / sf2
-        cols.append((y, hyper, extra, sf2, r, unit))
+        cols.append((y, hyper, extra, *_unit(hyper, extra)))
     out: list[GPPosterior | None] = [None] * len(cols)
     for group in _unit_groups(cols):
         _, h0, extra0, sf2_0, _, _ = cols[group[0]]
@@ -270,6 +267,14 @@ def posteriors(
 #: dimensions differs by an ulp in one case in twenty), far below the factorisation's own
 #: backward error (~m eps |K_y|).
 SHARE_RTOL = 4e-16
+
+
+def _unit(hyper: Hyper, extra: np.ndarray | None) -> tuple[float, float, np.ndarray | None]:
+    """(sigma_f^2, r = (sigma_n / sigma_f)^2, extra / sigma_f^2 or None) of a K_y at unit
+    signal variance; r NaN when sigma_f^2 over- or underflows float64."""
+    sf2 = sq(hyper.signal_std)
+    r = sq(hyper.noise_std / hyper.signal_std) if math.isfinite(sf2) and sf2 > 0 else math.nan
+    return sf2, r, None if extra is None or not math.isfinite(r) else extra / sf2
 
 
 def _close(a: float | np.ndarray, b: float | np.ndarray) -> bool:
@@ -307,17 +312,13 @@ def kernel_ratio(a: GPPosterior, b: GPPosterior) -> float | None:
     length-scale, and noise ratio, extra noise and jitter relative to sigma_f^2, within
     SHARE_RTOL: the columns :func:`posteriors` factorised once), else None. Then b's
     latent variance is rho times a's, and b's mean is a's kernel row times rho alpha_b."""
-    sa, sb = sq(a.hyper.signal_std), sq(b.hyper.signal_std)
-    if not (math.isfinite(sa) and sa > 0 and math.isfinite(sb) and sb > 0):
-        return None
+    sa, ra, ua = _unit(a.hyper, a.extra)
+    sb, rb, ub = _unit(b.hyper, b.extra)
     if not (a.X is b.X or np.array_equal(a.X, b.X)):
         return None
-    ra, rb = (sq(p.hyper.noise_std / p.hyper.signal_std) for p in (a, b))
-    ua = None if a.extra is None else a.extra / sa
-    ub = None if b.extra is None else b.extra / sb
     if not (_same_unit(b.hyper, rb, ub, a.hyper, ra, ua)
             and _close(b.jitter / sb, a.jitter / sa)):  # fmt: skip
-        return None
+        return None  # (_same_unit is False for a NaN r: an over- or underflowing sigma_f^2)
     return sb / sa
 
 

@@ -60,8 +60,8 @@ class WindowedGP:
     def __init__(self, post: GPPosterior, alphas: Sequence[np.ndarray] | None = None) -> None:
         order = np.argsort(post.X, kind="stable")
         self.X = post.X[order]
-        self.alpha = post.alpha[order]
-        self.alphas = None if alphas is None else [a[order] for a in alphas]
+        self.columns = alphas is not None  # mean, dmean (q, g) instead of (q,)
+        self.alphas = [a[order] for a in ([post.alpha] if alphas is None else alphas)]
         self.Kinv = post.inverse()[np.ix_(order, order)]
         self.ell = post.hyper.lengthscale
         self.sf2 = post.hyper.signal_std**2
@@ -71,7 +71,7 @@ class WindowedGP:
         """u (q,) sorted ascending -> mean, dmean/du, var, dvar/du, each (q,) (mean and
         dmean (q, g) for g alphas)."""
         q = u.shape[0]
-        cols = [self.alpha] if self.alphas is None else self.alphas
+        cols = self.alphas
         mean = np.empty((q, len(cols)))
         dmean = np.empty_like(mean)
         var = np.empty(q)
@@ -100,7 +100,7 @@ class WindowedGP:
                 var[a:b] = self.sf2
                 dvar[a:b] = 0.0
         np.maximum(var, 0.0, out=var)
-        if self.alphas is None:
+        if not self.columns:
             return mean[:, 0], dmean[:, 0], var, dvar
         return mean, dmean, var, dvar
 
@@ -131,10 +131,9 @@ class ExpandedGP:
         sn, _ = features(self.basis.angle(post.X), self.basis.n)
         KX = sn * (s2 / np.sqrt(self.basis.half_width))  # (m, M): k(X_i, x) = KX[i] . sin(j t)
         # phi_j(x) = sin(j t(x)) / sqrt(L): the 1 / sqrt(L) of phi(x) goes into u and W.
-        self.u = (KX.T @ post.alpha) / np.sqrt(self.basis.half_width)
-        self.us = (
-            None if alphas is None else [(KX.T @ a) / np.sqrt(basis.half_width) for a in alphas]
-        )
+        self.columns = alphas is not None  # mean, dmean (q, g) instead of (q,)
+        self.us = [(KX.T @ a) / np.sqrt(basis.half_width)
+                   for a in ([post.alpha] if alphas is None else alphas)]  # fmt: skip
         B = solve_triangular(post.L, KX, lower=True, check_finite=False, overwrite_b=True)
         self.W = (B.T @ B) / self.basis.half_width
 
@@ -143,7 +142,7 @@ class ExpandedGP:
         g alphas); the prior beyond TAIL_LENGTHSCALES from the data (as exact there as
         the table's tails)."""
         q = x.shape[0]
-        us = [self.u] if self.us is None else self.us
+        us = self.us
         out = [np.empty((q, len(us))) for _ in range(2)] + [np.empty(q) for _ in range(2)]
         bs = self.basis
         om = bs.omega
@@ -157,7 +156,7 @@ class ExpandedGP:
             Ws = sn @ self.W
             out[2][sl] = self.sf2 - np.einsum("ij,ij->i", Ws, sn)
             out[3][sl] = -2.0 * np.einsum("ij,ij->i", Ws, dcs)
-        if self.us is None:
+        if not self.columns:
             out[0], out[1] = out[0][:, 0], out[1][:, 0]
         return prior_beyond_tails(out, x, self.x_lo, self.x_hi, self.hyper)
 
