@@ -10,6 +10,9 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 # robots starts on a cold numba cache (pipeline.precompile): on a fresh clone that would add a
 # progress line to whichever test comes first. tests/robot/test_precompile.py tests it.
 os.environ.setdefault("GPDMP_NO_PRECOMPILE", "1")
+# No background build of the native library after a replay (pipeline.native_build): the tests
+# run numba's dispatchers (the temp cache below has no library); tests/native builds one.
+os.environ.setdefault("GPDMP_NO_NATIVE_BUILD", "1")
 
 from collections.abc import Callable
 from pathlib import Path

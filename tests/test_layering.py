@@ -1,6 +1,6 @@
 """The package's layers, checked on its own source:
 
-    cli -> pipeline -> {io, viz} -> robot -> core -> errors      (viz may import io)
+    cli -> pipeline -> {io, viz} -> robot -> core -> native -> errors      (viz may import io)
     config -> core; config is read by pipeline and cli; testing -> {robot, core}
 
 Inside the core, by what it models (the same arrows, one level down):
@@ -37,14 +37,15 @@ PACKAGE = Path(gpdmp_cli.__file__).resolve().parent
 ALLOWED = {
     "api": {"pipeline", "errors"},
     "errors": set(),
-    "core": {"errors"},
-    "robot": {"core", "errors"},
-    "io": {"robot", "core", "errors"},
-    "viz": {"io", "robot", "core", "errors"},
-    "config": {"core", "errors"},
-    "pipeline": {"io", "viz", "robot", "core", "config", "errors"},
-    "cli": {"pipeline", "io", "viz", "robot", "core", "config", "errors"},
-    "testing": {"robot", "core", "errors"},
+    "native": {"errors"},
+    "core": {"native", "errors"},
+    "robot": {"core", "native", "errors"},
+    "io": {"robot", "core", "native", "errors"},
+    "viz": {"io", "robot", "core", "native", "errors"},
+    "config": {"core", "native", "errors"},
+    "pipeline": {"io", "viz", "robot", "core", "config", "native", "errors"},
+    "cli": {"pipeline", "io", "viz", "robot", "core", "config", "native", "errors"},
+    "testing": {"robot", "core", "native", "errors"},
 }
 #: core part -> the core parts it may import (besides itself; every part may import "shared",
 #: the top-level modules of the core, which import no part)

@@ -31,6 +31,8 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from gpdmp_cli.native import library as native_library
+
 # Only the standard library at import: a Cartesian replay imports this module and must not
 # import the robot package (Pinocchio); the robot code is imported where it is used.
 
@@ -137,12 +139,14 @@ class Background:
         self.returncode: int | None = None
 
     def start(self) -> None:
-        """Start the second process once, unless it would not help: a warm cache, a single
-        core, or ``GPDMP_NO_PRECOMPILE`` set."""
+        """Start the second process once, unless it would not help: a warm cache, the native
+        library (``gpdmp_cli.native``), a single core, or ``GPDMP_NO_PRECOMPILE`` set."""
         if self._started:
             return
         self._started = True
-        if os.environ.get("GPDMP_NO_PRECOMPILE") or _cores() < 2 or not cold("arms"):
+        if os.environ.get("GPDMP_NO_PRECOMPILE") or _cores() < 2 or native_library():
+            return  # (the native library runs the arms' kernels: nothing to compile)
+        if not cold("arms"):
             return
         try:
             self._proc = subprocess.Popen(

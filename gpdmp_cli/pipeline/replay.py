@@ -42,6 +42,7 @@ from gpdmp_cli.io.atomic import Output, OutputRun, check_folder, write_error
 from gpdmp_cli.io.replay_file import metrics_json, warn_mixed, write_replay, write_text_atomic
 from gpdmp_cli.io.run_ids import file_sha256, run_id_of
 from gpdmp_cli.pipeline.checked_model import read_checked_model
+from gpdmp_cli.pipeline.native_build import start_background
 from gpdmp_cli.pipeline.precompile import Background, cold, compile_own
 from gpdmp_cli.pipeline.replay_settings import CooperationFlags, check_flags, replay_settings
 from gpdmp_cli.pipeline.replay_text import metrics_table
@@ -552,6 +553,8 @@ def _replay(
         timings["rerun"] = time.perf_counter() - t0
         echo(f"Rerun ({mode}) in {timings['rerun']:.2f} s")
     echo("wrote " + ", ".join(str(p) for p in run.outputs))
+    # the next replay starts without numba (gpdmp_cli.native): built once, in the background
+    start_background(lambda line: print(line, file=sys.stderr))
     return ReplayRun(team, result, arms, run.outputs, timings)
 
 

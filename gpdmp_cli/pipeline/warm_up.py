@@ -14,6 +14,10 @@ What numba compiles when (each kernel once per installation, then loaded from it
   here, the second process starts with step 1); ``robot.ik._track_avoiding`` only when a pair
   comes closer than [ik] min_distance (collision avoidance), so not here;
 - ``Team.step`` (online): ``core.team.online_kernel`` and ``robot.online_ik``, on first use.
+
+Then the native library (``gpdmp_cli.native``, ``pipeline.native_build``): the replay's
+kernels compiled ahead of time, so that a replay imports no numba; a replay that finds none
+builds it in the background.
 """
 
 from __future__ import annotations
@@ -34,6 +38,7 @@ def warm_up(echo: Callable[[str], None]) -> list[tuple[str, float]]:
     (step, seconds) of each."""
     from gpdmp_cli.core.team.rollout import warm_up as warm_rollout
     from gpdmp_cli.pipeline.bundled import prepare_bundled
+    from gpdmp_cli.pipeline.native_build import build_native
     from gpdmp_cli.pipeline.precompile import Background
     from gpdmp_cli.pipeline.replay import ReplayOptions, replay_files
 
@@ -51,6 +56,8 @@ def warm_up(echo: Callable[[str], None]) -> list[tuple[str, float]]:
         ("the bundled Exp 2: record and train (smoother, GP fit)",
          lambda: model.append(prepare_bundled(echo))),
         ("the arms' IK and the collision check (a 1 s replay of Exp 2)", replay_short),
+        ("the native library (the replay's kernels ahead of time: no numba at start)",
+         lambda: build_native(echo)),
     ]  # fmt: skip
     done = []
     compiling = Background()  # the arms' kernels in a second process meanwhile, on a cold cache

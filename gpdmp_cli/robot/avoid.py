@@ -46,8 +46,8 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
+from gpdmp_cli.native.jit import njit
 from gpdmp_cli.robot.collision import box_distance, box_sdf, closest_parameters
 from gpdmp_cli.robot.linalg import cholesky_solve
 

@@ -23,7 +23,8 @@ from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
-from numba import njit
+
+from gpdmp_cli.native.jit import njit
 
 #: Pinocchio joint models that are a rotation about a fixed axis: name -> axis (None: the
 #: joint model's own ``axis``).

@@ -51,6 +51,7 @@ from typing import Any
 import numpy as np
 
 from gpdmp_cli.core.team.model import OBJECT_RADIUS_FRACTION, TeamModel
+from gpdmp_cli.native import prefer
 from gpdmp_cli.robot.avoid import BOX, FLOOR, OTHER, OWN, Avoidance
 from gpdmp_cli.robot.collision import (
     arm_capsules,
@@ -69,6 +70,9 @@ NEAR_GAP = 0.05
 STRIDE = 10
 #: The pair kinds, in the order they are reported.
 PAIR_KINDS = ("arm-arm", "arm-object", "arm-scene", "self")
+#: The sweeps from the native library where it is built (``gpdmp_cli.native``).
+_BOUNDED_SWEEP = prefer(bounded_sweep)
+_PAIR_DISTANCES = prefer(pair_distances)
 
 
 @dataclass(frozen=True)
@@ -206,7 +210,7 @@ def _self_pairs(arm: Any, P: _Pairs, first: int) -> None:
     km, kf = np.empty(pairs.shape[0], dtype=np.int64), np.empty(pairs.shape[0], dtype=np.int64)
     # the replay's sweep on this one sample (a kernel of its own would compile for seconds)
     K = pairs.shape[0]
-    bounded_sweep(X0, idx, caps.radii, pairs, np.zeros(K, dtype=np.int64),
+    _BOUNDED_SWEEP(X0, idx, caps.radii, pairs, np.zeros(K, dtype=np.int64),
                   environment(None, []), np.zeros(1, dtype=np.int64), np.zeros((0, n)), d, km,
                   kf, np.empty((1, 1)))  # fmt: skip
     length = _lengths(X0[0])
@@ -378,7 +382,7 @@ def _sweep(P: _Pairs, t: np.ndarray, ks: np.ndarray, t0: float) -> CollisionChec
             delta[:, c] = move
     group = np.array([PAIR_KINDS.index(k) for k in P.kinds], dtype=np.int64)
     least = np.empty((ks.shape[0], len(PAIR_KINDS)))
-    bounded_sweep(X, np.array(P.caps, dtype=np.int64), np.array(P.radii), pairs, group, P.env,
+    _BOUNDED_SWEEP(X, np.array(P.caps, dtype=np.int64), np.array(P.radii), pairs, group, P.env,
                   ks, delta, d, kmin, kfirst, least)  # fmt: skip
     closest: dict[str, Clearance] = {}
     contacts = []
@@ -406,7 +410,7 @@ def _shapes(P: _Pairs, pairs: np.ndarray, hits: list[int]) -> ContactShapes:
     caps = np.array(P.caps, dtype=np.int64)
     sel = pairs[hits]
     d = np.empty((P.X.shape[0], len(hits)))
-    pair_distances(P.X, caps, np.array(P.radii), sel, P.env, d)
+    _PAIR_DISTANCES(P.X, caps, np.array(P.radii), sel, P.env, d)
     ends = np.full((len(hits), 2, 2), -1, dtype=np.int64)
     radii = np.zeros((len(hits), 2))
     for h, (c1, c2) in enumerate(sel):

@@ -37,9 +37,10 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
 from gpdmp_cli.errors import IKError
+from gpdmp_cli.native import prefer
+from gpdmp_cli.native.jit import njit
 from gpdmp_cli.robot.chain import chain_of, joint_transform
 from gpdmp_cli.robot.models import RobotModel
 
@@ -90,14 +91,14 @@ def arm_points(arm: ArmCapsules, Q: np.ndarray) -> np.ndarray:
     the flange and the tool point (capsule j is points j-1 .. j)."""
     Q = np.ascontiguousarray(Q, dtype=np.float64)
     out = np.empty((Q.shape[0], Q.shape[1] + 2, 3))
-    _chain_points(arm.placements, arm.axes, arm.flange, arm.tool, Q, out, 0)
+    _CHAIN_POINTS(arm.placements, arm.axes, arm.flange, arm.tool, Q, out, 0)
     return out
 
 
 def arm_points_into(arm: ArmCapsules, Q: np.ndarray, out: np.ndarray, base: int) -> None:
     """``arm_points`` into out[:, base:base + n + 2] (out (T, P, 3) C-contiguous, the points
     of the whole scene); releases the GIL."""
-    _chain_points(arm.placements, arm.axes, arm.flange, arm.tool,
+    _CHAIN_POINTS(arm.placements, arm.axes, arm.flange, arm.tool,
                   np.ascontiguousarray(Q, dtype=np.float64), out, base)  # fmt: skip
 
 
@@ -341,3 +342,7 @@ def bounded_sweep(X, caps, radii, pairs, group, env, ks, delta, dmin, kmin, kfir
                     kmin[i] = k
                 if d < 0.0 and kfirst[i] < 0:
                     kfirst[i] = k
+
+
+#: ``_chain_points`` from the native library where it is built (``gpdmp_cli.native``).
+_CHAIN_POINTS = prefer(_chain_points)

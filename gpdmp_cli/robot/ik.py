@@ -29,9 +29,10 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-from numba import njit
 
 from gpdmp_cli.errors import ConfigError, IKError
+from gpdmp_cli.native import prefer
+from gpdmp_cli.native.jit import njit
 from gpdmp_cli.robot.avoid import (
     ACCEL_FRACTION,
     INFLUENCE,
@@ -348,14 +349,14 @@ def _track(
         accel = ACCEL_FRACTION * robot.acceleration_limit  # (nq,) [rad/s^2]
         av_par = np.array([avoid.margin + INFLUENCE, avoid.margin, speed * dt])
         avoided = np.zeros(T, dtype=bool)
-        _track_avoiding(*chain, P, q, R_des, par, lims, n_first, max_iter, min_iter, predictor,
+        _TRACK_AVOIDING(*chain, P, q, R_des, par, lims, n_first, max_iter, min_iter, predictor,
                         Q, res, conv, its, Ht, np.ascontiguousarray(avoid.flange), avoid.pairs,
                         np.ascontiguousarray(avoid.other, dtype=float), avoid.other_caps,
                         avoid.other_radius, avoid.link_radius, avoid.env, av_par, accel * dt * dt,
                         2.0 * speed * speed / (2.0 * accel), avoided)  # fmt: skip
         return _Track(Q, res, conv, its, Ht, avoided)
     if chain is not None:  # the whole loop compiled (robot.chain); the same iteration
-        _track_chain(*chain, P, q, R_des, par, lims, n_first, max_iter, min_iter, predictor,
+        _TRACK_CHAIN(*chain, P, q, R_des, par, lims, n_first, max_iter, min_iter, predictor,
                      Q, res, conv, its, Ht)  # fmt: skip
         return _Track(Q, res, conv, its, Ht)
     out = np.empty(2)
@@ -522,3 +523,9 @@ def _orientation_miss(result: IKResult, miss: np.ndarray, t: np.ndarray, angle_t
         f"; its tool orientation misses by up to {np.degrees(ang[worst]):.3g} deg "
         f"at t = {t[worst]:.3f} s"
     )
+
+
+# The loops that ``solve_trajectory`` calls, from the native library where it is built
+# (``gpdmp_cli.native``).
+_TRACK_CHAIN = prefer(_track_chain)
+_TRACK_AVOIDING = prefer(_track_avoiding)

@@ -6,7 +6,8 @@ factorisation written out (no allocation, no LAPACK call from inside a numba loo
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from gpdmp_cli.native.jit import njit
 
 
 @njit(cache=True, nogil=True, inline="always")

@@ -24,8 +24,13 @@ from numba import njit
 from numba.core import types
 from numba.experimental import structref
 
+from gpdmp_cli.native.jit import materialise
 from gpdmp_cli.robot.chain import chain_fk_pose
 from gpdmp_cli.robot.ik import _predict, dls_scratch, track_on
+
+# A structref is built with numba at import: the deferred compiled functions (native.jit)
+# become numba's dispatchers now, so that this module's compiled code finds them.
+materialise()
 
 FIELDS = ("placements", "axes", "tool", "q", "q1", "q2", "lims", "par", "P", "R", "Q", "res",
           "conv", "its", "k", "conv1", "conv2", "max_iter", "taught", "x", "rot", "qm", "meas",

@@ -141,7 +141,7 @@ def test_bounded_sweep_finds_what_every_sample_finds() -> None:
         seen.update(d=d, km=km, kf=kf, group=group.copy())
 
     mp = pytest.MonkeyPatch()
-    mp.setattr(clearance, "bounded_sweep", spy)
+    mp.setattr(clearance, "_BOUNDED_SWEEP", spy)  # what the check calls (native.prefer)
     try:
         box = Obstacle(
             "box", (-0.45, 0.2, 0.78), (-0.45, 0.2, 0.78), 0.0, (0.1, 0.08, 0.05), (0.2, 0, 0.4)

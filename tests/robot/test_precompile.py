@@ -8,44 +8,12 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
-from typer.testing import CliRunner
+from two_arms import two_arm_model as _two_arm_model
 
-from gpdmp_cli.cli.app import app
 from gpdmp_cli.pipeline import precompile
 
 ROBOT_MODULES = ("ik.", "chain.", "collision.", "avoid.", "linalg.")
-
-
-def _two_arm_model(folder: Path) -> Path:
-    """Two LWR 4 facing each other, each taught a 2 s reach (100 Hz), a displacement link
-    between them (the default for positions), trained with fixed hyperparameters."""
-    from gpdmp_cli.robot.models import load_robot, tool_position
-
-    t = np.arange(0.0, 2.0 + 1e-9, 0.01)
-    s = t / 2.0
-    shape = 10 * s**3 - 15 * s**4 + 6 * s**5
-    agents = []
-    for name, bx, yaw in (("left", -0.75, 0.0), ("right", 0.75, np.pi)):
-        base = f"[{bx}, 0, 0, 0, 0, {yaw!r}]"
-        robot = load_robot("kuka_lwr4", (bx, 0, 0, 0, 0, yaw))
-        x = tool_position(robot, robot.q_neutral) + shape[:, None] * np.array([0.0, 0.08, -0.05])
-        rows = ["t,x,y,z,f"] + [f"{ti:.4f},{a:.6f},{b:.6f},{c:.6f},5.0" for ti, (a, b, c) in
-                                zip(t, x, strict=True)]  # fmt: skip
-        (folder / f"{name}.csv").write_text("\n".join(rows) + "\n")
-        agents.append(f'[[agent]]\nname = "{name}"\nrecording = "{name}.csv"\n'
-                      f'robot = "kuka_lwr4"\nbase = {base}\n')  # fmt: skip
-    (folder / "team.toml").write_text(
-        '[gp]\noptimize = false\n\n[replay]\nrerun = "none"\n\n' + "\n".join(agents)
-        + '\n[[link]]\nbetween = ["left", "right"]\n'
-    )  # fmt: skip
-    runner = CliRunner()
-    res = runner.invoke(app, ["record", str(folder / "team.toml"), "-o", str(folder / "d.h5")])
-    assert res.exit_code == 0, res.output
-    res = runner.invoke(app, ["train", str(folder / "d.h5"), "-o", str(folder / "model.h5")])
-    assert res.exit_code == 0, res.output
-    return folder / "model.h5"
 
 
 def _cold(env: dict[str, str]) -> bool:

@@ -6,11 +6,15 @@ beside its reference run in the same sitting, one after the other (A B A B ...):
 - the CLI's import (``import gpdmp_cli.cli.app``) beside ``import numpy``;
 - a warm ``gpdmp replay`` of Exp 2 (150 s at 1 kHz, IK, collision check) with
   ``--rerun none`` and with the .rrd (``--rerun save``), as x real time, beside the same
-  process importing what it imports and doing nothing (``python -c`` of the imports);
-- the cold first replay (an empty numba cache, ``NUMBA_CACHE_DIR``), once, beside the warm
-  replay of the same sitting.
+  process importing what it imports and doing nothing (``python -c`` of the imports): first
+  from numba's cache alone (``GPDMP_NO_NATIVE``), then with the native library
+  (``gpdmp_cli.native``, built here once and timed: what a replay builds in the background
+  and ``gpdmp warm-up`` builds);
+- the cold first replay (an empty numba cache, ``NUMBA_CACHE_DIR``, no native library),
+  once, beside the warm replay of the same sitting.
 
-The Exp 2 model is recorded and trained here (``configs/exp2.toml``) into the run's folder.
+The Exp 2 model is recorded and trained here (``configs/exp2.toml``) into the run's folder;
+gpdmp's cache (``XDG_CACHE_HOME``) is the run's own, and no replay builds in the background.
 """
 
 from __future__ import annotations
@@ -62,22 +66,31 @@ def bench_startup(cfg: dict, tmp: Path) -> dict:
         "import sys; from gpdmp_cli.cli.app import main; sys.argv[0] = 'gpdmp'; main()",
     ]
     reps = cfg["startup_repeats"]
+    base = {**os.environ, "XDG_CACHE_HOME": str(tmp / "xdg"), "GPDMP_NO_NATIVE_BUILD": "1"}
     model = _model(tmp, gpdmp)
     replay = [*gpdmp, "replay", str(model), "-o", str(tmp / "r.h5")]
     idle = [py, "-c", IMPORTS]
     rows: dict[str, dict] = {}
-    s, ref = _pairs([*gpdmp, "--help"], [py, "-c", "pass"], reps)
+    s, ref = _pairs([*gpdmp, "--help"], [py, "-c", "pass"], reps, env=base)
     rows["gpdmp --help"] = {"s": s, "reference": "python -c pass", "reference_s": ref}
     s, ref = _pairs([py, "-c", "import gpdmp_cli.cli.app"], [py, "-c", "import numpy"], reps)
     rows["import gpdmp_cli.cli.app"] = {"s": s, "reference": "import numpy", "reference_s": ref}
-    for mode in ("none", "save"):
-        s, ref = _pairs([*replay, "--rerun", mode], idle, reps)
-        rows[f"warm replay, --rerun {mode}"] = {
-            "s": s, "x_real_time": EXP2_S / s, "reference": "its imports alone",
-            "reference_s": ref,
-        }  # fmt: skip
+    for label, env in (("numba cache", {**base, "GPDMP_NO_NATIVE": "1"}), ("native", None)):
+        if env is None:
+            build = [py, "-c", "from gpdmp_cli.pipeline.native_build import build; build()"]
+            rows["native library build (once)"] = {
+                "s": _wall(build, env=base), "reference": "-", "reference_s": float("nan"),
+            }  # fmt: skip
+            env = base
+        for mode in ("none", "save"):
+            s, ref = _pairs([*replay, "--rerun", mode], idle, reps, env=env)
+            name = f"warm replay, --rerun {mode}" + (" (numba cache)" if label != "native" else "")
+            rows[name] = {
+                "s": s, "x_real_time": EXP2_S / s, "reference": "its imports alone",
+                "reference_s": ref,
+            }  # fmt: skip
     with tempfile.TemporaryDirectory() as cache:
-        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        env = {**base, "NUMBA_CACHE_DIR": cache, "XDG_CACHE_HOME": str(Path(cache) / "xdg")}
         cold = _wall([*replay, "--rerun", "none"], env=env)
         warm = _wall([*replay, "--rerun", "none"], env=env)
     rows["cold first replay, --rerun none"] = {
@@ -85,9 +98,9 @@ def bench_startup(cfg: dict, tmp: Path) -> dict:
     }  # fmt: skip
     print(f"\n[9] start-up, whole fresh processes, wall [s], medians of {reps} in turn with "
           "their reference (the cold replay: once)")  # fmt: skip
-    print(f"  {'what':<34} {'time [s]':>9} {'x real time':>12}   reference")
+    print(f"  {'what':<47} {'time [s]':>9} {'x real time':>12}   reference")
     for name, r in rows.items():
         xrt = f"{r['x_real_time']:.0f}x" if "x_real_time" in r else "-"
-        print(f"  {name:<34} {r['s']:>9.3f} {xrt:>12}   {r['reference']}: "
-              f"{r['reference_s']:.3f} s")  # fmt: skip
+        ref = f"{r['reference']}: {r['reference_s']:.3f} s" if r["reference"] != "-" else "-"
+        print(f"  {name:<47} {r['s']:>9.3f} {xrt:>12}   {ref}")
     return rows

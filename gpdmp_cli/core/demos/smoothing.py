@@ -38,9 +38,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from gpdmp_cli.errors import RecordingError
+from gpdmp_cli.native.jit import njit
 
 #: Prior variance of the state at the first sample, normalised units (x in [0, 1] over t in
 #: [0, 1]: velocities and accelerations are O(1)-O(10)); 1e6 is diffuse for all three.

@@ -25,6 +25,11 @@ from numba.core import types
 from numba.experimental import structref
 
 from gpdmp_cli.core.team.rollout_kernel import _loop
+from gpdmp_cli.native.jit import materialise
+
+# A structref is built with numba at import: the deferred compiled functions (native.jit)
+# become numba's dispatchers now, so that this module's compiled code finds them.
+materialise()
 
 FIELDS = ("x", "z", "lns", "lead", "ag", "lk", "gn", "pushes", "wk", "kx", "kz", "kl", "xs",
           "zs", "ls", "rec", "rec0", "need_sigma", "n_pos", "goal_quat", "quat", "rot", "meas",

@@ -49,6 +49,10 @@ from gpdmp_cli.core.team.rollout_kernel import (
     _loop,
 )
 from gpdmp_cli.errors import ReplayError
+from gpdmp_cli.native import prefer
+
+#: The offline loop, from the native library where it is built (``gpdmp_cli.native``).
+_LOOP = prefer(_loop)
 
 
 @dataclass(frozen=True, eq=False)
@@ -328,7 +332,7 @@ def rollout_packed(
     )
     x, z, lns = (np.array(a, dtype=float, order="C") for a in (x0, z0, lns0))
     # no leader yet, the scratch made in the kernel, the pose terms only for pose links
-    _loop(
+    _LOOP(
         x, z, lns, None, packed.agents, packed.links, packed.gains,
         _push_table(pushes, N, packed.n_pos or n, float(dt), steps, n), packed.need_sigma,
         float(dt), steps, out, None, None, None, None, None, None, None,

@@ -9,7 +9,6 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
 from gpdmp_cli.core.team.cooperation import (
     CERTAIN_SUM,
@@ -18,6 +17,7 @@ from gpdmp_cli.core.team.cooperation import (
     NORMALIZE_CODES,
     SCHEME_CODES,
 )
+from gpdmp_cli.native.jit import njit
 
 # The compiled loop compares against these codes; they are the cooperation module's.
 _NONE, _CONSTANT, _DYNAMIC, _LEADER = (SCHEME_CODES[s] for s in SCHEME_CODES)

@@ -16,17 +16,17 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
 from gpdmp_cli.core.gp.hilbert.basis import Basis
+from gpdmp_cli.native.jit import njit
 
 _RESEED = 32  # recurrence steps between exact cos/sin evaluations
 _BLOCK = 16  # samples per block of the compensated sums (a multiple of _LANES)
 _LANES = 8  # samples whose recurrences trig_sums advances together
 
 
-@numba.njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True)
 def _kahan_flush(
     total: np.ndarray, comp: np.ndarray, block: np.ndarray
 ) -> None:  # pragma: no cover - compiled
@@ -40,7 +40,7 @@ def _kahan_flush(
             block[n, a] = 0.0
 
 
-@numba.njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True)
 def trig_sums(
     theta: np.ndarray, wc: np.ndarray, ws: np.ndarray, n_cos: int, n_sin: int
 ) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover - compiled
@@ -110,7 +110,7 @@ def trig_sums(
     return C, S
 
 
-@numba.njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True)
 def _features_compiled(theta: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     """sin(j theta_q), cos(j theta_q) for j = 1..n: two (q, n) arrays."""
     q = theta.shape[0]
@@ -132,7 +132,7 @@ def _features_compiled(theta: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarra
     return sn, cs
 
 
-@numba.njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True)
 def _sine_series_compiled(theta: np.ndarray, w: np.ndarray) -> np.ndarray:
     """sum_j w[j - 1] sin(j theta_q), j = 1..n, for angles theta (q,): (q,). _LANES queries
     advance their recurrences together (as in trig_sums)."""
@@ -171,7 +171,7 @@ def _sine_series_compiled(theta: np.ndarray, w: np.ndarray) -> np.ndarray:
     return out
 
 
-@numba.njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True)
 def residual_sums(
     theta: np.ndarray, w: np.ndarray, ysum: np.ndarray, count: np.ndarray, lam: np.ndarray
 ) -> np.ndarray:  # pragma: no cover - compiled
