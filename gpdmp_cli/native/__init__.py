@@ -11,8 +11,9 @@ and numpy; otherwise, or for argument types it was not built for, the numba disp
 before. The results are the same code's: the library is compiled from the dispatchers' own
 Python functions, for the signatures that the dispatchers compiled in the build.
 
-The library, one per Python ABI, numpy and numba version: ``$XDG_CACHE_HOME/gpdmp/native/<tag>/``
-(``~/.cache/gpdmp`` without XDG_CACHE_HOME), the extension and ``manifest.json``:
+The library, one per Python ABI and numpy, numba and gpdmp version (``tag``):
+``$XDG_CACHE_HOME/gpdmp/native/<tag>/`` (``~/.cache/gpdmp`` without XDG_CACHE_HOME), the
+extension and ``manifest.json``:
 
 - ``exports``: per dispatcher (``module:name``), its exported functions and each one's
   argument types (``spec_of`` in the build: arrays by dtype, ndim, layout and writability;
@@ -44,6 +45,8 @@ from typing import Any
 
 import numpy as np
 
+from gpdmp_cli._version import __version__
+
 #: The library's module name (its file is ``_gpdmp_native`` + the interpreter's suffix).
 MODULE = "_gpdmp_native"
 #: The manifest's version: a library with another is rebuilt.
@@ -59,9 +62,15 @@ def cache_root() -> Path:
 
 
 def tag() -> str:
-    """The library's folder name: the interpreter's ABI and numpy's version (numba's version
-    is checked through its version file, ``sources``)."""
-    return f"{sys.implementation.cache_tag}-np{np.__version__}"
+    """The library's folder name: the interpreter's ABI, numpy's version, numba's (a digest of
+    its version file) and gpdmp's, so that environments sharing one cache folder each keep
+    their own library instead of rebuilding each other's."""
+    nb = numba_version_file()
+    try:
+        numba = file_digest(nb)[:10] if nb is not None else "none"
+    except OSError:
+        numba = "none"
+    return f"{sys.implementation.cache_tag}-np{np.__version__}-numba{numba}-gpdmp{__version__}"
 
 
 def library_dir() -> Path:

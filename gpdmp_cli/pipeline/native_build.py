@@ -267,11 +267,11 @@ def start_background(echo: Callable[[str], None]) -> bool:
     except OSError:
         return False
     _STARTED.append(True)
-    echo(
-        "building the replay's kernels ahead of time in the background (once, about a minute "
-        f"of CPU; {native.status()}): later replays start faster (GPDMP_NO_NATIVE_BUILD=1 to "
-        "skip)"
-    )
+    why = native.status()
+    again = "" if why == "not built" else f" again ({why})"
+    echo(f"building the replay's kernels ahead of time{again}, in the background at low "
+         "priority (once, about 35 s of CPU): later replays start without numba "
+         "(GPDMP_NO_NATIVE_BUILD=1 skips this)")  # fmt: skip
     return True
 
 

@@ -20,12 +20,14 @@ import socket
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 from urllib.parse import quote, urlsplit
 
-import rerun as rr
-import rerun.blueprint as rrb
-
 from gpdmp_cli.errors import ReplayError
+
+if TYPE_CHECKING:  # rerun is imported where a stream is opened: check_sink needs none of it
+    import rerun as rr
+    import rerun.blueprint as rrb
 
 MODES = ("save", "spawn", "connect", "serve")
 DEFAULT_URL = "rerun+http://127.0.0.1:9876/proxy"
@@ -57,6 +59,8 @@ class RrdFile:
     """The .rrd of a save-mode stream: ``rec``'s data collects in memory until ``write``."""
 
     def __init__(self, rec: rr.RecordingStream, path: Path, blueprint: rrb.Blueprint) -> None:
+        import rerun as rr
+
         self.path = Path(path)
         self._stream = rr.binary_stream(recording=rec)
         rr.send_blueprint(blueprint, make_active=False, make_default=True, recording=rec)
@@ -81,6 +85,8 @@ def open_sink(
 ) -> str | RrdFile:
     """Attach ``rec`` to its sink with ``blueprint`` as the default layout; return its address
     (save mode: the ``RrdFile`` to ``write`` at the end)."""
+    import rerun as rr
+
     check_sink(mode, path)
     if mode == "save" and path is not None:
         return RrdFile(rec, Path(path), blueprint)
