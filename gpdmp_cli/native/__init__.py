@@ -11,7 +11,7 @@ and numpy; otherwise, or for argument types it was not built for, the numba disp
 before. The results are the same code's: the library is compiled from the dispatchers' own
 Python functions, for the signatures that the dispatchers compiled in the build.
 
-The library, one per Python ABI and numpy, numba and gpdmp version (``tag``):
+The library, one per Python ABI, numpy, numba and gpdmp version and processor (``tag``):
 ``$XDG_CACHE_HOME/gpdmp/native/<tag>/`` (``~/.cache/gpdmp`` without XDG_CACHE_HOME), the
 extension and ``manifest.json``:
 
@@ -36,6 +36,7 @@ import importlib.machinery
 import importlib.util
 import json
 import os
+import platform
 import sys
 import threading
 from collections.abc import Callable
@@ -61,16 +62,38 @@ def cache_root() -> Path:
     return Path(base) / "gpdmp" / "native"
 
 
+def cpu_key() -> str:
+    """A digest of this machine's processor (vendor, model, instruction-set flags of the first
+    one in /proc/cpuinfo; elsewhere ``platform``'s names): the library is compiled for the
+    host's processor, and a cache folder shared with another machine must not hand it code
+    for instructions it lacks."""
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as fh:
+            lines = []
+            for line in fh:
+                if not line.strip():
+                    break  # the first processor's block
+                if line.startswith(("vendor_id", "model name", "flags")):
+                    lines.append(line)
+        text = "".join(lines)
+    except OSError:
+        text = ""
+    if not text:
+        text = f"{platform.machine()} {platform.processor()}"
+    return hashlib.sha256(text.encode()).hexdigest()[:10]
+
+
 def tag() -> str:
     """The library's folder name: the interpreter's ABI, numpy's version, numba's (a digest of
-    its version file) and gpdmp's, so that environments sharing one cache folder each keep
-    their own library instead of rebuilding each other's."""
+    its version file), gpdmp's and the processor (``cpu_key``), so that environments and
+    machines sharing one cache folder each keep their own library."""
     nb = numba_version_file()
     try:
         numba = file_digest(nb)[:10] if nb is not None else "none"
     except OSError:
         numba = "none"
-    return f"{sys.implementation.cache_tag}-np{np.__version__}-numba{numba}-gpdmp{__version__}"
+    return (f"{sys.implementation.cache_tag}-np{np.__version__}-numba{numba}-gpdmp{__version__}"
+            f"-cpu{cpu_key()}")  # fmt: skip
 
 
 def library_dir() -> Path:

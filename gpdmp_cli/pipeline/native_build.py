@@ -8,10 +8,10 @@ and without pose links (``core.team.rollout.warm_up``), the IK and the collision
 entry of ``native.ENTRIES`` for exactly the argument types a replay passes; each of those
 signatures is then exported from one extension module (``numba.pycc.CC``), compiled from the
 same Python functions. Exported functions release the GIL (the arms' IK runs in two threads),
-and are compiled for a generic CPU of the machine's architecture (pycc's default), so one
-library serves every machine that shares the cache folder. The IK and the replay loop run at
-the JIT's speed there (Exp 2: 0.61-0.75 against 0.73-0.82 us per agent-step, IK 0.68 against
-0.66-0.69 s, one sitting).
+and are compiled for the host's processor, as numba's JIT compiles (the folder names it,
+``native.cpu_key``). pycc's default, a generic processor of the architecture, ran the IK
+1.10x slower than the JIT (3.57-3.64 against 3.24-3.32 us per sample, in turn in one process,
+three runs); for the host it runs at 0.98-1.00x.
 
 The library is written to a temporary folder beside its own and renamed into place, so a
 replay never reads half a library; one build runs at a time (a lock file, released when its
@@ -71,6 +71,13 @@ def spec_of(t: Any) -> list[Any] | None:
         name = tup.instance_class.__name__ if isinstance(t, types.BaseNamedTuple) else None
         return ["t", name, items]
     return None
+
+
+def host_cpu_name() -> str:
+    """LLVM's name of this machine's processor (what numba's JIT compiles for)."""
+    import llvmlite.binding as llvm
+
+    return str(llvm.get_host_cpu_name())
 
 
 def _compile_entries() -> None:
@@ -169,6 +176,7 @@ def build(echo: Callable[[str], None] = lambda _l: None) -> Path | None:
                 else:
                     os.environ["GPDMP_NO_NATIVE"] = before
             cc = CC(native.MODULE)
+            cc.target_cpu = host_cpu_name()  # as the JIT compiles (module docstring)
             exports: dict[str, list[dict[str, Any]]] = {}
             for key, entry in sorted(native.ENTRIES.items()):
                 dispatcher = dispatcher_of(entry)
@@ -193,6 +201,7 @@ def build(echo: Callable[[str], None] = lambda _l: None) -> Path | None:
                 manifest = {
                     "format": native.FORMAT,
                     "gpdmp": __version__,
+                    "cpu": cc.target_cpu,
                     "file": so,
                     "exports": exports,
                     "sources": _sources(),
