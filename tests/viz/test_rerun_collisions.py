@@ -103,3 +103,28 @@ def test_the_floor_and_obstacles_are_drawn_as_what_they_are(tmp_path: Path) -> N
     floor = batches["/scene/floor"]
     (centre,) = floor["Boxes3D:centers"].to_pylist()[0]
     assert centre[2] < 0.1  # the slab's top at the floor
+
+
+def test_the_capsule_turn_and_the_urdf_rotations_are_scipys() -> None:
+    """The scene's rotations, computed without scipy (a replay does not import scipy.spatial):
+    the turn of a capsule's +z onto its axis maps +z onto it (any axis, -z and nearly -z
+    included; a capsule has no roll) and is the rotation scipy reads from that quaternion;
+    URDF roll-pitch-yaw is scipy's ``from_euler("xyz")``; to rounding (1e-12, unit entries)."""
+    from scipy.spatial.transform import Rotation
+
+    from gpdmp_cli.core.demos.quaternion import matrix_from_quat
+    from gpdmp_cli.viz.rerun.collisions import _z_to
+    from gpdmp_cli.viz.rerun.robot import XYZW, _rpy_matrix
+
+    rng = np.random.default_rng(7)
+    axes = [*rng.normal(size=(200, 3)), [0, 0, 1.0], [0, 0, -1.0], [1e-9, 0, -1.0], [1, 0, 0.0]]
+    for a in axes:
+        a = np.asarray(a) / np.linalg.norm(a)
+        q = _z_to(a)  # (x, y, z, w)
+        assert_allclose(np.linalg.norm(q), 1.0, rtol=0, atol=1e-12)
+        R = matrix_from_quat(q[np.argsort(XYZW)])  # back to (w, x, y, z)
+        assert_allclose(R @ [0, 0, 1.0], a, rtol=0, atol=1e-12)
+        assert_allclose(R, Rotation.from_quat(q).as_matrix(), rtol=0, atol=1e-12)
+    for rpy in rng.uniform(-np.pi, np.pi, size=(200, 3)):
+        assert_allclose(_rpy_matrix(tuple(rpy)), Rotation.from_euler("xyz", rpy).as_matrix(),
+                        rtol=0, atol=1e-12)  # fmt: skip

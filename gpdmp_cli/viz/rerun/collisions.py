@@ -18,9 +18,9 @@ from typing import Any
 
 import numpy as np
 import rerun as rr
-from scipy.spatial.transform import Rotation
 
-from gpdmp_cli.viz.rerun.robot import entity_part
+from gpdmp_cli.core.demos.quaternion import multiply, quat_from_matrix
+from gpdmp_cli.viz.rerun.robot import XYZW, entity_part
 from gpdmp_cli.viz.rerun.scene_events import Contacts
 from gpdmp_cli.viz.rerun.style import TIMELINE
 
@@ -33,9 +33,18 @@ FLOOR_THICKNESS = 0.002
 
 
 def _z_to(axis: np.ndarray) -> np.ndarray:
-    """The quaternion (x, y, z, w) that turns +z onto the unit vector ``axis``."""
-    rot, _ = Rotation.align_vectors([axis], [[0.0, 0.0, 1.0]])
-    return np.asarray(rot.as_quat())
+    """A quaternion (x, y, z, w) that turns +z onto the direction of ``axis`` (a capsule is
+    round about its axis, so which of these turns does not matter): for an axis with z >= 0
+    the shortest, about z x a, (z x a, 1 + z . a) normalised; else a half turn about x, then
+    the shortest turn of -z onto a, so that 1 +- z . a >= 1 and nothing cancels near -z."""
+    a = np.asarray(axis, dtype=np.float64)
+    a = a / np.linalg.norm(a)
+    if a[2] >= 0.0:
+        q = np.array([1.0 + a[2], -a[1], a[0], 0.0])  # (w, x, y, z)
+    else:
+        turn = np.array([1.0 - a[2], a[1], -a[0], 0.0])  # -z onto a
+        q = multiply(turn, np.array([0.0, 1.0, 0.0, 0.0]))  # after the half turn about x
+    return (q / np.linalg.norm(q))[XYZW]
 
 
 def log_scene(rec: rr.RecordingStream, scene: Any, lower: np.ndarray, upper: np.ndarray) -> None:
@@ -52,7 +61,7 @@ def log_scene(rec: rr.RecordingStream, scene: Any, lower: np.ndarray, upper: np.
         entity, label = f"scene/obstacle{k}", f"obstacle{k} ({ob.kind})"
         a, b = np.asarray(ob.a, dtype=float), np.asarray(ob.b, dtype=float)
         if ob.kind == "box":
-            quat = Rotation.from_matrix(ob.rotation()).as_quat()
+            quat = quat_from_matrix(ob.rotation())[XYZW]
             shape: Any = rr.Boxes3D(centers=[a], half_sizes=[ob.half], quaternions=[quat],
                                     colors=SCENE_COLOR, fill_mode="solid", labels=label,
                                     show_labels=False)  # fmt: skip

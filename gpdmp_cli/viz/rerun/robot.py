@@ -26,11 +26,14 @@ from typing import Any
 
 import numpy as np
 import rerun as rr
-from scipy.spatial.transform import Rotation
 
+from gpdmp_cli.core.demos.quaternion import exp_map, matrix_from_quat, multiply, quat_from_matrix
 from gpdmp_cli.errors import ReplayError
 from gpdmp_cli.viz.rerun.scene import SceneArm
 from gpdmp_cli.viz.rerun.style import TIMELINE
+
+#: Columns of a (w, x, y, z) quaternion in rerun's (x, y, z, w) order.
+XYZW = [1, 2, 3, 0]
 
 
 def entity_part(name: str) -> str:
@@ -189,17 +192,18 @@ def joint_transforms(
     if kind not in ("revolute", "continuous", "prismatic", "fixed"):
         return None
     K = q.shape[0]
-    origin = Rotation.from_euler("xyz", joint.origin_rpy)
+    R_origin = _rpy_matrix(joint.origin_rpy)
+    origin = quat_from_matrix(R_origin)  # (w, x, y, z), as core.demos.quaternion
     xyz = np.asarray(joint.origin_xyz, dtype=np.float64)
     axis = np.asarray(joint.axis, dtype=np.float64)
     axis = axis / (np.linalg.norm(axis) or 1.0)
     if kind in ("revolute", "continuous"):
-        quat = (origin * Rotation.from_rotvec(q[:, None] * axis)).as_quat()
+        quat = multiply(origin, exp_map(q[:, None] * axis))[:, XYZW]
         return np.broadcast_to(xyz, (K, 3)).copy(), quat
-    quat = np.broadcast_to(origin.as_quat(), (K, 4)).copy()
+    quat = np.broadcast_to(origin[XYZW], (K, 4)).copy()
     if kind == "fixed":
         return np.broadcast_to(xyz, (K, 3)).copy(), quat
-    return xyz + origin.apply(q[:, None] * axis), quat
+    return xyz + (q[:, None] * axis) @ R_origin.T, quat
 
 
 def collision_path(robot: LoadedRobot) -> str:
@@ -240,8 +244,14 @@ def _is_coloured(rgba: int) -> bool:
 
 
 def _rpy_matrix(rpy: tuple[float, float, float]) -> np.ndarray:
-    """URDF roll-pitch-yaw [rad] as a rotation matrix Rz(yaw) Ry(pitch) Rx(roll)."""
-    return np.asarray(Rotation.from_euler("xyz", rpy).as_matrix())
+    """URDF roll-pitch-yaw [rad] as a rotation matrix Rz(yaw) Ry(pitch) Rx(roll) (rotations
+    about the fixed x, y, z axes in turn; scipy's ``from_euler("xyz")``, which a replay no
+    longer imports: scipy.spatial costs 0.28-0.39 s)."""
+    (cr, cp, cy), (sr, sp, sy) = np.cos(rpy), np.sin(rpy)
+    Rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
+    Ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+    Rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+    return Rz @ Ry @ Rx
 
 
 def _kinematic_order(robot: LoadedRobot) -> list[rr.urdf.UrdfJoint]:
@@ -283,7 +293,7 @@ def link_positions(robot: LoadedRobot, rows: np.ndarray) -> np.ndarray:
         axis = np.asarray(j.axis, dtype=np.float64)
         axis = axis / (np.linalg.norm(axis) or 1.0)
         if j.joint_type in ("revolute", "continuous"):
-            motion[:, :3, :3] = Rotation.from_rotvec(q[:, None] * axis).as_matrix()
+            motion[:, :3, :3] = matrix_from_quat(exp_map(q[:, None] * axis))
         elif j.joint_type == "prismatic":
             motion[:, :3, 3] = q[:, None] * axis
         poses[j.child_link] = poses[j.parent_link] @ origin @ motion
