@@ -22,7 +22,6 @@ Needs a C compiler (pycc compiles its module glue with the system's).
 
 from __future__ import annotations
 
-import fcntl
 import json
 import os
 import shutil
@@ -139,8 +138,15 @@ def _gil_released_exports() -> Iterator[None]:
 
 @contextmanager
 def _locked(root: Path) -> Iterator[bool]:
-    """Whether this process holds the build lock (another build holds it: False)."""
+    """Whether this process holds the build lock (another build holds it: False). Without
+    POSIX file locks (fcntl) there is no lock: two builds then write two temporary folders,
+    and the second rename wins."""
     root.mkdir(parents=True, exist_ok=True)
+    try:
+        import fcntl
+    except ImportError:
+        yield True
+        return
     with open(root / "build.lock", "a+") as fh:
         try:
             fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -236,8 +242,9 @@ def build_native(echo: Callable[[str], None]) -> bool:
 def _remember_failure(exc: BaseException) -> None:
     info = {**_failure_key(), "error": f"{type(exc).__name__}: {exc}"}
     try:
+        native.cache_root().mkdir(parents=True, exist_ok=True)
         (native.cache_root() / FAILED).write_text(json.dumps(info))
-    except OSError:
+    except OSError:  # an unwritable cache: the next replay tries the build again
         pass
 
 
@@ -286,7 +293,8 @@ def start_background(echo: Callable[[str], None]) -> bool:
 
 def _main() -> int:
     """The background build: at low priority; a failure is remembered (``FAILED``)."""
-    os.nice(10)
+    if hasattr(os, "nice"):
+        os.nice(10)
     try:
         build()
     except Exception as exc:  # any failure of the compiler: remembered, not raised

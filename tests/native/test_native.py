@@ -169,3 +169,52 @@ print(before, 'numba' in sys.modules, isinstance(ik._track_chain, CPUDispatcher)
                          check=True, timeout=600).stdout.split()  # fmt: skip
     # ro._LOOP holds the Deferred it was given, which forwards to the dispatcher
     assert out == ["False", "True", "True", "True", "True", "True", "True"]
+
+
+def test_a_failed_build_is_said_in_one_line_and_not_tried_again_in_the_background(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    """``gpdmp warm-up``'s build that fails (no C compiler, say) is one line, remembered, and
+    a replay then starts no background build for that gpdmp, numba and interpreter; another
+    numba (a marker that does not match) is tried again."""
+    from gpdmp_cli.pipeline import native_build
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.delenv("GPDMP_NO_NATIVE_BUILD", raising=False)
+    monkeypatch.setattr(native_build, "_STARTED", [])
+    native.forget()
+    started: list[list[str]] = []
+    monkeypatch.setattr(native_build.subprocess, "Popen",
+                        lambda argv, **kw: started.append(argv))  # fmt: skip
+
+    def no_compiler(echo: Any = None) -> None:
+        raise OSError("error: command 'gcc' failed: No such file or directory")
+
+    monkeypatch.setattr(native_build, "build", no_compiler)
+    lines: list[str] = []
+    assert native_build.build_native(lines.append) is False
+    assert len(lines) == 1 and "gcc" in lines[0] and "numba's cache instead" in lines[0]
+    assert native_build.failed()
+    assert native_build.start_background(lines.append) is False and started == []
+    marker = native.cache_root() / native_build.FAILED
+    marker.write_text(json.dumps({**json.loads(marker.read_text()), "numba": "another"}))
+    assert not native_build.failed()
+    assert native_build.start_background(lines.append) is True
+    assert started[0][-2:] == ["-m", "gpdmp_cli.pipeline.native_build"]
+    assert "in the background" in lines[-1] and "GPDMP_NO_NATIVE_BUILD=1" in lines[-1]
+    assert native_build.start_background(lines.append) is False  # once per process
+    native.forget()
+
+
+def test_no_background_build_where_it_is_switched_off(monkeypatch: pytest.MonkeyPatch,
+                                                      tmp_path: Path) -> None:  # fmt: skip
+    from gpdmp_cli.pipeline import native_build
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.setattr(native_build, "_STARTED", [])
+    monkeypatch.setattr(native_build.subprocess, "Popen",
+                        lambda argv, **kw: pytest.fail("started"))  # fmt: skip
+    for env in ("GPDMP_NO_NATIVE_BUILD", "GPDMP_NO_NATIVE"):
+        with monkeypatch.context() as m:
+            m.setenv(env, "1")
+            assert native_build.start_background(print) is False
