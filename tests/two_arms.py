@@ -6,9 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from typer.testing import CliRunner
-
-from gpdmp_cli.cli.app import app
+from taught_files import record_and_train, write_reach_csv
 
 
 def two_arm_model(folder: Path) -> Path:
@@ -24,18 +22,11 @@ def two_arm_model(folder: Path) -> Path:
         base = f"[{bx}, 0, 0, 0, 0, {yaw!r}]"
         robot = load_robot("kuka_lwr4", (bx, 0, 0, 0, 0, yaw))
         x = tool_position(robot, robot.q_neutral) + shape[:, None] * np.array([0.0, 0.08, -0.05])
-        rows = ["t,x,y,z,f"] + [f"{ti:.4f},{a:.6f},{b:.6f},{c:.6f},5.0" for ti, (a, b, c) in
-                                zip(t, x, strict=True)]  # fmt: skip
-        (folder / f"{name}.csv").write_text("\n".join(rows) + "\n")
+        write_reach_csv(folder / f"{name}.csv", t, x)
         agents.append(f'[[agent]]\nname = "{name}"\nrecording = "{name}.csv"\n'
                       f'robot = "kuka_lwr4"\nbase = {base}\n')  # fmt: skip
     (folder / "team.toml").write_text(
         '[gp]\noptimize = false\n\n[replay]\nrerun = "none"\n\n' + "\n".join(agents)
         + '\n[[link]]\nbetween = ["left", "right"]\n'
     )  # fmt: skip
-    runner = CliRunner()
-    res = runner.invoke(app, ["record", str(folder / "team.toml"), "-o", str(folder / "d.h5")])
-    assert res.exit_code == 0, res.output
-    res = runner.invoke(app, ["train", str(folder / "d.h5"), "-o", str(folder / "model.h5")])
-    assert res.exit_code == 0, res.output
-    return folder / "model.h5"
+    return record_and_train(folder / "team.toml", folder / "d.h5", folder / "model.h5")

@@ -31,6 +31,7 @@ library must not import numba.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib.machinery
 import importlib.util
@@ -83,10 +84,12 @@ def cpu_key() -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:10]
 
 
+@functools.cache
 def tag() -> str:
     """The library's folder name: the interpreter's ABI, numpy's version, numba's (a digest of
     its version file), gpdmp's and the processor (``cpu_key``), so that environments and
-    machines sharing one cache folder each keep their own library."""
+    machines sharing one cache folder each keep their own library. Computed once per process
+    (none of them changes while it runs; ``library`` asks at every call)."""
     nb = numba_version_file()
     try:
         numba = file_digest(nb)[:10] if nb is not None else "none"
@@ -266,7 +269,7 @@ class Preferred:
             if len(specs) == len(args) and all(
                 matches(a, s) for a, s in zip(args, specs, strict=True)
             ):
-                lib.called.add(f"{self.key}")
+                lib.called.add(self.key)
                 return fn
         return None
 

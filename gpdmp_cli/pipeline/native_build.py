@@ -249,13 +249,13 @@ def _remember_failure(exc: BaseException) -> None:
 
 
 def _failure_key() -> dict[str, str]:
-    numba_file = native.numba_version_file()
-    digest = native.file_digest(numba_file) if numba_file is not None else ""
-    return {"gpdmp": __version__, "numba": digest, "tag": native.tag()}
+    """What a failure is remembered for: the library's folder name (``native.tag``: Python,
+    numpy, numba, gpdmp, the processor)."""
+    return {"tag": native.tag()}
 
 
 def failed() -> bool:
-    """Whether a background build failed for this numba, gpdmp and interpreter."""
+    """Whether a background build failed for this library (``_failure_key``)."""
     try:
         info = json.loads((native.cache_root() / FAILED).read_text())
     except (OSError, ValueError):

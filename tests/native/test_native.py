@@ -197,7 +197,7 @@ def test_a_failed_build_is_said_in_one_line_and_not_tried_again_in_the_backgroun
     assert native_build.failed()
     assert native_build.start_background(lines.append) is False and started == []
     marker = native.cache_root() / native_build.FAILED
-    marker.write_text(json.dumps({**json.loads(marker.read_text()), "numba": "another"}))
+    marker.write_text(json.dumps({**json.loads(marker.read_text()), "tag": "another numba"}))
     assert not native_build.failed()
     assert native_build.start_background(lines.append) is True
     assert started[0][-2:] == ["-m", "gpdmp_cli.pipeline.native_build"]

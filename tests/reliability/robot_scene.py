@@ -8,9 +8,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from typer.testing import CliRunner
-
-from gpdmp_cli.cli.app import app
+from taught_files import record_and_train, write_reach_csv
 
 RATE_HZ = 100.0
 DURATION_S = 2.0
@@ -27,16 +25,9 @@ def write_scene(folder: Path) -> Path:
     s = t / DURATION_S
     shape = 10 * s**3 - 15 * s**4 + 6 * s**5  # minimum jerk, 0 -> 1
     x = p0 + shape[:, None] * REACH_M
-    rows = ["t,x,y,z,f"] + [f"{ti:.4f},{a:.6f},{b:.6f},{c:.6f},5.0" for ti, (a, b, c) in
-                            zip(t, x, strict=True)]  # fmt: skip
-    (folder / "reach.csv").write_text("\n".join(rows) + "\n")
+    write_reach_csv(folder / "reach.csv", t, x)
     (folder / "robot.toml").write_text(
         '[gp]\noptimize = false\n\n[replay]\nrerun = "none"\n\n'
         '[[agent]]\nname = "arm"\nrecording = "reach.csv"\nrobot = "kuka_lwr4"\n'
     )
-    runner = CliRunner()
-    res = runner.invoke(app, ["record", str(folder / "robot.toml"), "-o", str(folder / "demos.h5")])
-    assert res.exit_code == 0, res.output
-    res = runner.invoke(app, ["train", str(folder / "demos.h5"), "-o", str(folder / "model.h5")])
-    assert res.exit_code == 0, res.output
-    return folder / "model.h5"
+    return record_and_train(folder / "robot.toml", folder / "demos.h5", folder / "model.h5")
