@@ -339,4 +339,4 @@ def test_core_does_not_import_io_cli_or_viewers() -> None:
 
 def test_the_probe_sees_a_forbidden_import() -> None:
     """Control: the HDF5 helpers of the io layer do import h5py, and the probe reports it."""
-    assert _imported_after(["gpdmp_cli.io.h5util"])["bad"] == ["h5py"]
+    assert _imported_after(["gpdmp_cli.io.hdf5.files"])["bad"] == ["h5py"]

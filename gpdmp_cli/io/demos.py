@@ -39,7 +39,7 @@ Layout (HDF5; T samples, n position dimensions, m force components)::
             quat_recorded (T, 4) float64  the orientation as recorded (forward kinematics of a
                                     joint-space log, or the file's normalised quaternions),
                                     sign-continuous and resampled, before any smoothing
-    digest (root attr)        "sha256:<hex>" of everything else (``io.h5util.content_digest``),
+    digest (root attr)        "sha256:<hex>" of everything else (``io.hdf5.files.content_digest``),
                               checked on read; absent in files written before it (read with a
                               warning)
 """
@@ -62,7 +62,7 @@ from gpdmp_cli.core.demos.demo import Demonstration
 from gpdmp_cli.core.demos.preprocess import mean_rate
 from gpdmp_cli.errors import GpdmpError, ModelFileError
 from gpdmp_cli.io.atomic import atomic_h5
-from gpdmp_cli.io.h5util import check_digest, open_gpdmp_h5, store_digest
+from gpdmp_cli.io.hdf5.files import check_digest, open_gpdmp_h5, store_digest
 
 FORMAT = "gpdmp-demos"
 #: How to replace a damaged demos file (the end of its error messages).

@@ -146,10 +146,10 @@ def read_hdf5(
     """Read one HDF5 recording (the module docstring) -> :class:`RawRecording`: t (T,) [s],
     x (T, n) (tool positions [m, world] from q, or the file's x), force (T, k) [N] or None.
     A file that points outside itself (links, external or virtual data) or declares more than
-    a recording holds is refused before any data is read (``io.h5guard``)."""
+    a recording holds is refused before any data is read (``io.hdf5.guard``)."""
     import h5py
 
-    from gpdmp_cli.io.h5guard import check_contained
+    from gpdmp_cli.io.hdf5.guard import check_contained
 
     p = Path(path)
     if not p.is_file():

@@ -11,7 +11,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from gpdmp_cli.io.h5util import open_gpdmp_h5
+from gpdmp_cli.io.hdf5.files import open_gpdmp_h5
 from gpdmp_cli.io.run_ids import set_problems
 
 _SKIP_ATTRS = {"config", "metrics", "run_outputs"}

@@ -52,7 +52,7 @@ Layout (schema 1.x; root attrs ``format = "gpdmp-model"``, ``schema_version``, `
     /agents/<name>/gp/virtual (m,) bool: the virtual rest samples among X, Y (absent: none)
     /agents/<name>/diagnostics/<k>  attrs code, dim, value, limit, fix, message
                               (``core.dmp.diagnostics``; absent: none)
-    digest (root attr)        "sha256:<hex>" of everything else (``io.h5util.content_digest``;
+    digest (root attr)        "sha256:<hex>" of everything else (``io.hdf5.files.content_digest``;
                               absent in files written before it)
 
 On read every array is checked (finite, of the shape above, hyperparameters > 0, links between
@@ -85,8 +85,8 @@ from gpdmp_cli.core.team.model import IkSettings, Obstacle, Scene, TeamModel
 from gpdmp_cli.errors import GpdmpError, ModelFileError
 from gpdmp_cli.io.atomic import atomic_h5
 from gpdmp_cli.io.demos import get_quality, put_quality
-from gpdmp_cli.io.h5fields import get_fields, put_fields
-from gpdmp_cli.io.h5util import check_digest, open_gpdmp_h5, store_digest
+from gpdmp_cli.io.hdf5.fields import get_fields, put_fields
+from gpdmp_cli.io.hdf5.files import check_digest, open_gpdmp_h5, store_digest
 from gpdmp_cli.io.model_check import (
     ModelDamage,
     check_array,

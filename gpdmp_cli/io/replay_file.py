@@ -42,11 +42,10 @@ returns float64 throughout:
 from __future__ import annotations
 
 import datetime as _dt
-import functools
 import json
 import math
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -60,11 +59,12 @@ from gpdmp_cli.core.team.replay import ReplayResult
 from gpdmp_cli.core.team.team_metrics import link_errors
 from gpdmp_cli.errors import GpdmpError, GpdmpWarning, ModelFileError
 from gpdmp_cli.io.atomic import atomic_h5, write_bytes_atomic
-from gpdmp_cli.io.h5util import DeflatedSeries, open_gpdmp_h5
+from gpdmp_cli.io.hdf5.deflated import DeflatedSeries, SeriesPacker
+from gpdmp_cli.io.hdf5.files import open_gpdmp_h5
 from gpdmp_cli.io.run_ids import set_problems
 
 FORMAT = "gpdmp-replay"
-#: Arrays of at least this many values are compressed (``_put``).
+#: Arrays of at least this many values are compressed (``write_replay``).
 COMPRESS_MIN = 1024
 
 
@@ -97,14 +97,15 @@ def write_replay(
     model_file: str = "",
     arms: Sequence[Any] | None = None,
     outputs: Sequence[Mapping[str, str]] = (),
+    packer: SeriesPacker | None = None,
 ) -> None:
     """Write a replay atomically. arms: per agent None or an object with q (T, nq),
     residual (T,), p_tool (T, 3), converged, at_limit, velocity_exceeded (T,) (robot replay);
-    outputs: the run's other files (``run_outputs``, checked by ``set_problems``)."""
+    outputs: the run's other files (``run_outputs``, checked by ``set_problems``); packer: the
+    series already deflated for it (``prepack``; the others are deflated here)."""
     ro = result.rollout
     st = result.settings
     with atomic_h5(path, FORMAT) as f, DeflatedSeries() as series:
-        put = functools.partial(_put, series)
         f.attrs["cooperation"] = st.cooperation.scheme
         f.attrs["dt"] = st.dt
         f.attrs["duration"] = st.duration
@@ -115,78 +116,120 @@ def write_replay(
         f.attrs["gpdmp_version"] = __version__
         f.attrs["created"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
         f.attrs["run_outputs"] = json.dumps([dict(o) for o in outputs])
+        for key, a, exact in replay_series(team, result, arms):
+            packed = packer.take(key, a) if packer is not None else None
+            group, name = key.rsplit("/", 1)
+            g = f.require_group(group)
+            if packed is not None:
+                series.put_packed(g, name, packed)
+            elif a.size < COMPRESS_MIN:
+                g[name] = a
+            else:
+                series.put(g, name, _stored(a, exact))
         for i, name in enumerate(team.names):
-            g = f.create_group(f"agents/{name}")
-            put(g, "t", ro.t, exact=True)
-            put(g, "x", ro.x[:, i], exact=True)
-            put(g, "xd", ro.xd[:, i])
-            put(g, "phase", ro.phase[:, i])
-            put(g, "sigma", ro.sigma_hat[:, i])
-            put(g, "kappa", ro.kappa[:, i])
-            put(g, "eta", ro.eta[:, i])
-            put(g, "c", ro.c[:, i])
+            g = f[f"agents/{name}"]
             g["goal"] = st.goal[i]
             g["start"] = st.start[i]
-            if result.measured is not None:
-                put(g, "x_measured", result.measured[:, i], exact=True)
             if ro.quat is not None and st.goal_quat is not None and st.start_quat is not None:
-                put(g, "quat", ro.quat[:, i], exact=True)
                 g["goal_quat"] = st.goal_quat[i]
                 g["start_quat"] = st.start_quat[i]
             arm = arms[i] if arms is not None else None
             if arm is not None:
-                put(g, "q", arm.q)
-                put(g, "ik_residual", arm.residual)
-                put(g, "p_tool", arm.p_tool, exact=True)
-                put(g, "ik_converged", arm.converged)
-                put(g, "at_limit", arm.at_limit)
-                put(g, "velocity_exceeded", arm.velocity_exceeded)
-                if ro.quat is not None and arm.quat_tool is not None:
-                    put(g, "quat_tool", arm.quat_tool, exact=True)
-                    if arm.orientation_error is not None:
-                        put(g, "ik_orientation_error", arm.orientation_error)
                 g.attrs["robot"] = arm.robot.name
                 g.attrs["joint_names"] = json.dumps(list(arm.robot.joint_names))
-        tg = f.create_group("team")
+        tg = f.require_group("team")
         coop = st.cooperation
         tg.attrs["formation"] = json.dumps(list(coop.kinds))
         tg.attrs["handover_rate"] = coop.handover_rate
         tg.attrs["certainty_floor"] = coop.certainty_floor
-        put(tg, "leader", ro.leader)
         tg["links"] = coop.links.astype(np.int64).reshape(-1, 2)
         tg["distance"] = coop.distance
-        put(tg, "formation_error", result.formation_error)
         if coop.offset is not None:
-            reached = ro.x.copy()
-            for i, arm in enumerate(arms or ()):
-                if arm is not None:
-                    reached[:, i] = arm.p_tool
             tg["offset"] = coop.offset
-            put(tg, "tilt", link_errors(reached, coop).tilt_deg)
         if coop.relative_position is not None and coop.relative_rotation is not None:
             tg["relative_position"] = coop.relative_position
             tg["relative_rotation"] = coop.relative_rotation
 
 
-def _put(
-    series: DeflatedSeries, g: h5py.Group, name: str, a: np.ndarray, exact: bool = False
+def replay_series(
+    team: TeamModel, result: ReplayResult, arms: Sequence[Any] | None
+) -> Iterator[tuple[str, np.ndarray, bool]]:
+    """(path in replay.h5, array, exact) of every time series of the replay (the layout
+    above): the rollout's and the team's, and each arm's where ``arms`` has one. exact: kept
+    in float64 (``_stored``)."""
+    ro = result.rollout
+    coop = result.settings.cooperation
+    for i, name in enumerate(team.names):
+        g = f"agents/{name}/"
+        yield g + "t", ro.t, True
+        yield g + "x", ro.x[:, i], True
+        yield g + "xd", ro.xd[:, i], False
+        yield g + "phase", ro.phase[:, i], False
+        yield g + "sigma", ro.sigma_hat[:, i], False
+        yield g + "kappa", ro.kappa[:, i], False
+        yield g + "eta", ro.eta[:, i], False
+        yield g + "c", ro.c[:, i], False
+        if result.measured is not None:
+            yield g + "x_measured", result.measured[:, i], True
+        st = result.settings
+        if ro.quat is not None and st.goal_quat is not None and st.start_quat is not None:
+            yield g + "quat", ro.quat[:, i], True
+        arm = arms[i] if arms is not None else None
+        if arm is not None:
+            yield g + "q", arm.q, False
+            yield g + "ik_residual", arm.residual, False
+            yield g + "p_tool", arm.p_tool, True
+            yield g + "ik_converged", arm.converged, False
+            yield g + "at_limit", arm.at_limit, False
+            yield g + "velocity_exceeded", arm.velocity_exceeded, False
+            if ro.quat is not None and arm.quat_tool is not None:
+                yield g + "quat_tool", arm.quat_tool, True
+                if arm.orientation_error is not None:
+                    yield g + "ik_orientation_error", arm.orientation_error, False
+    yield "team/leader", ro.leader, False
+    yield "team/formation_error", result.formation_error, False
+    if coop.offset is not None:
+        yield "team/tilt", _tilt(result, arms), False
+
+
+def prepack(
+    packer: SeriesPacker, team: TeamModel, result: ReplayResult, arms: Sequence[Any] | None
 ) -> None:
-    """A time series into ``g``: chunked and compressed (gzip level 1 with byte shuffle:
-    standard HDF5, readable by every tool; the chunks deflated in threads by
-    ``io.h5util.DeflatedSeries``);
-    float64 stored as float32 unless ``exact`` (time and the positions the metrics are
-    computed on stay float64)."""
+    """Start deflating the replay's series (``replay_series``) before replay.h5 is written:
+    what ``write_replay`` of the same arrays then takes from ``packer``. Call it again once
+    the arms are solved: a series packed from the same array is not packed twice, one of a
+    changed array (the team's errors on the reached positions) is packed anew."""
+    for key, a, exact in replay_series(team, result, arms):
+        if a.size >= COMPRESS_MIN:
+            packer.pack(key, a, _stored(a, exact))
+
+
+def _tilt(result: ReplayResult, arms: Sequence[Any] | None) -> np.ndarray:
+    """(T, L) [deg] each link's tilt, of the positions the arms reached (their ``p_tool``; the
+    reproduced ones for Cartesian agents): the result's own (``ReplayResult.tilt``, computed
+    with its metrics on those positions) where it has one."""
+    if result.tilt is not None:
+        return result.tilt
+    reached = result.rollout.x.copy()
+    for i, arm in enumerate(arms or ()):
+        if arm is not None:
+            reached[:, i] = arm.p_tool
+    return link_errors(reached, result.settings.cooperation).tilt_deg
+
+
+def _stored(a: np.ndarray, exact: bool) -> np.ndarray:
+    """A time series as replay.h5 stores it: chunked and compressed (gzip level 1 with byte
+    shuffle: standard HDF5, readable by every tool; the chunks deflated in threads by
+    ``io.hdf5.deflated.DeflatedSeries``); float64 as float32 unless ``exact`` (time and the
+    positions the metrics are computed on stay float64)."""
     a = np.asarray(a)
-    if a.size < COMPRESS_MIN:
-        g[name] = a
-        return
     if not exact and a.dtype == np.float64:
-        a = a.astype(np.float32)
-    series.put(g, name, a)
+        return a.astype(np.float32)
+    return a
 
 
 def _get(g: h5py.Group, name: str) -> np.ndarray:
-    """A dataset as written by ``_put``, float32 widened back to float64."""
+    """A dataset as written by ``write_replay``, float32 widened back to float64."""
     a = g[name][()]
     return a.astype(np.float64) if a.dtype == np.float32 else a
 

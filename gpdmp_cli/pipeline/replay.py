@@ -39,7 +39,14 @@ from gpdmp_cli.core.team.rollout import Push, warm_up
 from gpdmp_cli.core.team.team_metrics import goal_mismatch, team_metrics
 from gpdmp_cli.errors import ConfigError, GpdmpWarning, ReplayError
 from gpdmp_cli.io.atomic import Output, OutputRun, check_folder, write_error
-from gpdmp_cli.io.replay_file import metrics_json, warn_mixed, write_replay, write_text_atomic
+from gpdmp_cli.io.hdf5.deflated import SeriesPacker
+from gpdmp_cli.io.replay_file import (
+    metrics_json,
+    prepack,
+    warn_mixed,
+    write_replay,
+    write_text_atomic,
+)
 from gpdmp_cli.io.run_ids import file_sha256, run_id_of
 from gpdmp_cli.pipeline.checked_model import read_checked_model
 from gpdmp_cli.pipeline.native_build import start_background
@@ -204,10 +211,10 @@ def joint_metrics(team: TeamModel, result: ReplayResult, arms: Sequence[Any]) ->
             )  # fmt: skip
     st = result.settings
     mismatch = goal_mismatch(st.goal, st.cooperation)
-    team_m, fe = team_metrics(ro.t, reached, st.cooperation, st.pushes, team.names, mismatch,
+    team_m, le = team_metrics(ro.t, reached, st.cooperation, st.pushes, team.names, mismatch,
                               reached_q)  # fmt: skip
     m.update(team_m)
-    return dataclasses.replace(result, formation_error=fe, metrics=m)
+    return dataclasses.replace(result, formation_error=le.own, metrics=m, tilt=le.tilt_deg)
 
 
 @dataclass(frozen=True, eq=False)
@@ -473,15 +480,22 @@ def replay_files(
     (``pipeline.precompile``)."""
     compiling = Background()
     try:
-        return _replay(model, opts, echo, compiling)
+        with SeriesPacker() as packer:
+            return _replay(model, opts, echo, compiling, packer)
     finally:
         compiling.stop()
 
 
 def _replay(
-    model: Path | None, opts: ReplayOptions, echo: Callable[[str], None], compiling: Background
+    model: Path | None,
+    opts: ReplayOptions,
+    echo: Callable[[str], None],
+    compiling: Background,
+    packer: SeriesPacker,
 ) -> ReplayRun:
-    """``replay_files``, with the second process ``compiling`` (``pipeline.precompile``)."""
+    """``replay_files``, with the second process ``compiling`` (``pipeline.precompile``) and
+    replay.h5's series deflated ahead by ``packer`` (``io.hdf5.deflated``): the rollout's once
+    simulated, the arms' once solved."""
     if model is None and not opts.no_robots:
         compiling.start()  # the bundled team has arms, and recording and training it takes a while
     team, model_path = _load(model, opts, echo)
@@ -517,6 +531,7 @@ def _replay(
     result = _simulate(team, opts, pushes)
     timings["simulation"] = time.perf_counter() - t0
     _check_finite(team, result)
+    prepack(packer, team, result, None)
     arms: list[Any] = [None] * len(team.agents)
     if robots:
         say = functools.partial(print, file=sys.stderr, flush=True)
@@ -530,6 +545,7 @@ def _replay(
         t0 = time.perf_counter()
         result, arms = _solve_arms(team, result, opts.on_unreachable or team.ik.on_unreachable)
         timings["ik"] = time.perf_counter() - t0
+        prepack(packer, team, result, arms)
     clearance = None
     if robots:
         result, arms, clearance = _check_collisions(team, result, arms, opts, timings, echo)
@@ -544,7 +560,7 @@ def _replay(
     )
     scene = _Scene(team, result, arms, opts, echo, clearance)
     with run:
-        _write(scene, run, Path(model_path).resolve(), rrd, csvs, timings)
+        _write(scene, run, Path(model_path).resolve(), rrd, csvs, timings, packer)
     if rrd is not None:
         echo(f"Rerun (save) in {timings['rerun']:.2f} s")
     elif mode != "none":  # a live viewer, once every file is published
@@ -592,6 +608,7 @@ def _write(
     rrd: Path | None,
     csvs: Sequence[Path],
     timings: dict[str, float],
+    packer: SeriesPacker,
 ) -> None:
     """Every file of the replay into ``run``'s temp files: the joint export first (its writer
     checks the joint limits, so a violation stops the run before anything else is written),
@@ -635,7 +652,7 @@ def _write(
         manifest.append({"path": _relative(rrd, base), "run_id": run.run_id,
                          "sha256": file_sha256(tmp)})  # fmt: skip
     write_replay(opts.output, scene.team, result, model_file=str(model), arms=scene.arms,
-                 outputs=manifest)  # fmt: skip
+                 outputs=manifest, packer=packer)  # fmt: skip
 
 
 def _relative(path: Path, base: Path) -> str:

@@ -32,7 +32,9 @@ class ArmReplay:
     quat_tool (T, 4): the tool orientation of FK(q) (w, x, y, z); orientation_error (T,)
     [rad]: its angle from the tracked (taught or held) orientation, NaN when free; avoided
     (T,) bool: the samples where the collision avoidance moved the arm (None: not solved with
-    it, ``avoid_collisions``)."""
+    it, ``avoid_collisions``); points (T, nq + 2, 3) [m]: the joint origins, flange and tool
+    point of FK(q) (``robot.collision.arm_points``, from the IK's last FK of each sample), or
+    None (the collision check then computes them)."""
 
     name: str
     robot: RobotModel
@@ -46,6 +48,7 @@ class ArmReplay:
     quat_tool: np.ndarray | None = None
     orientation_error: np.ndarray | None = None
     avoided: np.ndarray | None = None
+    points: np.ndarray | None = None
 
 
 def solve_arms(
@@ -178,4 +181,6 @@ def _solve_arm(
         quat_tool=None if quat is None else quat_from_matrix(np.ascontiguousarray(tool[:, :, :3])),
         orientation_error=res.orientation_error,
         avoided=res.avoided,
+        # the collision check's capsule points, from the same FK: no sweep of its own
+        points=res.points,
     )

@@ -285,7 +285,9 @@ def _scene_pairs(team: TeamModel, arms: Sequence[Any], t: np.ndarray) -> tuple[_
     samples computed first (every STRIDE-th and the last)."""
     P = _Pairs()
     T = t.shape[0]
-    ks = np.unique(np.append(np.arange(0, T, STRIDE), T - 1)).astype(np.int64)
+    ks = np.arange(0, T, STRIDE, dtype=np.int64)
+    if ks[-1] != T - 1:
+        ks = np.append(ks, T - 1)  # (not np.unique: numpy 2.4's imports numpy.ma, 10-30 ms)
     links: dict[int, tuple[int, int, int]] = {}  # agent -> first capsule, n, tool point
     tool_moves: dict[int, np.ndarray] = {}
     present = [(i, arm) for i, arm in enumerate(arms) if arm is not None]
@@ -297,7 +299,11 @@ def _scene_pairs(team: TeamModel, arms: Sequence[Any], t: np.ndarray) -> tuple[_
         caps = arm_capsules(arm.robot, arm.name)
         n = arm.robot.nq
         base = P.reserve(n + 2)
-        jobs.append((caps, arm.q, P.X, base))
+        points = getattr(arm, "points", None)  # the IK's own FK of q (ArmReplay)
+        if points is not None and points.shape == (T, n + 2, 3):
+            P.X[:, base : base + n + 2] = points
+        else:
+            jobs.append((caps, arm.q, P.X, base))
         first = len(P.caps)
         length = _lengths(arm_points(caps, arm.robot.q_neutral[None, :])[0])
         moves = _moves(arm.q, length, ks)
@@ -306,8 +312,9 @@ def _scene_pairs(team: TeamModel, arms: Sequence[Any], t: np.ndarray) -> tuple[_
         links[i] = (first, n, base + n + 1)
         tool_moves[i] = moves[:, n]
         _self_pairs(arm, P, first)
-    with ThreadPoolExecutor(max_workers=max(1, min(len(jobs), os.cpu_count() or 1))) as pool:
-        list(pool.map(lambda job: arm_points_into(*job), jobs))  # compiled, nogil
+    if jobs:
+        with ThreadPoolExecutor(max_workers=min(len(jobs), os.cpu_count() or 1)) as pool:
+            list(pool.map(lambda job: arm_points_into(*job), jobs))  # compiled, nogil
     ids = sorted(links)
     for a, i in enumerate(ids):
         for j in ids[a + 1 :]:

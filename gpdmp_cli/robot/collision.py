@@ -41,7 +41,7 @@ import numpy as np
 from gpdmp_cli.errors import IKError
 from gpdmp_cli.native import prefer
 from gpdmp_cli.native.jit import njit
-from gpdmp_cli.robot.chain import chain_of, joint_transform
+from gpdmp_cli.robot.chain import Chain, chain_of, joint_transform
 from gpdmp_cli.robot.models import RobotModel
 
 #: Capsule radius [m] of every link, per robot (module docstring).
@@ -76,14 +76,20 @@ def arm_capsules(robot: RobotModel, prefix: str) -> ArmCapsules:
     chain = chain_of(robot.model, robot.tool_frame)
     if chain is None:  # load_robot only loads serial revolute chains
         raise IKError(f"robot {robot.name!r} is not a serial chain: no collision capsules")
-    back = np.eye(4)
-    back[:3, 3] = -robot.tool
-    flange = np.ascontiguousarray(chain.tool @ back)
+    flange = flange_of(robot, chain)
     n = robot.nq
     names = tuple(f"{prefix}.link{j + 1}" for j in range(n))
     radii = np.full(n, LINK_RADIUS[robot.name])
     radii[-1] = FLANGE_RADIUS.get(robot.name, radii[-1])
     return ArmCapsules(chain.placements, chain.axes, flange, chain.tool, radii, names)
+
+
+def flange_of(robot: RobotModel, chain: Chain) -> np.ndarray:
+    """(4, 4): the flange in joint n's frame, ``chain``'s tool frame without ``robot.tool``
+    (the tool point's offset from the flange)."""
+    back = np.eye(4)
+    back[:3, 3] = -robot.tool
+    return np.ascontiguousarray(chain.tool @ back)
 
 
 def arm_points(arm: ArmCapsules, Q: np.ndarray) -> np.ndarray:

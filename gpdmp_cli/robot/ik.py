@@ -45,6 +45,7 @@ from gpdmp_cli.robot.avoid import (
     rate_limit,
 )
 from gpdmp_cli.robot.chain import chain_fk_points, chain_of
+from gpdmp_cli.robot.collision import flange_of
 from gpdmp_cli.robot.linalg import cholesky_solve
 from gpdmp_cli.robot.models import RobotModel
 
@@ -63,7 +64,9 @@ class IKResult:
     avoidance moved the arm at that sample (``robot.avoid``; None: no avoidance asked for);
     tool (T, 3, 4): the tool pose [R | p] (world, [m]) at q, from the iteration's last forward
     kinematics (the same arithmetic as ``robot.models.tool_positions`` and ``tool_rotations``
-    of q: no second sweep).
+    of q: no second sweep); points (T, nq + 2, 3) [m]: from the same forward kinematics, the
+    joint origins, the flange and the tool point (``robot.collision.arm_points`` of q, bit for
+    bit: the collision check's capsules; None for a robot that is not a ``robot.chain``).
     """
 
     q: np.ndarray
@@ -75,6 +78,7 @@ class IKResult:
     iterations: np.ndarray
     avoided: np.ndarray | None = None
     tool: np.ndarray | None = None
+    points: np.ndarray | None = None
 
 
 @njit(cache=True, nogil=True)
@@ -141,10 +145,12 @@ def _dls_step(J, H, target, R_des, q, lims, par, out, do_step, force, S):  # pra
 
 
 @njit(cache=True, nogil=True)
-def _record(k, q, out, H, Q, res, Ht):  # pragma: no cover (compiled)
-    """Sample k's result: Q[k] <- q, res[:, k] <- out, and Ht[k] <- H[:3] when Ht has rows (H
-    is the FK of q: the iteration ends on one). Element by element: a row assignment (Q[k] =
-    q) makes numba compile its shape-mismatch message, 3 s of string code."""
+def _record(k, q, out, H, O, Q, res, Ht, Pts):  # pragma: no cover (compiled)
+    """Sample k's result: Q[k] <- q, res[:, k] <- out, Ht[k] <- H[:3] when Ht has rows, and
+    Pts[k] <- the rows of O (joint origins and flange), then the tool point, when Pts has rows
+    (H and O are the FK of q: the iteration ends on one). Element by element: a row
+    assignment (Q[k] = q) makes numba compile its shape-mismatch message, 3 s of string
+    code."""
     for i in range(q.shape[0]):
         Q[k, i] = q[i]
     res[0, k] = out[0]
@@ -153,6 +159,13 @@ def _record(k, q, out, H, Q, res, Ht):  # pragma: no cover (compiled)
         for r in range(3):
             for c in range(4):
                 Ht[k, r, c] = H[r, c]
+    if Pts.shape[0] > 0:
+        m = O.shape[0]
+        for j in range(m):
+            for r in range(3):
+                Pts[k, j, r] = O[j, r]
+        for r in range(3):
+            Pts[k, m, r] = H[r, 3]
 
 
 @njit(cache=True)
@@ -164,14 +177,15 @@ def _predict(q, q1, q2, lims):  # pragma: no cover (compiled)
 
 @njit(cache=True, nogil=True, inline="always")
 def _iterate(placements, axes, tool, P, k, q, R_des, par, lims, n, min_iter, H, J, out, conv,
-             its, ready, S):  # fmt: skip  # pragma: no cover (compiled)
+             its, ready, S, flange, O):  # fmt: skip  # pragma: no cover (compiled)
     """The DLS iteration of sample k (at most n steps, at least min(min_iter, n)) from q, in
-    place; conv[k], its[k] <- converged, steps taken. ready: H, J are already those of q;
-    S: ``dls_scratch``."""
+    place; conv[k], its[k] <- converged, steps taken. ready: H, J (and O) are already those
+    of q; S: ``dls_scratch``; O (n + 1, 3) <- the joint origins and the point of ``flange``
+    at each FK (``robot.chain.chain_fk_points``; O with 0 rows: not asked for)."""
     it = 0
     while it <= n:
         if it > 0 or not ready:
-            chain_fk_points(placements, axes, tool, tool, q, H, J, J[:0, :3], S[0], S[1])
+            chain_fk_points(placements, axes, tool, flange, q, H, J, O, S[0], S[1])
         R = R_des[k if R_des.shape[0] > 1 else 0]
         if _dls_step(J, H, P[k], R, q, lims, par, out, it < n, it < min(min_iter, n), S):
             conv[k] = True
@@ -182,41 +196,46 @@ def _iterate(placements, axes, tool, P, k, q, R_des, par, lims, n, min_iter, H, 
 
 @njit(cache=True, nogil=True)
 def _track_chain(placements, axes, tool, P, q, R_des, par, lims, n_first, max_iter, min_iter,
-                 predictor, Q, res, conv, its, Ht):  # fmt: skip  # pragma: no cover (compiled)
+                 predictor, Q, res, conv, its, Ht, flange, Pts):  # fmt: skip  # pragma: no cover
     """``_track``'s loop on a ``robot.chain`` (its FK and Jacobian compiled too): fills Q,
-    res, conv, its, Ht; q (nq,) is the start and is overwritten. R_des (T or 1, 3, 3): the
-    target rotation of each sample (one for all when it has one)."""
+    res, conv, its, Ht, Pts; q (nq,) is the start and is overwritten. R_des (T or 1, 3, 3):
+    the target rotation of each sample (one for all when it has one)."""
     nq = q.shape[0]
+    O = np.empty((nq + 1 if Pts.shape[0] > 0 else 0, 3))
     track_on(placements, axes, tool, P, q, R_des, par, lims, n_first, max_iter, min_iter,
              predictor, Q, res, conv, its, Ht, np.empty((4, 4)), np.empty((6, nq)),
-             np.empty(2), dls_scratch())  # fmt: skip
+             np.empty(2), dls_scratch(), flange, O, Pts)  # fmt: skip
 
 
 @njit(cache=True, nogil=True)
 def track_on(placements, axes, tool, P, q, R_des, par, lims, n_first, max_iter, min_iter,
-             predictor, Q, res, conv, its, Ht, H, J, out, S):  # fmt: skip  # pragma: no cover
+             predictor, Q, res, conv, its, Ht, H, J, out, S, flange, O,
+             Pts):  # fmt: skip  # pragma: no cover (compiled)
     """``_track_chain`` on the caller's scratch (nothing allocated): H (4, 4), J (6, nq), out
-    (2,), S ``dls_scratch`` (the online IK keeps them in its state). Ht (T, 3, 4) <- the tool
-    pose at each sample's q (the last FK of its iteration), or (0, 3, 4): not asked for."""
+    (2,), S ``dls_scratch``, O (nq + 1, 3) or (0, 3) (the online IK keeps them in its
+    state). Ht (T, 3, 4) <- the tool pose at each sample's q (the last FK of its iteration),
+    or (0, 3, 4): not asked for; Pts (T, nq + 2, 3) <- the joint origins, the point of
+    ``flange`` (4, 4, in joint nq's frame) and the tool point there (O then has nq + 1
+    rows), or (0, nq + 2, 3): not asked for."""
     for k in range(P.shape[0]):
         if predictor and k >= 2 and conv[k - 1] and conv[k - 2]:
             _predict(q, Q[k - 1], Q[k - 2], lims)
         n = n_first if k == 0 else max_iter
         _iterate(placements, axes, tool, P, k, q, R_des, par, lims, n, min_iter, H, J, out, conv,
-                 its, False, S)  # fmt: skip
-        _record(k, q, out, H, Q, res, Ht)
+                 its, False, S, flange, O)  # fmt: skip
+        _record(k, q, out, H, O, Q, res, Ht, Pts)
 
 
 @njit(cache=True, nogil=True)
 def _track_avoiding(placements, axes, tool, P, q, R_des, par, lims, n_first, max_iter, min_iter,
                     predictor, Q, res, conv, its, Ht, flange, pairs, other, caps, other_r, link_r,
-                    env, av_par, av_acc, av_band, avoided):  # fmt: skip  # pragma: no cover
+                    env, av_par, av_acc, av_band, avoided, Pts):  # fmt: skip  # pragma: no cover
     """``_track_chain`` with the null-space avoidance of ``robot.avoid`` before each
     sample's iteration: pairs .. link_r, env an ``Avoidance``, av_par = (influence distance,
     margin, most null-space motion per joint and step [rad]), av_acc (nq,) [rad]: the most the
     null-space step may change per step and joint, av_band (nq,) [rad]: how far from a joint
     limit its target starts to shrink; avoided (T,) <- the samples where it moved the arm;
-    Ht as ``track_on``'s.
+    Ht, Pts as ``track_on``'s.
     The null-space motion replaces the previous step's in the predictor's extrapolation, so
     that the swivel runs at its own speed, not at the sum of all earlier ones."""
     nq = q.shape[0]
@@ -250,8 +269,8 @@ def _track_avoiding(placements, axes, tool, P, q, R_des, par, lims, n_first, max
                 q[i] = min(lims[1, i], max(lims[0, i], q[i] + step[i]))
         n = n_first if k == 0 else max_iter
         _iterate(placements, axes, tool, P, k, q, R_des, par, lims, n, min_iter, H, J, out, conv,
-                 its, not moved, S)  # fmt: skip
-        _record(k, q, out, H, Q, res, Ht)
+                 its, not moved, S, flange, O)  # fmt: skip
+        _record(k, q, out, H, O, Q, res, Ht, Pts)
 
 
 def _check_q(robot: RobotModel, q_init: np.ndarray) -> np.ndarray:
@@ -307,7 +326,7 @@ def _check_settings(
 class _Track:
     """What the per-sample loop found: q (T, nq) [rad]; error (2, T): tool position error [m]
     and angle [rad] (NaN when not held); converged (T,); iterations (T,): DLS steps; tool
-    (T, 3, 4): the tool pose at q (``IKResult``)."""
+    (T, 3, 4): the tool pose at q; points (T, nq + 2, 3) or None (``IKResult``)."""
 
     q: np.ndarray
     error: np.ndarray
@@ -315,6 +334,7 @@ class _Track:
     iterations: np.ndarray
     tool: np.ndarray
     avoided: np.ndarray | None = None
+    points: np.ndarray | None = None
 
 
 def _track(
@@ -344,21 +364,24 @@ def _track(
     chain = chain_of(m, fid)
     if avoid is not None and chain is None:
         raise IKError(f"robot {robot.name!r} is not a serial chain: no collision avoidance")
+    if chain is not None:
+        flange = flange_of(robot, chain)
+        Pts = np.empty((T, nq + 2, 3))
     if chain is not None and avoid is not None:
         speed = SPEED_FRACTION * float(np.min(robot.velocity_limit))  # [rad/s]
         accel = ACCEL_FRACTION * robot.acceleration_limit  # (nq,) [rad/s^2]
         av_par = np.array([avoid.margin + INFLUENCE, avoid.margin, speed * dt])
         avoided = np.zeros(T, dtype=bool)
         _TRACK_AVOIDING(*chain, P, q, R_des, par, lims, n_first, max_iter, min_iter, predictor,
-                        Q, res, conv, its, Ht, np.ascontiguousarray(avoid.flange), avoid.pairs,
+                        Q, res, conv, its, Ht, flange, avoid.pairs,
                         np.ascontiguousarray(avoid.other, dtype=float), avoid.other_caps,
                         avoid.other_radius, avoid.link_radius, avoid.env, av_par, accel * dt * dt,
-                        2.0 * speed * speed / (2.0 * accel), avoided)  # fmt: skip
-        return _Track(Q, res, conv, its, Ht, avoided)
+                        2.0 * speed * speed / (2.0 * accel), avoided, Pts)  # fmt: skip
+        return _Track(Q, res, conv, its, Ht, avoided, Pts)
     if chain is not None:  # the whole loop compiled (robot.chain); the same iteration
         _TRACK_CHAIN(*chain, P, q, R_des, par, lims, n_first, max_iter, min_iter, predictor,
-                     Q, res, conv, its, Ht)  # fmt: skip
-        return _Track(Q, res, conv, its, Ht)
+                     Q, res, conv, its, Ht, flange, Pts)  # fmt: skip
+        return _Track(Q, res, conv, its, Ht, points=Pts)
     out = np.empty(2)
     S = dls_scratch()
     for k in range(T):
@@ -443,6 +466,7 @@ def solve_trajectory(
         iterations=track.iterations,
         avoided=track.avoided,
         tool=track.tool,
+        points=track.points,
     )
     if on_unreachable == "raise":
         msg = unreachable_report(result, np.arange(P.shape[0]) * dt, agent or robot.name, tol)

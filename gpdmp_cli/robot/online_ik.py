@@ -12,7 +12,8 @@ x (3+,), rot (3, 3): the team's commanded position and rotation of this arm (vie
 state: the target of a cycle); qm (nq,) measured joint angles [rad] and meas (7,) their tool
 pose (``measured_pose``); H (4, 4), J (6, nq), out (2,), T, M, e, r, A: the DLS iteration's
 scratch (``robot.ik.track_on``, ``dls_scratch``), so that a cycle allocates nothing; Ht
-(0, 3, 4): no tool pose recorded (a cycle's is H).
+(0, 3, 4): no tool pose recorded (a cycle's is H), and, passed as ``track_on``'s Pts (with
+J[:0, :3] as its O), no joint points either.
 """
 
 from __future__ import annotations
@@ -75,7 +76,8 @@ def solve(a):  # pragma: no cover (compiled)
     a.conv[0] = False
     S = (a.T, a.M, a.e, a.r, a.A)
     track_on(a.placements, a.axes, a.tool, a.P, a.q, a.R, a.par, a.lims, n, a.max_iter, 1,
-             False, a.Q, a.res, a.conv, a.its, a.Ht, a.H, a.J, a.out, S)  # fmt: skip
+             False, a.Q, a.res, a.conv, a.its, a.Ht, a.H, a.J, a.out, S, a.tool, a.J[:0, :3],
+             a.Ht)  # fmt: skip
     nq = a.q.shape[0]
     for j in range(nq):
         a.q2[j] = a.q1[j]

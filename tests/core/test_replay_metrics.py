@@ -19,7 +19,7 @@ from gpdmp_cli.core.team.cooperation import Cooperation
 from gpdmp_cli.core.team.model import TeamModel
 from gpdmp_cli.core.team.replay import replay, tracking_rmse
 from gpdmp_cli.core.team.rollout import Push
-from gpdmp_cli.core.team.team_metrics import goal_mismatch, leader_switches, team_metrics
+from gpdmp_cli.core.team.team_metrics import _norm, goal_mismatch, leader_switches, team_metrics
 
 #: Movements made for their arithmetic, not to come to rest under a fitted forcing term: the
 #: diagnostics they draw are tested in tests/core/test_diagnostics.py.
@@ -174,7 +174,7 @@ def test_link_metrics_by_hand() -> None:
                        formation=("displacement",), offset=np.array([[1.0, 0.0]]))  # fmt: skip
     mismatch = goal_mismatch(np.array([[0.0, 0.0], [1.0, 1.0]]), coop)
     assert_allclose(mismatch, [1.0], rtol=1e-15)  # a norm of (0, 1)
-    m, own = team_metrics(np.arange(3.0), x, coop, (), ("l", "r"), mismatch)
+    m, le = team_metrics(np.arange(3.0), x, coop, (), ("l", "r"), mismatch)
     (link,) = m["links"]
     assert link["between"] == ["l", "r"] and link["formation"] == "displacement"
     assert link["offset"] == [1.0, 0.0] and link["distance"] == 1.0
@@ -185,17 +185,17 @@ def test_link_metrics_by_hand() -> None:
             math.sqrt(2), 90.0]  # fmt: skip
     # norms, means and an atan2 of small exact numbers: a few ulp
     assert_allclose(got, want, rtol=1e-13, atol=1e-13)
-    assert_allclose(own[:, 0], [0.0, math.sqrt(5), 1.0], rtol=1e-15, atol=1e-15)  # as above
+    assert_allclose(le.own[:, 0], [0.0, math.sqrt(5), 1.0], rtol=1e-15, atol=1e-15)  # as above
     assert m["pushes"] == []
 
     # the same link of kind distance: its own error is the distance error; without an offset
     # it has no displacement, tilt or goal mismatch (None, not NaN, in the metrics)
     dist = Cooperation(2, np.array([[0, 1]]), np.array([1.0]), np.ones(1))
-    m, own = team_metrics(np.arange(3.0), x, dist, (), ("l", "r"), goal_mismatch(x[0], dist))
+    m, le = team_metrics(np.arange(3.0), x, dist, (), ("l", "r"), goal_mismatch(x[0], dist))
     (link,) = m["links"]
     assert link["displacement_error_max"] is None and link["tilt_max_deg"] is None
     assert link["goal_mismatch"] is None and m["tilt_max_deg"] is None
-    assert_allclose(own[:, 0], [0.0, 1.0, 1.0], rtol=0, atol=1e-15)  # |2 - 1| exact
+    assert_allclose(le.own[:, 0], [0.0, 1.0, 1.0], rtol=0, atol=1e-15)  # |2 - 1| exact
     assert_allclose(m["formation_error_rms"], math.sqrt(2 / 3), rtol=1e-15)  # a sqrt's rounding
 
 
@@ -229,3 +229,16 @@ def test_a_push_that_never_recovers_has_no_recovery_time() -> None:
     m, _ = team_metrics(np.arange(5.0), x, coop, (Push(1, 2.0, (1.0,)),), ("a", "b"),
                         np.full(1, np.nan))  # fmt: skip
     assert m["pushes"][0]["error_peak"] == 1.0 and m["pushes"][0]["recovery_time"] is None
+
+
+@pytest.mark.parametrize("shape", [(200,), (40, 6)])
+def test_the_norm_of_the_link_errors_is_numpys(shape):
+    """team_metrics' column-by-column norm against np.linalg.norm over 1-10 dimensions and 12
+    decades of scale: the same squares, added in an order numpy may choose otherwise (it sums
+    pairwise, and by SIMD lanes on some processors), so within a rounding of the sum: n ulp,
+    half of it after the root."""
+    rng = np.random.default_rng(3)
+    for n in range(1, 11):
+        a = rng.standard_normal((*shape, n)) * 10.0 ** rng.uniform(-6, 6, (*shape, 1))
+        assert_allclose(_norm(a), np.linalg.norm(a, axis=-1), rtol=n * np.finfo(float).eps,
+                        atol=0, err_msg=f"n = {n}")  # fmt: skip

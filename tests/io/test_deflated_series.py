@@ -1,13 +1,15 @@
-"""io.h5util.DeflatedSeries: the chunks it deflates in threads are the bytes HDF5's own
+"""io.hdf5.deflated.DeflatedSeries: the chunks it deflates in threads are the bytes HDF5's own
 filter pipeline writes, so the file reads back the same in any HDF5 tool."""
 
 from __future__ import annotations
+
+import threading
 
 import h5py
 import numpy as np
 import pytest
 
-from gpdmp_cli.io.h5util import DeflatedSeries
+from gpdmp_cli.io.hdf5.deflated import DeflatedSeries, SeriesPacker
 
 
 def _series(rng: np.random.Generator) -> dict[str, np.ndarray]:
@@ -52,3 +54,55 @@ def test_an_error_in_the_block_writes_nothing_more(tmp_path):
             raise RuntimeError("stop")
     with h5py.File(tmp_path / "ours.h5") as f:
         assert f["t"].id.get_num_chunks() == 0  # created, never filled
+
+
+def _chunk_bytes(path, names):
+    """{name: [(offset, stored bytes)] of every chunk} of the datasets ``names`` in ``path``."""
+    out = {}
+    with h5py.File(path) as f:
+        for name in names:
+            d = f[name]
+            offs = [d.id.get_chunk_info(i).chunk_offset for i in range(d.id.get_num_chunks())]
+            out[name] = [(o, d.id.read_direct_chunk(o)) for o in offs]
+    return out
+
+
+@pytest.mark.parametrize("blocked", [False, True])
+def test_series_packed_ahead_are_the_same_chunks(tmp_path, blocked):
+    """SeriesPacker + put_packed write the chunks put writes. blocked: the packer's thread is
+    kept busy until the file is written, so that every part is cancelled and deflated by the
+    file's own threads instead (as on a machine with no idle core)."""
+    data = _series(np.random.default_rng(1))
+    with h5py.File(tmp_path / "plain.h5", "w") as f, DeflatedSeries() as series:
+        for name, a in data.items():
+            series.put(f, name, a)
+    release = threading.Event()
+    with SeriesPacker() as packer:
+        if blocked:
+            packer._pool.submit(release.wait, 30.0)  # the one low-priority thread, occupied
+        for name, a in data.items():
+            packer.pack(name, a, a)
+        with h5py.File(tmp_path / "packed.h5", "w") as f, DeflatedSeries() as series:
+            for name, a in data.items():
+                packed = packer.take(name, a)
+                assert packed is not None
+                series.put_packed(f, name, packed)
+                if blocked:  # none of its parts was started: each went to the file's pool
+                    assert all(fut.cancelled() for _, _, fut in packed.parts)
+        release.set()
+    assert _chunk_bytes(tmp_path / "packed.h5", data) == _chunk_bytes(tmp_path / "plain.h5", data)
+
+
+def test_a_series_is_taken_only_for_the_array_it_was_packed_from():
+    a = np.arange(20_000.0)
+    with SeriesPacker() as packer:
+        packer.pack("t", a, a)
+        assert packer.take("t", a.copy()) is None  # equal values, other memory: dropped
+        assert packer.take("t", a) is None  # dropped above
+        packer.pack("t", a, a)
+        assert packer.take("t", a[::2]) is None  # another view of the same memory
+        packer.pack("t", a, a)
+        packer.pack("t", a, a)  # the same array again: kept, not packed twice
+        packed = packer.take("t", a)
+        assert packed is not None and packed.stored is a
+        assert packer.take("t", a) is None  # taken once

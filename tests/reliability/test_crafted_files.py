@@ -20,7 +20,7 @@ from typer.testing import CliRunner, Result
 
 from gpdmp_cli.cli.app import app
 from gpdmp_cli.errors import ModelFileError, RecordingError
-from gpdmp_cli.io.h5util import store_digest
+from gpdmp_cli.io.hdf5.files import store_digest
 
 Edit = Callable[[h5py.File, Path], None]
 

@@ -23,7 +23,7 @@ from typer.testing import CliRunner, Result
 from gpdmp_cli.cli.app import app
 from gpdmp_cli.errors import GpdmpWarning, ModelFileError
 from gpdmp_cli.io.demos import read_demos
-from gpdmp_cli.io.h5util import DIGEST_ATTR, content_digest
+from gpdmp_cli.io.hdf5.files import DIGEST_ATTR, content_digest
 from gpdmp_cli.io.model import read_model
 
 REPO = Path(__file__).resolve().parents[2]

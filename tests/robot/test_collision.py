@@ -291,3 +291,25 @@ def test_the_urdfs_collision_geometry_is_the_checks(name: str) -> None:
                     np.testing.assert_allclose(ref, ours, atol=1e-9)
                     compared += 1
     assert compared >= 40
+
+
+def test_the_check_takes_the_points_the_ik_found() -> None:
+    """An arm that brings its capsule points (``ArmReplay.points``, from the IK's FK) is
+    checked on them: the same check as on the points of its own sweep, and a moved copy of
+    them moves the result (so they are used, not computed again)."""
+    arms = _elbow_arms()
+    t = np.arange(arms[0].q.shape[0]) * DT
+
+    def summary(check):
+        return [(c.kind, c.pair, c.distance, c.time) for c in check.closest.values()], [
+            (c.pair, c.first, c.depth) for c in check.contacts
+        ]
+
+    plain = check_collisions(_team(), arms, t)
+    own = [arm_points(arm_capsules(a.robot, a.name), a.q) for a in arms]
+    given = [SimpleNamespace(**vars(a), points=p) for a, p in zip(arms, own, strict=True)]
+    assert summary(check_collisions(_team(), given, t)) == summary(plain)
+    away = [given[0], SimpleNamespace(**vars(arms[1]), points=own[1] + [0.0, 10.0, 0.0])]
+    assert check_collisions(_team(), away, t).closest["arm-arm"].distance > 9.0
+    short = [SimpleNamespace(**vars(a), points=p[:10]) for a, p in zip(arms, own, strict=True)]
+    assert summary(check_collisions(_team(), short, t)) == summary(plain)  # not its q's: swept

@@ -77,6 +77,12 @@ def test_the_tool_pose_of_the_ik_is_the_fk_of_its_joints(robot, avoiding):
         H = tool_pose(robot, r.q[k]).homogeneous
         assert_allclose(r.tool[k], H[:3], atol=1e-12)
     assert np.array_equal(r.tool[:, :, 3], tool_positions(robot, r.q))  # the same arithmetic
+    # the collision check's capsule points, from the same FK: those of its own sweep
+    from gpdmp_cli.robot.collision import arm_capsules, arm_points
+
+    assert r.points is not None and r.points.shape == (P.shape[0], robot.nq + 2, 3)
+    assert np.array_equal(r.points, arm_points(arm_capsules(robot, "a"), r.q))
+    assert np.array_equal(r.points[:, -1], r.tool[:, :, 3])
 
 
 @settings(max_examples=examples(20), deadline=None)

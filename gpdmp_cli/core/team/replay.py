@@ -54,7 +54,10 @@ class ReplayResult:
     """settings, rollout, formation_error (T, L) (each link in its own kind), metrics;
     measured (T, N, n): what a closed-loop replay's simulated arms measured, and own_time
     (T,) [s] the team's own time (the clock minus what phase stopping held back; tracking is
-    measured on it); both None for an open-loop replay."""
+    measured on it); both None for an open-loop replay. tilt (T, L) [deg]: each link's angle
+    from its offset (``team_metrics.link_errors``), of the same positions as formation_error
+    (the reached ones once ``pipeline.replay.joint_metrics`` ran; NaN without offsets or in
+    1-D); None: not computed."""
 
     settings: ReplaySettings
     rollout: Rollout
@@ -62,6 +65,7 @@ class ReplayResult:
     metrics: dict[str, Any]
     measured: np.ndarray | None = None
     own_time: np.ndarray | None = None
+    tilt: np.ndarray | None = None
 
 
 def _override(
@@ -252,7 +256,7 @@ def replay_result(
                     np.degrees(rotation_angle(ro.quat[-1, i], goal_q[i]))
                 ),
             )
-    team_m, own = team_metrics(ro.t, ro.x, coop, applied, team.names, mismatch, ro.quat)
+    team_m, le = team_metrics(ro.t, ro.x, coop, applied, team.names, mismatch, ro.quat)
     metrics: dict[str, Any] = {
         "cooperation": coop.scheme,
         "formation": sorted(set(coop.kinds)),
@@ -267,7 +271,8 @@ def replay_result(
     }
     settings = ReplaySettings(coop, tau_new, tau_train, float(ro.t[-1]), dt, goal, start, applied,
                               goal_q, start_q)  # fmt: skip
-    return ReplayResult(settings=settings, rollout=ro, formation_error=own, metrics=metrics)
+    return ReplayResult(settings=settings, rollout=ro, formation_error=le.own, metrics=metrics,
+                        tilt=le.tilt_deg)  # fmt: skip
 
 
 @dataclass(frozen=True, eq=False)

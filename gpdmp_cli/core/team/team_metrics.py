@@ -42,14 +42,22 @@ class LinkErrors:
     own: np.ndarray
 
 
+def _norm(a: np.ndarray) -> np.ndarray:
+    """‖a‖ over the last axis of a (..., n): ``np.linalg.norm(a, axis=-1)`` with the squares
+    added column by column (numpy may add them in another order: the same up to rounding),
+    5-8 times faster on (T, 3), since numpy reduces a short last axis slowly."""
+    s = a[..., 0] * a[..., 0]
+    for k in range(1, a.shape[-1]):
+        s += a[..., k] * a[..., k]
+    return np.sqrt(s)
+
+
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Angle between vectors a (..., n) and b (n,) [deg], accurate at small angles:
     2 atan2(‖u - v‖, ‖u + v‖) of the unit vectors."""
-    u = a / np.maximum(np.linalg.norm(a, axis=-1, keepdims=True), 1e-300)
+    u = a / np.maximum(_norm(a), 1e-300)[..., None]
     v = b / max(float(np.linalg.norm(b)), 1e-300)
-    return np.degrees(
-        2.0 * np.arctan2(np.linalg.norm(u - v, axis=-1), np.linalg.norm(u + v, axis=-1))
-    )
+    return np.degrees(2.0 * np.arctan2(_norm(u - v), _norm(u + v)))
 
 
 def pose_errors(
@@ -90,10 +98,10 @@ def link_errors(
     own = np.zeros((T, L))
     for e, (i, j) in enumerate(coop.links):
         rel = x[:, j] - x[:, i]
-        dist[:, e] = np.abs(np.linalg.norm(rel, axis=1) - coop.distance[e])
+        dist[:, e] = np.abs(_norm(rel) - coop.distance[e])
         if coop.offset is not None:
             r = coop.offset[e]
-            disp[:, e] = np.linalg.norm(rel - r[None, :], axis=1)
+            disp[:, e] = _norm(rel - r[None, :])
             if n >= 2:
                 tilt[:, e] = _angle_deg(rel, r)
         own[:, e] = disp[:, e] if coop.kinds[e] == "displacement" else dist[:, e]
@@ -150,11 +158,11 @@ def team_metrics(
     names: Sequence[str],
     mismatch: np.ndarray,
     quat: np.ndarray | None = None,
-) -> tuple[dict[str, Any], np.ndarray]:
+) -> tuple[dict[str, Any], LinkErrors]:
     """Link and push metrics of positions x (T, N, n) (and orientations quat (T, N, 4)) at
     times t (T,): the metrics dict (formation_error_max/_rms, links, tilt_max_deg, pushes; per
     pose link relative_position_error_max [unit] and relative_rotation_error_max_deg) and the
-    own-kind error (T, L)."""
+    link errors they come from (``link_errors``; own: the own-kind error (T, L))."""
     pose_pos, pose_rot = (
         pose_errors(x, quat, coop) if quat is not None and "pose" in coop.kinds else (None, None)
     )
@@ -212,4 +220,4 @@ def team_metrics(
         "links": links,
         "pushes": push_out,
     }
-    return out, fe
+    return out, le

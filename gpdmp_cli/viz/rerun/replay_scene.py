@@ -93,7 +93,7 @@ def stream_to_rerun(
     signals = Signals(
         t=ro.t, sigma=ro.sigma_hat, kappa=ro.kappa, eta=ro.eta, phase=ro.phase, leader=ro.leader,
         formation_error=result.formation_error, links=coop.links, distance=coop.distance,
-        tilt=_tilt(shown, coop, pose), pose=pose, measured_error=measured_error,
+        tilt=_tilt(shown, coop, pose, result.tilt), pose=pose, measured_error=measured_error,
         length_unit=unit,
         clearance=None if clearance is None or not clearance.trace
         else ClearanceSignals(clearance.trace_t, clearance.trace),
@@ -119,12 +119,15 @@ def reached_quats(result: ReplayResult, arms: Sequence[ArmReplay | None]) -> np.
     return out
 
 
-def _tilt(shown: np.ndarray, coop: Cooperation, pose: PoseSignals | None) -> np.ndarray | None:
+def _tilt(
+    shown: np.ndarray, coop: Cooperation, pose: PoseSignals | None, known: np.ndarray | None
+) -> np.ndarray | None:
     """(T, L) each link's tilt against its offset [deg], NaN for a pose link (its object turns
-    as taught); None without offsets, or when every link is a pose link."""
+    as taught); None without offsets, or when every link is a pose link. known: the
+    replay's own tilt of the positions shown (``ReplayResult.tilt``), or None (computed)."""
     if coop.offset is None:
         return None
-    tilt = link_errors(shown, coop).tilt_deg
+    tilt = known.copy() if known is not None else link_errors(shown, coop).tilt_deg
     if pose is None:
         return tilt
     if pose.pose_link.all():
