@@ -126,11 +126,47 @@ def _identity(T):  # pragma: no cover (compiled)
 @njit(cache=True, nogil=True, inline="always")
 def joint_transform(T, placement, axis, qj, M):  # pragma: no cover (compiled)
     """One joint of (FK): M <- T_{j-1} M_j (its rotation block maps a_j to w_j, its last
-    column is o_j), then T <- M Rot(a_j, q_j) (Rodrigues), in place; T's last row stays."""
-    _mul(T, placement, M)
+    column is o_j), then T <- M Rot(a_j, q_j) (Rodrigues), in place; T's last row stays.
+
+    Two shortcuts compute the same numbers with fewer operations: a placement without a
+    rotation (joints 2..n of the KUKA arms) only moves the origin, and an axis along +-x, +-y
+    or +-z (every joint of the six robots gpdmp loads) leaves a column of M unturned. The
+    general products' terms they leave out are exact: products with a 0 or 1 of the matrix
+    and sums with a 0; the turned axis keeps its diagonal entry c + (1 - c), not 1."""
+    if _is_translation(placement):
+        _translate(T, placement, M)
+    else:
+        _mul(T, placement, M)
     c, s = np.cos(qj), np.sin(qj)
     x, y, z = axis[0], axis[1], axis[2]
     v = 1.0 - c  # Rodrigues: R = c I + s [a]x + (1 - c) a a^T
+    if x == 0.0 and y == 0.0 and abs(z) == 1.0:  # R = [[c, -zs, 0], [zs, c, 0], [0, 0, c + v]]
+        zs, d = z * s, c + v
+        for r in range(3):
+            a0, a1 = M[r, 0], M[r, 1]
+            T[r, 0] = a0 * c + a1 * zs
+            T[r, 1] = a0 * -zs + a1 * c
+            T[r, 2] = M[r, 2] * d
+            T[r, 3] = M[r, 3]
+        return
+    if x == 0.0 and z == 0.0 and abs(y) == 1.0:  # R = [[c, 0, ys], [0, c + v, 0], [-ys, 0, c]]
+        ys, d = y * s, c + v
+        for r in range(3):
+            a0, a2 = M[r, 0], M[r, 2]
+            T[r, 0] = a0 * c + a2 * -ys
+            T[r, 1] = M[r, 1] * d
+            T[r, 2] = a0 * ys + a2 * c
+            T[r, 3] = M[r, 3]
+        return
+    if y == 0.0 and z == 0.0 and abs(x) == 1.0:  # R = [[c + v, 0, 0], [0, c, -xs], [0, xs, c]]
+        xs, d = x * s, c + v
+        for r in range(3):
+            a1, a2 = M[r, 1], M[r, 2]
+            T[r, 0] = M[r, 0] * d
+            T[r, 1] = a1 * c + a2 * xs
+            T[r, 2] = a1 * -xs + a2 * c
+            T[r, 3] = M[r, 3]
+        return
     R00, R01, R02 = c + x * x * v, x * y * v - z * s, x * z * v + y * s
     R10, R11, R12 = y * x * v + z * s, c + y * y * v, y * z * v - x * s
     R20, R21, R22 = z * x * v - y * s, z * y * v + x * s, c + z * z * v
@@ -140,6 +176,29 @@ def joint_transform(T, placement, axis, qj, M):  # pragma: no cover (compiled)
         T[r, 1] = a0 * R01 + a1 * R11 + a2 * R21
         T[r, 2] = a0 * R02 + a1 * R12 + a2 * R22
         T[r, 3] = M[r, 3]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _is_translation(P):  # pragma: no cover (compiled)
+    """P (4, 4)'s rotation block is the identity."""
+    return (P[0, 0] == 1.0 and P[1, 1] == 1.0 and P[2, 2] == 1.0 and P[0, 1] == 0.0
+            and P[0, 2] == 0.0 and P[1, 0] == 0.0 and P[1, 2] == 0.0 and P[2, 0] == 0.0
+            and P[2, 1] == 0.0)  # fmt: skip
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _translate(A, B, out):  # pragma: no cover (compiled)
+    """``_mul`` for a B without rotation: out <- A B, A's rotation block copied (``_mul``'s
+    products with B's 1 and 0 entries, exactly), its origin moved as ``_mul`` moves it."""
+    for r in range(3):
+        for k in range(3):
+            out[r, k] = A[r, k]
+        out[r, 3] = A[r, 0] * B[0, 3] + A[r, 1] * B[1, 3] + A[r, 2] * B[2, 3]
+        out[r, 3] += A[r, 3]
+    out[3, 0] = 0.0
+    out[3, 1] = 0.0
+    out[3, 2] = 0.0
+    out[3, 3] = 1.0
 
 
 @njit(cache=True, nogil=True)

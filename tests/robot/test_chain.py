@@ -39,6 +39,35 @@ def test_pose_and_jacobian_equal_pinocchio(name: str) -> None:
 
 
 @pytest.mark.parametrize("name", ROBOT_NAMES)
+def test_the_shortcuts_of_the_fk_are_its_general_products(name: str) -> None:
+    """joint_transform's shortcuts (a placement without rotation, an axis along +-x, +-y,
+    +-z) against its general path, forced by the least subnormal (5e-324) in the zero
+    entries of the placements' rotations and of the axes: its products there vanish in any
+    sum they join (at random joint angles no entry they meet is an exact zero), so the
+    general path computes what the shortcuts leave out and both must give the same numbers.
+    Every axis of the six robots is principal (each joint takes a shortcut: a wrong sign or
+    index shows here); the base is turned about every axis, so joint 1's placement (the
+    base baked in) takes the general product."""
+    robot = load_robot(name, base=(0.1, -0.2, 0.3, 0.2, -0.1, 0.5), tool=(0.01, 0.02, 0.1))
+    chain = chain_of(robot.model, robot.tool_frame)
+    assert chain is not None
+    tiny = np.nextafter(0.0, 1.0)
+    placements = chain.placements.copy()
+    rot = placements[:, :3, :3]
+    rot[rot == 0.0] = tiny
+    axes = np.where(chain.axes == 0.0, tiny, chain.axes)
+    forced = chain._replace(placements=placements, axes=axes)
+    assert (chain.axes == 0.0).sum() == 2 * robot.nq  # every axis principal: all shortcuts
+    rng = np.random.default_rng(5)
+    H, J = np.empty((4, 4)), np.empty((6, robot.nq))
+    H_gen, J_gen = np.empty((4, 4)), np.empty((6, robot.nq))
+    for q in rng.uniform(robot.lower, robot.upper, size=(50, robot.nq)):
+        chain_fk_jacobian(*chain, q, H, J)
+        chain_fk_jacobian(*forced, q, H_gen, J_gen)
+        assert np.array_equal(H[:3], H_gen[:3]) and np.array_equal(J, J_gen)
+
+
+@pytest.mark.parametrize("name", ROBOT_NAMES)
 def test_the_pose_only_fk_equals_pinocchio(name: str) -> None:
     """chain_fk_pose (the online team's FK of measured joints, on caller scratch) is
     Pinocchio's tool pose, and the tool orientation's quaternion is scipy's."""
