@@ -20,7 +20,7 @@ from gpdmp_cli.core.dmp.model import RobotSpec
 from gpdmp_cli.core.team.model import TeamModel
 from gpdmp_cli.core.team.replay import ReplayResult
 from gpdmp_cli.robot.avoid import Avoidance
-from gpdmp_cli.robot.clearance import CollisionCheck, avoidance, check_collisions
+from gpdmp_cli.robot.clearance import CollisionCheck, avoidance, check_collisions, scene_layout
 from gpdmp_cli.robot.ik import solve_point, solve_trajectory, unreachable_report
 from gpdmp_cli.robot.models import RobotModel, load_robot
 
@@ -33,8 +33,9 @@ class ArmReplay:
     [rad]: its angle from the tracked (taught or held) orientation, NaN when free; avoided
     (T,) bool: the samples where the collision avoidance moved the arm (None: not solved with
     it, ``avoid_collisions``); points (T, nq + 2, 3) [m]: the joint origins, flange and tool
-    point of FK(q) (``robot.collision.arm_points``, from the IK's last FK of each sample), or
-    None (the collision check then computes them)."""
+    point of FK(q) (``robot.collision.arm_points``, from the IK's last FK of each sample; a
+    view of the team's scene array when ``solve_arms`` solved it), or None (the collision
+    check then computes them)."""
 
     name: str
     robot: RobotModel
@@ -65,21 +66,31 @@ def solve_arms(
     its tracking loop and FK sweep are compiled with ``nogil=True`` (``robot.ik``,
     ``robot.chain``), so two arms take about the time of one (Exp 2: IK 0.80 s one after the
     other). Each arm does the same arithmetic in the same order either way, so the results are
-    the sequential ones bit for bit; an arm's error is raised in agent order."""
+    the sequential ones bit for bit; an arm's error is raised in agent order. The arms' IK
+    writes their collision points (``ArmReplay.points``) into one array laid out as the
+    collision check's scene (``robot.clearance.scene_layout``), which the check then sweeps
+    as it is: no FK of its own and no copy."""
     jobs = [(i, a.robot) for i, a in enumerate(team.agents) if a.robot is not None]
     say = progress or (lambda _name: None)
     arms: list[ArmReplay | None] = [None] * len(team.agents)
+    robots = {i: load_robot(spec.robot, spec.base, spec.tool) for i, spec in jobs}
+    # the collision check's points, written by each arm's IK into one array (robot.clearance)
+    nq = [robots[i].nq if i in robots else None for i in range(len(team.agents))]
+    width, first = scene_layout(nq, len(team.scene.obstacles))
+    X = np.empty((result.rollout.t.shape[0], width, 3))
+    into = {i: (X, base) for i, base in enumerate(first) if base is not None}
     workers = min(len(jobs), _cores()) if parallel else 1
     if workers <= 1:
         for i, spec in jobs:
             say(team.agents[i].name)
-            arms[i] = _solve_arm(team, result, i, spec)
+            arms[i] = _solve_arm(team, result, i, spec, robots[i], points_into=into[i])
         return arms
     with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="gpdmp-ik") as pool:
         futures = []
         for i, spec in jobs:  # every arm starts now
             say(team.agents[i].name)
-            futures.append((i, pool.submit(_solve_arm, team, result, i, spec)))
+            futures.append((i, pool.submit(_solve_arm, team, result, i, spec, robots[i],
+                                           points_into=into[i])))  # fmt: skip
         for i, future in futures:
             arms[i] = future.result()
     return arms
@@ -140,13 +151,15 @@ def _cores() -> int:
 def _solve_arm(
     team: TeamModel, result: ReplayResult, i: int, spec: RobotSpec,
     robot: RobotModel | None = None, avoid: Avoidance | None = None,
+    points_into: tuple[np.ndarray, int] | None = None,
 ) -> ArmReplay:  # fmt: skip
     """The IK of agent i, whose robot is ``spec``, along its reproduced path: the start
     configuration from q_init to the first target, then the trajectory. [ik] orientation
     "taught" (a model with orientation): the start and every sample reach the reproduced
     orientation too (6-D, ``robot.ik``); "hold": the orientation of q_init is kept; "free".
     robot: the loaded spec (None: loaded here); avoid: the null-space avoidance of
-    ``robot.avoid``."""
+    ``robot.avoid``; points_into: where the IK writes the arm's collision points
+    (``robot.clearance.scene_layout``; None: an array of their own)."""
     ik = team.ik
     hold = ik.orientation == "hold"
     agent = team.agents[i]
@@ -161,7 +174,7 @@ def _solve_arm(
                            R_world=None if R is None else R[0])  # fmt: skip
     res = solve_trajectory(
         robot, x, q0, dt=result.settings.dt, hold_orientation=hold, tol=ik.tolerance,
-        max_iter=ik.max_iterations, R_world=R, avoid=avoid,
+        max_iter=ik.max_iterations, R_world=R, avoid=avoid, points_into=points_into,
     )  # fmt: skip
     tool = res.tool
     assert tool is not None  # solve_trajectory's result has it

@@ -280,6 +280,43 @@ def avoidance(team: TeamModel, arms: Sequence[Any], t: np.ndarray, i: int) -> Av
     )
 
 
+def scene_layout(nq: Sequence[int | None], obstacles: int) -> tuple[int, list[int | None]]:
+    """The points of a check's scene (``_scene_pairs``): (P, the first point of each arm) for
+    the arms of nq joints in agent order (None: a Cartesian agent, no points), each with its
+    nq + 2 points (joint origins, flange, tool point: ``robot.collision.arm_points``), then
+    two per obstacle. The IK can write the arms' points there (``solve_trajectory``'s
+    points_into), so that the check sweeps no FK of its own."""
+    first: list[int | None] = []
+    width = 0
+    for n in nq:
+        first.append(None if n is None else width)
+        width += 0 if n is None else n + 2
+    return width + 2 * obstacles, first
+
+
+def _shared_points(
+    arms: Sequence[Any], first: list[int | None], T: int, width: int
+) -> np.ndarray | None:
+    """The (T, width, 3) array whose views the arms' ``points`` are, each at its place of
+    ``scene_layout`` (the IK of ``robot.arms.solve_arms`` wrote them there), or None."""
+    owner = None
+    for arm, base in zip(arms, first, strict=True):
+        if arm is None:
+            continue
+        pts = getattr(arm, "points", None)
+        if pts is None:
+            return None
+        X = pts.base
+        if not isinstance(X, np.ndarray) or (owner is not None and X is not owner):
+            return None
+        if X.shape != (T, width, 3) or not X.flags.c_contiguous or base is None:
+            return None
+        if pts.__array_interface__ != X[:, base : base + arm.robot.nq + 2].__array_interface__:
+            return None
+        owner = X
+    return owner
+
+
 def _scene_pairs(team: TeamModel, arms: Sequence[Any], t: np.ndarray) -> tuple[_Pairs, np.ndarray]:
     """The capsules of the check, their end points along the replay and its pairs; the
     samples computed first (every STRIDE-th and the last)."""
@@ -291,16 +328,21 @@ def _scene_pairs(team: TeamModel, arms: Sequence[Any], t: np.ndarray) -> tuple[_
     links: dict[int, tuple[int, int, int]] = {}  # agent -> first capsule, n, tool point
     tool_moves: dict[int, np.ndarray] = {}
     present = [(i, arm) for i, arm in enumerate(arms) if arm is not None]
-    width = sum(arm.robot.nq + 2 for _, arm in present) + 2 * len(team.scene.obstacles)
+    nq = [None if arm is None else arm.robot.nq for arm in arms]
+    width, first_point = scene_layout(nq, len(team.scene.obstacles))
     boxes: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-    P.X = np.empty((T, width, 3))
+    shared = _shared_points(arms, first_point, T, width)
+    P.X = shared if shared is not None else np.empty((T, width, 3))
     jobs = []
     for i, arm in present:
         caps = arm_capsules(arm.robot, arm.name)
         n = arm.robot.nq
         base = P.reserve(n + 2)
+        assert base == first_point[i]  # scene_layout's order
         points = getattr(arm, "points", None)  # the IK's own FK of q (ArmReplay)
-        if points is not None and points.shape == (T, n + 2, 3):
+        if shared is not None:
+            pass  # written there by the IK
+        elif points is not None and points.shape == (T, n + 2, 3):
             P.X[:, base : base + n + 2] = points
         else:
             jobs.append((caps, arm.q, P.X, base))

@@ -145,10 +145,10 @@ def _dls_step(J, H, target, R_des, q, lims, par, out, do_step, force, S):  # pra
 
 
 @njit(cache=True, nogil=True)
-def _record(k, q, out, H, O, Q, res, Ht, Pts):  # pragma: no cover (compiled)
+def _record(k, q, out, H, O, Q, res, Ht, Pts, base):  # pragma: no cover (compiled)
     """Sample k's result: Q[k] <- q, res[:, k] <- out, Ht[k] <- H[:3] when Ht has rows, and
-    Pts[k] <- the rows of O (joint origins and flange), then the tool point, when Pts has rows
-    (H and O are the FK of q: the iteration ends on one). Element by element: a row
+    Pts[k, base:] <- the rows of O (joint origins and flange), then the tool point, when Pts
+    has rows (H and O are the FK of q: the iteration ends on one). Element by element: a row
     assignment (Q[k] = q) makes numba compile its shape-mismatch message, 3 s of string
     code."""
     for i in range(q.shape[0]):
@@ -163,9 +163,9 @@ def _record(k, q, out, H, O, Q, res, Ht, Pts):  # pragma: no cover (compiled)
         m = O.shape[0]
         for j in range(m):
             for r in range(3):
-                Pts[k, j, r] = O[j, r]
+                Pts[k, base + j, r] = O[j, r]
         for r in range(3):
-            Pts[k, m, r] = H[r, 3]
+            Pts[k, base + m, r] = H[r, 3]
 
 
 @njit(cache=True)
@@ -196,7 +196,8 @@ def _iterate(placements, axes, tool, P, k, q, R_des, par, lims, n, min_iter, H, 
 
 @njit(cache=True, nogil=True)
 def _track_chain(placements, axes, tool, P, q, R_des, par, lims, n_first, max_iter, min_iter,
-                 predictor, Q, res, conv, its, Ht, flange, Pts):  # fmt: skip  # pragma: no cover
+                 predictor, Q, res, conv, its, Ht, flange, Pts,
+                 base):  # fmt: skip  # pragma: no cover (compiled)
     """``_track``'s loop on a ``robot.chain`` (its FK and Jacobian compiled too): fills Q,
     res, conv, its, Ht, Pts; q (nq,) is the start and is overwritten. R_des (T or 1, 3, 3):
     the target rotation of each sample (one for all when it has one)."""
@@ -204,38 +205,40 @@ def _track_chain(placements, axes, tool, P, q, R_des, par, lims, n_first, max_it
     O = np.empty((nq + 1 if Pts.shape[0] > 0 else 0, 3))
     track_on(placements, axes, tool, P, q, R_des, par, lims, n_first, max_iter, min_iter,
              predictor, Q, res, conv, its, Ht, np.empty((4, 4)), np.empty((6, nq)),
-             np.empty(2), dls_scratch(), flange, O, Pts)  # fmt: skip
+             np.empty(2), dls_scratch(), flange, O, Pts, base)  # fmt: skip
 
 
 @njit(cache=True, nogil=True)
 def track_on(placements, axes, tool, P, q, R_des, par, lims, n_first, max_iter, min_iter,
-             predictor, Q, res, conv, its, Ht, H, J, out, S, flange, O,
-             Pts):  # fmt: skip  # pragma: no cover (compiled)
+             predictor, Q, res, conv, its, Ht, H, J, out, S, flange, O, Pts,
+             base):  # fmt: skip  # pragma: no cover (compiled)
     """``_track_chain`` on the caller's scratch (nothing allocated): H (4, 4), J (6, nq), out
     (2,), S ``dls_scratch``, O (nq + 1, 3) or (0, 3) (the online IK keeps them in its
     state). Ht (T, 3, 4) <- the tool pose at each sample's q (the last FK of its iteration),
-    or (0, 3, 4): not asked for; Pts (T, nq + 2, 3) <- the joint origins, the point of
-    ``flange`` (4, 4, in joint nq's frame) and the tool point there (O then has nq + 1
-    rows), or (0, nq + 2, 3): not asked for."""
+    or (0, 3, 4): not asked for; Pts[:, base:base + nq + 2] (Pts (T, P, 3)) <- the joint
+    origins, the point of ``flange`` (4, 4, in joint nq's frame) and the tool point there (O
+    then has nq + 1 rows; a collision scene's points: ``robot.clearance``), or Pts with 0
+    rows: not asked for."""
     for k in range(P.shape[0]):
         if predictor and k >= 2 and conv[k - 1] and conv[k - 2]:
             _predict(q, Q[k - 1], Q[k - 2], lims)
         n = n_first if k == 0 else max_iter
         _iterate(placements, axes, tool, P, k, q, R_des, par, lims, n, min_iter, H, J, out, conv,
                  its, False, S, flange, O)  # fmt: skip
-        _record(k, q, out, H, O, Q, res, Ht, Pts)
+        _record(k, q, out, H, O, Q, res, Ht, Pts, base)
 
 
 @njit(cache=True, nogil=True)
 def _track_avoiding(placements, axes, tool, P, q, R_des, par, lims, n_first, max_iter, min_iter,
                     predictor, Q, res, conv, its, Ht, flange, pairs, other, caps, other_r, link_r,
-                    env, av_par, av_acc, av_band, avoided, Pts):  # fmt: skip  # pragma: no cover
+                    env, av_par, av_acc, av_band, avoided, Pts,
+                    base):  # fmt: skip  # pragma: no cover (compiled)
     """``_track_chain`` with the null-space avoidance of ``robot.avoid`` before each
     sample's iteration: pairs .. link_r, env an ``Avoidance``, av_par = (influence distance,
     margin, most null-space motion per joint and step [rad]), av_acc (nq,) [rad]: the most the
     null-space step may change per step and joint, av_band (nq,) [rad]: how far from a joint
     limit its target starts to shrink; avoided (T,) <- the samples where it moved the arm;
-    Ht, Pts as ``track_on``'s.
+    Ht, Pts, base as ``track_on``'s.
     The null-space motion replaces the previous step's in the predictor's extrapolation, so
     that the swivel runs at its own speed, not at the sum of all earlier ones."""
     nq = q.shape[0]
@@ -270,7 +273,7 @@ def _track_avoiding(placements, axes, tool, P, q, R_des, par, lims, n_first, max
         n = n_first if k == 0 else max_iter
         _iterate(placements, axes, tool, P, k, q, R_des, par, lims, n, min_iter, H, J, out, conv,
                  its, not moved, S, flange, O)  # fmt: skip
-        _record(k, q, out, H, O, Q, res, Ht, Pts)
+        _record(k, q, out, H, O, Q, res, Ht, Pts, base)
 
 
 def _check_q(robot: RobotModel, q_init: np.ndarray) -> np.ndarray:
@@ -341,13 +344,16 @@ def _track(
     robot: RobotModel, P: np.ndarray, q_start: np.ndarray, par: np.ndarray, n_first: int,
     max_iter: int, min_iter: int, predictor: bool, R_world: np.ndarray | None = None,
     avoid: Avoidance | None = None, dt: float = 1.0,
+    points_into: tuple[np.ndarray, int] | None = None,
 ) -> _Track:  # fmt: skip
     """The DLS iteration of the module docstring at every sample of P (T, 3) [m], warm-started
     from the previous sample (or the predictor), from q_start (nq,) [rad]. par: the
     ``_dls_step`` parameters (tol, angle_tol, damping, hold, rotation weight); n_first,
     max_iter: DLS steps at sample 0 and at the others; min_iter: steps taken even when the
     start meets tol. R_world (T, 3, 3): target rotations, or None (the tool's at q_start).
-    avoid: the null-space avoidance of ``robot.avoid`` (a chain only), dt [s] its time step."""
+    avoid: the null-space avoidance of ``robot.avoid`` (a chain only), dt [s] its time step.
+    points_into: (X (T, P, 3), base): the points of ``IKResult.points`` go to X[:, base:base +
+    nq + 2] (a collision scene's array, ``robot.clearance.scene_layout``), else to their own."""
     q = q_start.copy()
     m, d, fid, nq, T = robot.model, robot.data, robot.tool_frame, robot.nq, P.shape[0]
     lims = np.ascontiguousarray(np.stack([robot.lower, robot.upper]))
@@ -366,7 +372,8 @@ def _track(
         raise IKError(f"robot {robot.name!r} is not a serial chain: no collision avoidance")
     if chain is not None:
         flange = flange_of(robot, chain)
-        Pts = np.empty((T, nq + 2, 3))
+        X, base = points_into if points_into is not None else (np.empty((T, nq + 2, 3)), 0)
+        points = X[:, base : base + nq + 2]
     if chain is not None and avoid is not None:
         speed = SPEED_FRACTION * float(np.min(robot.velocity_limit))  # [rad/s]
         accel = ACCEL_FRACTION * robot.acceleration_limit  # (nq,) [rad/s^2]
@@ -376,12 +383,12 @@ def _track(
                         Q, res, conv, its, Ht, flange, avoid.pairs,
                         np.ascontiguousarray(avoid.other, dtype=float), avoid.other_caps,
                         avoid.other_radius, avoid.link_radius, avoid.env, av_par, accel * dt * dt,
-                        2.0 * speed * speed / (2.0 * accel), avoided, Pts)  # fmt: skip
-        return _Track(Q, res, conv, its, Ht, avoided, Pts)
+                        2.0 * speed * speed / (2.0 * accel), avoided, X, base)  # fmt: skip
+        return _Track(Q, res, conv, its, Ht, avoided, points)
     if chain is not None:  # the whole loop compiled (robot.chain); the same iteration
         _TRACK_CHAIN(*chain, P, q, R_des, par, lims, n_first, max_iter, min_iter, predictor,
-                     Q, res, conv, its, Ht, flange, Pts)  # fmt: skip
-        return _Track(Q, res, conv, its, Ht, points=Pts)
+                     Q, res, conv, its, Ht, flange, X, base)  # fmt: skip
+        return _Track(Q, res, conv, its, Ht, points=points)
     out = np.empty(2)
     S = dls_scratch()
     for k in range(T):
@@ -421,6 +428,7 @@ def solve_trajectory(
     R_world: np.ndarray | None = None,
     rotation_weight: float | None = None,
     avoid: Avoidance | None = None,
+    points_into: tuple[np.ndarray, int] | None = None,
 ) -> IKResult:
     """Joint trajectory whose tool point follows p_world (T, 3) [m, world], from q_init (nq,).
 
@@ -437,7 +445,9 @@ def solve_trajectory(
     on_unreachable: "report" (flag it in the result) or "raise" (IKError with
     unreachable_report, once the whole trajectory is solved; agent names the arm in that
     message, default robot.name). avoid: keep away from these capsules through the null space
-    (``robot.avoid``; ``avoid.other`` has T samples or one).
+    (``robot.avoid``; ``avoid.other`` has T samples or one). points_into: (X (T, P, 3)
+    C-contiguous, base): write ``IKResult.points`` into X[:, base:base + nq + 2] (it is then
+    that view), for the collision check of the replay's arms (``robot.clearance``).
     """
     P = _check_targets(p_world)
     _check_settings(dt, tol, angle_tol, damping, max_iter, max_iter_first, on_unreachable)
@@ -452,8 +462,17 @@ def solve_trajectory(
     n_first = 4 * max_iter if max_iter_first is None else max_iter_first
     if avoid is not None and avoid.other.shape[0] not in (1, P.shape[0]):
         raise IKError(f"avoid.other must have 1 or {P.shape[0]} samples, got {avoid.other.shape}")
+    if points_into is not None:
+        X, base = points_into
+        T, n = P.shape[0], robot.nq + 2
+        fits = X.ndim == 3 and X.shape[0] == T and X.shape[2] == 3 and 0 <= base <= X.shape[1] - n
+        if X.dtype != np.float64 or not X.flags.c_contiguous or not fits:
+            raise IKError(
+                f"points_into must be a C-contiguous ({T}, P, 3) float array with {n} points "
+                f"from point {base}, got {X.dtype} {X.shape}"
+            )
     track = _track(robot, P, q_start, par, n_first, max_iter, min_iter, predictor, R_des,
-                   avoid, dt)  # fmt: skip
+                   avoid, dt, points_into)  # fmt: skip
     Q = track.q
     dQ = np.abs(np.diff(Q, axis=0, prepend=q_start[None, :])) / dt
     result = IKResult(

@@ -77,7 +77,7 @@ def solve(a):  # pragma: no cover (compiled)
     S = (a.T, a.M, a.e, a.r, a.A)
     track_on(a.placements, a.axes, a.tool, a.P, a.q, a.R, a.par, a.lims, n, a.max_iter, 1,
              False, a.Q, a.res, a.conv, a.its, a.Ht, a.H, a.J, a.out, S, a.tool, a.J[:0, :3],
-             a.Ht)  # fmt: skip
+             a.Ht, 0)  # fmt: skip
     nq = a.q.shape[0]
     for j in range(nq):
         a.q2[j] = a.q1[j]

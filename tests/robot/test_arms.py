@@ -64,3 +64,27 @@ def test_arms_in_threads_are_the_sequential_arms_bit_for_bit(
             assert np.array_equal(getattr(a, field), getattr(b, field)), (a.name, field)
         assert a.report == b.report
         assert a.converged.all()  # control: a real trajectory was tracked, not a failure
+
+
+def test_the_arms_points_are_the_collision_checks_scene(two_arms: tuple) -> None:
+    """The IK of the two arms writes their collision points into one array laid out as the
+    check's scene: the check sweeps that very array (no copy, no FK of its own), the points
+    are those of the check's own sweep of q, and its result is the one on recomputed points."""
+    from gpdmp_cli.robot import clearance
+    from gpdmp_cli.robot.collision import arm_capsules, arm_points
+
+    team, result = two_arms
+    arms = solve_arms(team, result)
+    assert all(a is not None and a.points is not None for a in arms)
+    shared = arms[0].points.base
+    assert shared is arms[1].points.base and shared.shape[1] == 2 * (7 + 2)
+    for a in arms:
+        assert np.array_equal(a.points, arm_points(arm_capsules(a.robot, a.name), a.q))
+    t = result.rollout.t
+    P, _ = clearance._scene_pairs(team, arms, t)
+    assert P.X is shared
+    alone = [dataclasses.replace(a, points=None) for a in arms]
+    P2, _ = clearance._scene_pairs(team, alone, t)
+    assert P2.X is not shared and np.array_equal(P2.X, shared)
+    a, b = clearance.check_collisions(team, arms, t), clearance.check_collisions(team, alone, t)
+    assert a.closest == b.closest and a.contacts == b.contacts

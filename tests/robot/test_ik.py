@@ -85,6 +85,23 @@ def test_the_tool_pose_of_the_ik_is_the_fk_of_its_joints(robot, avoiding):
     assert np.array_equal(r.points[:, -1], r.tool[:, :, 3])
 
 
+def test_the_points_go_where_the_caller_asks(robot):
+    """points_into: the IK writes its points into the caller's scene array at the place given
+    (IKResult.points is that view), nothing beside it, the same numbers as its own array;
+    an array that cannot hold them is an IKError that says what it needs."""
+    P = curve(tool_pose(robot, robot.q_neutral).translation, duration=0.2)
+    own = solve_trajectory(robot, P, robot.q_neutral, dt=DT)
+    n = robot.nq + 2
+    X = np.zeros((P.shape[0], n + 5, 3))
+    r = solve_trajectory(robot, P, robot.q_neutral, dt=DT, points_into=(X, 3))
+    assert r.points is not None and r.points.base is X
+    assert np.array_equal(X[:, 3 : 3 + n], own.points) and np.array_equal(r.q, own.q)
+    assert not X[:, :3].any() and not X[:, 3 + n :].any()
+    for bad in ((np.zeros((P.shape[0], n - 1, 3)), 0), (X, 6), (X[:-1], 0), (X[:, ::2], 0)):
+        with pytest.raises(IKError, match=rf"C-contiguous \({P.shape[0]}, P, 3\) float array"):
+            solve_trajectory(robot, P, robot.q_neutral, dt=DT, points_into=bad)
+
+
 @settings(max_examples=examples(20), deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), name=st.sampled_from(ROBOT_NAMES))
 def test_solve_point_reaches_nearby_reachable_points(seed, name):
