@@ -12,8 +12,10 @@ from __future__ import annotations
 import copy
 import dataclasses
 import functools
+import importlib
 import os
 import sys
+import threading
 import time
 import warnings
 from collections.abc import Callable, Mapping, Sequence
@@ -366,6 +368,20 @@ def _avoid(
     return result, arms, check, summary
 
 
+def _import_ahead(name: str) -> None:
+    """Import the module ``name`` in a daemon thread, while this one runs compiled code that
+    releases the GIL (the native library's rollout loop, ``gpdmp_cli.native``); this thread's
+    own import of it later waits for that one (Python's module lock) and raises its error."""
+
+    def run() -> None:
+        try:
+            importlib.import_module(name)
+        except Exception:  # the caller's own import raises it, in its place
+            pass
+
+    threading.Thread(target=run, name="gpdmp-import", daemon=True).start()
+
+
 def _simulate(team: TeamModel, opts: ReplayOptions, pushes: list[Push]) -> ReplayResult:
     """The team's replay with ``opts``: open loop (with ``pushes``), or closed loop through
     a plant (--plant, --hold, --goal-at)."""
@@ -527,6 +543,8 @@ def _replay(
         print(f"compiled the replay kernel in {compile_s:.1f} s (cached for later runs)",
               file=sys.stderr)  # fmt: skip
     timings: dict[str, float] = {}
+    if robots:  # Pinocchio and the robot code load while the compiled loop simulates
+        _import_ahead("gpdmp_cli.robot.arms")
     t0 = time.perf_counter()
     result = _simulate(team, opts, pushes)
     timings["simulation"] = time.perf_counter() - t0
