@@ -201,7 +201,7 @@ def prepack(
     changed array (the team's errors on the reached positions) is packed anew."""
     for key, a, exact in replay_series(team, result, arms):
         if a.size >= COMPRESS_MIN:
-            packer.pack(key, a, _stored(a, exact))
+            packer.pack(key, a, _stored_dtype(a, exact))
 
 
 def _tilt(result: ReplayResult, arms: Sequence[Any] | None) -> np.ndarray:
@@ -217,15 +217,18 @@ def _tilt(result: ReplayResult, arms: Sequence[Any] | None) -> np.ndarray:
     return link_errors(reached, result.settings.cooperation).tilt_deg
 
 
+def _stored_dtype(a: np.ndarray, exact: bool) -> np.dtype:
+    """The type replay.h5 stores a time series as: float64 as float32 unless ``exact`` (time
+    and the positions the metrics are computed on stay float64), the others as they are."""
+    return np.dtype(np.float32) if not exact and a.dtype == np.float64 else a.dtype
+
+
 def _stored(a: np.ndarray, exact: bool) -> np.ndarray:
-    """A time series as replay.h5 stores it: chunked and compressed (gzip level 1 with byte
-    shuffle: standard HDF5, readable by every tool; the chunks deflated in threads by
-    ``io.hdf5.deflated.DeflatedSeries``); float64 as float32 unless ``exact`` (time and the
-    positions the metrics are computed on stay float64)."""
+    """A time series as replay.h5 stores it (``_stored_dtype``): chunked and compressed (gzip
+    level 1 with byte shuffle: standard HDF5, readable by every tool; the chunks deflated in
+    threads by ``io.hdf5.deflated.DeflatedSeries``)."""
     a = np.asarray(a)
-    if not exact and a.dtype == np.float64:
-        return a.astype(np.float32)
-    return a
+    return a.astype(_stored_dtype(a, exact), copy=False)
 
 
 def _get(g: h5py.Group, name: str) -> np.ndarray:

@@ -81,14 +81,14 @@ def test_series_packed_ahead_are_the_same_chunks(tmp_path, blocked):
         if blocked:
             packer._pool.submit(release.wait, 30.0)  # the one low-priority thread, occupied
         for name, a in data.items():
-            packer.pack(name, a, a)
+            packer.pack(name, a, a.dtype)
         with h5py.File(tmp_path / "packed.h5", "w") as f, DeflatedSeries() as series:
             for name, a in data.items():
                 packed = packer.take(name, a)
                 assert packed is not None
                 series.put_packed(f, name, packed)
                 if blocked:  # none of its parts was started: each went to the file's pool
-                    assert all(fut.cancelled() for _, _, fut in packed.parts)
+                    assert all(fut.cancelled() for _, fut in packed.parts)
         release.set()
     assert _chunk_bytes(tmp_path / "packed.h5", data) == _chunk_bytes(tmp_path / "plain.h5", data)
 
@@ -96,13 +96,30 @@ def test_series_packed_ahead_are_the_same_chunks(tmp_path, blocked):
 def test_a_series_is_taken_only_for_the_array_it_was_packed_from():
     a = np.arange(20_000.0)
     with SeriesPacker() as packer:
-        packer.pack("t", a, a)
+        packer.pack("t", a, a.dtype)
         assert packer.take("t", a.copy()) is None  # equal values, other memory: dropped
         assert packer.take("t", a) is None  # dropped above
-        packer.pack("t", a, a)
+        packer.pack("t", a, a.dtype)
         assert packer.take("t", a[::2]) is None  # another view of the same memory
-        packer.pack("t", a, a)
-        packer.pack("t", a, a)  # the same array again: kept, not packed twice
+        packer.pack("t", a, a.dtype)
+        packer.pack("t", a, a.dtype)  # the same array again: kept, not packed twice
         packed = packer.take("t", a)
-        assert packed is not None and packed.stored is a
+        assert packed is not None and packed.source is a
         assert packer.take("t", a) is None  # taken once
+
+
+def test_a_series_packed_as_another_type_is_that_types_chunks(tmp_path):
+    """A float64 series packed to be stored as float32 (replay.h5's form of most series):
+    converted in the packer's thread, the chunks of the float32 array written directly."""
+    x = np.stack([np.sin(np.linspace(0, 9, 12_345)), np.linspace(-1, 1, 12_345)], axis=1)
+    with h5py.File(tmp_path / "plain.h5", "w") as f, DeflatedSeries() as series:
+        series.put(f, "x", x.astype(np.float32))
+    with SeriesPacker() as packer:
+        packer.pack("x", x, np.dtype(np.float32))
+        with h5py.File(tmp_path / "packed.h5", "w") as f, DeflatedSeries() as series:
+            packed = packer.take("x", x)
+            assert packed is not None
+            series.put_packed(f, "x", packed)
+    with h5py.File(tmp_path / "packed.h5") as f:
+        assert f["x"].dtype == np.float32
+    assert _chunk_bytes(tmp_path / "packed.h5", ["x"]) == _chunk_bytes(tmp_path / "plain.h5", ["x"])

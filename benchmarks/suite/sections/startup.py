@@ -15,6 +15,10 @@ beside its reference run in the same sitting, one after the other (A B A B ...):
 
 The Exp 2 model is recorded and trained here (``configs/exp2.toml``) into the run's folder;
 gpdmp's cache (``XDG_CACHE_HOME``) is the run's own, and no replay builds in the background.
+gpdmp's bytecode is compiled first (``compileall``), as ``pip install`` leaves it and as an
+editable install's first run writes it: where ``PYTHONDONTWRITEBYTECODE`` is set (this
+project's sandbox sets it) every process would otherwise compile gpdmp's modules again, about
+0.1 s of each command.
 """
 
 from __future__ import annotations
@@ -66,6 +70,7 @@ def bench_startup(cfg: dict, tmp: Path) -> dict:
         "import sys; from gpdmp_cli.cli.app import main; sys.argv[0] = 'gpdmp'; main()",
     ]
     reps = cfg["startup_repeats"]
+    subprocess.run([py, "-m", "compileall", "-q", str(REPO / "gpdmp_cli")], check=True)
     base = {**os.environ, "XDG_CACHE_HOME": str(tmp / "xdg"), "GPDMP_NO_NATIVE_BUILD": "1"}
     model = _model(tmp, gpdmp)
     replay = [*gpdmp, "replay", str(model), "-o", str(tmp / "r.h5")]

@@ -63,9 +63,12 @@ def _chunks(a: np.ndarray, chunks: tuple[int, ...]) -> Iterator[tuple[tuple[int,
 
 
 def _deflate(
-    a: np.ndarray, chunks: tuple[int, ...], row: int
+    a: np.ndarray, chunks: tuple[int, ...], row: int, dtype: np.dtype | None = None
 ) -> list[tuple[tuple[int, ...], bytes]]:
-    """Every chunk of ``a`` (rows ``row`` on of the dataset), shuffled and deflated."""
+    """Every chunk of ``a`` (rows ``row`` on of the dataset), as ``dtype`` (None: its own),
+    shuffled and deflated."""
+    if dtype is not None:
+        a = a.astype(dtype, copy=False)
     return [
         ((row + off[0], *off[1:]), zlib.compress(raw, DEFLATE_LEVEL))
         for off, raw in _chunks(a, chunks)
@@ -81,19 +84,19 @@ def _tasks(n: int, chunks: tuple[int, ...]) -> list[slice]:
 
 @dataclass
 class Packed:
-    """A series deflated ahead of its file (``SeriesPacker.pack``): source, the array it was
-    packed for (kept, so that its memory is not reused while packed); stored (T, ...), the
-    array as stored; chunks, its chunk shape; parts: per task its first row, its rows and the
-    future of its chunks (``_deflate``)."""
+    """A series deflated ahead of its file (``SeriesPacker.pack``): source (T, ...), the array
+    it was packed from (kept, so that its memory is not reused while packed); dtype, the type
+    it is stored as (converted in the deflating thread); chunks, its chunk shape; parts: per
+    task its rows and the future of their chunks (``_deflate``)."""
 
     source: np.ndarray
-    stored: np.ndarray
+    dtype: np.dtype
     chunks: tuple[int, ...]
-    parts: list[tuple[int, np.ndarray, Future]]
+    parts: list[tuple[slice, Future]]
 
     def cancel(self) -> None:
         """Cancel the parts not started yet."""
-        for _, _, future in self.parts:
+        for _, future in self.parts:
             future.cancel()
 
 
@@ -119,29 +122,32 @@ class SeriesPacker:
         self._probe = h5py.File(f"gpdmp-chunks-{id(self)}", "w", driver="core",
                                 backing_store=False)  # fmt: skip
         self._names = count()
+        self._shapes: dict[tuple[tuple[int, ...], str], tuple[int, ...]] = {}
 
-    def chunk_shape(self, a: np.ndarray) -> tuple[int, ...]:
-        """h5py's chunk shape for a dataset like ``a`` (``chunks=True``, the filters of
-        ``DeflatedSeries``), asked of an in-memory file."""
-        d = self._probe.create_dataset(str(next(self._names)), shape=a.shape, dtype=a.dtype,
-                                       chunks=True, **_CREATE)  # fmt: skip
-        assert d.chunks is not None  # chunks=True
-        return tuple(d.chunks)
+    def chunk_shape(self, shape: tuple[int, ...], dtype: np.dtype) -> tuple[int, ...]:
+        """h5py's chunk shape for a dataset of ``shape`` and ``dtype`` (``chunks=True``, the
+        filters of ``DeflatedSeries``), asked of an in-memory file once per shape and type."""
+        key = (tuple(shape), np.dtype(dtype).str)
+        if key not in self._shapes:
+            d = self._probe.create_dataset(str(next(self._names)), shape=shape, dtype=dtype,
+                                           chunks=True, **_CREATE)  # fmt: skip
+            assert d.chunks is not None  # chunks=True
+            self._shapes[key] = tuple(d.chunks)
+        return self._shapes[key]
 
-    def pack(self, key: str, source: np.ndarray, stored: np.ndarray) -> None:
-        """Start deflating ``stored`` (the form in which ``source`` is stored) for ``key``,
-        unless ``source`` is already packed there. The arrays must not change afterwards."""
+    def pack(self, key: str, source: np.ndarray, dtype: np.dtype) -> None:
+        """Start deflating ``source`` as ``dtype`` for ``key``, unless it is already packed
+        there. The array must not change afterwards."""
         old = self._packs.get(key)
         if old is not None:
             if _same(old.source, source):
                 return
             old.cancel()
-        chunks = self.chunk_shape(stored)
-        parts = []
-        for rows in _tasks(stored.shape[0], chunks):
-            future = self._pool.submit(_deflate, stored[rows], chunks, rows.start)
-            parts.append((rows.start, stored[rows], future))
-        self._packs[key] = Packed(source, stored, chunks, parts)
+        dtype = np.dtype(dtype)
+        chunks = self.chunk_shape(source.shape, dtype)
+        parts = [(rows, self._pool.submit(_deflate, source[rows], chunks, rows.start, dtype))
+                 for rows in _tasks(source.shape[0], chunks)]  # fmt: skip
+        self._packs[key] = Packed(source, dtype, chunks, parts)
 
     def take(self, key: str, source: np.ndarray) -> Packed | None:
         """The series packed for ``key`` if it was packed from this very ``source`` (the same
@@ -196,11 +202,10 @@ class DeflatedSeries:
     def put_packed(self, g: h5py.Group, name: str, packed: Packed) -> None:
         """Create ``g[name]`` for a series deflated ahead (``SeriesPacker``): the parts its
         thread has not started are deflated here instead."""
-        a = packed.stored
-        d = g.create_dataset(name, shape=a.shape, dtype=a.dtype, chunks=packed.chunks,
-                             **_CREATE)  # fmt: skip
-        parts = [self._pool.submit(_deflate, rows, packed.chunks, r) if future.cancel()
-                 else future for r, rows, future in packed.parts]  # fmt: skip
+        a, chunks = packed.source, packed.chunks
+        d = g.create_dataset(name, shape=a.shape, dtype=packed.dtype, chunks=chunks, **_CREATE)
+        parts = [self._pool.submit(_deflate, a[rows], chunks, rows.start, packed.dtype)
+                 if future.cancel() else future for rows, future in packed.parts]  # fmt: skip
         self._pending.append((d, parts))
 
     def finish(self) -> None:
