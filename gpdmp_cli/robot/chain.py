@@ -123,16 +123,18 @@ def _identity(T):  # pragma: no cover (compiled)
             T[r, c] = 1.0 if r == c else 0.0
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True)
 def joint_transform(T, placement, axis, qj, M):  # pragma: no cover (compiled)
     """One joint of (FK): M <- T_{j-1} M_j (its rotation block maps a_j to w_j, its last
     column is o_j), then T <- M Rot(a_j, q_j) (Rodrigues), in place; T's last row stays.
 
     Two shortcuts compute the same numbers with fewer operations: a placement without a
     rotation (joints 2..n of the KUKA arms) only moves the origin, and an axis along +-x, +-y
-    or +-z (every joint of the six robots gpdmp loads) leaves a column of M unturned. The
-    general products' terms they leave out are exact: products with a 0 or 1 of the matrix
-    and sums with a 0; the turned axis keeps its diagonal entry c + (1 - c), not 1."""
+    or +-z (every joint of the six robots gpdmp loads) turns two columns of M and leaves the
+    third. The general products' terms they leave out are exact: products with a 0 or 1 of
+    the matrix and sums with a 0 (a sum's order does not change it); the axis keeps its
+    diagonal entry c + (1 - c), not 1. Not inlined: its callers compile once each, not with
+    every branch (the arms' kernels compiled 13.2 s inlined, 8.0 s without shortcuts)."""
     if _is_translation(placement):
         _translate(T, placement, M)
     else:
@@ -140,31 +142,21 @@ def joint_transform(T, placement, axis, qj, M):  # pragma: no cover (compiled)
     c, s = np.cos(qj), np.sin(qj)
     x, y, z = axis[0], axis[1], axis[2]
     v = 1.0 - c  # Rodrigues: R = c I + s [a]x + (1 - c) a a^T
-    if x == 0.0 and y == 0.0 and abs(z) == 1.0:  # R = [[c, -zs, 0], [zs, c, 0], [0, 0, c + v]]
-        zs, d = z * s, c + v
+    k = -1  # the axis index, when the axis is +-e_k
+    if x == 0.0 and y == 0.0 and abs(z) == 1.0:
+        k, sg = 2, z
+    elif x == 0.0 and z == 0.0 and abs(y) == 1.0:
+        k, sg = 1, y
+    elif y == 0.0 and z == 0.0 and abs(x) == 1.0:
+        k, sg = 0, x
+    if k >= 0:  # about e_k: columns u, w = the next two axes (cyclic) turn, column k stays
+        u, w = (k + 1) % 3, (k + 2) % 3
+        ss, d = sg * s, c + v
         for r in range(3):
-            a0, a1 = M[r, 0], M[r, 1]
-            T[r, 0] = a0 * c + a1 * zs
-            T[r, 1] = a0 * -zs + a1 * c
-            T[r, 2] = M[r, 2] * d
-            T[r, 3] = M[r, 3]
-        return
-    if x == 0.0 and z == 0.0 and abs(y) == 1.0:  # R = [[c, 0, ys], [0, c + v, 0], [-ys, 0, c]]
-        ys, d = y * s, c + v
-        for r in range(3):
-            a0, a2 = M[r, 0], M[r, 2]
-            T[r, 0] = a0 * c + a2 * -ys
-            T[r, 1] = M[r, 1] * d
-            T[r, 2] = a0 * ys + a2 * c
-            T[r, 3] = M[r, 3]
-        return
-    if y == 0.0 and z == 0.0 and abs(x) == 1.0:  # R = [[c + v, 0, 0], [0, c, -xs], [0, xs, c]]
-        xs, d = x * s, c + v
-        for r in range(3):
-            a1, a2 = M[r, 1], M[r, 2]
-            T[r, 0] = M[r, 0] * d
-            T[r, 1] = a1 * c + a2 * xs
-            T[r, 2] = a1 * -xs + a2 * c
+            au, aw = M[r, u], M[r, w]
+            T[r, u] = au * c + aw * ss
+            T[r, w] = au * -ss + aw * c
+            T[r, k] = M[r, k] * d
             T[r, 3] = M[r, 3]
         return
     R00, R01, R02 = c + x * x * v, x * y * v - z * s, x * z * v + y * s
