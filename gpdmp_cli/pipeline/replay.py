@@ -370,8 +370,10 @@ def _avoid(
 
 def _import_ahead(name: str) -> None:
     """Import the module ``name`` in a daemon thread, while this one runs compiled code that
-    releases the GIL (the native library's rollout loop, ``gpdmp_cli.native``); this thread's
-    own import of it later waits for that one (Python's module lock) and raises its error."""
+    releases the GIL (the native library's rollout loop, ``gpdmp_cli.native``: started any
+    earlier, the import's hold of the GIL delayed the Python before the loop, 0.08-0.12 s of
+    it); this thread's own import of it later waits for that one (Python's module lock) and
+    raises its error."""
 
     def run() -> None:
         try:
@@ -382,9 +384,12 @@ def _import_ahead(name: str) -> None:
     threading.Thread(target=run, name="gpdmp-import", daemon=True).start()
 
 
-def _simulate(team: TeamModel, opts: ReplayOptions, pushes: list[Push]) -> ReplayResult:
+def _simulate(
+    team: TeamModel, opts: ReplayOptions, pushes: list[Push], beside: Callable[[], None] | None
+) -> ReplayResult:
     """The team's replay with ``opts``: open loop (with ``pushes``), or closed loop through
-    a plant (--plant, --hold, --goal-at)."""
+    a plant (--plant, --hold, --goal-at). beside: called as the open loop's compiled loop
+    starts (``core.team.rollout.rollout_packed``), else at once."""
     goals = {k: np.asarray(v) for k, v in opts.goals.items()}
     starts = {k: np.asarray(v) for k, v in opts.starts.items()}
     tolerance = GOAL_TOLERANCE_M if team.has_robots else 0.0
@@ -392,7 +397,10 @@ def _simulate(team: TeamModel, opts: ReplayOptions, pushes: list[Push]) -> Repla
         return run_replay(
             team, scheme=opts.cooperation, goals=goals, starts=starts, tau=opts.tau,
             duration=opts.duration, dt=opts.dt, pushes=pushes, goal_tolerance=tolerance,
+            beside=beside,
         )  # fmt: skip
+    if beside is not None:
+        beside()
     from gpdmp_cli.pipeline.closed_loop import (
         closed_loop,
         parse_goal_changes,
@@ -543,10 +551,10 @@ def _replay(
         print(f"compiled the replay kernel in {compile_s:.1f} s (cached for later runs)",
               file=sys.stderr)  # fmt: skip
     timings: dict[str, float] = {}
-    if robots:  # Pinocchio and the robot code load while the compiled loop simulates
-        _import_ahead("gpdmp_cli.robot.arms")
+    # Pinocchio and the robot code load while the compiled loop simulates
+    beside = functools.partial(_import_ahead, "gpdmp_cli.robot.arms") if robots else None
     t0 = time.perf_counter()
-    result = _simulate(team, opts, pushes)
+    result = _simulate(team, opts, pushes, beside)
     timings["simulation"] = time.perf_counter() - t0
     _check_finite(team, result)
     prepack(packer, team, result, None)

@@ -15,7 +15,7 @@ Shapes: T samples, N agents, n dims, L links.
 from __future__ import annotations
 
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -184,6 +184,7 @@ def replay(
     dt: float | None = None,
     pushes: Sequence[Push] = (),
     goal_tolerance: float = 0.0,
+    beside: Callable[[], None] | None = None,
 ) -> ReplayResult:
     """Simulate the cooperative reproduction of ``team`` and compute its metrics.
 
@@ -194,7 +195,8 @@ def replay(
     agent's x during the replay. goal_tolerance [position unit]: a displacement link whose
     goals disagree with its offset by more than max(goal_tolerance, 1 % of ‖offset‖) gets a
     GpdmpWarning (the rigid formation then cannot reach both goals; the metrics' per-link
-    ``goal_mismatch`` holds the number either way).
+    ``goal_mismatch`` holds the number either way). beside: called just before the compiled
+    loop starts (``rollout.rollout_packed``).
     """
     coop = team.cooperation if cooperation is None else cooperation
     if scheme is not None:
@@ -204,7 +206,7 @@ def replay(
         duration = default_duration(team, ts.scale)
     dt = team.dt if dt is None else float(dt)
     ro = rollout(ts.dyn, coop, ts.x0, ts.z0, ts.goal_state, float(duration), dt, pushes,
-                 goal_rot=ts.goal_rot)  # fmt: skip
+                 goal_rot=ts.goal_rot, beside=beside)  # fmt: skip
     ro = split_rollout(ro, ts)
     return replay_result(team, coop, ts, ro, dt, pushes, goal_tolerance)
 

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -298,9 +298,12 @@ def rollout_packed(
     duration: float,
     dt: float,
     pushes: Sequence[Push] = (),
+    beside: Callable[[], None] | None = None,
 ) -> Rollout:
     """Integrate the packed team from (x0, z0 (N, n), lns0 (N,)) for ``duration`` [s] at
-    ``dt`` [s], applying ``pushes``."""
+    ``dt`` [s], applying ``pushes``. beside: called once just before the compiled loop starts
+    (the native library's loop releases the GIL: a thread the caller starts there runs its
+    Python beside the loop instead of delaying the preparation before it)."""
     if not (np.isfinite(dt) and dt > 0):
         raise ReplayError(f"dt must be > 0 seconds, got {dt}")
     if not (np.isfinite(duration) and duration > 0):
@@ -331,10 +334,12 @@ def rollout_packed(
         leader=np.empty(T, dtype=np.int64),
     )
     x, z, lns = (np.array(a, dtype=float, order="C") for a in (x0, z0, lns0))
+    pt = _push_table(pushes, N, packed.n_pos or n, float(dt), steps, n)
+    if beside is not None:
+        beside()
     # no leader yet, the scratch made in the kernel, the pose terms only for pose links
     _LOOP(
-        x, z, lns, None, packed.agents, packed.links, packed.gains,
-        _push_table(pushes, N, packed.n_pos or n, float(dt), steps, n), packed.need_sigma,
+        x, z, lns, None, packed.agents, packed.links, packed.gains, pt, packed.need_sigma,
         float(dt), steps, out, None, None, None, None, None, None, None,
         True if packed.links.any_pose else None,
     )  # fmt: skip
@@ -361,15 +366,17 @@ def rollout(
     dt: float = 1e-3,
     pushes: Sequence[Push] = (),
     goal_rot: np.ndarray | None = None,
+    beside: Callable[[], None] | None = None,
 ) -> Rollout:
     """Cooperative rollout of eqs. (4)-(6). x0, z0, goal: (N, n); duration, dt [s]; goal_rot
-    (N, 3, 3): the goal rotations when the state ends with rotation coordinates (``pack_team``).
+    (N, 3, 3): the goal rotations when the state ends with rotation coordinates (``pack_team``);
+    beside: ``rollout_packed``'s.
 
     Each agent's phase starts at its own s0 (ln s0 from its DmpParams).
     """
     packed = pack_team(agents, coop, goal, goal_rot)
     lns0 = np.array([np.log(a.params.s0) for a in agents])
-    return rollout_packed(packed, x0, z0, lns0, duration, dt, pushes)
+    return rollout_packed(packed, x0, z0, lns0, duration, dt, pushes, beside)
 
 
 def warm_up(pose: bool = False) -> float:
