@@ -193,14 +193,19 @@ def replay_series(
 
 
 def prepack(
-    packer: SeriesPacker, team: TeamModel, result: ReplayResult, arms: Sequence[Any] | None
+    packer: SeriesPacker,
+    team: TeamModel,
+    result: ReplayResult,
+    arms: Sequence[Any] | None,
+    team_series: bool = True,
 ) -> None:
     """Start deflating the replay's series (``replay_series``) before replay.h5 is written:
     what ``write_replay`` of the same arrays then takes from ``packer``. Call it again once
     the arms are solved: a series packed from the same array is not packed twice, one of a
-    changed array (the team's errors on the reached positions) is packed anew."""
+    changed array is packed anew. team_series False: not the team's (``team/``), which a
+    robot team computes again on the reached positions."""
     for key, a, exact in replay_series(team, result, arms):
-        if a.size >= COMPRESS_MIN:
+        if a.size >= COMPRESS_MIN and (team_series or not key.startswith("team/")):
             packer.pack(key, a, _stored_dtype(a, exact))
 
 

@@ -557,7 +557,7 @@ def _replay(
     result = _simulate(team, opts, pushes, beside)
     timings["simulation"] = time.perf_counter() - t0
     _check_finite(team, result)
-    prepack(packer, team, result, None)
+    prepack(packer, team, result, None, team_series=not robots)
     arms: list[Any] = [None] * len(team.agents)
     if robots:
         say = functools.partial(print, file=sys.stderr, flush=True)

@@ -142,7 +142,7 @@ def joint_transform(T, placement, axis, qj, M):  # pragma: no cover (compiled)
     c, s = np.cos(qj), np.sin(qj)
     x, y, z = axis[0], axis[1], axis[2]
     v = 1.0 - c  # Rodrigues: R = c I + s [a]x + (1 - c) a a^T
-    k = -1  # the axis index, when the axis is +-e_k
+    k, sg = -1, 0.0  # the axis index and its sign, when the axis is +-e_k
     if x == 0.0 and y == 0.0 and abs(z) == 1.0:
         k, sg = 2, z
     elif x == 0.0 and z == 0.0 and abs(y) == 1.0:

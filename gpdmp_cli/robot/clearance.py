@@ -339,13 +339,12 @@ def _scene_pairs(team: TeamModel, arms: Sequence[Any], t: np.ndarray) -> tuple[_
         n = arm.robot.nq
         base = P.reserve(n + 2)
         assert base == first_point[i]  # scene_layout's order
-        points = getattr(arm, "points", None)  # the IK's own FK of q (ArmReplay)
-        if shared is not None:
-            pass  # written there by the IK
-        elif points is not None and points.shape == (T, n + 2, 3):
-            P.X[:, base : base + n + 2] = points
-        else:
-            jobs.append((caps, arm.q, P.X, base))
+        if shared is None:  # else the IK wrote them there
+            points = getattr(arm, "points", None)  # the IK's own FK of q (ArmReplay)
+            if points is not None and points.shape == (T, n + 2, 3):
+                P.X[:, base : base + n + 2] = points
+            else:
+                jobs.append((caps, arm.q, P.X, base))
         first = len(P.caps)
         length = _lengths(arm_points(caps, arm.robot.q_neutral[None, :])[0])
         moves = _moves(arm.q, length, ks)

@@ -112,9 +112,9 @@ def test_the_capsule_turn_and_the_urdf_rotations_are_scipys() -> None:
     URDF roll-pitch-yaw is scipy's ``from_euler("xyz")``; to rounding (1e-12, unit entries)."""
     from scipy.spatial.transform import Rotation
 
-    from gpdmp_cli.core.demos.quaternion import matrix_from_quat
+    from gpdmp_cli.core.demos.quaternion import matrix_from_quat, matrix_from_rpy
     from gpdmp_cli.viz.rerun.collisions import _z_to
-    from gpdmp_cli.viz.rerun.robot import XYZW, _rpy_matrix
+    from gpdmp_cli.viz.rerun.robot import XYZW
 
     rng = np.random.default_rng(7)
     axes = [*rng.normal(size=(200, 3)), [0, 0, 1.0], [0, 0, -1.0], [1e-9, 0, -1.0], [1, 0, 0.0]]
@@ -126,5 +126,5 @@ def test_the_capsule_turn_and_the_urdf_rotations_are_scipys() -> None:
         assert_allclose(R @ [0, 0, 1.0], a, rtol=0, atol=1e-12)
         assert_allclose(R, Rotation.from_quat(q).as_matrix(), rtol=0, atol=1e-12)
     for rpy in rng.uniform(-np.pi, np.pi, size=(200, 3)):
-        assert_allclose(_rpy_matrix(tuple(rpy)), Rotation.from_euler("xyz", rpy).as_matrix(),
+        assert_allclose(matrix_from_rpy(rpy), Rotation.from_euler("xyz", rpy).as_matrix(),
                         rtol=0, atol=1e-12)  # fmt: skip

@@ -23,6 +23,8 @@ Pure numpy; arrays in, arrays out.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from gpdmp_cli.errors import RecordingError
@@ -63,6 +65,18 @@ def sign_continuous(q: np.ndarray) -> np.ndarray:
     out = q.copy()
     out[1:] *= s[:, None]
     return out
+
+
+def matrix_from_rpy(rpy: Sequence[float]) -> np.ndarray:
+    """Roll, pitch, yaw [rad] (URDF's and a config's ``rpy``) -> the rotation matrix (3, 3)
+    Rz(yaw) Ry(pitch) Rx(roll): rotations about the fixed x, y, z axes in turn."""
+    r, p, y = (float(v) for v in rpy)
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    return np.array([
+        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+        [-sp, cp * sr, cp * cr],
+    ])  # fmt: skip
 
 
 def matrix_from_quat(q: np.ndarray) -> np.ndarray:

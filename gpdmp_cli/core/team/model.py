@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gpdmp_cli.core.demos.quaternion import matrix_from_rpy
 from gpdmp_cli.core.dmp.model import AgentModel
 from gpdmp_cli.core.team.cooperation import Cooperation
 
@@ -59,13 +60,7 @@ class Obstacle:
 
     def rotation(self) -> np.ndarray:
         """(3, 3) the box's rotation in the world, Rz(yaw) Ry(pitch) Rx(roll)."""
-        r, p, y = self.rpy
-        cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-        return np.array([
-            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-            [-sp, cp * sr, cp * cr],
-        ])  # fmt: skip
+        return matrix_from_rpy(self.rpy)
 
 
 @dataclass(frozen=True)

@@ -27,7 +27,13 @@ from typing import Any
 import numpy as np
 import rerun as rr
 
-from gpdmp_cli.core.demos.quaternion import exp_map, matrix_from_quat, multiply, quat_from_matrix
+from gpdmp_cli.core.demos.quaternion import (
+    exp_map,
+    matrix_from_quat,
+    matrix_from_rpy,
+    multiply,
+    quat_from_matrix,
+)
 from gpdmp_cli.errors import ReplayError
 from gpdmp_cli.viz.rerun.scene import SceneArm
 from gpdmp_cli.viz.rerun.style import TIMELINE
@@ -192,7 +198,7 @@ def joint_transforms(
     if kind not in ("revolute", "continuous", "prismatic", "fixed"):
         return None
     K = q.shape[0]
-    R_origin = _rpy_matrix(joint.origin_rpy)
+    R_origin = matrix_from_rpy(joint.origin_rpy)
     origin = quat_from_matrix(R_origin)  # (w, x, y, z), as core.demos.quaternion
     xyz = np.asarray(joint.origin_xyz, dtype=np.float64)
     axis = np.asarray(joint.axis, dtype=np.float64)
@@ -243,17 +249,6 @@ def _is_coloured(rgba: int) -> bool:
     return max(r, g, b) - min(r, g, b) >= GREY_SPREAD
 
 
-def _rpy_matrix(rpy: tuple[float, float, float]) -> np.ndarray:
-    """URDF roll-pitch-yaw [rad] as a rotation matrix Rz(yaw) Ry(pitch) Rx(roll) (rotations
-    about the fixed x, y, z axes in turn; scipy's ``from_euler("xyz")``, which a replay no
-    longer imports: scipy.spatial costs 0.28-0.39 s)."""
-    (cr, cp, cy), (sr, sp, sy) = np.cos(rpy), np.sin(rpy)
-    Rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
-    Ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
-    Rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
-    return Rz @ Ry @ Rx
-
-
 def _kinematic_order(robot: LoadedRobot) -> list[rr.urdf.UrdfJoint]:
     """The URDF's joints from the root link outwards (each after the joint of its parent
     link); joints of links not connected to the root are left out (not drawn either)."""
@@ -286,7 +281,7 @@ def link_positions(robot: LoadedRobot, rows: np.ndarray) -> np.ndarray:
     poses = {robot.tree.root_link().name: np.broadcast_to(robot.arm.T_world_base, (K, 4, 4))}
     for j in _kinematic_order(robot):
         origin = np.eye(4)
-        origin[:3, :3] = _rpy_matrix(j.origin_rpy)
+        origin[:3, :3] = matrix_from_rpy(j.origin_rpy)
         origin[:3, 3] = j.origin_xyz
         motion = np.broadcast_to(np.eye(4), (K, 4, 4)).copy()
         q = q_of.get(j.name, np.zeros(K))
