@@ -141,10 +141,7 @@ def _agent_tables(
     t = AgentTables(
         gains=np.zeros((N, 6)),
         n_nodes=np.zeros(N, dtype=np.int64),
-        mean=np.zeros((N, G, n)),
-        dmean=np.zeros((N, G, n)),
-        std=np.zeros((N, G, n)),
-        dstd=np.zeros((N, G, n)),
+        nodes=np.zeros((N, G, 4, n)),
         tails=np.zeros((N, 4, n)),
         noise_std=np.ones((N, n)),
         signal_std=np.ones((N, n)),
@@ -158,14 +155,14 @@ def _agent_tables(
         g = tb.n_nodes
         t.n_nodes[i] = g
         t.gains[i] = (p.alpha, p.beta, p.gamma, p.tau, tb.lo, tb.h)
-        t.mean[i, :g] = tb.mean
-        t.dmean[i, :g] = tb.dmean
+        t.nodes[i, :g, 0] = tb.mean
+        t.nodes[i, :g, 1] = tb.dmean
         t.tails[i, 0] = tb.tail_lo_mean
         t.tails[i, 2] = tb.tail_hi_mean
         if tb.std is not None and tb.dstd is not None:
             t.has_var[i] = True
-            t.std[i, :g] = tb.std
-            t.dstd[i, :g] = tb.dstd
+            t.nodes[i, :g, 2] = tb.std
+            t.nodes[i, :g, 3] = tb.dstd
             t.tails[i, 1] = tb.tail_lo_std
             t.tails[i, 3] = tb.tail_hi_std
             t.noise_std[i] = tb.noise_std

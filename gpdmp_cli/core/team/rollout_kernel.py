@@ -32,15 +32,16 @@ RK4_STEP_LIMIT = 2.5
 
 class AgentTables(NamedTuple):
     """Per-agent arrays of the compiled loop. gains (N, 6): alpha, beta, gamma, tau, table lo,
-    table h; n_nodes (N,); mean, dmean, std, dstd (N, G, n); tails (N, 4, n): low mean, low
-    std, high mean, high std; noise_std, signal_std (N, n); has_var (N,); goal (N, n)."""
+    table h; n_nodes (N,); nodes (N, G, 4, n): at each table node the forcing term's mean, its
+    slope, the predictive std and its slope (``PhaseTable``'s mean, dmean, std, dstd), one
+    node's values side by side: a stage reads nodes j and j + 1 of an agent from 2 x 4 n
+    adjacent numbers (four separate (N, G, n) tables ran 0.82-0.90x slower on Exp 2's
+    61 826-node table, N = 3 and 10); tails (N, 4, n): low mean, low std, high mean, high std;
+    noise_std, signal_std (N, n); has_var (N,); goal (N, n)."""
 
     gains: np.ndarray
     n_nodes: np.ndarray
-    mean: np.ndarray
-    dmean: np.ndarray
-    std: np.ndarray
-    dstd: np.ndarray
+    nodes: np.ndarray
     tails: np.ndarray
     noise_std: np.ndarray
     signal_std: np.ndarray
@@ -182,6 +183,21 @@ def _turn(Ra, Rab, Rb, A, out):  # pragma: no cover (compiled)
     out[0], out[1], out[2] = th * u0, th * u1, th * u2
 
 
+@njit(cache=True)
+def _certainty(sd, noise, signal):  # pragma: no cover (compiled)
+    """One dim's share of sigma_hat: (sd - noise) / (signal - noise) clipped to [0, 1]
+    (``core.team.cooperation``)."""
+    span = signal - noise
+    if span < 1e-300:
+        span = 1e-300
+    v = (sd - noise) / span
+    if v < 0.0:
+        return 0.0
+    if v > 1.0:
+        return 1.0
+    return v
+
+
 class Work(NamedTuple):
     """Scratch arrays of the team's derivatives (``_loop``), allocated once
     per rollout (or per online team): f, c, hz (N, n); sig, kap, eta (N,) (what stage 0
@@ -286,6 +302,9 @@ def _loop(x, z, lns, lead, ag, lk, gn, pushes, need_sigma, dt, steps, out, wk, k
                 G = ag.n_nodes[i]
                 pos = (ls[i] - lo) / hh
                 inside = pos >= 0.0 and pos <= G - 1
+                # the mean and (where it is needed) the std in one pass over the dims
+                want = ag.has_var[i] and want_sigma
+                acc = 0.0
                 if inside:
                     j = int(pos)
                     if j > G - 2:
@@ -299,39 +318,27 @@ def _loop(x, z, lns, lead, ag, lk, gn, pushes, need_sigma, dt, steps, out, wk, k
                     h11 = (t3 - t2) * hh
                     for d in range(n):
                         f[i, d] = (
-                            h00 * ag.mean[i, j, d]
-                            + h10 * ag.dmean[i, j, d]
-                            + h01 * ag.mean[i, j + 1, d]
-                            + h11 * ag.dmean[i, j + 1, d]
+                            h00 * ag.nodes[i, j, 0, d]
+                            + h10 * ag.nodes[i, j, 1, d]
+                            + h01 * ag.nodes[i, j + 1, 0, d]
+                            + h11 * ag.nodes[i, j + 1, 1, d]
                         )
+                        if want:
+                            sd = (
+                                h00 * ag.nodes[i, j, 2, d]
+                                + h10 * ag.nodes[i, j, 3, d]
+                                + h01 * ag.nodes[i, j + 1, 2, d]
+                                + h11 * ag.nodes[i, j + 1, 3, d]
+                            )
+                            acc += _certainty(sd, ag.noise_std[i, d], ag.signal_std[i, d])
                 else:
                     tail = 0 if pos < 0.0 else 2
                     for d in range(n):
                         f[i, d] = ag.tails[i, tail, d]
-                if ag.has_var[i] and want_sigma:
-                    acc = 0.0
-                    for d in range(n):
-                        if inside:
-                            sd = (
-                                h00 * ag.std[i, j, d]
-                                + h10 * ag.dstd[i, j, d]
-                                + h01 * ag.std[i, j + 1, d]
-                                + h11 * ag.dstd[i, j + 1, d]
-                            )
-                        else:
-                            sd = ag.tails[i, 1 if pos < 0.0 else 3, d]
-                        span = ag.signal_std[i, d] - ag.noise_std[i, d]
-                        if span < 1e-300:
-                            span = 1e-300
-                        v = (sd - ag.noise_std[i, d]) / span
-                        if v < 0.0:
-                            v = 0.0
-                        elif v > 1.0:
-                            v = 1.0
-                        acc += v
-                    sig[i] = acc / n
-                else:
-                    sig[i] = np.nan
+                        if want:
+                            sd = ag.tails[i, tail + 1, d]
+                            acc += _certainty(sd, ag.noise_std[i, d], ag.signal_std[i, d])
+                sig[i] = acc / n if want else np.nan
             # the leader: lowest sigma_hat (lowest index on ties), with the floor's hysteresis
             if stage == 0:
                 best = -1
