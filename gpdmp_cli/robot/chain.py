@@ -85,7 +85,7 @@ def chain_fk_points(placements, axes, tool, flange, q, H, J, O, T, M):  # pragma
     n = q.shape[0]
     _identity(T)
     for j in range(n):
-        joint_transform(T, placements[j], axes[j], q[j], M)
+        joint_transform(T, placements, axes, j, q[j], M)
         x, y, z = axes[j, 0], axes[j, 1], axes[j, 2]
         for r in range(3):
             J[3 + r, j] = M[r, 0] * x + M[r, 1] * y + M[r, 2] * z  # w_j (R a = a)
@@ -112,7 +112,7 @@ def chain_fk_pose(placements, axes, tool, q, H, T, M):  # pragma: no cover (comp
     arithmetic as ``chain_fk_jacobian``'s H."""
     _identity(T)
     for j in range(q.shape[0]):
-        joint_transform(T, placements[j], axes[j], q[j], M)
+        joint_transform(T, placements, axes, j, q[j], M)
     _mul(T, tool, H)
 
 
@@ -123,10 +123,19 @@ def _identity(T):  # pragma: no cover (compiled)
             T[r, c] = 1.0 if r == c else 0.0
 
 
-@njit(cache=True, nogil=True)
-def joint_transform(T, placement, axis, qj, M):  # pragma: no cover (compiled)
-    """One joint of (FK): M <- T_{j-1} M_j (its rotation block maps a_j to w_j, its last
-    column is o_j), then T <- M Rot(a_j, q_j) (Rodrigues), in place; T's last row stays.
+@njit(cache=True, nogil=True, _nrt=False)
+def joint_transform(T, placements, axes, j, qj, M):  # pragma: no cover (compiled)
+    """Joint j of (FK) (placements (n, 4, 4), axes (n, 3)): M <- T_{j-1} M_j (its rotation
+    block maps a_j to w_j, its last column is o_j), then T <- M Rot(a_j, q_j) (Rodrigues), in
+    place; T's last row stays.
+
+    Compiled without numba's reference counting (``_nrt=False``; it allocates nothing), and
+    given the tables and the index, not the views placements[j] and axes[j]: numba counts a
+    reference up and down for every array argument of a call that has loops or branches, and
+    for every view (two calls of an atomic add each), and these took half of the IK's time
+    (47 % of a 20 000-sample IK run's samples in NRT_incref and NRT_decref, in the native
+    library). The IK's other per-sample kernels (``robot.ik``: track_on, _dls_step,
+    _record, _predict_at) and ``_mul``, ``_mul_at`` are compiled the same way.
 
     Two shortcuts compute the same numbers with fewer operations: a placement without a
     rotation (joints 2..n of the KUKA arms) only moves the origin, and an axis along +-x, +-y
@@ -135,12 +144,12 @@ def joint_transform(T, placement, axis, qj, M):  # pragma: no cover (compiled)
     the matrix and sums with a 0 (a sum's order does not change it); the axis keeps its
     diagonal entry c + (1 - c), not 1. Not inlined: its callers compile once each, not with
     every branch (the arms' kernels compiled 13.2 s inlined, 8.0 s without shortcuts)."""
-    if _is_translation(placement):
-        _translate(T, placement, M)
+    if _is_translation(placements, j):
+        _translate(T, placements, j, M)
     else:
-        _mul(T, placement, M)
+        _mul_at(T, placements, j, M)
     c, s = np.cos(qj), np.sin(qj)
-    x, y, z = axis[0], axis[1], axis[2]
+    x, y, z = axes[j, 0], axes[j, 1], axes[j, 2]
     v = 1.0 - c  # Rodrigues: R = c I + s [a]x + (1 - c) a a^T
     k, sg = -1, 0.0  # the axis index and its sign, when the axis is +-e_k
     if x == 0.0 and y == 0.0 and abs(z) == 1.0:
@@ -171,21 +180,22 @@ def joint_transform(T, placement, axis, qj, M):  # pragma: no cover (compiled)
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _is_translation(P):  # pragma: no cover (compiled)
-    """P (4, 4)'s rotation block is the identity."""
-    return (P[0, 0] == 1.0 and P[1, 1] == 1.0 and P[2, 2] == 1.0 and P[0, 1] == 0.0
-            and P[0, 2] == 0.0 and P[1, 0] == 0.0 and P[1, 2] == 0.0 and P[2, 0] == 0.0
-            and P[2, 1] == 0.0)  # fmt: skip
+def _is_translation(P, j):  # pragma: no cover (compiled)
+    """P[j] (P (n, 4, 4))'s rotation block is the identity."""
+    return (P[j, 0, 0] == 1.0 and P[j, 1, 1] == 1.0 and P[j, 2, 2] == 1.0 and P[j, 0, 1] == 0.0
+            and P[j, 0, 2] == 0.0 and P[j, 1, 0] == 0.0 and P[j, 1, 2] == 0.0
+            and P[j, 2, 0] == 0.0 and P[j, 2, 1] == 0.0)  # fmt: skip
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _translate(A, B, out):  # pragma: no cover (compiled)
-    """``_mul`` for a B without rotation: out <- A B, A's rotation block copied (``_mul``'s
-    products with B's 1 and 0 entries, exactly), its origin moved as ``_mul`` moves it."""
+def _translate(A, B, j, out):  # pragma: no cover (compiled)
+    """``_mul_at`` for a B[j] without rotation: out <- A B[j], A's rotation block copied
+    (``_mul``'s products with B[j]'s 1 and 0 entries, exactly), its origin moved as ``_mul``
+    moves it."""
     for r in range(3):
         for k in range(3):
             out[r, k] = A[r, k]
-        out[r, 3] = A[r, 0] * B[0, 3] + A[r, 1] * B[1, 3] + A[r, 2] * B[2, 3]
+        out[r, 3] = A[r, 0] * B[j, 0, 3] + A[r, 1] * B[j, 1, 3] + A[r, 2] * B[j, 2, 3]
         out[r, 3] += A[r, 3]
     out[3, 0] = 0.0
     out[3, 1] = 0.0
@@ -193,12 +203,25 @@ def _translate(A, B, out):  # pragma: no cover (compiled)
     out[3, 3] = 1.0
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, _nrt=False)
 def _mul(A, B, out):  # pragma: no cover (compiled)
     """out (4, 4) <- A B for homogeneous transforms (last rows [0, 0, 0, 1])."""
     for r in range(3):
         for k in range(4):
             out[r, k] = A[r, 0] * B[0, k] + A[r, 1] * B[1, k] + A[r, 2] * B[2, k]
+        out[r, 3] += A[r, 3]
+    out[3, 0] = 0.0
+    out[3, 1] = 0.0
+    out[3, 2] = 0.0
+    out[3, 3] = 1.0
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def _mul_at(A, B, j, out):  # pragma: no cover (compiled)
+    """``_mul`` of A and B[j] (B (n, 4, 4)), without the view B[j]."""
+    for r in range(3):
+        for k in range(4):
+            out[r, k] = A[r, 0] * B[j, 0, k] + A[r, 1] * B[j, 1, k] + A[r, 2] * B[j, 2, k]
         out[r, 3] += A[r, 3]
     out[3, 0] = 0.0
     out[3, 1] = 0.0

@@ -121,7 +121,7 @@ def _chain_points(placements, axes, flange, tool, Q, out, base):  # pragma: no c
         for r in range(4):
             T[r, r] = 1.0
         for j in range(n):
-            joint_transform(T, placements[j], axes[j], Q[k, j], M)  # M[:3, 3]: the joint origin
+            joint_transform(T, placements, axes, j, Q[k, j], M)  # M[:3, 3]: joint origin
             for r in range(3):
                 out[k, base + j, r] = M[r, 3]
         for r in range(3):

@@ -89,27 +89,31 @@ def dls_scratch():  # pragma: no cover (compiled)
     return np.empty((4, 4)), np.empty((4, 4)), np.empty(6), np.empty((3, 3)), np.empty((6, 6))
 
 
-@njit(cache=True)
-def _dls_step(J, H, target, R_des, q, lims, par, out, do_step, force, S):  # pragma: no cover
-    """Error at q (from J (6, nq) and tool pose H (4, 4)); out = [|e_p|, angle]. True if it
-    meets tol (and not force); else, if do_step, one clamped DLS step on q in place (then
-    False). par: tol, angle_tol, damping, hold (0/1: track R_des (3, 3)), rotation weight
-    [m/rad]; lims (2, nq); S: ``dls_scratch`` (nothing allocated). J's angular rows are
+@njit(cache=True, _nrt=False)
+def _dls_step(J, H, P, kp, R_des, kr, q, lims, par, out, do_step, force, e, r,
+              A):  # fmt: skip  # pragma: no cover (compiled)
+    """Error at q (from J (6, nq) and tool pose H (4, 4)) against the target P[kp] and the
+    rotation R_des[kr] (P (T, 3), R_des (T or 1, 3, 3): the tables and the indices, not views,
+    which cost numba two atomic reference-count calls each; ``robot.chain.joint_transform``);
+    out = [|e_p|, angle]. True if it meets tol (and not force); else, if do_step, one clamped
+    DLS step on q in place (then False). par: tol, angle_tol, damping, hold (0/1: track the
+    rotation), rotation weight [m/rad]; lims (2, nq); e (6,), r (3, 3), A (6, 6):
+    ``dls_scratch``'s (nothing allocated; e[:nr], A[:nr, :nr] used). J's angular rows are
     scaled in place."""
     hold = par[3] > 0.5
     wr = par[4]
     nr = 6 if hold else 3
     nv = q.shape[0]
-    e, r, A = S[2], S[3], S[4]  # e[:nr], A[:nr, :nr] used
     for i in range(3):
-        e[i] = target[i] - H[i, 3]
+        e[i] = P[kp, i] - H[i, 3]
     n2 = e[0] * e[0] + e[1] * e[1] + e[2] * e[2]
     out[0] = np.sqrt(n2)
     out[1] = np.nan
     if hold:  # log3(R_des R^T), R = H[:3, :3]; angle by atan2 (exact near 0, unlike arccos)
         for i in range(3):
             for j in range(3):
-                r[i, j] = R_des[i, 0] * H[j, 0] + R_des[i, 1] * H[j, 1] + R_des[i, 2] * H[j, 2]
+                r[i, j] = (R_des[kr, i, 0] * H[j, 0] + R_des[kr, i, 1] * H[j, 1]
+                           + R_des[kr, i, 2] * H[j, 2])  # fmt: skip
         e[3] = 0.5 * (r[2, 1] - r[1, 2])  # = sin(angle) * axis
         e[4] = 0.5 * (r[0, 2] - r[2, 0])
         e[5] = 0.5 * (r[1, 0] - r[0, 1])
@@ -144,7 +148,7 @@ def _dls_step(J, H, target, R_des, q, lims, par, out, do_step, force, S):  # pra
     return False
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, _nrt=False)
 def _record(k, q, out, H, O, Q, res, Ht, Pts, base):  # pragma: no cover (compiled)
     """Sample k's result: Q[k] <- q, res[:, k] <- out, Ht[k] <- H[:3] when Ht has rows, and
     Pts[k, base:] <- the rows of O (joint origins and flange), then the tool point, when Pts
@@ -175,19 +179,28 @@ def _predict(q, q1, q2, lims):  # pragma: no cover (compiled)
         q[k] = min(lims[1, k], max(lims[0, k], 2.0 * q1[k] - q2[k]))
 
 
+@njit(cache=True, _nrt=False)
+def _predict_at(q, Q, k, lims):  # pragma: no cover (compiled)
+    """``_predict`` from Q[k - 1] and Q[k - 2] (Q (T, nq)), without their views."""
+    for i in range(q.shape[0]):
+        q[i] = min(lims[1, i], max(lims[0, i], 2.0 * Q[k - 1, i] - Q[k - 2, i]))
+
+
 @njit(cache=True, nogil=True, inline="always")
 def _iterate(placements, axes, tool, P, k, q, R_des, par, lims, n, min_iter, H, J, out, conv,
-             its, ready, S, flange, O):  # fmt: skip  # pragma: no cover (compiled)
+             its, ready, T, M, e, r, A, flange, O):  # fmt: skip  # pragma: no cover (compiled)
     """The DLS iteration of sample k (at most n steps, at least min(min_iter, n)) from q, in
     place; conv[k], its[k] <- converged, steps taken. ready: H, J (and O) are already those
-    of q; S: ``dls_scratch``; O (n + 1, 3) <- the joint origins and the point of ``flange``
-    at each FK (``robot.chain.chain_fk_points``; O with 0 rows: not asked for)."""
+    of q; T .. A: ``dls_scratch``'s arrays; O (n + 1, 3) <- the joint origins and the point
+    of ``flange`` at each FK (``robot.chain.chain_fk_points``; O with 0 rows: not asked
+    for)."""
     it = 0
+    kr = k if R_des.shape[0] > 1 else 0
     while it <= n:
         if it > 0 or not ready:
-            chain_fk_points(placements, axes, tool, flange, q, H, J, O, S[0], S[1])
-        R = R_des[k if R_des.shape[0] > 1 else 0]
-        if _dls_step(J, H, P[k], R, q, lims, par, out, it < n, it < min(min_iter, n), S):
+            chain_fk_points(placements, axes, tool, flange, q, H, J, O, T, M)
+        if _dls_step(J, H, P, k, R_des, kr, q, lims, par, out, it < n, it < min(min_iter, n),
+                     e, r, A):  # fmt: skip
             conv[k] = True
             break
         it += 1
@@ -208,7 +221,7 @@ def _track_chain(placements, axes, tool, P, q, R_des, par, lims, n_first, max_it
              np.empty(2), dls_scratch(), flange, O, Pts, base)  # fmt: skip
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, _nrt=False)
 def track_on(placements, axes, tool, P, q, R_des, par, lims, n_first, max_iter, min_iter,
              predictor, Q, res, conv, its, Ht, H, J, out, S, flange, O, Pts,
              base):  # fmt: skip  # pragma: no cover (compiled)
@@ -219,12 +232,13 @@ def track_on(placements, axes, tool, P, q, R_des, par, lims, n_first, max_iter, 
     origins, the point of ``flange`` (4, 4, in joint nq's frame) and the tool point there (O
     then has nq + 1 rows; a collision scene's points: ``robot.clearance``), or Pts with 0
     rows: not asked for."""
+    T, M, e, r, A = S
     for k in range(P.shape[0]):
         if predictor and k >= 2 and conv[k - 1] and conv[k - 2]:
-            _predict(q, Q[k - 1], Q[k - 2], lims)
+            _predict_at(q, Q, k, lims)
         n = n_first if k == 0 else max_iter
         _iterate(placements, axes, tool, P, k, q, R_des, par, lims, n, min_iter, H, J, out, conv,
-                 its, False, S, flange, O)  # fmt: skip
+                 its, False, T, M, e, r, A, flange, O)  # fmt: skip
         _record(k, q, out, H, O, Q, res, Ht, Pts, base)
 
 
@@ -251,14 +265,14 @@ def _track_avoiding(placements, axes, tool, P, q, R_des, par, lims, n_first, max
     target = np.zeros(nq)
     S_own = np.empty((nq, 4))
     S_other = np.empty((caps.shape[0], 4))
-    S = dls_scratch()
+    T, M, e, r, A = dls_scratch()
     nr = 6 if par[3] > 0.5 else 3
     for k in range(P.shape[0]):
         if predictor and k >= 2 and conv[k - 1] and conv[k - 2]:
-            _predict(q, Q[k - 1], Q[k - 2], lims)
+            _predict_at(q, Q, k, lims)
             for i in range(nq):  # the previous null-space step is not extrapolated
                 q[i] = min(lims[1, i], max(lims[0, i], q[i] - step[i]))
-        chain_fk_points(placements, axes, tool, flange, q, H, J, O, S[0], S[1])
+        chain_fk_points(placements, axes, tool, flange, q, H, J, O, T, M)
         w = avoid_gradient(O, J, k, pairs, other, caps, other_r, link_r, env, av_par[0],
                            av_par[1], g, S_own, S_other)  # fmt: skip
         target[:] = 0.0
@@ -272,7 +286,7 @@ def _track_avoiding(placements, axes, tool, P, q, R_des, par, lims, n_first, max
                 q[i] = min(lims[1, i], max(lims[0, i], q[i] + step[i]))
         n = n_first if k == 0 else max_iter
         _iterate(placements, axes, tool, P, k, q, R_des, par, lims, n, min_iter, H, J, out, conv,
-                 its, not moved, S, flange, O)  # fmt: skip
+                 its, not moved, T, M, e, r, A, flange, O)  # fmt: skip
         _record(k, q, out, H, O, Q, res, Ht, Pts, base)
 
 
@@ -390,16 +404,17 @@ def _track(
                      Q, res, conv, its, Ht, flange, X, base)  # fmt: skip
         return _Track(Q, res, conv, its, Ht, points=points)
     out = np.empty(2)
-    S = dls_scratch()
+    _T, _M, e, r, A = dls_scratch()
     for k in range(T):
         if predictor and k >= 2 and conv[k - 1] and conv[k - 2]:
             _predict(q, Q[k - 1], Q[k - 2], lims)
-        target, R = P[k], R_des[k if R_des.shape[0] > 1 else 0]
+        kr = k if R_des.shape[0] > 1 else 0
         n = n_first if k == 0 else max_iter
         for it in range(n + 1):
             J = pin.computeFrameJacobian(m, d, q, fid, _LWA)
             H = pin.updateFramePlacement(m, d, fid).homogeneous  # (the fastest way to oMf)
-            if _dls_step(J, H, target, R, q, lims, par, out, it < n, it < min(min_iter, n), S):
+            if _dls_step(J, H, P, k, R_des, kr, q, lims, par, out, it < n,
+                         it < min(min_iter, n), e, r, A):  # fmt: skip
                 conv[k] = True
                 break
         Q[k] = q
