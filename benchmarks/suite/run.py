@@ -47,7 +47,7 @@ FULL: dict[str, Any] = {
     "replay_ms": [1000, 60000],
     "teams": [2, 3, 10],
     "replay_s": 20.0,
-    "replay_repeats": 5,
+    "replay_repeats": 15,  # taken round the rows (section [5])
     "peer_repeats": 5,  # [6]
     "peer_opt_repeats": 3,
     "peer_pairs": 15,  # interleaved rounds of gpdmp fixed (both posteriors) and the peer

@@ -105,6 +105,8 @@ def _replay(replay: dict) -> list[Target]:
         ms = sorted({r["m"] for r in rep})
         out.append(_target("replay <= 1 us per agent-step at any m and N", worst <= 1.0,
                            f"worst {worst:.3f} us over m = {ms}"))  # fmt: skip
+        out.append(_target("replay <= 0.4 us per agent-step at any m and N (issue 23: today's "
+                           "cost kept)", worst <= 0.4, f"worst {worst:.3f} us"))  # fmt: skip
     missing = [r["m"] for r in replay["gpdmp"] if r["status"] != "ok"]
     if missing:
         out.append(_target("replay measured at every m", False, f"no model at m = {missing}"))

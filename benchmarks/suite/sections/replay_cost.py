@@ -5,6 +5,8 @@ query at m = 1 000, 5 000. Runs in this process (numba compile excluded, measure
 
 from __future__ import annotations
 
+import statistics
+import time
 from pathlib import Path
 
 import numpy as np
@@ -53,12 +55,18 @@ def _table_for(tmp: Path, m: int, headline_m: int) -> tuple[Path, str] | None:
 
 
 def _gpdmp_steps(cfg: dict, tmp: Path, headline_m: int) -> list[dict]:
-    """Rows {m, N, model, gpdmp_us, ...}: median per agent-step time [us] of rollout_packed."""
+    """Rows {m, N, model, gpdmp_us, spread_us, ...}: the median per agent-step time [us] of
+    rollout_packed, and the range of its repeats. The repeats go round the rows (row 1, row 2,
+    ..., row 1, row 2, ...), so that each row's median is taken over the whole section's
+    time: this machine's speed has two levels 1.7x apart that last seconds, and one row's
+    repeats in a row (0.1-0.3 s) landed in one level or the other (a full run gave 0.24 and
+    0.45 us for rows of the same kernel and table a second apart)."""
     from gpdmp_cli.core.dmp.dmp import DmpParams
     from gpdmp_cli.core.team.rollout import AgentDynamics, pack_team, rollout_packed
 
     rng = np.random.default_rng(0)
-    rows = []
+    rows, cases = [], []
+    steps = round(cfg["replay_s"] / DT)
     for m in cfg["replay_ms"]:
         found = _table_for(tmp, m, headline_m)
         if found is None:
@@ -72,16 +80,25 @@ def _gpdmp_steps(cfg: dict, tmp: Path, headline_m: int) -> list[dict]:
             goal = rng.standard_normal((N, 3))
             packed = pack_team(agents, coop, goal)
             x0 = rng.standard_normal((N, 3))
-            steps = round(cfg["replay_s"] / DT)
             z0, lns0 = np.zeros((N, 3)), np.zeros(N)
 
             def run(packed=packed, x0=x0, z0=z0, lns0=lns0) -> None:
                 rollout_packed(packed, x0, z0, lns0, cfg["replay_s"], DT)
 
             run()
-            per = 1e6 * median_time(run, cfg["replay_repeats"]) / (steps * N)
-            rows.append({"m": m, "N": N, "model": model, "status": "ok", "gpdmp_us": per,
-                         "table_nodes": table.n_nodes, "source": source})  # fmt: skip
+            row = {"m": m, "N": N, "model": model, "status": "ok", "table_nodes": table.n_nodes,
+                   "source": source}  # fmt: skip
+            rows.append(row)
+            cases.append((row, run, []))
+    for _ in range(cfg["replay_repeats"]):
+        for _row, run, times in cases:
+            t0 = time.perf_counter()
+            run()
+            times.append(time.perf_counter() - t0)
+    for row, _run, times in cases:
+        per = [1e6 * t / (steps * row["N"]) for t in times]
+        row["gpdmp_us"] = statistics.median(per)
+        row["spread_us"] = [min(per), max(per)]
     return rows
 
 
@@ -89,21 +106,24 @@ def _print_rows(cfg: dict, compile_s: float, rows: list[dict], sk_rows: list[dic
     """Print both tables; add each sklearn row's speedup_vs_slowest (vs the slowest gpdmp row)."""
     print(
         f"\n[5] replay: per agent-step cost (3 dims, dynamic cooperation, ring links for N >= 3,"
-        f" RK4 at 1 kHz, {cfg['replay_s']:g} s, median of {cfg['replay_repeats']}) vs one "
+        f" RK4 at 1 kHz, {cfg['replay_s']:g} s, median of {cfg['replay_repeats']} repeats taken"
+        " round the rows) vs one "
         "scikit-learn predict(return_std=True)"
     )
     print(f"  numba compile/cache load of the replay kernel: {compile_s:.2f} s (excluded)")
     print(
         f"  {'m':>6} {'N':>3} {'model':>6} {'gpdmp [us]':>11} {'table nodes':>12} "
-        f"{'target <=1us':>13}  table"
+        f"{'repeats [us]':>13} {'target <=1us':>13}  table"
     )
     for r in rows:
         if r["status"] != "ok":
             print(f"  {r['m']:>6}   - {r['status']}")
             continue
+        lo, hi = r["spread_us"]
         print(
             f"  {r['m']:>6} {r['N']:>3} {r['model']:>6} {r['gpdmp_us']:>11.3f} "
-            f"{r['table_nodes']:>12} {'met' if r['gpdmp_us'] <= 1.0 else 'NOT met':>13}  "
+            f"{r['table_nodes']:>12} {f'{lo:.3f}-{hi:.3f}':>13} "
+            f"{'met' if r['gpdmp_us'] <= 1.0 else 'NOT met':>13}  "
             f"{r['source']}"
         )
     print(f"  {'m':>6} {'sklearn [us]':>13} {'vs slowest gpdmp row':>21}")
