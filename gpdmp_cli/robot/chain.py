@@ -133,7 +133,7 @@ def joint_transform(T, placements, axes, j, qj, M):  # pragma: no cover (compile
     given the tables and the index, not the views placements[j] and axes[j]: numba counts a
     reference up and down for every array argument of a call that has loops or branches, and
     for every view (two calls of an atomic add each), and these took half of the IK's time
-    (47 % of a 20 000-sample IK run's samples in NRT_incref and NRT_decref, in the native
+    (41 % of a 20 000-sample IK run's samples in NRT_incref and NRT_decref, in the native
     library). The IK's other per-sample kernels (``robot.ik``: track_on, _dls_step,
     _record, _predict_at) and ``_mul``, ``_mul_at`` are compiled the same way.
 

@@ -35,9 +35,10 @@ class AgentTables(NamedTuple):
     table h; n_nodes (N,); nodes (N, G, 4, n): at each table node the forcing term's mean, its
     slope, the predictive std and its slope (``PhaseTable``'s mean, dmean, std, dstd), one
     node's values side by side: a stage reads nodes j and j + 1 of an agent from 2 x 4 n
-    adjacent numbers (four separate (N, G, n) tables ran 0.82-0.90x slower on Exp 2's
-    61 826-node table, N = 3 and 10); tails (N, 4, n): low mean, low std, high mean, high std;
-    noise_std, signal_std (N, n); has_var (N,); goal (N, n)."""
+    adjacent numbers (with it, and the mean and std read in one pass, the native loop takes
+    0.71-0.82x of its time with four separate (N, G, n) tables, on Exp 2's 61 826-node table
+    at N = 2, 3, 10); tails (N, 4, n): low mean, low std, high mean, high std; noise_std,
+    signal_std (N, n); has_var (N,); goal (N, n)."""
 
     gains: np.ndarray
     n_nodes: np.ndarray
