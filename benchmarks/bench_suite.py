@@ -64,8 +64,9 @@ Sections
    (full run) the 2-D curve of 6, a smooth, nearly noise-free movement whose optimum sits at
    the noise lower bound (sigma_f / sigma_n ~ 1e6), where the search is hardest.
 5. Per agent-step cost of the compiled cooperative replay (N = 2, 3, 10 agents, 3-D, dynamic
-   cooperation, ring links for N >= 3, RK4 at 1 kHz) with the tables of trained models, vs
-   one scikit-learn ``predict(return_std=True)`` query (m = 1 000, 5 000).
+   cooperation, ring links for N >= 3, RK4 at 1 kHz) with the tables of trained models (the
+   median of each row's repeats, which go round the rows), vs one scikit-learn
+   ``predict(return_std=True)`` query (m = 1 000, 5 000).
 6. A 1 000-sample 2-D demonstration: gpdmp train (fixed data-derived hyperparameters, and
    optimised) + replay vs movement_primitives' DMP.imitate + open_loop, time and RMSE to the
    demonstration, both at movement_primitives' gains, dt = 1 ms; then rounds of gpdmp fixed
