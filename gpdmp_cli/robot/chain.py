@@ -205,20 +205,15 @@ def _translate(A, B, j, out):  # pragma: no cover (compiled)
 
 @njit(cache=True, nogil=True, _nrt=False)
 def _mul(A, B, out):  # pragma: no cover (compiled)
-    """out (4, 4) <- A B for homogeneous transforms (last rows [0, 0, 0, 1])."""
-    for r in range(3):
-        for k in range(4):
-            out[r, k] = A[r, 0] * B[0, k] + A[r, 1] * B[1, k] + A[r, 2] * B[2, k]
-        out[r, 3] += A[r, 3]
-    out[3, 0] = 0.0
-    out[3, 1] = 0.0
-    out[3, 2] = 0.0
-    out[3, 3] = 1.0
+    """out (4, 4) <- A B for homogeneous transforms (last rows [0, 0, 0, 1]); B C-contiguous
+    (``_mul_at`` of B as a table of one)."""
+    _mul_at(A, B.reshape((1, 4, 4)), 0, out)
 
 
 @njit(cache=True, nogil=True, _nrt=False)
 def _mul_at(A, B, j, out):  # pragma: no cover (compiled)
-    """``_mul`` of A and B[j] (B (n, 4, 4)), without the view B[j]."""
+    """out (4, 4) <- A B[j] (B (n, 4, 4)) for homogeneous transforms (last rows [0, 0, 0,
+    1]), without the view B[j]."""
     for r in range(3):
         for k in range(4):
             out[r, k] = A[r, 0] * B[j, 0, k] + A[r, 1] * B[j, 1, k] + A[r, 2] * B[j, 2, k]
